@@ -1,0 +1,47 @@
+use std::path::PathBuf;
+
+/// Errors of the MCAP layer. Every variant names the file it concerns.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not a readable MCAP file: {source}")]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: mcap::McapError,
+    },
+    #[error("{path}: file is damaged after {messages_read} messages (byte {offset}): {reason}")]
+    Truncated {
+        path: PathBuf,
+        messages_read: u64,
+        offset: u64,
+        reason: String,
+    },
+    #[error("{path}: message on {topic} at {log_time_ns} ns is not a valid {schema}: {source}")]
+    Decode {
+        path: PathBuf,
+        topic: String,
+        schema: String,
+        log_time_ns: u64,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("encoding a {schema} message: {source}")]
+    Encode {
+        schema: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("{path}: refusing to write over an input file")]
+    WouldOverwriteInput { path: PathBuf },
+    #[error("{what}")]
+    Invalid { what: String },
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,363 @@
+//! Serde types for the Foxglove well-known schemas we write, in SI units.
+//!
+//! Field names and shapes follow Foxglove's published schemas: every field is present (the
+//! official JSON Schemas require nearly all of them), time is `{sec, nsec}`, enums are integers
+//! and bytes are base64 strings.
+
+use serde::{Deserialize, Serialize};
+
+use crate::Message;
+
+/// `time`: seconds and nanoseconds since the epoch (here: since the start of the run).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Timestamp {
+    pub sec: u32,
+    pub nsec: u32,
+}
+
+impl Timestamp {
+    pub fn from_ns(ns: u64) -> Self {
+        Self {
+            sec: (ns / 1_000_000_000) as u32,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+
+    pub fn to_ns(self) -> u64 {
+        u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector2 {
+    pub x: f64,
+    pub y: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Self::IDENTITY
+    }
+}
+
+impl Quaternion {
+    pub const IDENTITY: Self = Self {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    };
+
+    /// A rotation of `yaw_rad` about +z.
+    pub fn from_yaw(yaw_rad: f64) -> Self {
+        let (s, c) = (0.5 * yaw_rad).sin_cos();
+        Self {
+            x: 0.0,
+            y: 0.0,
+            z: s,
+            w: c,
+        }
+    }
+
+    /// The rotation about +z (exact for planar rotations, the z-yaw of any other).
+    pub fn yaw(&self) -> f64 {
+        (2.0 * (self.w * self.z + self.x * self.y))
+            .atan2(1.0 - 2.0 * (self.y * self.y + self.z * self.z))
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Vector3,
+    pub orientation: Quaternion,
+}
+
+impl Pose {
+    /// A pose in the x-y plane.
+    pub fn planar(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self {
+            position: Vector3 {
+                x: x_m,
+                y: y_m,
+                z: 0.0,
+            },
+            orientation: Quaternion::from_yaw(yaw_rad),
+        }
+    }
+}
+
+/// `foxglove.PoseInFrame`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseInFrame {
+    pub timestamp: Timestamp,
+    pub frame_id: String,
+    pub pose: Pose,
+}
+
+impl PoseInFrame {
+    pub fn planar(time_ns: u64, frame_id: &str, x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self {
+            timestamp: Timestamp::from_ns(time_ns),
+            frame_id: frame_id.to_owned(),
+            pose: Pose::planar(x_m, y_m, yaw_rad),
+        }
+    }
+}
+
+impl Message for PoseInFrame {
+    const SCHEMA_NAME: &'static str = "foxglove.PoseInFrame";
+}
+
+/// `foxglove.LaserScan`: ranges in metres at equal steps from `start_angle` to `end_angle`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LaserScan {
+    pub timestamp: Timestamp,
+    pub frame_id: String,
+    pub pose: Pose,
+    pub start_angle: f64,
+    pub end_angle: f64,
+    pub ranges: Vec<f64>,
+    pub intensities: Vec<f64>,
+}
+
+impl Message for LaserScan {
+    const SCHEMA_NAME: &'static str = "foxglove.LaserScan";
+}
+
+/// `foxglove.NumericType`, serialised as its integer value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(into = "u8", try_from = "u8")]
+pub enum NumericType {
+    Uint8 = 1,
+    Int8 = 2,
+    Uint16 = 3,
+    Int16 = 4,
+    Uint32 = 5,
+    Int32 = 6,
+    Float32 = 7,
+    Float64 = 8,
+}
+
+impl NumericType {
+    /// Size of one value in bytes.
+    pub fn size(self) -> usize {
+        match self {
+            Self::Uint8 | Self::Int8 => 1,
+            Self::Uint16 | Self::Int16 => 2,
+            Self::Uint32 | Self::Int32 | Self::Float32 => 4,
+            Self::Float64 => 8,
+        }
+    }
+}
+
+impl From<NumericType> for u8 {
+    fn from(t: NumericType) -> u8 {
+        t as u8
+    }
+}
+
+impl TryFrom<u8> for NumericType {
+    type Error = String;
+    fn try_from(v: u8) -> Result<Self, String> {
+        Ok(match v {
+            1 => Self::Uint8,
+            2 => Self::Int8,
+            3 => Self::Uint16,
+            4 => Self::Int16,
+            5 => Self::Uint32,
+            6 => Self::Int32,
+            7 => Self::Float32,
+            8 => Self::Float64,
+            other => return Err(format!("unknown foxglove.NumericType {other}")),
+        })
+    }
+}
+
+/// `foxglove.PackedElementField`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PackedElementField {
+    pub name: String,
+    pub offset: u32,
+    #[serde(rename = "type")]
+    pub numeric_type: NumericType,
+}
+
+/// `foxglove.Grid`: row-major cells, row 0 at the grid pose's origin (lowest y).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    pub timestamp: Timestamp,
+    pub frame_id: String,
+    pub pose: Pose,
+    pub column_count: u32,
+    pub cell_size: Vector2,
+    pub row_stride: u32,
+    pub cell_stride: u32,
+    pub fields: Vec<PackedElementField>,
+    #[serde(with = "base64_bytes")]
+    pub data: Vec<u8>,
+}
+
+impl Message for Grid {
+    const SCHEMA_NAME: &'static str = "foxglove.Grid";
+}
+
+/// `foxglove.PointCloud`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointCloud {
+    pub timestamp: Timestamp,
+    pub frame_id: String,
+    pub pose: Pose,
+    pub point_stride: u32,
+    pub fields: Vec<PackedElementField>,
+    #[serde(with = "base64_bytes")]
+    pub data: Vec<u8>,
+}
+
+impl Message for PointCloud {
+    const SCHEMA_NAME: &'static str = "foxglove.PointCloud";
+}
+
+impl PointCloud {
+    /// A cloud of float32 fields packed in the given order (e.g. `["x", "y", "z", "yaw"]`),
+    /// one row of values per point. Rows shorter or longer than `names` are an error.
+    pub fn from_f32_rows<'a>(
+        time_ns: u64,
+        frame_id: &str,
+        names: &[&str],
+        rows: impl IntoIterator<Item = &'a [f32]>,
+    ) -> crate::Result<Self> {
+        let mut data = Vec::new();
+        for row in rows {
+            if row.len() != names.len() {
+                return Err(crate::Error::Invalid {
+                    what: format!("point has {} values for {} fields", row.len(), names.len()),
+                });
+            }
+            for v in row {
+                data.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let fields = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| PackedElementField {
+                name: (*n).to_owned(),
+                offset: (4 * i) as u32,
+                numeric_type: NumericType::Float32,
+            })
+            .collect();
+        Ok(Self {
+            timestamp: Timestamp::from_ns(time_ns),
+            frame_id: frame_id.to_owned(),
+            pose: Pose::default(),
+            point_stride: (4 * names.len()) as u32,
+            fields,
+            data,
+        })
+    }
+}
+
+/// `foxglove.FrameTransform`: where the child frame sits in the parent frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameTransform {
+    pub timestamp: Timestamp,
+    pub parent_frame_id: String,
+    pub child_frame_id: String,
+    pub translation: Vector3,
+    pub rotation: Quaternion,
+}
+
+impl FrameTransform {
+    /// A planar transform: the child's origin at (x, y) in the parent, rotated by `yaw_rad`.
+    pub fn planar(
+        time_ns: u64,
+        parent: &str,
+        child: &str,
+        x_m: f64,
+        y_m: f64,
+        yaw_rad: f64,
+    ) -> Self {
+        Self {
+            timestamp: Timestamp::from_ns(time_ns),
+            parent_frame_id: parent.to_owned(),
+            child_frame_id: child.to_owned(),
+            translation: Vector3 {
+                x: x_m,
+                y: y_m,
+                z: 0.0,
+            },
+            rotation: Quaternion::from_yaw(yaw_rad),
+        }
+    }
+}
+
+/// `foxglove.FrameTransforms`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameTransforms {
+    pub transforms: Vec<FrameTransform>,
+}
+
+impl Message for FrameTransforms {
+    const SCHEMA_NAME: &'static str = "foxglove.FrameTransforms";
+}
+
+mod base64_bytes {
+    use base64::Engine;
+    use base64::engine::general_purpose::STANDARD;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&STANDARD.encode(bytes))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        STANDARD
+            .decode(text.as_bytes())
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_round_trips_through_the_quaternion() {
+        for yaw in [-3.1, -1.0, 0.0, 0.5, 3.1] {
+            assert!((Quaternion::from_yaw(yaw).yaw() - yaw).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn timestamps_split_into_sec_and_nsec() {
+        let t = Timestamp::from_ns(134_998_162_000);
+        assert_eq!((t.sec, t.nsec), (134, 998_162_000));
+        assert_eq!(t.to_ns(), 134_998_162_000);
+    }
+
+    #[test]
+    fn enums_are_integers_and_bytes_base64() {
+        let cloud = PointCloud::from_f32_rows(0, "map", &["x"], [&[1.0f32][..]]).unwrap();
+        let json = serde_json::to_value(&cloud).unwrap();
+        assert_eq!(json["fields"][0]["type"], 7);
+        assert_eq!(json["data"], "AACAPw==");
+        let back: PointCloud = serde_json::from_value(json).unwrap();
+        assert_eq!(back, cloud);
+    }
+}

@@ -1,0 +1,283 @@
+//! Writing MCAP files with the project's conventions.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use tempfile::TempPath;
+
+use crate::{Error, MESSAGE_ENCODING, Message, Result, SCHEMA_ENCODING};
+
+/// Chunk compression.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Compression {
+    #[default]
+    Zstd,
+    Lz4,
+    None,
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "zstd" => Ok(Self::Zstd),
+            "lz4" => Ok(Self::Lz4),
+            "none" => Ok(Self::None),
+            other => Err(format!(
+                "unknown compression {other:?}: expected zstd, lz4 or none"
+            )),
+        }
+    }
+}
+
+/// How to write a file.
+#[derive(Clone, Debug)]
+pub struct WriterOptions {
+    pub compression: Compression,
+    /// The MCAP header's `library`: the tool and version that wrote the file.
+    pub library: String,
+    /// Files the run reads: the output may not be any of them.
+    pub inputs: Vec<PathBuf>,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            compression: Compression::Zstd,
+            library: format!("pf-msgs {}", env!("CARGO_PKG_VERSION")),
+            inputs: Vec::new(),
+        }
+    }
+}
+
+/// An MCAP file being written. Everything goes to a temporary file beside the target, which
+/// [`McapWriter::finish`] renames into place; dropping the writer without finishing removes
+/// it, so no half-written file ever stands under the final name.
+pub struct McapWriter {
+    path: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    temp: Option<TempPath>,
+    channels: HashMap<(String, String), u16>,
+    sequences: HashMap<u16, u32>,
+    buffer: Vec<u8>,
+}
+
+impl std::fmt::Debug for McapWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+impl McapWriter {
+    /// Starts writing `path` (through a temporary file beside it).
+    pub fn create(path: &Path, options: &WriterOptions) -> Result<Self> {
+        ensure_not_an_input(path, &options.inputs)?;
+        let io = |source| Error::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let temp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".tmp")
+            .tempfile_in(dir)
+            .map_err(io)?;
+        let (file, temp) = temp.into_parts();
+        let compression = match options.compression {
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+            Compression::None => None,
+        };
+        let writer = mcap::WriteOptions::new()
+            .compression(compression)
+            .library(options.library.clone())
+            // One thread: identical bytes on every machine, and the cores stay with the filter.
+            .compression_threads(0)
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|source| Error::Mcap {
+                path: path.to_owned(),
+                source,
+            })?;
+        Ok(Self {
+            path: path.to_owned(),
+            writer: Some(writer),
+            temp: Some(temp),
+            channels: HashMap::new(),
+            sequences: HashMap::new(),
+            buffer: Vec::with_capacity(4096),
+        })
+    }
+
+    /// The final path of the file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> Error {
+        Error::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>> {
+        self.writer.as_mut().ok_or_else(|| Error::Invalid {
+            what: "writer already finished".into(),
+        })
+    }
+
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &[u8],
+        encoding: (&str, &str),
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<u16> {
+        if let Some(&id) = self
+            .channels
+            .get(&(topic.to_owned(), schema_name.to_owned()))
+        {
+            return Ok(id);
+        }
+        let (schema_encoding, message_encoding) = encoding;
+        let writer = self.writer()?;
+        let ids = writer
+            .add_schema(schema_name, schema_encoding, schema)
+            .and_then(|schema_id| writer.add_channel(schema_id, topic, message_encoding, metadata));
+        let id = ids.map_err(|e| self.mcap_err(e))?;
+        self.channels
+            .insert((topic.to_owned(), schema_name.to_owned()), id);
+        Ok(id)
+    }
+
+    fn write_bytes(
+        &mut self,
+        channel_id: u16,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<()> {
+        let sequence = self.sequences.entry(channel_id).or_insert(0);
+        *sequence += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: *sequence,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
+        let result = self.writer()?.write_to_known_channel(&header, data);
+        result.map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes one message; `log_time` and `publish_time` are both `time_ns`.
+    pub fn write<M: Message>(&mut self, topic: &str, time_ns: u64, message: &M) -> Result<()> {
+        let mut buffer = std::mem::take(&mut self.buffer);
+        buffer.clear();
+        serde_json::to_writer(&mut buffer, message).map_err(|source| Error::Encode {
+            schema: M::SCHEMA_NAME,
+            source,
+        })?;
+        let id = self.channel(
+            topic,
+            M::SCHEMA_NAME,
+            M::schema_json().as_bytes(),
+            (SCHEMA_ENCODING, MESSAGE_ENCODING),
+            &BTreeMap::new(),
+        )?;
+        let result = self.write_bytes(id, time_ns, time_ns, &buffer);
+        self.buffer = buffer;
+        result
+    }
+
+    /// Copies a message read from another file, unchanged (passthrough).
+    pub fn write_raw(&mut self, message: &crate::RawMessage) -> Result<()> {
+        let c = &message.channel;
+        let id = self.channel(
+            &c.topic,
+            &c.schema_name,
+            &c.schema_data,
+            (&c.schema_encoding, &c.message_encoding),
+            &c.metadata,
+        )?;
+        self.write_bytes(
+            id,
+            message.log_time_ns,
+            message.publish_time_ns,
+            &message.data,
+        )
+    }
+
+    /// Adds a metadata record.
+    pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<()> {
+        let record = mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: values,
+        };
+        let result = self.writer()?.write_metadata(&record);
+        result.map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes the summary and moves the file into place. Returns the file size in bytes.
+    pub fn finish(mut self) -> Result<u64> {
+        let path = self.path.clone();
+        let io = |source| Error::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut writer = self.writer.take().ok_or_else(|| Error::Invalid {
+            what: "writer already finished".into(),
+        })?;
+        writer.finish().map_err(|e| self.mcap_err(e))?;
+        let file = writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(io)?;
+        drop(file);
+        let temp = self.temp.take().ok_or_else(|| Error::Invalid {
+            what: "writer already finished".into(),
+        })?;
+        temp.persist(&path).map_err(|e| io(e.error))?;
+        std::fs::metadata(&path).map(|m| m.len()).map_err(io)
+    }
+}
+
+/// Refuses an output path that names one of the inputs (also through links).
+pub fn ensure_not_an_input(output: &Path, inputs: &[PathBuf]) -> Result<()> {
+    let Ok(out_meta) = std::fs::metadata(output) else {
+        return Ok(());
+    };
+    for input in inputs {
+        if let Ok(in_meta) = std::fs::metadata(input) {
+            if same_file(&out_meta, &in_meta) {
+                return Err(Error::WouldOverwriteInput {
+                    path: output.to_owned(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(unix)]
+fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.dev() == b.dev() && a.ino() == b.ino()
+}
+
+#[cfg(not(unix))]
+fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    a.len() == b.len() && a.modified().ok() == b.modified().ok()
+}
