@@ -1,0 +1,78 @@
+//! Argument parsing and dispatch. Exit codes: 0 ok, 1 a `diff` beyond tolerance, 2 an error.
+
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Replay robot recordings (MCAP) through a Monte Carlo localizer and inspect the results.
+#[derive(Debug, Parser)]
+#[command(name = "pf-replay", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Replay a recording through the filter and write what it believed to a new MCAP.
+    Run(crate::run::RunArgs),
+    /// Print the effective parameters (defaults, file, overrides) as JSON.
+    Params(crate::params_cmd::ParamsArgs),
+    /// Compare estimate channels of runs against a reference (evo-style APE/RPE).
+    Diff(crate::diff::DiffArgs),
+    /// Export a pose channel to TUM or CSV.
+    Export(crate::export::ExportArgs),
+    /// Simulate a robot run on a map, with ground truth.
+    Simulate(crate::simulate::SimulateArgs),
+    /// Measure the filter's throughput on real data.
+    Bench(crate::bench::BenchArgs),
+}
+
+/// Parses `args` (the first one is the program name) and runs the command.
+pub fn run_from_args<I, T>(args: I) -> anyhow::Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args)?;
+    dispatch(cli)
+}
+
+/// Runs a parsed command.
+pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Run(args) => crate::run::execute(args),
+        Command::Params(args) => crate::params_cmd::execute(args),
+        Command::Diff(args) => crate::diff::execute(args),
+        Command::Export(args) => crate::export::execute(args),
+        Command::Simulate(args) => crate::simulate::execute(args),
+        Command::Bench(args) => crate::bench::execute(args),
+    }
+}
+
+/// The binary's entry point: prints errors with their context chain and maps them to exit 2.
+pub fn main_with_args<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,17 @@
+//! The `pf-replay` tool as a library: one module per subcommand, so tests and other tools
+//! call exactly what the command line does.
+//!
+//! ```no_run
+//! // Same as `pf-replay params --set sensor.z_hit=20`.
+//! let code = pf_replay::cli::run_from_args(["pf-replay", "params", "--set", "sensor.z_hit=20"]);
+//! ```
+
+pub mod bench;
+pub mod cli;
+pub mod diff;
+pub mod export;
+pub mod params_cmd;
+pub mod progress;
+pub mod render;
+pub mod run;
+pub mod simulate;
