@@ -1,0 +1,237 @@
+//! The `wean.dat` occupancy map format (CARMEN/BeeSoft `global_map`).
+//!
+//! ```text
+//! robot_specifications->global_mapsize_x                 8000
+//! robot_specifications->resolution                       10
+//! ...                                                    (any header lines, kept verbatim)
+//! global_map[0]: 800 800                                 (WIDTH HEIGHT)
+//! -1.000 -1.000 0.998 ...                                (HEIGHT rows of WIDTH values)
+//! ```
+//!
+//! Row `y` of the file holds the cells `(0..WIDTH, y)`: row index is y, column index is x,
+//! both from the map's lower-left corner. Despite the original `instruct.txt`, the values of
+//! `wean.dat` are the probability that a cell is **free** (corridors 1, walls 0); negative
+//! values (`-1`) mark unknown cells. Values are kept as `f32`, which reproduces three-decimal
+//! text exactly.
+
+mod parse;
+
+use crate::error::{Error, Result};
+use crate::source::Source;
+use std::fmt::Write as _;
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Largest width or height accepted, checked before anything is allocated.
+pub const MAX_MAP_SIDE: usize = 20_000;
+/// The header key holding the cell size in cm.
+pub const RESOLUTION_KEY: &str = "robot_specifications->resolution";
+
+/// A parsed map file: its header lines, size and cell values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapFile {
+    header_lines: Vec<String>,
+    size_line: String,
+    width: usize,
+    height: usize,
+    free_probability: Vec<f32>,
+}
+
+impl MapFile {
+    /// Reads a map file (plain or gzip).
+    pub fn open(path: &Path) -> Result<Self> {
+        let source = Source::open(path)?;
+        parse::parse(source.reader, path)
+    }
+
+    /// Parses map text from any reader; `path` names it in errors.
+    pub fn from_reader(reader: impl io::BufRead, path: &Path) -> Result<Self> {
+        parse::parse(reader, path)
+    }
+
+    /// A map with the same header layout as `wean.dat` for the given cell size.
+    pub fn new(
+        width: usize,
+        height: usize,
+        resolution_cm: f64,
+        free_probability: Vec<f32>,
+    ) -> Result<Self> {
+        let header_lines = vec![
+            format!(
+                "{:<55}{}",
+                "robot_specifications->global_mapsize_x",
+                width as f64 * resolution_cm
+            ),
+            format!(
+                "{:<55}{}",
+                "robot_specifications->global_mapsize_y",
+                height as f64 * resolution_cm
+            ),
+            format!("{RESOLUTION_KEY:<55}{resolution_cm}"),
+            format!("{:<55}0", "robot_specifications->autoshifted_x"),
+            format!("{:<55}0", "robot_specifications->autoshifted_y"),
+            String::new(),
+        ];
+        Self::with_header(width, height, header_lines, None, free_probability)
+    }
+
+    /// A map with the given header lines (verbatim, without `\n`) and size line (default
+    /// `global_map[0]: WIDTH HEIGHT`), e.g. to rebuild a file byte for byte.
+    pub fn with_header(
+        width: usize,
+        height: usize,
+        header_lines: Vec<String>,
+        size_line: Option<String>,
+        free_probability: Vec<f32>,
+    ) -> Result<Self> {
+        let invalid = |reason: String| Err(Error::InvalidMap { reason });
+        if width == 0 || height == 0 || width > MAX_MAP_SIDE || height > MAX_MAP_SIDE {
+            return invalid(format!(
+                "size {width} x {height} outside 1..={MAX_MAP_SIDE}"
+            ));
+        }
+        if free_probability.len() != width * height {
+            return invalid(format!(
+                "{} values for {width} x {height} cells",
+                free_probability.len()
+            ));
+        }
+        if let Some(bad) = free_probability
+            .iter()
+            .find(|v| !v.is_finite() || **v > 1.0)
+        {
+            return invalid(format!("value {bad} is neither a probability nor negative"));
+        }
+        if header_lines.iter().any(|l| l.contains('\n')) {
+            return invalid("a header line contains '\\n'".into());
+        }
+        let size_line = size_line.unwrap_or_else(|| format!("global_map[0]: {width} {height}"));
+        if parse::size_of_line(&size_line) != Some((width as u64, height as u64)) {
+            return invalid(format!(
+                "size line {size_line:?} does not say {width} {height}"
+            ));
+        }
+        Ok(Self {
+            header_lines,
+            size_line,
+            width,
+            height,
+            free_probability,
+        })
+    }
+
+    /// Number of cells along x (values per file row).
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Number of cells along y (file rows).
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Row-major values, `free_probability()[y * width + x]`.
+    pub fn free_probability(&self) -> &[f32] {
+        &self.free_probability
+    }
+
+    pub fn into_free_probability(self) -> Vec<f32> {
+        self.free_probability
+    }
+
+    /// The value of cell `(x, y)`, `None` outside the map.
+    pub fn value(&self, x: usize, y: usize) -> Option<f32> {
+        (x < self.width && y < self.height).then(|| self.free_probability[y * self.width + x])
+    }
+
+    /// The lines before the size line, verbatim without `\n` (blank lines included).
+    pub fn header_lines(&self) -> &[String] {
+        &self.header_lines
+    }
+
+    /// The `global_map[0]: W H` line, verbatim.
+    pub fn size_line(&self) -> &str {
+        &self.size_line
+    }
+
+    /// The value of a `key value` header line, e.g. [`RESOLUTION_KEY`].
+    pub fn header_value(&self, key: &str) -> Option<&str> {
+        self.header_lines.iter().find_map(|line| {
+            let mut words = line.split_ascii_whitespace();
+            (words.next() == Some(key)).then(|| words.next()).flatten()
+        })
+    }
+
+    /// The cell size in cm from the header, if it states a positive one.
+    pub fn resolution_cm(&self) -> Option<f64> {
+        let r: f64 = self.header_value(RESOLUTION_KEY)?.parse().ok()?;
+        (r.is_finite() && r > 0.0).then_some(r)
+    }
+
+    /// Writes the map: header lines and size line verbatim, then one row per line with each
+    /// value as `%.3f` followed by a space, as `wean.dat` does. A map read from such a file
+    /// is written back byte for byte.
+    pub fn write_to(&self, mut out: impl Write) -> io::Result<()> {
+        for line in &self.header_lines {
+            out.write_all(line.as_bytes())?;
+            out.write_all(b"\n")?;
+        }
+        out.write_all(self.size_line.as_bytes())?;
+        out.write_all(b"\n")?;
+        let mut row_text = String::with_capacity(self.width * 7 + 1);
+        for row in self.free_probability.chunks(self.width) {
+            row_text.clear();
+            for v in row {
+                // Writing to a String cannot fail.
+                let _ = write!(row_text, "{v:.3} ");
+            }
+            row_text.push('\n');
+            out.write_all(row_text.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// The map's text, see [`MapFile::write_to`].
+    pub fn to_text(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.free_probability.len() * 7 + 4096);
+        // Writing to a Vec cannot fail.
+        let _ = self.write_to(&mut out);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_map_has_the_wean_header_layout() {
+        let map = MapFile::new(2, 1, 10.0, vec![-1.0, 0.5]).unwrap();
+        let text = String::from_utf8(map.to_text()).unwrap();
+        assert_eq!(
+            text,
+            "robot_specifications->global_mapsize_x                 20\n\
+             robot_specifications->global_mapsize_y                 10\n\
+             robot_specifications->resolution                       10\n\
+             robot_specifications->autoshifted_x                    0\n\
+             robot_specifications->autoshifted_y                    0\n\
+             \n\
+             global_map[0]: 2 1\n\
+             -1.000 0.500 \n"
+        );
+        assert_eq!(map.resolution_cm(), Some(10.0));
+        assert_eq!(map.value(1, 0), Some(0.5));
+        assert_eq!(map.value(2, 0), None);
+    }
+
+    #[test]
+    fn inconsistent_maps_are_refused() {
+        assert!(MapFile::new(2, 2, 10.0, vec![0.0; 3]).is_err());
+        assert!(MapFile::new(0, 2, 10.0, vec![]).is_err());
+        assert!(MapFile::new(1, 1, 10.0, vec![1.5]).is_err());
+        assert!(
+            MapFile::with_header(1, 1, vec![], Some("global_map[0]: 2 1".into()), vec![0.0])
+                .is_err()
+        );
+    }
+}

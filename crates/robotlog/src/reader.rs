@@ -1,0 +1,488 @@
+//! Streaming reader of robotlog files: one [`Entry`] per line, strict or lenient.
+
+use crate::error::{Error, ParseError, ParseErrorKind, Result};
+use crate::parse::{LineError, parse_line};
+use crate::record::Record;
+use crate::source::{ByteCounter, Source};
+use std::io::{BufRead, Read};
+use std::path::{Path, PathBuf};
+
+/// Longest line accepted, in bytes; a real `L` line is under 1 kB. Guards memory against a
+/// binary file without newlines.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+
+/// How to treat bad lines.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Skip bad lines (counting them) instead of stopping at the first.
+    pub lenient: bool,
+    /// How many skipped lines' errors to keep for the summary.
+    pub max_kept_errors: usize,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self {
+            lenient: false,
+            max_kept_errors: 5,
+        }
+    }
+}
+
+impl ReadOptions {
+    /// Lenient reading keeping the first five errors.
+    pub fn lenient() -> Self {
+        Self {
+            lenient: true,
+            ..Self::default()
+        }
+    }
+}
+
+/// One good line: where it was, what it says and its exact text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Entry {
+    /// 1-based line number in the file.
+    pub line: u64,
+    pub record: Record,
+    /// The line exactly as in the file, without its `\n` (a `\r` of a CRLF file stays), so
+    /// the file can be rebuilt byte for byte even where it is not canonical.
+    pub text: String,
+}
+
+/// The lines a lenient reader skipped.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LenientSummary {
+    pub skipped_lines: u64,
+    /// The first [`ReadOptions::max_kept_errors`] errors, in file order.
+    pub first_errors: Vec<ParseError>,
+}
+
+/// Reads a robotlog file line by line.
+///
+/// Strict mode yields the first bad line as an error and then ends. Lenient mode skips bad
+/// lines and keeps count in [`LogReader::summary`]. Timestamps must never decrease across
+/// records of both types. A last line without `\n` is accepted when it is a complete record
+/// ([`LogReader::ends_with_newline`] then says `false`, so a writer can reproduce the file);
+/// a cut last line is a [`ParseErrorKind::TruncatedLastLine`]. An empty file, or one where
+/// lenient reading kept nothing, is an error at the end.
+pub struct LogReader {
+    path: PathBuf,
+    reader: Box<dyn BufRead + Send>,
+    counter: ByteCounter,
+    file_bytes: u64,
+    gzip: bool,
+    options: ReadOptions,
+    line: u64,
+    records: u64,
+    text_bytes: u64,
+    last_ts: Option<(f64, u64)>,
+    ends_with_newline: bool,
+    summary: LenientSummary,
+    first_error: Option<ParseError>,
+    done: bool,
+}
+
+impl std::fmt::Debug for LogReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogReader")
+            .field("path", &self.path)
+            .field("line", &self.line)
+            .field("options", &self.options)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LogReader {
+    /// Opens a `.log` or `.log.gz` file.
+    pub fn open(path: &Path, options: ReadOptions) -> Result<Self> {
+        let source = Source::open(path)?;
+        let mut reader = Self::from_reader(source.reader, path, options);
+        reader.counter = source.counter;
+        reader.file_bytes = source.file_bytes;
+        reader.gzip = source.gzip;
+        Ok(reader)
+    }
+
+    /// Reads from any buffered reader; `path` names it in errors.
+    pub fn from_reader(reader: Box<dyn BufRead + Send>, path: &Path, options: ReadOptions) -> Self {
+        Self {
+            path: path.to_owned(),
+            reader,
+            counter: ByteCounter::default(),
+            file_bytes: 0,
+            gzip: false,
+            options,
+            line: 0,
+            records: 0,
+            text_bytes: 0,
+            last_ts: None,
+            ends_with_newline: true,
+            summary: LenientSummary::default(),
+            first_error: None,
+            done: false,
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Bytes read from disk so far (compressed bytes for gzip); clone it for a progress bar.
+    pub fn byte_counter(&self) -> ByteCounter {
+        self.counter.clone()
+    }
+
+    /// Size of the file on disk (0 for [`LogReader::from_reader`]).
+    pub fn file_bytes(&self) -> u64 {
+        self.file_bytes
+    }
+
+    pub fn is_gzip(&self) -> bool {
+        self.gzip
+    }
+
+    /// Bytes of (decompressed) log text read so far.
+    pub fn text_bytes(&self) -> u64 {
+        self.text_bytes
+    }
+
+    /// Lines read so far.
+    pub fn lines(&self) -> u64 {
+        self.line
+    }
+
+    /// Whether the last line ended with `\n` (meaningful once the reader is exhausted).
+    pub fn ends_with_newline(&self) -> bool {
+        self.ends_with_newline
+    }
+
+    /// What lenient reading skipped.
+    pub fn summary(&self) -> &LenientSummary {
+        &self.summary
+    }
+
+    /// The next good entry, `Ok(None)` at the end.
+    pub fn next_entry(&mut self) -> Result<Option<Entry>> {
+        while !self.done {
+            let Some((bytes, terminated)) = self.read_line()? else {
+                self.done = true;
+                return self.finish_empty().map(|()| None);
+            };
+            self.line += 1;
+            if !terminated {
+                self.ends_with_newline = false;
+            }
+            let result = match bytes {
+                Ok(text) => self.check(text, terminated),
+                Err(e) => Err(e),
+            };
+            match result {
+                Ok(entry) => {
+                    self.records += 1;
+                    self.last_ts = Some((entry.record.ts_secs(), entry.line));
+                    return Ok(Some(entry));
+                }
+                Err(e) => {
+                    let e = e.at(&self.path, self.line);
+                    if !self.options.lenient {
+                        self.done = true;
+                        return Err(e.into());
+                    }
+                    self.summary.skipped_lines += 1;
+                    if self.summary.first_errors.len() < self.options.max_kept_errors {
+                        self.summary.first_errors.push(e.clone());
+                    }
+                    self.first_error.get_or_insert(e);
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    fn check(&self, text: String, terminated: bool) -> Result<Entry, LineError> {
+        let body = text.strip_suffix('\r').unwrap_or(&text);
+        let record = parse_line(body).map_err(|mut e| {
+            if !terminated {
+                e.kind = ParseErrorKind::TruncatedLastLine(Box::new(e.kind));
+            }
+            e
+        })?;
+        if let Some((previous_ts, previous_line)) = self.last_ts
+            && record.ts_secs() < previous_ts
+        {
+            let last_field = body.trim_end().rfind(|c: char| c.is_ascii_whitespace());
+            return Err(LineError {
+                column: last_field.map(|i| i + 2),
+                kind: ParseErrorKind::TimestampBackwards {
+                    ts: record.ts_secs(),
+                    previous_ts,
+                    previous_line,
+                },
+            });
+        }
+        Ok(Entry {
+            line: self.line,
+            record,
+            text,
+        })
+    }
+
+    /// Reads one line: `None` at the end, else the text (or why it is unusable) and whether
+    /// it ended with `\n`.
+    #[allow(clippy::type_complexity)]
+    fn read_line(&mut self) -> Result<Option<(Result<String, LineError>, bool)>> {
+        let mut buf = Vec::with_capacity(1024);
+        let limit = MAX_LINE_BYTES as u64 + 1;
+        let n = (&mut self.reader)
+            .take(limit)
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| Error::io(&self.path, e))?;
+        if n == 0 {
+            return Ok(None);
+        }
+        self.text_bytes += n as u64;
+        let terminated = buf.last() == Some(&b'\n');
+        if !terminated && n as u64 == limit {
+            let rest = self.skip_rest_of_line()?;
+            self.text_bytes += rest.0;
+            let too_long = LineError {
+                column: None,
+                kind: ParseErrorKind::LineTooLong {
+                    max: MAX_LINE_BYTES,
+                },
+            };
+            return Ok(Some((Err(too_long), rest.1)));
+        }
+        if terminated {
+            buf.pop();
+        }
+        let text = String::from_utf8(buf).map_err(|e| LineError {
+            column: Some(e.utf8_error().valid_up_to() + 1),
+            kind: ParseErrorKind::NotUtf8,
+        });
+        Ok(Some((text, terminated)))
+    }
+
+    /// Consumes the remainder of an over-long line without buffering it.
+    fn skip_rest_of_line(&mut self) -> Result<(u64, bool)> {
+        let mut skipped = 0u64;
+        loop {
+            let chunk = self
+                .reader
+                .fill_buf()
+                .map_err(|e| Error::io(&self.path, e))?;
+            if chunk.is_empty() {
+                return Ok((skipped, false));
+            }
+            if let Some(i) = chunk.iter().position(|&b| b == b'\n') {
+                self.reader.consume(i + 1);
+                return Ok((skipped + i as u64 + 1, true));
+            }
+            let len = chunk.len();
+            self.reader.consume(len);
+            skipped += len as u64;
+        }
+    }
+
+    fn finish_empty(&mut self) -> Result<()> {
+        if self.records > 0 {
+            return Ok(());
+        }
+        match self.first_error.take() {
+            None => Err(Error::Empty {
+                path: self.path.clone(),
+            }),
+            Some(first) => Err(Error::NoValidRecords {
+                path: self.path.clone(),
+                skipped: self.summary.skipped_lines,
+                first: Box::new(first),
+            }),
+        }
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<Entry>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_entry().transpose()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::writer::LogWriter;
+
+    fn reader(text: &str, options: ReadOptions) -> LogReader {
+        let bytes = text.as_bytes().to_vec();
+        LogReader::from_reader(
+            Box::new(std::io::Cursor::new(bytes)),
+            Path::new("t.log"),
+            options,
+        )
+    }
+
+    fn read_all(text: &str) -> Result<Vec<Entry>> {
+        reader(text, ReadOptions::default()).collect()
+    }
+
+    fn parse_error(text: &str) -> ParseError {
+        match read_all(text) {
+            Err(Error::Parse(e)) => *e,
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+
+    /// Reads and rewrites from the entries' text, as the converter does.
+    fn round_trip(text: &str) -> Vec<u8> {
+        let mut r = reader(text, ReadOptions::default());
+        let mut w = LogWriter::new(Vec::new(), Path::new("out.log"));
+        while let Some(e) = r.next_entry().unwrap() {
+            w.write_line(&e.text).unwrap();
+        }
+        w.finish(r.ends_with_newline()).unwrap()
+    }
+
+    #[test]
+    fn entries_carry_line_numbers_and_text() {
+        let entries = read_all("O 1 2 3 0.5\nO 1 2 3 0.5\nO 4 5 6 1.0\n").unwrap();
+        assert_eq!(entries.len(), 3);
+        assert_eq!(entries[2].line, 3);
+        assert_eq!(entries[2].text, "O 4 5 6 1.0");
+    }
+
+    #[test]
+    fn odd_text_round_trips_byte_for_byte() {
+        for text in ["O 1 2 3 4\r\nO 1e2 2 3 5\r\n", "O  1 2\t3 4\n", "O 1 2 3 4"] {
+            assert_eq!(round_trip(text), text.as_bytes(), "{text:?}");
+        }
+    }
+
+    #[test]
+    fn a_complete_last_line_without_newline_is_accepted() {
+        let mut r = reader("O 1 2 3 4\nO 1 2 3 5", ReadOptions::default());
+        assert_eq!(r.by_ref().count(), 2);
+        assert!(!r.ends_with_newline());
+    }
+
+    #[test]
+    fn a_cut_last_line_is_a_truncation_error_naming_the_line() {
+        let e = parse_error("O 1 2 3 4\nO 1 2 3 5\nO 1 2");
+        assert_eq!(e.line, 3);
+        assert!(matches!(
+            e.kind.innermost(),
+            ParseErrorKind::WrongFieldCount {
+                expected: 5,
+                found: 3,
+                ..
+            }
+        ));
+        assert!(
+            e.to_string().starts_with("t.log:3:6: truncated last line"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_short_line_in_the_middle_is_a_plain_field_count_error() {
+        let e = parse_error("O 1 2 3 4\nO 1 2\nO 1 2 3 5\n");
+        assert_eq!(e.line, 2);
+        assert!(matches!(e.kind, ParseErrorKind::WrongFieldCount { .. }));
+    }
+
+    #[test]
+    fn timestamps_going_backwards_name_both_lines() {
+        let e = parse_error("O 1 2 3 4\nO 1 2 3 5\nO 1 2 3 4.5\n");
+        assert_eq!(e.line, 3);
+        assert_eq!(e.column, Some(9));
+        assert_eq!(
+            e.kind,
+            ParseErrorKind::TimestampBackwards {
+                ts: 4.5,
+                previous_ts: 5.0,
+                previous_line: 2
+            }
+        );
+    }
+
+    #[test]
+    fn an_empty_file_is_an_error() {
+        assert!(matches!(read_all(""), Err(Error::Empty { .. })));
+        assert_eq!(parse_error("\n").kind, ParseErrorKind::EmptyLine);
+    }
+
+    #[test]
+    fn invalid_utf8_is_an_error() {
+        let mut r = LogReader::from_reader(
+            Box::new(&b"O 1 2 \xff 4\n"[..]),
+            Path::new("t.log"),
+            ReadOptions::default(),
+        );
+        let e = r.next_entry().unwrap_err();
+        assert_eq!(
+            e.as_parse().map(|p| (&p.kind, p.column)),
+            Some((&ParseErrorKind::NotUtf8, Some(7)))
+        );
+    }
+
+    #[test]
+    fn an_overlong_line_is_refused_without_buffering_it() {
+        let text = format!("O 1 2 3 4\n{}\nO 1 2 3 5\n", "9".repeat(MAX_LINE_BYTES * 3));
+        let e = parse_error(&text);
+        assert_eq!(
+            (e.line, e.kind),
+            (
+                2,
+                ParseErrorKind::LineTooLong {
+                    max: MAX_LINE_BYTES
+                }
+            )
+        );
+        let mut r = reader(&text, ReadOptions::lenient());
+        let lines: Vec<u64> = r.by_ref().map(|e| e.unwrap().line).collect();
+        assert_eq!(lines, [1, 3]);
+        assert_eq!(r.text_bytes(), text.len() as u64);
+    }
+
+    #[test]
+    fn lenient_mode_skips_counts_and_keeps_the_first_errors() {
+        let text = "O 1 2 3 1\nX\nO 1 2 3 0.5\nO a 2 3 2\nO 1 2 3 3\n\nL 1\nO 1 2 3 4\nO 1 2";
+        let mut r = reader(
+            text,
+            ReadOptions {
+                lenient: true,
+                max_kept_errors: 3,
+            },
+        );
+        let lines: Vec<u64> = r.by_ref().map(|e| e.unwrap().line).collect();
+        assert_eq!(lines, [1, 5, 8]);
+        let summary = r.summary();
+        assert_eq!(summary.skipped_lines, 6);
+        let kept: Vec<u64> = summary.first_errors.iter().map(|e| e.line).collect();
+        assert_eq!(kept, [2, 3, 4]);
+        assert!(matches!(
+            summary.first_errors[1].kind,
+            ParseErrorKind::TimestampBackwards { .. }
+        ));
+    }
+
+    #[test]
+    fn lenient_mode_with_nothing_valid_is_an_error() {
+        let mut r = reader("X\nY\n", ReadOptions::lenient());
+        match r.next_entry() {
+            Err(Error::NoValidRecords {
+                skipped: 2, first, ..
+            }) => assert_eq!(first.line, 1),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn strict_mode_stops_after_the_first_error() {
+        let mut r = reader("X\nO 1 2 3 4\n", ReadOptions::default());
+        assert!(r.next().is_some_and(|e| e.is_err()));
+        assert!(r.next().is_none());
+    }
+}
