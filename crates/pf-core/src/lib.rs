@@ -1,1 +1,100 @@
-//! pf-core
+//! # pf-core: Monte Carlo Localization on an occupancy grid
+//!
+//! The pure filter: plain data in, plain data out; no files, no MCAP, no CLI.
+//! Units are those of the CMU robotlog data: **cm, rad, s**. It follows Thrun,
+//! Burgard & Fox, *Probabilistic Robotics* (2005), as the reference report does:
+//!
+//! | step | module | textbook |
+//! |---|---|---|
+//! | map, free space, obstacles | [`map`] | occupancy grid |
+//! | ray casting | [`raycast`] | Amanatides & Woo traversal |
+//! | expected ranges | [`range_table`] | precomputed ray casts, u16 cm |
+//! | motion | [`motion`] | `sample_motion_model_odometry`, Table 5.6 |
+//! | sensor | [`sensor`] | `beam_range_finder_model`, Table 6.1 |
+//! | initialisation | [`init`] | uniform in free space / Gaussian |
+//! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
+//! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
+//! | one filter step | [`filter`] | MCL, Table 8.2 |
+//!
+//! ```
+//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+//! use std::sync::Arc;
+//!
+//! // A 10 m x 6 m room with 10 cm cells, walls around it.
+//! let (w, h) = (100, 60);
+//! let occ = (0..w * h)
+//!     .map(|i| if i % w == 0 || i % w == w - 1 || i / w == 0 || i / w == h - 1 { 1.0 } else { 0.0 })
+//!     .collect();
+//! let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ)?);
+//! let mut params = Params::default();
+//! params.filter.particles = 500;
+//! let table = Arc::new(RangeTable::build(&grid, &RangeTableConfig::from_params(&params)));
+//! let mut pf = ParticleFilter::new(&params, grid, table, 42)?;
+//! pf.init_gaussian(Pose2::new(300.0, 300.0, 0.0), [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 0.01]]);
+//! pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(10.0, 0.0, 0.0));
+//! let scan = pf.expected_scan(Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
+//! let report = pf.update(&scan);
+//! assert!(report.resampled);
+//! let est = pf.estimate();
+//! assert!((est.mean.x_cm - 310.0).abs() < 30.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! ## Public API
+//! ```text
+//! Pose2 { x_cm, y_cm, theta_rad }            .laser_pose(offset_cm)   normalize_angle, angle_diff
+//! OccupancyGrid::new(w, h, res_cm, occupancy: Vec<f32>) -> Result<Self>   (row = y, P(occupied), <0 unknown)
+//! OccupancyGrid::from_free_probability(w, h, res_cm, free: &[f32]) -> Result<Self>  (wean.dat)
+//!   .width() .height() .resolution_cm() .occupancy() .occupancy_at(ix, iy) -> f32
+//!   .cell_of(x, y) -> Option<(usize, usize)> .cell_center_cm(ix, iy) .is_free(x, y, thr) .is_cell_free
+//!   .is_cell_blocking(ix, iy, thr) .content_hash() -> [u8; 32]
+//! Params { motion, sensor, filter, map } (serde default + deny_unknown_fields) .validate() -> Result<(), ParamError>
+//! ParamError { key, reason }          Error (InvalidMap, StaleRangeTable, CorruptRangeTable, Param), Result<T>
+//! cast_ray(&grid, x_cm, y_cm, theta_rad, max_range_cm, obstacle_threshold) -> f64
+//! RangeTableConfig { heading_bins, max_range_cm, obstacle_threshold, free_threshold, margin_cm }::from_params(&Params)
+//! RangeTable::build(&grid, &cfg)   RangeTable::cache_key(&grid, &cfg) -> [u8; 32]
+//!   .to_bytes() -> Vec<u8>   RangeTable::from_bytes(&[u8], key: [u8; 32]) -> Result<Self>
+//!   .expected_range_cm(x, y, theta) -> f32 (0 outside)  .lookup_cm(..) -> Option<u16>  .covers(x, y)
+//!   .memory_bytes() .covered_cells() .heading_bins() .heading_bin(theta) .key()
+//! ParticleFilter::new(&Params, Arc<OccupancyGrid>, Arc<RangeTable>, seed: u64) -> Result<Self, ParamError>
+//!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3])
+//!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
+//!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
+//!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
+//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled }
+//! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
+//! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
+//! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
+//! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, beam_angle_rad, LOG_P_MIN}
+//! resample::{low_variance_indices, low_variance_indices_reference, effective_sample_size}
+//! rng::{StreamRng, Purpose}
+//! ```
+//!
+//! ## Determinism
+//! The same parameters, seed and sequence of calls give bit-identical
+//! particles and weights for any number of rayon threads: see [`filter`].
+
+pub mod error;
+pub mod estimate;
+pub mod filter;
+pub mod init;
+pub mod map;
+pub mod motion;
+pub mod params;
+mod particles;
+pub mod pose;
+pub mod range_table;
+pub mod raycast;
+pub mod resample;
+pub mod rng;
+pub mod sensor;
+
+pub use error::{Error, ParamError, Result};
+pub use estimate::Estimate;
+pub use filter::{ParticleFilter, SCAN_BEAMS, UpdateReport};
+pub use map::OccupancyGrid;
+pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
+pub use particles::ParticlesView;
+pub use pose::{Pose2, angle_diff, normalize_angle};
+pub use range_table::{RangeTable, RangeTableConfig};
+pub use raycast::cast_ray;

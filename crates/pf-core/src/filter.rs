@@ -1,0 +1,341 @@
+//! The particle filter: composes the steps, owns the particle set.
+//!
+//! `predict` (motion model on every particle) and `update` (beam model,
+//! normalise, resample-if) are the two steps; everything random is drawn from
+//! per-particle streams keyed by `(seed, purpose, step counter, particle
+//! index)` and every reduction is a sequential sum, so the same seed and the
+//! same sequence of calls give bit-identical particles and weights for any
+//! rayon thread count. Each call of `init_*`, `predict` and `update`
+//! advances the step counter.
+
+use crate::error::ParamError;
+use crate::estimate::{Estimate, estimate};
+use crate::init;
+use crate::map::OccupancyGrid;
+use crate::motion::OdometryStep;
+use crate::params::Params;
+use crate::particles::{Particles, ParticlesView};
+use crate::pose::Pose2;
+use crate::range_table::{RangeTable, RangeTableConfig};
+use crate::raycast::cast_ray;
+use crate::resample::{effective_sample_size, low_variance_indices};
+use crate::rng::{Purpose, StreamRng};
+use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
+use rand::Rng;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Number of beams of the Wean laser (and of [`ParticleFilter::expected_scan`]).
+pub const SCAN_BEAMS: usize = 180;
+
+const CHUNK: usize = 1024;
+
+/// Summary of one sensor update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateReport {
+    /// Effective sample size after weighting, before any resampling.
+    pub ess: f64,
+    /// Largest normalised weight after weighting, before any resampling.
+    pub max_weight: f64,
+    /// Mean over particles of the scan log-likelihood (sum over used beams).
+    pub mean_log_likelihood: f64,
+    /// Whether the particles were resampled.
+    pub resampled: bool,
+}
+
+/// Monte Carlo Localization on one map.
+#[derive(Debug)]
+pub struct ParticleFilter {
+    params: Params,
+    grid: Arc<OccupancyGrid>,
+    table: Arc<RangeTable>,
+    seed: u64,
+    step: u64,
+    particles: Particles,
+    scratch: Particles,
+    log_likelihood: Vec<f64>,
+    indices: Vec<usize>,
+    free_cells: Vec<u32>,
+    scan: ScanLikelihood,
+}
+
+impl ParticleFilter {
+    /// Validates the parameters, checks that `table` was built for `grid`
+    /// with these parameters, and initialises the particles uniformly in free
+    /// space (step 0). Errors name the parameter (`range_table` for a table
+    /// of another map/configuration, `map.free_threshold` if no cell is free).
+    pub fn new(
+        params: &Params,
+        grid: Arc<OccupancyGrid>,
+        table: Arc<RangeTable>,
+        seed: u64,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
+            return Err(ParamError::new(
+                "range_table",
+                "the table was built for another map or table configuration; rebuild it with \
+                 RangeTable::build(&grid, &RangeTableConfig::from_params(&params))",
+            ));
+        }
+        let free_cells = init::free_cells(&grid, params.map.free_threshold);
+        if free_cells.is_empty() {
+            return Err(ParamError::new(
+                "map.free_threshold",
+                format!(
+                    "no map cell has occupancy below {}",
+                    params.map.free_threshold
+                ),
+            ));
+        }
+        let n = params.filter.particles;
+        let mut pf = Self {
+            params: params.clone(),
+            grid,
+            table,
+            seed,
+            step: 0,
+            particles: Particles::with_len(n),
+            scratch: Particles::with_len(n),
+            log_likelihood: vec![0.0; n],
+            indices: vec![0; n],
+            free_cells,
+            scan: ScanLikelihood::new(&params.sensor),
+        };
+        pf.init_uniform_free();
+        Ok(pf)
+    }
+
+    /// Re-initialises uniformly over free cells with uniform headings.
+    pub fn init_uniform_free(&mut self) {
+        let s = self.next_step();
+        let p = &mut self.particles;
+        init::uniform_free(
+            &self.free_cells,
+            &self.grid,
+            self.seed,
+            s,
+            &mut p.x_cm,
+            &mut p.y_cm,
+            &mut p.theta_rad,
+        );
+        p.set_uniform_weights();
+    }
+
+    /// Re-initialises from a Gaussian about `mean` with covariance `cov` over
+    /// `(x cm, y cm, theta rad)`. A singular or indefinite covariance is
+    /// handled by [`crate::init::cholesky3`] (degenerate directions get no spread).
+    pub fn init_gaussian(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) {
+        let s = self.next_step();
+        let p = &mut self.particles;
+        init::gaussian(
+            mean,
+            cov,
+            self.seed,
+            s,
+            &mut p.x_cm,
+            &mut p.y_cm,
+            &mut p.theta_rad,
+        );
+        p.set_uniform_weights();
+    }
+
+    /// Motion update: `sample_motion_model_odometry` on every particle for
+    /// the odometry step `odom_prev -> odom_now`.
+    pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
+        let s = self.next_step();
+        let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
+        if step.is_still() {
+            return;
+        }
+        let seed = self.seed;
+        let p = &mut self.particles;
+        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
+            let mut rng = StreamRng::new(seed, Purpose::Motion, s, i as u64);
+            step.apply(x, y, t, OdometryStep::draw_noise(&mut rng));
+        });
+    }
+
+    /// Sensor update with one scan (`ranges_cm[i]` = beam `i`, at
+    /// `-90 deg + i * 180 deg / len` from the laser heading; 180 beams in the
+    /// Wean logs): weights, normalisation, then low-variance resampling if
+    /// `ESS < resample_ess_fraction * N` (always when the fraction is 1).
+    pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
+        let s = self.next_step();
+        self.scan.prepare(&self.table, ranges_cm);
+        let n = self.particles.len();
+        if self.scan.beams() == 0 {
+            let ess = effective_sample_size(&self.particles.weight);
+            let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
+            return UpdateReport {
+                ess,
+                max_weight,
+                mean_log_likelihood: 0.0,
+                resampled: false,
+            };
+        }
+        let p = &mut self.particles;
+        self.scan.evaluate(
+            &self.table,
+            &p.x_cm,
+            &p.y_cm,
+            &p.theta_rad,
+            &mut self.log_likelihood,
+        );
+        // Normalise in the log domain: w_i = exp(lw_i - max) / sum.
+        let mut max = f64::NEG_INFINITY;
+        for (lw, ll) in p.log_weight.iter_mut().zip(&self.log_likelihood) {
+            *lw += ll;
+            max = max.max(*lw);
+        }
+        p.weight
+            .par_chunks_mut(CHUNK)
+            .zip(p.log_weight.par_chunks(CHUNK))
+            .for_each(|(w, lw)| {
+                for (w, lw) in w.iter_mut().zip(lw) {
+                    *w = (lw - max).exp();
+                }
+            });
+        let sum: f64 = p.weight.iter().sum();
+        let log_norm = max + sum.ln();
+        let inv = 1.0 / sum;
+        p.weight
+            .par_chunks_mut(CHUNK)
+            .zip(p.log_weight.par_chunks_mut(CHUNK))
+            .for_each(|(w, lw)| {
+                for (w, lw) in w.iter_mut().zip(lw) {
+                    *w *= inv;
+                    *lw -= log_norm;
+                }
+            });
+        let ess = effective_sample_size(&p.weight);
+        let max_weight = p.weight.iter().copied().fold(0.0, f64::max);
+        let mean_log_likelihood = self.log_likelihood.iter().sum::<f64>() / n as f64;
+        let frac = self.params.filter.resample_ess_fraction;
+        let resampled = frac >= 1.0 || ess < frac * n as f64;
+        if resampled {
+            self.resample(s);
+        }
+        UpdateReport {
+            ess,
+            max_weight,
+            mean_log_likelihood,
+            resampled,
+        }
+    }
+
+    /// Low-variance resampling into the scratch set, then swap.
+    fn resample(&mut self, step: u64) {
+        let r01: f64 = StreamRng::new(self.seed, Purpose::Resample, step, 0).random();
+        low_variance_indices(&self.particles.weight, r01, &mut self.indices);
+        let (src, dst) = (&self.particles, &mut self.scratch);
+        for (m, &i) in self.indices.iter().enumerate() {
+            dst.x_cm[m] = src.x_cm[i];
+            dst.y_cm[m] = src.y_cm[i];
+            dst.theta_rad[m] = src.theta_rad[i];
+        }
+        std::mem::swap(&mut self.particles, &mut self.scratch);
+        self.particles.set_uniform_weights();
+    }
+
+    /// The current estimate.
+    pub fn estimate(&self) -> Estimate {
+        estimate(&self.particles.view())
+    }
+
+    /// The particle set.
+    pub fn particles(&self) -> ParticlesView<'_> {
+        self.particles.view()
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Always false: a filter has at least one particle.
+    pub fn is_empty(&self) -> bool {
+        self.particles.len() == 0
+    }
+
+    /// Steps taken so far (init, predict and update calls).
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// The validated parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The range table in use.
+    pub fn range_table(&self) -> &Arc<RangeTable> {
+        &self.table
+    }
+
+    /// The map in use.
+    pub fn grid(&self) -> &Arc<OccupancyGrid> {
+        &self.grid
+    }
+
+    /// The [`SCAN_BEAMS`] ranges (cm) the map predicts for a robot pose:
+    /// exact ray casts from its laser pose (not the quantised table).
+    pub fn expected_scan(&self, robot_pose: Pose2) -> Vec<f32> {
+        let s = &self.params.sensor;
+        let laser = robot_pose.laser_pose(s.laser_offset_cm);
+        (0..SCAN_BEAMS)
+            .map(|i| {
+                let th = laser.theta_rad + beam_angle_rad(i, SCAN_BEAMS);
+                cast_ray(
+                    &self.grid,
+                    laser.x_cm,
+                    laser.y_cm,
+                    th,
+                    s.max_range_cm,
+                    self.params.map.obstacle_threshold,
+                ) as f32
+            })
+            .collect()
+    }
+
+    /// Fraction of the used (subsampled, non-NaN, non-negative) beams whose
+    /// reading is within `tolerance_cm` of the exact ray cast from the laser
+    /// pose of `robot_pose` (readings above max range count as max range).
+    /// 0 if no beam is usable.
+    pub fn beam_agreement(&self, robot_pose: Pose2, ranges_cm: &[f32], tolerance_cm: f64) -> f64 {
+        let s = &self.params.sensor;
+        let laser = robot_pose.laser_pose(s.laser_offset_cm);
+        let n = ranges_cm.len();
+        let (mut used, mut agree) = (0usize, 0usize);
+        for i in (0..n).step_by(s.beam_subsample) {
+            if !usable(ranges_cm[i]) {
+                continue;
+            }
+            let z = f64::from(ranges_cm[i]).min(s.max_range_cm);
+            let th = laser.theta_rad + beam_angle_rad(i, n);
+            let e = cast_ray(
+                &self.grid,
+                laser.x_cm,
+                laser.y_cm,
+                th,
+                s.max_range_cm,
+                self.params.map.obstacle_threshold,
+            );
+            used += 1;
+            if (z - e).abs() <= tolerance_cm {
+                agree += 1;
+            }
+        }
+        if used == 0 {
+            0.0
+        } else {
+            agree as f64 / used as f64
+        }
+    }
+
+    fn next_step(&mut self) -> u64 {
+        let s = self.step;
+        self.step += 1;
+        s
+    }
+}

@@ -1,0 +1,394 @@
+//! Filter parameters. Defaults are the reference report's Table 1.
+//!
+//! Every struct is `#[serde(default, deny_unknown_fields)]`: a JSON file may
+//! give any subset of keys, a misspelt key is an error. [`Params::validate`]
+//! checks ranges once, naming the dotted key (`sensor.sigma_hit_cm`); after a
+//! successful [`crate::ParticleFilter::new`] no filter step can fail.
+
+use crate::error::ParamError;
+use serde::{Deserialize, Serialize};
+
+/// All parameters of the localizer, grouped as in the JSON file.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Odometry motion model.
+    pub motion: MotionParams,
+    /// Beam range finder model.
+    pub sensor: SensorParams,
+    /// Particle set and resampling.
+    pub filter: FilterParams,
+    /// Map interpretation and the range lookup table.
+    pub map: MapParams,
+}
+
+/// `sample_motion_model_odometry` (Thrun, Burgard, Fox, *Probabilistic
+/// Robotics*, Table 5.6). Each noise term is Gaussian with the textbook's
+/// **variance** `alpha_i * delta^2 + ...` (standard deviation = its square
+/// root); see [`crate::motion`]. Lengths are in cm, so e.g. `alpha2` converts
+/// cm^2 of translation into rad^2 of rotation variance.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionParams {
+    /// Rotation variance per rotation^2 (rad^2/rad^2). Textbook `alpha1`. Default 0.0001.
+    pub alpha1: f64,
+    /// Rotation variance per translation^2 (rad^2/cm^2). Textbook `alpha2`. Default 0.0001.
+    pub alpha2: f64,
+    /// Translation variance per translation^2 (cm^2/cm^2). Textbook `alpha3`. Default 0.005.
+    pub alpha3: f64,
+    /// Translation variance per rotation^2 (cm^2/rad^2). Textbook `alpha4`. Default 0.005.
+    pub alpha4: f64,
+    /// Below this odometry translation (cm) the first rotation `delta_rot1`
+    /// is taken as 0 and the whole turn goes into `delta_rot2` (atan2 of a
+    /// near-zero vector is noise). Not in the textbook. Default 0.01 cm.
+    pub min_translation_cm: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            alpha1: 0.0001,
+            alpha2: 0.0001,
+            alpha3: 0.005,
+            alpha4: 0.005,
+            min_translation_cm: 0.01,
+        }
+    }
+}
+
+/// Beam range finder model (Thrun et al., Table 6.1 `beam_range_finder_model`)
+/// with the report's definitions: per beam
+/// `p = z_hit*p_hit + z_short*p_short + z_max*p_max + z_rand*p_rand`, the
+/// mixture weights unnormalised as in the report. See [`crate::sensor`].
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorParams {
+    /// Weight of the hit (measurement noise) component. Textbook `z_hit`. Default 15.
+    pub z_hit: f64,
+    /// Weight of the short (unexpected object) component. Textbook `z_short`. Default 2.
+    pub z_short: f64,
+    /// Weight of the max-range (failure) component. Textbook `z_max`. Default 1.5.
+    pub z_max: f64,
+    /// Weight of the random-measurement component. Textbook `z_rand`. Default 500.
+    pub z_rand: f64,
+    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm.
+    pub sigma_hit_cm: f64,
+    /// Rate of the short-reading exponential, **per metre**. Textbook
+    /// `lambda_short`. Default 15 per m (= 0.15 per cm, mean 6.7 cm).
+    ///
+    /// The report gives "15" without a unit. Per cm would put the mean of the
+    /// exponential at 0.07 cm, below the sensor's 1 cm resolution, so the
+    /// component would only ever score readings of exactly 0; per metre gives
+    /// a few-cm scale for objects just in front of the laser, a plausible
+    /// reading for a 1 cm-resolution range finder. (With the other Table 1
+    /// weights the component is negligible beyond about 1.2 m either way.)
+    pub lambda_short_per_m: f64,
+    /// Maximum range of the laser, cm: readings at or beyond it are "max"
+    /// readings, ray casts are clipped to it. Textbook `z_max` (the range).
+    /// Default 8183 cm (the Wean logs' no-return value).
+    pub max_range_cm: f64,
+    /// Use every k-th beam (beams 0, k, 2k, ...). Default 2 (90 of 180 beams).
+    pub beam_subsample: usize,
+    /// Distance of the laser ahead of the robot centre, cm. Default 25 cm
+    /// (Wean `instruct.txt`).
+    pub laser_offset_cm: f64,
+}
+
+impl Default for SensorParams {
+    fn default() -> Self {
+        Self {
+            z_hit: 15.0,
+            z_short: 2.0,
+            z_max: 1.5,
+            z_rand: 500.0,
+            sigma_hit_cm: 100.0,
+            lambda_short_per_m: 15.0,
+            max_range_cm: 8183.0,
+            beam_subsample: 2,
+            laser_offset_cm: 25.0,
+        }
+    }
+}
+
+impl SensorParams {
+    /// `lambda_short` converted to per cm.
+    pub fn lambda_short_per_cm(&self) -> f64 {
+        self.lambda_short_per_m / 100.0
+    }
+}
+
+/// Particle set size and resampling policy.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterParams {
+    /// Number of particles `M`. Default 10,000.
+    pub particles: usize,
+    /// Resample (low-variance, Thrun Table 4.4) after a sensor update when the
+    /// effective sample size `1 / sum w^2` is below this fraction of `M`.
+    /// `1.0` (the default) means **every** sensor update, as the report does;
+    /// `0.0` never resamples. Range `[0, 1]`.
+    pub resample_ess_fraction: f64,
+}
+
+impl Default for FilterParams {
+    fn default() -> Self {
+        Self {
+            particles: 10_000,
+            resample_ess_fraction: 1.0,
+        }
+    }
+}
+
+/// How the occupancy grid is read, and the range table's resolution.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapParams {
+    /// A cell is free (particles may be initialised there) when it is known
+    /// and its P(occupied) is below this. Default 0.2 (Wean: corridors are 0,
+    /// large grey areas start at 0.21).
+    pub free_threshold: f64,
+    /// A ray stops in a cell whose P(occupied) is at least this, or that is
+    /// unknown or outside the grid. Default 0.5.
+    pub obstacle_threshold: f64,
+    /// Heading bins of the range table over 360 degrees. Default 360 (1 degree);
+    /// a multiple of 360 keeps the 1-degree beams on bin centres.
+    pub heading_bins: usize,
+    /// The table covers free cells dilated by `laser_offset_cm +
+    /// table_margin_cm` (rounded up to whole cells), so a particle up to this
+    /// far outside free space still has a laser cell in the table. Default 20 cm.
+    pub table_margin_cm: f64,
+}
+
+impl Default for MapParams {
+    fn default() -> Self {
+        Self {
+            free_threshold: 0.2,
+            obstacle_threshold: 0.5,
+            heading_bins: 360,
+            table_margin_cm: 20.0,
+        }
+    }
+}
+
+impl Params {
+    /// Checks every value; the error names the first offending dotted key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let m = &self.motion;
+        for (key, v) in [
+            ("motion.alpha1", m.alpha1),
+            ("motion.alpha2", m.alpha2),
+            ("motion.alpha3", m.alpha3),
+            ("motion.alpha4", m.alpha4),
+            ("motion.min_translation_cm", m.min_translation_cm),
+        ] {
+            non_negative(key, v)?;
+        }
+        let s = &self.sensor;
+        for (key, v) in [
+            ("sensor.z_hit", s.z_hit),
+            ("sensor.z_short", s.z_short),
+            ("sensor.z_max", s.z_max),
+            ("sensor.z_rand", s.z_rand),
+        ] {
+            non_negative(key, v)?;
+        }
+        if s.z_hit + s.z_short + s.z_max + s.z_rand <= 0.0 {
+            return Err(ParamError::new(
+                "sensor.z_hit",
+                "all mixture weights z_hit, z_short, z_max, z_rand are 0",
+            ));
+        }
+        positive("sensor.sigma_hit_cm", s.sigma_hit_cm)?;
+        positive("sensor.lambda_short_per_m", s.lambda_short_per_m)?;
+        positive("sensor.max_range_cm", s.max_range_cm)?;
+        if s.max_range_cm > f64::from(u16::MAX) {
+            return Err(ParamError::new(
+                "sensor.max_range_cm",
+                format!(
+                    "{} is above {} cm (the table stores u16 cm)",
+                    s.max_range_cm,
+                    u16::MAX
+                ),
+            ));
+        }
+        if s.beam_subsample == 0 {
+            return Err(ParamError::new(
+                "sensor.beam_subsample",
+                "0: must be at least 1",
+            ));
+        }
+        finite("sensor.laser_offset_cm", s.laser_offset_cm)?;
+        let f = &self.filter;
+        if f.particles == 0 || f.particles > u32::MAX as usize {
+            return Err(ParamError::new(
+                "filter.particles",
+                format!("{}: must be between 1 and {}", f.particles, u32::MAX),
+            ));
+        }
+        unit_interval(
+            "filter.resample_ess_fraction",
+            f.resample_ess_fraction,
+            true,
+        )?;
+        let mp = &self.map;
+        unit_interval("map.free_threshold", mp.free_threshold, false)?;
+        unit_interval("map.obstacle_threshold", mp.obstacle_threshold, false)?;
+        if mp.free_threshold > mp.obstacle_threshold {
+            return Err(ParamError::new(
+                "map.free_threshold",
+                format!(
+                    "{} is above map.obstacle_threshold {}: free cells would block rays",
+                    mp.free_threshold, mp.obstacle_threshold
+                ),
+            ));
+        }
+        if !(4..=u16::MAX as usize).contains(&mp.heading_bins) {
+            return Err(ParamError::new(
+                "map.heading_bins",
+                format!("{}: must be in 4..=65535", mp.heading_bins),
+            ));
+        }
+        non_negative("map.table_margin_cm", mp.table_margin_cm)?;
+        Ok(())
+    }
+}
+
+fn finite(key: &str, v: f64) -> Result<(), ParamError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            key,
+            format!("{v}: must be a finite number"),
+        ))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), ParamError> {
+    finite(key, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new(key, format!("{v}: must not be negative")))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ParamError> {
+    finite(key, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new(key, format!("{v}: must be greater than 0")))
+    }
+}
+
+fn unit_interval(key: &str, v: f64, zero_ok: bool) -> Result<(), ParamError> {
+    finite(key, v)?;
+    let ok = if zero_ok {
+        (0.0..=1.0).contains(&v)
+    } else {
+        v > 0.0 && v <= 1.0
+    };
+    if ok {
+        Ok(())
+    } else {
+        let lo = if zero_ok { "[0" } else { "(0" };
+        Err(ParamError::new(key, format!("{v}: must be in {lo}, 1]")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table_1_and_valid() {
+        let p = Params::default();
+        p.validate().unwrap();
+        assert_eq!(
+            [
+                p.motion.alpha1,
+                p.motion.alpha2,
+                p.motion.alpha3,
+                p.motion.alpha4
+            ],
+            [0.0001, 0.0001, 0.005, 0.005]
+        );
+        assert_eq!(
+            [
+                p.sensor.z_hit,
+                p.sensor.z_short,
+                p.sensor.z_max,
+                p.sensor.z_rand
+            ],
+            [15.0, 2.0, 1.5, 500.0]
+        );
+        assert_eq!(p.sensor.sigma_hit_cm, 100.0);
+        assert_eq!(p.sensor.lambda_short_per_m, 15.0);
+        assert_eq!(p.sensor.beam_subsample, 2);
+        assert_eq!(p.filter.particles, 10_000);
+        assert_eq!(p.sensor.max_range_cm, 8183.0);
+        assert_eq!(p.sensor.laser_offset_cm, 25.0);
+    }
+
+    #[test]
+    fn json_roundtrip_partial_and_unknown_keys() {
+        let p = Params::default();
+        let s = serde_json::to_string(&p).unwrap();
+        assert_eq!(serde_json::from_str::<Params>(&s).unwrap(), p);
+        let q: Params = serde_json::from_str(r#"{"sensor": {"sigma_hit_cm": 50}}"#).unwrap();
+        assert_eq!(q.sensor.sigma_hit_cm, 50.0);
+        assert_eq!(q.sensor.z_hit, 15.0);
+        assert!(serde_json::from_str::<Params>(r#"{"sensor": {"sigma_hit": 50}}"#).is_err());
+        assert!(serde_json::from_str::<Params>(r#"{"sensr": {}}"#).is_err());
+    }
+
+    fn key_of(f: impl FnOnce(&mut Params)) -> String {
+        let mut p = Params::default();
+        f(&mut p);
+        p.validate().unwrap_err().key
+    }
+
+    #[test]
+    fn validate_names_the_key() {
+        assert_eq!(
+            key_of(|p| p.sensor.sigma_hit_cm = -1.0),
+            "sensor.sigma_hit_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.sigma_hit_cm = 0.0),
+            "sensor.sigma_hit_cm"
+        );
+        assert_eq!(key_of(|p| p.motion.alpha3 = f64::NAN), "motion.alpha3");
+        assert_eq!(key_of(|p| p.filter.particles = 0), "filter.particles");
+        assert_eq!(
+            key_of(|p| p.sensor.beam_subsample = 0),
+            "sensor.beam_subsample"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.lambda_short_per_m = f64::INFINITY),
+            "sensor.lambda_short_per_m"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.max_range_cm = 70000.0),
+            "sensor.max_range_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.filter.resample_ess_fraction = 1.5),
+            "filter.resample_ess_fraction"
+        );
+        assert_eq!(key_of(|p| p.map.heading_bins = 0), "map.heading_bins");
+        assert_eq!(key_of(|p| p.map.free_threshold = 0.9), "map.free_threshold");
+        assert_eq!(key_of(|p| p.sensor.z_rand = -0.5), "sensor.z_rand");
+        let e = Params {
+            sensor: SensorParams {
+                sigma_hit_cm: -1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("sensor.sigma_hit_cm"), "{e}");
+    }
+}

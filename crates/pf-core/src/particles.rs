@@ -1,0 +1,73 @@
+//! The particle set as structure of arrays.
+
+/// Particles: poses in three arrays plus log-weights and normalised weights.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Particles {
+    pub x_cm: Vec<f64>,
+    pub y_cm: Vec<f64>,
+    pub theta_rad: Vec<f64>,
+    /// Normalised log-weights (`ln w_i`, `sum w_i = 1`).
+    pub log_weight: Vec<f64>,
+    /// Normalised weights.
+    pub weight: Vec<f64>,
+}
+
+impl Particles {
+    pub fn with_len(n: usize) -> Self {
+        let uniform = 1.0 / n as f64;
+        Self {
+            x_cm: vec![0.0; n],
+            y_cm: vec![0.0; n],
+            theta_rad: vec![0.0; n],
+            log_weight: vec![uniform.ln(); n],
+            weight: vec![uniform; n],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.x_cm.len()
+    }
+
+    pub fn set_uniform_weights(&mut self) {
+        let uniform = 1.0 / self.len() as f64;
+        self.weight.fill(uniform);
+        self.log_weight.fill(uniform.ln());
+    }
+
+    pub fn view(&self) -> ParticlesView<'_> {
+        ParticlesView {
+            x_cm: &self.x_cm,
+            y_cm: &self.y_cm,
+            theta_rad: &self.theta_rad,
+            weight: &self.weight,
+            log_weight: &self.log_weight,
+        }
+    }
+}
+
+/// Read-only view of the particle set.
+#[derive(Clone, Copy, Debug)]
+pub struct ParticlesView<'a> {
+    /// x positions, cm.
+    pub x_cm: &'a [f64],
+    /// y positions, cm.
+    pub y_cm: &'a [f64],
+    /// Headings, rad, in `(-pi, pi]` after a motion update.
+    pub theta_rad: &'a [f64],
+    /// Normalised weights (sum 1).
+    pub weight: &'a [f64],
+    /// Natural logarithms of `weight`.
+    pub log_weight: &'a [f64],
+}
+
+impl ParticlesView<'_> {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.x_cm.len()
+    }
+
+    /// True if there are no particles (never the case for a filter's view).
+    pub fn is_empty(&self) -> bool {
+        self.x_cm.is_empty()
+    }
+}

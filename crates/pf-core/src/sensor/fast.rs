@@ -1,0 +1,447 @@
+//! Fast beam-model evaluation: per-scan lookup rows of `ln p(z_i | e)`.
+//!
+//! Table ranges `e` are whole cm, so for a fixed scan the log-likelihood of
+//! beam `i` is a function of an integer: `row_i[e - lo_i]`, one `f32` load
+//! per particle-beam instead of `exp` + `ln`. Rows only span the window
+//! `[z - W, z + W]` (clamped to `[0, max range]`) where `W` is where the hit
+//! Gaussian's contribution drops below `1e-7` of the `z_rand` floor (about
+//! 6.6 sigma_hit = 660 cm with Table 1); outside it the value is constant up to
+//! that `1e-7`, so the index is clamped to the row. Rows whose short
+//! component is not negligible extend to where its normaliser `eta(e)` is 1
+//! within `1e-7`.
+//!
+//! Most rows are shared and built once: every integer reading `z` with a
+//! negligible short component (`z >= 118 cm` with Table 1) uses the same
+//! "generic" row, indexed by `e - z`; every max-range reading uses the "max"
+//! row. Only other readings (short, or non-integer as from a simulator) get a
+//! row computed per scan, in parallel over beams, with the reference formula.
+//!
+//! **Tolerance vs [`super::log_likelihood_reference`]:** per beam at most
+//! `f32` rounding of `ln p` (`|ln p| * 2^-24`, at most 3e-6 since
+//! `ln p >= LOG_P_MIN = -50`) plus the `1e-7` relative tail cut-off, so
+//! `|fast - reference| <= 4e-6` nats per beam (sums are in `f64`). Heading
+//! bins are computed as `floor(theta/bin + beam/bin + 1/2)` instead of
+//! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
+//! within ~1e-13 rad of a bin boundary.
+
+use super::{BeamModel, LOG_P_MIN, beam_angle_rad, log_likelihood_reference, usable};
+use crate::params::SensorParams;
+use crate::pose::Pose2;
+use crate::range_table::RangeTable;
+use rayon::prelude::*;
+use std::f64::consts::TAU;
+
+/// Relative size of what the row windows cut off.
+const TAIL_EPS: f64 = 1e-7;
+/// Particles per rayon task.
+const CHUNK: usize = 256;
+
+#[derive(Clone, Copy, Debug)]
+struct Beam {
+    /// Beam angle in bins, + 1/2 (rounding) + bins (keeps the sum positive).
+    bin_offset: f64,
+    base: u32,
+    lo: i32,
+    last: i32,
+}
+
+/// The beam model prepared for one scan; evaluate it for many particles.
+#[derive(Clone, Debug)]
+pub struct ScanLikelihood {
+    model: BeamModel,
+    laser_offset_cm: f64,
+    subsample: usize,
+    window_cm: i32,
+    /// Integer readings at or above this use the generic row.
+    generic_min_cm: f64,
+    /// Beyond this expected range `eta(e) = 1` within TAIL_EPS.
+    eta_one_cm: i32,
+    e_max: i32,
+    max_row: (u32, i32, i32),
+    fixed_len: usize,
+    stride: usize,
+    // Per scan:
+    bins: usize,
+    ranges: Vec<f32>,
+    beams: Vec<Beam>,
+    custom: Vec<(f64, i32, i32)>,
+    lut: Vec<f32>,
+    outside_total: f64,
+}
+
+impl ScanLikelihood {
+    /// Builds the shared rows for these (validated) sensor parameters.
+    pub fn new(params: &SensorParams) -> Self {
+        let m = BeamModel::new(params);
+        let e_max = m.max_range_cm.round() as i32;
+        let floor = m.z_rand / m.max_range_cm;
+        let window = |floor: f64| -> i32 {
+            if floor <= 0.0 {
+                return e_max + 1;
+            }
+            let ratio = m.z_hit / (TAIL_EPS * floor);
+            let w = if ratio <= 1.0 {
+                1.0
+            } else {
+                (m.sigma_hit_cm * (2.0 * ratio.ln()).sqrt()).ceil() + 1.0
+            };
+            (w.min(f64::from(e_max) + 1.0)) as i32
+        };
+        let w = window(floor);
+        let l = m.lambda_short_per_cm;
+        let eta_one_cm = ((1.0 / TAIL_EPS + 1.0).ln() / l)
+            .ceil()
+            .min(f64::from(e_max)) as i32;
+        // Smallest integer z whose short term (largest at e = z) is negligible.
+        let short_at = |z: f64| m.z_short * l * (-l * z).exp() / (1.0 - (-l * z).exp());
+        let generic_min_cm = if m.z_short == 0.0 {
+            0.0
+        } else if floor <= 0.0 {
+            f64::INFINITY
+        } else {
+            (1..=e_max)
+                .map(f64::from)
+                .find(|&z| short_at(z) <= TAIL_EPS * floor)
+                .unwrap_or(f64::INFINITY)
+        };
+        let mut lut = Vec::new();
+        // Generic row: k = e - (z - W), i.e. z - e = W - k.
+        for k in 0..=2 * w {
+            let d = f64::from(w - k);
+            let p = m.z_hit * (-(d * d) / (2.0 * m.sigma_hit_cm * m.sigma_hit_cm)).exp() + floor;
+            lut.push(p.ln().max(LOG_P_MIN) as f32);
+        }
+        // Max row: z = max range, e in [lo, e_max].
+        let w_max = window(m.z_max);
+        let lo = (e_max - w_max).max(0);
+        let max_base = lut.len() as u32;
+        for e in lo..=e_max {
+            lut.push(m.log_probability(m.max_range_cm, f64::from(e)) as f32);
+        }
+        let fixed_len = lut.len();
+        let stride = ((e_max + 1).min((2 * w + 2).max(eta_one_cm + 1))) as usize;
+        Self {
+            laser_offset_cm: params.laser_offset_cm,
+            subsample: params.beam_subsample.max(1),
+            window_cm: w,
+            generic_min_cm,
+            eta_one_cm,
+            e_max,
+            max_row: (max_base, lo, e_max - lo),
+            fixed_len,
+            stride,
+            bins: 0,
+            ranges: Vec::new(),
+            beams: Vec::new(),
+            custom: Vec::new(),
+            lut,
+            outside_total: 0.0,
+            model: m,
+        }
+    }
+
+    /// The beam model.
+    pub fn model(&self) -> &BeamModel {
+        &self.model
+    }
+
+    /// Number of beams used in the current scan.
+    pub fn beams(&self) -> usize {
+        self.beams.len()
+    }
+
+    /// Number of beams of the current scan that needed their own row.
+    pub fn custom_rows(&self) -> usize {
+        self.custom.len()
+    }
+
+    /// Bytes of lookup rows in use (shared + this scan's).
+    pub fn lut_bytes(&self) -> usize {
+        self.lut.len() * size_of::<f32>()
+    }
+
+    /// Prepares the rows for a scan (`ranges_cm[i]` = beam `i`). Reuses its
+    /// buffers: after the first scan of a given size it does not allocate.
+    /// The tolerance holds for a table built with the same maximum range
+    /// (`RangeTableConfig::from_params` of the same parameters), whose entries
+    /// never exceed it.
+    pub fn prepare(&mut self, table: &RangeTable, ranges_cm: &[f32]) {
+        let m = &self.model;
+        let bins = table.heading_bins();
+        self.bins = bins;
+        self.ranges.clear();
+        self.ranges.extend_from_slice(ranges_cm);
+        self.beams.clear();
+        self.custom.clear();
+        self.lut.truncate(self.fixed_len);
+        let n = ranges_cm.len();
+        let per_bin = bins as f64 / TAU;
+        let w = self.window_cm;
+        for i in (0..n).step_by(self.subsample) {
+            if !usable(ranges_cm[i]) {
+                continue;
+            }
+            let z = f64::from(ranges_cm[i]).min(m.max_range_cm);
+            let bin_offset = beam_angle_rad(i, n) * per_bin + 0.5 + bins as f64;
+            let (base, lo, last) = if z >= m.max_range_cm {
+                self.max_row
+            } else if z.fract() == 0.0 && z >= self.generic_min_cm {
+                (0, z as i32 - w, 2 * w)
+            } else {
+                let lo = (z.floor() as i32 - w).max(0);
+                let mut hi = z.ceil() as i32 + w;
+                if z < self.generic_min_cm {
+                    hi = hi.max(self.eta_one_cm);
+                }
+                let hi = hi.min(self.e_max);
+                let base = (self.fixed_len + self.custom.len() * self.stride) as u32;
+                self.custom.push((z, lo, hi));
+                (base, lo, hi - lo)
+            };
+            self.beams.push(Beam {
+                bin_offset,
+                base,
+                lo,
+                last,
+            });
+        }
+        self.outside_total = self.beams.len() as f64 * m.outside_log_p();
+        let stride = self.stride;
+        self.lut
+            .resize(self.fixed_len + self.custom.len() * stride, 0.0);
+        let model = &self.model;
+        self.lut[self.fixed_len..]
+            .par_chunks_mut(stride)
+            .zip(self.custom.par_iter())
+            .for_each(|(row, &(z, lo, hi))| {
+                for (slot, e) in row.iter_mut().zip(lo..=hi) {
+                    *slot = model.log_probability(z, f64::from(e)) as f32;
+                }
+            });
+    }
+
+    /// Log-likelihood of the prepared scan for one robot pose. `table` must
+    /// be the one passed to [`ScanLikelihood::prepare`] (with another one this
+    /// falls back to the reference loop).
+    #[inline]
+    pub fn log_likelihood(&self, table: &RangeTable, x_cm: f64, y_cm: f64, theta_rad: f64) -> f64 {
+        let bins = self.bins;
+        if table.heading_bins() != bins {
+            return self.reference(table, Pose2::new(x_cm, y_cm, theta_rad));
+        }
+        let (s, c) = theta_rad.sin_cos();
+        let Some(r) = table.row_of(
+            x_cm + self.laser_offset_cm * c,
+            y_cm + self.laser_offset_cm * s,
+        ) else {
+            return self.outside_total;
+        };
+        let row = table.row(r);
+        let phi = theta_rad * (bins as f64 / TAU);
+        let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
+        let lut = &self.lut[..];
+        let mut sum = 0.0f64;
+        for b in &self.beams {
+            // phi + offset is in [bins/2, 2.5 bins + 1]: positive, so `as` floors.
+            let mut k = (phi + b.bin_offset) as usize;
+            if k >= bins {
+                k -= bins;
+            }
+            if k >= bins {
+                k -= bins;
+            }
+            let e = i32::from(row[k]);
+            let idx = (e - b.lo).clamp(0, b.last) as usize;
+            sum += f64::from(lut[b.base as usize + idx]);
+        }
+        sum
+    }
+
+    /// Log-likelihoods of all particles (parallel over particles; each value
+    /// depends only on its particle, so the result is thread-count independent).
+    pub fn evaluate(
+        &self,
+        table: &RangeTable,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let start = c * CHUNK;
+            for (j, o) in out.iter_mut().enumerate() {
+                let i = start + j;
+                *o = self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i]);
+            }
+        });
+    }
+
+    /// The reference loop on the prepared scan (for tests and fallbacks).
+    pub fn reference(&self, table: &RangeTable, robot: Pose2) -> f64 {
+        log_likelihood_reference(
+            &self.model,
+            table,
+            robot,
+            self.laser_offset_cm,
+            &self.ranges,
+            self.subsample,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::OccupancyGrid;
+    use crate::params::Params;
+    use crate::range_table::RangeTableConfig;
+    use proptest::prelude::*;
+    use std::sync::OnceLock;
+
+    /// A 60 x 40 room (10 cm cells) with a few obstacles, and its tables
+    /// for the maximum ranges the tests use.
+    const MAX_RANGES: [f64; 3] = [300.0, 1234.5, 8183.0];
+
+    fn fixture(max_range_cm: f64) -> (&'static OccupancyGrid, &'static RangeTable) {
+        static F: OnceLock<(OccupancyGrid, Vec<RangeTable>)> = OnceLock::new();
+        let (g, tables) = F.get_or_init(|| {
+            let (w, h) = (60, 40);
+            let mut occ = vec![0.0f32; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let ring = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+                    let block = (20..24).contains(&x) && (10..30).contains(&y);
+                    if ring || block || (x == 45 && y == 8) {
+                        occ[y * w + x] = 1.0;
+                    }
+                    if x > 50 && y > 30 {
+                        occ[y * w + x] = -1.0;
+                    }
+                }
+            }
+            let g = OccupancyGrid::new(w, h, 10.0, occ).unwrap();
+            let tables = MAX_RANGES
+                .iter()
+                .map(|&m| {
+                    let mut p = Params::default();
+                    p.sensor.max_range_cm = m;
+                    RangeTable::build(&g, &RangeTableConfig::from_params(&p))
+                })
+                .collect();
+            (g, tables)
+        });
+        let i = MAX_RANGES.iter().position(|&m| m == max_range_cm).unwrap();
+        (g, &tables[i])
+    }
+
+    fn check(params: &SensorParams, ranges: &[f32], poses: &[Pose2]) -> Result<(), TestCaseError> {
+        let (_, t) = fixture(params.max_range_cm);
+        let mut s = ScanLikelihood::new(params);
+        s.prepare(t, ranges);
+        let tol = 4e-6 * s.beams() as f64 + 1e-9;
+        for p in poses {
+            let fast = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
+            let slow = s.reference(t, *p);
+            prop_assert!(
+                (fast - slow).abs() <= tol,
+                "pose {:?}: fast {} ref {} tol {}",
+                p,
+                fast,
+                slow,
+                tol
+            );
+        }
+        Ok(())
+    }
+
+    fn reading() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            4 => (0u32..1200).prop_map(|v| v as f32),
+            2 => 0.0f32..1200.0,
+            1 => Just(8183.0f32),
+            1 => 8183.0f32..9000.0,
+            1 => (0u32..130).prop_map(|v| v as f32),
+            1 => Just(-1.0f32),
+            1 => Just(f32::NAN),
+        ]
+    }
+
+    fn poses() -> impl Strategy<Value = Vec<Pose2>> {
+        prop::collection::vec(
+            (-20.0..620.0f64, -20.0..420.0f64, -7.0..7.0f64)
+                .prop_map(|(x, y, t)| Pose2::new(x, y, t)),
+            1..20,
+        )
+    }
+
+    proptest! {
+        #[test]
+        fn fast_matches_reference_default_params(
+            ranges in prop::collection::vec(reading(), 1..200), poses in poses(), sub in 1usize..4,
+        ) {
+            let p = SensorParams { beam_subsample: sub, ..Default::default() };
+            check(&p, &ranges, &poses)?;
+        }
+
+        #[test]
+        fn fast_matches_reference_other_params(
+            ranges in prop::collection::vec(reading(), 1..200), poses in poses(),
+            z in prop::array::uniform4(0.0..20.0f64), sigma in 5.0..300.0f64, lambda in 0.5..200.0f64,
+            max_range in prop::sample::select(MAX_RANGES.to_vec()),
+        ) {
+            let p = SensorParams {
+                z_hit: z[0], z_short: z[1], z_max: z[2], z_rand: z[3] + 1e-3, sigma_hit_cm: sigma,
+                lambda_short_per_m: lambda, max_range_cm: max_range, ..Default::default()
+            };
+            check(&p, &ranges, &poses)?;
+        }
+    }
+
+    #[test]
+    fn zero_floor_uses_full_rows() {
+        // No random or max component: rows cannot be windowed, still exact.
+        let p = SensorParams {
+            z_rand: 0.0,
+            z_max: 0.0,
+            ..Default::default()
+        };
+        let ranges: Vec<f32> = (0..180).map(|i| 50.0 + i as f32 * 3.0).collect();
+        let poses: Vec<Pose2> = (0..50)
+            .map(|i| Pose2::new(30.0 + i as f64 * 11.0, 200.0, i as f64 * 0.3))
+            .collect();
+        check(&p, &ranges, &poses).unwrap();
+    }
+
+    #[test]
+    fn outside_particles_score_low_and_table_mismatch_falls_back() {
+        let (g, t) = fixture(8183.0);
+        let mut s = ScanLikelihood::new(&SensorParams::default());
+        let ranges = vec![300.0f32; 180];
+        s.prepare(t, &ranges);
+        let out = s.log_likelihood(t, -100.0, -100.0, 0.0);
+        assert_eq!(out, 90.0 * s.model().outside_log_p());
+        let inside = s.log_likelihood(t, 300.0, 50.0, 0.0);
+        assert!(inside > out + 500.0, "{inside} vs {out}");
+        let mut cfg = RangeTableConfig::from_params(&Params::default());
+        cfg.heading_bins = 720;
+        let t2 = RangeTable::build(g, &cfg);
+        let v = s.log_likelihood(&t2, 300.0, 50.0, 0.3);
+        assert!((v - s.reference(&t2, Pose2::new(300.0, 50.0, 0.3))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn integer_readings_mostly_share_rows() {
+        let (_, t) = fixture(8183.0);
+        let mut s = ScanLikelihood::new(&SensorParams::default());
+        let ranges: Vec<f32> = (0..180)
+            .map(|i| if i < 10 { 50.0 } else { 300.0 + i as f32 })
+            .collect();
+        s.prepare(t, &ranges);
+        assert_eq!(s.beams(), 90);
+        assert_eq!(
+            s.custom_rows(),
+            5,
+            "only the 5 used beams under ~118 cm get their own row"
+        );
+    }
+}
