@@ -1,11 +1,284 @@
-//! `pf-replay diff` (not written yet).
+//! `pf-replay diff`: compare the pose channel of one or more runs with a reference, with
+//! the numbers evo (`evo_ape`, `evo_rpe`, `evo_res`) gives on the same data.
+//!
+//! For each run, in evo's order: read both pose channels (time = MCAP log time, see
+//! [`trajectory`]); associate poses by nearest time within `--max-dt` exactly as evo's
+//! `associate_trajectories` ([`associate`]); optionally align the run rigidly onto the
+//! reference ([`align`]); take the absolute translation and heading errors ([`ape`]) and
+//! the relative error over `--rpe-delta` metres travelled ([`rpe`]); summarise each as
+//! evo does plus a 95th percentile ([`stats`]); and list what made the two files differ
+//! (`pf.params` metadata: [`provenance`]).
+//!
+//! Exit status: 0 when every run's APE translation RMSE is within `--tolerance-m` (or no
+//! tolerance is given), 1 when some run is beyond it, 2 on any error (no matched poses
+//! included).
+//!
+//! ```no_run
+//! // Same as `pf-replay diff sim.mcap run.mcap --ref-topic /ground_truth --tolerance-m 0.3`.
+//! let code = pf_replay::cli::run_from_args([
+//!     "pf-replay", "diff", "sim.mcap", "run.mcap", "--ref-topic", "/ground_truth",
+//!     "--tolerance-m", "0.3",
+//! ]);
+//! ```
 
+pub mod align;
+pub mod ape;
+pub mod associate;
+pub mod compare;
+pub mod csv;
+pub mod mcap_out;
+pub mod output;
+pub mod planar;
+pub mod plot;
+pub mod provenance;
+pub mod report;
+pub mod rpe;
+pub mod stats;
+pub mod table;
+pub mod trajectory;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+
+use self::compare::{Comparison, Settings, compare};
+use self::output::Output;
+use self::planar::PlanarPose;
+use self::report::{Report, RunReport};
+use self::trajectory::Trajectory;
 
 /// Arguments of `pf-replay diff`.
 #[derive(Debug, clap::Args)]
-pub struct DiffArgs {}
+pub struct DiffArgs {
+    /// The reference recording (another run, or a simulation with /ground_truth).
+    #[arg(value_name = "REF.mcap")]
+    pub reference: PathBuf,
+    /// The runs to compare with the reference: one row of results each.
+    #[arg(value_name = "RUN.mcap", required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Pose channel (foxglove.PoseInFrame) of the runs.
+    #[arg(long, default_value = pf_msgs::topics::PF_POSE)]
+    pub topic: String,
+    /// Pose channel of the reference [default: --topic].
+    #[arg(long, value_name = "TOPIC")]
+    pub ref_topic: Option<String>,
+    /// Largest time difference of a matched pair, seconds (evo's --t_max_diff).
+    #[arg(long = "max-dt", value_name = "SECS", default_value_t = 0.01)]
+    pub max_dt_secs: f64,
+    /// Align each run onto the reference first (rigid 2-D Umeyama, no scale; evo's -a).
+    #[arg(long)]
+    pub align: bool,
+    /// Distance travelled between the poses of a relative-error pair, metres
+    /// (evo_rpe --delta D --delta_unit m).
+    #[arg(long = "rpe-delta", value_name = "METRES", default_value_t = 1.0)]
+    pub rpe_delta_m: f64,
+    /// Exit 1 when a run's APE translation RMSE exceeds this, metres.
+    #[arg(long = "tolerance-m", value_name = "X")]
+    pub tolerance_m: Option<f64>,
+    /// Print the report as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every matched pair's errors, with times, to this CSV file.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Draw the trajectories over the map and the errors over time into this PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// Write the per-pose errors as /diff/error (pf.DiffError) to this MCAP.
+    #[arg(long, value_name = "DIFF.mcap")]
+    pub out: Option<PathBuf>,
+}
 
-pub fn execute(_args: DiffArgs) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("pf-replay diff is not implemented yet")
+/// Checks the numbers clap cannot: finite and in range.
+fn settings(args: &DiffArgs) -> anyhow::Result<Settings> {
+    if !(args.max_dt_secs.is_finite() && args.max_dt_secs >= 0.0) {
+        bail!(
+            "--max-dt must be a finite number >= 0, got {}",
+            args.max_dt_secs
+        );
+    }
+    if !(args.rpe_delta_m.is_finite() && args.rpe_delta_m > 0.0) {
+        bail!(
+            "--rpe-delta must be a finite number > 0, got {}",
+            args.rpe_delta_m
+        );
+    }
+    if let Some(tol) = args.tolerance_m {
+        if !(tol.is_finite() && tol >= 0.0) {
+            bail!("--tolerance-m must be a finite number >= 0, got {tol}");
+        }
+    }
+    Ok(Settings {
+        max_dt_s: args.max_dt_secs,
+        align: args.align,
+        rpe_delta_m: args.rpe_delta_m,
+    })
+}
+
+/// Short names for the runs: file names, or the paths as given when file names repeat.
+fn run_names(runs: &[PathBuf]) -> Vec<String> {
+    let names: Vec<String> = runs
+        .iter()
+        .map(|p| {
+            p.file_name().map_or_else(
+                || p.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            )
+        })
+        .collect();
+    let unique = names
+        .iter()
+        .collect::<std::collections::BTreeSet<_>>()
+        .len()
+        == names.len();
+    if unique {
+        names
+    } else {
+        runs.iter().map(|p| p.display().to_string()).collect()
+    }
+}
+
+/// Things worth a line on stderr that do not change the numbers.
+fn notes(t: &Trajectory, reference_frames: &[String]) -> Vec<String> {
+    let mut notes = Vec::new();
+    let where_ = format!("{} {}", t.path.display(), t.topic);
+    if t.header_mismatches > 0 {
+        notes.push(format!(
+            "{where_}: {} of {} poses carry a message timestamp that differs from their log \
+             time (by up to {:.6} s); the diff uses log time",
+            t.header_mismatches,
+            t.len(),
+            t.max_header_offset_s
+        ));
+    }
+    if t.max_abs_z_m > 1e-6 {
+        notes.push(format!(
+            "{where_}: z reaches {:.6} m; the comparison is planar and ignores z",
+            t.max_abs_z_m
+        ));
+    }
+    if t.frame_ids.len() > 1 {
+        notes.push(format!(
+            "{where_}: poses in several frames: {:?}",
+            t.frame_ids
+        ));
+    }
+    if !reference_frames.is_empty() && !t.frame_ids.is_empty() && t.frame_ids != reference_frames {
+        notes.push(format!(
+            "{where_}: frame {:?} differs from the reference's {:?}",
+            t.frame_ids, reference_frames
+        ));
+    }
+    notes
+}
+
+pub fn execute(args: DiffArgs) -> anyhow::Result<ExitCode> {
+    let settings = settings(&args)?;
+    let ref_topic = args.ref_topic.clone().unwrap_or_else(|| args.topic.clone());
+    let mut inputs = vec![args.reference.clone()];
+    inputs.extend(args.runs.iter().cloned());
+    for output in [&args.csv, &args.plot, &args.out].into_iter().flatten() {
+        pf_msgs::ensure_not_an_input(output, &inputs)?;
+    }
+
+    let reference = trajectory::load(&args.reference, &ref_topic, args.plot.is_some())?;
+    let ref_provenance = provenance::read(&args.reference)?;
+    let mut stderr_notes = notes(&reference.trajectory, &[]);
+    stderr_notes.extend(ref_provenance.notes.iter().cloned());
+
+    let names = run_names(&args.runs);
+    let mut runs: Vec<(Trajectory, Comparison)> = Vec::new();
+    let mut rows = Vec::new();
+    for (path, name) in args.runs.iter().zip(&names) {
+        let run = trajectory::load(path, &args.topic, false)?.trajectory;
+        stderr_notes.extend(notes(&run, &reference.trajectory.frame_ids));
+        let comparison = compare(&reference.trajectory, &run, &settings)?;
+        let run_provenance = provenance::read(path)?;
+        stderr_notes.extend(run_provenance.notes.iter().cloned());
+        let diff = provenance::compare(&ref_provenance, &run_provenance);
+        rows.push(RunReport::new(
+            name,
+            &run,
+            &comparison,
+            &settings,
+            diff,
+            args.tolerance_m,
+        ));
+        runs.push((run, comparison));
+    }
+    let report = Report::new(&reference.trajectory, &settings, args.tolerance_m, rows);
+    for note in &stderr_notes {
+        eprintln!("note: {note}");
+    }
+
+    let errors: Vec<(&str, &[ape::PoseError])> = names
+        .iter()
+        .zip(&runs)
+        .map(|(n, (_, c))| (n.as_str(), c.errors.as_slice()))
+        .collect();
+    if let Some(path) = &args.csv {
+        Output::write_with(path, &inputs, |w| Ok(csv::write(w, &errors)?))?;
+    }
+    if let Some(path) = &args.out {
+        mcap_out::write(path, &inputs, &report, &errors)?;
+    }
+    if let Some(path) = &args.plot {
+        write_plot(path, &inputs, &reference, &names, &runs)?;
+    }
+
+    let mut stdout = std::io::stdout().lock();
+    let text = if args.json {
+        serde_json::to_string_pretty(&report)? + "\n"
+    } else {
+        table::render(&report)
+    };
+    stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+        .context("writing the report to stdout")?;
+    Ok(match report.within_tolerance {
+        Some(false) => ExitCode::from(1),
+        _ => ExitCode::SUCCESS,
+    })
+}
+
+fn write_plot(
+    path: &Path,
+    inputs: &[PathBuf],
+    reference: &trajectory::Recording,
+    names: &[String],
+    runs: &[(Trajectory, Comparison)],
+) -> anyhow::Result<()> {
+    let xy = |p: PlanarPose| (p.x_m, p.y_m);
+    let reference_m: Vec<_> = reference
+        .trajectory
+        .poses
+        .iter()
+        .map(|p| xy(PlanarPose::of(p)))
+        .collect();
+    let plot_runs: Vec<plot::PlotRun<'_>> = names
+        .iter()
+        .zip(runs)
+        .map(|(name, (run, c))| {
+            let alignment = c.alignment.unwrap_or(align::Rigid2::IDENTITY);
+            plot::PlotRun {
+                name,
+                errors: &c.errors,
+                path_m: run
+                    .poses
+                    .iter()
+                    .map(|p| xy(PlanarPose::of(p).transformed(&alignment)))
+                    .collect(),
+            }
+        })
+        .collect();
+    plot::write(
+        path,
+        inputs,
+        reference.map.as_ref(),
+        &reference_m,
+        &plot_runs,
+    )
 }
