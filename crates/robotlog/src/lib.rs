@@ -32,6 +32,7 @@
 
 mod error;
 mod map;
+mod number;
 mod parse;
 mod reader;
 mod record;

@@ -4,8 +4,9 @@ use crate::error::{ParseError, ParseErrorKind};
 use crate::record::{LASER_BEAMS, LASER_FIELDS, Laser, ODOMETRY_FIELDS, Odometry, Pose, Record};
 use std::path::Path;
 
-/// Largest timestamp accepted: nanoseconds must fit an unsigned 64-bit MCAP log time.
-pub const MAX_TIMESTAMP_SECS: f64 = 1.8e10;
+/// Largest timestamp accepted: the whole seconds must fit the unsigned 32-bit `sec` of a
+/// Foxglove time (and so the nanoseconds an unsigned 64-bit MCAP log time).
+pub const MAX_TIMESTAMP_SECS: f64 = u32::MAX as f64;
 
 const ODOMETRY_LAYOUT: &str = "O x y theta ts";
 const LASER_LAYOUT: &str = "L x y theta xl yl thetal r1 .. r180 ts";
@@ -55,10 +56,20 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
             return Err(LineError::new(Some(column_of(line, other)), kind));
         }
     };
-    let found = 1 + tokens.clone().count();
+    // One pass: keep the expected fields, count the rest, remember the first surplus one.
+    let mut kept = [""; LASER_FIELDS];
+    let (mut found, mut first_extra) = (1, None);
+    for token in tokens {
+        if found < expected {
+            kept[found] = token;
+        } else if found == expected {
+            first_extra = Some(token);
+        }
+        found += 1;
+    }
     if found != expected {
         // Point at the first surplus field, or just past the end of a short line.
-        let column = match tokens.clone().nth(expected - 1) {
+        let column = match first_extra {
             Some(extra) => column_of(line, extra),
             None => line.trim_end().len() + 1,
         };
@@ -70,6 +81,7 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
         };
         return Err(LineError::new(Some(column), kind));
     }
+    let tokens = kept[1..expected].iter().copied();
     let mut fields = Fields {
         line,
         tokens,
@@ -112,9 +124,9 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
         let field = self.index + 1;
         self.index += 1;
         let column = Some(column_of(self.line, tok));
-        match tok.parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok((v, tok)),
-            Ok(_) => Err(LineError::new(
+        match crate::number::parse_f64(tok) {
+            Some(v) if v.is_finite() => Ok((v, tok)),
+            Some(_) => Err(LineError::new(
                 column,
                 ParseErrorKind::NotFinite {
                     field,
@@ -122,7 +134,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
                     found: truncate(tok),
                 },
             )),
-            Err(_) => Err(LineError::new(
+            None => Err(LineError::new(
                 column,
                 ParseErrorKind::NotANumber {
                     field,
@@ -354,7 +366,7 @@ mod tests {
     }
 
     fn record() -> impl Strategy<Value = Record> {
-        let ts = || micro(0..10_000_000_000_000);
+        let ts = || micro(0..4_000_000_000_000_000);
         let odometry =
             (pose(), ts()).prop_map(|(pose, ts_secs)| Record::Odometry(Odometry { pose, ts_secs }));
         let laser = (

@@ -1,0 +1,93 @@
+//! Fast parsing of the plain decimals robotlog files are made of (`-139.953995`, `66`).
+//!
+//! Clinger's fast path: a decimal with at most 15 significant digits is an integer below
+//! 2^53 divided by a power of ten up to 10^22, both exact in `f64`, so one correctly
+//! rounded division gives exactly what `str::parse` gives. Anything else (exponents, `+`,
+//! `inf`, long mantissas) falls back to `str::parse`. About three times faster than
+//! `str::parse` alone on the Wean logs (`cargo bench -p robotlog2mcap` shows parse MB/s);
+//! the proptest below checks the two agree.
+
+const POW10: [f64; 16] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+];
+
+/// Parses `s` exactly as `s.parse::<f64>()` would.
+pub(crate) fn parse_f64(s: &str) -> Option<f64> {
+    fast(s.as_bytes()).or_else(|| s.parse().ok())
+}
+
+fn fast(b: &[u8]) -> Option<f64> {
+    let (negative, digits) = match b.first()? {
+        b'-' => (true, &b[1..]),
+        _ => (false, b),
+    };
+    let mut mantissa: u64 = 0;
+    let mut count = 0usize;
+    let mut fraction_digits = None;
+    for (i, &c) in digits.iter().enumerate() {
+        match c {
+            b'0'..=b'9' => {
+                mantissa = mantissa * 10 + u64::from(c - b'0');
+                count += 1;
+            }
+            b'.' if fraction_digits.is_none() => fraction_digits = Some(digits.len() - i - 1),
+            _ => return None,
+        }
+        if count > 15 {
+            return None;
+        }
+    }
+    // At least one digit, and not a lone "." or "-".
+    if count == 0 {
+        return None;
+    }
+    let value = mantissa as f64 / POW10[fraction_digits.unwrap_or(0)];
+    Some(if negative { -value } else { value })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn wean_style_numbers_parse() {
+        assert_eq!(parse_f64("-139.953995"), Some(-139.953995));
+        assert_eq!(parse_f64("66"), Some(66.0));
+        assert_eq!(parse_f64("0.025466"), Some(0.025466));
+        assert_eq!(parse_f64("-0").map(f64::is_sign_negative), Some(true));
+        assert_eq!(parse_f64("5."), Some(5.0));
+        assert_eq!(parse_f64(".5"), Some(0.5));
+    }
+
+    #[test]
+    fn other_spellings_fall_back_to_std() {
+        assert_eq!(parse_f64("1e3"), Some(1000.0));
+        assert_eq!(parse_f64("+2"), Some(2.0));
+        assert!(parse_f64("inf").is_some_and(f64::is_infinite));
+        assert_eq!(parse_f64("1234567890.1234567"), Some(1234567890.1234567));
+        for bad in ["", "-", ".", "1.2.3", "--1", "1-", "abc", "0x10"] {
+            assert_eq!(parse_f64(bad), None, "{bad:?}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn agrees_with_std_on_decimals(
+            negative in any::<bool>(),
+            int in "[0-9]{0,12}",
+            frac in proptest::option::of("[0-9]{0,10}"),
+        ) {
+            let s = format!("{}{int}{}", if negative { "-" } else { "" },
+                frac.map(|f| format!(".{f}")).unwrap_or_default());
+            let want = s.parse::<f64>().ok();
+            let got = parse_f64(&s);
+            prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{}", s);
+        }
+
+        #[test]
+        fn agrees_with_std_on_anything(s in "[-+.eE0-9a-z]{0,20}") {
+            prop_assert_eq!(parse_f64(&s).map(f64::to_bits), s.parse::<f64>().ok().map(f64::to_bits));
+        }
+    }
+}

@@ -1,0 +1,5 @@
+//! `mcap2robotlog`: see [`robotlog2mcap::cli::to_log`].
+
+fn main() -> std::process::ExitCode {
+    robotlog2mcap::cli::to_log::main_with_args(std::env::args_os())
+}

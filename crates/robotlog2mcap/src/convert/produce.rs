@@ -1,0 +1,228 @@
+//! The first stage of the conversion: read and parse the log and serialise every message to
+//! JSON, in a thread of its own, so that the writer thread spends its time compressing.
+
+use crate::error::Result;
+use crate::map_meta::LoadedMap;
+use crate::provenance::hex;
+use crate::summary::TopicCounts;
+use crate::{fast_json, messages};
+use pf_msgs::custom::{RawLaser, RawOdometry};
+use pf_msgs::foxglove::{FrameTransforms, Grid, LaserScan, PoseInFrame};
+use pf_msgs::{
+    ChannelInfo, MESSAGE_ENCODING, Message, RawMessage, SCHEMA_ENCODING, ns_from_secs, topics,
+};
+use robotlog::{Entry, LogReader, Record};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::mpsc::SyncSender;
+
+/// Records per batch sent to the writer: large enough to make the channel cost nothing,
+/// small enough to keep both threads busy.
+const BATCH_RECORDS: usize = 64;
+
+/// A batch of serialised messages in write order.
+pub(super) type Batch = Vec<RawMessage>;
+
+/// What the reading stage learned about the log.
+#[derive(Debug)]
+pub(super) struct Produced {
+    pub reader: LogReader,
+    pub counts: TopicCounts,
+    /// SHA-256 of the text the kept lines rebuild.
+    pub text_sha256: String,
+    pub first_ts_secs: Option<f64>,
+    pub last_ts_secs: f64,
+}
+
+struct Channels {
+    map: Arc<ChannelInfo>,
+    odom: Arc<ChannelInfo>,
+    scan: Arc<ChannelInfo>,
+    tf: Arc<ChannelInfo>,
+    raw_odometry: Arc<ChannelInfo>,
+    raw_laser: Arc<ChannelInfo>,
+}
+
+fn channel<M: Message>(topic: &str) -> Arc<ChannelInfo> {
+    Arc::new(ChannelInfo {
+        id: 0,
+        topic: topic.to_owned(),
+        message_encoding: MESSAGE_ENCODING.to_owned(),
+        metadata: BTreeMap::new(),
+        schema_name: M::SCHEMA_NAME.to_owned(),
+        schema_encoding: SCHEMA_ENCODING.to_owned(),
+        schema_data: M::schema_json().as_bytes().to_vec(),
+    })
+}
+
+const TOPICS: usize = 6;
+
+#[derive(Clone, Copy)]
+enum Topic {
+    Map,
+    Odom,
+    Scan,
+    Tf,
+    RawOdometry,
+    RawLaser,
+}
+
+impl Channels {
+    fn get(&self, topic: Topic) -> &Arc<ChannelInfo> {
+        match topic {
+            Topic::Map => &self.map,
+            Topic::Odom => &self.odom,
+            Topic::Scan => &self.scan,
+            Topic::Tf => &self.tf,
+            Topic::RawOdometry => &self.raw_odometry,
+            Topic::RawLaser => &self.raw_laser,
+        }
+    }
+
+    fn new() -> Self {
+        Self {
+            map: channel::<Grid>(topics::MAP),
+            odom: channel::<PoseInFrame>(topics::ODOM),
+            scan: channel::<LaserScan>(topics::SCAN),
+            tf: channel::<FrameTransforms>(topics::TF),
+            raw_odometry: channel::<RawOdometry>(topics::RAW_ODOMETRY),
+            raw_laser: channel::<RawLaser>(topics::RAW_LASER),
+        }
+    }
+}
+
+/// The reading stage's state between records.
+struct Stage<'a> {
+    map: Option<&'a LoadedMap>,
+    channels: Channels,
+    counts: TopicCounts,
+    text_sha: Sha256,
+    first_ts_secs: Option<f64>,
+    last_ts_secs: f64,
+    batch: Batch,
+    /// JSON size of the last message per topic.
+    size_hints: [usize; TOPICS],
+}
+
+impl Stage<'_> {
+    fn push<M: Message>(&mut self, topic: Topic, time_ns: u64, message: &M) -> Result<()> {
+        self.push_with(topic, time_ns, M::SCHEMA_NAME, |out| {
+            serde_json::to_writer(out, message)
+        })
+    }
+
+    /// Appends one message whose JSON `write` produces, into a buffer sized from the last
+    /// message on the topic so that it rarely grows.
+    fn push_with(
+        &mut self,
+        topic: Topic,
+        time_ns: u64,
+        schema: &'static str,
+        write: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>,
+    ) -> Result<()> {
+        let hint = &mut self.size_hints[topic as usize];
+        let mut data = Vec::with_capacity(*hint + *hint / 8 + 64);
+        write(&mut data).map_err(|source| pf_msgs::Error::Encode { schema, source })?;
+        *hint = data.len();
+        let channel = Arc::clone(self.channels.get(topic));
+        self.counts.add(&channel.topic);
+        self.batch.push(RawMessage {
+            channel,
+            log_time_ns: time_ns,
+            publish_time_ns: time_ns,
+            sequence: 0,
+            data,
+        });
+        Ok(())
+    }
+
+    /// The messages of one entry (after the map, for the first): the viewer-facing message,
+    /// the transforms, the raw record.
+    fn entry(&mut self, entry: &Entry) -> Result<()> {
+        let ts = entry.record.ts_secs();
+        let time_ns = ns_from_secs(ts);
+        if self.first_ts_secs.is_none() {
+            if let Some(map) = self.map {
+                self.push(Topic::Map, time_ns, &map.grid().to_grid(time_ns)?)?;
+            }
+            self.first_ts_secs = Some(ts);
+        } else {
+            self.text_sha.update(b"\n");
+        }
+        self.text_sha.update(entry.text.as_bytes());
+        self.last_ts_secs = ts;
+        let record = &entry.record;
+        let tf = messages::transforms(record, time_ns);
+        match record {
+            Record::Odometry(o) => {
+                self.push(Topic::Odom, time_ns, &messages::odom_pose(o, time_ns))?;
+                self.push(Topic::Tf, time_ns, &tf)?;
+                self.push(
+                    Topic::RawOdometry,
+                    time_ns,
+                    &messages::raw_odometry(o, &entry.text),
+                )
+            }
+            Record::Laser(l) => {
+                let scan = |out: &mut Vec<u8>| fast_json::scan(l, time_ns, out);
+                self.push_with(Topic::Scan, time_ns, LaserScan::SCHEMA_NAME, scan)?;
+                self.push(Topic::Tf, time_ns, &tf)?;
+                let raw = |out: &mut Vec<u8>| fast_json::raw_laser(l, &entry.text, out);
+                self.push_with(Topic::RawLaser, time_ns, RawLaser::SCHEMA_NAME, raw)
+            }
+        }
+    }
+}
+
+/// Reads the whole log, sending batches to `tx`. A read error is sent to the writer, which
+/// then stops; when the writer hangs up (it failed), reading stops too.
+pub(super) fn produce(
+    mut reader: LogReader,
+    map: Option<&LoadedMap>,
+    tx: SyncSender<Result<Batch>>,
+) -> Produced {
+    let mut stage = Stage {
+        map,
+        channels: Channels::new(),
+        counts: TopicCounts::default(),
+        text_sha: Sha256::new(),
+        first_ts_secs: None,
+        last_ts_secs: 0.0,
+        batch: Vec::with_capacity(BATCH_RECORDS * 3 + 1),
+        size_hints: [0; TOPICS],
+    };
+    let mut records_in_batch = 0;
+    loop {
+        let result = match reader.next_entry() {
+            Ok(Some(entry)) => stage.entry(&entry),
+            Ok(None) => break,
+            Err(e) => Err(e.into()),
+        };
+        if let Err(e) = result {
+            let _ = tx.send(Err(e));
+            break;
+        }
+        records_in_batch += 1;
+        if records_in_batch == BATCH_RECORDS {
+            records_in_batch = 0;
+            let full = std::mem::replace(&mut stage.batch, Vec::with_capacity(BATCH_RECORDS * 3));
+            if tx.send(Ok(full)).is_err() {
+                break;
+            }
+        }
+    }
+    if !stage.batch.is_empty() {
+        let _ = tx.send(Ok(std::mem::take(&mut stage.batch)));
+    }
+    if reader.ends_with_newline() {
+        stage.text_sha.update(b"\n");
+    }
+    Produced {
+        reader,
+        counts: stage.counts,
+        text_sha256: hex(&stage.text_sha.finalize()),
+        first_ts_secs: stage.first_ts_secs,
+        last_ts_secs: stage.last_ts_secs,
+    }
+}
