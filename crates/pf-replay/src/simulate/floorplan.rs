@@ -1,0 +1,306 @@
+//! A generated office floor plan at a real building's scale, for the shipped demo.
+//!
+//! The building is a rectangle with an outer wall, two long corridors along x joined by three
+//! cross corridors (two loops, as in Wean Hall), and rooms of random widths between them and
+//! the outer wall. Most rooms have a door onto a corridor and some furniture; some doors are
+//! shut. Outside the building is unknown (-1). Values are the probability that a cell is
+//! free, as in `wean.dat`: 1 free, 0 wall or furniture.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Size and randomness of a floor plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FloorPlanConfig {
+    pub width_m: f64,
+    pub height_m: f64,
+    pub resolution_cm: f64,
+    pub seed: u64,
+}
+
+impl Default for FloorPlanConfig {
+    /// 40 m x 25 m at 10 cm: 400 x 250 cells.
+    fn default() -> Self {
+        Self {
+            width_m: 40.0,
+            height_m: 25.0,
+            resolution_cm: 10.0,
+            seed: 2024,
+        }
+    }
+}
+
+/// A generated map in the robotlog convention (`free[y * width + x]`, row 0 = y 0).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FloorPlan {
+    pub width: usize,
+    pub height: usize,
+    pub resolution_cm: f64,
+    pub free_probability: Vec<f32>,
+}
+
+/// A half-open cell rectangle `[x0, x1) x [y0, y1)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Rect {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Rect {
+    fn new(x0: usize, y0: usize, x1: usize, y1: usize) -> Self {
+        Self {
+            x0,
+            y0,
+            x1: x1.max(x0),
+            y1: y1.max(y0),
+        }
+    }
+}
+
+/// The side of a room its door is on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Side {
+    South,
+    North,
+}
+
+const WALL: f32 = 0.0;
+const FREE: f32 = 1.0;
+const UNKNOWN: f32 = -1.0;
+
+struct Canvas {
+    width: usize,
+    height: usize,
+    cells: Vec<f32>,
+}
+
+impl Canvas {
+    fn fill(&mut self, r: Rect, v: f32) {
+        for y in r.y0..r.y1.min(self.height) {
+            for x in r.x0..r.x1.min(self.width) {
+                self.cells[y * self.width + x] = v;
+            }
+        }
+    }
+
+    /// A one-cell wall around the rectangle's border.
+    fn outline(&mut self, r: Rect) {
+        if r.x1 <= r.x0 || r.y1 <= r.y0 {
+            return;
+        }
+        self.fill(Rect::new(r.x0, r.y0, r.x1, r.y0 + 1), WALL);
+        self.fill(Rect::new(r.x0, r.y1 - 1, r.x1, r.y1), WALL);
+        self.fill(Rect::new(r.x0, r.y0, r.x0 + 1, r.y1), WALL);
+        self.fill(Rect::new(r.x1 - 1, r.y0, r.x1, r.y1), WALL);
+    }
+}
+
+/// Generates the floor plan. The same config gives the same map.
+pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
+    let res = config.resolution_cm;
+    let cells = |m: f64| (m * 100.0 / res).round() as usize;
+    let (width, height) = (
+        cells(config.width_m).max(60),
+        cells(config.height_m).max(60),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut c = Canvas {
+        width,
+        height,
+        cells: vec![UNKNOWN; width * height],
+    };
+
+    // The building: 1 m of unknown around it, a 20 cm outer wall.
+    let margin = cells(1.0);
+    let outer = Rect::new(margin, margin, width - margin, height - margin);
+    c.fill(outer, WALL);
+    let inside = Rect::new(outer.x0 + 2, outer.y0 + 2, outer.x1 - 2, outer.y1 - 2);
+    c.fill(inside, FREE);
+
+    // Corridors: two along x over the whole building, at about 28% and 70% of its depth.
+    let depth = inside.y1 - inside.y0;
+    let corridor_w = |rng: &mut ChaCha8Rng| cells(rng.random_range(2.0..2.5));
+    let south_w = corridor_w(&mut rng);
+    let north_w = corridor_w(&mut rng);
+    let south_y0 = inside.y0 + depth * 28 / 100 + rng.random_range(0..cells(1.0));
+    let north_y0 = inside.y0 + depth * 68 / 100 + rng.random_range(0..cells(1.0));
+    let south = Rect::new(inside.x0, south_y0, inside.x1, south_y0 + south_w);
+    let north = Rect::new(inside.x0, north_y0, inside.x1, north_y0 + north_w);
+    // Cross corridors join them: near each end and off-centre in the middle, so the two
+    // loops differ.
+    let span = inside.x1 - inside.x0;
+    let cross_xs = [
+        inside.x0 + span * 12 / 100 + rng.random_range(0..cells(1.5)),
+        inside.x0 + span * 45 / 100 + rng.random_range(0..cells(3.0)),
+        inside.x0 + span * 85 / 100 + rng.random_range(0..cells(1.5)),
+    ];
+    let cross: Vec<Rect> = cross_xs
+        .iter()
+        .map(|&x| Rect::new(x, south.y1, x + corridor_w(&mut rng), north.y0))
+        .collect();
+
+    // Room blocks: south of the south corridor, north of the north corridor, and the parts of
+    // the middle band between cross corridors (split into a south and a north row).
+    let mut rooms: Vec<(Rect, Side)> = Vec::new();
+    let split_row =
+        |rng: &mut ChaCha8Rng, block: Rect, door: Side, rooms: &mut Vec<(Rect, Side)>| {
+            let mut x = block.x0;
+            while x < block.x1 {
+                let mut w = cells(rng.random_range(3.0..6.5));
+                if block.x1 - x < w + cells(2.5) {
+                    w = block.x1 - x;
+                }
+                rooms.push((Rect::new(x, block.y0, x + w, block.y1), door));
+                x += w;
+            }
+        };
+    split_row(
+        &mut rng,
+        Rect::new(inside.x0, inside.y0, inside.x1, south.y0),
+        Side::North,
+        &mut rooms,
+    );
+    split_row(
+        &mut rng,
+        Rect::new(inside.x0, north.y1, inside.x1, inside.y1),
+        Side::South,
+        &mut rooms,
+    );
+    let mut band_x = inside.x0;
+    let mid_y = (south.y1 + north.y0) / 2;
+    for corridor in cross
+        .iter()
+        .copied()
+        .chain(std::iter::once(Rect::new(inside.x1, 0, inside.x1, 0)))
+    {
+        if corridor.x0 > band_x + cells(2.0) {
+            let lab = rng.random_bool(0.25);
+            if lab {
+                // One large open room over the whole band, doors on both corridors.
+                rooms.push((
+                    Rect::new(band_x, south.y1, corridor.x0, north.y0),
+                    Side::South,
+                ));
+                rooms.push((
+                    Rect::new(band_x, south.y1, corridor.x0, north.y0),
+                    Side::North,
+                ));
+            } else {
+                split_row(
+                    &mut rng,
+                    Rect::new(band_x, south.y1, corridor.x0, mid_y),
+                    Side::South,
+                    &mut rooms,
+                );
+                split_row(
+                    &mut rng,
+                    Rect::new(band_x, mid_y, corridor.x0, north.y0),
+                    Side::North,
+                    &mut rooms,
+                );
+            }
+        }
+        band_x = corridor.x1;
+    }
+
+    // Walls around every room, then doors and furniture.
+    for &(room, _) in &rooms {
+        c.outline(room);
+    }
+    for (i, &(room, door)) in rooms.iter().enumerate() {
+        let shared_lab =
+            i + 1 < rooms.len() && rooms[i + 1].0 == room || i > 0 && rooms[i - 1].0 == room;
+        let closed = !shared_lab && rng.random_bool(0.2);
+        if !closed {
+            let inner = (room.x1 - room.x0).saturating_sub(4);
+            let door_w = cells(rng.random_range(1.0..1.4)).min(inner);
+            let slack = inner - door_w;
+            let dx = room.x0
+                + 2
+                + if slack > 0 {
+                    rng.random_range(0..=slack)
+                } else {
+                    0
+                };
+            let y = match door {
+                Side::South => room.y0,
+                Side::North => room.y1 - 1,
+            };
+            c.fill(Rect::new(dx, y, dx + door_w, y + 1), FREE);
+        }
+        if !(shared_lab && door == Side::North) {
+            furnish(&mut c, room, door, &mut rng, cells(1.0));
+        }
+    }
+    // Keep the corridors clear of room walls that were drawn over them.
+    for r in [south, north].iter().chain(cross.iter()) {
+        c.fill(*r, FREE);
+    }
+    // A few pillars along the long corridors' walls, irregularly spaced.
+    for r in [south, north] {
+        let mut x = r.x0 + cells(rng.random_range(3.0..6.0));
+        while x + 3 < r.x1 {
+            let y = if rng.random_bool(0.5) { r.y0 } else { r.y1 - 3 };
+            c.fill(Rect::new(x, y, x + 3, y + 3), WALL);
+            x += cells(rng.random_range(4.0..9.0));
+        }
+    }
+    FloorPlan {
+        width,
+        height,
+        resolution_cm: res,
+        free_probability: c.cells,
+    }
+}
+
+/// Desks and shelves: up to three boxes against the walls away from the door.
+fn furnish(c: &mut Canvas, room: Rect, door: Side, rng: &mut ChaCha8Rng, metre: usize) {
+    let (w, h) = (room.x1 - room.x0, room.y1 - room.y0);
+    if w < 3 * metre || h < 3 * metre {
+        return;
+    }
+    for _ in 0..rng.random_range(0..=3) {
+        let bw = rng
+            .random_range(metre * 6 / 10..=metre * 16 / 10)
+            .min(w - 2 * metre);
+        let bh = rng.random_range(metre * 5 / 10..=metre).min(h - 2 * metre);
+        let x0 = room.x0 + 1 + rng.random_range(0..=(w - 2 - bw));
+        // Against the wall opposite the door, leaving the door side clear.
+        let y0 = match door {
+            Side::North => room.y0 + 1,
+            Side::South => room.y1 - 1 - bh,
+        };
+        c.fill(Rect::new(x0, y0, x0 + bw, y0 + bh), WALL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deterministic_with_corridors_rooms_and_unknown_outside() {
+        let config = FloorPlanConfig::default();
+        let a = generate(&config);
+        assert_eq!(a, generate(&config));
+        assert_ne!(a, generate(&FloorPlanConfig { seed: 7, ..config }));
+        assert_eq!((a.width, a.height), (400, 250));
+        let at = |x: usize, y: usize| a.free_probability[y * a.width + x];
+        assert_eq!(at(0, 0), UNKNOWN);
+        assert_eq!(at(a.width - 1, a.height / 2), UNKNOWN);
+        let free = a.free_probability.iter().filter(|&&v| v == FREE).count() as f64;
+        let walls = a.free_probability.iter().filter(|&&v| v == WALL).count() as f64;
+        let total = (a.width * a.height) as f64;
+        assert!(
+            free / total > 0.6 && walls / total > 0.05,
+            "free {free} walls {walls}"
+        );
+        assert!(
+            a.free_probability
+                .iter()
+                .all(|&v| v == FREE || v == WALL || v == UNKNOWN)
+        );
+    }
+}

@@ -1,0 +1,203 @@
+//! Simulated laser scans: 180 beams over 180 degrees (beam `i` at `-90 + i` degrees,
+//! counter-clockwise), ray cast in the map from the true laser pose with pf-core's
+//! `cast_ray`, then corrupted by the generative beam model (Thrun et al., Section 6.3): each
+//! reading is a hit with Gaussian noise, an unexpectedly short reading, a max-range failure
+//! or a uniformly random reading, with the mixture probabilities of [`LaserParams`].
+//! Readings are whole centimetres, as in the Wean logs.
+
+use pf_core::{OccupancyGrid, Pose2, cast_ray};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::params::LaserParams;
+
+/// Number of beams per scan.
+pub const BEAMS: usize = 180;
+
+/// Bearing of beam `i` relative to the laser's heading, rad.
+pub fn beam_bearing_rad(i: usize) -> f64 {
+    (i as f64 - 90.0).to_radians()
+}
+
+/// Which part of the beam model produced a reading.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Component {
+    Hit,
+    Short,
+    Max,
+    Rand,
+}
+
+/// A laser over one map.
+#[derive(Debug)]
+pub struct LaserSim<'a> {
+    grid: &'a OccupancyGrid,
+    params: LaserParams,
+}
+
+impl<'a> LaserSim<'a> {
+    pub fn new(grid: &'a OccupancyGrid, params: &LaserParams) -> Self {
+        Self {
+            grid,
+            params: params.clone(),
+        }
+    }
+
+    /// The noise-free ranges (cm) from a robot pose (the laser sits `offset_cm` ahead).
+    pub fn expected_ranges(&self, robot: Pose2) -> [f64; BEAMS] {
+        let laser = robot.laser_pose(self.params.offset_cm);
+        std::array::from_fn(|i| {
+            cast_ray(
+                self.grid,
+                laser.x_cm,
+                laser.y_cm,
+                laser.theta_rad + beam_bearing_rad(i),
+                self.params.max_range_cm,
+                self.params.obstacle_threshold,
+            )
+        })
+    }
+
+    /// One noisy scan (whole cm) from the true robot pose.
+    pub fn scan(&self, robot: Pose2, rng: &mut impl Rng) -> [f64; BEAMS] {
+        let expected = self.expected_ranges(robot);
+        std::array::from_fn(|i| self.corrupt(expected[i], rng).0)
+    }
+
+    /// Draws one reading for a true range `z_star_cm`: `(reading in whole cm, component)`.
+    pub fn corrupt(&self, z_star_cm: f64, rng: &mut impl Rng) -> (f64, Component) {
+        let p = &self.params;
+        let z_max = p.max_range_cm;
+        let u: f64 = rng.random();
+        let (z, component) = if u < p.p_hit {
+            (
+                sample_hit(z_star_cm, p.sigma_hit_cm, z_max, rng),
+                Component::Hit,
+            )
+        } else if u < p.p_hit + p.p_short {
+            (
+                sample_short(z_star_cm, p.lambda_short_per_m / 100.0, rng),
+                Component::Short,
+            )
+        } else if u < p.p_hit + p.p_short + p.p_max {
+            (z_max, Component::Max)
+        } else {
+            (rng.random_range(0.0..z_max), Component::Rand)
+        };
+        (z.round().clamp(0.0, z_max.floor()), component)
+    }
+}
+
+/// Gaussian around the true range, truncated to `[0, z_max]` (redrawn, then clamped).
+fn sample_hit(z_star: f64, sigma: f64, z_max: f64, rng: &mut impl Rng) -> f64 {
+    let Ok(normal) = Normal::new(z_star, sigma) else {
+        return z_star;
+    };
+    for _ in 0..16 {
+        let z = normal.sample(rng);
+        if (0.0..=z_max).contains(&z) {
+            return z;
+        }
+    }
+    z_star.clamp(0.0, z_max)
+}
+
+/// Exponential with rate `lambda_per_cm`, truncated to `[0, z_star]` (inverse CDF).
+fn sample_short(z_star: f64, lambda_per_cm: f64, rng: &mut impl Rng) -> f64 {
+    if z_star <= 0.0 {
+        return 0.0;
+    }
+    let u: f64 = rng.random();
+    let mass = 1.0 - (-lambda_per_cm * z_star).exp();
+    if mass <= 0.0 {
+        // A vanishing rate: the truncated exponential is uniform.
+        return u * z_star;
+    }
+    // u < 1 and mass <= 1, so the logarithm's argument is in (0, 1].
+    (-(1.0 - u * mass).ln() / lambda_per_cm).min(z_star)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// A 10 m x 10 m box (10 cm cells) with walls on the border cells.
+    fn box_map() -> OccupancyGrid {
+        let n = 100;
+        let occ: Vec<f32> = (0..n * n)
+            .map(|i| {
+                if i % n == 0 || i % n == n - 1 || i / n == 0 || i / n == n - 1 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        OccupancyGrid::new(n, n, 10.0, occ).unwrap()
+    }
+
+    #[test]
+    fn noise_free_ranges_hit_the_walls() {
+        let g = box_map();
+        let sim = LaserSim::new(&g, &LaserParams::default());
+        // Robot at (475, 500) facing +x: the laser is at (500, 500).
+        let r = sim.expected_ranges(Pose2::new(475.0, 500.0, 0.0));
+        assert!((r[90] - 490.0).abs() < 1e-9, "ahead {}", r[90]);
+        assert!((r[0] - 490.0).abs() < 1e-9, "right {}", r[0]);
+        assert!(
+            (r[45] - 490.0 * 2f64.sqrt()).abs() < 1e-6,
+            "diagonal {}",
+            r[45]
+        );
+    }
+
+    #[test]
+    fn mixture_frequencies_and_integer_ranges() {
+        let g = box_map();
+        let params = LaserParams::default();
+        let sim = LaserSim::new(&g, &params);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let n = 100_000;
+        let mut counts = [0usize; 4];
+        let mut hit_err = 0.0;
+        for _ in 0..n {
+            let (z, c) = sim.corrupt(500.0, &mut rng);
+            assert_eq!(z.fract(), 0.0);
+            assert!((0.0..=8183.0).contains(&z));
+            counts[c as usize] += 1;
+            match c {
+                Component::Hit => hit_err += (z - 500.0).powi(2),
+                Component::Short => assert!(z <= 500.0),
+                Component::Max => assert_eq!(z, 8183.0),
+                Component::Rand => {}
+            }
+        }
+        let freq = |k: usize| counts[k] as f64 / n as f64;
+        assert!((freq(0) - params.p_hit).abs() < 0.005, "{counts:?}");
+        assert!((freq(1) - params.p_short).abs() < 0.003, "{counts:?}");
+        assert!((freq(2) - params.p_max).abs() < 0.002, "{counts:?}");
+        assert!((freq(3) - params.p_rand).abs() < 0.002, "{counts:?}");
+        let sigma = (hit_err / counts[0] as f64).sqrt();
+        // Rounding to whole cm adds 1/12 cm^2 of variance.
+        assert!(
+            (sigma - (16.0f64 + 1.0 / 12.0).sqrt()).abs() < 0.1,
+            "{sigma}"
+        );
+    }
+
+    #[test]
+    fn short_readings_follow_the_truncated_exponential() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let n = 50_000;
+        // Rate 0.01 per cm (mean 100 cm) truncated at 300 cm: mean = 100 - 300 e^-3 / (1 - e^-3).
+        let want = 100.0 - 300.0 * (-3.0f64).exp() / (1.0 - (-3.0f64).exp());
+        let mean = (0..n)
+            .map(|_| sample_short(300.0, 0.01, &mut rng))
+            .sum::<f64>()
+            / n as f64;
+        assert!((mean - want).abs() < 1.5, "{mean} vs {want}");
+        assert_eq!(sample_short(0.0, 0.01, &mut rng), 0.0);
+    }
+}
