@@ -175,6 +175,25 @@ fn notes(t: &Trajectory, reference_frames: &[String]) -> Vec<String> {
 }
 
 pub fn execute(args: DiffArgs) -> anyhow::Result<ExitCode> {
+    execute_to(args, &mut std::io::stdout().lock())
+}
+
+/// Parses a whole `pf-replay diff ...` command line and runs it like [`execute_to`].
+pub fn run_from_args_to<I, T>(args: I, report_out: &mut dyn Write) -> anyhow::Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = <crate::cli::Cli as clap::Parser>::try_parse_from(args)?;
+    match cli.command {
+        crate::cli::Command::Diff(args) => execute_to(args, report_out),
+        _ => bail!("not a diff command line"),
+    }
+}
+
+/// [`execute`] with the report written to `report_out` instead of stdout (notes still go
+/// to stderr), for callers that want the table or JSON as data.
+pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<ExitCode> {
     let settings = settings(&args)?;
     let ref_topic = args.ref_topic.clone().unwrap_or_else(|| args.topic.clone());
     let mut inputs = vec![args.reference.clone()];
@@ -228,16 +247,15 @@ pub fn execute(args: DiffArgs) -> anyhow::Result<ExitCode> {
         write_plot(path, &inputs, &reference, &names, &runs)?;
     }
 
-    let mut stdout = std::io::stdout().lock();
     let text = if args.json {
         serde_json::to_string_pretty(&report)? + "\n"
     } else {
         table::render(&report)
     };
-    stdout
+    report_out
         .write_all(text.as_bytes())
-        .and_then(|()| stdout.flush())
-        .context("writing the report to stdout")?;
+        .and_then(|()| report_out.flush())
+        .context("writing the report")?;
     Ok(match report.within_tolerance {
         Some(false) => ExitCode::from(1),
         _ => ExitCode::SUCCESS,
