@@ -269,12 +269,12 @@ fn write_plot(
     names: &[String],
     runs: &[(Trajectory, Comparison)],
 ) -> anyhow::Result<()> {
-    let xy = |p: PlanarPose| (p.x_m, p.y_m);
-    let reference_m: Vec<_> = reference
+    let point = |p: &trajectory::StampedPose, pose: PlanarPose| (p.time_s(), pose.x_m, pose.y_m);
+    let reference_path: Vec<_> = reference
         .trajectory
         .poses
         .iter()
-        .map(|p| xy(PlanarPose::of(p)))
+        .map(|p| point(p, PlanarPose::of(p)))
         .collect();
     let plot_runs: Vec<plot::PlotRun<'_>> = names
         .iter()
@@ -284,10 +284,10 @@ fn write_plot(
             plot::PlotRun {
                 name,
                 errors: &c.errors,
-                path_m: run
+                path: run
                     .poses
                     .iter()
-                    .map(|p| xy(PlanarPose::of(p).transformed(&alignment)))
+                    .map(|p| point(p, PlanarPose::of(p).transformed(&alignment)))
                     .collect(),
             }
         })
@@ -296,7 +296,7 @@ fn write_plot(
         path,
         inputs,
         reference.map.as_ref(),
-        &reference_m,
+        &reference_path,
         &plot_runs,
     )
 }

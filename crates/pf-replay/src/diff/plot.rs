@@ -70,8 +70,8 @@ impl Board {
 pub struct PlotRun<'a> {
     pub name: &'a str,
     pub errors: &'a [PoseError],
-    /// The run's whole trajectory in map coordinates (after alignment).
-    pub path_m: Vec<(f64, f64)>,
+    /// The run's whole trajectory: `(time s, x m, y m)` in map coordinates (after alignment).
+    pub path: Vec<(f64, f64, f64)>,
 }
 
 /// Where the map crop sits in the picture.
@@ -163,13 +163,14 @@ pub fn write(
     path: &Path,
     inputs: &[PathBuf],
     map: Option<&MapGrid>,
-    reference_m: &[(f64, f64)],
+    reference: &[(f64, f64, f64)],
     runs: &[PlotRun<'_>],
 ) -> anyhow::Result<()> {
-    let mut all: Vec<(f64, f64)> = reference_m.to_vec();
-    for run in runs {
-        all.extend(&run.path_m);
-    }
+    let all: Vec<(f64, f64)> = reference
+        .iter()
+        .chain(runs.iter().flat_map(|r| r.path.iter()))
+        .map(|&(_, x, y)| (x, y))
+        .collect();
     let layout = Layout::new(map, &all);
     let canvas = Canvas::from_map(&layout.grid(map), layout.scale);
     let height_px = (layout.map_rows + layout.chart_rows) * layout.scale;
@@ -178,12 +179,19 @@ pub fn write(
         height_px,
         m_per_px: layout.resolution_m / layout.scale as f64,
     };
-    let place = |points: &[(f64, f64)]| points.iter().map(|&p| layout.place(p)).collect::<Vec<_>>();
-    board.canvas.polyline(&place(reference_m), 3, REF_COLOUR);
+    let mut draw_path = |path: &[(f64, f64, f64)], width_px: i64, rgb: Rgb| {
+        let times: Vec<f64> = path.iter().map(|p| p.0).collect();
+        for range in chart::segments(&times) {
+            let placed: Vec<_> = path[range]
+                .iter()
+                .map(|&(_, x, y)| layout.place((x, y)))
+                .collect();
+            board.canvas.polyline(&placed, width_px, rgb);
+        }
+    };
+    draw_path(reference, 3, REF_COLOUR);
     for (i, run) in runs.iter().enumerate() {
-        board
-            .canvas
-            .polyline(&place(&run.path_m), 1, RUN_COLOURS[i % RUN_COLOURS.len()]);
+        draw_path(&run.path, 1, RUN_COLOURS[i % RUN_COLOURS.len()]);
     }
     let width_px = (layout.width_cells * layout.scale) as i64;
     let top = (layout.map_rows * layout.scale) as i64;

@@ -4,7 +4,10 @@
 //!
 //! Parameters are compared as flattened dotted keys (`sensor.z_hit`; array elements as
 //! `key[i]`), each leaf rendered as compact JSON, so `15` and `15.0` differ only if the
-//! writer wrote them differently. A file without the record (ground truth from the
+//! writer wrote them differently. The record's other keys (how the run was made:
+//! `start_secs`, `odometry_source`, `map_sha256`, ...) are compared too, as `meta.<key>`;
+//! file names (`input_file`, `map_file`) are not, since the same bytes may go by two names:
+//! `input_sha256` says whether the input differs. A file without the record (ground truth from the
 //! simulator, a recording from elsewhere) is reported as such, not as an error.
 
 use std::collections::BTreeMap;
@@ -21,7 +24,8 @@ pub struct Provenance {
     pub seed: Option<String>,
     pub tool: Option<String>,
     pub input_sha256: Option<String>,
-    /// Flattened parameters; a `params` value that is not JSON is kept whole under `params`.
+    /// Flattened parameters; a `params` value that is not JSON is kept whole under `params`;
+    /// the record's other keys as `meta.<key>`.
     pub params: BTreeMap<String, String>,
     /// Problems worth telling the user (unparsable params, several records).
     pub notes: Vec<String>,
@@ -49,6 +53,19 @@ pub fn read(path: &Path) -> anyhow::Result<Provenance> {
             path.display(),
             records.len()
         ));
+    }
+    const NOT_COMPARED: [&str; 6] = [
+        "params",
+        "seed",
+        "tool",
+        "input_sha256",
+        "input_file",
+        "map_file",
+    ];
+    for (key, value) in values {
+        if !NOT_COMPARED.contains(&key.as_str()) {
+            p.params.insert(format!("meta.{key}"), value.clone());
+        }
     }
     if let Some(text) = values.get("params") {
         match serde_json::from_str::<Value>(text) {
@@ -170,6 +187,34 @@ mod tests {
         let keys: Vec<_> = p.params.keys().map(String::as_str).collect();
         assert_eq!(keys, ["e", "sensor.name", "sensor.z_hit", "v[0]", "v[1]"]);
         assert_eq!(p.params["sensor.name"], "\"a\"");
+    }
+
+    #[test]
+    fn a_record_is_read_with_its_settings() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let mut out =
+            pf_msgs::McapWriter::create(&path, &pf_msgs::WriterOptions::default()).unwrap();
+        let record = [
+            ("params", r#"{"filter":{"particles":5}}"#),
+            ("seed", "7"),
+            ("tool", "pf-replay 0.1.0"),
+            ("input_file", "log1.mcap"),
+            ("input_sha256", "abc"),
+            ("start_secs", "2.5"),
+        ];
+        let record = record.map(|(k, v)| (k.to_owned(), v.to_owned()));
+        out.metadata(pf_msgs::topics::META_PARAMS, BTreeMap::from(record))
+            .unwrap();
+        out.finish().unwrap();
+        let p = read(&path).unwrap();
+        assert!(p.present && p.notes.is_empty());
+        assert_eq!(p.seed.as_deref(), Some("7"));
+        assert_eq!(p.input_sha256.as_deref(), Some("abc"));
+        let keys: Vec<_> = p.params.keys().map(String::as_str).collect();
+        assert_eq!(keys, ["filter.particles", "meta.start_secs"]);
+        let none = read(&path.with_file_name("none.mcap"));
+        assert!(none.is_err(), "a missing file is an error, not 'no record'");
     }
 
     #[test]

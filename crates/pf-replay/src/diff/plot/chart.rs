@@ -44,6 +44,27 @@ pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> (f64, Vec<f64>) {
     (step, ticks)
 }
 
+/// Index ranges of `times` (ascending) between gaps: a step more than ten times the median
+/// step (and over 0.5 s) starts a new segment, so a pause in the data is not drawn as a line.
+pub fn segments(times: &[f64]) -> Vec<std::ops::Range<usize>> {
+    let mut steps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
+    let gap = (10.0 * median).max(0.5);
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..times.len() {
+        if times[i] - times[i - 1] > gap {
+            out.push(start..i);
+            start = i;
+        }
+    }
+    if start < times.len() {
+        out.push(start..times.len());
+    }
+    out
+}
+
 /// A tick label with as many decimals as the step needs.
 pub fn label(value: f64, step: f64) -> String {
     let decimals = (-step.log10().floor()).max(0.0) as usize;
@@ -127,11 +148,14 @@ pub fn draw(board: &mut Board, rect: Rect, title: &str, x_label: &str, series: &
         BLACK,
     );
     for s in series {
-        let line: Vec<_> = s.points.iter().map(|&(t, v)| to_px(t, v)).collect();
-        if line.len() == 1 {
-            board.polyline(&[line[0], line[0]], 3, s.rgb);
-        } else {
-            board.polyline(&line, 1, s.rgb);
+        let times: Vec<f64> = s.points.iter().map(|p| p.0).collect();
+        for range in segments(&times) {
+            let line: Vec<_> = s.points[range].iter().map(|&(t, v)| to_px(t, v)).collect();
+            if line.len() == 1 {
+                board.polyline(&[line[0], line[0]], 3, s.rgb);
+            } else {
+                board.polyline(&line, 1, s.rgb);
+            }
         }
     }
 }
@@ -150,6 +174,15 @@ pub fn legend(board: &mut Board, x: i64, y: i64, entries: &[(String, Rgb)]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pauses_split_a_series() {
+        let mut t: Vec<f64> = (0..10).map(|i| f64::from(i) * 0.1).collect();
+        t.extend((0..5).map(|i| 5.0 + f64::from(i) * 0.1));
+        assert_eq!(segments(&t), vec![0..10, 10..15]);
+        assert_eq!(segments(&[1.0]), vec![0..1]);
+        assert!(segments(&[]).is_empty());
+    }
 
     #[test]
     fn ticks_are_nice_and_cover_the_range() {
