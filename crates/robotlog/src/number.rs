@@ -5,7 +5,7 @@
 //! rounded division gives exactly what `str::parse` gives. Anything else (exponents, `+`,
 //! `inf`, long mantissas) falls back to `str::parse`. About three times faster than
 //! `str::parse` alone on the Wean logs (`cargo bench -p robotlog2mcap` shows parse MB/s);
-//! the proptest below checks the two agree.
+//! the proptests below check the two agree. `f32` (map values) gets the same treatment.
 
 const POW10: [f64; 16] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
@@ -13,10 +13,45 @@ const POW10: [f64; 16] = [
 
 /// Parses `s` exactly as `s.parse::<f64>()` would.
 pub(crate) fn parse_f64(s: &str) -> Option<f64> {
-    fast(s.as_bytes()).or_else(|| s.parse().ok())
+    match decimal(s.as_bytes(), 15) {
+        Some((negative, mantissa, fraction_digits)) => {
+            let value = mantissa as f64 / POW10[fraction_digits];
+            Some(if negative { -value } else { value })
+        }
+        None => s.parse().ok(),
+    }
 }
 
-fn fast(b: &[u8]) -> Option<f64> {
+/// Parses `s` exactly as `s.parse::<f32>()` would: the same fast path with at most 7
+/// digits (mantissa below 2^24) and powers of ten up to 10^10, exact in `f32`.
+pub(crate) fn parse_f32(s: &str) -> Option<f32> {
+    match decimal(s.as_bytes(), 7) {
+        Some((negative, mantissa, fraction_digits)) if fraction_digits <= 10 => {
+            let value = mantissa as f32 / POW10[fraction_digits] as f32;
+            Some(if negative { -value } else { value })
+        }
+        _ => s.parse().ok(),
+    }
+}
+
+/// Appends the decimal digits of `n`.
+pub(crate) fn write_u64(mut n: u64, out: &mut Vec<u8>) {
+    let mut buf = [0u8; 20];
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&buf[i..]);
+}
+
+/// `[-]digits[.digits]` with at most `max_digits` digits: (negative, mantissa, digits after
+/// the point).
+fn decimal(b: &[u8], max_digits: usize) -> Option<(bool, u64, usize)> {
     let (negative, digits) = match b.first()? {
         b'-' => (true, &b[1..]),
         _ => (false, b),
@@ -33,7 +68,7 @@ fn fast(b: &[u8]) -> Option<f64> {
             b'.' if fraction_digits.is_none() => fraction_digits = Some(digits.len() - i - 1),
             _ => return None,
         }
-        if count > 15 {
+        if count > max_digits {
             return None;
         }
     }
@@ -41,8 +76,7 @@ fn fast(b: &[u8]) -> Option<f64> {
     if count == 0 {
         return None;
     }
-    let value = mantissa as f64 / POW10[fraction_digits.unwrap_or(0)];
-    Some(if negative { -value } else { value })
+    Some((negative, mantissa, fraction_digits.unwrap_or(0)))
 }
 
 #[cfg(test)]
@@ -58,6 +92,18 @@ mod tests {
         assert_eq!(parse_f64("-0").map(f64::is_sign_negative), Some(true));
         assert_eq!(parse_f64("5."), Some(5.0));
         assert_eq!(parse_f64(".5"), Some(0.5));
+    }
+
+    #[test]
+    fn every_three_decimal_map_value_parses_as_std_does() {
+        for k in -1000..=1000 {
+            let s = format!("{:.3}", k as f64 / 1000.0);
+            assert_eq!(
+                parse_f32(&s).map(f32::to_bits),
+                s.parse::<f32>().ok().map(f32::to_bits),
+                "{s}"
+            );
+        }
     }
 
     #[test]
@@ -83,6 +129,25 @@ mod tests {
             let want = s.parse::<f64>().ok();
             let got = parse_f64(&s);
             prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{}", s);
+        }
+
+        #[test]
+        fn f32_agrees_with_std_on_decimals(
+            negative in any::<bool>(),
+            int in "[0-9]{0,5}",
+            frac in proptest::option::of("[0-9]{0,11}"),
+        ) {
+            let s = format!("{}{int}{}", if negative { "-" } else { "" },
+                frac.map(|f| format!(".{f}")).unwrap_or_default());
+            let want = s.parse::<f32>().ok();
+            prop_assert_eq!(parse_f32(&s).map(f32::to_bits), want.map(f32::to_bits), "{}", s);
+        }
+
+        #[test]
+        fn integers_print_as_std_does(n in any::<u64>()) {
+            let mut out = Vec::new();
+            write_u64(n, &mut out);
+            prop_assert_eq!(String::from_utf8(out).unwrap(), n.to_string());
         }
 
         #[test]

@@ -15,11 +15,12 @@ pub enum Error {
     /// The MCAP side failed.
     #[error(transparent)]
     Mcap(#[from] pf_msgs::Error),
-    #[error("{}: {source}", path.display())]
+    /// (The I/O error is part of the message, not a `source()`, so that `{:#}` chains do
+    /// not print it twice.)
+    #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{}: refusing to write over an input file ({})", output.display(), input.display())]
     WouldOverwriteInput { output: PathBuf, input: PathBuf },
@@ -30,10 +31,10 @@ pub enum Error {
 }
 
 impl Error {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
 

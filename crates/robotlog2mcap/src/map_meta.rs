@@ -46,10 +46,16 @@ impl LoadedMap {
             .map_err(|e| Error::io(path, e))?;
         let map = MapFile::from_reader(&text[..], path)?;
         let canonical = map.to_text() == text;
+        // A plain file is its own text: no need to hash it twice.
+        let text_sha256 = if source.gzip {
+            hex(&Sha256::digest(&text))
+        } else {
+            digest.sha256.clone()
+        };
         Ok(Self {
             map,
             digest,
-            text_sha256: hex(&Sha256::digest(&text)),
+            text_sha256,
             canonical,
         })
     }

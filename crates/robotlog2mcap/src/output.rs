@@ -58,9 +58,7 @@ impl AtomicFile {
         // A temporary file is private (0600); the output gets the usual mode (umask applies).
         #[cfg(unix)]
         builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-        let temp = builder
-            .tempfile_in(dir)
-            .map_err(|e| Error::io(path, e))?;
+        let temp = builder.tempfile_in(dir).map_err(|e| Error::io(path, e))?;
         Ok(Self {
             path: path.to_owned(),
             writer: BufWriter::with_capacity(1 << 20, temp),

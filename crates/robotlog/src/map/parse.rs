@@ -121,9 +121,9 @@ pub(super) fn parse(reader: impl BufRead, path: &Path) -> Result<MapFile> {
                 return Err(lines.error(column, kind));
             }
             let found = || token.chars().take(40).collect::<String>();
-            let v: f32 = match token.parse() {
-                Ok(v) => v,
-                Err(_) => {
+            let v: f32 = match crate::number::parse_f32(token) {
+                Some(v) => v,
+                None => {
                     let kind = ParseErrorKind::MapNotANumber {
                         x,
                         y,
