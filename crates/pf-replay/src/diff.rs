@@ -89,6 +89,9 @@ pub struct DiffArgs {
     /// Write the per-pose errors as /diff/error (pf.DiffError) to this MCAP.
     #[arg(long, value_name = "DIFF.mcap")]
     pub out: Option<PathBuf>,
+    /// No progress bar while reading (it only shows on a terminal anyway).
+    #[arg(short, long)]
+    pub quiet: bool,
 }
 
 /// Checks the numbers clap cannot: finite and in range.
@@ -202,7 +205,7 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
         pf_msgs::ensure_not_an_input(output, &inputs)?;
     }
 
-    let reference = trajectory::load(&args.reference, &ref_topic, args.plot.is_some())?;
+    let reference = trajectory::load(&args.reference, &ref_topic, args.plot.is_some(), args.quiet)?;
     let ref_provenance = provenance::read(&args.reference)?;
     let mut stderr_notes = notes(&reference.trajectory, &[]);
     stderr_notes.extend(ref_provenance.notes.iter().cloned());
@@ -211,7 +214,7 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
     let mut runs: Vec<(Trajectory, Comparison)> = Vec::new();
     let mut rows = Vec::new();
     for (path, name) in args.runs.iter().zip(&names) {
-        let run = trajectory::load(path, &args.topic, false)?.trajectory;
+        let run = trajectory::load(path, &args.topic, false, args.quiet)?.trajectory;
         stderr_notes.extend(notes(&run, &reference.trajectory.frame_ids));
         let comparison = compare(&reference.trajectory, &run, &settings)?;
         let run_provenance = provenance::read(path)?;

@@ -37,6 +37,9 @@ pub struct ExportArgs {
     /// The file to write (replaced atomically; never the input).
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: PathBuf,
+    /// No progress bar while reading (it only shows on a terminal anyway).
+    #[arg(short, long)]
+    pub quiet: bool,
 }
 
 pub const CSV_HEADER: &str = "time_ns,time_s,x_m,y_m,z_m,yaw_rad,qx,qy,qz,qw";
@@ -76,7 +79,7 @@ pub fn write(w: &mut dyn Write, t: &Trajectory, format: Format) -> std::io::Resu
 pub fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
     let inputs = vec![args.input.clone()];
     pf_msgs::ensure_not_an_input(&args.output, &inputs)?;
-    let t = trajectory::load(&args.input, &args.topic, false)?.trajectory;
+    let t = trajectory::load(&args.input, &args.topic, false, args.quiet)?.trajectory;
     if t.header_mismatches > 0 {
         eprintln!(
             "note: {} of {} poses carry a message timestamp different from their log time; \

@@ -117,14 +117,18 @@ pub struct Recording {
 
 /// Reads the `foxglove.PoseInFrame` messages on `topic` of `path` in one pass, and the
 /// first `/map` grid when `with_map` is set. No message on `topic` is an error that lists
-/// the topics the file does have.
-pub fn load(path: &Path, topic: &str, with_map: bool) -> anyhow::Result<Recording> {
-    let reader = MessageReader::open(path)?;
+/// the topics the file does have. A progress bar over the file's bytes shows on a terminal
+/// unless `quiet`.
+pub fn load(path: &Path, topic: &str, with_map: bool, quiet: bool) -> anyhow::Result<Recording> {
+    let mut reader = MessageReader::open(path)?;
+    let size = std::fs::metadata(path).map_or(0, |m| m.len());
+    let bar = crate::progress::bar(size, "bytes", quiet);
     let mut poses = Vec::new();
     let mut frame_ids: Vec<String> = Vec::new();
     let mut map = None;
-    for message in reader {
+    while let Some(message) = reader.next() {
         let message = message?;
+        bar.set_position(reader.bytes_read());
         if message.topic() == topic {
             if message.schema_name() != PoseInFrame::SCHEMA_NAME {
                 bail!(
@@ -154,6 +158,7 @@ pub fn load(path: &Path, topic: &str, with_map: bool) -> anyhow::Result<Recordin
             map = Some(grid);
         }
     }
+    bar.finish_and_clear();
     if poses.is_empty() {
         let topics = pf_msgs::list_topics(path)?
             .into_iter()
