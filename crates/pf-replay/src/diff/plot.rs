@@ -83,7 +83,7 @@ struct Layout {
     chart_rows: usize,
     /// Map cell index of the crop's first column and row.
     first_cell: (i64, i64),
-    /// Picture columns left of the crop.
+    /// Columns of map shown left of the crop when the picture is wider than the crop.
     offset_cells: usize,
 }
 
@@ -125,8 +125,9 @@ impl Layout {
         let mut free = vec![1.0f32; self.width_cells * height];
         if let Some(map) = map {
             for row in 0..self.map_rows {
-                for col in self.offset_cells..self.width_cells {
-                    let ix = self.first_cell.0 + (col - self.offset_cells) as i64;
+                // The whole panel width shows the map, the crop centred in it.
+                for col in 0..self.width_cells {
+                    let ix = self.first_cell.0 + col as i64 - self.offset_cells as i64;
                     let iy = self.first_cell.1 + row as i64;
                     let inside = ix >= 0
                         && iy >= 0
@@ -233,4 +234,80 @@ pub fn write(
     let out = Output::new(path, inputs)?;
     board.canvas.save_png(out.path())?;
     out.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decode(path: &Path) -> (usize, Vec<u8>) {
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        (info.width as usize, pixels)
+    }
+
+    #[test]
+    fn board_pixels_land_where_addressed() {
+        let map = MapGrid {
+            width: 40,
+            height: 30,
+            resolution_m: 0.05,
+            free_probability: vec![1.0; 1200],
+        };
+        let mut board = Board {
+            canvas: Canvas::from_map(&map, 3),
+            height_px: 90,
+            m_per_px: 0.05 / 3.0,
+        };
+        for (x, y) in [(0, 0), (3, 5), (119, 89), (64, 17)] {
+            board.pixel(x, y, RED);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.png");
+        board.canvas.save_png(&path).unwrap();
+        let (width, pixels) = decode(&path);
+        let red: Vec<_> = (0..pixels.len() / 3)
+            .filter(|i| pixels[i * 3..i * 3 + 3] == RED)
+            .map(|i| (i % width, i / width))
+            .collect();
+        assert_eq!(red, [(0, 0), (3, 5), (64, 17), (119, 89)]);
+    }
+
+    #[test]
+    fn the_picture_has_the_map_above_the_charts() {
+        let map = MapGrid {
+            width: 200,
+            height: 100,
+            resolution_m: 0.1,
+            free_probability: vec![0.0; 20_000],
+        };
+        let reference: Vec<_> = (0..50)
+            .map(|i| (f64::from(i), 5.0 + 0.2 * f64::from(i), 5.0, 0.0))
+            .collect();
+        let xy = |v: &[(f64, f64, f64, f64)]| v.iter().map(|p| (p.0, p.1, p.2)).collect::<Vec<_>>();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.png");
+        let run = PlotRun {
+            name: "run",
+            errors: &[],
+            path: xy(&reference),
+        };
+        write(&path, &[], Some(&map), &xy(&reference), &[run]).unwrap();
+        let (width, pixels) = decode(&path);
+        let height = pixels.len() / 3 / width;
+        assert!(width >= MIN_WIDTH_PX && height > 2 * CHART_HEIGHT_PX);
+        // Top left is map (occupied: black), bottom right is chart background (white).
+        assert_eq!(pixels[..3], [0, 0, 0]);
+        assert_eq!(pixels[pixels.len() - 3..], [255, 255, 255]);
+        // The run is drawn over the reference in its own colour somewhere in the map panel.
+        let map_rows = height - (2 * CHART_HEIGHT_PX + LEGEND_HEIGHT_PX);
+        assert!(
+            pixels[..map_rows * width * 3]
+                .chunks(3)
+                .any(|p| p == RUN_COLOURS[0])
+        );
+    }
 }
