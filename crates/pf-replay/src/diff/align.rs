@@ -36,11 +36,17 @@ impl Rigid2 {
 /// The rigid transform that best maps `run` points onto `ref_` points (same length, paired
 /// by index). Fails when there are no points or they all coincide.
 pub fn umeyama_rigid(run: &[(f64, f64)], ref_: &[(f64, f64)]) -> anyhow::Result<Rigid2> {
-    if run.len() != ref_.len() || run.is_empty() {
+    if run.len() != ref_.len() {
         bail!(
-            "alignment needs matched points, got {} and {}",
+            "alignment needs paired points, got {} and {}",
             run.len(),
             ref_.len()
+        );
+    }
+    if run.len() < 2 {
+        bail!(
+            "alignment needs at least 2 matched poses, got {}",
+            run.len()
         );
     }
     let n = run.len() as f64;
@@ -128,5 +134,7 @@ mod tests {
         let p = vec![(1.0, 1.0); 4];
         let err = umeyama_rigid(&p, &p).unwrap_err().to_string();
         assert!(err.contains("coincide"), "{err}");
+        let err = umeyama_rigid(&p[..1], &p[..1]).unwrap_err().to_string();
+        assert!(err.contains("at least 2"), "{err}");
     }
 }
