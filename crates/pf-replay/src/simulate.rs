@@ -2,27 +2,31 @@
 //!
 //! The robot drives a collision-free route through the map's free space (random waypoints on
 //! cells with clearance, joined by an A* planner that keeps away from walls, smoothed into
-//! straight segments, turning in place at the corners) at the Wean logs' speeds. Its odometry
-//! is the true motion corrupted by pf-core's odometry motion model (plus a systematic drift),
-//! in a frame offset and rotated from the map. Its laser ray casts 180 beams in the map from
+//! straight segments, driving arcs through moderate corners and turning in place at sharp
+//! ones) at the Wean logs' speeds. Its odometry is the true motion corrupted by pf-core's
+//! odometry motion model (plus a systematic drift), in a frame offset and rotated from the
+//! map. Its laser ray casts 180 beams in the map from
 //! the true laser pose and corrupts them with the generative beam model. The output has the
 //! converter's channels plus `/ground_truth`; optionally the robotlog text and a CSV of the
 //! true poses. The same map, parameters, scenario, duration and seed give the same bytes.
 //!
 //! Steps, one per module: [`params`] (what can be tuned), [`floorplan`] (the demo's map),
-//! [`clearance`] (distance transform), [`planner`] (A* and smoothing), [`route`] (waypoints
-//! and driving), [`trajectory`] (the true pose over time), [`scenario`] (nominal, symmetric,
+//! [`clearance`] (distance transform), [`planner`] (A* and smoothing), [`route`] (waypoints),
+//! [`follow`] (arcs, turns and speeds along a path), [`profile`] (speed profiles),
+//! [`trajectory`] (the true pose over time), [`scenario`] (nominal, symmetric,
 //! kidnap), [`schedule`] (reading times), [`odometry`], [`laser`], [`engine`] (one run),
 //! [`output`] (files) and [`stats`] (does it look like a real log?).
 
 pub mod clearance;
 pub mod engine;
 pub mod floorplan;
+pub mod follow;
 pub mod laser;
 pub mod odometry;
 pub mod output;
 pub mod params;
 pub mod planner;
+pub mod profile;
 pub mod route;
 pub mod scenario;
 pub mod schedule;

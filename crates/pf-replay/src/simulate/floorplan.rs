@@ -212,10 +212,23 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
     for (i, &(room, door)) in rooms.iter().enumerate() {
         let shared_lab =
             i + 1 < rooms.len() && rooms[i + 1].0 == room || i > 0 && rooms[i - 1].0 == room;
-        let closed = !shared_lab && rng.random_bool(0.2);
-        if !closed {
+        // Most rooms have one door, some a wide opening or a second door, some are shut.
+        let kind: f64 = rng.random();
+        let widths_m: &[f64] = if shared_lab {
+            &[1.6]
+        } else if kind < 0.2 {
+            &[]
+        } else if kind < 0.3 {
+            &[2.4]
+        } else if kind < 0.4 {
+            &[1.0, 1.0]
+        } else {
+            &[1.1]
+        };
+        let mut doors = Vec::new();
+        for &width_m in widths_m {
             let inner = (room.x1 - room.x0).saturating_sub(4);
-            let door_w = cells(rng.random_range(1.0..1.4)).min(inner);
+            let door_w = cells(width_m + rng.random_range(0.0..0.3)).min(inner);
             let slack = inner - door_w;
             let dx = room.x0
                 + 2
@@ -229,9 +242,10 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
                 Side::North => room.y1 - 1,
             };
             c.fill(Rect::new(dx, y, dx + door_w, y + 1), FREE);
+            doors.push((dx, dx + door_w));
         }
         if !(shared_lab && door == Side::North) {
-            furnish(&mut c, room, door, &mut rng, cells(1.0));
+            furnish(&mut c, room, door, &doors, &mut rng, cells(1.0));
         }
     }
     // Keep the corridors clear of room walls that were drawn over them.
@@ -255,24 +269,77 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
     }
 }
 
-/// Desks and shelves: up to three boxes against the walls away from the door.
-fn furnish(c: &mut Canvas, room: Rect, door: Side, rng: &mut ChaCha8Rng, metre: usize) {
+/// Desks, tables and shelves: up to five boxes, against a wall or free-standing, never in
+/// the 1.5 m in front of a door (so every open room can be entered).
+fn furnish(
+    c: &mut Canvas,
+    room: Rect,
+    door: Side,
+    doors: &[(usize, usize)],
+    rng: &mut ChaCha8Rng,
+    metre: usize,
+) {
     let (w, h) = (room.x1 - room.x0, room.y1 - room.y0);
     if w < 3 * metre || h < 3 * metre {
         return;
     }
-    for _ in 0..rng.random_range(0..=3) {
-        let bw = rng
-            .random_range(metre * 6 / 10..=metre * 16 / 10)
-            .min(w - 2 * metre);
-        let bh = rng.random_range(metre * 5 / 10..=metre).min(h - 2 * metre);
-        let x0 = room.x0 + 1 + rng.random_range(0..=(w - 2 - bw));
-        // Against the wall opposite the door, leaving the door side clear.
-        let y0 = match door {
-            Side::North => room.y0 + 1,
-            Side::South => room.y1 - 1 - bh,
+    let door_y = match door {
+        Side::South => room.y0,
+        Side::North => room.y1 - 1,
+    };
+    let keep_clear = |r: &Rect| {
+        doors.iter().any(|&(x0, x1)| {
+            let zone_x = (x0.saturating_sub(metre / 2), x1 + metre / 2);
+            let zone_y = (door_y.saturating_sub(metre * 3 / 2), door_y + metre * 3 / 2);
+            r.x0 < zone_x.1 && r.x1 > zone_x.0 && r.y0 < zone_y.1 && r.y1 > zone_y.0
+        })
+    };
+    for _ in 0..rng.random_range(1..=5) {
+        let (bw, bh) = match rng.random_range(0..3) {
+            // A desk.
+            0 => (
+                rng.random_range(metre * 8 / 10..=metre * 16 / 10),
+                rng.random_range(metre * 5 / 10..=metre * 8 / 10),
+            ),
+            // A shelf: long and thin, either way round.
+            1 if rng.random_bool(0.5) => (
+                rng.random_range(metre * 3 / 10..=metre * 5 / 10),
+                rng.random_range(metre..=metre * 25 / 10),
+            ),
+            1 => (
+                rng.random_range(metre..=metre * 25 / 10),
+                rng.random_range(metre * 3 / 10..=metre * 5 / 10),
+            ),
+            // A table.
+            _ => (
+                rng.random_range(metre..=metre * 2),
+                rng.random_range(metre * 7 / 10..=metre * 12 / 10),
+            ),
         };
-        c.fill(Rect::new(x0, y0, x0 + bw, y0 + bh), WALL);
+        let (bw, bh) = (bw.min(w - 2 * metre), bh.min(h - 2 * metre));
+        let x0 = room.x0 + 1 + rng.random_range(0..=(w - 2 - bw));
+        let y0 = room.y0 + 1 + rng.random_range(0..=(h - 2 - bh));
+        // Snap to the nearest wall unless it is a free-standing table.
+        let (x0, y0) = if rng.random_bool(0.7) {
+            let gaps = [
+                x0 - room.x0 - 1,
+                room.x1 - 1 - (x0 + bw),
+                y0 - room.y0 - 1,
+                room.y1 - 1 - (y0 + bh),
+            ];
+            match (0..4).min_by_key(|&k| gaps[k]).unwrap_or(0) {
+                0 => (room.x0 + 1, y0),
+                1 => (room.x1 - 1 - bw, y0),
+                2 => (x0, room.y0 + 1),
+                _ => (x0, room.y1 - 1 - bh),
+            }
+        } else {
+            (x0, y0)
+        };
+        let item = Rect::new(x0, y0, x0 + bw, y0 + bh);
+        if !keep_clear(&item) {
+            c.fill(item, WALL);
+        }
     }
 }
 

@@ -37,16 +37,27 @@ pub struct DriveParams {
     pub turn_rate_rad_s: f64,
     /// Angular acceleration of a turn in place, rad/s^2. Default 1.2.
     pub turn_accel_rad_s2: f64,
-    /// The robot never drives where the nearest wall is closer than this, cm. Default 40.
+    /// Corners of a planned path turning by at most this are driven as arcs (turning while
+    /// driving, as the Wean robot mostly does: 14-29% of the time vs 1-3% turning in place);
+    /// sharper ones stop and turn in place. Degrees. Default 100.
+    pub arc_max_turn_deg: f64,
+    /// Radius of a corner's arc, cm (smaller where the path's segments are short). Default 80.
+    pub arc_radius_cm: f64,
+    /// Turn rate limit on an arc, rad/s: the arc is driven at `radius * this` at most.
+    /// Default 0.45.
+    pub arc_turn_rate_rad_s: f64,
+    /// The robot never drives where the nearest wall is closer than this, cm. Default 45.
     pub min_clearance_cm: f64,
     /// The planner prefers cells at least this far from walls, cm; closer cells cost more.
     /// Default 90 (the middle of a 2 m corridor).
     pub preferred_clearance_cm: f64,
-    /// Waypoints are cells at least this far from walls, cm. Default 55.
+    /// Waypoints are cells at least this far from walls, cm. Default 75 (the Wean logs have
+    /// almost no readings under 50 cm: the robot does not stop right in front of things).
     pub waypoint_clearance_cm: f64,
     /// A new waypoint is at least this far (straight line) from the robot, m. Default 4.
     pub waypoint_min_distance_m: f64,
-    /// Pause at each waypoint, s, drawn uniformly from [0, this]. Default 1.5.
+    /// Pause at each waypoint, s, drawn uniformly from [0, this]. Default 3 (Wean: 3-8% of
+    /// the time still).
     pub max_pause_s: f64,
 }
 
@@ -57,11 +68,14 @@ impl Default for DriveParams {
             accel_m_s2: 0.4,
             turn_rate_rad_s: 0.7,
             turn_accel_rad_s2: 1.2,
-            min_clearance_cm: 40.0,
+            arc_max_turn_deg: 100.0,
+            arc_radius_cm: 80.0,
+            arc_turn_rate_rad_s: 0.45,
+            min_clearance_cm: 45.0,
             preferred_clearance_cm: 90.0,
-            waypoint_clearance_cm: 55.0,
+            waypoint_clearance_cm: 75.0,
             waypoint_min_distance_m: 4.0,
-            max_pause_s: 1.5,
+            max_pause_s: 3.0,
         }
     }
 }
@@ -230,6 +244,8 @@ impl SimParams {
             ("drive.accel_m_s2", d.accel_m_s2),
             ("drive.turn_rate_rad_s", d.turn_rate_rad_s),
             ("drive.turn_accel_rad_s2", d.turn_accel_rad_s2),
+            ("drive.arc_radius_cm", d.arc_radius_cm),
+            ("drive.arc_turn_rate_rad_s", d.arc_turn_rate_rad_s),
             ("drive.min_clearance_cm", d.min_clearance_cm),
             ("drive.preferred_clearance_cm", d.preferred_clearance_cm),
             ("drive.waypoint_clearance_cm", d.waypoint_clearance_cm),
@@ -248,6 +264,7 @@ impl SimParams {
         let non_negative = [
             ("drive.waypoint_min_distance_m", d.waypoint_min_distance_m),
             ("drive.max_pause_s", d.max_pause_s),
+            ("drive.arc_max_turn_deg", d.arc_max_turn_deg),
             ("odometry.alpha1", o.alpha1),
             ("odometry.alpha2", o.alpha2),
             ("odometry.alpha3", o.alpha3),

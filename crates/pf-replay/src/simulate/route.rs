@@ -1,5 +1,5 @@
 //! Where the robot may drive and the route it takes: random waypoints on cells with
-//! clearance, joined by the grid planner, driven as turns in place and straight segments.
+//! clearance, joined by the grid planner, driven by [`follow`] (arcs and turns in place).
 
 use std::collections::VecDeque;
 
@@ -9,6 +9,7 @@ use rand::Rng;
 use rand::seq::IndexedRandom;
 
 use super::clearance::Clearance;
+use super::follow::{FollowConfig, follow};
 use super::params::DriveParams;
 use super::planner::{Planner, PlannerConfig};
 use super::trajectory::Trajectory;
@@ -148,11 +149,22 @@ impl<'a> World<'a> {
                 continue;
             };
             failures = 0;
-            let turn = (d.turn_rate_rad_s, d.turn_accel_rad_s2);
-            for &vertex in planner.smooth(&path).iter().skip(1) {
-                let speed_cm_s = rng.random_range(d.speed_m_s[0]..=d.speed_m_s[1]) * 100.0;
-                traj.drive_to(vertex, speed_cm_s, d.accel_m_s2 * 100.0, turn);
-            }
+            let mut points = planner.smooth(&path);
+            // The plan starts at the centre of the robot's cell; start where the robot is.
+            points[0] = (here.x_cm, here.y_cm);
+            let config = FollowConfig {
+                speed_cm_s: rng.random_range(d.speed_m_s[0]..=d.speed_m_s[1]) * 100.0,
+                accel_cm_s2: d.accel_m_s2 * 100.0,
+                turn_rate_rad_s: d.turn_rate_rad_s,
+                turn_accel_rad_s2: d.turn_accel_rad_s2,
+                arc_radius_cm: d.arc_radius_cm,
+                arc_max_turn_rad: d.arc_max_turn_deg.to_radians(),
+                arc_rate_rad_s: d.arc_turn_rate_rad_s,
+            };
+            let min_clearance_cm = d.min_clearance_cm;
+            follow(traj, &points, &config, |x, y| {
+                self.clearance.at_point(x, y) >= min_clearance_cm
+            });
             if d.max_pause_s > 0.0 {
                 traj.pause(rng.random_range(0.0..=d.max_pause_s));
             }

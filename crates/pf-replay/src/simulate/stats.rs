@@ -30,6 +30,12 @@ pub struct LogStats {
     pub speed_p90_cm_s: f64,
     /// 90th percentile of the turn rate, rad/s.
     pub turn_rate_p90_rad_s: f64,
+    /// Fractions of the time (by odometry step) spent turning in place (> 0.15 rad/s, < 5
+    /// cm/s), turning while driving, standing still and driving straight.
+    pub time_turning_in_place: f64,
+    pub time_turning_while_driving: f64,
+    pub time_still: f64,
+    pub time_straight: f64,
     /// Distance driven by odometry, m.
     pub distance_m: f64,
     /// Standard deviation of the difference of consecutive step lengths, cm, and of
@@ -107,6 +113,8 @@ pub fn of_records(name: &str, records: &[Record]) -> LogStats {
     let mut speeds = Vec::new();
     let mut turns = Vec::new();
     let mut distance_cm = 0.0;
+    // Seconds turning in place, turning while driving, still, straight.
+    let mut modes = [0.0f64; 4];
     // (step length, heading change, dt) per odometry step.
     let mut steps = Vec::new();
     for w in odom.windows(2) {
@@ -117,10 +125,18 @@ pub fn of_records(name: &str, records: &[Record]) -> LogStats {
         distance_cm += d;
         steps.push((d, dth, dt));
         if dt > 0.0 {
-            if d / dt > 5.0 {
-                speeds.push(d / dt);
+            let (v, w) = (d / dt, dth.abs() / dt);
+            if v > 5.0 {
+                speeds.push(v);
             }
-            turns.push(dth.abs() / dt);
+            turns.push(w);
+            let mode = match (w > 0.15, v > 5.0) {
+                (true, false) => 0,
+                (true, true) => 1,
+                (false, false) => 2,
+                (false, true) => 3,
+            };
+            modes[mode] += dt;
         }
     }
     let (mut dlen, mut dhead) = (Vec::new(), Vec::new());
@@ -168,6 +184,10 @@ pub fn of_records(name: &str, records: &[Record]) -> LogStats {
         speed_median_cm_s: percentile(&speeds, 0.5),
         speed_p90_cm_s: percentile(&speeds, 0.9),
         turn_rate_p90_rad_s: percentile(&turns, 0.9),
+        time_turning_in_place: modes[0] / modes.iter().sum::<f64>().max(1e-12),
+        time_turning_while_driving: modes[1] / modes.iter().sum::<f64>().max(1e-12),
+        time_still: modes[2] / modes.iter().sum::<f64>().max(1e-12),
+        time_straight: modes[3] / modes.iter().sum::<f64>().max(1e-12),
         distance_m: distance_cm / 100.0,
         step_length_jitter_cm: std_dev(&dlen),
         step_heading_jitter_rad: std_dev(&dhead),
@@ -200,6 +220,20 @@ pub fn table(all: &[LogStats]) -> String {
     });
     row("turn rate p90 rad/s", &|s| {
         format!("{:.2}", s.turn_rate_p90_rad_s)
+    });
+    row("time turning in place/driving %", &|s| {
+        format!(
+            "{:.0} / {:.0}",
+            100.0 * s.time_turning_in_place,
+            100.0 * s.time_turning_while_driving
+        )
+    });
+    row("time still/straight %", &|s| {
+        format!(
+            "{:.0} / {:.0}",
+            100.0 * s.time_still,
+            100.0 * s.time_straight
+        )
     });
     row("distance m", &|s| format!("{:.1}", s.distance_m));
     row("step length jitter cm", &|s| {
@@ -275,6 +309,6 @@ mod tests {
         assert!((s.range_histogram[2] - 179.0 / 180.0).abs() < 1e-12);
         assert!((s.range_histogram[6] - 1.0 / 180.0).abs() < 1e-12);
         let t = table(&[s.clone(), s]);
-        assert!(t.contains("made-up") && t.lines().count() == 18, "{t}");
+        assert!(t.contains("made-up") && t.lines().count() == 20, "{t}");
     }
 }

@@ -1,19 +1,28 @@
-//! The true motion as a function of time: straight drives and turns in place with trapezoidal
-//! speed profiles, pauses, and (for the kidnap scenario) a teleport.
+//! The true motion as a function of time: straight drives, arcs (turning while driving),
+//! turns in place and pauses, each with its speed profile, and (for the kidnap scenario) a
+//! teleport.
 
 use pf_core::Pose2;
 use pf_core::pose::normalize_angle;
+
+use super::profile::SpeedProfile;
 
 /// What the robot does during one segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Kind {
     Pause,
-    /// Turn in place by `delta_rad` (signed).
+    /// Turn in place by `delta_rad` (signed); the profile is over the angle.
     Turn {
         delta_rad: f64,
     },
-    /// Drive straight ahead (the profile holds the length, cm).
-    Drive,
+    /// Drive straight ahead; the profile is over the length (cm).
+    Straight,
+    /// Drive along a circle of `radius_cm`, turning by `delta_rad` (positive: left); the
+    /// profile is over the arc length.
+    Arc {
+        delta_rad: f64,
+        radius_cm: f64,
+    },
 }
 
 /// One segment: starts at `start` at `t0_s`, ends at `t1_s`.
@@ -23,68 +32,12 @@ struct Segment {
     t1_s: f64,
     start: Pose2,
     kind: Kind,
-    profile: Trapezoid,
-}
-
-/// A trapezoidal (or triangular) velocity profile covering `distance` (any unit).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Trapezoid {
-    distance: f64,
-    peak: f64,
-    accel: f64,
-    t_accel: f64,
-    t_total: f64,
-}
-
-impl Trapezoid {
-    fn new(distance: f64, max_speed: f64, accel: f64) -> Self {
-        let d = distance.abs();
-        if d <= 0.0 {
-            return Self {
-                distance: 0.0,
-                peak: 0.0,
-                accel,
-                t_accel: 0.0,
-                t_total: 0.0,
-            };
-        }
-        let (peak, t_accel, t_total) = if d >= max_speed * max_speed / accel {
-            let t_accel = max_speed / accel;
-            (
-                max_speed,
-                t_accel,
-                2.0 * t_accel + (d - max_speed * t_accel) / max_speed,
-            )
-        } else {
-            let peak = (d * accel).sqrt();
-            (peak, peak / accel, 2.0 * peak / accel)
-        };
-        Self {
-            distance: d,
-            peak,
-            accel,
-            t_accel,
-            t_total,
-        }
-    }
-
-    /// Distance covered after `tau` seconds.
-    fn at(&self, tau: f64) -> f64 {
-        let tau = tau.clamp(0.0, self.t_total);
-        if tau < self.t_accel {
-            0.5 * self.accel * tau * tau
-        } else if tau <= self.t_total - self.t_accel {
-            0.5 * self.accel * self.t_accel * self.t_accel + self.peak * (tau - self.t_accel)
-        } else {
-            let rest = self.t_total - tau;
-            self.distance - 0.5 * self.accel * rest * rest
-        }
-    }
+    profile: SpeedProfile,
 }
 
 impl Segment {
     fn pose_at(&self, t_s: f64) -> Pose2 {
-        let s = self.profile.at(t_s - self.t0_s);
+        let s = self.profile.at(t_s.min(self.t1_s) - self.t0_s);
         let p = self.start;
         match self.kind {
             Kind::Pause => p,
@@ -93,9 +46,24 @@ impl Segment {
                 p.y_cm,
                 normalize_angle(p.theta_rad + s.copysign(delta_rad)),
             ),
-            Kind::Drive => {
+            Kind::Straight => {
                 let (sin, cos) = p.theta_rad.sin_cos();
                 Pose2::new(p.x_cm + s * cos, p.y_cm + s * sin, p.theta_rad)
+            }
+            Kind::Arc {
+                delta_rad,
+                radius_cm,
+            } => {
+                let turned = (s / radius_cm).copysign(delta_rad);
+                let theta = p.theta_rad + turned;
+                // Chord from the start: length 2 r sin(turned / 2) along the mean heading.
+                let chord = 2.0 * radius_cm * (0.5 * turned).sin().abs();
+                let mean = p.theta_rad + 0.5 * turned;
+                Pose2::new(
+                    p.x_cm + chord * mean.cos(),
+                    p.y_cm + chord * mean.sin(),
+                    normalize_angle(theta),
+                )
             }
         }
     }
@@ -135,12 +103,15 @@ impl Trajectory {
         self.segments.last().map_or(self.start, Segment::end_pose)
     }
 
-    fn push(&mut self, kind: Kind, profile: Trapezoid) {
+    fn push(&mut self, kind: Kind, profile: SpeedProfile) {
+        if profile.duration_s() <= 0.0 {
+            return;
+        }
         let t0_s = self.end_s();
         let start = self.end_pose();
         self.segments.push(Segment {
             t0_s,
-            t1_s: t0_s + profile.t_total,
+            t1_s: t0_s + profile.duration_s(),
             start,
             kind,
             profile,
@@ -149,27 +120,38 @@ impl Trajectory {
 
     /// Stands still for `duration_s`.
     pub fn pause(&mut self, duration_s: f64) {
-        if duration_s > 0.0 {
-            let profile = Trapezoid {
-                t_total: duration_s,
-                ..Trapezoid::new(0.0, 1.0, 1.0)
-            };
-            self.push(Kind::Pause, profile);
-        }
+        self.push(Kind::Pause, SpeedProfile::still(duration_s));
     }
 
-    /// Turns in place to face `heading_rad` (the short way round).
+    /// Turns in place to face `heading_rad` (the short way round), from rest to rest.
     pub fn turn_to(&mut self, heading_rad: f64, rate_rad_s: f64, accel_rad_s2: f64) {
         let delta_rad = normalize_angle(heading_rad - self.end_pose().theta_rad);
         if delta_rad.abs() > 1e-9 {
+            let profile = SpeedProfile::rest_to_rest(delta_rad, rate_rad_s, accel_rad_s2);
+            self.push(Kind::Turn { delta_rad }, profile);
+        }
+    }
+
+    /// Drives straight ahead with the given profile (over cm).
+    pub fn straight(&mut self, profile: SpeedProfile) {
+        self.push(Kind::Straight, profile);
+    }
+
+    /// Drives along an arc of `radius_cm` turning by `delta_rad`, at constant `speed_cm_s`.
+    pub fn arc(&mut self, delta_rad: f64, radius_cm: f64, speed_cm_s: f64) {
+        if radius_cm > 0.0 && delta_rad != 0.0 {
+            let profile = SpeedProfile::constant(radius_cm * delta_rad.abs(), speed_cm_s);
             self.push(
-                Kind::Turn { delta_rad },
-                Trapezoid::new(delta_rad, rate_rad_s, accel_rad_s2),
+                Kind::Arc {
+                    delta_rad,
+                    radius_cm,
+                },
+                profile,
             );
         }
     }
 
-    /// Turns to face `(x_cm, y_cm)`, then drives straight there.
+    /// Turns to face `(x_cm, y_cm)`, then drives straight there, from rest to rest.
     pub fn drive_to(
         &mut self,
         target: (f64, f64),
@@ -184,10 +166,11 @@ impl Trajectory {
             return;
         }
         self.turn_to(dy.atan2(dx), turn.0, turn.1);
-        self.push(
-            Kind::Drive,
-            Trapezoid::new(length_cm, speed_cm_s, accel_cm_s2),
-        );
+        self.straight(SpeedProfile::rest_to_rest(
+            length_cm,
+            speed_cm_s,
+            accel_cm_s2,
+        ));
     }
 
     /// Cuts the trajectory at `t_s`: the robot stops dead there (an emergency stop).
@@ -203,10 +186,7 @@ impl Trajectory {
     pub fn teleport(&mut self, pose: Pose2) {
         let t = self.end_s();
         self.jumps_s.push(t);
-        let profile = Trapezoid {
-            t_total: 0.0,
-            ..Trapezoid::new(0.0, 1.0, 1.0)
-        };
+        let profile = SpeedProfile::still(0.0);
         self.segments.push(Segment {
             t0_s: t,
             t1_s: t,
@@ -228,45 +208,19 @@ impl Trajectory {
 
     /// The true pose at time `t_s` (the start before 0, the end pose after the end).
     pub fn pose_at(&self, t_s: f64) -> Pose2 {
-        // The last segment starting at or before t (zero-length teleport segments win ties).
+        // The last segment starting at or before t (a zero-length teleport wins ties).
         let i = self.segments.partition_point(|s| s.t0_s <= t_s);
         if i == 0 {
             return self.start;
         }
-        let s = &self.segments[i - 1];
-        if t_s >= s.t1_s {
-            s.end_pose()
-        } else {
-            s.pose_at(t_s)
-        }
+        self.segments[i - 1].pose_at(t_s)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::FRAC_PI_2;
-
-    #[test]
-    fn trapezoid_reaches_the_distance_smoothly() {
-        let long = Trapezoid::new(400.0, 40.0, 40.0);
-        assert!(
-            (long.t_total - 11.0).abs() < 1e-12,
-            "1 s up, 9 s cruise, 1 s down"
-        );
-        assert_eq!(long.at(0.0), 0.0);
-        assert!((long.at(1.0) - 20.0).abs() < 1e-12);
-        assert!((long.at(long.t_total) - 400.0).abs() < 1e-12);
-        let short = Trapezoid::new(10.0, 40.0, 40.0);
-        assert!((short.peak - 20.0).abs() < 1e-12, "triangular");
-        assert!((short.at(short.t_total) - 10.0).abs() < 1e-12);
-        let mut prev = 0.0;
-        for k in 0..=100 {
-            let s = long.at(k as f64 * 0.11);
-            assert!(s >= prev && s - prev <= 40.0 * 0.11 + 1e-9);
-            prev = s;
-        }
-    }
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     #[test]
     fn drive_turn_and_pose_at() {
@@ -277,13 +231,39 @@ mod tests {
         assert!((end.x_cm - 100.0).abs() < 1e-9 && (end.y_cm - 100.0).abs() < 1e-9);
         assert!((end.theta_rad - FRAC_PI_2).abs() < 1e-12);
         assert_eq!(t.pose_at(-1.0), Pose2::new(0.0, 0.0, 0.0));
-        let mid = t.pose_at(t.end_s() + 5.0);
-        assert_eq!(mid, end);
-        // During the turn the robot stays at (100, 0).
+        assert_eq!(t.pose_at(t.end_s() + 5.0), end);
+        // During the turn (it starts at 3.5 s) the robot stays at (100, 0).
         let turn_mid = t.pose_at(3.5 + 1.5);
         assert!(
             (turn_mid.x_cm - 100.0).abs() < 1e-9 && turn_mid.y_cm.abs() < 1e-9,
             "{turn_mid:?}"
+        );
+    }
+
+    #[test]
+    fn arcs_follow_the_circle() {
+        // A left quarter circle of 100 cm from the origin facing +x ends at (100, 100) facing +y.
+        let mut t = Trajectory::new(Pose2::new(0.0, 0.0, 0.0));
+        t.arc(FRAC_PI_2, 100.0, 25.0);
+        let end = t.end_pose();
+        assert!(
+            (end.x_cm - 100.0).abs() < 1e-9 && (end.y_cm - 100.0).abs() < 1e-9,
+            "{end:?}"
+        );
+        assert!((end.theta_rad - FRAC_PI_2).abs() < 1e-12);
+        assert!((t.end_s() - 100.0 * FRAC_PI_2 / 25.0).abs() < 1e-9);
+        // Every point is 100 cm from the centre (0, 100).
+        for k in 0..=10 {
+            let p = t.pose_at(t.end_s() * k as f64 / 10.0);
+            assert!((p.x_cm.hypot(p.y_cm - 100.0) - 100.0).abs() < 1e-9);
+        }
+        // A right turn mirrors it.
+        let mut r = Trajectory::new(Pose2::new(0.0, 0.0, 0.0));
+        r.arc(-PI, 50.0, 25.0);
+        let e = r.end_pose();
+        assert!(
+            e.x_cm.abs() < 1e-9 && (e.y_cm + 100.0).abs() < 1e-9,
+            "{e:?}"
         );
     }
 
