@@ -107,7 +107,8 @@ pub(super) fn parse(reader: impl BufRead, path: &Path) -> Result<MapFile> {
         break (text.to_owned(), w as usize, h as usize);
     };
     let expected = width * height;
-    let mut values = Vec::with_capacity(expected);
+    // Memory follows the values actually present, not what the size line promises.
+    let mut values = Vec::with_capacity(expected.min(1 << 20));
     while let Some(text) = lines.next_line()? {
         for token in text.split_ascii_whitespace() {
             let column = Some(token.as_ptr() as usize - text.as_ptr() as usize + 1);
