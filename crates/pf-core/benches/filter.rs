@@ -1,2 +1,359 @@
-//! Placeholder: the benchmark lands in a following commit.
-fn main() {}
+//! pf-core benchmark on the Wean Hall data: `cargo bench -p pf-core --bench filter`.
+//!
+//! Prints one table: range-table build / serialise / load times and memory,
+//! sensor-update throughput in particle-beam evaluations per second (10,000
+//! particles, 90 and 180 beams, a real scan from `robotdata1.log`, on a
+//! uniform "global localization" cloud and on a converged "tracking" cloud),
+//! motion and resampling time per step, each for 1 thread and for all
+//! threads, and a localization check replaying log 1 with the default
+//! parameters. Data: `$WEAN_DATA_DIR`, else `../shared/data/wean` beside the
+//! workspace; skipped with a message when missing. The map and log are
+//! parsed here by hand (pf-core reads no files).
+
+use pf_core::sensor::ScanLikelihood;
+use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const PARTICLES: usize = 10_000;
+
+fn main() {
+    let Some(dir) = data_dir() else { return };
+    let grid = Arc::new(load_map(&dir.join("wean.dat")));
+    let log = load_log(&dir.join("robotdata1.log"));
+    let scans = log.iter().filter(|e| matches!(e, Event::Laser(..))).count();
+    let all = rayon::current_num_threads();
+    println!(
+        "pf-core bench: Wean map {}x{} @ {} cm, robotdata1.log with {scans} scans",
+        grid.width(),
+        grid.height(),
+        grid.resolution_cm()
+    );
+    println!("rayon threads available: {all}; {PARTICLES} particles unless noted\n");
+    println!("{:<58} {:>8} {:>16}", "measurement", "threads", "value");
+
+    let params = Params::default();
+    let cfg = RangeTableConfig::from_params(&params);
+    // Range table.
+    for threads in thread_counts(all) {
+        let (t, table) = pool(threads, || time(|| RangeTable::build(&grid, &cfg)));
+        row(
+            &format!(
+                "table build (first build on this pool, {} cells)",
+                table.covered_cells()
+            ),
+            threads,
+            secs(t),
+        );
+    }
+    let table = Arc::new(RangeTable::build(&grid, &cfg));
+    row(
+        "table memory",
+        0,
+        format!("{:.1} MB", table.memory_bytes() as f64 / 1e6),
+    );
+    let (t, bytes) = time(|| table.to_bytes());
+    row(
+        &format!("table to_bytes ({:.1} MB)", bytes.len() as f64 / 1e6),
+        1,
+        secs(t),
+    );
+    let t = best_of(5, || {
+        let loaded = RangeTable::from_bytes(&bytes, table.key());
+        assert!(loaded.is_ok());
+    });
+    row(
+        "table from_bytes (checksum + decode), best of 5",
+        1,
+        secs(t),
+    );
+
+    // A converged particle cloud: replay the log once with the default parameters.
+    let run = localize(&params, &grid, &table, &log, 1);
+    let scan = run.last_scan.clone();
+
+    // Sensor kernel: ScanLikelihood::prepare + evaluate over all particles.
+    let uniform =
+        ParticleFilter::new(&params, grid.clone(), table.clone(), 7).expect("valid params");
+    for (cloud, name) in [(&uniform, "uniform"), (&run.filter, "converged")] {
+        let v = cloud.particles();
+        let (x, y, th) = (v.x_cm.to_vec(), v.y_cm.to_vec(), v.theta_rad.to_vec());
+        for subsample in [2, 1] {
+            let sp = pf_core::SensorParams {
+                beam_subsample: subsample,
+                ..params.sensor.clone()
+            };
+            let mut lik = ScanLikelihood::new(&sp);
+            let mut out = vec![0.0; x.len()];
+            for threads in thread_counts(all) {
+                let t = pool(threads, || {
+                    best_of(30, || {
+                        lik.prepare(&table, &scan);
+                        lik.evaluate(&table, &x, &y, &th, &mut out);
+                    })
+                });
+                let evals = (x.len() * lik.beams()) as f64;
+                row(
+                    &format!(
+                        "sensor kernel, {name} cloud, {} beams ({} own rows)",
+                        lik.beams(),
+                        lik.custom_rows()
+                    ),
+                    threads,
+                    format!("{:.0} M evals/s", evals / t.as_secs_f64() / 1e6),
+                );
+            }
+        }
+    }
+
+    // Full filter steps on the converged cloud.
+    for threads in thread_counts(all) {
+        let mut no_resample = params.clone();
+        no_resample.filter.resample_ess_fraction = 0.0;
+        for (p, what) in [
+            (&no_resample, "update, 90 beams, no resampling"),
+            (&params, "update, 90 beams + resampling"),
+        ] {
+            let mut pf = clone_cloud(&run.filter, p, &grid, &table);
+            let t = pool(threads, || {
+                best_of(30, || {
+                    let _ = pf.update(&scan);
+                })
+            });
+            row(
+                &format!("filter {what} (per step)"),
+                threads,
+                format!(
+                    "{} = {:.0} M evals/s",
+                    ms(t),
+                    (PARTICLES * 90) as f64 / t.as_secs_f64() / 1e6
+                ),
+            );
+        }
+        let mut pf = clone_cloud(&run.filter, &params, &grid, &table);
+        let (a, b) = (Pose2::new(0.0, 0.0, 0.0), Pose2::new(4.0, 1.0, 0.02));
+        let t = pool(threads, || best_of(50, || pf.predict(a, b)));
+        row("filter predict (motion model) per step", threads, ms(t));
+        let t = pool(threads, || best_of(50, || pf.resample_now()));
+        row(
+            "filter resample_now (low variance) per step",
+            threads,
+            ms(t),
+        );
+    }
+
+    println!("\nlocalization check, robotdata1.log, default parameters (global init, seed 1):");
+    report_run(&run);
+    let mut per_cm = params.clone();
+    per_cm.sensor.lambda_short_per_m = 1500.0;
+    println!("same with lambda_short = 15 per cm (lambda_short_per_m = 1500):");
+    report_run(&localize(&per_cm, &grid, &table, &log, 1));
+    if let Some(kb) = peak_rss_kb() {
+        println!(
+            "\npeak RSS of this bench process: {:.0} MB",
+            kb as f64 / 1e3
+        );
+    }
+}
+
+struct Run {
+    filter: ParticleFilter,
+    last_scan: Vec<f32>,
+    seconds: f64,
+    updates: usize,
+    agreement: Vec<f64>,
+    final_std: [f64; 3],
+}
+
+/// Replays the log: predict on every odometry change, update on every scan.
+fn localize(
+    params: &Params,
+    grid: &Arc<OccupancyGrid>,
+    table: &Arc<RangeTable>,
+    log: &[Event],
+    seed: u64,
+) -> Run {
+    let mut pf =
+        ParticleFilter::new(params, grid.clone(), table.clone(), seed).expect("valid params");
+    let mut prev: Option<Pose2> = None;
+    let mut last_scan = Vec::new();
+    let mut agreement = Vec::new();
+    let start = Instant::now();
+    for e in log {
+        let (odom, ranges) = match e {
+            Event::Odometry(p) => (*p, None),
+            Event::Laser(p, r) => (*p, Some(r)),
+        };
+        if let Some(pr) = prev {
+            pf.predict(pr, odom);
+        }
+        prev = Some(odom);
+        if let Some(r) = ranges {
+            pf.update(r);
+            last_scan.clone_from(r);
+            agreement.push(pf.beam_agreement(pf.estimate().mean, r, 20.0));
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let c = pf.estimate().cov;
+    Run {
+        updates: agreement.len(),
+        final_std: [c[0][0].sqrt(), c[1][1].sqrt(), c[2][2].sqrt()],
+        filter: pf,
+        last_scan,
+        seconds,
+        agreement,
+    }
+}
+
+fn report_run(r: &Run) {
+    let n = r.agreement.len();
+    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len().max(1) as f64;
+    let est = r.filter.estimate();
+    println!(
+        "  {} updates in {:.2} s ({:.1} ms per scan incl. estimate + agreement); final mean ({:.0} cm, {:.0} cm, {:.1} deg), std ({:.1} cm, {:.1} cm, {:.2} deg)",
+        r.updates,
+        r.seconds,
+        r.seconds * 1e3 / r.updates.max(1) as f64,
+        est.mean.x_cm,
+        est.mean.y_cm,
+        est.mean.theta_rad.to_degrees(),
+        r.final_std[0],
+        r.final_std[1],
+        r.final_std[2].to_degrees()
+    );
+    println!(
+        "  beams within 20 cm of the map's prediction at the mean pose: first 10% of scans {:.0}%, last 50% {:.0}%, last 10 scans {:.0}%",
+        100.0 * mean(&r.agreement[..n / 10]),
+        100.0 * mean(&r.agreement[n / 2..]),
+        100.0 * mean(&r.agreement[n.saturating_sub(10)..])
+    );
+}
+
+/// A filter with the same particles as `src` (weights reset) under `params`.
+fn clone_cloud(
+    src: &ParticleFilter,
+    params: &Params,
+    grid: &Arc<OccupancyGrid>,
+    table: &Arc<RangeTable>,
+) -> ParticleFilter {
+    let mut pf = ParticleFilter::new(params, grid.clone(), table.clone(), 3).expect("valid params");
+    let v = src.particles();
+    pf.set_poses(v.x_cm, v.y_cm, v.theta_rad)
+        .expect("same particle count");
+    pf
+}
+
+enum Event {
+    Odometry(Pose2),
+    Laser(Pose2, Vec<f32>),
+}
+
+fn data_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("WEAN_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/wean"));
+    if dir.join("wean.dat").is_file() && dir.join("robotdata1.log").is_file() {
+        Some(dir)
+    } else {
+        println!(
+            "skipping pf-core bench: no wean.dat / robotdata1.log in {} (set WEAN_DATA_DIR)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// `wean.dat`: header lines, `global_map[0]: W H`, then H lines of W values
+/// (P(free), -1 unknown); line = y index, column = x index.
+fn load_map(path: &Path) -> OccupancyGrid {
+    let text = std::fs::read_to_string(path).expect("read wean.dat");
+    let mut lines = text.lines();
+    let (mut w, mut h, mut res) = (0usize, 0usize, 10.0f64);
+    for line in lines.by_ref() {
+        if let Some(v) = line.strip_prefix("robot_specifications->resolution") {
+            res = v.trim().parse().expect("resolution");
+        }
+        if let Some(v) = line.strip_prefix("global_map[0]:") {
+            let mut it = v
+                .split_whitespace()
+                .map(|s| s.parse::<usize>().expect("map size"));
+            (w, h) = (it.next().expect("width"), it.next().expect("height"));
+            break;
+        }
+    }
+    let free: Vec<f32> = lines
+        .flat_map(str::split_whitespace)
+        .map(|s| s.parse().expect("map value"))
+        .collect();
+    assert_eq!(free.len(), w * h, "map values");
+    OccupancyGrid::from_free_probability(w, h, res, &free).expect("valid map")
+}
+
+fn load_log(path: &Path) -> Vec<Event> {
+    let text = std::fs::read_to_string(path).expect("read log");
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let num = |i: usize| f[i].parse::<f64>().expect("number");
+        match f.first() {
+            Some(&"O") if f.len() >= 5 => {
+                out.push(Event::Odometry(Pose2::new(num(1), num(2), num(3))))
+            }
+            Some(&"L") if f.len() >= 188 => {
+                let ranges = (7..187).map(|i| num(i) as f32).collect();
+                out.push(Event::Laser(Pose2::new(num(1), num(2), num(3)), ranges));
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+fn thread_counts(all: usize) -> Vec<usize> {
+    if all > 1 { vec![1, all] } else { vec![1] }
+}
+
+fn pool<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+        .install(f)
+}
+
+fn time<R>(f: impl FnOnce() -> R) -> (Duration, R) {
+    let t = Instant::now();
+    let r = f();
+    (t.elapsed(), r)
+}
+
+fn best_of(n: usize, mut f: impl FnMut()) -> Duration {
+    f(); // warm-up
+    (0..n).map(|_| time(&mut f).0).min().unwrap_or_default()
+}
+
+fn row(what: &str, threads: usize, value: impl std::fmt::Display) {
+    let th = if threads == 0 {
+        "-".to_string()
+    } else {
+        threads.to_string()
+    };
+    println!("{what:<58} {th:>8} {value:>16}");
+}
+
+fn secs(d: Duration) -> String {
+    format!("{:.3} s", d.as_secs_f64())
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.3} ms", d.as_secs_f64() * 1e3)
+}
+
+fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+}

@@ -41,10 +41,13 @@ pub struct UpdateReport {
     pub mean_log_likelihood: f64,
     /// Whether the particles were resampled.
     pub resampled: bool,
+    /// The scan was not used because the robot had not moved enough since
+    /// the last used scan (`filter.update_min_*`); nothing changed.
+    pub skipped: bool,
 }
 
 /// Monte Carlo Localization on one map.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct ParticleFilter {
     params: Params,
     grid: Arc<OccupancyGrid>,
@@ -57,6 +60,10 @@ pub struct ParticleFilter {
     indices: Vec<usize>,
     free_cells: Vec<u32>,
     scan: ScanLikelihood,
+    /// Odometry motion since the last applied update: (|translation| cm, |rotation| rad).
+    moved: (f64, f64),
+    /// No scan applied since the last initialisation.
+    fresh: bool,
 }
 
 impl ParticleFilter {
@@ -101,6 +108,8 @@ impl ParticleFilter {
             indices: vec![0; n],
             free_cells,
             scan: ScanLikelihood::new(&params.sensor),
+            moved: (0.0, 0.0),
+            fresh: true,
         };
         pf.init_uniform_free();
         Ok(pf)
@@ -120,6 +129,7 @@ impl ParticleFilter {
             &mut p.theta_rad,
         );
         p.set_uniform_weights();
+        self.fresh = true;
     }
 
     /// Re-initialises from a Gaussian about `mean` with covariance `cov` over
@@ -138,6 +148,36 @@ impl ParticleFilter {
             &mut p.theta_rad,
         );
         p.set_uniform_weights();
+        self.fresh = true;
+    }
+
+    /// Replaces the particle poses (weights become uniform), e.g. to restore
+    /// a saved state. The slices must have [`ParticleFilter::len`] elements.
+    pub fn set_poses(
+        &mut self,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+    ) -> Result<(), ParamError> {
+        let n = self.len();
+        if x_cm.len() != n || y_cm.len() != n || theta_rad.len() != n {
+            return Err(ParamError::new(
+                "filter.particles",
+                format!(
+                    "{n} particles, got {} / {} / {} poses",
+                    x_cm.len(),
+                    y_cm.len(),
+                    theta_rad.len()
+                ),
+            ));
+        }
+        let p = &mut self.particles;
+        p.x_cm.copy_from_slice(x_cm);
+        p.y_cm.copy_from_slice(y_cm);
+        p.theta_rad.copy_from_slice(theta_rad);
+        p.set_uniform_weights();
+        self.fresh = true;
+        Ok(())
     }
 
     /// Motion update: `sample_motion_model_odometry` on every particle for
@@ -148,6 +188,9 @@ impl ParticleFilter {
         if step.is_still() {
             return;
         }
+        let d = step.delta;
+        self.moved.0 += d.trans_cm.abs();
+        self.moved.1 += d.rot1_rad.abs() + d.rot2_rad.abs();
         let seed = self.seed;
         let p = &mut self.particles;
         init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
@@ -160,20 +203,26 @@ impl ParticleFilter {
     /// `-90 deg + i * 180 deg / len` from the laser heading; 180 beams in the
     /// Wean logs): weights, normalisation, then low-variance resampling if
     /// `ESS < resample_ess_fraction * N` (always when the fraction is 1).
+    ///
+    /// The scan is skipped (nothing changes, `skipped` is set) if the robot
+    /// has not moved enough since the last used scan, see
+    /// [`crate::FilterParams::update_min_translation_cm`], or if it has no
+    /// usable beam.
     pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
+        let f = &self.params.filter;
+        let moved =
+            self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
+        if !(self.fresh || moved) {
+            return self.skipped_report();
+        }
         self.scan.prepare(&self.table, ranges_cm);
         let n = self.particles.len();
         if self.scan.beams() == 0 {
-            let ess = effective_sample_size(&self.particles.weight);
-            let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
-            return UpdateReport {
-                ess,
-                max_weight,
-                mean_log_likelihood: 0.0,
-                resampled: false,
-            };
+            return self.skipped_report();
         }
+        self.fresh = false;
+        self.moved = (0.0, 0.0);
         let p = &mut self.particles;
         self.scan.evaluate(
             &self.table,
@@ -221,7 +270,26 @@ impl ParticleFilter {
             max_weight,
             mean_log_likelihood,
             resampled,
+            skipped: false,
         }
+    }
+
+    fn skipped_report(&self) -> UpdateReport {
+        let ess = effective_sample_size(&self.particles.weight);
+        let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
+        UpdateReport {
+            ess,
+            max_weight,
+            mean_log_likelihood: 0.0,
+            resampled: false,
+            skipped: true,
+        }
+    }
+
+    /// Resamples now (low-variance), whatever the ESS; advances the step.
+    pub fn resample_now(&mut self) {
+        let s = self.next_step();
+        self.resample(s);
     }
 
     /// Low-variance resampling into the scratch set, then swap.

@@ -128,6 +128,18 @@ pub struct FilterParams {
     /// `1.0` (the default) means **every** sensor update, as the report does;
     /// `0.0` never resamples. Range `[0, 1]`.
     pub resample_ess_fraction: f64,
+    /// A sensor update is skipped (reported as `skipped`) unless the odometry
+    /// moved more than this distance, cm, or turned more than
+    /// `update_min_rotation_rad`, since the last applied update; the first scan
+    /// after initialisation is always used. ROS amcl's `update_min_d`.
+    /// Default 0: only scans taken while the robot stands exactly still are
+    /// skipped. Re-weighting with the same scan of the same place over and
+    /// over counts one piece of evidence many times and, with resampling
+    /// every scan, wipes out the particle diversity (the Wean logs start with
+    /// 1-27 identical stationary scans).
+    pub update_min_translation_cm: f64,
+    /// See `update_min_translation_cm`; rad. ROS amcl's `update_min_a`. Default 0.
+    pub update_min_rotation_rad: f64,
 }
 
 impl Default for FilterParams {
@@ -135,6 +147,8 @@ impl Default for FilterParams {
         Self {
             particles: 10_000,
             resample_ess_fraction: 1.0,
+            update_min_translation_cm: 0.0,
+            update_min_rotation_rad: 0.0,
         }
     }
 }

@@ -13,6 +13,10 @@
 //! as free would predict max-range readings the laser never reports. A ray
 //! that starts in a blocking cell has range 0.
 
+mod fast;
+
+pub(crate) use fast::BlockMask;
+
 use crate::map::OccupancyGrid;
 
 /// Range (cm) from `(x_cm, y_cm)` along `theta_rad` to the first blocking
@@ -34,42 +38,6 @@ pub fn cast_ray(
         max_range_cm,
         |ix, iy| grid.is_cell_blocking(ix, iy, obstacle_threshold),
     )
-}
-
-/// Blocking mask of a grid, for casting many rays (the table build).
-#[derive(Debug, Clone)]
-pub(crate) struct BlockMask {
-    size: [usize; 2],
-    resolution_cm: f64,
-    blocked: Vec<bool>,
-}
-
-impl BlockMask {
-    pub(crate) fn new(grid: &OccupancyGrid, obstacle_threshold: f64) -> Self {
-        let blocked = grid
-            .occupancy()
-            .iter()
-            .map(|&o| o < 0.0 || f64::from(o) >= obstacle_threshold)
-            .collect();
-        Self {
-            size: [grid.width(), grid.height()],
-            resolution_cm: grid.resolution_cm(),
-            blocked,
-        }
-    }
-
-    /// Same result as [`cast_ray`] on the grid the mask was made from.
-    pub(crate) fn cast(&self, x_cm: f64, y_cm: f64, theta_rad: f64, max_range_cm: f64) -> f64 {
-        let w = self.size[0];
-        traverse(
-            self.size,
-            self.resolution_cm,
-            [x_cm, y_cm],
-            theta_rad,
-            max_range_cm,
-            |ix, iy| self.blocked[iy * w + ix],
-        )
-    }
 }
 
 /// The traversal. `blocked` is only called for cells inside `size`.
@@ -157,7 +125,7 @@ mod tests {
 
     /// 100 x 100 cells of 10 cm, walls on the outer ring of cells: the free
     /// interior is x, y in [10, 990) cm.
-    fn box_map() -> OccupancyGrid {
+    pub(crate) fn box_map() -> OccupancyGrid {
         let n = 100;
         let mut occ = vec![0.0f32; n * n];
         for i in 0..n {
@@ -271,19 +239,5 @@ mod tests {
         // From below the diagonal, heading up-left across it: must stop at the wall.
         let r = cast_ray(&g, 205.0, 55.0, 3.0 * PI / 4.0, 8183.0, 0.5);
         assert!(r < 120.0, "{r}");
-    }
-
-    #[test]
-    fn mask_matches_grid() {
-        let g = box_map();
-        let m = BlockMask::new(&g, 0.5);
-        for k in 0..100 {
-            let th = k as f64 * 0.0731;
-            let (x, y) = (20.0 + k as f64 * 9.3, 990.0 - k as f64 * 7.7);
-            assert_eq!(
-                m.cast(x, y, th, 8183.0),
-                cast_ray(&g, x, y, th, 8183.0, 0.5)
-            );
-        }
     }
 }

@@ -6,12 +6,26 @@
 //!
 //! ```text
 //! p(z | e) = z_hit*p_hit + z_short*p_short + z_max*p_max + z_rand*p_rand
-//! p_hit   = exp(-(z - e)^2 / (2 sigma_hit^2))            0 <= z <= max_range (normaliser taken as 1)
-//! p_short = eta * lambda * exp(-lambda z),               0 <= z <= e,
-//!           eta = 1 / (1 - exp(-lambda e))                (truncated-exponential normaliser; 0 if e = 0)
-//! p_max   = 1                                            z >= max_range
-//! p_rand  = 1 / max_range                                0 <= z < max_range
+//! p_hit   = eta_hit * N(z; e, sigma_hit^2),   0 <= z <= max_range,  eta_hit taken as 1
+//! p_short = eta * lambda * exp(-lambda z),    0 <= z <= e,  eta = 1 / (1 - exp(-lambda e))
+//! p_max   = 1,                                z >= max_range
+//! p_rand  = 1 / max_range,                    0 <= z < max_range
 //! ```
+//!
+//! **Which normaliser is 1.** In Table 6.1 / eq. (6.4-6.6) `p_hit = eta N(z; e,
+//! sigma^2)` where `N` is the Gaussian *density* (with its `1/sqrt(2 pi
+//! sigma^2)`) and `eta` renormalises it over `[0, max_range]`; likewise
+//! `p_short` has its own `eta`. "p_hit with its normaliser taken as 1" is read
+//! as `eta_hit = 1`: the truncation correction is dropped (it is below
+//! 1.0014 for expected ranges at least 3 sigma inside `[0, max_range]`), the
+//! density keeps `1/sqrt(2 pi sigma^2)`. Only this reading makes the report's
+//! Table 1 weights balanced: with sigma 100 cm the hit peak is
+//! `15 * 0.00399 = 0.060` per cm against the random floor
+//! `500 / 8183 = 0.061` per cm, all components being densities in 1/cm
+//! (hence lambda_short in 1/cm inside the maths). Dropping the
+//! `1/sqrt(2 pi sigma^2)` as well would make a perfect hit worth
+//! `ln(15.06 / 0.061) = 5.5` nats per beam instead of `ln 2 = 0.7`, i.e. a
+//! 90-beam scan would separate particles by up to ~500 nats instead of ~60.
 //!
 //! The mixture weights are the report's unnormalised `z_*`. A scan's
 //! log-likelihood is `sum_beams ln p(z_i | e_i)` over every
@@ -87,12 +101,7 @@ impl BeamModel {
         let z = z_cm.min(self.max_range_cm);
         let e = expected_cm;
         let inside = (0.0..=self.max_range_cm).contains(&z);
-        let p_hit = if inside {
-            let d = z - e;
-            (-(d * d) / (2.0 * self.sigma_hit_cm * self.sigma_hit_cm)).exp()
-        } else {
-            0.0
-        };
+        let p_hit = if inside { self.hit_density(z - e) } else { 0.0 };
         let l = self.lambda_short_per_cm;
         let p_short = if z >= 0.0 && z <= e && e > 0.0 {
             l * (-l * z).exp() / (1.0 - (-l * e).exp())
@@ -106,6 +115,14 @@ impl BeamModel {
             0.0
         };
         self.z_hit * p_hit + self.z_short * p_short + self.z_max * p_max + self.z_rand * p_rand
+    }
+
+    /// The hit Gaussian density `N(d; 0, sigma_hit^2)` at `d = z - e`, per cm
+    /// (the truncation normaliser `eta` taken as 1).
+    #[inline]
+    pub fn hit_density(&self, d_cm: f64) -> f64 {
+        let s = self.sigma_hit_cm;
+        (-(d_cm * d_cm) / (2.0 * s * s)).exp() / (s * (2.0 * PI).sqrt())
     }
 
     /// `max(ln p(z | e), LOG_P_MIN)`.
@@ -164,22 +181,23 @@ mod tests {
     fn components() {
         let m = model();
         let floor = 500.0 / 8183.0;
-        // Far from the expected range: only the random component.
+        let hit = |d: f64| 15.0 * (-(d * d) / 20000.0).exp() / (100.0 * (2.0 * PI).sqrt());
+        let short = |z: f64, e: f64| 2.0 * 0.15 * (-0.15 * z).exp() / (1.0 - (-0.15 * e).exp());
+        // Far from the expected range: only the random component (+ a 1e-107 hit tail).
         assert!((m.probability(7000.0, 100.0) - floor).abs() < 1e-12);
-        // On the expected range, far from 0: hit (normaliser 1) + rand + a negligible short part.
-        let short = 2.0 * 0.15 * (-0.15f64 * 500.0).exp() / (1.0 - (-0.15f64 * 500.0).exp());
-        assert!((m.probability(500.0, 500.0) - (15.0 + floor + short)).abs() < 1e-12);
-        // Max reading: max component, no rand; hit if the map also says max.
-        assert!((m.probability(8183.0, 300.0) - 1.5).abs() < 1e-12);
+        // On the expected range: hit (Gaussian density, eta = 1) + rand + short.
         assert!(
-            (m.probability(9000.0, 8183.0) - (15.0 + 1.5 + 2.0 * 0.15 * (-0.15f64 * 8183.0).exp()))
-                .abs()
-                < 1e-12
+            (m.probability(500.0, 500.0) - (hit(0.0) + floor + short(500.0, 500.0))).abs() < 1e-15
         );
-        // Short component with its normaliser.
-        let want_short = 2.0 * 0.15 * (-0.15f64 * 3.0).exp() / (1.0 - (-0.15f64 * 200.0).exp());
-        let hit = 15.0 * (-(197.0f64 * 197.0) / 20000.0).exp();
-        assert!((m.probability(3.0, 200.0) - (want_short + hit + floor)).abs() < 1e-12);
+        assert!((hit(0.0) - 0.0598413).abs() < 1e-6, "15 / (100 sqrt(2 pi))");
+        // Max reading: max component, no rand; hit and short too if the map says max.
+        assert!((m.probability(8183.0, 300.0) - 1.5).abs() < 1e-12);
+        let want = hit(0.0) + 1.5 + short(8183.0, 8183.0);
+        assert!((m.probability(9000.0, 8183.0) - want).abs() < 1e-15);
+        // A short reading: truncated exponential with its normaliser.
+        assert!(
+            (m.probability(3.0, 200.0) - (short(3.0, 200.0) + hit(197.0) + floor)).abs() < 1e-15
+        );
         assert!(m.outside_log_p() < floor.ln() - 6.9);
     }
 

@@ -38,6 +38,8 @@ const CHUNK: usize = 256;
 
 #[derive(Clone, Copy, Debug)]
 struct Beam {
+    /// Beam angle in whole bins, in `[0, bins)` (used when all beams are aligned).
+    bin_step: u32,
     /// Beam angle in bins, + 1/2 (rounding) + bins (keeps the sum positive).
     bin_offset: f64,
     base: u32,
@@ -62,6 +64,8 @@ pub struct ScanLikelihood {
     stride: usize,
     // Per scan:
     bins: usize,
+    /// Every beam angle is a whole number of heading bins.
+    aligned: bool,
     ranges: Vec<f32>,
     beams: Vec<Beam>,
     custom: Vec<(f64, i32, i32)>,
@@ -79,7 +83,7 @@ impl ScanLikelihood {
             if floor <= 0.0 {
                 return e_max + 1;
             }
-            let ratio = m.z_hit / (TAIL_EPS * floor);
+            let ratio = m.z_hit * m.hit_density(0.0) / (TAIL_EPS * floor);
             let w = if ratio <= 1.0 {
                 1.0
             } else {
@@ -108,7 +112,7 @@ impl ScanLikelihood {
         // Generic row: k = e - (z - W), i.e. z - e = W - k.
         for k in 0..=2 * w {
             let d = f64::from(w - k);
-            let p = m.z_hit * (-(d * d) / (2.0 * m.sigma_hit_cm * m.sigma_hit_cm)).exp() + floor;
+            let p = m.z_hit * m.hit_density(d) + floor;
             lut.push(p.ln().max(LOG_P_MIN) as f32);
         }
         // Max row: z = max range, e in [lo, e_max].
@@ -131,6 +135,7 @@ impl ScanLikelihood {
             fixed_len,
             stride,
             bins: 0,
+            aligned: false,
             ranges: Vec::new(),
             beams: Vec::new(),
             custom: Vec::new(),
@@ -177,12 +182,17 @@ impl ScanLikelihood {
         let n = ranges_cm.len();
         let per_bin = bins as f64 / TAU;
         let w = self.window_cm;
+        let mut aligned = true;
         for i in (0..n).step_by(self.subsample) {
             if !usable(ranges_cm[i]) {
                 continue;
             }
             let z = f64::from(ranges_cm[i]).min(m.max_range_cm);
-            let bin_offset = beam_angle_rad(i, n) * per_bin + 0.5 + bins as f64;
+            let in_bins = beam_angle_rad(i, n) * per_bin;
+            let bin_offset = in_bins + 0.5 + bins as f64;
+            let whole = in_bins.round();
+            aligned &= (in_bins - whole).abs() < 1e-9;
+            let bin_step = (whole as i64).rem_euclid(bins as i64) as u32;
             let (base, lo, last) = if z >= m.max_range_cm {
                 self.max_row
             } else if z.fract() == 0.0 && z >= self.generic_min_cm {
@@ -200,11 +210,13 @@ impl ScanLikelihood {
             };
             self.beams.push(Beam {
                 bin_offset,
+                bin_step,
                 base,
                 lo,
                 last,
             });
         }
+        self.aligned = aligned;
         self.outside_total = self.beams.len() as f64 * m.outside_log_p();
         let stride = self.stride;
         self.lut
@@ -238,23 +250,45 @@ impl ScanLikelihood {
         };
         let row = table.row(r);
         let phi = theta_rad * (bins as f64 / TAU);
-        let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
         let lut = &self.lut[..];
-        let mut sum = 0.0f64;
-        for b in &self.beams {
-            // phi + offset is in [bins/2, 2.5 bins + 1]: positive, so `as` floors.
-            let mut k = (phi + b.bin_offset) as usize;
-            if k >= bins {
-                k -= bins;
-            }
-            if k >= bins {
-                k -= bins;
-            }
+        let value = |b: &Beam, k: usize| {
             let e = i32::from(row[k]);
             let idx = (e - b.lo).clamp(0, b.last) as usize;
-            sum += f64::from(lut[b.base as usize + idx]);
+            f64::from(lut[b.base as usize + idx])
+        };
+        if self.aligned {
+            // Beams sit on bin centres: bin = nearest bin of the heading + a
+            // whole number of bins. Four sums break the add latency chain.
+            let b0 = ((phi + 0.5).floor() as i64).rem_euclid(bins as i64) as usize;
+            let bin = |b: &Beam| {
+                let k = b0 + b.bin_step as usize;
+                if k >= bins { k - bins } else { k }
+            };
+            let mut acc = [0.0f64; 4];
+            let mut quads = self.beams.chunks_exact(4);
+            for q in &mut quads {
+                for (a, b) in acc.iter_mut().zip(q) {
+                    *a += value(b, bin(b));
+                }
+            }
+            let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+            for b in quads.remainder() {
+                sum += value(b, bin(b));
+            }
+            sum
+        } else {
+            let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
+            let mut sum = 0.0f64;
+            for b in &self.beams {
+                // phi + offset is in [0.75 bins, 2.25 bins + 1.5]: positive, so `as` floors.
+                let mut k = (phi + b.bin_offset) as usize;
+                while k >= bins {
+                    k -= bins;
+                }
+                sum += value(b, k);
+            }
+            sum
         }
-        sum
     }
 
     /// Log-likelihoods of all particles (parallel over particles; each value
@@ -379,6 +413,15 @@ mod tests {
         fn fast_matches_reference_default_params(
             ranges in prop::collection::vec(reading(), 1..200), poses in poses(), sub in 1usize..4,
         ) {
+            let p = SensorParams { beam_subsample: sub, ..Default::default() };
+            check(&p, &ranges, &poses)?;
+        }
+
+        #[test]
+        fn fast_matches_reference_full_scans(
+            ranges in prop::collection::vec(reading(), 180), poses in poses(), sub in 1usize..4,
+        ) {
+            // 180 beams: 1-degree beams on the 1-degree bins (the aligned path).
             let p = SensorParams { beam_subsample: sub, ..Default::default() };
             check(&p, &ranges, &poses)?;
         }
