@@ -207,6 +207,14 @@ fn the_gzip_log_converts_to_the_same_text() {
     let back = dir.path().join("r1.log");
     assert_eq!(export(&mcap, &back, None).unwrap().verified, Some(true));
     assert!(std::fs::read(&back).unwrap() == plain);
+    // And back to gzip when the output name says so.
+    let back_gz = dir.path().join("r1.log.gz");
+    assert_eq!(export(&mcap, &back_gz, None).unwrap().verified, Some(true));
+    let mut source = robotlog::Source::open(&back_gz).unwrap();
+    assert!(source.gzip);
+    let mut text = Vec::new();
+    std::io::Read::read_to_end(&mut source.reader, &mut text).unwrap();
+    assert!(text == plain);
     pf_tests::assert_mcap_check(&mcap, &CONVERTED_TOPICS[1..]);
 }
 

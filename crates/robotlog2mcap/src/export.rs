@@ -3,7 +3,7 @@
 use crate::error::{Error, Result};
 use crate::map_meta::{self, RebuiltMap};
 use crate::messages;
-use crate::output::{AtomicFile, check_outputs};
+use crate::output::{AtomicFile, Sink, check_outputs, is_gzip_name};
 use crate::progress::bytes_bar;
 use crate::provenance::{self, hex};
 use pf_msgs::custom::{RawLaser, RawOdometry};
@@ -66,54 +66,41 @@ pub fn export(options: &ExportOptions) -> Result<ExportReport> {
     let file_bytes = std::fs::metadata(input).map(|m| m.len()).unwrap_or(0);
     let bar = bytes_bar(file_bytes, options.progress);
     let mut log_file = AtomicFile::create(&options.output)?;
-    let mut hashing = Hashing {
-        inner: log_file.writer(),
-        sha: Sha256::new(),
+    let (records, text_sha256) = {
+        // Hash the text before any compression: the recorded hash is the text's.
+        let mut hashing = Hashing {
+            inner: Sink::new(log_file.writer(), is_gzip_name(&options.output)),
+            sha: Sha256::new(),
+        };
+        let mut writer = LogWriter::new(&mut hashing, &options.output);
+        let mut records = Records {
+            lines: 0,
+            lines_from_fields: 0,
+            grid: None,
+        };
+        while let Some(message) = reader.next() {
+            records.take(&message?, &mut writer, options)?;
+            if records.lines % 512 == 0 {
+                bar.set_position(reader.bytes_read());
+            }
+        }
+        if records.lines == 0 {
+            return Err(Error::content(
+                input,
+                "no /robotlog/odometry or /robotlog/laser messages (was it written by \
+                 robotlog2mcap?)",
+            ));
+        }
+        writer.finish(final_newline)?;
+        let Hashing { inner, sha } = hashing;
+        inner.finish().map_err(|e| Error::io(&options.output, e))?;
+        (records, hex(&sha.finalize()))
     };
-    let mut writer = LogWriter::new(&mut hashing, &options.output);
-    let (mut lines, mut lines_from_fields) = (0u64, 0u64);
-    let mut grid = None;
-    while let Some(message) = reader.next() {
-        let message = message?;
-        match (message.topic(), message.schema_name()) {
-            (topics::RAW_ODOMETRY, RawOdometry::SCHEMA_NAME) => {
-                let raw: RawOdometry = decode(&message, input)?;
-                let record = messages::odometry_record(&raw);
-                lines_from_fields +=
-                    write_record(&mut writer, &record, &raw.line, &message, input)?;
-                lines += 1;
-            }
-            (topics::RAW_LASER, RawLaser::SCHEMA_NAME) => {
-                let raw: RawLaser = decode(&message, input)?;
-                let record = messages::laser_record(&raw).ok_or_else(|| {
-                    bad_message(
-                        &message,
-                        input,
-                        format!("{} ranges, expected 180", raw.ranges_cm.len()),
-                    )
-                })?;
-                lines_from_fields +=
-                    write_record(&mut writer, &record, &raw.line, &message, input)?;
-                lines += 1;
-            }
-            (topics::MAP, Grid::SCHEMA_NAME) if options.map_out.is_some() && grid.is_none() => {
-                let g: Grid = decode(&message, input)?;
-                grid = Some(MapGrid::from_grid(&g)?);
-            }
-            _ => {}
-        }
-        if lines % 512 == 0 {
-            bar.set_position(reader.bytes_read());
-        }
-    }
-    if lines == 0 {
-        return Err(Error::content(
-            input,
-            "no /robotlog/odometry or /robotlog/laser messages (was it written by robotlog2mcap?)",
-        ));
-    }
-    writer.finish(final_newline)?;
-    let text_sha256 = hex(&hashing.sha.finalize());
+    let Records {
+        lines,
+        lines_from_fields,
+        grid,
+    } = records;
     let verified = source
         .and_then(|s| s.get(provenance::keys::TEXT_SHA256))
         .map(|want| *want == text_sha256);
@@ -151,6 +138,50 @@ pub fn export(options: &ExportOptions) -> Result<ExportReport> {
         verified,
         map,
     })
+}
+
+/// What the messages of the file have given so far.
+struct Records {
+    lines: u64,
+    lines_from_fields: u64,
+    grid: Option<MapGrid>,
+}
+
+impl Records {
+    /// Writes a raw record as a line; keeps the first `/map` grid when a map is wanted.
+    fn take<W: Write>(
+        &mut self,
+        message: &RawMessage,
+        writer: &mut LogWriter<W>,
+        options: &ExportOptions,
+    ) -> Result<()> {
+        let input = &options.input;
+        let (record, line) = match (message.topic(), message.schema_name()) {
+            (topics::RAW_ODOMETRY, RawOdometry::SCHEMA_NAME) => {
+                let raw: RawOdometry = decode(message, input)?;
+                (messages::odometry_record(&raw), raw.line)
+            }
+            (topics::RAW_LASER, RawLaser::SCHEMA_NAME) => {
+                let raw: RawLaser = decode(message, input)?;
+                let record = messages::laser_record(&raw).ok_or_else(|| {
+                    let what = format!("{} ranges, expected 180", raw.ranges_cm.len());
+                    bad_message(message, input, what)
+                })?;
+                (record, raw.line)
+            }
+            (topics::MAP, Grid::SCHEMA_NAME)
+                if options.map_out.is_some() && self.grid.is_none() =>
+            {
+                let grid: Grid = decode(message, input)?;
+                self.grid = Some(MapGrid::from_grid(&grid)?);
+                return Ok(());
+            }
+            _ => return Ok(()),
+        };
+        self.lines_from_fields += write_record(writer, &record, &line, message, input)?;
+        self.lines += 1;
+        Ok(())
+    }
 }
 
 /// Writes the record's original line when it is there and says the same as the fields;

@@ -2,6 +2,7 @@
 //! only when complete, never over an input.
 
 use crate::error::{Error, Result};
+use flate2::write::GzEncoder;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -91,6 +92,53 @@ impl Write for AtomicFile {
     }
 }
 
+/// Whether `path` names a gzip file (`.gz`), which text outputs are then compressed to.
+pub fn is_gzip_name(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+}
+
+/// Where text goes: straight into the file, or through gzip.
+#[derive(Debug)]
+pub enum Sink<W: Write> {
+    Plain(W),
+    Gzip(GzEncoder<W>),
+}
+
+impl<W: Write> Sink<W> {
+    pub fn new(inner: W, gzip: bool) -> Self {
+        if gzip {
+            Self::Gzip(GzEncoder::new(inner, flate2::Compression::default()))
+        } else {
+            Self::Plain(inner)
+        }
+    }
+
+    /// Writes the gzip trailer, if any, and flushes.
+    pub fn finish(self) -> std::io::Result<()> {
+        match self {
+            Self::Plain(mut w) => w.flush(),
+            Self::Gzip(gz) => gz.finish()?.flush(),
+        }
+    }
+}
+
+impl<W: Write> Write for Sink<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self {
+            Self::Plain(w) => w.write(buf),
+            Self::Gzip(w) => w.write(buf),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self {
+            Self::Plain(w) => w.flush(),
+            Self::Gzip(w) => w.flush(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +157,20 @@ mod tests {
         drop(g);
         assert_eq!(std::fs::read(&target).unwrap(), b"hello\n");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn gzip_sinks_compress() {
+        let mut sink = Sink::new(Vec::new(), is_gzip_name(Path::new("out.log.GZ")));
+        sink.write_all(b"O 1 2 3 4\n").unwrap();
+        let Sink::Gzip(gz) = sink else {
+            panic!("not gzip")
+        };
+        let bytes = gz.finish().unwrap();
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut flate2::read::GzDecoder::new(&bytes[..]), &mut text)
+            .unwrap();
+        assert_eq!(text, "O 1 2 3 4\n");
     }
 
     #[test]

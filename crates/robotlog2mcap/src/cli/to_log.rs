@@ -15,7 +15,8 @@ use std::process::ExitCode;
 pub struct Args {
     /// The MCAP file written by robotlog2mcap.
     pub input: PathBuf,
-    /// The robotlog file to write (through a temporary file, renamed when complete).
+    /// The robotlog file to write (gzip-compressed when it ends in `.gz`; through a temporary
+    /// file, renamed when complete).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Also rebuild the map file from /map.
