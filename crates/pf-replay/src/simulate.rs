@@ -47,8 +47,9 @@ pub use scenario::Scenario;
 
 /// Default of `--duration`, s.
 pub const DEFAULT_DURATION_S: f64 = 120.0;
-/// Longest run `--duration` accepts, s (a day).
-pub const MAX_DURATION_S: f64 = 86_400.0;
+/// Longest run `--duration` accepts, s (3 hours: the run is held in memory, about 2.5 kB
+/// per scan, before it is written).
+pub const MAX_DURATION_S: f64 = 10_800.0;
 
 /// Arguments of `pf-replay simulate`.
 #[derive(Debug, Clone, clap::Args)]
@@ -84,7 +85,7 @@ pub struct SimulateArgs {
     /// Real robotlog files to print the same statistics for, side by side (implies --stats).
     #[arg(long, value_name = "LOG")]
     pub compare: Vec<PathBuf>,
-    /// No summary line.
+    /// No progress bar and no summary line.
     #[arg(short, long)]
     pub quiet: bool,
 }
