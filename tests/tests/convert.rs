@@ -194,10 +194,11 @@ fn the_gzip_log_converts_to_the_same_text() {
     let out = pf_tests::output_dir("convert-gz");
     let gz = wean.join("robotdata1.log.gz");
     let mcap = out.join("robotdata1-gz.mcap");
-    let report = convert(&gz, None, &mcap).unwrap();
+    // With the map, so that every kept output has all six channels for the CI's mcap-check.
+    let report = convert(&gz, Some(&wean.join("wean.dat")), &mcap).unwrap();
     let plain = std::fs::read(wean.join("robotdata1.log")).unwrap();
     assert_eq!(report.text_bytes, plain.len() as u64);
-    assert_eq!(report.counts.get(topics::MAP), 0);
+    assert_eq!(report.counts.get(topics::MAP), 1);
     let source = metadata(&mcap, topics::META_SOURCE);
     let digest = FileDigest::of_file(&gz).unwrap();
     assert_eq!(source[keys::LOG_GZIP], "true");
@@ -215,7 +216,7 @@ fn the_gzip_log_converts_to_the_same_text() {
     let mut text = Vec::new();
     std::io::Read::read_to_end(&mut source.reader, &mut text).unwrap();
     assert!(text == plain);
-    pf_tests::assert_mcap_check(&mcap, &CONVERTED_TOPICS[1..]);
+    pf_tests::assert_mcap_check(&mcap, &CONVERTED_TOPICS);
 }
 
 #[test]

@@ -2,10 +2,12 @@
 //!
 //! Reports, per log, the median of several in-process runs of the library's `convert` (the
 //! same code path as the binary, including the fsync and rename of the output) in MB/s of
-//! log text, plus parse-only throughput for comparison, and the time to convert
-//! `robotdata2.log` with `wean.dat`. Reads the data from `WEAN_DATA_DIR` or
+//! log text, the CPU time per run, parse-only throughput for comparison, and the time to
+//! convert `robotdata2.log` with `wean.dat`. Reads the data from `WEAN_DATA_DIR` or
 //! `../shared/data/wean` beside the workspace; exits with a message when it is missing.
-//! Environment: `BENCH_RUNS` (default 7), `BENCH_COMPRESSION` (zstd, lz4, none).
+//! Wall time depends on what else the machine runs (the conversion uses two threads); the
+//! CPU time per run (from `/proc/self/stat`, Linux) much less so.
+//! Environment: `BENCH_RUNS` (default 15), `BENCH_COMPRESSION` (zstd, lz4, none).
 
 use robotlog::{LogReader, ReadOptions};
 use robotlog2mcap::{ConvertOptions, convert};
@@ -25,17 +27,42 @@ fn median(mut v: Vec<Duration>) -> Duration {
     v[v.len() / 2]
 }
 
-fn time_runs(runs: usize, mut f: impl FnMut()) -> Duration {
+/// CPU time (user + system, all threads) of this process so far, from `/proc/self/stat`
+/// (Linux; `None` elsewhere). Clock ticks are 10 ms: only sums over many runs mean much.
+fn cpu_time() -> Option<Duration> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // After the parenthesised command name, utime and stime are the 12th and 13th fields.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let utime: u64 = fields.get(11)?.parse().ok()?;
+    let stime: u64 = fields.get(12)?.parse().ok()?;
+    Some(Duration::from_millis((utime + stime) * 10))
+}
+
+/// Median wall time of `runs` runs after one warm-up, and the mean CPU time per run.
+fn time_runs(runs: usize, mut f: impl FnMut()) -> (Duration, Option<Duration>) {
     f(); // warm the page cache and the allocator
-    median(
-        (0..runs)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed()
-            })
-            .collect(),
-    )
+    let cpu_before = cpu_time();
+    let walls = (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed()
+        })
+        .collect();
+    let cpu = cpu_before
+        .zip(cpu_time())
+        .map(|(a, b)| (b - a) / runs as u32);
+    (median(walls), cpu)
+}
+
+fn ms(d: Option<Duration>) -> String {
+    d.map_or("?".into(), |d| format!("{:.0}", d.as_secs_f64() * 1e3))
+}
+
+fn mb_per_s(bytes: u64, d: Option<Duration>) -> String {
+    d.map_or("?".into(), |d| {
+        format!("{:.1}", bytes as f64 / 1e6 / d.as_secs_f64())
+    })
 }
 
 fn main() {
@@ -49,12 +76,9 @@ fn main() {
         );
         return;
     }
-    let runs: usize = std::env::var("BENCH_RUNS")
-        .ok()
-        .and_then(|r| r.parse().ok())
-        .unwrap_or(7);
-    let compression = std::env::var("BENCH_COMPRESSION")
-        .ok()
+    let env = |k: &str| std::env::var(k).ok();
+    let runs: usize = env("BENCH_RUNS").and_then(|r| r.parse().ok()).unwrap_or(15);
+    let compression = env("BENCH_COMPRESSION")
         .and_then(|c| c.parse().ok())
         .unwrap_or_default();
     let out = tempfile::tempdir().expect("temporary directory");
@@ -71,44 +95,48 @@ fn main() {
         env!("CARGO_PKG_VERSION")
     );
     println!(
-        "{:<16} {:>9} {:>10} {:>12} {:>12}",
-        "log", "MB text", "convert ms", "convert MB/s", "parse MB/s"
+        "{:<16} {:>8} {:>8} {:>9} {:>7} {:>9} {:>10}",
+        "log", "MB text", "wall ms", "wall MB/s", "CPU ms", "MB/CPU-s", "parse MB/s"
     );
-    let (mut total_bytes, mut total_time) = (0u64, Duration::ZERO);
+    let (mut total_bytes, mut total_wall, mut total_cpu) =
+        (0, Duration::ZERO, Some(Duration::ZERO));
     for log in LOGS {
-        let bytes = std::fs::metadata(dir.join(log))
-            .map(|m| m.len())
-            .unwrap_or(0);
-        let convert_time = time_runs(runs, || {
+        let bytes = std::fs::metadata(dir.join(log)).map_or(0, |m| m.len());
+        let (wall, cpu) = time_runs(runs, || {
             convert(&options(log, false)).expect("conversion");
         });
-        let parse_time = time_runs(runs, || {
+        let (parse, _) = time_runs(runs, || {
             let mut r = LogReader::open(&dir.join(log), ReadOptions::default()).expect("open");
             while r.next_entry().expect("parse").is_some() {}
         });
-        let mbs = |t: Duration| bytes as f64 / 1e6 / t.as_secs_f64();
         println!(
-            "{log:<16} {:>9.3} {:>10.1} {:>12.1} {:>12.1}",
+            "{log:<16} {:>8.3} {:>8.1} {:>9} {:>7} {:>9} {:>10}",
             bytes as f64 / 1e6,
-            convert_time.as_secs_f64() * 1e3,
-            mbs(convert_time),
-            mbs(parse_time)
+            wall.as_secs_f64() * 1e3,
+            mb_per_s(bytes, Some(wall)),
+            ms(cpu),
+            mb_per_s(bytes, cpu),
+            mb_per_s(bytes, Some(parse)),
         );
         total_bytes += bytes;
-        total_time += convert_time;
+        total_wall += wall;
+        total_cpu = total_cpu.zip(cpu).map(|(a, b)| a + b);
     }
     println!(
-        "{:<16} {:>9.3} {:>10.1} {:>12.1}",
+        "{:<16} {:>8.3} {:>8.1} {:>9} {:>7} {:>9}",
         "all five",
         total_bytes as f64 / 1e6,
-        total_time.as_secs_f64() * 1e3,
-        total_bytes as f64 / 1e6 / total_time.as_secs_f64()
+        total_wall.as_secs_f64() * 1e3,
+        mb_per_s(total_bytes, Some(total_wall)),
+        ms(total_cpu),
+        mb_per_s(total_bytes, total_cpu),
     );
-    let with_map = time_runs(runs, || {
+    let (wall, cpu) = time_runs(runs, || {
         convert(&options("robotdata2.log", true)).expect("conversion with map");
     });
     println!(
-        "robotdata2.log + wean.dat: {:.1} ms",
-        with_map.as_secs_f64() * 1e3
+        "robotdata2.log + wean.dat: {:.1} ms wall, {} ms CPU",
+        wall.as_secs_f64() * 1e3,
+        ms(cpu)
     );
 }
