@@ -1,11 +1,264 @@
-//! `pf-replay run` (not written yet).
+//! `pf-replay run`: replay a recording through the particle filter and write what it believed
+//! to a new MCAP.
+//!
+//! The command line ([`RunArgs`]) is parsed once into a checked [`RunConfig`]; [`replay`]
+//! does the work and returns a [`RunSummary`] (also used by `bench`). The steps live in
+//! submodules: [`input`] (what the recording holds, the map, turning messages into odometry
+//! and scan events), [`odometry`] (odometry bookkeeping and the REP-105 `map -> odom`
+//! transform), [`outputs`] (the messages written per update), [`snapshot`] (particle clouds),
+//! [`provenance`] (the `pf.params` metadata) and [`pipeline`] (the loop itself).
+//!
+//! The filter reads odometry in one of two ways, chosen by what the recording holds:
+//! - the raw robotlog records (`/robotlog/odometry`, `/robotlog/laser`, cm) when present:
+//!   every `O` line's pose, and the robot pose each `L` line carries (the odometry pose at the
+//!   scan time, as the original homework uses it), then the scan's ranges from the same record;
+//! - otherwise `/odom` (metres) for odometry and `/scan` (metres) for ranges, each scan
+//!   taking the latest odometry pose.
+//!
+//! The motion update runs whenever a new odometry pose arrives **and differs** from the last
+//! one: an unchanged pose means the robot did not move, and sampling the motion model for a
+//! zero motion would only add the `alpha` noise's floor (zero here) and waste time. The
+//! sensor update runs on every scan.
 
+pub mod input;
+pub mod odometry;
+pub mod outputs;
+pub mod pipeline;
+pub mod provenance;
+pub mod snapshot;
+
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use pf_core::{Params, Pose2};
+
+use crate::params_file::ParamSources;
+use crate::table_cache::CacheOutcome;
+
+pub use pipeline::replay;
+
+/// Default of `--snapshot-every`.
+pub const DEFAULT_SNAPSHOT_EVERY: u64 = 1;
+/// Default of `--snapshot-max`.
+pub const DEFAULT_SNAPSHOT_MAX: usize = 1000;
 
 /// Arguments of `pf-replay run`.
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {}
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The recording to replay (MCAP from `robotlog2mcap`, the simulator or any tool using the
+    /// same topics). Never modified.
+    #[arg(value_name = "IN.mcap")]
+    pub input: PathBuf,
+    /// Where to write the result. Written to a temporary file beside it and renamed at the
+    /// end; may not be the input.
+    #[arg(short, long, value_name = "OUT.mcap")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub params: ParamSources,
+    /// Seed of the filter's random streams. The same input, parameters and seed give the same
+    /// output, whatever `--threads` is.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of particles (shorthand for `--set filter.particles=N`, applied last).
+    #[arg(long, value_name = "N")]
+    pub particles: Option<usize>,
+    /// Worker threads for the filter (default: one per core). Changes speed, never results.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Start filtering this many seconds after the recording's first message (odometry and
+    /// scans before it are skipped; the filter initialises at the first one after it).
+    #[arg(long, value_name = "SECS")]
+    pub start: Option<f64>,
+    /// Stop this many seconds after the recording's first message.
+    #[arg(long, value_name = "SECS")]
+    pub end: Option<f64>,
+    /// Write a `/pf/particles` snapshot every K-th sensor update (1 = every update, 0 = never).
+    #[arg(long, value_name = "K", default_value_t = DEFAULT_SNAPSHOT_EVERY)]
+    pub snapshot_every: u64,
+    /// At most M particles per snapshot, chosen by a systematic (low-variance) subsample by
+    /// weight; a particle drawn k times appears once with weight k / M. 0 = all particles
+    /// with their own weights (full fidelity; with `--snapshot-every 1` that is every
+    /// particle of every update, a large file).
+    #[arg(long, value_name = "M", default_value_t = DEFAULT_SNAPSHOT_MAX)]
+    pub snapshot_max: usize,
+    /// Do not copy the input's channels (map, scans, odometry, transforms) into the output;
+    /// it then holds only what the filter produced.
+    #[arg(long)]
+    pub no_passthrough: bool,
+    /// A damaged or cut input is read up to the damage; with this flag that is a warning and
+    /// exit status 0, without it the output is still written but the exit status is 2.
+    #[arg(long)]
+    pub allow_truncated: bool,
+    /// Use this map (wean.dat format) instead of the recording's `/map`; the output's `/map`
+    /// is then this map.
+    #[arg(long, value_name = "MAP")]
+    pub map: Option<PathBuf>,
+    /// Directory of the range-table cache (default: `$PF_CACHE_DIR`, else the user cache
+    /// directory + `pf-toolkit`).
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+    /// No progress bar and no summary line (warnings and errors are still printed).
+    #[arg(short, long)]
+    pub quiet: bool,
+}
 
-pub fn execute(_args: RunArgs) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("pf-replay run is not implemented yet")
+/// A checked run configuration (parameters loaded and validated, options consistent).
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub input: PathBuf,
+    pub output: PathBuf,
+    pub params: Params,
+    pub seed: u64,
+    pub threads: Option<usize>,
+    pub start_secs: Option<f64>,
+    pub end_secs: Option<f64>,
+    pub snapshot_every: u64,
+    /// 0 = all particles.
+    pub snapshot_max: usize,
+    pub passthrough: bool,
+    pub map_file: Option<PathBuf>,
+    pub cache_dir: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+impl RunConfig {
+    /// Loads the parameters and checks the options.
+    pub fn from_args(args: RunArgs) -> anyhow::Result<Self> {
+        let mut sources = args.params.clone();
+        if let Some(n) = args.particles {
+            sources.set.push(format!("filter.particles={n}"));
+        }
+        let params = sources.load()?;
+        if args.threads == Some(0) {
+            bail!("--threads 0: give at least 1 (or leave it out for one per core)");
+        }
+        for (name, v) in [("--start", args.start), ("--end", args.end)] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    bail!("{name} {v}: expected a number of seconds >= 0");
+                }
+            }
+        }
+        if let (Some(s), Some(e)) = (args.start, args.end) {
+            if e <= s {
+                bail!("--end {e} is not after --start {s}");
+            }
+        }
+        Ok(Self {
+            input: args.input,
+            output: args.output,
+            params,
+            seed: args.seed,
+            threads: args.threads,
+            start_secs: args.start,
+            end_secs: args.end,
+            snapshot_every: args.snapshot_every,
+            snapshot_max: args.snapshot_max,
+            passthrough: !args.no_passthrough,
+            map_file: args.map,
+            cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
+            quiet: args.quiet,
+        })
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    /// Sensor updates (scans filtered).
+    pub scans: u64,
+    /// Odometry poses seen, and how many of them moved the robot (motion updates).
+    pub odometry_poses: u64,
+    pub motion_updates: u64,
+    /// Log time from the first to the last filtered message, seconds.
+    pub log_span_secs: f64,
+    /// Wall time of the whole run (reading, table, filter, writing).
+    pub wall: Duration,
+    /// Time to get the range table, and how.
+    pub table_time: Duration,
+    pub table_outcome: CacheOutcome,
+    /// Wall time inside the filter (predict + update).
+    pub filter_time: Duration,
+    /// The last estimate (robot pose in the map, cm), if any scan was filtered.
+    pub final_estimate: Option<Pose2>,
+    pub final_position_std_cm: f64,
+    pub output_bytes: u64,
+    /// Particle-beam likelihood evaluations (particles x used beams, summed over updates).
+    pub beam_evaluations: u64,
+    /// The damage that ended reading early, if any.
+    pub truncated: Option<String>,
+}
+
+impl RunSummary {
+    /// How many times faster than the recording the run was.
+    pub fn times_real_time(&self) -> f64 {
+        let wall = self.wall.as_secs_f64();
+        if wall > 0.0 {
+            self.log_span_secs / wall
+        } else {
+            0.0
+        }
+    }
+
+    /// The one-line summary printed at the end of a run.
+    pub fn line(&self, output: &std::path::Path) -> String {
+        let estimate = match self.final_estimate {
+            Some(p) => format!(
+                "final estimate x {:.2} m, y {:.2} m, yaw {:.1} deg (position std {:.2} m)",
+                p.x_cm / 100.0,
+                p.y_cm / 100.0,
+                pf_core::pose::normalize_angle(p.theta_rad).to_degrees(),
+                self.final_position_std_cm / 100.0
+            ),
+            None => "no estimate".to_owned(),
+        };
+        format!(
+            "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s); \
+             {estimate}; wrote {} ({:.1} MB)",
+            self.scans,
+            self.log_span_secs,
+            self.wall.as_secs_f64(),
+            self.times_real_time(),
+            self.table_outcome.label(),
+            self.table_time.as_secs_f64(),
+            output.display(),
+            self.output_bytes as f64 / 1e6
+        )
+    }
+}
+
+pub fn execute(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let allow_truncated = args.allow_truncated;
+    let config = RunConfig::from_args(args)?;
+    let summary = with_threads(config.threads, || replay(&config))?;
+    if !config.quiet {
+        eprintln!("pf-replay run: {}", summary.line(&config.output));
+    }
+    if let Some(damage) = &summary.truncated {
+        if !allow_truncated {
+            bail!(
+                "the input is damaged ({damage}); {} holds the run up to the damage. Pass \
+                 --allow-truncated to accept that",
+                config.output.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs `f` on a rayon pool of `threads` workers, or on the global pool.
+pub fn with_threads<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce() -> anyhow::Result<T> + Send,
+) -> anyhow::Result<T> {
+    match threads {
+        None => f(),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .context("starting the worker threads")?
+            .install(f),
+    }
 }

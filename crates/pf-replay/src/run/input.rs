@@ -1,0 +1,293 @@
+//! What a recording holds, its map, and the odometry and scan events the filter consumes.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use pf_core::Pose2;
+use pf_msgs::custom::{RawLaser, RawOdometry};
+use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
+use pf_msgs::{MapGrid, MessageReader, RawMessage, ReadOrder, topics};
+
+/// Number of beams the filter expects per scan (beam `i` at `-90 + i` degrees).
+pub const SCAN_BEAMS: usize = 180;
+
+/// One channel of the input: topic, schema name, message count.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicCount {
+    pub topic: String,
+    pub schema: String,
+    pub count: u64,
+}
+
+/// Where the filter's odometry and ranges come from (see the `run` module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OdometrySource {
+    /// `/robotlog/odometry` and `/robotlog/laser` (cm, the original records).
+    RawRecords,
+    /// `/odom` and `/scan` (metres).
+    Topics,
+}
+
+impl OdometrySource {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::RawRecords => "raw robotlog records (/robotlog/odometry, /robotlog/laser)",
+            Self::Topics => "/odom and /scan",
+        }
+    }
+
+    /// The topic whose messages are the scans.
+    pub fn scan_topic(self) -> &'static str {
+        match self {
+            Self::RawRecords => topics::RAW_LASER,
+            Self::Topics => topics::SCAN,
+        }
+    }
+}
+
+/// Where the map came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum MapSource {
+    /// The recording's `/map` channel.
+    Recording,
+    /// A `--map` file.
+    File(PathBuf),
+}
+
+/// What the first look at a recording found.
+#[derive(Debug, Clone)]
+pub struct Probe {
+    pub topics: Vec<TopicCount>,
+    pub map: MapGrid,
+    pub map_source: MapSource,
+    pub source: OdometrySource,
+    /// Number of scans to filter (before any time window), for the progress bar.
+    pub scan_count: u64,
+    /// Problems worth a warning (not errors).
+    pub warnings: Vec<String>,
+}
+
+/// Lists the channels, checks that there is something to localize with, and reads the map.
+pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
+    let mut warnings = Vec::new();
+    let topics = list_channels(input)?;
+    let count = |topic: &str| {
+        topics
+            .iter()
+            .filter(|t| t.topic == topic)
+            .map(|t| t.count)
+            .sum::<u64>()
+    };
+    let source = if count(topics::RAW_LASER) > 0 {
+        OdometrySource::RawRecords
+    } else {
+        OdometrySource::Topics
+    };
+    if count(topics::SCAN) == 0 && source == OdometrySource::Topics {
+        bail!(
+            "{}: no {} messages (nor {}): nothing to localize with. The file has: {}",
+            input.display(),
+            topics::SCAN,
+            topics::RAW_LASER,
+            describe_topics(&topics)
+        );
+    }
+    let (map, map_source) = match map_file {
+        Some(path) => (read_map_file(path)?, MapSource::File(path.to_owned())),
+        None => {
+            if count(topics::MAP) == 0 {
+                bail!(
+                    "{}: no {} message (and no --map FILE given). The file has: {}",
+                    input.display(),
+                    topics::MAP,
+                    describe_topics(&topics)
+                );
+            }
+            (read_map_channel(input)?, MapSource::Recording)
+        }
+    };
+    if source == OdometrySource::Topics && count(topics::ODOM) == 0 {
+        warnings.push(format!(
+            "{}: no {} messages: the filter runs without motion updates",
+            input.display(),
+            topics::ODOM
+        ));
+    }
+    Ok(Probe {
+        scan_count: count(source.scan_topic()),
+        topics,
+        map,
+        map_source,
+        source,
+        warnings,
+    })
+}
+
+/// `topic (schema, N)` for each channel, for error messages.
+pub fn describe_topics(topics: &[TopicCount]) -> String {
+    if topics.is_empty() {
+        return "no messages at all".to_owned();
+    }
+    topics
+        .iter()
+        .map(|t| format!("{} ({}, {} messages)", t.topic, t.schema, t.count))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Channels and counts: from the summary where there is one, else by reading the file up to
+/// its end or its damage.
+fn list_channels(input: &Path) -> anyhow::Result<Vec<TopicCount>> {
+    match pf_msgs::list_topics(input) {
+        Ok(list) => Ok(list
+            .into_iter()
+            .map(|(topic, schema, count)| TopicCount {
+                topic,
+                schema,
+                count,
+            })
+            .collect()),
+        Err(pf_msgs::Error::Truncated { .. }) => {
+            let mut found: Vec<TopicCount> = Vec::new();
+            let reader = MessageReader::open_with_order(input, ReadOrder::File)?;
+            for message in reader {
+                let Ok(message) = message else { break };
+                match found
+                    .iter_mut()
+                    .find(|t| t.topic == message.topic() && t.schema == message.schema_name())
+                {
+                    Some(t) => t.count += 1,
+                    None => found.push(TopicCount {
+                        topic: message.topic().to_owned(),
+                        schema: message.schema_name().to_owned(),
+                        count: 1,
+                    }),
+                }
+            }
+            found.sort_by(|a, b| (&a.topic, &a.schema).cmp(&(&b.topic, &b.schema)));
+            Ok(found)
+        }
+        Err(e) => Err(e).with_context(|| format!("reading {}", input.display())),
+    }
+}
+
+/// The first `/map` message of the recording (read until it comes, normally the first).
+fn read_map_channel(input: &Path) -> anyhow::Result<MapGrid> {
+    for message in MessageReader::open(input)? {
+        let message = message.with_context(|| format!("looking for {}", topics::MAP))?;
+        if message.topic() == topics::MAP {
+            let grid: Grid = decode(&message, input)?;
+            let map = MapGrid::from_grid(&grid)
+                .with_context(|| format!("{}: the {} message", input.display(), topics::MAP))?;
+            return Ok(map);
+        }
+    }
+    bail!("{}: no {} message", input.display(), topics::MAP)
+}
+
+/// A `wean.dat`-format map file.
+pub fn read_map_file(path: &Path) -> anyhow::Result<MapGrid> {
+    let file =
+        robotlog::MapFile::open(path).with_context(|| format!("reading map {}", path.display()))?;
+    let resolution_cm = file.resolution_cm().unwrap_or(DEFAULT_MAP_RESOLUTION_CM);
+    Ok(MapGrid {
+        width: file.width(),
+        height: file.height(),
+        resolution_m: resolution_cm / 100.0,
+        free_probability: file.into_free_probability(),
+    })
+}
+
+/// Cell size of a map file whose header does not give one (the Wean map's).
+pub const DEFAULT_MAP_RESOLUTION_CM: f64 = 10.0;
+
+fn decode<M: pf_msgs::Message>(message: &RawMessage, input: &Path) -> anyhow::Result<M> {
+    message
+        .decode::<M>()
+        .with_context(|| format!("reading {}", input.display()))
+}
+
+/// An input message the filter acts on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A robot pose in the odometry frame (cm, rad).
+    Odometry { time_ns: u64, pose: Pose2 },
+    /// A scan; `odom` is the odometry pose at the scan's time where the record carries one.
+    Scan {
+        time_ns: u64,
+        odom: Option<Pose2>,
+        ranges_cm: Vec<f32>,
+    },
+}
+
+/// The event a message stands for under `source`, if any.
+pub fn event_of(
+    message: &RawMessage,
+    source: OdometrySource,
+    input: &Path,
+) -> anyhow::Result<Option<Event>> {
+    let time_ns = message.log_time_ns;
+    let event = match (source, message.topic()) {
+        (OdometrySource::RawRecords, topics::RAW_ODOMETRY) => {
+            let o: RawOdometry = decode(message, input)?;
+            Event::Odometry {
+                time_ns,
+                pose: Pose2::new(o.x_cm, o.y_cm, o.theta_rad),
+            }
+        }
+        (OdometrySource::RawRecords, topics::RAW_LASER) => {
+            let l: RawLaser = decode(message, input)?;
+            let ranges_cm = l.ranges_cm.iter().map(|&r| r as f32).collect();
+            Event::Scan {
+                time_ns,
+                odom: Some(Pose2::new(l.x_cm, l.y_cm, l.theta_rad)),
+                ranges_cm: check_ranges(ranges_cm, message, input)?,
+            }
+        }
+        (OdometrySource::Topics, topics::ODOM) => {
+            let p: PoseInFrame = decode(message, input)?;
+            let position = &p.pose.position;
+            Event::Odometry {
+                time_ns,
+                pose: Pose2::new(
+                    position.x * 100.0,
+                    position.y * 100.0,
+                    p.pose.orientation.yaw(),
+                ),
+            }
+        }
+        (OdometrySource::Topics, topics::SCAN) => {
+            let scan: LaserScan = decode(message, input)?;
+            if (scan.start_angle + std::f64::consts::FRAC_PI_2).abs() > 1e-6 {
+                bail!(
+                    "{}: {} at {time_ns} ns starts at {} rad; the filter expects scans from \
+                     -pi/2 (beam i at -90 + i degrees)",
+                    input.display(),
+                    topics::SCAN,
+                    scan.start_angle
+                );
+            }
+            let ranges_cm = scan.ranges.iter().map(|&r| (r * 100.0) as f32).collect();
+            Event::Scan {
+                time_ns,
+                odom: None,
+                ranges_cm: check_ranges(ranges_cm, message, input)?,
+            }
+        }
+        _ => return Ok(None),
+    };
+    Ok(Some(event))
+}
+
+fn check_ranges(ranges: Vec<f32>, message: &RawMessage, input: &Path) -> anyhow::Result<Vec<f32>> {
+    if ranges.len() != SCAN_BEAMS {
+        bail!(
+            "{}: {} at {} ns has {} ranges; the filter expects {SCAN_BEAMS}",
+            input.display(),
+            message.topic(),
+            message.log_time_ns,
+            ranges.len()
+        );
+    }
+    Ok(ranges)
+}

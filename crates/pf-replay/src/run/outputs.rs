@@ -1,0 +1,159 @@
+//! The messages written after each sensor update (SI units, frame `map`, log time = the
+//! scan's time). Everything here is a pure function of the filter state, so it is as
+//! reproducible as the filter; only `/pf/timing` carries wall-clock numbers.
+
+use std::f64::consts::FRAC_PI_2;
+use std::time::Duration;
+
+use pf_core::{Estimate, Pose2, UpdateReport};
+use pf_msgs::custom::{FilterStats, FilterTiming};
+use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
+use pf_msgs::{McapWriter, frames, topics};
+
+use super::odometry::{map_from_odom, wrap_angle};
+
+/// A scan's beams lie at `-90 + i` degrees, so the last of 180 is at +89 degrees; a
+/// LaserScan's `end_angle` is the angle of its last range.
+pub fn scan_end_angle(beams: usize) -> f64 {
+    -FRAC_PI_2 + (beams.saturating_sub(1)) as f64 * (std::f64::consts::PI / beams.max(1) as f64)
+}
+
+/// Beams whose measured range is within this of the range the map predicts at the estimate
+/// count as agreeing (`/pf/stats` `beam_agreement`).
+pub const BEAM_AGREEMENT_TOLERANCE_CM: f64 = 30.0;
+
+/// What one sensor update produced, in the filter's units (cm, rad).
+#[derive(Debug, Clone)]
+pub struct UpdateOutput<'a> {
+    pub time_ns: u64,
+    pub update_index: u64,
+    pub particle_count: usize,
+    pub estimate: Estimate,
+    pub report: UpdateReport,
+    /// The odometry pose at the scan's time (`odom -> base_link`), if known.
+    pub odom: Option<Pose2>,
+    /// The ranges the map predicts at the estimate, cm.
+    pub expected_ranges_cm: &'a [f32],
+    pub beam_agreement: f64,
+    pub laser_offset_cm: f64,
+}
+
+/// Replaces NaN and infinities (which JSON cannot carry) by `fallback`.
+fn finite(v: f64, fallback: f64) -> f64 {
+    if v.is_finite() { v } else { fallback }
+}
+
+impl UpdateOutput<'_> {
+    /// The estimate as a robot pose in `map`, metres.
+    pub fn pose_message(&self) -> PoseInFrame {
+        let m = self.estimate.mean;
+        PoseInFrame::planar(
+            self.time_ns,
+            frames::MAP,
+            m.x_cm / 100.0,
+            m.y_cm / 100.0,
+            wrap_angle(m.theta_rad),
+        )
+    }
+
+    /// `map -> odom` (REP-105), if the odometry pose is known.
+    pub fn tf_message(&self) -> Option<FrameTransforms> {
+        let odom = self.odom?;
+        let t = map_from_odom(self.estimate.mean, odom);
+        Some(FrameTransforms {
+            transforms: vec![FrameTransform::planar(
+                self.time_ns,
+                frames::MAP,
+                frames::ODOM,
+                t.x_cm / 100.0,
+                t.y_cm / 100.0,
+                t.theta_rad,
+            )],
+        })
+    }
+
+    /// The predicted ranges, placed at the estimated laser pose in `map`.
+    pub fn expected_scan_message(&self) -> LaserScan {
+        let laser = self.estimate.mean.laser_pose(self.laser_offset_cm);
+        LaserScan {
+            timestamp: Timestamp::from_ns(self.time_ns),
+            frame_id: frames::MAP.to_owned(),
+            pose: Pose::planar(
+                laser.x_cm / 100.0,
+                laser.y_cm / 100.0,
+                wrap_angle(laser.theta_rad),
+            ),
+            start_angle: -FRAC_PI_2,
+            end_angle: scan_end_angle(self.expected_ranges_cm.len()),
+            ranges: self
+                .expected_ranges_cm
+                .iter()
+                .map(|&r| finite(f64::from(r), 0.0) / 100.0)
+                .collect(),
+            intensities: Vec::new(),
+        }
+    }
+
+    pub fn stats_message(&self) -> FilterStats {
+        let cov = &self.estimate.cov;
+        let n = self.particle_count.max(1) as f64;
+        FilterStats {
+            timestamp: Timestamp::from_ns(self.time_ns),
+            update_index: self.update_index,
+            particle_count: self.particle_count as u64,
+            ess: finite(self.report.ess, 0.0),
+            ess_fraction: finite(self.report.ess / n, 0.0),
+            max_weight: finite(self.report.max_weight, 0.0),
+            mean_log_likelihood: finite(self.report.mean_log_likelihood, -1e300),
+            beam_agreement: finite(self.beam_agreement, 0.0),
+            resampled: self.report.resampled,
+            position_std_m: finite((cov[0][0] + cov[1][1]).max(0.0).sqrt() / 100.0, 0.0),
+            heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
+        }
+    }
+
+    /// Writes `/pf/pose`, `/tf` (map -> odom), `/pf/expected_scan` and `/pf/stats`.
+    pub fn write(&self, out: &mut McapWriter) -> pf_msgs::Result<()> {
+        out.write(topics::PF_POSE, self.time_ns, &self.pose_message())?;
+        if let Some(tf) = self.tf_message() {
+            out.write(topics::TF, self.time_ns, &tf)?;
+        }
+        out.write(
+            topics::PF_EXPECTED_SCAN,
+            self.time_ns,
+            &self.expected_scan_message(),
+        )?;
+        out.write(topics::PF_STATS, self.time_ns, &self.stats_message())
+    }
+}
+
+/// Wall-clock time of the steps that led to one update.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimes {
+    pub motion: Duration,
+    pub sensor: Duration,
+    pub resample: Duration,
+}
+
+impl StepTimes {
+    pub fn message(&self, time_ns: u64) -> FilterTiming {
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        FilterTiming {
+            timestamp: Timestamp::from_ns(time_ns),
+            motion_ms: ms(self.motion),
+            sensor_ms: ms(self.sensor),
+            resample_ms: ms(self.resample),
+            total_ms: ms(self.motion + self.sensor + self.resample),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_last_beam_is_at_89_degrees() {
+        assert!((scan_end_angle(180).to_degrees() - 89.0).abs() < 1e-9);
+    }
+}

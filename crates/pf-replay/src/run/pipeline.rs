@@ -1,0 +1,299 @@
+//! The replay loop: stream the recording, filter, write.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig};
+use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
+
+use super::input::{self, Event, MapSource, Probe};
+use super::odometry::OdometryTracker;
+use super::outputs::{StepTimes, UpdateOutput};
+use super::{RunConfig, RunSummary, provenance, snapshot};
+use crate::table_cache;
+
+/// The time window of a run, in nanoseconds after the recording's first message.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    start_ns: u64,
+    end_ns: Option<u64>,
+}
+
+impl Window {
+    fn of(config: &RunConfig) -> Self {
+        Self {
+            start_ns: config.start_secs.map_or(0, pf_msgs::ns_from_secs),
+            end_ns: config.end_secs.map(pf_msgs::ns_from_secs),
+        }
+    }
+}
+
+/// Replays `config.input` and writes `config.output`; see the `run` module docs.
+pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
+    let wall = Instant::now();
+    let bar = crate::progress::bar(0, "scans", config.quiet);
+    let warn = |message: String| bar.suspend(|| eprintln!("warning: {message}"));
+
+    let probe = input::probe(&config.input, config.map_file.as_deref())?;
+    probe.warnings.iter().cloned().for_each(warn);
+    let map = &probe.map;
+    let grid = OccupancyGrid::from_free_probability(
+        map.width,
+        map.height,
+        map.resolution_m * 100.0,
+        &map.free_probability,
+    )
+    .with_context(|| format!("the map of {}", config.input.display()))?;
+    let grid = Arc::new(grid);
+
+    let table_config = RangeTableConfig::from_params(&config.params);
+    let loaded = table_cache::load_or_build(
+        &grid,
+        &table_config,
+        config.cache_dir.as_deref(),
+        &mut |m| warn(m),
+    )?;
+    let (table_time, table_outcome) = (loaded.elapsed, loaded.outcome.clone());
+    // `new` initialises the particles uniformly over free space (global localization).
+    let filter = ParticleFilter::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
+
+    let mut inputs = vec![config.input.clone()];
+    inputs.extend(config.map_file.iter().cloned());
+    let options = WriterOptions {
+        compression: Compression::Zstd,
+        library: provenance::tool(),
+        inputs,
+    };
+    let mut out = McapWriter::create(&config.output, &options)?;
+    out.metadata(
+        topics::META_PARAMS,
+        provenance::params_record(config, &probe)?,
+    )?;
+    if config.passthrough {
+        for (name, values) in pf_msgs::read_metadata(&config.input).unwrap_or_default() {
+            out.metadata(&name, values)?;
+        }
+    }
+
+    bar.set_length(probe.scan_count);
+    let mut state = Loop {
+        config,
+        probe: &probe,
+        filter,
+        out,
+        odometry: OdometryTracker::default(),
+        times: StepTimes::default(),
+        filter_time: Duration::ZERO,
+        updates: 0,
+        beam_evaluations: 0,
+        first_ns: None,
+        last_ns: None,
+        final_estimate: None,
+        final_std_cm: 0.0,
+        map_written: false,
+    };
+    let truncated = state.stream(&mut |m| warn(m), &mut || bar.inc(1))?;
+    bar.finish_and_clear();
+    let Loop {
+        out,
+        updates,
+        odometry,
+        filter_time,
+        beam_evaluations,
+        first_ns,
+        last_ns,
+        final_estimate,
+        final_std_cm,
+        ..
+    } = state;
+    if updates == 0 {
+        anyhow::bail!(
+            "{}: no scan to filter{}. The file has: {}",
+            config.input.display(),
+            if config.start_secs.is_some() || config.end_secs.is_some() {
+                " in the --start/--end window"
+            } else {
+                ""
+            },
+            input::describe_topics(&probe.topics)
+        );
+    }
+    let output_bytes = out.finish()?;
+    Ok(RunSummary {
+        scans: updates,
+        odometry_poses: odometry.poses(),
+        motion_updates: odometry.moves(),
+        log_span_secs: match (first_ns, last_ns) {
+            (Some(a), Some(b)) => secs_from_ns(b.saturating_sub(a)),
+            _ => 0.0,
+        },
+        wall: wall.elapsed(),
+        table_time,
+        table_outcome,
+        filter_time,
+        final_estimate,
+        final_position_std_cm: final_std_cm,
+        output_bytes,
+        beam_evaluations,
+        truncated,
+    })
+}
+
+/// The state of the loop over the messages.
+struct Loop<'a> {
+    config: &'a RunConfig,
+    probe: &'a Probe,
+    filter: ParticleFilter,
+    out: McapWriter,
+    odometry: OdometryTracker,
+    /// Time spent since the last update's timing was written.
+    times: StepTimes,
+    filter_time: Duration,
+    updates: u64,
+    beam_evaluations: u64,
+    /// Log time of the recording's first message, and of the last filtered event.
+    first_ns: Option<u64>,
+    last_ns: Option<u64>,
+    final_estimate: Option<Pose2>,
+    final_std_cm: f64,
+    /// Whether the `--map` file was written as `/map` yet.
+    map_written: bool,
+}
+
+impl Loop<'_> {
+    /// Reads every message; returns the damage that stopped reading early, if any.
+    fn stream(
+        &mut self,
+        warn: &mut dyn FnMut(String),
+        on_scan: &mut dyn FnMut(),
+    ) -> anyhow::Result<Option<String>> {
+        let input_path: PathBuf = self.config.input.clone();
+        let reader = MessageReader::open(&input_path)?;
+        let indexed = reader.is_indexed();
+        let window = Window::of(self.config);
+        let override_map = matches!(self.probe.map_source, MapSource::File(_));
+        for message in reader {
+            let message = match message {
+                Ok(m) => m,
+                Err(e @ pf_msgs::Error::Truncated { .. }) => {
+                    let damage = e.to_string();
+                    warn(format!("{damage}; localized up to the damage"));
+                    return Ok(Some(damage));
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let time_ns = message.log_time_ns;
+            let first_ns = *self.first_ns.get_or_insert(time_ns);
+            if override_map && self.config.passthrough && !self.map_written {
+                self.write_map_file(first_ns)?;
+            }
+            let since_first = time_ns.saturating_sub(first_ns);
+            if window.end_ns.is_some_and(|end| since_first > end) {
+                if indexed {
+                    break;
+                }
+                continue;
+            }
+            let in_window = since_first >= window.start_ns;
+            if self.config.passthrough {
+                let is_map = message.topic() == topics::MAP;
+                if (is_map && !override_map) || (!is_map && in_window) {
+                    self.out.write_raw(&message)?;
+                }
+            }
+            if !in_window {
+                continue;
+            }
+            match input::event_of(&message, self.probe.source, &input_path)? {
+                Some(Event::Odometry { time_ns, pose }) => {
+                    self.odometry_step(pose);
+                    self.last_ns = Some(time_ns);
+                }
+                Some(Event::Scan {
+                    time_ns,
+                    odom,
+                    ranges_cm,
+                }) => {
+                    if let Some(pose) = odom {
+                        self.odometry_step(pose);
+                    }
+                    self.sensor_step(time_ns, &ranges_cm)?;
+                    self.last_ns = Some(time_ns);
+                    on_scan();
+                }
+                None => {}
+            }
+        }
+        Ok(None)
+    }
+
+    /// The `--map` file as `/map`, at the recording's first time, before anything else.
+    fn write_map_file(&mut self, time_ns: u64) -> anyhow::Result<()> {
+        let grid = self.probe.map.to_grid(time_ns)?;
+        self.out.write(topics::MAP, time_ns, &grid)?;
+        self.map_written = true;
+        Ok(())
+    }
+
+    fn odometry_step(&mut self, pose: Pose2) {
+        if let Some((previous, now)) = self.odometry.advance(pose) {
+            let start = Instant::now();
+            self.filter.predict(previous, now);
+            let spent = start.elapsed();
+            self.times.motion += spent;
+            self.filter_time += spent;
+        }
+    }
+
+    fn sensor_step(&mut self, time_ns: u64, ranges_cm: &[f32]) -> anyhow::Result<()> {
+        let start = Instant::now();
+        let report = self.filter.update(ranges_cm);
+        let spent = start.elapsed();
+        self.times.sensor += spent;
+        self.filter_time += spent;
+        let params = &self.config.params;
+        let used_beams = ranges_cm.len().div_ceil(params.sensor.beam_subsample.max(1));
+        self.beam_evaluations += (self.filter.len() * used_beams) as u64;
+
+        let estimate = self.filter.estimate();
+        let expected = self.filter.expected_scan(estimate.mean);
+        let beam_agreement = self.filter.beam_agreement(
+            estimate.mean,
+            ranges_cm,
+            super::outputs::BEAM_AGREEMENT_TOLERANCE_CM,
+        );
+        let output = UpdateOutput {
+            time_ns,
+            update_index: self.updates,
+            particle_count: self.filter.len(),
+            estimate,
+            report,
+            odom: self.odometry.latest(),
+            expected_ranges_cm: &expected,
+            beam_agreement,
+            laser_offset_cm: params.sensor.laser_offset_cm,
+        };
+        output.write(&mut self.out)?;
+        let every = self.config.snapshot_every;
+        if every > 0 && self.updates % every == 0 {
+            let view = self.filter.particles();
+            let particles = snapshot::Particles {
+                x_cm: view.x_cm,
+                y_cm: view.y_cm,
+                theta_rad: view.theta_rad,
+                weight: view.weight,
+            };
+            let cloud = snapshot::cloud(time_ns, particles, self.config.snapshot_max)?;
+            self.out.write(topics::PF_PARTICLES, time_ns, &cloud)?;
+        }
+        let times = std::mem::take(&mut self.times);
+        self.out
+            .write(topics::PF_TIMING, time_ns, &times.message(time_ns))?;
+        self.updates += 1;
+        self.final_estimate = Some(estimate.mean);
+        self.final_std_cm = (estimate.cov[0][0] + estimate.cov[1][1]).max(0.0).sqrt();
+        Ok(())
+    }
+}
