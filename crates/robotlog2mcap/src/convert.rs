@@ -2,8 +2,8 @@
 //!
 //! Two threads: one reads, parses and serialises every message to JSON
 //! ([`produce`](produce::produce)), the other writes and compresses. Messages travel in
-//! order, so the output does not depend on timing. Splitting the work this way doubles the
-//! throughput on two cores (see `benches/convert.rs`).
+//! order, so the output does not depend on timing. On two free cores the stages overlap and
+//! the writer (mostly zstd) bounds the wall time; `benches/RESULTS.md` has the split.
 
 mod produce;
 

@@ -2,8 +2,9 @@
 //! `robotlog.Laser`: 360 of the ~400 numbers of every `L` record are ranges, and printing a
 //! whole number of centimetres as digits (`66`, or `0.66` m) is several times faster than
 //! the general float printer. The result parses to exactly the message that
-//! [`messages::scan`] and [`messages::raw_laser`] build (the reference; tested below), and
-//! saves about a fifth of the conversion's CPU time (`cargo bench -p robotlog2mcap`).
+//! [`messages::scan`] and [`messages::raw_laser`] build (the reference; tested below).
+//! Together with presized buffers it cut the CPU time of converting robotdata2.log from 78
+//! to 63 ms (`benches/RESULTS.md`).
 
 use crate::messages::{self, SCAN_END_ANGLE_RAD, SCAN_START_ANGLE_RAD};
 use pf_msgs::foxglove::{Pose, Timestamp};
