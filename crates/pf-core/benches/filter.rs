@@ -30,26 +30,30 @@ fn main() {
         grid.height(),
         grid.resolution_cm()
     );
-    println!("rayon threads available: {all}; {PARTICLES} particles unless noted\n");
-    println!("{:<58} {:>8} {:>16}", "measurement", "threads", "value");
+    println!(
+        "rayon threads available: {all}; {PARTICLES} particles unless noted; load average at start: {}",
+        load_average()
+    );
+    println!("\n{:<62} {:>7} {:>22}", "measurement", "threads", "value");
 
     let params = Params::default();
     let cfg = RangeTableConfig::from_params(&params);
-    // Range table.
+    // Range table (the map as the guide reads it, row = y).
     for threads in thread_counts(all) {
-        let (t, table) = pool(threads, || time(|| RangeTable::build(&grid, &cfg)));
+        let t = best_of_n_builds(2, threads, &grid, &cfg);
         row(
-            &format!(
-                "table build (first build on this pool, {} cells)",
-                table.covered_cells()
-            ),
+            "table build, best of 2 (each from scratch)",
             threads,
             secs(t),
         );
     }
     let table = Arc::new(RangeTable::build(&grid, &cfg));
     row(
-        "table memory",
+        &format!(
+            "table memory ({} cells x {} bins x u16 + cell index)",
+            table.covered_cells(),
+            table.heading_bins()
+        ),
         0,
         format!("{:.1} MB", table.memory_bytes() as f64 / 1e6),
     );
@@ -60,18 +64,23 @@ fn main() {
         secs(t),
     );
     let t = best_of(5, || {
-        let loaded = RangeTable::from_bytes(&bytes, table.key());
-        assert!(loaded.is_ok());
+        assert!(RangeTable::from_bytes(&bytes, table.key()).is_ok())
     });
     row(
-        "table from_bytes (checksum + decode), best of 5",
+        "table from_bytes (SHA-256 check + decode), best of 5",
         1,
         secs(t),
     );
+    drop(bytes);
+
+    // The transposed map (file line = x): see the localization check below.
+    let grid_t = Arc::new(transpose(&grid));
+    let table_t = Arc::new(RangeTable::build(&grid_t, &cfg));
 
     // A converged particle cloud: replay the log once with the default parameters.
-    let run = localize(&params, &grid, &table, &log, 1);
+    let run = localize(&params, &grid_t, &table_t, &log, 1);
     let scan = run.last_scan.clone();
+    let (grid, table) = (grid_t, table_t);
 
     // Sensor kernel: ScanLikelihood::prepare + evaluate over all particles.
     let uniform =
@@ -101,7 +110,7 @@ fn main() {
                         lik.custom_rows()
                     ),
                     threads,
-                    format!("{:.0} M evals/s", evals / t.as_secs_f64() / 1e6),
+                    format!("{} = {:.0} M/s", ms(t), evals / t.as_secs_f64() / 1e6),
                 );
             }
         }
@@ -113,19 +122,22 @@ fn main() {
         no_resample.filter.resample_ess_fraction = 0.0;
         for (p, what) in [
             (&no_resample, "update, 90 beams, no resampling"),
-            (&params, "update, 90 beams + resampling"),
+            (&params, "update, 90 beams, resampling"),
         ] {
             let mut pf = clone_cloud(&run.filter, p, &grid, &table);
+            // A tiny motion before each update so it is not skipped as stationary.
+            let (a, b) = (Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.001, 0.0, 0.0));
             let t = pool(threads, || {
                 best_of(30, || {
+                    pf.predict(a, b);
                     let _ = pf.update(&scan);
                 })
             });
             row(
-                &format!("filter {what} (per step)"),
+                &format!("filter predict + {what}"),
                 threads,
                 format!(
-                    "{} = {:.0} M evals/s",
+                    "{} = {:.0} M/s",
                     ms(t),
                     (PARTICLES * 90) as f64 / t.as_secs_f64() / 1e6
                 ),
@@ -134,27 +146,56 @@ fn main() {
         let mut pf = clone_cloud(&run.filter, &params, &grid, &table);
         let (a, b) = (Pose2::new(0.0, 0.0, 0.0), Pose2::new(4.0, 1.0, 0.02));
         let t = pool(threads, || best_of(50, || pf.predict(a, b)));
-        row("filter predict (motion model) per step", threads, ms(t));
+        row("filter predict (motion model), per step", threads, ms(t));
         let t = pool(threads, || best_of(50, || pf.resample_now()));
         row(
-            "filter resample_now (low variance) per step",
+            "filter resample_now (low variance + gather), per step",
             threads,
             ms(t),
         );
+        let t = pool(threads, || {
+            best_of(50, || {
+                std::hint::black_box(pf.estimate());
+            })
+        });
+        row("filter estimate (mean, covariance, ESS)", threads, ms(t));
     }
 
-    println!("\nlocalization check, robotdata1.log, default parameters (global init, seed 1):");
-    report_run(&run);
+    println!("\nlocalization check on robotdata1.log, default parameters, global (uniform) init:");
+    println!(
+        "  a20/a50 = fraction of used beams within 20/50 cm of the exact ray cast at the mean pose, over the last half of the scans"
+    );
+    println!("  map as the guide reads wean.dat (line = y, column = x):");
+    let grid_y = Arc::new(load_map(&dir.join("wean.dat")));
+    let table_y = Arc::new(RangeTable::build(&grid_y, &cfg));
+    for seed in 1..=5 {
+        report_run(seed, &localize(&params, &grid_y, &table_y, &log, seed));
+    }
+    drop(table_y);
+    println!("  wean.dat transposed (line = x, column = y; bee-map.c's prob[x][y] reading order):");
+    report_run(1, &run);
+    for seed in 2..=5 {
+        report_run(seed, &localize(&params, &grid, &table, &log, seed));
+    }
     let mut per_cm = params.clone();
     per_cm.sensor.lambda_short_per_m = 1500.0;
-    println!("same with lambda_short = 15 per cm (lambda_short_per_m = 1500):");
-    report_run(&localize(&per_cm, &grid, &table, &log, 1));
+    println!("  transposed, lambda_short = 15 per cm instead of per m:");
+    for seed in 1..=5 {
+        report_run(seed, &localize(&per_cm, &grid, &table, &log, seed));
+    }
+    let mut many = params.clone();
+    many.filter.particles = 30_000;
+    println!("  transposed, 30,000 particles:");
+    for seed in 1..=5 {
+        report_run(seed, &localize(&many, &grid, &table, &log, seed));
+    }
     if let Some(kb) = peak_rss_kb() {
         println!(
-            "\npeak RSS of this bench process: {:.0} MB",
+            "\npeak RSS of this bench process (two tables alive at times): {:.0} MB",
             kb as f64 / 1e3
         );
     }
+    println!("load average at end: {}", load_average());
 }
 
 struct Run {
@@ -162,7 +203,7 @@ struct Run {
     last_scan: Vec<f32>,
     seconds: f64,
     updates: usize,
-    agreement: Vec<f64>,
+    agreement: Vec<(f64, f64)>,
     final_std: [f64; 3],
 }
 
@@ -190,9 +231,12 @@ fn localize(
         }
         prev = Some(odom);
         if let Some(r) = ranges {
-            pf.update(r);
+            if pf.update(r).skipped {
+                continue;
+            }
             last_scan.clone_from(r);
-            agreement.push(pf.beam_agreement(pf.estimate().mean, r, 20.0));
+            let m = pf.estimate().mean;
+            agreement.push((pf.beam_agreement(m, r, 20.0), pf.beam_agreement(m, r, 50.0)));
         }
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -207,27 +251,26 @@ fn localize(
     }
 }
 
-fn report_run(r: &Run) {
+fn report_run(seed: u64, r: &Run) {
     let n = r.agreement.len();
-    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len().max(1) as f64;
-    let est = r.filter.estimate();
+    let mean = |v: &[(f64, f64)], k: usize| {
+        v.iter()
+            .map(|a| if k == 0 { a.0 } else { a.1 })
+            .sum::<f64>()
+            / v.len().max(1) as f64
+    };
+    let e = r.filter.estimate();
     println!(
-        "  {} updates in {:.2} s ({:.1} ms per scan incl. estimate + agreement); final mean ({:.0} cm, {:.0} cm, {:.1} deg), std ({:.1} cm, {:.1} cm, {:.2} deg)",
+        "    seed {seed}: {} updates, {:.1} ms/scan; final mean ({:.0}, {:.0}) cm {:.0} deg, std ({:.1}, {:.1}) cm; a20 {:.2} a50 {:.2}",
         r.updates,
-        r.seconds,
         r.seconds * 1e3 / r.updates.max(1) as f64,
-        est.mean.x_cm,
-        est.mean.y_cm,
-        est.mean.theta_rad.to_degrees(),
+        e.mean.x_cm,
+        e.mean.y_cm,
+        e.mean.theta_rad.to_degrees(),
         r.final_std[0],
         r.final_std[1],
-        r.final_std[2].to_degrees()
-    );
-    println!(
-        "  beams within 20 cm of the map's prediction at the mean pose: first 10% of scans {:.0}%, last 50% {:.0}%, last 10 scans {:.0}%",
-        100.0 * mean(&r.agreement[..n / 10]),
-        100.0 * mean(&r.agreement[n / 2..]),
-        100.0 * mean(&r.agreement[n.saturating_sub(10)..])
+        mean(&r.agreement[n / 2..], 0),
+        mean(&r.agreement[n / 2..], 1),
     );
 }
 
@@ -311,6 +354,31 @@ fn load_log(path: &Path) -> Vec<Event> {
     out
 }
 
+/// The map with x and y swapped (file line index taken as x).
+fn transpose(g: &OccupancyGrid) -> OccupancyGrid {
+    let (w, h) = (g.width(), g.height());
+    let occ = (0..w * h).map(|i| g.occupancy_at(i / h, i % h)).collect();
+    OccupancyGrid::new(h, w, g.resolution_cm(), occ).expect("valid map")
+}
+
+fn best_of_n_builds(
+    n: usize,
+    threads: usize,
+    grid: &OccupancyGrid,
+    cfg: &RangeTableConfig,
+) -> Duration {
+    (0..n)
+        .map(|_| pool(threads, || time(|| RangeTable::build(grid, cfg)).0))
+        .min()
+        .unwrap_or_default()
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
+}
+
 fn thread_counts(all: usize) -> Vec<usize> {
     if all > 1 { vec![1, all] } else { vec![1] }
 }
@@ -340,7 +408,7 @@ fn row(what: &str, threads: usize, value: impl std::fmt::Display) {
     } else {
         threads.to_string()
     };
-    println!("{what:<58} {th:>8} {value:>16}");
+    println!("{what:<62} {th:>7} {value:>22}");
 }
 
 fn secs(d: Duration) -> String {

@@ -5,8 +5,17 @@
 //! per-particle streams keyed by `(seed, purpose, step counter, particle
 //! index)` and every reduction is a sequential sum, so the same seed and the
 //! same sequence of calls give bit-identical particles and weights for any
-//! rayon thread count. Each call of `init_*`, `predict` and `update`
-//! advances the step counter.
+//! rayon thread count. Each call of `init_*`, `predict`, `update` and
+//! `resample_now` advances the step counter.
+//!
+//! `update` = beam model ([`crate::sensor::ScanLikelihood`]) times a map
+//! prior: a particle whose robot centre is in a blocking cell (obstacle,
+//! unknown, off the map) is impossible and scores as low as one whose laser
+//! is outside the range table (1000x less likely per beam than a reading the
+//! map does not explain). Then the log-weights are normalised (log-sum-exp),
+//! and low-variance resampling runs if `ESS < resample_ess_fraction * N`.
+//! Scans taken while the robot stands still are skipped (see
+//! [`crate::FilterParams::update_min_translation_cm`]).
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
@@ -17,7 +26,7 @@ use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
-use crate::raycast::cast_ray;
+use crate::raycast::{BlockMask, cast_ray};
 use crate::resample::{effective_sample_size, low_variance_indices};
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
@@ -60,6 +69,8 @@ pub struct ParticleFilter {
     indices: Vec<usize>,
     free_cells: Vec<u32>,
     scan: ScanLikelihood,
+    /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
+    blocked: BlockMask,
     /// Odometry motion since the last applied update: (|translation| cm, |rotation| rad).
     moved: (f64, f64),
     /// No scan applied since the last initialisation.
@@ -96,6 +107,7 @@ impl ParticleFilter {
             ));
         }
         let n = params.filter.particles;
+        let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);
         let mut pf = Self {
             params: params.clone(),
             grid,
@@ -110,6 +122,7 @@ impl ParticleFilter {
             scan: ScanLikelihood::new(&params.sensor),
             moved: (0.0, 0.0),
             fresh: true,
+            blocked,
         };
         pf.init_uniform_free();
         Ok(pf)
@@ -231,6 +244,21 @@ impl ParticleFilter {
             &p.theta_rad,
             &mut self.log_likelihood,
         );
+        // Map prior: a robot centre inside an obstacle, unknown or off the map
+        // is impossible; it gets the same very low score as a laser outside the table.
+        let outside = self.scan.outside_log_likelihood();
+        let mask = &self.blocked;
+        self.log_likelihood
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, ll)| {
+                for (j, l) in ll.iter_mut().enumerate() {
+                    let i = c * CHUNK + j;
+                    if mask.blocks_point(p.x_cm[i], p.y_cm[i]) {
+                        *l = outside;
+                    }
+                }
+            });
         // Normalise in the log domain: w_i = exp(lw_i - max) / sum.
         let mut max = f64::NEG_INFINITY;
         for (lw, ll) in p.log_weight.iter_mut().zip(&self.log_likelihood) {
@@ -407,3 +435,6 @@ impl ParticleFilter {
         s
     }
 }
+
+#[cfg(test)]
+mod tests;

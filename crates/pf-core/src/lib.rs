@@ -61,11 +61,13 @@
 //!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
 //!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
 //!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
-//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled }
+//!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
+//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
 //! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
 //! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
 //! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
 //! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, beam_angle_rad, LOG_P_MIN}
+//! init::{free_cells, cholesky3}   estimate::estimate   SCAN_BEAMS = 180
 //! resample::{low_variance_indices, low_variance_indices_reference, effective_sample_size}
 //! rng::{StreamRng, Purpose}
 //! ```

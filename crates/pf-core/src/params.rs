@@ -74,14 +74,18 @@ pub struct SensorParams {
     /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm.
     pub sigma_hit_cm: f64,
     /// Rate of the short-reading exponential, **per metre**. Textbook
-    /// `lambda_short`. Default 15 per m (= 0.15 per cm, mean 6.7 cm).
+    /// `lambda_short`. Default 15 per m (= 0.15 per cm: mean 6.7 cm).
     ///
-    /// The report gives "15" without a unit. Per cm would put the mean of the
-    /// exponential at 0.07 cm, below the sensor's 1 cm resolution, so the
-    /// component would only ever score readings of exactly 0; per metre gives
-    /// a few-cm scale for objects just in front of the laser, a plausible
-    /// reading for a 1 cm-resolution range finder. (With the other Table 1
-    /// weights the component is negligible beyond about 1.2 m either way.)
+    /// The report gives "15" without a unit. All components of the mixture
+    /// are densities per cm of range ([`crate::sensor`]); read per cm, the
+    /// exponential would have a mean of 0.07 cm, below the laser's 1 cm
+    /// resolution, i.e. a spike at exactly 0. Per metre gives a few-cm scale
+    /// for things right in front of the laser. With Table 1 the component
+    /// outweighs the random floor only for readings under 11 cm and is
+    /// negligible (< 1e-7 of it) beyond 1.2 m. Measured: robotdata1.log has
+    /// no reading under 20 cm (33 of 128,340 under 50 cm), and the bench's
+    /// localization check gives the same result with either unit for the
+    /// seeds that converge (`cargo bench -p pf-core --bench filter`).
     pub lambda_short_per_m: f64,
     /// Maximum range of the laser, cm: readings at or beyond it are "max"
     /// readings, ray casts are clipped to it. Textbook `z_max` (the range).

@@ -41,6 +41,18 @@ impl BlockMask {
         }
     }
 
+    /// True if the point is in a blocking cell or off the grid.
+    #[inline]
+    pub(crate) fn blocks_point(&self, x: f64, y: f64) -> bool {
+        let fx = (x / self.resolution_cm).floor();
+        let fy = (y / self.resolution_cm).floor();
+        if fx >= 0.0 && fy >= 0.0 && fx < self.width as f64 && fy < self.height as f64 {
+            self.blocked[(fy as usize + 1) * (self.width + 2) + fx as usize + 1]
+        } else {
+            true
+        }
+    }
+
     /// Same result as [`super::cast_ray`] on the grid the mask was made from.
     pub(crate) fn cast(&self, x: f64, y: f64, theta_rad: f64, max_range_cm: f64) -> f64 {
         let res = self.resolution_cm;

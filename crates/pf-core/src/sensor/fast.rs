@@ -155,6 +155,12 @@ impl ScanLikelihood {
         self.beams.len()
     }
 
+    /// Log-likelihood of the prepared scan for a particle outside the table:
+    /// [`BeamModel::outside_log_p`] per used beam.
+    pub fn outside_log_likelihood(&self) -> f64 {
+        self.outside_total
+    }
+
     /// Number of beams of the current scan that needed their own row.
     pub fn custom_rows(&self) -> usize {
         self.custom.len()

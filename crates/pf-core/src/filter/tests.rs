@@ -1,0 +1,327 @@
+//! Tests of the composed filter on a hand-made 20 m x 12 m world.
+
+use super::*;
+use crate::params::FilterParams;
+use crate::pose::angle_diff;
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+/// Outer walls, an L-shaped inner wall, asymmetric pillars, an unknown patch.
+fn world() -> (Arc<OccupancyGrid>, Arc<RangeTable>) {
+    static W: OnceLock<(Arc<OccupancyGrid>, Arc<RangeTable>)> = OnceLock::new();
+    W.get_or_init(|| {
+        let (w, h) = (200, 120);
+        let mut occ = vec![0.0f32; w * h];
+        let mut set = |x0: usize, x1: usize, y0: usize, y1: usize, v: f32| {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    occ[y * w + x] = v;
+                }
+            }
+        };
+        set(0, w, 0, 2, 1.0);
+        set(0, w, h - 2, h, 1.0);
+        set(0, 2, 0, h, 1.0);
+        set(w - 2, w, 0, h, 1.0);
+        set(60, 63, 0, 70, 1.0); // L: vertical part
+        set(60, 120, 67, 70, 1.0); // L: horizontal part
+        set(150, 156, 30, 36, 1.0);
+        set(30, 33, 90, 104, 1.0);
+        set(170, 180, 90, 93, 0.8);
+        set(100, 110, 20, 24, 0.3); // grey: neither free nor blocking
+        set(180, 198, 2, 15, -1.0); // unknown corner
+        let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
+        let table = Arc::new(RangeTable::build(
+            &grid,
+            &RangeTableConfig::from_params(&Params::default()),
+        ));
+        (grid, table)
+    })
+    .clone()
+}
+
+fn params(particles: usize) -> Params {
+    Params {
+        filter: FilterParams {
+            particles,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+fn filter(particles: usize, seed: u64) -> ParticleFilter {
+    let (g, t) = world();
+    ParticleFilter::new(&params(particles), g, t, seed).unwrap()
+}
+
+/// A ground-truth trajectory through the free space of `world()`.
+fn trajectory(steps: usize) -> Vec<Pose2> {
+    // Along y = 300 from x = 700 to 1400 (right of the L wall, left of the
+    // pillar), turning left by 90 degrees, then up towards y = 850.
+    let mut out = Vec::new();
+    let mut p = Pose2::new(700.0, 300.0, 0.0);
+    for k in 0..steps {
+        out.push(p);
+        let (ds, dth) = if k < 28 {
+            (25.0, 0.0)
+        } else if k < 34 {
+            (5.0, PI / 12.0)
+        } else {
+            (20.0, 0.0)
+        };
+        p = Pose2::new(
+            p.x_cm + ds * p.theta_rad.cos(),
+            p.y_cm + ds * p.theta_rad.sin(),
+            p.theta_rad + dth,
+        );
+    }
+    out
+}
+
+/// The map's scan at a pose with deterministic pseudo-noise of a few cm.
+fn scan(pf: &ParticleFilter, pose: Pose2, k: usize) -> Vec<f32> {
+    pf.expected_scan(pose)
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| r + (((i * 31 + k * 17) % 11) as f32 - 5.0))
+        .collect()
+}
+
+fn bits(pf: &ParticleFilter) -> Vec<u64> {
+    let v = pf.particles();
+    [v.x_cm, v.y_cm, v.theta_rad, v.weight, v.log_weight]
+        .iter()
+        .flat_map(|s| s.iter().map(|x| x.to_bits()))
+        .collect()
+}
+
+#[test]
+fn bit_identical_for_1_2_4_threads() {
+    let truth = trajectory(12);
+    let run = |threads: usize, fraction: f64| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (g, t) = world();
+            let mut p = params(3000);
+            p.filter.resample_ess_fraction = fraction;
+            let mut pf = ParticleFilter::new(&p, g, t, 99).unwrap();
+            let mut reports = Vec::new();
+            for k in 1..truth.len() {
+                pf.predict(truth[k - 1], truth[k]);
+                let s = scan(&pf, truth[k], k);
+                reports.push(pf.update(&s));
+            }
+            (bits(&pf), reports, pf.estimate())
+        })
+    };
+    for fraction in [1.0, 0.5] {
+        let one = run(1, fraction);
+        assert!(one.1.iter().any(|r| r.resampled));
+        assert_eq!(one, run(2, fraction), "2 threads, fraction {fraction}");
+        assert_eq!(one, run(4, fraction), "4 threads, fraction {fraction}");
+    }
+    // A different seed gives different particles.
+    let other = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| {
+            let (g, t) = world();
+            bits(&ParticleFilter::new(&params(3000), g, t, 100).unwrap())
+        });
+    assert_ne!(other, bits(&filter(3000, 99)));
+}
+
+#[test]
+fn better_pose_scores_higher() {
+    let pf = filter(10, 1);
+    let truth = Pose2::new(1000.0, 400.0, 0.3);
+    let z = scan(&pf, truth, 0);
+    let mut s = ScanLikelihood::new(&pf.params().sensor);
+    s.prepare(pf.range_table(), &z);
+    let score = |p: Pose2| s.log_likelihood(pf.range_table(), p.x_cm, p.y_cm, p.theta_rad);
+    let best = score(truth);
+    for off in [
+        Pose2::new(1030.0, 400.0, 0.3),
+        Pose2::new(1000.0, 360.0, 0.3),
+        Pose2::new(1000.0, 400.0, 0.4),
+        Pose2::new(1000.0, 400.0, 0.3 + PI),
+        Pose2::new(1500.0, 900.0, 0.3),
+    ] {
+        assert!(best > score(off) + 1.0, "{off:?}: {} vs {best}", score(off));
+    }
+    // In the filter: particles at the true pose end up with more weight.
+    let mut pf = filter(200, 1);
+    let mut p = params(200);
+    p.filter.resample_ess_fraction = 0.0;
+    pf.params = p;
+    let xs: Vec<f64> = (0..200)
+        .map(|i| if i % 2 == 0 { 1000.0 } else { 1040.0 })
+        .collect();
+    pf.set_poses(&xs, &[400.0; 200], &[0.3; 200]).unwrap();
+    let r = pf.update(&z);
+    assert!(!r.resampled && !r.skipped);
+    let v = pf.particles();
+    assert!(
+        v.weight[0] > 100.0 * v.weight[1],
+        "{} vs {}",
+        v.weight[0],
+        v.weight[1]
+    );
+    assert!((v.weight.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    assert!((100.0..102.0).contains(&r.ess), "{}", r.ess);
+}
+
+#[test]
+fn particles_in_walls_or_off_the_map_get_very_low_weight() {
+    let mut pf = filter(4, 1);
+    let z = scan(&pf, Pose2::new(400.0, 500.0, 0.0), 0);
+    // Free; inside the L wall; off the map; in the unknown corner.
+    pf.set_poses(
+        &[375.0, 615.0, -500.0, 1900.0],
+        &[500.0, 300.0, 50.0, 60.0],
+        &[0.0; 4],
+    )
+    .unwrap();
+    pf.params.filter.resample_ess_fraction = 0.0;
+    pf.update(&z);
+    let v = pf.particles();
+    assert!(v.weight[0] > 0.999999, "{:?}", v.weight);
+    for i in 1..4 {
+        assert!(
+            v.log_weight[i] < v.log_weight[0] - 300.0,
+            "{i}: {:?}",
+            v.log_weight
+        );
+        assert!(v.weight[i].is_finite());
+    }
+}
+
+#[test]
+fn tracks_from_a_known_start() {
+    let truth = trajectory(60);
+    let mut pf = filter(2000, 5);
+    pf.init_gaussian(
+        truth[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    let mut worst: f64 = 0.0;
+    for k in 1..truth.len() {
+        pf.predict(truth[k - 1], truth[k]);
+        let s = scan(&pf, truth[k], k);
+        pf.update(&s);
+        let e = pf.estimate();
+        let err = (e.mean.x_cm - truth[k].x_cm).hypot(e.mean.y_cm - truth[k].y_cm);
+        if k > 5 {
+            worst = worst.max(err);
+            assert!(
+                angle_diff(e.mean.theta_rad, truth[k].theta_rad).abs() < 0.1,
+                "step {k}: {e:?}"
+            );
+        }
+    }
+    assert!(worst < 25.0, "worst position error {worst} cm");
+}
+
+#[test]
+fn localizes_globally_in_an_asymmetric_room() {
+    let truth = trajectory(40);
+    let mut pf = filter(20_000, 2);
+    for k in 1..truth.len() {
+        pf.predict(truth[k - 1], truth[k]);
+        let s = scan(&pf, truth[k], k);
+        pf.update(&s);
+    }
+    let e = pf.estimate();
+    let last = truth[truth.len() - 1];
+    let err = (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm);
+    assert!(err < 30.0, "error {err} cm, estimate {e:?}");
+    assert!(pf.beam_agreement(e.mean, &scan(&pf, last, 0), 20.0) > 0.9);
+}
+
+#[test]
+fn stationary_scans_are_skipped() {
+    let mut pf = filter(500, 3);
+    let z = scan(&pf, Pose2::new(400.0, 500.0, 0.0), 0);
+    assert!(!pf.update(&z).skipped, "first scan after init is used");
+    let before = bits(&pf);
+    let r = pf.update(&z);
+    assert!(r.skipped && !r.resampled);
+    assert_eq!(bits(&pf), before);
+    pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.0, 0.0, 0.0));
+    assert!(pf.update(&z).skipped, "no motion");
+    pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.0));
+    assert!(!pf.update(&z).skipped);
+    pf.init_uniform_free();
+    assert!(!pf.update(&z).skipped, "fresh particles take the next scan");
+    assert!(pf.update(&[f32::NAN; 180]).skipped || pf.update(&[]).skipped);
+}
+
+#[test]
+fn constructor_errors_name_the_key() {
+    let (g, t) = world();
+    let mut p = params(10);
+    p.map.heading_bins = 720;
+    assert_eq!(
+        ParticleFilter::new(&p, g.clone(), t.clone(), 1)
+            .unwrap_err()
+            .key,
+        "range_table"
+    );
+    p = params(10);
+    p.sensor.sigma_hit_cm = f64::NAN;
+    assert_eq!(
+        ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
+        "sensor.sigma_hit_cm"
+    );
+    let full = Arc::new(OccupancyGrid::new(4, 4, 10.0, vec![1.0; 16]).unwrap());
+    let ft = Arc::new(RangeTable::build(
+        &full,
+        &RangeTableConfig::from_params(&params(10)),
+    ));
+    assert_eq!(
+        ParticleFilter::new(&params(10), full, ft, 1)
+            .unwrap_err()
+            .key,
+        "map.free_threshold"
+    );
+}
+
+#[test]
+fn uniform_init_is_in_free_space_and_resample_keeps_count() {
+    let mut pf = filter(5000, 8);
+    let (g, _) = world();
+    let v = pf.particles();
+    assert!((0..v.len()).all(|i| g.is_free(v.x_cm[i], v.y_cm[i], 0.2)));
+    pf.resample_now();
+    assert_eq!(pf.len(), 5000);
+    assert!((pf.estimate().ess - 5000.0).abs() < 1e-6);
+}
+
+#[test]
+fn expected_scan_and_agreement() {
+    let pf = filter(10, 1);
+    // Robot at (300, 300) facing +x: laser at (325, 300); beam 90 points ahead
+    // to the L wall at x = 600, beam 0 to the right (-y) to the wall at y = 20.
+    let s = pf.expected_scan(Pose2::new(300.0, 300.0, 0.0));
+    assert_eq!(s.len(), SCAN_BEAMS);
+    assert!((s[90] - 275.0).abs() < 1e-3, "{}", s[90]);
+    assert!((s[0] - 280.0).abs() < 1e-3, "{}", s[0]);
+    assert_eq!(
+        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &s, 0.5),
+        1.0
+    );
+    let shifted: Vec<f32> = s.iter().map(|r| r + 30.0).collect();
+    assert_eq!(
+        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &shifted, 20.0),
+        0.0
+    );
+    assert_eq!(
+        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &[], 20.0),
+        0.0
+    );
+}
