@@ -133,8 +133,8 @@ impl SimConfig {
 
 /// Loads a map file as the simulator and the filter see it.
 pub fn load_map(path: &Path) -> anyhow::Result<(LoadedMap, OccupancyGrid)> {
-    let map =
-        LoadedMap::read(path).with_context(|| format!("reading the map {}", path.display()))?;
+    // The error names the file already.
+    let map = LoadedMap::read(path).context("reading the map")?;
     let grid = OccupancyGrid::from_free_probability(
         map.map.width(),
         map.map.height(),
