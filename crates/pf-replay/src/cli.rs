@@ -15,6 +15,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Run the main job on the shipped demo: convert, replay, diff against ground truth.
+    Demo(crate::demo::DemoArgs),
     /// Replay a recording through the filter and write what it believed to a new MCAP.
     Run(crate::run::RunArgs),
     /// Print the effective parameters (defaults, file, overrides) as JSON.
@@ -42,6 +44,7 @@ where
 /// Runs a parsed command.
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Demo(args) => crate::demo::execute(args),
         Command::Run(args) => crate::run::execute(args),
         Command::Params(args) => crate::params_cmd::execute(args),
         Command::Diff(args) => crate::diff::execute(args),
