@@ -3,13 +3,13 @@ use std::path::PathBuf;
 /// Errors of the MCAP layer. Every variant names the file it concerns.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: not a readable MCAP file: {source}")]
+    #[error("{path}: not a readable MCAP file")]
     Mcap {
         path: PathBuf,
         #[source]
@@ -22,7 +22,7 @@ pub enum Error {
         offset: u64,
         reason: String,
     },
-    #[error("{path}: message on {topic} at {log_time_ns} ns is not a valid {schema}: {source}")]
+    #[error("{path}: message on {topic} at {log_time_ns} ns is not a valid {schema}")]
     Decode {
         path: PathBuf,
         topic: String,
@@ -31,7 +31,7 @@ pub enum Error {
         #[source]
         source: serde_json::Error,
     },
-    #[error("encoding a {schema} message: {source}")]
+    #[error("encoding a {schema} message")]
     Encode {
         schema: &'static str,
         #[source]

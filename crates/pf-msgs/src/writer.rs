@@ -3,6 +3,8 @@
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
+#[cfg(unix)]
+use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 
 use tempfile::TempPath;
@@ -88,11 +90,13 @@ impl McapWriter {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let temp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".tmp")
-            .tempfile_in(dir)
-            .map_err(io)?;
+        let prefix = format!(".{name}.");
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(&prefix).suffix(".tmp");
+        // The usual mode for a new file (0666 less the umask), not the temp file's 0600.
+        #[cfg(unix)]
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+        let temp = builder.tempfile_in(dir).map_err(io)?;
         let (file, temp) = temp.into_parts();
         let compression = match options.compression {
             Compression::Zstd => Some(mcap::Compression::Zstd),
@@ -104,6 +108,9 @@ impl McapWriter {
             .library(options.library.clone())
             // One thread: identical bytes on every machine, and the cores stay with the filter.
             .compression_threads(0)
+            // zstd level 1: a third less CPU than the default level 3 for files as small or
+            // smaller (measured on the Wean logs, crates/robotlog2mcap/benches/RESULTS.md).
+            .compression_level(1)
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|source| Error::Mcap {
                 path: path.to_owned(),
