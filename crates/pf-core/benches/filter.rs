@@ -161,6 +161,24 @@ fn main() {
         row("filter estimate (mean, covariance, ESS)", threads, ms(t));
     }
 
+    // For the memory-bandwidth comparison: a sequential read of 256 MB.
+    let big = vec![1u64; 32 << 20];
+    for threads in thread_counts(all) {
+        let t = pool(threads, || {
+            best_of(5, || {
+                use rayon::prelude::*;
+                let s: u64 = big.par_chunks(1 << 16).map(|c| c.iter().sum::<u64>()).sum();
+                std::hint::black_box(s);
+            })
+        });
+        row(
+            "memory read bandwidth (sum of 256 MB of u64)",
+            threads,
+            format!("{:.1} GB/s", 268.435456 / t.as_secs_f64() / 1e3),
+        );
+    }
+    drop(big);
+
     println!("\nlocalization check on robotdata1.log, default parameters, global (uniform) init:");
     println!(
         "  a20/a50 = fraction of used beams within 20/50 cm of the exact ray cast at the mean pose, over the last half of the scans"

@@ -1,0 +1,94 @@
+//! The filter's steady-state steps do not allocate: predict, update (with
+//! and without resampling), estimate and particle access are counted by a
+//! global allocator wrapper. (An integration test so that the counting
+//! allocator is this binary's only.)
+
+// The allocator wrapper is the one use of `unsafe`: GlobalAlloc is an unsafe trait.
+#![allow(unsafe_code)]
+
+use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards every call unchanged to the system allocator.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn steady_state_steps_do_not_allocate() {
+    let probe = ALLOCATIONS.load(Ordering::Relaxed);
+    std::hint::black_box(vec![0u8; 16]);
+    assert!(
+        ALLOCATIONS.load(Ordering::Relaxed) > probe,
+        "the counter counts"
+    );
+    let (w, h) = (80, 50);
+    let occ = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let wall = x == 0 || y == 0 || x == w - 1 || y == h - 1 || (x == 30 && y < 35);
+            if wall { 1.0 } else { 0.0 }
+        })
+        .collect();
+    let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
+    for fraction in [1.0, 0.0] {
+        let mut params = Params::default();
+        params.filter.particles = 4000;
+        params.filter.resample_ess_fraction = fraction;
+        let table = Arc::new(RangeTable::build(
+            &grid,
+            &RangeTableConfig::from_params(&params),
+        ));
+        // Two threads: the pool exists before counting starts.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut pf = ParticleFilter::new(&params, grid.clone(), table, 3).unwrap();
+            let scan = pf.expected_scan(Pose2::new(500.0, 250.0, 0.5));
+            let mut odom = Pose2::new(0.0, 0.0, 0.0);
+            let mut step = |pf: &mut ParticleFilter| {
+                let next = Pose2::new(odom.x_cm + 3.0, odom.y_cm, odom.theta_rad + 0.01);
+                pf.predict(odom, next);
+                odom = next;
+                let r = pf.update(&scan);
+                assert!(!r.skipped);
+                std::hint::black_box((pf.estimate(), pf.particles().weight[0]));
+            };
+            step(&mut pf); // warm-up: the scan buffers reach their size
+            let before = ALLOCATIONS.load(Ordering::Relaxed);
+            for _ in 0..5 {
+                step(&mut pf);
+            }
+            let after = ALLOCATIONS.load(Ordering::Relaxed);
+            assert_eq!(
+                after - before,
+                0,
+                "allocations in 5 steps (resample fraction {fraction})"
+            );
+        });
+    }
+}
