@@ -85,7 +85,12 @@ fn main() {
     // Sensor kernel: ScanLikelihood::prepare + evaluate over all particles.
     let uniform =
         ParticleFilter::new(&params, grid.clone(), table.clone(), 7).expect("valid params");
-    for (cloud, name) in [(&uniform, "uniform"), (&run.filter, "converged")] {
+    let shuffled = shuffle(&uniform);
+    for (cloud, name) in [
+        (&uniform, "uniform (cell order)"),
+        (&shuffled, "uniform shuffled"),
+        (&run.filter, "converged"),
+    ] {
         let v = cloud.particles();
         let (x, y, th) = (v.x_cm.to_vec(), v.y_cm.to_vec(), v.theta_rad.to_vec());
         for subsample in [2, 1] {
@@ -369,6 +374,26 @@ fn load_log(path: &Path) -> Vec<Event> {
             _ => {}
         }
     }
+    out
+}
+
+/// The same particles in a pseudo-random order (the filter's uniform init
+/// orders them by cell; this is the worst case for memory access).
+fn shuffle(pf: &ParticleFilter) -> ParticleFilter {
+    let v = pf.particles();
+    let n = v.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut s = 0x9e37_79b9_7f4a_7c15u64;
+    for i in (1..n).rev() {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        order.swap(i, (s % (i as u64 + 1)) as usize);
+    }
+    let pick = |a: &[f64]| order.iter().map(|&i| a[i]).collect::<Vec<f64>>();
+    let mut out = pf.clone();
+    out.set_poses(&pick(v.x_cm), &pick(v.y_cm), &pick(v.theta_rad))
+        .expect("same count");
     out
 }
 

@@ -23,7 +23,12 @@ pub fn free_cells(grid: &OccupancyGrid, free_threshold: f64) -> Vec<u32> {
 /// Fills the arrays with poses drawn uniformly over the free area (a free
 /// cell uniformly, then a uniform point inside it) and headings uniform in
 /// `[-pi, pi)`. Particle `i` uses stream `(seed, Init, step, i)`.
-#[allow(clippy::too_many_arguments)]
+///
+/// The particles are then ordered by cell (row-major), which does not change
+/// the distribution but lets the first sensor update walk through the range
+/// table in address order instead of jumping around 60 MB at random (the
+/// bench's "uniform" kernel lines measure both orders). Later, low-variance
+/// resampling keeps survivors in this order with their copies adjacent.
 pub(crate) fn uniform_free(
     cells: &[u32],
     grid: &OccupancyGrid,
@@ -41,6 +46,23 @@ pub(crate) fn uniform_free(
         *py = ((c / w) as f64 + rng.random::<f64>()) * res;
         *pt = rng.random_range(-PI..PI);
     });
+    sort_by_cell(grid, x, y, th);
+}
+
+/// Reorders particles by grid cell (ties by index: deterministic).
+fn sort_by_cell(grid: &OccupancyGrid, x: &mut [f64], y: &mut [f64], th: &mut [f64]) {
+    let res = grid.resolution_cm();
+    let w = grid.width() as u64;
+    let mut order: Vec<(u64, u32)> = (0..x.len())
+        .map(|i| (((y[i] / res) as u64) * w + (x[i] / res) as u64, i as u32))
+        .collect();
+    order.sort_unstable();
+    for a in [x, y, th] {
+        let copy = a.to_vec();
+        for (dst, &(_, i)) in a.iter_mut().zip(&order) {
+            *dst = copy[i as usize];
+        }
+    }
 }
 
 /// Lower Cholesky factor of the symmetric part of `cov`. Pivots that are not

@@ -72,6 +72,14 @@ impl OccupancyGrid {
 
     /// A grid from P(free) values, the convention of the Wean Hall `wean.dat`
     /// (despite its `instruct.txt`): occupancy = 1 - free, negative stays unknown.
+    /// `free` is row-major like [`OccupancyGrid::new`] (`free[iy * width + ix]`).
+    ///
+    /// Note on `wean.dat`'s layout: its reference reader (`bee-map.c`,
+    /// `for (x..) for (y..) prob[x][y] = value`) takes each file line as one
+    /// **x**. Taking the lines as rows of y instead yields the mirror image of
+    /// the world that the logs' odometry and laser see: the localization check
+    /// of `cargo bench -p pf-core --bench filter` converges to one consistent
+    /// trajectory only with the bee-map.c reading.
     pub fn from_free_probability(
         width: usize,
         height: usize,
