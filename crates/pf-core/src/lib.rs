@@ -72,6 +72,32 @@
 //! rng::{StreamRng, Purpose}
 //! ```
 //!
+//! Additions to the lead's contract (nothing in it was removed or renamed):
+//! `UpdateReport::skipped`, `ParticlesView::log_weight`, `filter.update_min_*`
+//! and `map.table_margin_cm` parameters, the lambda key is
+//! `sensor.lambda_short_per_m`, `RangeTable::from_bytes` takes the key by value.
+//!
+//! ## Design decisions (details in each module)
+//! * **Motion** ([`motion`]): Table 5.6 with `sample(b^2)` drawing a normal of
+//!   *variance* `b^2`, i.e. std `sqrt(alpha1 rot1^2 + alpha2 trans^2)` etc.;
+//!   `rot1 = 0` below `motion.min_translation_cm`; backward motion as
+//!   negative translation.
+//! * **Beam model** ([`sensor`]): hit = Gaussian density with the truncation
+//!   normaliser `eta = 1`; short = truncated exponential with its `eta`;
+//!   `lambda_short` per metre (0.15 per cm); sum of logs, each clamped at -50.
+//! * **Range table** ([`range_table`]): u16 cm per (cell, 1-degree bin) for
+//!   free cells dilated by laser offset + 20 cm (83k cells, 62 MB on Wean),
+//!   ranges from the laser cell's centre, unknown and off-map cells block rays;
+//!   cache bytes carry magic, version, SHA-256 key of map + config, SHA-256
+//!   checksum.
+//! * **Fast sensor path** ([`sensor::ScanLikelihood`]): per-scan `f32` rows of
+//!   `ln p` indexed by the (integer) table range; within 4e-6 nats per beam of
+//!   the f64 reference (proptested).
+//! * **Map prior**: robot centres in obstacles / unknown / off the map, and
+//!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
+//! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
+//!   (default 1.0 = every used scan); scans while standing still are skipped.
+//!
 //! ## Determinism
 //! The same parameters, seed and sequence of calls give bit-identical
 //! particles and weights for any number of rayon threads: see [`filter`].
