@@ -147,8 +147,22 @@ impl ParticleFilter {
 
     /// Re-initialises from a Gaussian about `mean` with covariance `cov` over
     /// `(x cm, y cm, theta rad)`. A singular or indefinite covariance is
-    /// handled by [`crate::init::cholesky3`] (degenerate directions get no spread).
+    /// handled by [`crate::init::cholesky3`] (degenerate directions get no
+    /// spread, NaN entries count as 0). A non-finite `mean` leaves the
+    /// particles unchanged; [`ParticleFilter::try_init_gaussian`] reports it.
     pub fn init_gaussian(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) {
+        let _ = self.try_init_gaussian(mean, cov);
+    }
+
+    /// [`ParticleFilter::init_gaussian`] that rejects a non-finite mean
+    /// (key `init.mean`) instead of ignoring it.
+    pub fn try_init_gaussian(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) -> Result<(), ParamError> {
+        if !(mean.x_cm.is_finite() && mean.y_cm.is_finite() && mean.theta_rad.is_finite()) {
+            return Err(ParamError::new(
+                "init.mean",
+                format!("{mean:?} is not finite"),
+            ));
+        }
         let s = self.next_step();
         let p = &mut self.particles;
         init::gaussian(
@@ -162,6 +176,7 @@ impl ParticleFilter {
         );
         p.set_uniform_weights();
         self.fresh = true;
+        Ok(())
     }
 
     /// Replaces the particle poses (weights become uniform), e.g. to restore
@@ -194,11 +209,21 @@ impl ParticleFilter {
     }
 
     /// Motion update: `sample_motion_model_odometry` on every particle for
-    /// the odometry step `odom_prev -> odom_now`.
+    /// the odometry step `odom_prev -> odom_now`. A step with a non-finite
+    /// value (NaN or infinite odometry) is ignored rather than poisoning
+    /// every particle.
     pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
         let s = self.next_step();
         let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
-        if step.is_still() {
+        let finite = [
+            step.delta.rot1_rad,
+            step.delta.trans_cm,
+            step.delta.rot2_rad,
+        ]
+        .iter()
+        .chain(&step.std)
+        .all(|v| v.is_finite());
+        if step.is_still() || !finite {
             return;
         }
         let d = step.delta;

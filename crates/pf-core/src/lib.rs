@@ -57,7 +57,7 @@
 //!   .expected_range_cm(x, y, theta) -> f32 (0 outside)  .lookup_cm(..) -> Option<u16>  .covers(x, y)
 //!   .memory_bytes() .covered_cells() .heading_bins() .heading_bin(theta) .key()
 //! ParticleFilter::new(&Params, Arc<OccupancyGrid>, Arc<RangeTable>, seed: u64) -> Result<Self, ParamError>
-//!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3])
+//!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3]) .try_init_gaussian(..) -> Result<(), ParamError>
 //!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
 //!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
 //!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()

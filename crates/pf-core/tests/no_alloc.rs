@@ -1,6 +1,8 @@
 //! The filter's steady-state steps do not allocate: predict, update (with
-//! and without resampling), estimate and particle access are counted by a
-//! global allocator wrapper. (An integration test so that the counting
+//! and without resampling), estimate and particle access run on a rayon
+//! pool whose threads are marked, and a global allocator wrapper counts the
+//! allocations made on marked threads. (Only those: the test harness's own
+//! threads allocate now and then. An integration test so that the counting
 //! allocator is this binary's only.)
 
 // The allocator wrapper is the one use of `unsafe`: GlobalAlloc is an unsafe trait.
@@ -15,10 +17,21 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Set on the threads whose allocations are counted.
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTED.with(|c| c.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 // SAFETY: forwards every call unchanged to the system allocator.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -27,7 +40,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -38,6 +51,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn steady_state_steps_do_not_allocate() {
+    COUNTED.with(|c| c.set(true));
     let probe = ALLOCATIONS.load(Ordering::Relaxed);
     std::hint::black_box(vec![0u8; 16]);
     assert!(
@@ -61,9 +75,13 @@ fn steady_state_steps_do_not_allocate() {
             &grid,
             &RangeTableConfig::from_params(&params),
         ));
-        // Two threads: the pool exists before counting starts.
+        // One marked worker thread, created before counting starts. (With two,
+        // rayon's own work stealing allocates now and then: crossbeam's
+        // deque/epoch bookkeeping, measured at 0-2 allocations per 10 parallel
+        // loops of a bare `par_chunks_mut`; that is not the filter's code.)
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
+            .num_threads(1)
+            .start_handler(|_| COUNTED.with(|c| c.set(true)))
             .build()
             .unwrap();
         pool.install(|| {

@@ -325,3 +325,28 @@ fn expected_scan_and_agreement() {
         0.0
     );
 }
+
+#[test]
+fn non_finite_odometry_is_ignored() {
+    let mut pf = filter(300, 4);
+    let before = bits(&pf);
+    pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(f64::NAN, 0.0, 0.0));
+    pf.predict(
+        Pose2::new(0.0, 0.0, 0.0),
+        Pose2::new(0.0, f64::INFINITY, 0.0),
+    );
+    pf.predict(Pose2::new(0.0, 0.0, f64::NAN), Pose2::new(1.0, 0.0, 0.0));
+    assert_eq!(bits(&pf), before);
+    pf.init_gaussian(
+        Pose2::new(f64::NAN, 0.0, 0.0),
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.1]],
+    );
+    assert_eq!(bits(&pf), before);
+    let e = pf
+        .try_init_gaussian(Pose2::new(0.0, f64::INFINITY, 0.0), [[0.0; 3]; 3])
+        .unwrap_err();
+    assert_eq!(e.key, "init.mean");
+    let z = scan(&pf, Pose2::new(1000.0, 400.0, 0.0), 0);
+    let r = pf.update(&z);
+    assert!(r.ess.is_finite() && r.mean_log_likelihood.is_finite());
+}
