@@ -8,8 +8,21 @@
 //! -1.000 -1.000 0.998 ...                                (HEIGHT rows of WIDTH values)
 //! ```
 //!
-//! Row `y` of the file holds the cells `(0..WIDTH, y)`: row index is y, column index is x,
-//! both from the map's lower-left corner. Despite the original `instruct.txt`, the values of
+//! Each file row holds one y and the column index is x, but the rows run from the **top**
+//! of the map down, as in an image: file row `r` holds the cells `(0..WIDTH, HEIGHT - 1 - r)`.
+//! [`MapFile::free_probability`] is stored the other way up, row-major from y = 0 (the
+//! map's lower-left corner), which is what the filter and `foxglove.Grid` use.
+//!
+//! Why: read with file row r as y = r, the Wean map is the mirror image of the world the
+//! logs see (a mirror can't be undone by the odometry frame's rotation). Scans then never
+//! agree with it for long: on `robotdata1.log` no two of five seeds reached a common
+//! trajectory, at most 59% of beams within 50 cm of the map; read as here (or transposed,
+//! as `bee-map.c` does, which differs only by a rotation) the converged seeds agree and 70%
+//! of beams fit. The course's own Python reader flips the rows (`np.flipud`) the same way, and
+//! the original tool's screenshot `wean.gif` shows the map with this handedness. The known
+//! part then spans x 3000-7200 cm, y 400-7600 cm.
+//!
+//! Despite the original `instruct.txt`, the values of
 //! `wean.dat` are the probability that a cell is **free** (corridors 1, walls 0); negative
 //! values (`-1`) mark unknown cells. Values are kept as `f32`, which reproduces three-decimal
 //! text exactly.
@@ -129,7 +142,8 @@ impl MapFile {
         self.height
     }
 
-    /// Row-major values, `free_probability()[y * width + x]`.
+    /// Row-major values from y = 0 up, `free_probability()[y * width + x]` (the file's rows
+    /// are the other way up).
     pub fn free_probability(&self) -> &[f32] {
         &self.free_probability
     }
@@ -178,7 +192,8 @@ impl MapFile {
         out.write_all(self.size_line.as_bytes())?;
         out.write_all(b"\n")?;
         let mut row_text = Vec::with_capacity(self.width * 7 + 1);
-        for row in self.free_probability.chunks(self.width) {
+        // Top row (largest y) first, as the format has it.
+        for row in self.free_probability.chunks(self.width).rev() {
             row_text.clear();
             for &v in row {
                 write_3dp(v, &mut row_text);

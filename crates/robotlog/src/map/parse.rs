@@ -112,7 +112,6 @@ pub(super) fn parse(reader: impl BufRead, path: &Path) -> Result<MapFile> {
     while let Some(text) = lines.next_line()? {
         for token in text.split_ascii_whitespace() {
             let column = Some(token.as_ptr() as usize - text.as_ptr() as usize + 1);
-            let (x, y) = (values.len() % width, values.len() / width);
             if values.len() == expected {
                 let kind = ParseErrorKind::MapTooManyCells {
                     expected,
@@ -121,6 +120,8 @@ pub(super) fn parse(reader: impl BufRead, path: &Path) -> Result<MapFile> {
                 };
                 return Err(lines.error(column, kind));
             }
+            // The file's first row is the top of the map (largest y); see the module docs.
+            let (x, y) = (values.len() % width, height - 1 - values.len() / width);
             let found = || token.chars().take(40).collect::<String>();
             let v: f32 = match crate::number::parse_f32(token) {
                 Some(v) => v,
@@ -153,6 +154,8 @@ pub(super) fn parse(reader: impl BufRead, path: &Path) -> Result<MapFile> {
         };
         return Err(lines.error(None, kind));
     }
+    // Store row-major from y = 0 (the file's last row) up.
+    let values: Vec<f32> = values.chunks(width).rev().flatten().copied().collect();
     MapFile::with_header(width, height, header_lines, Some(size_line), values)
 }
 
@@ -175,11 +178,13 @@ mod tests {
     }
 
     #[test]
-    fn rows_are_y_and_columns_are_x() {
+    fn rows_are_y_from_the_top_and_columns_are_x() {
         let map = parse_str(&format!("{HEADER}0.1 0.2 0.3\n-1 1.0 0\n")).unwrap();
         assert_eq!((map.width(), map.height()), (3, 2));
-        assert_eq!(map.value(2, 0), Some(0.3));
-        assert_eq!(map.value(0, 1), Some(-1.0));
+        // The first file row is the top row, y = height - 1.
+        assert_eq!(map.value(2, 1), Some(0.3));
+        assert_eq!(map.value(0, 0), Some(-1.0));
+        assert_eq!(map.free_probability(), [-1.0, 1.0, 0.0, 0.1, 0.2, 0.3]);
         assert_eq!(
             map.header_lines(),
             ["robot_specifications->resolution 10", ""]
@@ -234,14 +239,14 @@ mod tests {
             kind,
             ParseErrorKind::MapNotANumber {
                 x: 1,
-                y: 0,
+                y: 1,
                 found: "abc".into()
             }
         );
         let (_, kind) = kind_of(&format!("{HEADER}0.1 0.2 0.3\n1 1.5 0\n"));
         assert!(matches!(
             kind,
-            ParseErrorKind::MapValueOutOfRange { x: 1, y: 1, .. }
+            ParseErrorKind::MapValueOutOfRange { x: 1, y: 0, .. }
         ));
         let (_, kind) = kind_of(&format!("{HEADER}0.1 NaN 0.3\n"));
         assert!(matches!(kind, ParseErrorKind::MapValueOutOfRange { .. }));
@@ -287,7 +292,7 @@ mod tests {
         let err = parse_str(&format!("{HEADER}0.1 abc 0.3\n")).unwrap_err();
         assert_eq!(
             err.to_string(),
-            "m.dat:4:5: cell (x 1, y 0): expected a number, found \"abc\""
+            "m.dat:4:5: cell (x 1, y 1): expected a number, found \"abc\""
         );
     }
 }
