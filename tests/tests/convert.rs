@@ -280,7 +280,8 @@ fn messages_follow_the_channel_contract() {
                 assert_eq!(scan.ranges.len(), 180);
                 assert_eq!(scan.ranges[0], field(first_laser, 7) / 100.0);
                 assert_eq!(scan.start_angle, -std::f64::consts::FRAC_PI_2);
-                assert_eq!(scan.end_angle, std::f64::consts::FRAC_PI_2);
+                // Beam i at -90 + i degrees: the last of 180 at +89.
+                assert!((scan.end_angle.to_degrees() - 89.0).abs() < 1e-12);
                 assert!(scan.intensities.is_empty());
             }
             topics::ODOM => {
