@@ -127,6 +127,39 @@ impl SensorParams {
 pub struct FilterParams {
     /// Number of particles `M`. Default 10,000.
     pub particles: usize,
+    /// Size of the particle set drawn by global initialisation
+    /// ([`crate::ParticleFilter::init_uniform_free`], also what
+    /// [`crate::ParticleFilter::new`] starts from); the set keeps this size
+    /// for the first `initial_updates` used scans and is then reduced to
+    /// `particles` by low-variance resampling. Not in Table 1 (the report
+    /// starts with `M` uniform particles): with 10,000 particles spread over
+    /// Wean's free space the chance that one starts within ~30 cm and ~15 deg
+    /// of the truth is small, and resampling every scan then locks onto a
+    /// look-alike place. Starting larger and letting the first scan weight
+    /// the set is the "large initial set" of KLD-sampling (Fox 2003;
+    /// Thrun et al. Sec. 8.3.7) with a fixed size. Values below `particles`
+    /// (e.g. 0) mean "no larger initial set". Initialisation from a pose
+    /// (`init_gaussian`) always uses `particles`. Default 200,000.
+    pub initial_particles: usize,
+    /// Number of used scans the `initial_particles` set is kept for before
+    /// it is reduced to `particles` (at the end of that update). Range
+    /// `1..=1000`. Default 1.
+    pub initial_updates: usize,
+    /// Roughening: after every resampling each copy is moved by independent
+    /// Gaussian noise with this standard deviation in x and in y, cm
+    /// (Gordon, Salmond, Smith 1993, "roughening"; not in the textbook's
+    /// Table 8.2 nor in the report: set both to 0 for the report's filter).
+    /// Why: the beam model is sharp enough that one scan can give a single
+    /// particle nearly all the weight, and Table 1's motion noise is tiny
+    /// (about 1 cm of spread per second of driving), so a cloud that
+    /// collapsed onto a particle 30-50 cm from the truth crept back at about
+    /// 1 cm/s (measured on simulated runs: 10-40 s). With 2 cm the cloud
+    /// re-spreads after every scan and settles within a second; tracking
+    /// accuracy does not get worse (see the crate docs). Default 2 cm.
+    pub roughen_xy_cm: f64,
+    /// Roughening noise of the heading, rad (see `roughen_xy_cm`).
+    /// Default 0.01 rad (0.57 deg).
+    pub roughen_theta_rad: f64,
     /// Resample (low-variance, Thrun Table 4.4) after a sensor update when the
     /// effective sample size `1 / sum w^2` is below this fraction of `M`.
     /// `1.0` (the default) means **every** sensor update, as the report does;
@@ -150,6 +183,10 @@ impl Default for FilterParams {
     fn default() -> Self {
         Self {
             particles: 10_000,
+            initial_particles: 200_000,
+            initial_updates: 1,
+            roughen_xy_cm: 2.0,
+            roughen_theta_rad: 0.01,
             resample_ess_fraction: 1.0,
             update_min_translation_cm: 0.0,
             update_min_rotation_rad: 0.0,
@@ -243,6 +280,20 @@ impl Params {
                 format!("{}: must be between 1 and {}", f.particles, u32::MAX),
             ));
         }
+        if f.initial_particles > u32::MAX as usize {
+            return Err(ParamError::new(
+                "filter.initial_particles",
+                format!("{}: must be at most {}", f.initial_particles, u32::MAX),
+            ));
+        }
+        if !(1..=1000).contains(&f.initial_updates) {
+            return Err(ParamError::new(
+                "filter.initial_updates",
+                format!("{}: must be in 1..=1000", f.initial_updates),
+            ));
+        }
+        non_negative("filter.roughen_xy_cm", f.roughen_xy_cm)?;
+        non_negative("filter.roughen_theta_rad", f.roughen_theta_rad)?;
         unit_interval(
             "filter.resample_ess_fraction",
             f.resample_ess_fraction,
@@ -345,6 +396,9 @@ mod tests {
         assert_eq!(p.sensor.lambda_short_per_m, 15.0);
         assert_eq!(p.sensor.beam_subsample, 2);
         assert_eq!(p.filter.particles, 10_000);
+        assert_eq!(p.filter.initial_particles, 200_000);
+        assert_eq!(p.filter.initial_updates, 1);
+        assert_eq!(p.filter.roughen_xy_cm, 2.0);
         assert_eq!(p.sensor.max_range_cm, 8183.0);
         assert_eq!(p.sensor.laser_offset_cm, 25.0);
     }
@@ -396,6 +450,18 @@ mod tests {
             "filter.resample_ess_fraction"
         );
         assert_eq!(key_of(|p| p.map.heading_bins = 0), "map.heading_bins");
+        assert_eq!(
+            key_of(|p| p.filter.roughen_xy_cm = -1.0),
+            "filter.roughen_xy_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.filter.initial_updates = 0),
+            "filter.initial_updates"
+        );
+        assert_eq!(
+            key_of(|p| p.filter.initial_particles = usize::MAX),
+            "filter.initial_particles"
+        );
         assert_eq!(key_of(|p| p.map.free_threshold = 0.9), "map.free_threshold");
         assert_eq!(key_of(|p| p.sensor.z_rand = -0.5), "sensor.z_rand");
         let e = Params {

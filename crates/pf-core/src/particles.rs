@@ -28,6 +28,22 @@ impl Particles {
         self.x_cm.len()
     }
 
+    /// Changes the number of particles (new ones at the origin) and makes the
+    /// weights uniform. Within the capacity of the first allocation this does
+    /// not allocate.
+    pub fn resize(&mut self, n: usize) {
+        for a in [
+            &mut self.x_cm,
+            &mut self.y_cm,
+            &mut self.theta_rad,
+            &mut self.log_weight,
+            &mut self.weight,
+        ] {
+            a.resize(n, 0.0);
+        }
+        self.set_uniform_weights();
+    }
+
     pub fn set_uniform_weights(&mut self) {
         let uniform = 1.0 / self.len() as f64;
         self.weight.fill(uniform);

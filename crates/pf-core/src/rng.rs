@@ -21,6 +21,8 @@ pub enum Purpose {
     Motion = 2,
     /// The resampling offset.
     Resample = 3,
+    /// Roughening noise after resampling.
+    Roughen = 4,
 }
 
 /// A deterministic random stream keyed by `(seed, purpose, step, index)`.

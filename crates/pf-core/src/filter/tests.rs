@@ -350,3 +350,58 @@ fn non_finite_odometry_is_ignored() {
     let r = pf.update(&z);
     assert!(r.ess.is_finite() && r.mean_log_likelihood.is_finite());
 }
+
+#[test]
+fn a_large_initial_set_is_reduced_after_the_first_used_scan() {
+    let mut p = params(500);
+    p.filter.initial_particles = 20_000;
+    p.filter.initial_updates = 2;
+    let (g, t) = world();
+    let mut pf = ParticleFilter::new(&p, g, t, 4).unwrap();
+    assert_eq!(pf.len(), 20_000);
+    let truth = trajectory(3);
+    assert!(pf.update(&scan(&pf, truth[0], 0)).resampled);
+    assert_eq!(pf.len(), 20_000, "kept for initial_updates = 2 scans");
+    pf.predict(truth[0], truth[1]);
+    assert!(pf.update(&scan(&pf, truth[1], 1)).resampled);
+    assert_eq!(pf.len(), 500);
+    assert!((pf.particles().weight.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    // From a pose, and after a reduction, the set has filter.particles.
+    pf.init_uniform_free();
+    assert_eq!(pf.len(), 20_000);
+    pf.init_gaussian(
+        truth[0],
+        [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    assert_eq!(pf.len(), 500);
+    // Smaller than filter.particles: no large set.
+    p.filter.initial_particles = 0;
+    let (g, t) = world();
+    assert_eq!(ParticleFilter::new(&p, g, t, 4).unwrap().len(), 500);
+}
+
+#[test]
+fn roughening_spreads_copies_by_the_given_deviation() {
+    let spread = |xy_cm: f64, th_rad: f64| {
+        let mut p = params(4000);
+        p.filter.initial_particles = 0;
+        p.filter.roughen_xy_cm = xy_cm;
+        p.filter.roughen_theta_rad = th_rad;
+        let (g, t) = world();
+        let mut pf = ParticleFilter::new(&p, g, t, 2).unwrap();
+        pf.set_poses(&[1000.0; 4000], &[400.0; 4000], &[0.3; 4000])
+            .unwrap();
+        pf.resample_now();
+        let v = pf.particles();
+        let sd =
+            |a: &[f64], m: f64| (a.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 4000.0).sqrt();
+        (sd(v.x_cm, 1000.0), sd(v.y_cm, 400.0), sd(v.theta_rad, 0.3))
+    };
+    assert_eq!(spread(0.0, 0.0), (0.0, 0.0, 0.0));
+    let (sx, sy, st) = spread(2.0, 0.01);
+    assert!(
+        (sx - 2.0).abs() < 0.1 && (sy - 2.0).abs() < 0.1,
+        "{sx} {sy}"
+    );
+    assert!((st - 0.01).abs() < 0.0005, "{st}");
+}
