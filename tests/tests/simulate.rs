@@ -464,23 +464,16 @@ fn assert_localizes(map: &Path, name: &str) {
     assert!(failures.is_empty(), "{name}: {failures:#?}");
 }
 
-/// Why the global-localization bound is not held in CI yet.
-const NOT_YET: &str = "pf-core's global localization does not meet the bound yet: with the \
-    default parameters 0 of these 6 runs meet it (4 never converge, 2 converge but settle slowly, \
-    RMSE 0.17-0.18 m); run with --ignored to measure";
-
 /// The issue's bound on nominal runs of the demo map: converged (error < 0.5 m for good)
-/// within 20 s, then translation RMSE <= 0.15 m and heading RMSE <= 3 deg, for every seed.
+/// within 20 s, then translation RMSE <= 0.15 m and heading RMSE <= 3 deg, for every seed,
+/// from the default uniform start (pf-core's large initial set plus roughening).
 #[test]
-#[ignore = "see NOT_YET: pf-core does not converge reliably from a uniform start yet"]
 fn localizes_on_nominal_runs_of_the_demo_map() {
-    println!("{NOT_YET}");
     assert_localizes(&demo_map(), "demo");
 }
 
 /// The issue's bound on nominal runs of the Wean map.
 #[test]
-#[ignore = "see NOT_YET: pf-core does not converge reliably from a uniform start yet"]
 fn localizes_on_nominal_runs_of_the_wean_map() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
