@@ -23,10 +23,13 @@
 //! first used scan's low-variance resampling reduces them to
 //! `filter.particles` (a fixed-size version of KLD-sampling's large initial
 //! set), and every resampling is followed by roughening
-//! (`filter.roughen_*`). Measured on simulated 60 s nominal runs, seeds 1-13,
-//! demo and Wean maps: the report's filter met issue 6's bound in 1/5 (demo)
-//! and 2/5 (Wean) of seeds 1-5; the large set alone 4/5 and 4/5; roughening
-//! alone 2/8 and 4/8 (seeds 6-13); both 13/13 on each map.
+//! (`filter.roughen_*`, 1 cm and 0.005 rad). Measured on simulated 60 s
+//! nominal runs (issue 6's bound: converged within 20 s, then RMSE <=
+//! 0.15 m and <= 3 deg), filter seeded like the simulation: the report's
+//! filter met it for 1/5 (demo map) and 2/5 (Wean map) of seeds 1-5; the
+//! large set alone 4/5 and 4/5; roughening (2 cm) alone 2/8 and 4/8 of
+//! seeds 6-13; both 13/13 on each map for seeds 1-13. On robotdata1.log,
+//! seeds 1-5 reach one common trajectory with both (2/5 without).
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};

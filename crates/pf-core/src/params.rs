@@ -153,12 +153,17 @@ pub struct FilterParams {
     /// particle nearly all the weight, and Table 1's motion noise is tiny
     /// (about 1 cm of spread per second of driving), so a cloud that
     /// collapsed onto a particle 30-50 cm from the truth crept back at about
-    /// 1 cm/s (measured on simulated runs: 10-40 s). With 2 cm the cloud
-    /// re-spreads after every scan and settles within a second; tracking
-    /// accuracy does not get worse (see the crate docs). Default 2 cm.
+    /// 1 cm/s (measured on simulated runs: 10-40 s). With 1 cm the cloud
+    /// re-spreads after every scan and settles within about 2 s. It is
+    /// process noise, so more is not better on real data, where the map
+    /// does not fit the scans exactly: on robotdata1.log 2 cm moved the
+    /// second half of the trajectory 1.4 m (RMSE) off the one the
+    /// unroughened filter's converging seeds share and lowered beam
+    /// agreement from 0.53 to 0.49; 1 cm stays within 0.13-0.25 m of it
+    /// (0.52), 0.5 cm is too little for the simulated runs. Default 1 cm.
     pub roughen_xy_cm: f64,
     /// Roughening noise of the heading, rad (see `roughen_xy_cm`).
-    /// Default 0.01 rad (0.57 deg).
+    /// Default 0.005 rad (0.29 deg).
     pub roughen_theta_rad: f64,
     /// Resample (low-variance, Thrun Table 4.4) after a sensor update when the
     /// effective sample size `1 / sum w^2` is below this fraction of `M`.
@@ -185,8 +190,8 @@ impl Default for FilterParams {
             particles: 10_000,
             initial_particles: 200_000,
             initial_updates: 1,
-            roughen_xy_cm: 2.0,
-            roughen_theta_rad: 0.01,
+            roughen_xy_cm: 1.0,
+            roughen_theta_rad: 0.005,
             resample_ess_fraction: 1.0,
             update_min_translation_cm: 0.0,
             update_min_rotation_rad: 0.0,
@@ -398,7 +403,7 @@ mod tests {
         assert_eq!(p.filter.particles, 10_000);
         assert_eq!(p.filter.initial_particles, 200_000);
         assert_eq!(p.filter.initial_updates, 1);
-        assert_eq!(p.filter.roughen_xy_cm, 2.0);
+        assert_eq!(p.filter.roughen_xy_cm, 1.0);
         assert_eq!(p.sensor.max_range_cm, 8183.0);
         assert_eq!(p.sensor.laser_offset_cm, 25.0);
     }
