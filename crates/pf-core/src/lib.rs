@@ -73,7 +73,8 @@
 //! ```
 //!
 //! Additions to the lead's contract (nothing in it was removed or renamed):
-//! `UpdateReport::skipped`, `ParticlesView::log_weight`, `filter.update_min_*`
+//! `UpdateReport::skipped`, `ParticlesView::log_weight`, `filter.update_min_*`,
+//! `filter.initial_particles`, `filter.initial_updates`, `filter.roughen_*`
 //! and `map.table_margin_cm` parameters, the lambda key is
 //! `sensor.lambda_short_per_m`, `RangeTable::from_bytes` takes the key by value.
 //!
@@ -97,6 +98,12 @@
 //!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
 //! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
 //!   (default 1.0 = every used scan); scans while standing still are skipped.
+//! * **Global localization** ([`filter`]): `init_uniform_free` draws
+//!   `filter.initial_particles` (200,000), reduced to `filter.particles` by the
+//!   first used scan's resampling (KLD-sampling's large initial set, fixed
+//!   size; first update ~50 ms on Wean); every resampling is followed by
+//!   roughening, Gaussian 1 cm / 0.005 rad (Gordon et al. 1993). Neither is in
+//!   the report: `initial_particles = 0` and `roughen_* = 0` give its filter.
 //!
 //! ## Determinism
 //! The same parameters, seed and sequence of calls give bit-identical
