@@ -1,0 +1,255 @@
+//! CI tests of `pf-replay run`: it localizes on a real Wean log with seeds that agree, its
+//! output is reproducible across thread counts and passes mcap-check, and bad input fails
+//! clearly.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use pf_msgs::foxglove::{Grid, PoseInFrame};
+use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
+
+/// Every channel `pf-replay run` writes, and the input channels it passes through.
+const RUN_TOPICS: [&str; 11] = [
+    "/pf/pose:foxglove.PoseInFrame",
+    "/pf/particles:foxglove.PointCloud",
+    "/pf/expected_scan:foxglove.LaserScan",
+    "/tf:foxglove.FrameTransforms",
+    "/pf/stats:pf.FilterStats",
+    "/pf/timing:pf.FilterTiming",
+    "/map:foxglove.Grid",
+    "/scan:foxglove.LaserScan",
+    "/odom:foxglove.PoseInFrame",
+    "/robotlog/odometry:robotlog.Odometry",
+    "/robotlog/laser:robotlog.Laser",
+];
+
+fn cache_dir() -> PathBuf {
+    pf_tests::workspace_root().join("target/pf-test-range-tables")
+}
+
+fn replay(args: &[&str]) -> anyhow::Result<ExitCode> {
+    let cache = cache_dir();
+    let mut all = vec![
+        "pf-replay",
+        "run",
+        "--quiet",
+        "--cache-dir",
+        cache.to_str().unwrap(),
+    ];
+    all.extend(args);
+    pf_replay::cli::run_from_args(all)
+}
+
+fn path_str(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A short simulated run on the shipped demo map.
+fn simulated(dir: &Path, seconds: u32) -> PathBuf {
+    let out = dir.join("sim.mcap");
+    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
+    let secs = seconds.to_string();
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay",
+        "simulate",
+        "--map",
+        path_str(&map),
+        "-o",
+        path_str(&out),
+        "--seed",
+        "3",
+        "--duration",
+        &secs,
+    ])
+    .unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
+    out
+}
+
+/// Every message by topic: (log time, payload).
+fn messages(file: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for m in MessageReader::open(file).unwrap() {
+        let m = m.unwrap();
+        by_topic
+            .entry(m.topic().to_owned())
+            .or_default()
+            .push((m.log_time_ns, m.data));
+    }
+    by_topic
+}
+
+fn poses(file: &Path, topic: &str) -> Vec<(u64, f64, f64)> {
+    MessageReader::open(file)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.topic() == topic)
+        .map(|m| {
+            let p: PoseInFrame = m.decode().unwrap();
+            (m.log_time_ns, p.pose.position.x, p.pose.position.y)
+        })
+        .collect()
+}
+
+fn map_of(file: &Path) -> MapGrid {
+    let m = MessageReader::open(file)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.topic() == topics::MAP)
+        .expect("a /map message");
+    MapGrid::from_grid(&m.decode::<Grid>().unwrap()).unwrap()
+}
+
+#[test]
+fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
+    let out = pf_tests::output_dir("replay");
+    let input = simulated(&out.path, 30);
+    let one = out.join("threads1.mcap");
+    let two = out.join("threads2.mcap");
+    for (file, threads) in [(&one, "1"), (&two, "2")] {
+        let code = replay(&[
+            path_str(&input),
+            "-o",
+            path_str(file),
+            "--seed",
+            "5",
+            "--threads",
+            threads,
+        ]);
+        assert_eq!(code.unwrap(), ExitCode::SUCCESS);
+    }
+    let (a, b) = (messages(&one), messages(&two));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (topic, msgs) in &a {
+        if topic == topics::PF_TIMING {
+            assert_eq!(msgs.len(), b[topic].len(), "{topic}");
+            continue;
+        }
+        assert!(msgs == &b[topic], "{topic} differs between 1 and 2 threads");
+    }
+    assert!(
+        a[topics::PF_POSE].len() > 100,
+        "{} estimates",
+        a[topics::PF_POSE].len()
+    );
+    pf_tests::assert_mcap_check(&one, &RUN_TOPICS);
+    // The pf.params record says what made the run.
+    let meta = pf_msgs::read_metadata(&one).unwrap();
+    let params = meta
+        .iter()
+        .find(|(n, _)| n == topics::META_PARAMS)
+        .expect("pf.params");
+    assert_eq!(params.1.get("seed").map(String::as_str), Some("5"));
+}
+
+#[test]
+fn a_recording_without_scans_is_an_error_listing_its_topics() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("map-only.mcap");
+    let mut w = McapWriter::create(&input, &WriterOptions::default()).unwrap();
+    let map = MapGrid {
+        width: 4,
+        height: 4,
+        resolution_m: 0.1,
+        free_probability: vec![1.0; 16],
+    };
+    w.write(topics::MAP, 0, &map.to_grid(0).unwrap()).unwrap();
+    w.finish().unwrap();
+    let output = dir.path().join("out.mcap");
+    let err = replay(&[path_str(&input), "-o", path_str(&output)]).unwrap_err();
+    let text = format!("{err:#}");
+    assert!(text.contains("/scan") && text.contains("/map"), "{text}");
+    assert!(!output.exists());
+}
+
+#[test]
+fn unknown_or_bad_overrides_are_rejected_with_the_key() {
+    let err = pf_replay::cli::run_from_args(["pf-replay", "params", "--set", "sensor.z_hitt=3"])
+        .unwrap_err();
+    assert!(format!("{err:#}").contains("sensor.z_hitt"), "{err:#}");
+    let err =
+        pf_replay::cli::run_from_args(["pf-replay", "params", "--set", "sensor.sigma_hit_cm=-1"])
+            .unwrap_err();
+    assert!(
+        format!("{err:#}").contains("sensor.sigma_hit_cm"),
+        "{err:#}"
+    );
+}
+
+#[test]
+fn a_cut_recording_is_replayed_up_to_the_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = simulated(dir.path(), 20);
+    let bytes = std::fs::read(&input).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let output = dir.path().join("out.mcap");
+    let err = replay(&[path_str(&cut), "-o", path_str(&output)]).unwrap_err();
+    let text = format!("{err:#}");
+    assert!(
+        text.contains("damaged") && text.contains("--allow-truncated"),
+        "{text}"
+    );
+    assert!(
+        !poses(&output, topics::PF_POSE).is_empty(),
+        "the part before the damage is used"
+    );
+    let code = replay(&[path_str(&cut), "-o", path_str(&output), "--allow-truncated"]).unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
+    pf_tests::assert_mcap_check(&output, &["/pf/pose:foxglove.PoseInFrame"]);
+}
+
+/// The system test: on robotdata1 the estimate converges, stays in free space, and two seeds
+/// give the same trajectory over the second half of the log (mean distance under 25 cm).
+#[test]
+fn localizes_robotdata1_with_seeds_that_agree() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = pf_tests::output_dir("replay-wean");
+    let input = out.join("robotdata1.mcap");
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log: wean.join("robotdata1.log"),
+        map: Some(wean.join("wean.dat")),
+        output: input.clone(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .unwrap();
+    let map = map_of(&input);
+    let mut tracks = Vec::new();
+    for seed in ["1", "2"] {
+        let output = out.join(&format!("robotdata1.seed{seed}.mcap"));
+        let code = replay(&[path_str(&input), "-o", path_str(&output), "--seed", seed]).unwrap();
+        assert_eq!(code, ExitCode::SUCCESS);
+        tracks.push(poses(&output, topics::PF_POSE));
+    }
+    let (a, b) = (&tracks[0], &tracks[1]);
+    assert_eq!(a.len(), b.len());
+    assert!(a.len() > 500, "{} estimates", a.len());
+    let half = a.len() / 2;
+    let mut distance_sum = 0.0;
+    for (p, q) in a[half..].iter().zip(&b[half..]) {
+        assert_eq!(p.0, q.0);
+        distance_sum += ((p.1 - q.1).powi(2) + (p.2 - q.2).powi(2)).sqrt();
+        for &(_, x, y) in [p, q] {
+            let (cx, cy) = (
+                (x / map.resolution_m) as usize,
+                (y / map.resolution_m) as usize,
+            );
+            let free = map.free_probability[cy * map.width + cx];
+            assert!(
+                free > 0.5,
+                "estimate ({x:.2}, {y:.2}) m is not in free space ({free})"
+            );
+        }
+    }
+    let mean_distance_m = distance_sum / (a.len() - half) as f64;
+    println!("robotdata1: seeds 1 and 2 are {mean_distance_m:.3} m apart over the second half");
+    assert!(
+        mean_distance_m < 0.25,
+        "seeds disagree by {mean_distance_m:.3} m"
+    );
+}
