@@ -91,7 +91,10 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let cold = replay(&config("cold.mcap", run::DEFAULT_SNAPSHOT_MAX))?;
     let mut warm: Vec<RunSummary> = Vec::new();
     for i in 0..args.runs {
-        warm.push(replay(&config(&format!("warm{i}.mcap"), run::DEFAULT_SNAPSHOT_MAX))?);
+        warm.push(replay(&config(
+            &format!("warm{i}.mcap"),
+            run::DEFAULT_SNAPSHOT_MAX,
+        ))?);
     }
     let full = if args.full_fidelity {
         Some(replay(&config("full.mcap", 0))?)

@@ -50,16 +50,19 @@ fn defaults_tree() -> anyhow::Result<Value> {
 fn merge_file(tree: &mut Value, path: &Path) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading parameter file {}", path.display()))?;
-    let file: Value = serde_json::from_str(&text).with_context(|| {
-        format!("{}: not valid JSON", path.display())
-    })?;
+    let file: Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not valid JSON", path.display()))?;
     merge(tree, &file, "").with_context(|| format!("parameter file {}", path.display()))
 }
 
 /// Copies every leaf of `from` into `into`, where the key exists and the type fits.
 fn merge(into: &mut Value, from: &Value, prefix: &str) -> anyhow::Result<()> {
     let (Value::Object(into), Value::Object(from)) = (&mut *into, from) else {
-        let what = if prefix.is_empty() { "the file" } else { prefix };
+        let what = if prefix.is_empty() {
+            "the file"
+        } else {
+            prefix
+        };
         bail!("{what}: expected a JSON object of parameters");
     };
     for (key, value) in from {
@@ -132,7 +135,10 @@ fn typed_like(reference: &Value, value: &Value, key: &str) -> anyhow::Result<Val
 
 fn unknown_key(dotted: &str, siblings: &Map<String, Value>) -> String {
     let known: Vec<&str> = siblings.keys().map(String::as_str).collect();
-    format!("{dotted}: unknown parameter key (known here: {})", known.join(", "))
+    format!(
+        "{dotted}: unknown parameter key (known here: {})",
+        known.join(", ")
+    )
 }
 
 fn join(prefix: &str, key: &str) -> String {
@@ -192,7 +198,10 @@ mod tests {
     #[test]
     fn unknown_keys_are_named() {
         let e = sources(None, &["sensor.sigma_hit=3"]).load().unwrap_err();
-        assert!(format!("{e:#}").contains("sensor.sigma_hit: unknown"), "{e:#}");
+        assert!(
+            format!("{e:#}").contains("sensor.sigma_hit: unknown"),
+            "{e:#}"
+        );
         let e = sources(None, &["sensr.z_hit=3"]).load().unwrap_err();
         assert!(format!("{e:#}").contains("sensr: unknown"), "{e:#}");
         let dir = tempfile::tempdir().unwrap();

@@ -190,18 +190,21 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (grid, cfg) = (small_grid(), config());
         let mut warnings = Vec::new();
-        let first = load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
+        let first =
+            load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
         assert_eq!(first.outcome, CacheOutcome::Built { stored: true });
         let path = first.path.clone().unwrap();
         assert!(path.is_file());
-        let second = load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
+        let second =
+            load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
         assert_eq!(second.outcome, CacheOutcome::Hit);
         assert_eq!(second.table.to_bytes(), first.table.to_bytes());
 
         // Cut the file in half: rejected, rebuilt, replaced.
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let third = load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
+        let third =
+            load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
         assert!(matches!(
             third.outcome,
             CacheOutcome::Rebuilt { stored: true, .. }

@@ -33,7 +33,9 @@ pub fn default_dir() -> PathBuf {
         return here;
     }
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    std::fs::canonicalize(&workspace).unwrap_or(workspace).join("data/demo")
+    std::fs::canonicalize(&workspace)
+        .unwrap_or(workspace)
+        .join("data/demo")
 }
 
 /// The three files of a data directory.

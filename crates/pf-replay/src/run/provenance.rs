@@ -37,7 +37,11 @@ pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
         }
         hasher.update(&buffer[..n]);
     }
-    Ok(hasher.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
 }
 
 fn file_name(path: &Path) -> String {
@@ -47,7 +51,10 @@ fn file_name(path: &Path) -> String {
 }
 
 /// The `pf.params` record for a run.
-pub fn params_record(config: &RunConfig, probe: &Probe) -> anyhow::Result<BTreeMap<String, String>> {
+pub fn params_record(
+    config: &RunConfig,
+    probe: &Probe,
+) -> anyhow::Result<BTreeMap<String, String>> {
     let mut m = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_owned(), v);

@@ -56,7 +56,11 @@ pub fn select(weights: &[f64], max_points: usize) -> Vec<(usize, f64)> {
 }
 
 /// The snapshot message at `time_ns` (frame `map`).
-pub fn cloud(time_ns: u64, particles: Particles<'_>, max_points: usize) -> pf_msgs::Result<PointCloud> {
+pub fn cloud(
+    time_ns: u64,
+    particles: Particles<'_>,
+    max_points: usize,
+) -> pf_msgs::Result<PointCloud> {
     let chosen = select(particles.weight, max_points);
     let rows: Vec<[f32; 5]> = chosen
         .iter()
