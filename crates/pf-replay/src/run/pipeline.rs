@@ -254,7 +254,9 @@ impl Loop<'_> {
         self.times.sensor += spent;
         self.filter_time += spent;
         let params = &self.config.params;
-        let used_beams = ranges_cm.len().div_ceil(params.sensor.beam_subsample.max(1));
+        let used_beams = ranges_cm
+            .len()
+            .div_ceil(params.sensor.beam_subsample.max(1));
         self.beam_evaluations += (self.filter.len() * used_beams) as u64;
 
         let estimate = self.filter.estimate();
