@@ -67,7 +67,9 @@ evo() { # evo TOOL ARGS... (the console script beside $PY, else its entry point)
 
 # --- Rust side -------------------------------------------------------------------------
 cd "$ROOT"
-cargo build --quiet -p pf-replay -p pf-tests --example diff_fixtures ||
+# Two builds: with `--example`, cargo would build only the example, not pf-replay's binary.
+{ cargo build --quiet -p pf-replay --bin pf-replay &&
+    cargo build --quiet -p pf-tests --example diff_fixtures; } ||
     { echo "evo_compare: cargo build failed" >&2; exit 2; }
 TARGET="$(cargo metadata --format-version 1 --no-deps |
     "$PY" -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')"
