@@ -2,6 +2,9 @@
 //! convert to MCAP and back byte for byte, the files pass mcap-check with every channel of
 //! the contract, and bad input fails clearly, naming file and line, leaving nothing behind.
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -264,7 +267,7 @@ fn messages_follow_the_channel_contract() {
     let first_odom = text.lines().find(|l| l.starts_with('O')).unwrap();
     let field = |line: &str, i: usize| line.split(' ').nth(i).unwrap().parse::<f64>().unwrap();
     let ts_ns =
-        |line: &str| pf_msgs::ns_from_secs(line.split(' ').last().unwrap().parse().unwrap());
+        |line: &str| pf_msgs::ns_from_secs(line.split(' ').next_back().unwrap().parse().unwrap());
     let mut seen = BTreeMap::new();
     for message in MessageReader::open(&mcap).unwrap() {
         let m = message.unwrap();

@@ -2,6 +2,9 @@
 //! output is reproducible across thread counts and passes mcap-check, and bad input fails
 //! clearly.
 
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
