@@ -174,8 +174,7 @@ mod tests {
     use super::*;
 
     fn model() -> BeamModel {
-        // The expected values below are worked out for Table 1 (sigma_hit 100 cm).
-        BeamModel::new(&SensorParams::report())
+        BeamModel::new(&SensorParams::default())
     }
 
     #[test]
