@@ -15,6 +15,7 @@
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
 //! | one filter step | [`filter`] | MCL, Table 8.2 |
+//! | multi-hypothesis MCL (what `pf-replay` runs) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
 //! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
@@ -62,6 +63,8 @@
 //!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
 //!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
 //!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
+//! HypothesisFilter::new(&Params, grid, table, seed): predict, update, estimate, particles, expected_scan,
+//!   beam_agreement, len, is_empty, params, .hypotheses() -> &[Hypothesis { start, len, log_weight }], .best_hypothesis()
 //! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
 //! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
 //! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
@@ -112,6 +115,7 @@
 pub mod error;
 pub mod estimate;
 pub mod filter;
+pub mod hypotheses;
 pub mod init;
 pub mod map;
 pub mod motion;
@@ -127,6 +131,7 @@ pub mod sensor;
 pub use error::{Error, ParamError, Result};
 pub use estimate::Estimate;
 pub use filter::{ParticleFilter, SCAN_BEAMS, UpdateReport};
+pub use hypotheses::{Hypothesis, HypothesisFilter, HypothesisParams};
 pub use map::OccupancyGrid;
 pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
 pub use particles::ParticlesView;

@@ -20,6 +20,8 @@ pub struct Params {
     pub filter: FilterParams,
     /// Map interpretation and the range lookup table.
     pub map: MapParams,
+    /// The multi-hypothesis filter ([`crate::hypotheses`]).
+    pub hypotheses: crate::hypotheses::HypothesisParams,
 }
 
 /// `sample_motion_model_odometry` (Thrun, Burgard, Fox, *Probabilistic
@@ -71,7 +73,11 @@ pub struct SensorParams {
     pub z_max: f64,
     /// Weight of the random-measurement component. Textbook `z_rand`. Default 500.
     pub z_rand: f64,
-    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm.
+    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 20 cm
+    /// (Table 1: 100 cm, kept in `data/params.report.json`). Measured on the five Wean
+    /// logs with the multi-hypothesis filter (`pf-replay` survey, 5-10 seeds each): 100 cm
+    /// leaves the estimate 0.1-1 m loose and loses robotdata2 when the robot spins at the
+    /// end of the corridor; 20 cm with `range_bias_cm` 17 tracks within a few cm.
     pub sigma_hit_cm: f64,
     /// Rate of the short-reading exponential, **per metre**. Textbook
     /// `lambda_short`. Default 15 per m (= 0.15 per cm: mean 6.7 cm).
@@ -96,6 +102,16 @@ pub struct SensorParams {
     /// Distance of the laser ahead of the robot centre, cm. Default 25 cm
     /// (Wean `instruct.txt`).
     pub laser_offset_cm: f64,
+    /// Subtracted from every reading below `max_range_cm` before the beam
+    /// model compares it with the map (clamped at 0), cm. The Wean map draws
+    /// walls into the corridors: corridors are about 218 cm wide in the map
+    /// and about 250 cm in the scans; at well-localised poses the readings
+    /// exceed the map's ranges by 15-25 cm (mode +20 cm on robotdata1). With a
+    /// sharp `sigma_hit_cm` that offset alone costs the true pose more than a
+    /// look-alike place. 0 leaves the readings alone (maps that match the
+    /// world, e.g. the simulator's). Default 17 cm (Wean); 0 in
+    /// `data/params.report.json`.
+    pub range_bias_cm: f64,
 }
 
 impl Default for SensorParams {
@@ -105,16 +121,23 @@ impl Default for SensorParams {
             z_short: 2.0,
             z_max: 1.5,
             z_rand: 500.0,
-            sigma_hit_cm: 100.0,
+            sigma_hit_cm: 20.0,
             lambda_short_per_m: 15.0,
             max_range_cm: 8183.0,
             beam_subsample: 2,
             laser_offset_cm: 25.0,
+            range_bias_cm: 17.0,
         }
     }
 }
 
 impl SensorParams {
+    /// The reference report's Table 1 sensor model: `sigma_hit_cm` 100, no
+    /// range bias (the defaults are tuned for the Wean logs, see the fields).
+    pub fn report() -> Self {
+        Self { sigma_hit_cm: 100.0, range_bias_cm: 0.0, ..Self::default() }
+    }
+
     /// `lambda_short` converted to per cm.
     pub fn lambda_short_per_cm(&self) -> f64 {
         self.lambda_short_per_m / 100.0
@@ -278,6 +301,7 @@ impl Params {
             ));
         }
         finite("sensor.laser_offset_cm", s.laser_offset_cm)?;
+        non_negative("sensor.range_bias_cm", s.range_bias_cm)?;
         let f = &self.filter;
         if f.particles == 0 || f.particles > u32::MAX as usize {
             return Err(ParamError::new(
@@ -323,6 +347,7 @@ impl Params {
             ));
         }
         non_negative("map.table_margin_cm", mp.table_margin_cm)?;
+        self.hypotheses.validate()?;
         Ok(())
     }
 }
@@ -397,7 +422,8 @@ mod tests {
             ],
             [15.0, 2.0, 1.5, 500.0]
         );
-        assert_eq!(p.sensor.sigma_hit_cm, 100.0);
+        // Table 1 has 100 cm; the tuned default is documented on the field.
+        assert_eq!(p.sensor.sigma_hit_cm, 20.0);
         assert_eq!(p.sensor.lambda_short_per_m, 15.0);
         assert_eq!(p.sensor.beam_subsample, 2);
         assert_eq!(p.filter.particles, 10_000);

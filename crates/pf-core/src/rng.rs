@@ -23,6 +23,11 @@ pub enum Purpose {
     Resample = 3,
     /// Roughening noise after resampling.
     Roughen = 4,
+    /// Candidates and proposals of the multi-hypothesis filter's global
+    /// initialisation.
+    GlobalInit = 5,
+    /// Metropolis-Hastings acceptance draws of that initialisation.
+    Accept = 6,
 }
 
 /// A deterministic random stream keyed by `(seed, purpose, step, index)`.

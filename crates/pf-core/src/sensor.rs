@@ -174,7 +174,8 @@ mod tests {
     use super::*;
 
     fn model() -> BeamModel {
-        BeamModel::new(&SensorParams::default())
+        // The expected values below are worked out for Table 1 (sigma_hit 100 cm).
+        BeamModel::new(&SensorParams::report())
     }
 
     #[test]

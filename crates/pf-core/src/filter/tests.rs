@@ -46,6 +46,8 @@ fn params(particles: usize) -> Params {
             particles,
             ..Default::default()
         },
+        // Exact synthetic scans: the report's sensor model, no Wean range bias.
+        sensor: crate::params::SensorParams::report(),
         ..Default::default()
     }
 }

@@ -52,6 +52,8 @@ struct Beam {
 pub struct ScanLikelihood {
     model: BeamModel,
     laser_offset_cm: f64,
+    /// `sensor.range_bias_cm`, subtracted from readings below the max range.
+    range_bias_cm: f64,
     subsample: usize,
     window_cm: i32,
     /// Integer readings at or above this use the generic row.
@@ -126,6 +128,7 @@ impl ScanLikelihood {
         let stride = ((e_max + 1).min((2 * w + 2).max(eta_one_cm + 1))) as usize;
         Self {
             laser_offset_cm: params.laser_offset_cm,
+            range_bias_cm: params.range_bias_cm,
             subsample: params.beam_subsample.max(1),
             window_cm: w,
             generic_min_cm,
@@ -181,7 +184,17 @@ impl ScanLikelihood {
         let bins = table.heading_bins();
         self.bins = bins;
         self.ranges.clear();
-        self.ranges.extend_from_slice(ranges_cm);
+        // `sensor.range_bias_cm`: readings below the max range come closer by
+        // the bias (stored biased, so `reference` sees what the rows see).
+        let (bias, max) = (self.range_bias_cm, m.max_range_cm);
+        self.ranges.extend(ranges_cm.iter().map(|&z| {
+            if bias > 0.0 && usable(z) && f64::from(z) < max {
+                (f64::from(z) - bias).max(0.0) as f32
+            } else {
+                z
+            }
+        }));
+        let ranges_cm: &[f32] = &self.ranges;
         self.beams.clear();
         self.custom.clear();
         self.lut.truncate(self.fixed_len);

@@ -5,10 +5,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig};
+use pf_core::{OccupancyGrid, Pose2, RangeTableConfig};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
 use super::input::{self, Event, MapSource, Probe};
+use super::localizer::Localizer;
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
@@ -56,8 +57,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         &mut |m| warn(m),
     )?;
     let (table_time, table_outcome) = (loaded.elapsed, loaded.outcome.clone());
-    // `new` initialises the particles uniformly over free space (global localization).
-    let filter = ParticleFilter::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
+    let filter = Localizer::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
 
     let mut inputs = vec![config.input.clone()];
     inputs.extend(config.map_file.iter().cloned());
@@ -145,7 +145,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
 struct Loop<'a> {
     config: &'a RunConfig,
     probe: &'a Probe,
-    filter: ParticleFilter,
+    filter: Localizer,
     out: McapWriter,
     odometry: OdometryTracker,
     /// Time spent since the last update's timing was written.

@@ -1,0 +1,649 @@
+//! Multi-hypothesis Monte Carlo localization: the filter `pf-replay` runs.
+//!
+//! The same motion and beam models as [`crate::ParticleFilter`], but the
+//! particle set is a **mixture of hypotheses** (Vermaak, Doucet & Pérez,
+//! "Maintaining multimodality through mixture tracking", ICCV 2003): each
+//! hypothesis is a cluster of particles with its own weight, and resampling
+//! happens *within* a hypothesis, never across. One filter step:
+//!
+//! 1. motion: [`crate::motion`] on every particle (as the plain filter);
+//! 2. weights: the scan log-likelihood `ll_i` of every particle (map prior:
+//!    a centre in an obstacle scores like a laser outside the table);
+//! 3. hypothesis weights: `log pi_h += e * log mean_{i in h} exp(ll_i)` with
+//!    `e = hypotheses.evidence_exponent`; renormalise; drop hypotheses more
+//!    than `hypotheses.prune_nats` below the best; merge hypotheses whose means
+//!    coincide;
+//! 4. resampling: low-variance within each hypothesis by `exp(e * ll_i)`, every
+//!    surviving hypothesis getting an equal share of `filter.particles`, then
+//!    roughening (`filter.roughen_*`).
+//!
+//! The first used scan initialises the hypotheses globally (see
+//! `hypotheses/global.rs`): many candidates, tempered selection, annealed refinement,
+//! clustering.
+//!
+//! **Why** (measured on the Wean logs, `pf-replay` survey, see the replay
+//! tests): the Wean corridors repeat, so a scan fits several places about as
+//! well; which one is right shows only after metres of driving. A single
+//! resampled cloud keeps whichever look-alike leads after the first few scans
+//! (one scan is worth tens of nats with 90 beams) and the right place dies out
+//! before the evidence turns. Keeping each place as a hypothesis with an equal
+//! share of particles lets it stay precisely tracked while it is behind, and
+//! the exponent `e < 1` accounts for the beams of a scan not being
+//! independent (the same object seen by neighbouring beams).
+//!
+//! The estimate is the mean of the most probable hypothesis, not of the
+//! mixture (a mean between two corridors is in a wall).
+//!
+//! Same seed, parameters and calls: bit-identical particles for any rayon
+//! thread count (per-particle random streams, sums in fixed chunks).
+
+mod global;
+
+use crate::error::ParamError;
+use crate::estimate::{Estimate, estimate};
+use crate::filter::{SCAN_BEAMS, UpdateReport};
+use crate::init;
+use crate::map::OccupancyGrid;
+use crate::motion::OdometryStep;
+use crate::params::Params;
+use crate::particles::{Particles, ParticlesView};
+use crate::pose::{Pose2, angle_diff, normalize_angle};
+use crate::range_table::{RangeTable, RangeTableConfig};
+use crate::raycast::{BlockMask, cast_ray};
+use crate::resample::{effective_sample_size, low_variance_indices};
+use crate::rng::{Purpose, StreamRng};
+use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Hypotheses whose means are this close (cm, rad) are merged.
+const MERGE_CM: f64 = 50.0;
+const MERGE_RAD: f64 = 0.2;
+
+/// Parameters of the multi-hypothesis filter (`hypotheses.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct HypothesisParams {
+    /// Use the multi-hypothesis filter (`pf-replay`); `false` runs the plain
+    /// [`crate::ParticleFilter`] (the report's filter). Default true.
+    pub enabled: bool,
+    /// Most hypotheses kept at once. Default 16.
+    pub max: usize,
+    /// Particles within this distance (cm) and `radius_rad` of a cluster's
+    /// best particle belong to it at initialisation. Default 60 cm.
+    pub radius_cm: f64,
+    /// See `radius_cm`, rad. Default 0.6 (34 deg).
+    pub radius_rad: f64,
+    /// A hypothesis whose log weight falls this far below the best one's is
+    /// dropped, nats. Default 60.
+    pub prune_nats: f64,
+    /// Exponent on the scan likelihood in the hypothesis weights and in the
+    /// resampling weights (1 = beams independent). Default 0.5.
+    pub evidence_exponent: f64,
+    /// Candidate poses scored at global initialisation. Default 1,000,000.
+    pub init_candidates: usize,
+    /// Metropolis-Hastings moves per annealing stage. Default 2.
+    pub init_moves: usize,
+    /// Proposal standard deviation of the first stage's moves, cm (shrinks
+    /// as `1 / (1 + 0.3 stage)`). Default 20 cm.
+    pub init_jitter_cm: f64,
+    /// See `init_jitter_cm`, rad. Default 0.087 (5 deg).
+    pub init_jitter_rad: f64,
+    /// Clusters holding less than this fraction of the particles after
+    /// initialisation are dropped. Default 0.0005.
+    pub min_share: f64,
+}
+
+impl Default for HypothesisParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max: 16,
+            radius_cm: 60.0,
+            radius_rad: 0.6,
+            prune_nats: 60.0,
+            evidence_exponent: 0.5,
+            init_candidates: 1_000_000,
+            init_moves: 2,
+            init_jitter_cm: 20.0,
+            init_jitter_rad: 0.087,
+            min_share: 0.0005,
+        }
+    }
+}
+
+impl HypothesisParams {
+    /// Range checks; the error names the dotted key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let bad = |k: &str, why: String| Err(ParamError::new(format!("hypotheses.{k}"), why));
+        if self.max == 0 || self.max > 1024 {
+            return bad("max", format!("{}: must be in 1..=1024", self.max));
+        }
+        for (k, v) in [
+            ("radius_cm", self.radius_cm),
+            ("radius_rad", self.radius_rad),
+            ("prune_nats", self.prune_nats),
+            ("evidence_exponent", self.evidence_exponent),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, format!("{v}: must be a number greater than 0"));
+            }
+        }
+        if self.evidence_exponent > 1.0 {
+            return bad(
+                "evidence_exponent",
+                format!("{}: must be at most 1", self.evidence_exponent),
+            );
+        }
+        for (k, v) in [
+            ("init_jitter_cm", self.init_jitter_cm),
+            ("init_jitter_rad", self.init_jitter_rad),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("{v}: must not be negative"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.min_share) {
+            return bad(
+                "min_share",
+                format!("{}: must be in [0, 1)", self.min_share),
+            );
+        }
+        if self.init_candidates > 50_000_000 {
+            return bad(
+                "init_candidates",
+                format!("{}: must be at most 50,000,000", self.init_candidates),
+            );
+        }
+        if self.init_moves > 100 {
+            return bad(
+                "init_moves",
+                format!("{}: must be at most 100", self.init_moves),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One hypothesis: particles `start..start + len` of the set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hypothesis {
+    /// First particle.
+    pub start: usize,
+    /// Number of particles.
+    pub len: usize,
+    /// Normalised log weight (`sum exp = 1` over the hypotheses).
+    pub log_weight: f64,
+}
+
+/// Multi-hypothesis MCL on one map; see the module docs.
+#[derive(Clone, Debug)]
+pub struct HypothesisFilter {
+    params: Params,
+    grid: Arc<OccupancyGrid>,
+    table: Arc<RangeTable>,
+    seed: u64,
+    step: u64,
+    scan: ScanLikelihood,
+    blocked: BlockMask,
+    free_cells: Vec<u32>,
+    particles: Particles,
+    scratch: Particles,
+    log_likelihood: Vec<f64>,
+    hyps: Vec<Hypothesis>,
+    moved: (f64, f64),
+}
+
+impl HypothesisFilter {
+    /// Validates the parameters and checks the table as
+    /// [`crate::ParticleFilter::new`] does. The particles are placed by the
+    /// first used scan ([`HypothesisFilter::update`]); until then the set is
+    /// empty and the estimate is the origin.
+    pub fn new(
+        params: &Params,
+        grid: Arc<OccupancyGrid>,
+        table: Arc<RangeTable>,
+        seed: u64,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
+            return Err(ParamError::new(
+                "range_table",
+                "the table was built for another map or table configuration",
+            ));
+        }
+        let free_cells = init::free_cells(&grid, params.map.free_threshold);
+        if free_cells.is_empty() {
+            return Err(ParamError::new(
+                "map.free_threshold",
+                format!(
+                    "no map cell has occupancy below {}",
+                    params.map.free_threshold
+                ),
+            ));
+        }
+        Ok(Self {
+            blocked: BlockMask::new(&grid, params.map.obstacle_threshold),
+            scan: ScanLikelihood::new(&params.sensor),
+            params: params.clone(),
+            grid,
+            table,
+            seed,
+            step: 0,
+            free_cells,
+            particles: Particles::with_len(0),
+            scratch: Particles::with_len(0),
+            log_likelihood: Vec::new(),
+            hyps: Vec::new(),
+            moved: (0.0, 0.0),
+        })
+    }
+
+    fn next_step(&mut self) -> u64 {
+        self.step += 1;
+        self.step
+    }
+
+    /// Motion update of every particle (nothing before the first scan).
+    pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
+        let s = self.next_step();
+        let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
+        let d = step.delta;
+        let finite = [d.rot1_rad, d.trans_cm, d.rot2_rad]
+            .iter()
+            .chain(&step.std)
+            .all(|v| v.is_finite());
+        if step.is_still() || !finite || self.hyps.is_empty() {
+            return;
+        }
+        self.moved.0 += d.trans_cm.abs();
+        self.moved.1 += d.rot1_rad.abs() + d.rot2_rad.abs();
+        let seed = self.seed;
+        let p = &mut self.particles;
+        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
+            let mut rng = StreamRng::new(seed, Purpose::Motion, s, i as u64);
+            step.apply(x, y, t, OdometryStep::draw_noise(&mut rng));
+        });
+    }
+
+    /// Sensor update (or, for the first used scan, global initialisation).
+    /// Skipped, as in [`crate::ParticleFilter::update`], when the robot has not
+    /// moved enough since the last used scan or no beam is usable.
+    pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
+        let s = self.next_step();
+        let f = &self.params.filter;
+        let moved =
+            self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
+        if !(self.hyps.is_empty() || moved) {
+            return self.report(0.0, true, false);
+        }
+        self.scan.prepare(&self.table, ranges_cm);
+        if self.scan.beams() == 0 {
+            return self.report(0.0, true, false);
+        }
+        self.moved = (0.0, 0.0);
+        if self.hyps.is_empty() {
+            let cx = global::Context {
+                grid: &self.grid,
+                table: &self.table,
+                scan: &self.scan,
+                free_cells: &self.free_cells,
+                params: &self.params.hypotheses,
+                particles: self.params.filter.particles,
+                seed: self.seed,
+                step: s,
+            };
+            let (particles, hyps) = global::initialise(&cx);
+            self.particles = particles;
+            self.hyps = hyps;
+            self.scratch = Particles::with_len(self.params.filter.particles);
+            self.log_likelihood = vec![0.0; self.params.filter.particles];
+            self.resample(s, None);
+            return self.report(0.0, false, true);
+        }
+        self.weigh();
+        let mean_ll =
+            self.log_likelihood.iter().sum::<f64>() / self.log_likelihood.len().max(1) as f64;
+        let e = self.params.hypotheses.evidence_exponent;
+        for h in &mut self.hyps {
+            let ll = &self.log_likelihood[h.start..h.start + h.len];
+            let max = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let mean = ll.iter().map(|l| (e * (l - max)).exp()).sum::<f64>() / h.len as f64;
+            h.log_weight += e * max + mean.ln();
+        }
+        normalise(&mut self.hyps);
+        // The posterior before resampling, for the report.
+        self.set_mixture_weights(true);
+        let ess = effective_sample_size(&self.particles.weight);
+        let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
+        let prune = self.params.hypotheses.prune_nats;
+        let best = self
+            .hyps
+            .iter()
+            .map(|h| h.log_weight)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let keep: Vec<Hypothesis> = self
+            .hyps
+            .iter()
+            .copied()
+            .filter(|h| h.log_weight > best - prune)
+            .collect();
+        self.resample(s, Some(keep));
+        UpdateReport {
+            ess,
+            max_weight,
+            mean_log_likelihood: mean_ll,
+            resampled: true,
+            skipped: false,
+        }
+    }
+
+    /// Scan log-likelihood of every particle, with the map prior.
+    fn weigh(&mut self) {
+        let p = &self.particles;
+        self.log_likelihood.resize(p.len(), 0.0);
+        self.scan.evaluate(
+            &self.table,
+            &p.x_cm,
+            &p.y_cm,
+            &p.theta_rad,
+            &mut self.log_likelihood,
+        );
+        let outside = self.scan.outside_log_likelihood();
+        for (i, l) in self.log_likelihood.iter_mut().enumerate() {
+            if self.blocked.blocks_point(p.x_cm[i], p.y_cm[i]) {
+                *l = outside;
+            }
+        }
+    }
+
+    /// Resamples each kept hypothesis to an equal share (by `exp(e * ll)`, or
+    /// uniformly right after initialisation), merges coinciding ones,
+    /// roughens, and sets the particle weights to `pi_h / len_h`.
+    fn resample(&mut self, step: u64, keep: Option<Vec<Hypothesis>>) {
+        let n = self.params.filter.particles;
+        let e = self.params.hypotheses.evidence_exponent;
+        let weighted = keep.is_some();
+        let mut hyps = keep.unwrap_or_else(|| self.hyps.clone());
+        normalise(&mut hyps);
+        let k = hyps.len().max(1);
+        self.scratch.resize(n);
+        let mut out = Vec::with_capacity(hyps.len());
+        let mut at = 0;
+        for (j, h) in hyps.iter().enumerate() {
+            let share = n / k + usize::from(j < n % k);
+            let src = h.start..h.start + h.len;
+            let w = if weighted {
+                global::tempered_weights(&self.log_likelihood[src.clone()], e)
+            } else {
+                vec![1.0 / h.len as f64; h.len]
+            };
+            let mut idx = vec![0usize; share];
+            let r01: f64 =
+                StreamRng::new(self.seed, Purpose::Resample, step, j as u64 + 1).random();
+            low_variance_indices(&w, r01, &mut idx);
+            for (m, &i) in idx.iter().enumerate() {
+                self.scratch.x_cm[at + m] = self.particles.x_cm[h.start + i];
+                self.scratch.y_cm[at + m] = self.particles.y_cm[h.start + i];
+                self.scratch.theta_rad[at + m] = self.particles.theta_rad[h.start + i];
+            }
+            out.push(Hypothesis {
+                start: at,
+                len: share,
+                log_weight: h.log_weight,
+            });
+            at += share;
+        }
+        std::mem::swap(&mut self.particles, &mut self.scratch);
+        self.hyps = out;
+        self.merge();
+        self.roughen(step);
+        self.set_mixture_weights(false);
+    }
+
+    /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
+    /// particles of a group are copied together, its weight is the sum.
+    fn merge(&mut self) {
+        let means: Vec<Pose2> = self.hyps.iter().map(|h| self.estimate_of(h).mean).collect();
+        let close = |a: &Pose2, b: &Pose2| {
+            (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
+                && angle_diff(a.theta_rad, b.theta_rad).abs() < MERGE_RAD
+        };
+        let mut reps: Vec<Pose2> = Vec::new();
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (hi, m) in means.iter().enumerate() {
+            match reps.iter().position(|r| close(r, m)) {
+                Some(g) => groups[g].push(hi),
+                None => {
+                    reps.push(*m);
+                    groups.push(vec![hi]);
+                }
+            }
+        }
+        if groups.len() == self.hyps.len() {
+            return;
+        }
+        self.scratch.resize(self.particles.len());
+        let mut at = 0;
+        let mut out = Vec::with_capacity(groups.len());
+        for g in &groups {
+            let start = at;
+            let max = g
+                .iter()
+                .map(|&hi| self.hyps[hi].log_weight)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let sum: f64 = g
+                .iter()
+                .map(|&hi| (self.hyps[hi].log_weight - max).exp())
+                .sum();
+            for &hi in g {
+                let h = self.hyps[hi];
+                for i in h.start..h.start + h.len {
+                    self.scratch.x_cm[at] = self.particles.x_cm[i];
+                    self.scratch.y_cm[at] = self.particles.y_cm[i];
+                    self.scratch.theta_rad[at] = self.particles.theta_rad[i];
+                    at += 1;
+                }
+            }
+            out.push(Hypothesis {
+                start,
+                len: at - start,
+                log_weight: max + sum.ln(),
+            });
+        }
+        std::mem::swap(&mut self.particles, &mut self.scratch);
+        self.hyps = out;
+        normalise(&mut self.hyps);
+    }
+
+    fn roughen(&mut self, step: u64) {
+        let f = &self.params.filter;
+        let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
+        if sd_xy <= 0.0 && sd_th <= 0.0 {
+            return;
+        }
+        let seed = self.seed;
+        let p = &mut self.particles;
+        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
+            let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
+            let d: [f64; 3] = [
+                rng.sample(StandardNormal),
+                rng.sample(StandardNormal),
+                rng.sample(StandardNormal),
+            ];
+            *x += sd_xy * d[0];
+            *y += sd_xy * d[1];
+            *t = normalize_angle(*t + sd_th * d[2]);
+        });
+    }
+
+    /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
+    /// hypothesis when `with_likelihood` (the posterior before resampling).
+    fn set_mixture_weights(&mut self, with_likelihood: bool) {
+        let e = self.params.hypotheses.evidence_exponent;
+        let p = &mut self.particles;
+        for h in &self.hyps {
+            let r = h.start..h.start + h.len;
+            if with_likelihood {
+                let w = global::tempered_weights(&self.log_likelihood[r.clone()], e);
+                for (dst, w) in p.weight[r].iter_mut().zip(w) {
+                    *dst = h.log_weight.exp() * w;
+                }
+            } else {
+                p.weight[r].fill(h.log_weight.exp() / h.len as f64);
+            }
+        }
+        for (lw, w) in p.log_weight.iter_mut().zip(&p.weight) {
+            *lw = w.ln();
+        }
+    }
+
+    fn report(&self, mean_ll: f64, skipped: bool, resampled: bool) -> UpdateReport {
+        let w = &self.particles.weight;
+        UpdateReport {
+            ess: effective_sample_size(w),
+            max_weight: w.iter().copied().fold(0.0, f64::max),
+            mean_log_likelihood: mean_ll,
+            resampled,
+            skipped,
+        }
+    }
+
+    fn estimate_of(&self, h: &Hypothesis) -> Estimate {
+        let r = h.start..h.start + h.len;
+        let p = &self.particles;
+        estimate(&ParticlesView {
+            x_cm: &p.x_cm[r.clone()],
+            y_cm: &p.y_cm[r.clone()],
+            theta_rad: &p.theta_rad[r.clone()],
+            weight: &p.weight[r.clone()],
+            log_weight: &p.log_weight[r],
+        })
+    }
+
+    /// The estimate of the most probable hypothesis (`ess` is the mixture's).
+    pub fn estimate(&self) -> Estimate {
+        match self.best_hypothesis() {
+            Some(h) => Estimate {
+                ess: effective_sample_size(&self.particles.weight),
+                ..self.estimate_of(&h)
+            },
+            None => estimate(&self.particles.view()),
+        }
+    }
+
+    /// The most probable hypothesis, if initialised.
+    pub fn best_hypothesis(&self) -> Option<Hypothesis> {
+        self.hyps
+            .iter()
+            .copied()
+            .max_by(|a, b| a.log_weight.total_cmp(&b.log_weight))
+    }
+
+    /// The hypotheses (particle ranges and weights).
+    pub fn hypotheses(&self) -> &[Hypothesis] {
+        &self.hyps
+    }
+
+    /// All particles with weights `pi_h / len_h` (summing to 1).
+    pub fn particles(&self) -> ParticlesView<'_> {
+        self.particles.view()
+    }
+
+    /// Number of particles (0 before the first scan).
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// True before the first used scan.
+    pub fn is_empty(&self) -> bool {
+        self.particles.len() == 0
+    }
+
+    /// The validated parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// As [`crate::ParticleFilter::expected_scan`].
+    pub fn expected_scan(&self, robot_pose: Pose2) -> Vec<f32> {
+        let s = &self.params.sensor;
+        let laser = robot_pose.laser_pose(s.laser_offset_cm);
+        (0..SCAN_BEAMS)
+            .map(|i| {
+                let th = laser.theta_rad + beam_angle_rad(i, SCAN_BEAMS);
+                cast_ray(
+                    &self.grid,
+                    laser.x_cm,
+                    laser.y_cm,
+                    th,
+                    s.max_range_cm,
+                    self.params.map.obstacle_threshold,
+                ) as f32
+            })
+            .collect()
+    }
+
+    /// As [`crate::ParticleFilter::beam_agreement`], with readings shortened
+    /// by `sensor.range_bias_cm` as the beam model sees them.
+    pub fn beam_agreement(&self, robot_pose: Pose2, ranges_cm: &[f32], tolerance_cm: f64) -> f64 {
+        let s = &self.params.sensor;
+        let laser = robot_pose.laser_pose(s.laser_offset_cm);
+        let n = ranges_cm.len();
+        let (mut used, mut agree) = (0usize, 0usize);
+        for i in (0..n).step_by(s.beam_subsample) {
+            if !usable(ranges_cm[i]) {
+                continue;
+            }
+            let raw = f64::from(ranges_cm[i]).min(s.max_range_cm);
+            let z = if raw < s.max_range_cm {
+                (raw - s.range_bias_cm).max(0.0)
+            } else {
+                raw
+            };
+            let th = laser.theta_rad + beam_angle_rad(i, n);
+            let e = cast_ray(
+                &self.grid,
+                laser.x_cm,
+                laser.y_cm,
+                th,
+                s.max_range_cm,
+                self.params.map.obstacle_threshold,
+            );
+            used += 1;
+            if (z - e).abs() <= tolerance_cm {
+                agree += 1;
+            }
+        }
+        if used == 0 {
+            0.0
+        } else {
+            agree as f64 / used as f64
+        }
+    }
+}
+
+/// Renormalises log weights (log-sum-exp).
+fn normalise(hyps: &mut [Hypothesis]) {
+    let max = hyps
+        .iter()
+        .map(|h| h.log_weight)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        let u = -(hyps.len().max(1) as f64).ln();
+        hyps.iter_mut().for_each(|h| h.log_weight = u);
+        return;
+    }
+    let lse = max
+        + hyps
+            .iter()
+            .map(|h| (h.log_weight - max).exp())
+            .sum::<f64>()
+            .ln();
+    hyps.iter_mut().for_each(|h| h.log_weight -= lse);
+}
+
+#[cfg(test)]
+mod tests;

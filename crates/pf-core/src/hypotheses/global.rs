@@ -1,0 +1,264 @@
+//! Global initialisation of the [`super::HypothesisFilter`] from its first scan.
+//!
+//! 1. **Candidates:** `hypotheses.init_candidates` poses uniform over the free
+//!    cells (uniform heading), each scored with the scan's log-likelihood.
+//! 2. **Selection:** `filter.particles` of them by low-variance resampling of
+//!    `exp(beta0 * ll)`, `beta0` the largest exponent in `(0, 1]` that keeps
+//!    the effective sample size of the candidates at least `filter.particles`
+//!    (a tempered selection: every region that explains the scan reasonably
+//!    well keeps some particles, not only the single best-sampled one).
+//! 3. **Annealing** (a sequential Monte Carlo sampler, Del Moral et al. 2006):
+//!    the exponent is raised to 1 in steps that keep the ESS at half the set,
+//!    each step resampling and then moving every particle by
+//!    `hypotheses.init_moves` Metropolis-Hastings steps (Gaussian proposal of
+//!    `init_jitter_*`, shrinking with the stage) that target `p(z | x)^beta`.
+//!    This refines the candidates onto the precise peaks of the likelihood:
+//!    with a sharp beam model a candidate 30 cm / 5 degrees off the truth
+//!    scores tens of nats below it, so without refinement the best-sampled
+//!    look-alike place wins.
+//! 4. **Clusters:** greedily around the best remaining particle, within
+//!    `hypotheses.radius_cm` and `hypotheses.radius_rad`, at most
+//!    `hypotheses.max`; a cluster's prior weight is its share of particles.
+
+use super::Hypothesis;
+use crate::hypotheses::HypothesisParams;
+use crate::init;
+use crate::map::OccupancyGrid;
+use crate::particles::Particles;
+use crate::pose::{angle_diff, normalize_angle};
+use crate::range_table::RangeTable;
+use crate::resample::low_variance_indices;
+use crate::rng::{Purpose, StreamRng};
+use crate::sensor::ScanLikelihood;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Values per rayon task in the reductions (fixed, so sums do not depend on
+/// the thread count).
+const CHUNK: usize = 4096;
+
+/// Effective sample size of `exp(beta * (l - max))`, summed in fixed chunks.
+fn tempered_ess(beta: f64, l: &[f64], max: f64) -> f64 {
+    let parts: Vec<(f64, f64)> = l
+        .par_chunks(CHUNK)
+        .map(|c| {
+            c.iter().fold((0.0, 0.0), |(s1, s2), v| {
+                let w = (beta * (v - max)).exp();
+                (s1 + w, s2 + w * w)
+            })
+        })
+        .collect();
+    let (s1, s2) = parts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    if s2 > 0.0 { s1 * s1 / s2 } else { 0.0 }
+}
+
+/// The largest exponent in `(0, cap]` whose tempered ESS is at least `target`.
+pub(super) fn largest_exponent(l: &[f64], target: f64, cap: f64) -> f64 {
+    let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() || tempered_ess(cap, l, max) >= target {
+        return cap;
+    }
+    let (mut lo, mut hi) = (0.0, cap);
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if tempered_ess(mid, l, max) >= target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo.max(1e-9 * cap)
+}
+
+/// Normalised weights `exp(beta * (l - max))`.
+pub(super) fn tempered_weights(l: &[f64], beta: f64) -> Vec<f64> {
+    let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut w: Vec<f64> = l.iter().map(|v| (beta * (v - max)).exp()).collect();
+    let sum: f64 = w.iter().sum();
+    w.iter_mut().for_each(|v| *v /= sum);
+    w
+}
+
+/// Everything the initialisation reads.
+pub(super) struct Context<'a> {
+    pub grid: &'a OccupancyGrid,
+    pub table: &'a RangeTable,
+    pub scan: &'a ScanLikelihood,
+    pub free_cells: &'a [u32],
+    pub params: &'a HypothesisParams,
+    pub particles: usize,
+    pub seed: u64,
+    pub step: u64,
+}
+
+/// Scores poses with the prepared scan, in parallel (per-index, so the result
+/// does not depend on the thread count).
+pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut [f64]) {
+    cx.scan.evaluate(cx.table, x, y, t, out);
+}
+
+/// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
+/// hypotheses.
+pub(super) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
+    let n = cx.particles;
+    let m0 = cx.params.init_candidates.max(n);
+    let (w, res) = (cx.grid.width(), cx.grid.resolution_cm());
+    let mut cand = Particles::with_len(m0);
+    init::for_each_particle(
+        &mut cand.x_cm,
+        &mut cand.y_cm,
+        &mut cand.theta_rad,
+        |i, x, y, t| {
+            let mut rng = StreamRng::new(cx.seed, Purpose::GlobalInit, cx.step, i as u64);
+            let c = cx.free_cells[rng.random_range(0..cx.free_cells.len())] as usize;
+            *x = ((c % w) as f64 + rng.random::<f64>()) * res;
+            *y = ((c / w) as f64 + rng.random::<f64>()) * res;
+            *t = rng.random_range(-PI..PI);
+        },
+    );
+    let mut ll = vec![0.0; m0];
+    score(cx, &cand.x_cm, &cand.y_cm, &cand.theta_rad, &mut ll);
+    let beta0 = largest_exponent(&ll, n as f64, 1.0);
+    let weights = tempered_weights(&ll, beta0);
+    let mut idx = vec![0usize; n];
+    let r01: f64 = StreamRng::new(cx.seed, Purpose::Resample, cx.step, 0).random();
+    low_variance_indices(&weights, r01, &mut idx);
+    let mut p = Particles::with_len(n);
+    let mut cur = vec![0.0; n];
+    for (m, &i) in idx.iter().enumerate() {
+        p.x_cm[m] = cand.x_cm[i];
+        p.y_cm[m] = cand.y_cm[i];
+        p.theta_rad[m] = cand.theta_rad[i];
+        cur[m] = ll[i];
+    }
+    drop((cand, ll, weights));
+    anneal(cx, &mut p, &mut cur, beta0);
+    cluster(cx, p, &cur)
+}
+
+/// Step 3: raise the exponent from `beta0` to 1 with resampling and MH moves.
+fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
+    let n = p.len();
+    let hp = cx.params;
+    let mut beta = beta0;
+    let mut stage = 0u64;
+    let mut idx = vec![0usize; n];
+    let mut next = Particles::with_len(n);
+    let mut prop = Particles::with_len(n);
+    let mut prop_ll = vec![0.0; n];
+    let mut next_ll = vec![0.0; n];
+    while beta < 1.0 && stage < 64 {
+        stage += 1;
+        let step = cx.step * 1000 + stage * 16;
+        let d_beta = largest_exponent(cur, 0.5 * n as f64, 1.0 - beta);
+        beta = if 1.0 - beta - d_beta < 1e-12 {
+            1.0
+        } else {
+            beta + d_beta
+        };
+        let weights = tempered_weights(cur, d_beta);
+        let r01: f64 = StreamRng::new(cx.seed, Purpose::Resample, step, 0).random();
+        low_variance_indices(&weights, r01, &mut idx);
+        for (m, &i) in idx.iter().enumerate() {
+            next.x_cm[m] = p.x_cm[i];
+            next.y_cm[m] = p.y_cm[i];
+            next.theta_rad[m] = p.theta_rad[i];
+            next_ll[m] = cur[i];
+        }
+        std::mem::swap(p, &mut next);
+        std::mem::swap(cur, &mut next_ll);
+        let scale = 1.0 / (1.0 + 0.3 * stage as f64);
+        let (sd_xy, sd_th) = (hp.init_jitter_cm * scale, hp.init_jitter_rad * scale);
+        for mv in 0..hp.init_moves as u64 {
+            let (x, y, t) = (&p.x_cm, &p.y_cm, &p.theta_rad);
+            init::for_each_particle(
+                &mut prop.x_cm,
+                &mut prop.y_cm,
+                &mut prop.theta_rad,
+                |i, px, py, pt| {
+                    let mut rng =
+                        StreamRng::new(cx.seed, Purpose::GlobalInit, step + 1 + mv, i as u64);
+                    let d: [f64; 3] = [
+                        rng.sample(StandardNormal),
+                        rng.sample(StandardNormal),
+                        rng.sample(StandardNormal),
+                    ];
+                    *px = x[i] + sd_xy * d[0];
+                    *py = y[i] + sd_xy * d[1];
+                    *pt = normalize_angle(t[i] + sd_th * d[2]);
+                },
+            );
+            score(cx, &prop.x_cm, &prop.y_cm, &prop.theta_rad, &mut prop_ll);
+            for i in 0..n {
+                let u: f64 =
+                    StreamRng::new(cx.seed, Purpose::Accept, step + 1 + mv, i as u64).random();
+                if u.ln() < beta * (prop_ll[i] - cur[i]) {
+                    p.x_cm[i] = prop.x_cm[i];
+                    p.y_cm[i] = prop.y_cm[i];
+                    p.theta_rad[i] = prop.theta_rad[i];
+                    cur[i] = prop_ll[i];
+                }
+            }
+        }
+    }
+}
+
+/// Step 4: greedy clusters around the best particles; particles grouped by
+/// cluster, prior weights from the shares.
+fn cluster(cx: &Context<'_>, p: Particles, cur: &[f64]) -> (Particles, Vec<Hypothesis>) {
+    let n = p.len();
+    let hp = cx.params;
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| cur[b].total_cmp(&cur[a]).then(a.cmp(&b)));
+    let mut label = vec![usize::MAX; n];
+    let mut centres = 0usize;
+    for &i in &order {
+        if label[i] != usize::MAX {
+            continue;
+        }
+        if centres == hp.max {
+            break;
+        }
+        let (cx0, cy0, ct0) = (p.x_cm[i], p.y_cm[i], p.theta_rad[i]);
+        for (j, l) in label.iter_mut().enumerate() {
+            if *l == usize::MAX
+                && (p.x_cm[j] - cx0).hypot(p.y_cm[j] - cy0) < hp.radius_cm
+                && angle_diff(p.theta_rad[j], ct0).abs() < hp.radius_rad
+            {
+                *l = centres;
+            }
+        }
+        centres += 1;
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); centres];
+    for (i, &l) in label.iter().enumerate() {
+        if l != usize::MAX {
+            members[l].push(i);
+        }
+    }
+    let assigned: usize = members.iter().map(Vec::len).sum();
+    let min = (hp.min_share * n as f64).ceil().max(1.0) as usize;
+    members.retain(|m| m.len() >= min);
+    let mut out = Particles::with_len(n);
+    let mut hyps = Vec::with_capacity(members.len());
+    let mut k = 0;
+    for m in &members {
+        let start = k;
+        for &i in m {
+            out.x_cm[k] = p.x_cm[i];
+            out.y_cm[k] = p.y_cm[i];
+            out.theta_rad[k] = p.theta_rad[i];
+            k += 1;
+        }
+        hyps.push(Hypothesis {
+            start,
+            len: m.len(),
+            log_weight: (m.len() as f64 / assigned as f64).ln(),
+        });
+    }
+    out.resize(k);
+    // `resize` reset the weights; keep the poses (resize keeps the prefix).
+    (out, hyps)
+}

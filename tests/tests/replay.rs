@@ -1,0 +1,274 @@
+//! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes, that the
+//! `/odom` path and `--map` give the same answer as the raw records and `/map`, output options,
+//! the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check, error and
+//! seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
+
+#[path = "support/replay_support.rs"]
+mod support;
+
+use std::process::ExitCode;
+
+use pf_msgs::topics;
+use support::*;
+
+/// Where robotdata1 ends (m): the place every seed of the default filter converges to, and
+/// the best match of the log's first scan in an exhaustive search over the whole map (10 cm,
+/// 1 degree). Not ground truth (there is none for these logs): a regression bound. Before
+/// the multi-hypothesis filter, runs ended in look-alike corridors 6-25 m away.
+const ROBOTDATA1_FINAL_M: (f64, f64) = (41.38, 40.16);
+
+#[test]
+fn robotdata1_converges_to_the_reference_place_and_stays_in_free_space() {
+    let out = pf_tests::output_dir("replay-wean-default");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
+        return;
+    };
+    let output = out.join("robotdata1.default.mcap");
+    assert_eq!(run_replay(&input, &output, &[]).unwrap(), ExitCode::SUCCESS);
+    let track = read_track(&output);
+    let map = read_map(&input);
+    let (x, y) = *track.xy_m.last().unwrap();
+    let d = (x - ROBOTDATA1_FINAL_M.0).hypot(y - ROBOTDATA1_FINAL_M.1);
+    assert!(
+        d < 0.5,
+        "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
+    );
+    // Converged after 20 s, in free space from then on, and the scans agree with the map.
+    let from = track.index_after(20.0);
+    assert_eq!(free_fraction(&track, &map, from, 0.8), 1.0);
+    let std = track.position_std_m[from..]
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
+    assert!(std < 0.5, "position std up to {std:.2} m after 20 s");
+    let agreement = mean_from(&track.beam_agreement, from);
+    assert!(agreement > 0.5, "mean beam agreement {agreement:.2}");
+    let mut all = OUTPUT_TOPICS.to_vec();
+    all.extend(PASSTHROUGH_TOPICS);
+    pf_tests::assert_mcap_check(&output, &all);
+}
+
+/// The `/odom` + `/scan` path (metres, as from a recorder other than the converter) gives the
+/// trajectory the raw robotlog records give.
+#[test]
+fn odom_and_scan_topics_localize_like_the_raw_records() {
+    let out = pf_tests::output_dir("replay-wean-odom");
+    let Some(input) = robotlog_free_copy(&out.path) else {
+        return;
+    };
+    let output = out.join("robotdata1.odom.mcap");
+    assert_eq!(run_replay(&input, &output, &[]).unwrap(), ExitCode::SUCCESS);
+    let meta = pf_msgs::read_metadata(&output).unwrap();
+    let params = &meta
+        .iter()
+        .find(|(n, _)| n == topics::META_PARAMS)
+        .unwrap()
+        .1;
+    assert_eq!(params["odometry_source"], "topics");
+    let track = read_track(&output);
+    let (x, y) = *track.xy_m.last().unwrap();
+    let d = (x - ROBOTDATA1_FINAL_M.0).hypot(y - ROBOTDATA1_FINAL_M.1);
+    assert!(
+        d < 0.5,
+        "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
+    );
+}
+
+/// `--map wean.dat` reads the same map as the recording's `/map`: identical estimates.
+#[test]
+fn a_map_file_gives_the_estimates_of_the_recorded_map() {
+    let out = pf_tests::output_dir("replay-wean-map");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
+        return;
+    };
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let (a, b) = (out.join("from-channel.mcap"), out.join("from-file.mcap"));
+    let window = ["--end", "15", "--particles", "2000"];
+    run_replay(&input, &a, &window).unwrap();
+    let map = wean.join("wean.dat");
+    let mut args = window.to_vec();
+    args.extend(["--map", map.to_str().unwrap()]);
+    run_replay(&input, &b, &args).unwrap();
+    let (pa, pb) = (payloads_by_topic(&a), payloads_by_topic(&b));
+    assert!(!pa[topics::PF_POSE].is_empty());
+    assert_eq!(pa[topics::PF_POSE], pb[topics::PF_POSE]);
+    assert_eq!(pa[topics::MAP].len(), 1);
+    assert_eq!(
+        pb[topics::MAP].len(),
+        1,
+        "the file's map replaces the recorded one"
+    );
+    let meta = pf_msgs::read_metadata(&b).unwrap();
+    let params = &meta
+        .iter()
+        .find(|(n, _)| n == topics::META_PARAMS)
+        .unwrap()
+        .1;
+    assert_eq!(params["map_file"], "wean.dat");
+}
+
+#[test]
+fn snapshot_and_window_options_shape_the_output() {
+    let out = pf_tests::output_dir("replay-wean-options");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
+        return;
+    };
+    let output = out.join("options.mcap");
+    let args = [
+        "--start",
+        "5",
+        "--end",
+        "12",
+        "--particles",
+        "1500",
+        "--snapshot-every",
+        "3",
+        "--snapshot-max",
+        "0",
+        "--no-passthrough",
+    ];
+    run_replay(&input, &output, &args).unwrap();
+    let by_topic = payloads_by_topic(&output);
+    assert!(!by_topic.contains_key(topics::SCAN), "--no-passthrough");
+    assert!(!by_topic.contains_key(topics::MAP));
+    let poses = &by_topic[topics::PF_POSE];
+    let clouds = &by_topic[topics::PF_PARTICLES];
+    assert_eq!(clouds.len(), poses.len().div_ceil(3));
+    // --snapshot-max 0: every particle (20 bytes each, base64 in JSON).
+    let cloud: pf_msgs::foxglove::PointCloud = serde_json::from_slice(&clouds[0].1).unwrap();
+    assert_eq!(cloud.data.len(), 1500 * 20);
+    let span = (poses.last().unwrap().0 - poses[0].0) as f64 * 1e-9;
+    assert!(span <= 7.0 + 1e-6, "{span} s of estimates for a 7 s window");
+    pf_tests::assert_mcap_check(&output, &OUTPUT_TOPICS);
+    // Without snapshots there is no particle channel.
+    run_replay(
+        &input,
+        &output,
+        &["--end", "8", "--particles", "1000", "--snapshot-every", "0"],
+    )
+    .unwrap();
+    assert!(!payloads_by_topic(&output).contains_key(topics::PF_PARTICLES));
+}
+
+#[test]
+fn the_input_is_never_overwritten() {
+    let out = pf_tests::output_dir("replay-wean-inplace");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
+        return;
+    };
+    let before = std::fs::read(&input).unwrap();
+    let err = run_replay(&input, &input, &["--end", "5"]).unwrap_err();
+    assert!(format!("{err:#}").contains("input"), "{err:#}");
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+}
+
+#[test]
+fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
+    let text = std::fs::read_to_string(pf_tests::workspace_root().join("data/layout.json"))
+        .expect("data/layout.json");
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    let scene = panels
+        .iter()
+        .find(|(k, _)| k.starts_with("3D!"))
+        .expect("a 3D panel")
+        .1;
+    assert_eq!(scene["followTf"], "map");
+    for topic in [
+        "/map",
+        "/scan",
+        "/pf/expected_scan",
+        "/pf/particles",
+        "/pf/pose",
+    ] {
+        assert_eq!(scene["topics"][topic]["visible"], true, "{topic}");
+    }
+    let plot = panels
+        .iter()
+        .find(|(k, _)| k.starts_with("Plot!"))
+        .expect("a Plot panel")
+        .1;
+    let paths: Vec<&str> = plot["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["value"].as_str().unwrap())
+        .collect();
+    assert!(
+        paths.iter().all(|p| p.starts_with("/pf/stats.")),
+        "{paths:?}"
+    );
+    let stats = serde_json::to_value(pf_msgs::custom::FilterStats {
+        timestamp: pf_msgs::foxglove::Timestamp::from_ns(0),
+        update_index: 0,
+        particle_count: 0,
+        ess: 0.0,
+        ess_fraction: 0.0,
+        max_weight: 0.0,
+        mean_log_likelihood: 0.0,
+        beam_agreement: 0.0,
+        resampled: false,
+        position_std_m: 0.0,
+        heading_std_rad: 0.0,
+    })
+    .unwrap();
+    for p in paths {
+        let field = p.trim_start_matches("/pf/stats.");
+        assert!(
+            stats.get(field).is_some(),
+            "the layout plots a field {field} that /pf/stats lacks"
+        );
+    }
+}
+
+/// Not a CI test: replays logs x seeds with the default parameters (or `PF_SURVEY_ARGS`),
+/// prints the figures of each log and writes one PNG per log with every seed's track.
+/// `PF_SURVEY_LOGS=1,2,3,4,5 PF_SURVEY_SEEDS=0,1,2,3,4 PF_SURVEY_OUT=/tmp/pf-survey
+/// cargo test --release -p pf-tests --test replay -- --ignored survey --nocapture`
+#[test]
+#[ignore]
+fn survey() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_owned());
+    let out = std::path::PathBuf::from(env("PF_SURVEY_OUT", "/tmp/pf-survey"));
+    std::fs::create_dir_all(&out).unwrap();
+    let extra_args = env("PF_SURVEY_ARGS", "");
+    let extra: Vec<&str> = extra_args.split_whitespace().collect();
+    let seeds: Vec<String> = env("PF_SURVEY_SEEDS", "0,1,2,3,4")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    for n in env("PF_SURVEY_LOGS", "1,2,3,4,5").split(',') {
+        let log = format!("robotdata{n}.log");
+        let Some(input) = convert_wean_log(&log, &out) else {
+            return;
+        };
+        let map = read_map(&input);
+        let mut tracks = Vec::new();
+        for seed in &seeds {
+            let output = out.join(format!("robotdata{n}-seed{seed}.mcap"));
+            let mut args = vec!["--seed", seed.as_str()];
+            args.extend(&extra);
+            run_replay(&input, &output, &args).unwrap();
+            tracks.push(read_track(&output));
+        }
+        render(&map, &tracks, &out.join(format!("robotdata{n}.png")));
+        let v = verdict(&log, &map, &tracks);
+        println!(
+            "{log}: {} updates, judged from {}: free {:.3}, beam agreement {:.3}, position std \
+             {:.3} m, seed distance max {:.3} m (pairs: {})",
+            tracks[0].len(),
+            v.judged_from,
+            v.free_fraction_min,
+            v.beam_agreement_min,
+            v.position_std_max_m,
+            v.seed_distance_max_m,
+            v.seed_distances_m
+                .iter()
+                .map(|d| format!("{d:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
+}

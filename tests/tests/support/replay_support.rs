@@ -1,0 +1,269 @@
+//! Helpers of the replay tests: converting Wean logs, running `pf-replay run`, reading the
+//! estimate track back from the output, judging and drawing it.
+
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)] // test helpers: a failure is a test failure
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use pf_msgs::custom::FilterStats;
+use pf_msgs::foxglove::{Grid, PoseInFrame};
+use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
+use pf_replay::render::{Canvas, PALETTE};
+
+/// The channels `pf-replay run` writes, as `--require-topic` arguments.
+pub const OUTPUT_TOPICS: [&str; 6] = [
+    "/pf/pose:foxglove.PoseInFrame",
+    "/pf/particles:foxglove.PointCloud",
+    "/pf/expected_scan:foxglove.LaserScan",
+    "/tf:foxglove.FrameTransforms",
+    "/pf/stats:pf.FilterStats",
+    "/pf/timing:pf.FilterTiming",
+];
+
+/// Input channels passed through.
+pub const PASSTHROUGH_TOPICS: [&str; 5] = [
+    "/map:foxglove.Grid",
+    "/scan:foxglove.LaserScan",
+    "/odom:foxglove.PoseInFrame",
+    "/robotlog/odometry:robotlog.Odometry",
+    "/robotlog/laser:robotlog.Laser",
+];
+
+/// A range-table cache shared by the tests of one checkout (the table of the Wean map takes a
+/// second or two to build; every test would otherwise build it again).
+pub fn table_cache_dir() -> PathBuf {
+    pf_tests::workspace_root().join("target/pf-test-range-tables")
+}
+
+/// Converts `robotdataN.log` (with `wean.dat`) into `dir`, or `None` (skip) without the data.
+pub fn convert_wean_log(log: &str, dir: &Path) -> Option<PathBuf> {
+    let wean = pf_tests::wean_dir()?;
+    let output = dir.join(log.replace(".log", ".mcap"));
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log: wean.join(log),
+        map: Some(wean.join("wean.dat")),
+        output: output.clone(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .expect("converting a Wean log");
+    Some(output)
+}
+
+/// `pf-replay run IN -o OUT --quiet --cache-dir <shared> EXTRA...`.
+pub fn run_replay(
+    input: &Path,
+    output: &Path,
+    extra: &[&str],
+) -> anyhow::Result<std::process::ExitCode> {
+    let cache = table_cache_dir();
+    let mut args: Vec<String> = vec![
+        "pf-replay".into(),
+        "run".into(),
+        input.display().to_string(),
+        "-o".into(),
+        output.display().to_string(),
+        "--quiet".into(),
+        "--cache-dir".into(),
+        cache.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| (*s).to_owned()));
+    pf_replay::cli::run_from_args(args)
+}
+
+/// The estimate after each update, with its diagnostics.
+#[derive(Debug, Clone, Default)]
+pub struct Track {
+    pub time_ns: Vec<u64>,
+    /// Robot position in `map`, metres.
+    pub xy_m: Vec<(f64, f64)>,
+    pub yaw_rad: Vec<f64>,
+    pub position_std_m: Vec<f64>,
+    pub beam_agreement: Vec<f64>,
+}
+
+impl Track {
+    pub fn len(&self) -> usize {
+        self.xy_m.len()
+    }
+
+    /// Index of the first update at or after `secs` since the first update.
+    pub fn index_after(&self, secs: f64) -> usize {
+        let t0 = self.time_ns.first().copied().unwrap_or(0);
+        self.time_ns
+            .iter()
+            .position(|&t| (t - t0) as f64 * 1e-9 >= secs)
+            .unwrap_or(self.len())
+    }
+}
+
+/// Reads `/pf/pose` and `/pf/stats` of a run's output.
+pub fn read_track(path: &Path) -> Track {
+    let mut track = Track::default();
+    for message in MessageReader::open(path).expect("opening the output") {
+        let message = message.expect("reading the output");
+        match message.topic() {
+            topics::PF_POSE => {
+                let p: PoseInFrame = message.decode().unwrap();
+                track.time_ns.push(message.log_time_ns);
+                track.xy_m.push((p.pose.position.x, p.pose.position.y));
+                track.yaw_rad.push(p.pose.orientation.yaw());
+            }
+            topics::PF_STATS => {
+                let s: FilterStats = message.decode().unwrap();
+                track.position_std_m.push(s.position_std_m);
+                track.beam_agreement.push(s.beam_agreement);
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(track.xy_m.len(), track.position_std_m.len());
+    track
+}
+
+/// The `/map` of a recording.
+pub fn read_map(path: &Path) -> MapGrid {
+    for message in MessageReader::open(path).unwrap() {
+        let message = message.unwrap();
+        if message.topic() == topics::MAP {
+            let grid: Grid = message.decode().unwrap();
+            return MapGrid::from_grid(&grid).unwrap();
+        }
+    }
+    panic!("{} has no /map", path.display());
+}
+
+/// Fraction of the positions from index `from` on that lie in a free cell: known, with a
+/// probability of being free of at least `min_free` (0.8 = pf-core's default free threshold
+/// of 0.2 occupancy).
+pub fn free_fraction(track: &Track, map: &MapGrid, from: usize, min_free: f32) -> f64 {
+    let points = &track.xy_m[from.min(track.len())..];
+    if points.is_empty() {
+        return 0.0;
+    }
+    let free = points
+        .iter()
+        .filter(|&&(x, y)| {
+            let (cx, cy) = (x / map.resolution_m, y / map.resolution_m);
+            cx >= 0.0
+                && cy >= 0.0
+                && (cx as usize) < map.width
+                && (cy as usize) < map.height
+                && map.free_probability[cy as usize * map.width + cx as usize] >= min_free
+        })
+        .count();
+    free as f64 / points.len() as f64
+}
+
+/// Mean over `[from, ..)` of `values`.
+pub fn mean_from(values: &[f64], from: usize) -> f64 {
+    let v = &values[from.min(values.len())..];
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Mean distance (m) between two tracks' positions from index `from` on (same updates).
+pub fn mean_distance(a: &Track, b: &Track, from: usize) -> f64 {
+    assert_eq!(a.time_ns, b.time_ns, "the runs filtered different scans");
+    let n = a.len();
+    let d: Vec<f64> = (from..n)
+        .map(|i| {
+            let (p, q) = (a.xy_m[i], b.xy_m[i]);
+            ((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2)).sqrt()
+        })
+        .collect();
+    mean_from(&d, 0)
+}
+
+/// The largest mean pairwise distance over all pairs of tracks, and all pairs' values.
+pub fn pairwise(tracks: &[Track], from: usize) -> (f64, Vec<f64>) {
+    let mut all = Vec::new();
+    for i in 0..tracks.len() {
+        for j in i + 1..tracks.len() {
+            all.push(mean_distance(&tracks[i], &tracks[j], from));
+        }
+    }
+    (all.iter().copied().fold(0.0, f64::max), all)
+}
+
+/// Draws the tracks over the map (cropped to the map's known part) and saves a PNG.
+pub fn render(map: &MapGrid, tracks: &[Track], png: &Path) {
+    let mut canvas = Canvas::from_map(map, 2);
+    for (k, track) in tracks.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        canvas.polyline(&track.xy_m, 1, colour);
+        if let Some(&(x, y)) = track.xy_m.last() {
+            canvas.dot(x, y, 3, colour);
+        }
+    }
+    canvas.crop_m(28.0, 2.0, 74.0, 78.0).save_png(png).unwrap();
+}
+
+/// Summary figures of one log: used by the CI assertion and the survey.
+#[derive(Debug, Clone)]
+pub struct LogVerdict {
+    pub log: String,
+    /// Index from which the runs are judged (the second half of the updates).
+    pub judged_from: usize,
+    pub free_fraction_min: f64,
+    pub beam_agreement_min: f64,
+    pub position_std_max_m: f64,
+    pub seed_distance_max_m: f64,
+    pub seed_distances_m: Vec<f64>,
+}
+
+pub fn verdict(log: &str, map: &MapGrid, tracks: &[Track]) -> LogVerdict {
+    let from = tracks[0].len() / 2;
+    let (seed_distance_max_m, seed_distances_m) = pairwise(tracks, from);
+    let fold = |f: &dyn Fn(&Track) -> f64, init: f64, min: bool| {
+        tracks
+            .iter()
+            .map(f)
+            .fold(init, |a, b| if min { a.min(b) } else { a.max(b) })
+    };
+    LogVerdict {
+        log: log.to_owned(),
+        judged_from: from,
+        free_fraction_min: fold(&|t| free_fraction(t, map, from, 0.8), 1.0, true),
+        beam_agreement_min: fold(&|t| mean_from(&t.beam_agreement, from), 1.0, true),
+        position_std_max_m: fold(&|t| mean_from(&t.position_std_m, from), 0.0, false),
+        seed_distance_max_m,
+        seed_distances_m,
+    }
+}
+
+/// Decoded payloads per channel, without `/pf/timing` (the one channel with wall times).
+pub fn payloads_by_topic(path: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for message in MessageReader::open(path).unwrap() {
+        let message = message.unwrap();
+        if message.topic() == topics::PF_TIMING {
+            continue;
+        }
+        by_topic
+            .entry(message.topic().to_owned())
+            .or_default()
+            .push((message.log_time_ns, message.data.clone()));
+    }
+    by_topic
+}
+
+/// robotdata1 converted into `dir`, then copied without its `/robotlog/*` channels (as a
+/// recording from a tool other than the converter would be).
+pub fn robotlog_free_copy(dir: &Path) -> Option<PathBuf> {
+    let full = convert_wean_log("robotdata1.log", dir)?;
+    let stripped = dir.join("robotdata1.topics-only.mcap");
+    let mut w = McapWriter::create(&stripped, &WriterOptions::default()).unwrap();
+    for m in MessageReader::open(&full).unwrap() {
+        let m = m.unwrap();
+        if !m.topic().starts_with("/robotlog/") {
+            w.write_raw(&m).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    Some(stripped)
+}
