@@ -1,4 +1,6 @@
-//! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes, that the
+//! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes with the
+//! Wean preset (`data/params.wean.json`: the multi-hypothesis filter and the tuned sensor
+//! values; the defaults are the report's Table 1), that the
 //! `/odom` path and `--map` give the same answer as the raw records and `/map`, output options,
 //! the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check, error and
 //! seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
@@ -11,20 +13,30 @@ use std::process::ExitCode;
 use pf_msgs::topics;
 use support::*;
 
-/// Where robotdata1 ends (m): the place every seed of the default filter converges to, and
+/// `--params data/params.wean.json`.
+fn wean_preset() -> String {
+    pf_tests::workspace_root()
+        .join("data/params.wean.json")
+        .display()
+        .to_string()
+}
+
+/// Where robotdata1 ends (m): the place every seed of the Wean preset converges to, and
 /// the best match of the log's first scan in an exhaustive search over the whole map (10 cm,
 /// 1 degree). Not ground truth (there is none for these logs): a regression bound. Before
 /// the multi-hypothesis filter, runs ended in look-alike corridors 6-25 m away.
 const ROBOTDATA1_FINAL_M: (f64, f64) = (41.38, 40.16);
 
 #[test]
-fn robotdata1_converges_to_the_reference_place_and_stays_in_free_space() {
+fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     let out = pf_tests::output_dir("replay-wean-default");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
         return;
     };
-    let output = out.join("robotdata1.default.mcap");
-    assert_eq!(run_replay(&input, &output, &[]).unwrap(), ExitCode::SUCCESS);
+    let output = out.join("robotdata1.wean.mcap");
+    let preset = wean_preset();
+    let code = run_replay(&input, &output, &["--params", &preset]).unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
     let track = read_track(&output);
     let map = read_map(&input);
     let (x, y) = *track.xy_m.last().unwrap();
@@ -57,7 +69,9 @@ fn odom_and_scan_topics_localize_like_the_raw_records() {
         return;
     };
     let output = out.join("robotdata1.odom.mcap");
-    assert_eq!(run_replay(&input, &output, &[]).unwrap(), ExitCode::SUCCESS);
+    let preset = wean_preset();
+    let code = run_replay(&input, &output, &["--params", &preset]).unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
     let meta = pf_msgs::read_metadata(&output).unwrap();
     let params = &meta
         .iter()

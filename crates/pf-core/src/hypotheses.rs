@@ -1,4 +1,5 @@
-//! Multi-hypothesis Monte Carlo localization: the filter `pf-replay` runs.
+//! Multi-hypothesis Monte Carlo localization (`hypotheses.enabled`, on in
+//! `data/params.wean.json`).
 //!
 //! The same motion and beam models as [`crate::ParticleFilter`], but the
 //! particle set is a **mixture of hypotheses** (Vermaak, Doucet & Pérez,
@@ -66,8 +67,9 @@ const MERGE_RAD: f64 = 0.2;
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HypothesisParams {
-    /// Use the multi-hypothesis filter (`pf-replay`); `false` runs the plain
-    /// [`crate::ParticleFilter`] (the report's filter). Default true.
+    /// `pf-replay run` uses the multi-hypothesis filter when true, else the
+    /// plain [`crate::ParticleFilter`]. Default false (the report's filter);
+    /// `data/params.wean.json` turns it on.
     pub enabled: bool,
     /// Most hypotheses kept at once. Default 16.
     pub max: usize,
@@ -99,7 +101,7 @@ pub struct HypothesisParams {
 impl Default for HypothesisParams {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             max: 16,
             radius_cm: 60.0,
             radius_rad: 0.6,

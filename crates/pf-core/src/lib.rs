@@ -15,7 +15,7 @@
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
 //! | one filter step | [`filter`] | MCL, Table 8.2 |
-//! | multi-hypothesis MCL (what `pf-replay` runs) | [`hypotheses`] | mixture tracking, global init from the first scan |
+//! | multi-hypothesis MCL (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
 //! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};

@@ -73,11 +73,11 @@ pub struct SensorParams {
     pub z_max: f64,
     /// Weight of the random-measurement component. Textbook `z_rand`. Default 500.
     pub z_rand: f64,
-    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 20 cm
-    /// (Table 1: 100 cm, kept in `data/params.report.json`). Measured on the five Wean
-    /// logs with the multi-hypothesis filter (`pf-replay` survey, 5-10 seeds each): 100 cm
-    /// leaves the estimate 0.1-1 m loose and loses robotdata2 when the robot spins at the
-    /// end of the corridor; 20 cm with `range_bias_cm` 17 tracks within a few cm.
+    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm
+    /// (Table 1). `data/params.wean.json` uses 20 cm with `range_bias_cm` 17: measured on
+    /// the five Wean logs with the multi-hypothesis filter (`pf-replay` survey, 5 seeds
+    /// each), 100 cm leaves the estimate 0.1-1 m loose and loses robotdata2 when the robot
+    /// spins at the end of the corridor; 20 cm with the bias tracks within a few cm.
     pub sigma_hit_cm: f64,
     /// Rate of the short-reading exponential, **per metre**. Textbook
     /// `lambda_short`. Default 15 per m (= 0.15 per cm: mean 6.7 cm).
@@ -109,8 +109,8 @@ pub struct SensorParams {
     /// exceed the map's ranges by 15-25 cm (mode +20 cm on robotdata1). With a
     /// sharp `sigma_hit_cm` that offset alone costs the true pose more than a
     /// look-alike place. 0 leaves the readings alone (maps that match the
-    /// world, e.g. the simulator's). Default 17 cm (Wean); 0 in
-    /// `data/params.report.json`.
+    /// world, e.g. the simulator's). Default 0 (Table 1 has no such term);
+    /// `data/params.wean.json` uses 17 cm.
     pub range_bias_cm: f64,
 }
 
@@ -121,21 +121,25 @@ impl Default for SensorParams {
             z_short: 2.0,
             z_max: 1.5,
             z_rand: 500.0,
-            sigma_hit_cm: 20.0,
+            sigma_hit_cm: 100.0,
             lambda_short_per_m: 15.0,
             max_range_cm: 8183.0,
             beam_subsample: 2,
             laser_offset_cm: 25.0,
-            range_bias_cm: 17.0,
+            range_bias_cm: 0.0,
         }
     }
 }
 
 impl SensorParams {
     /// The reference report's Table 1 sensor model: `sigma_hit_cm` 100, no
-    /// range bias (the defaults are tuned for the Wean logs, see the fields).
+    /// range bias (the defaults; named so tests say what they rely on).
     pub fn report() -> Self {
-        Self { sigma_hit_cm: 100.0, range_bias_cm: 0.0, ..Self::default() }
+        Self {
+            sigma_hit_cm: 100.0,
+            range_bias_cm: 0.0,
+            ..Self::default()
+        }
     }
 
     /// `lambda_short` converted to per cm.
@@ -422,8 +426,7 @@ mod tests {
             ],
             [15.0, 2.0, 1.5, 500.0]
         );
-        // Table 1 has 100 cm; the tuned default is documented on the field.
-        assert_eq!(p.sensor.sigma_hit_cm, 20.0);
+        assert_eq!(p.sensor.sigma_hit_cm, 100.0);
         assert_eq!(p.sensor.lambda_short_per_m, 15.0);
         assert_eq!(p.sensor.beam_subsample, 2);
         assert_eq!(p.filter.particles, 10_000);

@@ -1,5 +1,6 @@
-//! The filter a run uses: pf-core's multi-hypothesis filter (`hypotheses.enabled`, the
-//! default) or its plain particle filter (the report's algorithm), behind one interface.
+//! The filter a run uses: pf-core's plain particle filter (the report's algorithm, the
+//! default) or its multi-hypothesis filter (`hypotheses.enabled`, `data/params.wean.json`),
+//! behind one interface.
 
 use std::sync::Arc;
 
