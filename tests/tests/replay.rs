@@ -224,6 +224,8 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
         mean_log_likelihood: 0.0,
         beam_agreement: 0.0,
         resampled: false,
+        skipped: false,
+        hypotheses: 0,
         position_std_m: 0.0,
         heading_std_rad: 0.0,
     })

@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{Grid, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 
@@ -136,6 +137,20 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
         "{} estimates",
         a[topics::PF_POSE].len()
     );
+    // /pf/timing keeps the resampling apart from the sensor update: it is non-zero exactly
+    // when /pf/stats says the update resampled, and the parts add up to the total.
+    for (stats, timing) in a[topics::PF_STATS].iter().zip(&a[topics::PF_TIMING]) {
+        let stats: FilterStats = serde_json::from_slice(&stats.1).unwrap();
+        let timing: FilterTiming = serde_json::from_slice(&timing.1).unwrap();
+        assert_eq!(
+            stats.resampled,
+            timing.resample_ms > 0.0,
+            "{stats:?} {timing:?}"
+        );
+        let parts = timing.motion_ms + timing.sensor_ms + timing.resample_ms;
+        assert!((parts - timing.total_ms).abs() < 1e-9, "{timing:?}");
+        assert_eq!(stats.hypotheses, 1, "the plain filter has one cloud");
+    }
     pf_tests::assert_mcap_check(&one, &RUN_TOPICS);
     // The pf.params record says what made the run.
     let meta = pf_msgs::read_metadata(&one).unwrap();

@@ -46,6 +46,7 @@ use crate::rng::{Purpose, StreamRng};
 use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
 use rayon::prelude::*;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// Number of beams of the Wean laser (and of [`ParticleFilter::expected_scan`]).
 pub const SCAN_BEAMS: usize = 180;
@@ -91,6 +92,9 @@ pub struct ParticleFilter {
     /// Used scans left before a large initial set (`filter.initial_particles`)
     /// is reduced to `filter.particles`; 0 when the set has its normal size.
     initial_left: usize,
+    /// Wall-clock time the last `update` spent resampling (not reproducible;
+    /// kept out of [`UpdateReport`] so that reports compare equal across runs).
+    last_resample_time: Duration,
 }
 
 impl ParticleFilter {
@@ -141,6 +145,7 @@ impl ParticleFilter {
             moved: (0.0, 0.0),
             fresh: true,
             blocked,
+            last_resample_time: Duration::ZERO,
         };
         pf.init_uniform_free();
         Ok(pf)
@@ -286,6 +291,7 @@ impl ParticleFilter {
     /// usable beam.
     pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
+        self.last_resample_time = Duration::ZERO;
         let f = &self.params.filter;
         let moved =
             self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
@@ -359,7 +365,9 @@ impl ParticleFilter {
             resampled |= self.initial_left == 0;
         }
         if resampled {
+            let start = Instant::now();
             self.resample(s);
+            self.last_resample_time = start.elapsed();
         }
         UpdateReport {
             ess,
@@ -400,6 +408,12 @@ impl ParticleFilter {
     /// Always false: a filter has at least one particle.
     pub fn is_empty(&self) -> bool {
         self.particles.len() == 0
+    }
+
+    /// Wall-clock time the last [`update`](Self::update) spent resampling
+    /// (zero when it did not resample). Timing only: not reproducible.
+    pub fn last_resample_time(&self) -> Duration {
+        self.last_resample_time
     }
 
     /// Steps taken so far (init, predict and update calls).

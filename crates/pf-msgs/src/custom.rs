@@ -51,6 +51,10 @@ pub struct FilterStats {
     pub mean_log_likelihood: f64,
     pub beam_agreement: f64,
     pub resampled: bool,
+    /// The scan was not used (robot standing still): nothing changed.
+    pub skipped: bool,
+    /// Live hypotheses of the multi-hypothesis filter; 1 for the plain filter.
+    pub hypotheses: u64,
     pub position_std_m: f64,
     pub heading_std_rad: f64,
 }

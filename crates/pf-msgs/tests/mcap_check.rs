@@ -126,6 +126,8 @@ fn every_message_type_passes_mcap_check_strict() {
             mean_log_likelihood: -3.0,
             beam_agreement: 0.9,
             resampled: true,
+            skipped: false,
+            hypotheses: 1,
             position_std_m: 0.2,
             heading_std_rad: 0.05,
         };

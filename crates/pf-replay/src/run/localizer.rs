@@ -3,6 +3,7 @@
 //! behind one interface.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use pf_core::{
     Estimate, HypothesisFilter, OccupancyGrid, ParamError, Params, ParticleFilter, ParticlesView,
@@ -56,6 +57,14 @@ impl Localizer {
         match self {
             Self::Hypotheses(f) => f.particles(),
             Self::Plain(f) => f.particles(),
+        }
+    }
+
+    /// Wall-clock time the last update spent resampling (timing only).
+    pub fn last_resample_time(&self) -> Duration {
+        match self {
+            Self::Hypotheses(_) => Duration::ZERO,
+            Self::Plain(f) => f.last_resample_time(),
         }
     }
 

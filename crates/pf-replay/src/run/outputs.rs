@@ -28,6 +28,8 @@ pub struct UpdateOutput<'a> {
     pub time_ns: u64,
     pub update_index: u64,
     pub particle_count: usize,
+    /// Live hypotheses (1 for the plain filter).
+    pub hypotheses: usize,
     pub estimate: Estimate,
     pub report: UpdateReport,
     /// The odometry pose at the scan's time (`odom -> base_link`), if known.
@@ -107,6 +109,8 @@ impl UpdateOutput<'_> {
             mean_log_likelihood: finite(self.report.mean_log_likelihood, -1e300),
             beam_agreement: finite(self.beam_agreement, 0.0),
             resampled: self.report.resampled,
+            skipped: self.report.skipped,
+            hypotheses: self.hypotheses as u64,
             position_std_m: finite((cov[0][0] + cov[1][1]).max(0.0).sqrt() / 100.0, 0.0),
             heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
         }

@@ -251,7 +251,9 @@ impl Loop<'_> {
         let start = Instant::now();
         let report = self.filter.update(ranges_cm);
         let spent = start.elapsed();
-        self.times.sensor += spent;
+        let resampling = self.filter.last_resample_time().min(spent);
+        self.times.sensor += spent - resampling;
+        self.times.resample += resampling;
         self.filter_time += spent;
         let params = &self.config.params;
         let used_beams = ranges_cm
@@ -270,6 +272,7 @@ impl Loop<'_> {
             time_ns,
             update_index: self.updates,
             particle_count: self.filter.len(),
+            hypotheses: self.filter.hypothesis_count(),
             estimate,
             report,
             odom: self.odometry.latest(),
