@@ -115,7 +115,8 @@ fn all_five_wean_logs_and_the_map_round_trip_byte_for_byte() {
         let map_back = rebuilt.path().join(log.replace(".log", ".dat"));
         let back = export(&mcap, &log_back, Some(&map_back)).unwrap();
         assert_eq!(back.verified, Some(true), "{log}");
-        assert_eq!(back.lines_from_fields, 0);
+        // Every Wean line is canonical, so the converter kept no text: the fields rebuilt it.
+        assert_eq!(back.lines_from_fields, back.lines, "{log}");
         assert!(
             std::fs::read(&log_back).unwrap() == text,
             "{log} did not come back byte for byte"
@@ -315,13 +316,13 @@ fn messages_follow_the_channel_contract() {
             }
             topics::RAW_LASER => {
                 let raw: RawLaser = m.decode().unwrap();
-                assert_eq!(raw.line, first_laser);
+                assert!(raw.line.is_empty(), "a canonical line is left out");
                 assert_eq!(raw.x_cm, field(first_laser, 1));
                 assert_eq!(raw.ranges_cm.len(), 180);
             }
             topics::RAW_ODOMETRY => {
                 let raw: RawOdometry = m.decode().unwrap();
-                assert_eq!(raw.line, first_odom);
+                assert!(raw.line.is_empty(), "a canonical line is left out");
                 assert_eq!(raw.ts_s, field(first_odom, 4));
             }
             other => panic!("unexpected topic {other}"),
@@ -394,13 +395,22 @@ fn odd_but_valid_text_round_trips_byte_for_byte() {
         format!("{}\r\n{}\r\n", odom("0.5"), laser("1.0")),
         format!("O 1e2 +2 .5 1\n{}\nO  1 2\t3 2.000\n", laser("1.5")),
         format!("{}\n{}", odom("0"), odom("1")), // no newline at the end
+        // Canonical lines (their fields rebuild them) beside one that keeps its text.
+        format!(
+            "{}\n{}\nO 1e2 +2 .5 2.000000\n",
+            odom("0.500000"),
+            laser("1.000000")
+        ),
     ];
+    let from_fields = [0, 0, 0, 2];
     for (i, text) in texts.iter().enumerate() {
         let log = case.file(&format!("odd{i}.log"), text);
         let mcap = case.path(&format!("odd{i}.mcap"));
         convert(&log, None, &mcap).unwrap();
         let back = case.path(&format!("odd{i}.back"));
-        assert_eq!(export(&mcap, &back, None).unwrap().verified, Some(true));
+        let report = export(&mcap, &back, None).unwrap();
+        assert_eq!(report.verified, Some(true));
+        assert_eq!(report.lines_from_fields, from_fields[i], "case {i}");
         assert_eq!(std::fs::read(&back).unwrap(), text.as_bytes(), "case {i}");
     }
 }

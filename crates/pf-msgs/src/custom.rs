@@ -5,14 +5,16 @@ use serde::{Deserialize, Serialize};
 use crate::Message;
 use crate::foxglove::Timestamp;
 
-/// A robotlog `O` record in its original units, with the original text line.
+/// A robotlog `O` record in its original units (the original text line only where the fields do not rebuild it).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RawOdometry {
     pub x_cm: f64,
     pub y_cm: f64,
     pub theta_rad: f64,
     pub ts_s: f64,
-    /// The line as it stood in the file, without its terminator.
+    /// The line as it stood in the file, without its terminator; empty (and left out of
+    /// the JSON) when the fields print back to it exactly (see the schema).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub line: String,
 }
 
@@ -20,7 +22,7 @@ impl Message for RawOdometry {
     const SCHEMA_NAME: &'static str = "robotlog.Odometry";
 }
 
-/// A robotlog `L` record in its original units, with the original text line.
+/// A robotlog `L` record in its original units (the original text line only where the fields do not rebuild it).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RawLaser {
     pub x_cm: f64,
@@ -31,7 +33,9 @@ pub struct RawLaser {
     pub laser_theta_rad: f64,
     pub ranges_cm: Vec<f64>,
     pub ts_s: f64,
-    /// The line as it stood in the file, without its terminator.
+    /// The line as it stood in the file, without its terminator; empty (and left out of
+    /// the JSON) when the fields print back to it exactly (see the schema).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub line: String,
 }
 

@@ -388,13 +388,99 @@ mod tests {
         prop_oneof![odometry, laser]
     }
 
+    /// One number spelt in one of the ways a hand-edited or foreign log might: the six
+    /// decimals of C's `%f`, Rust's shortest form, exponent form, a leading zero or plus,
+    /// a seventh decimal, negative zero.
+    fn spelling(n: i64, style: u8) -> String {
+        let v = n as f64 / 1e6;
+        match style {
+            0 | 1 => format!("{v:.6}"),
+            2 => format!("{v}"),
+            3 => format!("{v:e}"),
+            4 => format!("0{v:.6}"),
+            5 => format!("+{v:.6}"),
+            6 => format!("{v:.7}"),
+            7 if n == 0 => "-0.000000".to_owned(),
+            7 if n % 1_000_000 == 0 => format!("{}", n / 1_000_000),
+            _ => format!("-0{}", n.unsigned_abs()),
+        }
+    }
+
+    /// A line of `fields` numbers (micro-units, magnitudes below 2^32 units) after `letter`,
+    /// canonical but for up to two fields in another spelling or after another separator,
+    /// and maybe an odd ending.
+    fn spelt_line(letter: char, fields: usize) -> impl Strategy<Value = String> {
+        let number = prop_oneof![
+            -3_000_000_000_000_000i64..3_000_000_000_000_000,
+            0i64..9_000_000_000,
+            (0i64..9000).prop_map(|n| n * 1_000_000),
+        ];
+        let odd = (0..fields, 0u8..9, 0u8..4);
+        (
+            proptest::collection::vec(number, fields),
+            proptest::collection::vec(odd, 0..3),
+            0u8..8,
+        )
+            .prop_map(move |(numbers, odd, end)| {
+                let mut line = letter.to_string();
+                for (i, &n) in numbers.iter().enumerate() {
+                    // Ranges are never negative.
+                    let is_range = letter == 'L' && (6..6 + LASER_BEAMS).contains(&i);
+                    let n = if is_range { n.abs() } else { n };
+                    let (style, sep) = odd
+                        .iter()
+                        .find(|o| o.0 == i)
+                        .map_or((0, 3), |&(_, style, sep)| (style, sep));
+                    line.push_str(match sep {
+                        0 => "  ",
+                        1 => "\t",
+                        _ => " ",
+                    });
+                    // Whole ranges are canonical as integers.
+                    if is_range && style == 0 && n % 1_000_000 == 0 {
+                        line.push_str(&(n / 1_000_000).to_string());
+                    } else {
+                        line.push_str(&spelling(n, style));
+                    }
+                }
+                line.push_str(match end {
+                    0 => " ",
+                    1 => "\r",
+                    _ => "",
+                });
+                line
+            })
+    }
+
     proptest! {
+        #[test]
+        fn the_canonical_test_agrees_with_printing(
+            line in prop_oneof![
+                spelt_line('O', ODOMETRY_FIELDS - 1),
+                spelt_line('L', LASER_FIELDS - 1),
+            ]
+        ) {
+            if let Ok(r) = parse_line(&line) {
+                prop_assert_eq!(r.is_canonical_text(&line), r.to_canonical() == line, "{}", line);
+            }
+        }
+
         #[test]
         fn any_valid_record_prints_and_parses_back_to_itself(r in record()) {
             let text = r.to_canonical();
             let back = parse_line(&text).unwrap();
             prop_assert_eq!(&back, &r);
-            prop_assert_eq!(back.to_canonical(), text);
+            prop_assert_eq!(&back.to_canonical(), &text);
+            // Beyond 2^32 the test declines to judge six-decimal fields; never wrongly true.
+            let large = |p: &Pose| [p.x_cm, p.y_cm, p.theta_rad].iter().any(|v| v.abs() >= 4.294_967_296e9);
+            let judged = match &r {
+                Record::Odometry(o) => !large(&o.pose) && o.ts_secs < 4.294_967_296e9,
+                Record::Laser(l) => {
+                    !large(&l.robot) && !large(&l.laser) && l.ts_secs < 4.294_967_296e9
+                        && l.ranges_cm.iter().all(|r| r.fract() == 0.0 || *r < 4.294_967_296e9)
+                }
+            };
+            prop_assert_eq!(back.is_canonical_text(&text), judged);
         }
 
         #[test]

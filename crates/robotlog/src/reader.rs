@@ -50,6 +50,16 @@ pub struct Entry {
     pub text: String,
 }
 
+impl Entry {
+    /// Whether [`text`](Self::text) is exactly the canonical print of
+    /// [`record`](Self::record) ([`Record::write_canonical`]), so that the record alone
+    /// rebuilds the line. Every line of the five Wean logs is. Conservative: never true for
+    /// a line that differs (it is decided from the line's spelling, without printing).
+    pub fn is_canonical(&self) -> bool {
+        self.record.is_canonical_text(&self.text)
+    }
+}
+
 /// The lines a lenient reader skipped.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LenientSummary {

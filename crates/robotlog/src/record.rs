@@ -101,6 +101,35 @@ impl Record {
         }
     }
 
+    /// Whether `text` is exactly the canonical text of the record
+    /// ([`Record::write_canonical`]), decided without printing: `text` is the line the
+    /// record was parsed from (see [`crate::Entry::is_canonical`]), so its spelling alone
+    /// settles it. Conservative: it may say
+    /// `false` for a canonical line (six-decimal fields of magnitude 2^32 or more), never
+    /// `true` for one that is not. The converter drops the text of canonical records
+    /// (their fields rebuild it) and keeps it for the rest.
+    pub(crate) fn is_canonical_text(&self, text: &str) -> bool {
+        let (letter, rest) = text.as_bytes().split_at_checked(1).unwrap_or_default();
+        if letter != [self.letter() as u8] {
+            return false;
+        }
+        let mut t = Tokens(rest);
+        let canonical = match self {
+            Self::Odometry(o) => {
+                let p = &o.pose;
+                t.fixed6(p.x_cm) && t.fixed6(p.y_cm) && t.fixed6(p.theta_rad) && t.fixed6(o.ts_secs)
+            }
+            Self::Laser(l) => {
+                [&l.robot, &l.laser]
+                    .iter()
+                    .all(|p| t.fixed6(p.x_cm) && t.fixed6(p.y_cm) && t.fixed6(p.theta_rad))
+                    && l.ranges_cm.iter().all(|&r| t.range(r))
+                    && t.fixed6(l.ts_secs)
+            }
+        };
+        canonical && t.0.is_empty()
+    }
+
     /// The canonical text of the record, see [`Record::write_canonical`].
     pub fn to_canonical(&self) -> String {
         let mut s = String::with_capacity(match self {
@@ -122,9 +151,68 @@ fn write_pose(out: &mut String, p: &Pose) -> fmt::Result {
     write!(out, " {:.6} {:.6} {:.6}", p.x_cm, p.y_cm, p.theta_rad)
 }
 
+/// Whole ranges below 2^53 print exactly as integers. (`r as i64` rather than `fract`,
+/// which is a libm call on baseline x86-64; the same for these magnitudes.)
+fn is_whole_range(r: f64) -> bool {
+    r.abs() < 9.0e15 && (r as i64) as f64 == r
+}
+
+/// The fields after the record letter, each after exactly one space.
+struct Tokens<'a>(&'a [u8]);
+
+impl<'a> Tokens<'a> {
+    fn next(&mut self) -> Option<&'a [u8]> {
+        let rest = self.0.strip_prefix(b" ")?;
+        let end = rest.iter().position(|&b| b == b' ').unwrap_or(rest.len());
+        let (token, rest) = rest.split_at(end);
+        self.0 = rest;
+        Some(token)
+    }
+
+    /// The next field is `v` printed with `{:.6}`.
+    fn fixed6(&mut self, v: f64) -> bool {
+        self.next().is_some_and(|t| is_fixed6(t, v))
+    }
+
+    /// The next field is range `r` as [`write_range`] prints it.
+    fn range(&mut self, r: f64) -> bool {
+        self.next().is_some_and(|t| {
+            if is_whole_range(r) {
+                is_integer(t)
+            } else {
+                is_fixed6(t, r)
+            }
+        })
+    }
+}
+
+/// `t` is how `{}` prints an `i64`: `0`, or digits without a leading zero, maybe after `-`.
+fn is_integer(t: &[u8]) -> bool {
+    match t {
+        [b'0'] => true,
+        [b'-', b'1'..=b'9', rest @ ..] | [b'1'..=b'9', rest @ ..] => {
+            rest.iter().all(u8::is_ascii_digit)
+        }
+        _ => false,
+    }
+}
+
+/// `t` is how `{:.6}` prints `v`, where `v` was parsed from `t`. For `t` of that shape
+/// (optional `-`, an integer part without a leading zero, six decimals) the nearest double
+/// `v` lies within half an ulp of the decimal, less than half of 1e-6 when |v| < 2^32, so
+/// rounding `v` to six decimals gives `t` back.
+fn is_fixed6(t: &[u8], v: f64) -> bool {
+    let Some((int, frac)) = t.split_at_checked(t.len().wrapping_sub(7)) else {
+        return false;
+    };
+    v.abs() < 4_294_967_296.0
+        && frac[0] == b'.'
+        && frac[1..].iter().all(u8::is_ascii_digit)
+        && (is_integer(int) || int == b"-0")
+}
+
 fn write_range(out: &mut String, r: f64) -> fmt::Result {
-    // Whole ranges below 2^53 print exactly as integers.
-    if r.fract() == 0.0 && r.abs() < 9.0e15 {
+    if is_whole_range(r) {
         write!(out, " {}", r as i64)
     } else {
         write!(out, " {r:.6}")

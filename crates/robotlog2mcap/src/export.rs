@@ -29,7 +29,8 @@ pub struct ExportOptions {
 #[derive(Clone, Debug)]
 pub struct ExportReport {
     pub lines: u64,
-    /// Lines printed from the fields because the message carried no original text.
+    /// Lines printed from the fields because the message carried no original text (every
+    /// canonical record: the converter keeps the text of the others only).
     pub lines_from_fields: u64,
     pub output_bytes: u64,
     /// `Some(true)` when the rebuilt text hashes to the SHA-256 the converter recorded;

@@ -14,6 +14,12 @@ use robotlog::Laser;
 /// Largest whole number printed as digits: below 2^53 every integer is exact.
 const MAX_EXACT: f64 = 9.0e15;
 
+/// `r` is a whole number in `0..MAX_EXACT` (`r as u64` rather than `fract`, which is a
+/// libm call on baseline x86-64).
+fn whole(r: f64) -> bool {
+    (0.0..MAX_EXACT).contains(&r) && (r as u64) as f64 == r
+}
+
 /// Appends the `foxglove.LaserScan` JSON of `l` (see [`messages::scan`]).
 pub fn scan(l: &Laser, time_ns: u64, out: &mut Vec<u8>) -> serde_json::Result<()> {
     out.extend_from_slice(b"{\"timestamp\":");
@@ -31,7 +37,7 @@ pub fn scan(l: &Laser, time_ns: u64, out: &mut Vec<u8>) -> serde_json::Result<()
         if i > 0 {
             out.push(b',');
         }
-        if r_cm.fract() == 0.0 && (0.0..MAX_EXACT).contains(&r_cm) {
+        if whole(r_cm) {
             centi(r_cm as u64, out);
         } else {
             serde_json::to_writer(&mut *out, &messages::m(r_cm))?;
@@ -41,7 +47,8 @@ pub fn scan(l: &Laser, time_ns: u64, out: &mut Vec<u8>) -> serde_json::Result<()
     Ok(())
 }
 
-/// Appends the `robotlog.Laser` JSON of `l` with its line (see [`messages::raw_laser`]).
+/// Appends the `robotlog.Laser` JSON of `l` with its line, if not empty (see
+/// [`messages::raw_laser`]).
 pub fn raw_laser(l: &Laser, line: &str, out: &mut Vec<u8>) -> serde_json::Result<()> {
     let fields = [
         ("{\"x_cm\":", l.robot.x_cm),
@@ -60,7 +67,7 @@ pub fn raw_laser(l: &Laser, line: &str, out: &mut Vec<u8>) -> serde_json::Result
         if i > 0 {
             out.push(b',');
         }
-        if r_cm.fract() == 0.0 && (0.0..MAX_EXACT).contains(&r_cm) {
+        if whole(r_cm) {
             digits(r_cm as u64, out);
         } else {
             serde_json::to_writer(&mut *out, &r_cm)?;
@@ -68,14 +75,35 @@ pub fn raw_laser(l: &Laser, line: &str, out: &mut Vec<u8>) -> serde_json::Result
     }
     out.extend_from_slice(b"],\"ts_s\":");
     serde_json::to_writer(&mut *out, &l.ts_secs)?;
-    out.extend_from_slice(b",\"line\":");
-    serde_json::to_writer(&mut *out, line)?;
+    if !line.is_empty() {
+        out.extend_from_slice(b",\"line\":");
+        serde_json::to_writer(&mut *out, line)?;
+    }
     out.push(b'}');
     Ok(())
 }
 
 /// Decimal digits of `n`.
 fn digits(mut n: u64, out: &mut Vec<u8>) {
+    // Ranges are below 10,000 cm: push the few bytes rather than call memcpy for them.
+    if n < 10_000 {
+        let d = [
+            (n / 1000) as u8,
+            (n / 100 % 10) as u8,
+            (n / 10 % 10) as u8,
+            (n % 10) as u8,
+        ];
+        let skip = match n {
+            0..10 => 3,
+            10..100 => 2,
+            100..1000 => 1,
+            _ => 0,
+        };
+        for &digit in &d[skip..] {
+            out.push(b'0' + digit);
+        }
+        return;
+    }
     let mut buf = [0u8; 20];
     let mut i = buf.len();
     loop {
@@ -139,6 +167,22 @@ mod tests {
         raw_laser(l, "L \"quoted\"\\", &mut fast).unwrap();
         let decoded: RawLaser = serde_json::from_slice(&fast).unwrap();
         assert_eq!(decoded, messages::raw_laser(l, "L \"quoted\"\\"));
+        // A canonical record carries no line at all.
+        let mut fast = Vec::new();
+        raw_laser(l, "", &mut fast).unwrap();
+        assert!(!String::from_utf8_lossy(&fast).contains("line"));
+        let decoded: RawLaser = serde_json::from_slice(&fast).unwrap();
+        assert_eq!(decoded, messages::raw_laser(l, ""));
+    }
+
+    #[test]
+    fn digits_are_the_decimal_integer() {
+        let mut out = Vec::new();
+        for n in (0..20_000).chain([99_999, 1 << 40, u64::MAX]) {
+            out.clear();
+            digits(n, &mut out);
+            assert_eq!(out, n.to_string().as_bytes());
+        }
     }
 
     #[test]

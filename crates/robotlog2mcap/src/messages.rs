@@ -96,7 +96,8 @@ fn wrap_angle(a: f64) -> f64 {
     wrapped + 0.0
 }
 
-/// `/robotlog/odometry`: the record in its own units with its original line.
+/// `/robotlog/odometry`: the record in its own units with its original line (empty for a
+/// canonical record, which the fields rebuild).
 pub fn raw_odometry(o: &Odometry, line: &str) -> RawOdometry {
     RawOdometry {
         x_cm: o.pose.x_cm,
@@ -107,7 +108,8 @@ pub fn raw_odometry(o: &Odometry, line: &str) -> RawOdometry {
     }
 }
 
-/// `/robotlog/laser`: the record in its own units with its original line.
+/// `/robotlog/laser`: the record in its own units with its original line (empty for a
+/// canonical record).
 pub fn raw_laser(l: &Laser, line: &str) -> RawLaser {
     RawLaser {
         x_cm: l.robot.x_cm,

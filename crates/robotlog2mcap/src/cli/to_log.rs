@@ -73,7 +73,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExportReport> {
             human_bytes(report.output_bytes),
             check(report.verified),
         );
-        if report.lines_from_fields > 0 {
+        // Lines printed from fields are the norm (canonical records carry no text); worth
+        // a word only when no recorded hash vouches for the result.
+        if report.lines_from_fields > 0 && report.verified != Some(true) {
             line += &format!(" ({} printed from fields)", report.lines_from_fields);
         }
         if let (Some(map), Some(path)) = (&report.map, &args.map_out) {

@@ -153,6 +153,12 @@ impl Stage<'_> {
         self.text_sha.update(entry.text.as_bytes());
         self.last_ts_secs = ts;
         let record = &entry.record;
+        // The fields rebuild a canonical line exactly: only other lines keep their text.
+        let line = if entry.is_canonical() {
+            ""
+        } else {
+            entry.text.as_str()
+        };
         let tf = messages::transforms(record, time_ns);
         match record {
             Record::Odometry(o) => {
@@ -161,14 +167,14 @@ impl Stage<'_> {
                 self.push(
                     Topic::RawOdometry,
                     time_ns,
-                    &messages::raw_odometry(o, &entry.text),
+                    &messages::raw_odometry(o, line),
                 )
             }
             Record::Laser(l) => {
                 let scan = |out: &mut Vec<u8>| fast_json::scan(l, time_ns, out);
                 self.push_with(Topic::Scan, time_ns, LaserScan::SCHEMA_NAME, scan)?;
                 self.push(Topic::Tf, time_ns, &tf)?;
-                let raw = |out: &mut Vec<u8>| fast_json::raw_laser(l, &entry.text, out);
+                let raw = |out: &mut Vec<u8>| fast_json::raw_laser(l, line, out);
                 self.push_with(Topic::RawLaser, time_ns, RawLaser::SCHEMA_NAME, raw)
             }
         }
