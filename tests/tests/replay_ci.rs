@@ -105,23 +105,28 @@ fn map_of(file: &Path) -> MapGrid {
     MapGrid::from_grid(&m.decode::<Grid>().unwrap()).unwrap()
 }
 
-#[test]
-fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
-    let out = pf_tests::output_dir("replay");
-    let input = simulated(&out.path, 30);
-    let one = out.join("threads1.mcap");
-    let two = out.join("threads2.mcap");
+/// Replays `input` with 1 and 2 threads (and `extra` arguments) into `dir`; checks that
+/// every channel but `/pf/timing` is byte-identical and returns the messages of the first.
+fn thread_independent(
+    input: &Path,
+    dir: &pf_tests::OutputDir,
+    name: &str,
+    extra: &[&str],
+) -> (PathBuf, BTreeMap<String, Vec<(u64, Vec<u8>)>>) {
+    let one = dir.join(&format!("{name}.threads1.mcap"));
+    let two = dir.join(&format!("{name}.threads2.mcap"));
     for (file, threads) in [(&one, "1"), (&two, "2")] {
-        let code = replay(&[
-            path_str(&input),
+        let mut args = vec![
+            path_str(input),
             "-o",
             path_str(file),
             "--seed",
             "5",
             "--threads",
             threads,
-        ]);
-        assert_eq!(code.unwrap(), ExitCode::SUCCESS);
+        ];
+        args.extend(extra);
+        assert_eq!(replay(&args).unwrap(), ExitCode::SUCCESS);
     }
     let (a, b) = (messages(&one), messages(&two));
     assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
@@ -130,8 +135,33 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
             assert_eq!(msgs.len(), b[topic].len(), "{topic}");
             continue;
         }
-        assert!(msgs == &b[topic], "{topic} differs between 1 and 2 threads");
+        assert!(
+            msgs == &b[topic],
+            "{name}: {topic} differs between 1 and 2 threads"
+        );
     }
+    (one, a)
+}
+
+#[test]
+fn the_multi_hypothesis_preset_is_independent_of_the_thread_count() {
+    let out = pf_tests::output_dir("replay-hypotheses");
+    let input = simulated(&out.path, 20);
+    let preset = pf_tests::workspace_root().join("data/params.wean.json");
+    let (file, a) = thread_independent(&input, &out, "wean", &["--params", path_str(&preset)]);
+    assert!(
+        a[topics::PF_POSE].len() > 50,
+        "{} estimates",
+        a[topics::PF_POSE].len()
+    );
+    pf_tests::assert_mcap_check(&file, &RUN_TOPICS);
+}
+
+#[test]
+fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
+    let out = pf_tests::output_dir("replay");
+    let input = simulated(&out.path, 30);
+    let (one, a) = thread_independent(&input, &out, "plain", &[]);
     assert!(
         a[topics::PF_POSE].len() > 100,
         "{} estimates",
