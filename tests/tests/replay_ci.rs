@@ -72,7 +72,9 @@ fn simulated(dir: &Path, seconds: u32) -> PathBuf {
 }
 
 /// Every message by topic: (log time, payload).
-fn messages(file: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+type Messages = BTreeMap<String, Vec<(u64, Vec<u8>)>>;
+
+fn messages(file: &Path) -> Messages {
     let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
     for m in MessageReader::open(file).unwrap() {
         let m = m.unwrap();
@@ -112,7 +114,7 @@ fn thread_independent(
     dir: &pf_tests::OutputDir,
     name: &str,
     extra: &[&str],
-) -> (PathBuf, BTreeMap<String, Vec<(u64, Vec<u8>)>>) {
+) -> (PathBuf, Messages) {
     let one = dir.join(&format!("{name}.threads1.mcap"));
     let two = dir.join(&format!("{name}.threads2.mcap"));
     for (file, threads) in [(&one, "1"), (&two, "2")] {
