@@ -292,6 +292,7 @@ impl HypothesisFilter {
                 table: &self.table,
                 scan: &self.scan,
                 free_cells: &self.free_cells,
+                blocked: &self.blocked,
                 params: &self.params.hypotheses,
                 particles: self.params.filter.particles,
                 seed: self.seed,

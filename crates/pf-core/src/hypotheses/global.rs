@@ -1,7 +1,8 @@
 //! Global initialisation of the [`super::HypothesisFilter`] from its first scan.
 //!
 //! 1. **Candidates:** `hypotheses.init_candidates` poses uniform over the free
-//!    cells (uniform heading), each scored with the scan's log-likelihood.
+//!    cells (uniform heading), each scored with the scan's log-likelihood and
+//!    the map prior (see [`score`]; the annealing's moves can leave free space).
 //! 2. **Selection:** `filter.particles` of them by low-variance resampling of
 //!    `exp(beta0 * ll)`, `beta0` the largest exponent in `(0, 1]` that keeps
 //!    the effective sample size of the candidates at least `filter.particles`
@@ -27,6 +28,7 @@ use crate::map::OccupancyGrid;
 use crate::particles::Particles;
 use crate::pose::{angle_diff, normalize_angle};
 use crate::range_table::RangeTable;
+use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::ScanLikelihood;
@@ -87,6 +89,8 @@ pub(super) struct Context<'a> {
     pub table: &'a RangeTable,
     pub scan: &'a ScanLikelihood,
     pub free_cells: &'a [u32],
+    /// The map prior (see [`score`]).
+    pub blocked: &'a BlockMask,
     pub params: &'a HypothesisParams,
     pub particles: usize,
     pub seed: u64,
@@ -94,9 +98,25 @@ pub(super) struct Context<'a> {
 }
 
 /// Scores poses with the prepared scan, in parallel (per-index, so the result
-/// does not depend on the thread count).
+/// does not depend on the thread count), with the map prior the tracking uses
+/// ([`super::HypothesisFilter`]'s weights): a robot centre in a blocking cell
+/// (an obstacle, unknown, or off the map) scores like a laser outside the
+/// table. Without it the annealing's moves climb into walls and unknown space,
+/// where the table's rows (cast from inside an obstacle) can fit a scan better
+/// than the true place: on robotdata3 two such spurious peaks took all but 5
+/// of the 10,000 particles (seed 0) or all of them (seed 2, which then tracked
+/// a copy of the trajectory 18 m away).
 pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut [f64]) {
     cx.scan.evaluate(cx.table, x, y, t, out);
+    let outside = cx.scan.outside_log_likelihood();
+    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        for (j, l) in out.iter_mut().enumerate() {
+            let i = c * CHUNK + j;
+            if cx.blocked.blocks_point(x[i], y[i]) {
+                *l = outside;
+            }
+        }
+    });
 }
 
 /// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
