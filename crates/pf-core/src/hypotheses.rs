@@ -196,6 +196,23 @@ pub struct HypothesisFilter {
     log_likelihood: Vec<f64>,
     hyps: Vec<Hypothesis>,
     moved: (f64, f64),
+    /// Reused buffers, so that a steady-state step does not allocate.
+    buffers: Buffers,
+}
+
+/// Scratch space of [`HypothesisFilter::update`], kept between calls.
+#[derive(Clone, Debug, Default)]
+struct Buffers {
+    /// The hypotheses being resampled or merged.
+    hyps: Vec<Hypothesis>,
+    /// Weights within one hypothesis.
+    weights: Vec<f64>,
+    /// Resampled indices within one hypothesis.
+    indices: Vec<usize>,
+    /// Merge: each hypothesis's mean, group, and each group's first mean.
+    means: Vec<Pose2>,
+    group_of: Vec<usize>,
+    reps: Vec<Pose2>,
 }
 
 impl HypothesisFilter {
@@ -240,6 +257,7 @@ impl HypothesisFilter {
             log_likelihood: Vec::new(),
             hyps: Vec::new(),
             moved: (0.0, 0.0),
+            buffers: Buffers::default(),
         })
     }
 
@@ -303,7 +321,12 @@ impl HypothesisFilter {
             self.hyps = hyps;
             self.scratch = Particles::with_len(self.params.filter.particles);
             self.log_likelihood = vec![0.0; self.params.filter.particles];
-            self.resample(s, None);
+            self.buffers
+                .reserve(self.params.filter.particles, self.params.hypotheses.max);
+            self.hyps.reserve(self.params.hypotheses.max);
+            self.buffers.hyps.clear();
+            self.buffers.hyps.extend_from_slice(&self.hyps);
+            self.resample(s, false);
             return self.report(0.0, false, true);
         }
         self.weigh();
@@ -327,13 +350,14 @@ impl HypothesisFilter {
             .iter()
             .map(|h| h.log_weight)
             .fold(f64::NEG_INFINITY, f64::max);
-        let keep: Vec<Hypothesis> = self
-            .hyps
-            .iter()
-            .copied()
-            .filter(|h| h.log_weight > best - prune)
-            .collect();
-        self.resample(s, Some(keep));
+        self.buffers.hyps.clear();
+        self.buffers.hyps.extend(
+            self.hyps
+                .iter()
+                .copied()
+                .filter(|h| h.log_weight > best - prune),
+        );
+        self.resample(s, true);
         UpdateReport {
             ess,
             max_weight,
@@ -362,45 +386,48 @@ impl HypothesisFilter {
         }
     }
 
-    /// Resamples each kept hypothesis to an equal share (by `exp(e * ll)`, or
-    /// uniformly right after initialisation), merges coinciding ones,
-    /// roughens, and sets the particle weights to `pi_h / len_h`.
-    fn resample(&mut self, step: u64, keep: Option<Vec<Hypothesis>>) {
+    /// Resamples each kept hypothesis (`buffers.hyps`) to an equal share (by
+    /// `exp(e * ll)` when `weighted`, else uniformly: right after
+    /// initialisation), merges coinciding ones, roughens, and sets the
+    /// particle weights to `pi_h / len_h`.
+    fn resample(&mut self, step: u64, weighted: bool) {
         let n = self.params.filter.particles;
         let e = self.params.hypotheses.evidence_exponent;
-        let weighted = keep.is_some();
-        let mut hyps = keep.unwrap_or_else(|| self.hyps.clone());
+        let mut hyps = std::mem::take(&mut self.buffers.hyps);
         normalise(&mut hyps);
         let k = hyps.len().max(1);
         self.scratch.resize(n);
-        let mut out = Vec::with_capacity(hyps.len());
+        self.hyps.clear();
         let mut at = 0;
         for (j, h) in hyps.iter().enumerate() {
             let share = n / k + usize::from(j < n % k);
             let src = h.start..h.start + h.len;
-            let w = if weighted {
-                global::tempered_weights(&self.log_likelihood[src.clone()], e)
+            let w = &mut self.buffers.weights;
+            w.resize(h.len, 0.0);
+            if weighted {
+                global::tempered_weights_into(&self.log_likelihood[src.clone()], e, w);
             } else {
-                vec![1.0 / h.len as f64; h.len]
-            };
-            let mut idx = vec![0usize; share];
+                w.fill(1.0 / h.len as f64);
+            }
+            let idx = &mut self.buffers.indices;
+            idx.resize(share, 0);
             let r01: f64 =
                 StreamRng::new(self.seed, Purpose::Resample, step, j as u64 + 1).random();
-            low_variance_indices(&w, r01, &mut idx);
+            low_variance_indices(w, r01, idx);
             for (m, &i) in idx.iter().enumerate() {
                 self.scratch.x_cm[at + m] = self.particles.x_cm[h.start + i];
                 self.scratch.y_cm[at + m] = self.particles.y_cm[h.start + i];
                 self.scratch.theta_rad[at + m] = self.particles.theta_rad[h.start + i];
             }
-            out.push(Hypothesis {
+            self.hyps.push(Hypothesis {
                 start: at,
                 len: share,
                 log_weight: h.log_weight,
             });
             at += share;
         }
+        self.buffers.hyps = hyps;
         std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.hyps = out;
         self.merge();
         self.roughen(step);
         self.set_mixture_weights(false);
@@ -409,39 +436,43 @@ impl HypothesisFilter {
     /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
     /// particles of a group are copied together, its weight is the sum.
     fn merge(&mut self) {
-        let means: Vec<Pose2> = self.hyps.iter().map(|h| self.estimate_of(h).mean).collect();
+        let mut b = std::mem::take(&mut self.buffers);
+        b.means.clear();
+        for h in &self.hyps {
+            b.means.push(self.estimate_of(h).mean);
+        }
         let close = |a: &Pose2, b: &Pose2| {
             (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
                 && angle_diff(a.theta_rad, b.theta_rad).abs() < MERGE_RAD
         };
-        let mut reps: Vec<Pose2> = Vec::new();
-        let mut groups: Vec<Vec<usize>> = Vec::new();
-        for (hi, m) in means.iter().enumerate() {
-            match reps.iter().position(|r| close(r, m)) {
-                Some(g) => groups[g].push(hi),
+        b.reps.clear();
+        b.group_of.clear();
+        for m in &b.means {
+            match b.reps.iter().position(|r| close(r, m)) {
+                Some(g) => b.group_of.push(g),
                 None => {
-                    reps.push(*m);
-                    groups.push(vec![hi]);
+                    b.group_of.push(b.reps.len());
+                    b.reps.push(*m);
                 }
             }
         }
-        if groups.len() == self.hyps.len() {
+        if b.reps.len() == self.hyps.len() {
+            self.buffers = b;
             return;
         }
         self.scratch.resize(self.particles.len());
         let mut at = 0;
-        let mut out = Vec::with_capacity(groups.len());
-        for g in &groups {
+        b.hyps.clear();
+        for g in 0..b.reps.len() {
+            let members = || (0..self.hyps.len()).filter(|&hi| b.group_of[hi] == g);
             let start = at;
-            let max = g
-                .iter()
-                .map(|&hi| self.hyps[hi].log_weight)
+            let max = members()
+                .map(|hi| self.hyps[hi].log_weight)
                 .fold(f64::NEG_INFINITY, f64::max);
-            let sum: f64 = g
-                .iter()
-                .map(|&hi| (self.hyps[hi].log_weight - max).exp())
+            let sum: f64 = members()
+                .map(|hi| (self.hyps[hi].log_weight - max).exp())
                 .sum();
-            for &hi in g {
+            for hi in members() {
                 let h = self.hyps[hi];
                 for i in h.start..h.start + h.len {
                     self.scratch.x_cm[at] = self.particles.x_cm[i];
@@ -450,14 +481,15 @@ impl HypothesisFilter {
                     at += 1;
                 }
             }
-            out.push(Hypothesis {
+            b.hyps.push(Hypothesis {
                 start,
                 len: at - start,
                 log_weight: max + sum.ln(),
             });
         }
         std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.hyps = out;
+        std::mem::swap(&mut self.hyps, &mut b.hyps);
+        self.buffers = b;
         normalise(&mut self.hyps);
     }
 
@@ -490,9 +522,11 @@ impl HypothesisFilter {
         for h in &self.hyps {
             let r = h.start..h.start + h.len;
             if with_likelihood {
-                let w = global::tempered_weights(&self.log_likelihood[r.clone()], e);
-                for (dst, w) in p.weight[r].iter_mut().zip(w) {
-                    *dst = h.log_weight.exp() * w;
+                let w = &mut p.weight[r.clone()];
+                global::tempered_weights_into(&self.log_likelihood[r], e, w);
+                let pi = h.log_weight.exp();
+                for dst in w.iter_mut() {
+                    *dst *= pi;
                 }
             } else {
                 p.weight[r].fill(h.log_weight.exp() / h.len as f64);
@@ -548,6 +582,11 @@ impl HypothesisFilter {
     /// The hypotheses (particle ranges and weights).
     pub fn hypotheses(&self) -> &[Hypothesis] {
         &self.hyps
+    }
+
+    /// Number of live hypotheses (0 before the first used scan).
+    pub fn hypothesis_count(&self) -> usize {
+        self.hyps.len()
     }
 
     /// All particles with weights `pi_h / len_h` (summing to 1).
@@ -628,6 +667,20 @@ impl HypothesisFilter {
     }
 }
 
+impl Buffers {
+    /// Room for `n` particles and `max` hypotheses: the steady state never
+    /// needs more (initialisation makes at most `max` hypotheses, merging
+    /// and pruning only remove some).
+    fn reserve(&mut self, n: usize, max: usize) {
+        self.weights.reserve(n);
+        self.indices.reserve(n);
+        self.hyps.reserve(max);
+        self.means.reserve(max);
+        self.group_of.reserve(max);
+        self.reps.reserve(max);
+    }
+}
+
 /// Renormalises log weights (log-sum-exp).
 fn normalise(hyps: &mut [Hypothesis]) {
     let max = hyps
@@ -648,5 +701,7 @@ fn normalise(hyps: &mut [Hypothesis]) {
     hyps.iter_mut().for_each(|h| h.log_weight -= lse);
 }
 
+#[cfg(test)]
+mod no_alloc;
 #[cfg(test)]
 mod tests;

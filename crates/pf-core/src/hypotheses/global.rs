@@ -76,11 +76,19 @@ pub(super) fn largest_exponent(l: &[f64], target: f64, cap: f64) -> f64 {
 
 /// Normalised weights `exp(beta * (l - max))`.
 pub(super) fn tempered_weights(l: &[f64], beta: f64) -> Vec<f64> {
-    let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let mut w: Vec<f64> = l.iter().map(|v| (beta * (v - max)).exp()).collect();
-    let sum: f64 = w.iter().sum();
-    w.iter_mut().for_each(|v| *v /= sum);
+    let mut w = vec![0.0; l.len()];
+    tempered_weights_into(l, beta, &mut w);
     w
+}
+
+/// [`tempered_weights`] into `out` (same length as `l`), without allocating.
+pub(super) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
+    let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    for (w, v) in out.iter_mut().zip(l) {
+        *w = (beta * (v - max)).exp();
+    }
+    let sum: f64 = out.iter().sum();
+    out.iter_mut().for_each(|v| *v /= sum);
 }
 
 /// Everything the initialisation reads.
