@@ -1,9 +1,9 @@
 //! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes with the
 //! Wean preset (`data/params.wean.json`: the multi-hypothesis filter and the tuned sensor
-//! values; the defaults are the report's Table 1), that the
-//! `/odom` path and `--map` give the same answer as the raw records and `/map`, output options,
-//! the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check, error and
-//! seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
+//! values; the defaults are the report's Table 1), that three seeds agree on robotdata3, that
+//! the `/odom` path and `--map` give the same answer as the raw records and `/map`, output
+//! options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
+//! error and seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
 
 #[path = "support/replay_support.rs"]
 mod support;
@@ -58,6 +58,57 @@ fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     let mut all = OUTPUT_TOPICS.to_vec();
     all.extend(PASSTHROUGH_TOPICS);
     pf_tests::assert_mcap_check(&output, &all);
+}
+
+/// Where robotdata3 ends (m) with the Wean preset: the place seeds 0-9 agree on (within 2 cm).
+/// Before the initialisation scored candidates with the map prior, some seeds tracked a copy of
+/// the trajectory 18 m south in the same corridor. A regression bound, not ground truth.
+const ROBOTDATA3_FINAL_M: (f64, f64) = (39.76, 40.33);
+
+/// The hardest real log for the seeds: a long north-south corridor with look-alike places.
+/// Seed 2 is the one that used to lose the true place at initialisation.
+#[test]
+fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
+    let out = pf_tests::output_dir("replay-wean-robotdata3");
+    let Some(input) = convert_wean_log("robotdata3.log", &out.path) else {
+        return;
+    };
+    let map = read_map(&input);
+    let preset = wean_preset();
+    let tracks: Vec<Track> = ["0", "1", "2"]
+        .iter()
+        .map(|seed| {
+            let output = out.join(&format!("robotdata3.seed{seed}.mcap"));
+            let args = [
+                "--params",
+                preset.as_str(),
+                "--seed",
+                seed,
+                "--snapshot-every",
+                "0",
+                "--no-passthrough",
+            ];
+            let code = run_replay(&input, &output, &args).unwrap();
+            assert_eq!(code, ExitCode::SUCCESS);
+            read_track(&output)
+        })
+        .collect();
+    let v = verdict("robotdata3.log", &map, &tracks);
+    println!("{v:?}");
+    assert_eq!(v.free_fraction_min, 1.0, "estimates outside free space");
+    assert!(
+        v.seed_distance_max_m <= 0.25,
+        "seeds 0-2: worst pair {:.3} m apart over the second half",
+        v.seed_distance_max_m
+    );
+    for track in &tracks {
+        let (x, y) = *track.xy_m.last().unwrap();
+        let d = (x - ROBOTDATA3_FINAL_M.0).hypot(y - ROBOTDATA3_FINAL_M.1);
+        assert!(
+            d < 0.5,
+            "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
+        );
+    }
 }
 
 /// The `/odom` + `/scan` path (metres, as from a recorder other than the converter) gives the
