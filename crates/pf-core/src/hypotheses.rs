@@ -14,9 +14,9 @@
 //!    `e = hypotheses.evidence_exponent`; renormalise; drop hypotheses more
 //!    than `hypotheses.prune_nats` below the best; merge hypotheses whose means
 //!    coincide;
-//! 4. resampling: low-variance within each hypothesis by `exp(e * ll_i)`, every
-//!    surviving hypothesis getting an equal share of `filter.particles`, then
-//!    roughening (`filter.roughen_*`).
+//! 4. resampling (`hypotheses/resampling.rs`): low-variance within each
+//!    hypothesis by `exp(e * ll_i)`, every surviving hypothesis getting an
+//!    equal share of `filter.particles`, then roughening (`filter.roughen_*`).
 //!
 //! The first used scan initialises the hypotheses globally (see
 //! `hypotheses/global.rs`): many candidates, tempered selection, annealed refinement,
@@ -39,6 +39,7 @@
 //! thread count (per-particle random streams, sums in fixed chunks).
 
 mod global;
+mod resampling;
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
@@ -48,14 +49,13 @@ use crate::map::OccupancyGrid;
 use crate::motion::OdometryStep;
 use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
-use crate::pose::{Pose2, angle_diff, normalize_angle};
+use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::{BlockMask, cast_ray};
-use crate::resample::{effective_sample_size, low_variance_indices};
+use crate::resample::effective_sample_size;
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
-use rand::Rng;
-use rand_distr::StandardNormal;
+use resampling::Buffers;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -198,21 +198,6 @@ pub struct HypothesisFilter {
     moved: (f64, f64),
     /// Reused buffers, so that a steady-state step does not allocate.
     buffers: Buffers,
-}
-
-/// Scratch space of [`HypothesisFilter::update`], kept between calls.
-#[derive(Clone, Debug, Default)]
-struct Buffers {
-    /// The hypotheses being resampled or merged.
-    hyps: Vec<Hypothesis>,
-    /// Weights within one hypothesis.
-    weights: Vec<f64>,
-    /// Resampled indices within one hypothesis.
-    indices: Vec<usize>,
-    /// Merge: each hypothesis's mean, group, and each group's first mean.
-    means: Vec<Pose2>,
-    group_of: Vec<usize>,
-    reps: Vec<Pose2>,
 }
 
 impl HypothesisFilter {
@@ -386,157 +371,6 @@ impl HypothesisFilter {
         }
     }
 
-    /// Resamples each kept hypothesis (`buffers.hyps`) to an equal share (by
-    /// `exp(e * ll)` when `weighted`, else uniformly: right after
-    /// initialisation), merges coinciding ones, roughens, and sets the
-    /// particle weights to `pi_h / len_h`.
-    fn resample(&mut self, step: u64, weighted: bool) {
-        let n = self.params.filter.particles;
-        let e = self.params.hypotheses.evidence_exponent;
-        let mut hyps = std::mem::take(&mut self.buffers.hyps);
-        normalise(&mut hyps);
-        let k = hyps.len().max(1);
-        self.scratch.resize(n);
-        self.hyps.clear();
-        let mut at = 0;
-        for (j, h) in hyps.iter().enumerate() {
-            let share = n / k + usize::from(j < n % k);
-            let src = h.start..h.start + h.len;
-            let w = &mut self.buffers.weights;
-            w.resize(h.len, 0.0);
-            if weighted {
-                global::tempered_weights_into(&self.log_likelihood[src.clone()], e, w);
-            } else {
-                w.fill(1.0 / h.len as f64);
-            }
-            let idx = &mut self.buffers.indices;
-            idx.resize(share, 0);
-            let r01: f64 =
-                StreamRng::new(self.seed, Purpose::Resample, step, j as u64 + 1).random();
-            low_variance_indices(w, r01, idx);
-            for (m, &i) in idx.iter().enumerate() {
-                self.scratch.x_cm[at + m] = self.particles.x_cm[h.start + i];
-                self.scratch.y_cm[at + m] = self.particles.y_cm[h.start + i];
-                self.scratch.theta_rad[at + m] = self.particles.theta_rad[h.start + i];
-            }
-            self.hyps.push(Hypothesis {
-                start: at,
-                len: share,
-                log_weight: h.log_weight,
-            });
-            at += share;
-        }
-        self.buffers.hyps = hyps;
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.merge();
-        self.roughen(step);
-        self.set_mixture_weights(false);
-    }
-
-    /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
-    /// particles of a group are copied together, its weight is the sum.
-    fn merge(&mut self) {
-        let mut b = std::mem::take(&mut self.buffers);
-        b.means.clear();
-        for h in &self.hyps {
-            b.means.push(self.estimate_of(h).mean);
-        }
-        let close = |a: &Pose2, b: &Pose2| {
-            (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
-                && angle_diff(a.theta_rad, b.theta_rad).abs() < MERGE_RAD
-        };
-        b.reps.clear();
-        b.group_of.clear();
-        for m in &b.means {
-            match b.reps.iter().position(|r| close(r, m)) {
-                Some(g) => b.group_of.push(g),
-                None => {
-                    b.group_of.push(b.reps.len());
-                    b.reps.push(*m);
-                }
-            }
-        }
-        if b.reps.len() == self.hyps.len() {
-            self.buffers = b;
-            return;
-        }
-        self.scratch.resize(self.particles.len());
-        let mut at = 0;
-        b.hyps.clear();
-        for g in 0..b.reps.len() {
-            let members = || (0..self.hyps.len()).filter(|&hi| b.group_of[hi] == g);
-            let start = at;
-            let max = members()
-                .map(|hi| self.hyps[hi].log_weight)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let sum: f64 = members()
-                .map(|hi| (self.hyps[hi].log_weight - max).exp())
-                .sum();
-            for hi in members() {
-                let h = self.hyps[hi];
-                for i in h.start..h.start + h.len {
-                    self.scratch.x_cm[at] = self.particles.x_cm[i];
-                    self.scratch.y_cm[at] = self.particles.y_cm[i];
-                    self.scratch.theta_rad[at] = self.particles.theta_rad[i];
-                    at += 1;
-                }
-            }
-            b.hyps.push(Hypothesis {
-                start,
-                len: at - start,
-                log_weight: max + sum.ln(),
-            });
-        }
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        std::mem::swap(&mut self.hyps, &mut b.hyps);
-        self.buffers = b;
-        normalise(&mut self.hyps);
-    }
-
-    fn roughen(&mut self, step: u64) {
-        let f = &self.params.filter;
-        let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
-        if sd_xy <= 0.0 && sd_th <= 0.0 {
-            return;
-        }
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
-            let d: [f64; 3] = [
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-            ];
-            *x += sd_xy * d[0];
-            *y += sd_xy * d[1];
-            *t = normalize_angle(*t + sd_th * d[2]);
-        });
-    }
-
-    /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
-    /// hypothesis when `with_likelihood` (the posterior before resampling).
-    fn set_mixture_weights(&mut self, with_likelihood: bool) {
-        let e = self.params.hypotheses.evidence_exponent;
-        let p = &mut self.particles;
-        for h in &self.hyps {
-            let r = h.start..h.start + h.len;
-            if with_likelihood {
-                let w = &mut p.weight[r.clone()];
-                global::tempered_weights_into(&self.log_likelihood[r], e, w);
-                let pi = h.log_weight.exp();
-                for dst in w.iter_mut() {
-                    *dst *= pi;
-                }
-            } else {
-                p.weight[r].fill(h.log_weight.exp() / h.len as f64);
-            }
-        }
-        for (lw, w) in p.log_weight.iter_mut().zip(&p.weight) {
-            *lw = w.ln();
-        }
-    }
-
     fn report(&self, mean_ll: f64, skipped: bool, resampled: bool) -> UpdateReport {
         let w = &self.particles.weight;
         UpdateReport {
@@ -664,20 +498,6 @@ impl HypothesisFilter {
         } else {
             agree as f64 / used as f64
         }
-    }
-}
-
-impl Buffers {
-    /// Room for `n` particles and `max` hypotheses: the steady state never
-    /// needs more (initialisation makes at most `max` hypotheses, merging
-    /// and pruning only remove some).
-    fn reserve(&mut self, n: usize, max: usize) {
-        self.weights.reserve(n);
-        self.indices.reserve(n);
-        self.hyps.reserve(max);
-        self.means.reserve(max);
-        self.group_of.reserve(max);
-        self.reps.reserve(max);
     }
 }
 
