@@ -14,9 +14,9 @@
 //!    `e = hypotheses.evidence_exponent`; renormalise; drop hypotheses more
 //!    than `hypotheses.prune_nats` below the best; merge hypotheses whose means
 //!    coincide;
-//! 4. resampling: low-variance within each hypothesis by `exp(e * ll_i)`, every
-//!    surviving hypothesis getting an equal share of `filter.particles`, then
-//!    roughening (`filter.roughen_*`).
+//! 4. resampling (`hypotheses/resampling.rs`): low-variance within each
+//!    hypothesis by `exp(e * ll_i)`, every surviving hypothesis getting an
+//!    equal share of `filter.particles`, then roughening (`filter.roughen_*`).
 //!
 //! The first used scan initialises the hypotheses globally (see
 //! `hypotheses/global.rs`): many candidates, tempered selection, annealed refinement,
@@ -39,6 +39,7 @@
 //! thread count (per-particle random streams, sums in fixed chunks).
 
 mod global;
+mod resampling;
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
@@ -48,14 +49,13 @@ use crate::map::OccupancyGrid;
 use crate::motion::OdometryStep;
 use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
-use crate::pose::{Pose2, angle_diff, normalize_angle};
+use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::{BlockMask, cast_ray};
-use crate::resample::{effective_sample_size, low_variance_indices};
+use crate::resample::effective_sample_size;
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
-use rand::Rng;
-use rand_distr::StandardNormal;
+use resampling::Buffers;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -196,6 +196,8 @@ pub struct HypothesisFilter {
     log_likelihood: Vec<f64>,
     hyps: Vec<Hypothesis>,
     moved: (f64, f64),
+    /// Reused buffers, so that a steady-state step does not allocate.
+    buffers: Buffers,
 }
 
 impl HypothesisFilter {
@@ -240,6 +242,7 @@ impl HypothesisFilter {
             log_likelihood: Vec::new(),
             hyps: Vec::new(),
             moved: (0.0, 0.0),
+            buffers: Buffers::default(),
         })
     }
 
@@ -292,6 +295,7 @@ impl HypothesisFilter {
                 table: &self.table,
                 scan: &self.scan,
                 free_cells: &self.free_cells,
+                blocked: &self.blocked,
                 params: &self.params.hypotheses,
                 particles: self.params.filter.particles,
                 seed: self.seed,
@@ -302,7 +306,12 @@ impl HypothesisFilter {
             self.hyps = hyps;
             self.scratch = Particles::with_len(self.params.filter.particles);
             self.log_likelihood = vec![0.0; self.params.filter.particles];
-            self.resample(s, None);
+            self.buffers
+                .reserve(self.params.filter.particles, self.params.hypotheses.max);
+            self.hyps.reserve(self.params.hypotheses.max);
+            self.buffers.hyps.clear();
+            self.buffers.hyps.extend_from_slice(&self.hyps);
+            self.resample(s, false);
             return self.report(0.0, false, true);
         }
         self.weigh();
@@ -326,13 +335,14 @@ impl HypothesisFilter {
             .iter()
             .map(|h| h.log_weight)
             .fold(f64::NEG_INFINITY, f64::max);
-        let keep: Vec<Hypothesis> = self
-            .hyps
-            .iter()
-            .copied()
-            .filter(|h| h.log_weight > best - prune)
-            .collect();
-        self.resample(s, Some(keep));
+        self.buffers.hyps.clear();
+        self.buffers.hyps.extend(
+            self.hyps
+                .iter()
+                .copied()
+                .filter(|h| h.log_weight > best - prune),
+        );
+        self.resample(s, true);
         UpdateReport {
             ess,
             max_weight,
@@ -358,147 +368,6 @@ impl HypothesisFilter {
             if self.blocked.blocks_point(p.x_cm[i], p.y_cm[i]) {
                 *l = outside;
             }
-        }
-    }
-
-    /// Resamples each kept hypothesis to an equal share (by `exp(e * ll)`, or
-    /// uniformly right after initialisation), merges coinciding ones,
-    /// roughens, and sets the particle weights to `pi_h / len_h`.
-    fn resample(&mut self, step: u64, keep: Option<Vec<Hypothesis>>) {
-        let n = self.params.filter.particles;
-        let e = self.params.hypotheses.evidence_exponent;
-        let weighted = keep.is_some();
-        let mut hyps = keep.unwrap_or_else(|| self.hyps.clone());
-        normalise(&mut hyps);
-        let k = hyps.len().max(1);
-        self.scratch.resize(n);
-        let mut out = Vec::with_capacity(hyps.len());
-        let mut at = 0;
-        for (j, h) in hyps.iter().enumerate() {
-            let share = n / k + usize::from(j < n % k);
-            let src = h.start..h.start + h.len;
-            let w = if weighted {
-                global::tempered_weights(&self.log_likelihood[src.clone()], e)
-            } else {
-                vec![1.0 / h.len as f64; h.len]
-            };
-            let mut idx = vec![0usize; share];
-            let r01: f64 =
-                StreamRng::new(self.seed, Purpose::Resample, step, j as u64 + 1).random();
-            low_variance_indices(&w, r01, &mut idx);
-            for (m, &i) in idx.iter().enumerate() {
-                self.scratch.x_cm[at + m] = self.particles.x_cm[h.start + i];
-                self.scratch.y_cm[at + m] = self.particles.y_cm[h.start + i];
-                self.scratch.theta_rad[at + m] = self.particles.theta_rad[h.start + i];
-            }
-            out.push(Hypothesis {
-                start: at,
-                len: share,
-                log_weight: h.log_weight,
-            });
-            at += share;
-        }
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.hyps = out;
-        self.merge();
-        self.roughen(step);
-        self.set_mixture_weights(false);
-    }
-
-    /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
-    /// particles of a group are copied together, its weight is the sum.
-    fn merge(&mut self) {
-        let means: Vec<Pose2> = self.hyps.iter().map(|h| self.estimate_of(h).mean).collect();
-        let close = |a: &Pose2, b: &Pose2| {
-            (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
-                && angle_diff(a.theta_rad, b.theta_rad).abs() < MERGE_RAD
-        };
-        let mut reps: Vec<Pose2> = Vec::new();
-        let mut groups: Vec<Vec<usize>> = Vec::new();
-        for (hi, m) in means.iter().enumerate() {
-            match reps.iter().position(|r| close(r, m)) {
-                Some(g) => groups[g].push(hi),
-                None => {
-                    reps.push(*m);
-                    groups.push(vec![hi]);
-                }
-            }
-        }
-        if groups.len() == self.hyps.len() {
-            return;
-        }
-        self.scratch.resize(self.particles.len());
-        let mut at = 0;
-        let mut out = Vec::with_capacity(groups.len());
-        for g in &groups {
-            let start = at;
-            let max = g
-                .iter()
-                .map(|&hi| self.hyps[hi].log_weight)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let sum: f64 = g
-                .iter()
-                .map(|&hi| (self.hyps[hi].log_weight - max).exp())
-                .sum();
-            for &hi in g {
-                let h = self.hyps[hi];
-                for i in h.start..h.start + h.len {
-                    self.scratch.x_cm[at] = self.particles.x_cm[i];
-                    self.scratch.y_cm[at] = self.particles.y_cm[i];
-                    self.scratch.theta_rad[at] = self.particles.theta_rad[i];
-                    at += 1;
-                }
-            }
-            out.push(Hypothesis {
-                start,
-                len: at - start,
-                log_weight: max + sum.ln(),
-            });
-        }
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.hyps = out;
-        normalise(&mut self.hyps);
-    }
-
-    fn roughen(&mut self, step: u64) {
-        let f = &self.params.filter;
-        let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
-        if sd_xy <= 0.0 && sd_th <= 0.0 {
-            return;
-        }
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
-            let d: [f64; 3] = [
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-            ];
-            *x += sd_xy * d[0];
-            *y += sd_xy * d[1];
-            *t = normalize_angle(*t + sd_th * d[2]);
-        });
-    }
-
-    /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
-    /// hypothesis when `with_likelihood` (the posterior before resampling).
-    fn set_mixture_weights(&mut self, with_likelihood: bool) {
-        let e = self.params.hypotheses.evidence_exponent;
-        let p = &mut self.particles;
-        for h in &self.hyps {
-            let r = h.start..h.start + h.len;
-            if with_likelihood {
-                let w = global::tempered_weights(&self.log_likelihood[r.clone()], e);
-                for (dst, w) in p.weight[r].iter_mut().zip(w) {
-                    *dst = h.log_weight.exp() * w;
-                }
-            } else {
-                p.weight[r].fill(h.log_weight.exp() / h.len as f64);
-            }
-        }
-        for (lw, w) in p.log_weight.iter_mut().zip(&p.weight) {
-            *lw = w.ln();
         }
     }
 
@@ -547,6 +416,11 @@ impl HypothesisFilter {
     /// The hypotheses (particle ranges and weights).
     pub fn hypotheses(&self) -> &[Hypothesis] {
         &self.hyps
+    }
+
+    /// Number of live hypotheses (0 before the first used scan).
+    pub fn hypothesis_count(&self) -> usize {
+        self.hyps.len()
     }
 
     /// All particles with weights `pi_h / len_h` (summing to 1).
@@ -647,5 +521,7 @@ fn normalise(hyps: &mut [Hypothesis]) {
     hyps.iter_mut().for_each(|h| h.log_weight -= lse);
 }
 
+#[cfg(test)]
+mod no_alloc;
 #[cfg(test)]
 mod tests;
