@@ -151,6 +151,19 @@ fn the_multi_hypothesis_preset_is_independent_of_the_thread_count() {
     let input = simulated(&out.path, 20);
     let preset = pf_tests::workspace_root().join("data/params.wean.json");
     let (file, a) = thread_independent(&input, &out, "wean", &["--params", path_str(&preset)]);
+    for (stats, timing) in a[topics::PF_STATS].iter().zip(&a[topics::PF_TIMING]) {
+        let stats: FilterStats = serde_json::from_slice(&stats.1).unwrap();
+        let timing: FilterTiming = serde_json::from_slice(&timing.1).unwrap();
+        assert_eq!(
+            stats.resampled,
+            timing.resample_ms > 0.0,
+            "{stats:?} {timing:?}"
+        );
+        assert!(
+            stats.hypotheses >= 1 || stats.update_index == 0,
+            "{stats:?}"
+        );
+    }
     assert!(
         a[topics::PF_POSE].len() > 50,
         "{} estimates",

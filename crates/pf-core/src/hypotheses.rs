@@ -58,6 +58,7 @@ use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
 use resampling::Buffers;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// Hypotheses whose means are this close (cm, rad) are merged.
 const MERGE_CM: f64 = 50.0;
@@ -198,6 +199,8 @@ pub struct HypothesisFilter {
     moved: (f64, f64),
     /// Reused buffers, so that a steady-state step does not allocate.
     buffers: Buffers,
+    /// Wall-clock time the last `update` spent resampling (timing only).
+    last_resample_time: Duration,
 }
 
 impl HypothesisFilter {
@@ -243,6 +246,7 @@ impl HypothesisFilter {
             hyps: Vec::new(),
             moved: (0.0, 0.0),
             buffers: Buffers::default(),
+            last_resample_time: Duration::ZERO,
         })
     }
 
@@ -278,6 +282,7 @@ impl HypothesisFilter {
     /// moved enough since the last used scan or no beam is usable.
     pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
+        self.last_resample_time = Duration::ZERO;
         let f = &self.params.filter;
         let moved =
             self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
@@ -311,7 +316,9 @@ impl HypothesisFilter {
             self.hyps.reserve(self.params.hypotheses.max);
             self.buffers.hyps.clear();
             self.buffers.hyps.extend_from_slice(&self.hyps);
+            let start = Instant::now();
             self.resample(s, false);
+            self.last_resample_time = start.elapsed();
             return self.report(0.0, false, true);
         }
         self.weigh();
@@ -342,7 +349,9 @@ impl HypothesisFilter {
                 .copied()
                 .filter(|h| h.log_weight > best - prune),
         );
+        let start = Instant::now();
         self.resample(s, true);
+        self.last_resample_time = start.elapsed();
         UpdateReport {
             ess,
             max_weight,
@@ -350,6 +359,12 @@ impl HypothesisFilter {
             resampled: true,
             skipped: false,
         }
+    }
+
+    /// Wall-clock time the last [`update`](Self::update) spent resampling
+    /// within the hypotheses (zero when it did not). Timing only: not reproducible.
+    pub fn last_resample_time(&self) -> Duration {
+        self.last_resample_time
     }
 
     /// Scan log-likelihood of every particle, with the map prior.

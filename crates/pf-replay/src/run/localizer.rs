@@ -63,7 +63,7 @@ impl Localizer {
     /// Wall-clock time the last update spent resampling (timing only).
     pub fn last_resample_time(&self) -> Duration {
         match self {
-            Self::Hypotheses(_) => Duration::ZERO,
+            Self::Hypotheses(f) => f.last_resample_time(),
             Self::Plain(f) => f.last_resample_time(),
         }
     }
@@ -96,7 +96,7 @@ impl Localizer {
     /// Number of hypotheses alive (1 for the plain filter).
     pub fn hypothesis_count(&self) -> usize {
         match self {
-            Self::Hypotheses(f) => f.hypotheses().len(),
+            Self::Hypotheses(f) => f.hypothesis_count(),
             Self::Plain(_) => 1,
         }
     }
