@@ -31,6 +31,7 @@
 //! seeds 6-13; both 13/13 on each map for seeds 1-13. On robotdata1.log,
 //! seeds 1-5 reach one common trajectory with both (2/5 without).
 
+use crate::agreement;
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
 use crate::init;
@@ -40,10 +41,10 @@ use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
-use crate::raycast::{BlockMask, cast_ray};
+use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
 use crate::rng::{Purpose, StreamRng};
-use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
+use crate::sensor::ScanLikelihood;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -437,58 +438,23 @@ impl ParticleFilter {
     }
 
     /// The [`SCAN_BEAMS`] ranges (cm) the map predicts for a robot pose:
-    /// exact ray casts from its laser pose (not the quantised table).
+    /// exact ray casts from its laser pose (not the quantised table). See
+    /// [`crate::agreement::expected_scan`].
     pub fn expected_scan(&self, robot_pose: Pose2) -> Vec<f32> {
-        let s = &self.params.sensor;
-        let laser = robot_pose.laser_pose(s.laser_offset_cm);
-        (0..SCAN_BEAMS)
-            .map(|i| {
-                let th = laser.theta_rad + beam_angle_rad(i, SCAN_BEAMS);
-                cast_ray(
-                    &self.grid,
-                    laser.x_cm,
-                    laser.y_cm,
-                    th,
-                    s.max_range_cm,
-                    self.params.map.obstacle_threshold,
-                ) as f32
-            })
-            .collect()
+        agreement::expected_scan(&self.grid, &self.params, robot_pose)
     }
 
-    /// Fraction of the used (subsampled, non-NaN, non-negative) beams whose
-    /// reading is within `tolerance_cm` of the exact ray cast from the laser
-    /// pose of `robot_pose` (readings above max range count as max range).
-    /// 0 if no beam is usable.
+    /// Fraction of the used beams whose reading (as the beam model sees it) is
+    /// within `tolerance_cm` of the exact ray cast from the laser pose of
+    /// `robot_pose`; see [`crate::agreement::beam_agreement`].
     pub fn beam_agreement(&self, robot_pose: Pose2, ranges_cm: &[f32], tolerance_cm: f64) -> f64 {
-        let s = &self.params.sensor;
-        let laser = robot_pose.laser_pose(s.laser_offset_cm);
-        let n = ranges_cm.len();
-        let (mut used, mut agree) = (0usize, 0usize);
-        for i in (0..n).step_by(s.beam_subsample) {
-            if !usable(ranges_cm[i]) {
-                continue;
-            }
-            let z = f64::from(ranges_cm[i]).min(s.max_range_cm);
-            let th = laser.theta_rad + beam_angle_rad(i, n);
-            let e = cast_ray(
-                &self.grid,
-                laser.x_cm,
-                laser.y_cm,
-                th,
-                s.max_range_cm,
-                self.params.map.obstacle_threshold,
-            );
-            used += 1;
-            if (z - e).abs() <= tolerance_cm {
-                agree += 1;
-            }
-        }
-        if used == 0 {
-            0.0
-        } else {
-            agree as f64 / used as f64
-        }
+        agreement::beam_agreement(
+            &self.grid,
+            &self.params,
+            robot_pose,
+            ranges_cm,
+            tolerance_cm,
+        )
     }
 
     fn next_step(&mut self) -> u64 {

@@ -41,9 +41,10 @@
 mod global;
 mod resampling;
 
+use crate::agreement;
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
-use crate::filter::{SCAN_BEAMS, UpdateReport};
+use crate::filter::UpdateReport;
 use crate::init;
 use crate::map::OccupancyGrid;
 use crate::motion::OdometryStep;
@@ -51,10 +52,10 @@ use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
-use crate::raycast::{BlockMask, cast_ray};
+use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
 use crate::rng::{Purpose, StreamRng};
-use crate::sensor::{ScanLikelihood, beam_angle_rad, usable};
+use crate::sensor::ScanLikelihood;
 use resampling::Buffers;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -460,59 +461,18 @@ impl HypothesisFilter {
 
     /// As [`crate::ParticleFilter::expected_scan`].
     pub fn expected_scan(&self, robot_pose: Pose2) -> Vec<f32> {
-        let s = &self.params.sensor;
-        let laser = robot_pose.laser_pose(s.laser_offset_cm);
-        (0..SCAN_BEAMS)
-            .map(|i| {
-                let th = laser.theta_rad + beam_angle_rad(i, SCAN_BEAMS);
-                cast_ray(
-                    &self.grid,
-                    laser.x_cm,
-                    laser.y_cm,
-                    th,
-                    s.max_range_cm,
-                    self.params.map.obstacle_threshold,
-                ) as f32
-            })
-            .collect()
+        agreement::expected_scan(&self.grid, &self.params, robot_pose)
     }
 
-    /// As [`crate::ParticleFilter::beam_agreement`], with readings shortened
-    /// by `sensor.range_bias_cm` as the beam model sees them.
+    /// As [`crate::ParticleFilter::beam_agreement`].
     pub fn beam_agreement(&self, robot_pose: Pose2, ranges_cm: &[f32], tolerance_cm: f64) -> f64 {
-        let s = &self.params.sensor;
-        let laser = robot_pose.laser_pose(s.laser_offset_cm);
-        let n = ranges_cm.len();
-        let (mut used, mut agree) = (0usize, 0usize);
-        for i in (0..n).step_by(s.beam_subsample) {
-            if !usable(ranges_cm[i]) {
-                continue;
-            }
-            let raw = f64::from(ranges_cm[i]).min(s.max_range_cm);
-            let z = if raw < s.max_range_cm {
-                (raw - s.range_bias_cm).max(0.0)
-            } else {
-                raw
-            };
-            let th = laser.theta_rad + beam_angle_rad(i, n);
-            let e = cast_ray(
-                &self.grid,
-                laser.x_cm,
-                laser.y_cm,
-                th,
-                s.max_range_cm,
-                self.params.map.obstacle_threshold,
-            );
-            used += 1;
-            if (z - e).abs() <= tolerance_cm {
-                agree += 1;
-            }
-        }
-        if used == 0 {
-            0.0
-        } else {
-            agree as f64 / used as f64
-        }
+        agreement::beam_agreement(
+            &self.grid,
+            &self.params,
+            robot_pose,
+            ranges_cm,
+            tolerance_cm,
+        )
     }
 }
 

@@ -112,6 +112,7 @@
 //! The same parameters, seed and sequence of calls give bit-identical
 //! particles and weights for any number of rayon threads: see [`filter`].
 
+pub mod agreement;
 pub mod error;
 pub mod estimate;
 pub mod filter;
