@@ -1,5 +1,37 @@
-//! Low-variance (systematic) resampling, Thrun et al. Table 4.4, and the
-//! effective sample size.
+//! Low-variance (systematic) resampling, Thrun et al. Table 4.4, the
+//! effective sample size, and roughening after resampling.
+
+use crate::init;
+use crate::params::FilterParams;
+use crate::particles::Particles;
+use crate::pose::normalize_angle;
+use crate::rng::{Purpose, StreamRng};
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// Roughening (`filter.roughen_*`): independent Gaussian noise of standard
+/// deviation `roughen_xy_cm` on x and y and `roughen_theta_rad` on the heading
+/// of every particle after resampling, from the stream `(seed, Roughen, step,
+/// i)`, so the result does not depend on the thread count. Nothing when both
+/// deviations are 0 (the report's filter).
+pub(crate) fn roughen(particles: &mut Particles, f: &FilterParams, seed: u64, step: u64) {
+    let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
+    if sd_xy <= 0.0 && sd_th <= 0.0 {
+        return;
+    }
+    let p = particles;
+    init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
+        let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
+        let n: [f64; 3] = [
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+        ];
+        *x += sd_xy * n[0];
+        *y += sd_xy * n[1];
+        *t = normalize_angle(*t + sd_th * n[2]);
+    });
+}
 
 /// Effective sample size `1 / sum w_i^2` of normalised weights.
 pub fn effective_sample_size(weights: &[f64]) -> f64 {

@@ -3,12 +3,9 @@
 //! after it, and resizing the set within its first allocation.
 
 use super::ParticleFilter;
-use crate::init;
-use crate::pose::normalize_angle;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
-use rand_distr::StandardNormal;
 
 impl ParticleFilter {
     /// Resamples now (low-variance), whatever the ESS; advances the step.
@@ -44,27 +41,9 @@ impl ParticleFilter {
         self.roughen(step);
     }
 
-    /// Roughening (`filter.roughen_*`): independent Gaussian noise on every
-    /// copy after resampling, stream `(seed, Roughen, step, i)`.
+    /// Roughening (`filter.roughen_*`), see [`crate::resample::roughen`].
     fn roughen(&mut self, step: u64) {
-        let f = &self.params.filter;
-        let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
-        if sd_xy <= 0.0 && sd_th <= 0.0 {
-            return;
-        }
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
-            let n: [f64; 3] = [
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-            ];
-            *x += sd_xy * n[0];
-            *y += sd_xy * n[1];
-            *t = normalize_angle(*t + sd_th * n[2]);
-        });
+        crate::resample::roughen(&mut self.particles, &self.params.filter, self.seed, step);
     }
 
     /// Sets the size of the particle set and its per-particle buffers (within

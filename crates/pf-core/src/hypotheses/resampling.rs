@@ -4,12 +4,10 @@
 //! that the steady state does not allocate.
 
 use super::{Hypothesis, HypothesisFilter, MERGE_CM, MERGE_RAD, global, normalise};
-use crate::init;
-use crate::pose::{Pose2, angle_diff, normalize_angle};
+use crate::pose::{Pose2, angle_diff};
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
-use rand_distr::StandardNormal;
 
 /// Scratch space of [`HypothesisFilter::update`], kept between calls.
 #[derive(Clone, Debug, Default)]
@@ -148,25 +146,9 @@ impl HypothesisFilter {
         normalise(&mut self.hyps);
     }
 
+    /// Roughening (`filter.roughen_*`), see [`crate::resample::roughen`].
     pub(super) fn roughen(&mut self, step: u64) {
-        let f = &self.params.filter;
-        let (sd_xy, sd_th) = (f.roughen_xy_cm, f.roughen_theta_rad);
-        if sd_xy <= 0.0 && sd_th <= 0.0 {
-            return;
-        }
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
-            let d: [f64; 3] = [
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-                rng.sample(StandardNormal),
-            ];
-            *x += sd_xy * d[0];
-            *y += sd_xy * d[1];
-            *t = normalize_angle(*t + sd_th * d[2]);
-        });
+        crate::resample::roughen(&mut self.particles, &self.params.filter, self.seed, step);
     }
 
     /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
