@@ -102,13 +102,13 @@ impl Record {
     }
 
     /// Whether `text` is exactly the canonical text of the record
-    /// ([`Record::write_canonical`]), decided without printing: `text` is the line the
-    /// record was parsed from (see [`crate::Entry::is_canonical`]), so its spelling alone
-    /// settles it. Conservative: it may say
-    /// `false` for a canonical line (six-decimal fields of magnitude 2^32 or more), never
-    /// `true` for one that is not. The converter drops the text of canonical records
-    /// (their fields rebuild it) and keeps it for the rest.
-    pub(crate) fn is_canonical_text(&self, text: &str) -> bool {
+    /// ([`Record::write_canonical`]), decided without printing. `text` must be the line
+    /// the record was parsed from ([`crate::Entry::is_canonical`] pairs them for you):
+    /// then its spelling alone settles it. Conservative: it may say `false` for a
+    /// canonical line (six-decimal fields of magnitude 2^32 or more), never `true` for
+    /// one that is not. The converter and the simulator leave out the text of canonical
+    /// records (their fields rebuild it) and keep it for the rest.
+    pub fn is_canonical_text(&self, text: &str) -> bool {
         let (letter, rest) = text.as_bytes().split_at_checked(1).unwrap_or_default();
         if letter != [self.letter() as u8] {
             return false;

@@ -78,6 +78,12 @@ pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow:
         if i == 0 {
             out.write(topics::MAP, time_ns, &info.map.grid().to_grid(time_ns)?)?;
         }
+        // As the converter: a canonical line (always, for simulated records) is left out.
+        let line = if r.record.is_canonical_text(&r.line) {
+            ""
+        } else {
+            r.line.as_str()
+        };
         match &r.record {
             Record::Odometry(o) => {
                 out.write(topics::ODOM, time_ns, &messages::odom_pose(o, time_ns))?;
@@ -89,7 +95,7 @@ pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow:
                 out.write(
                     topics::RAW_ODOMETRY,
                     time_ns,
-                    &messages::raw_odometry(o, &r.line),
+                    &messages::raw_odometry(o, line),
                 )?;
             }
             Record::Laser(l) => {
@@ -99,7 +105,7 @@ pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow:
                     time_ns,
                     &messages::transforms(&r.record, time_ns),
                 )?;
-                out.write(topics::RAW_LASER, time_ns, &messages::raw_laser(l, &r.line))?;
+                out.write(topics::RAW_LASER, time_ns, &messages::raw_laser(l, line))?;
             }
         }
         let t = r.truth;
