@@ -1,5 +1,6 @@
-//! One robotlog line: never panics, and whatever parses prints canonically to a line that
-//! parses back to the same record.
+//! One robotlog line: never panics, whatever parses prints canonically to a line that
+//! parses back to the same record, and a line the canonical test accepts is exactly the
+//! canonical print (the converter leaves such lines out of its MCAP).
 //! `cargo +nightly fuzz run robotlog_line` (from `fuzz/`).
 #![no_main]
 
@@ -14,5 +15,8 @@ fuzz_target!(|data: &[u8]| {
         let back = robotlog::parse_line(&canonical).expect("canonical text parses");
         // Printing rounds to six decimals, so compare the canonical texts.
         assert_eq!(back.to_canonical(), canonical);
+        if record.is_canonical_text(line) {
+            assert_eq!(canonical, line, "judged canonical but prints differently");
+        }
     }
 });
