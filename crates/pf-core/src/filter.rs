@@ -43,7 +43,6 @@ use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
-use crate::rng::{Purpose, StreamRng};
 use crate::sensor::ScanLikelihood;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -259,26 +258,13 @@ impl ParticleFilter {
     pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
         let s = self.next_step();
         let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
-        let finite = [
-            step.delta.rot1_rad,
-            step.delta.trans_cm,
-            step.delta.rot2_rad,
-        ]
-        .iter()
-        .chain(&step.std)
-        .all(|v| v.is_finite());
-        if step.is_still() || !finite {
+        if !step.moves() {
             return;
         }
-        let d = step.delta;
-        self.moved.0 += d.trans_cm.abs();
-        self.moved.1 += d.rot1_rad.abs() + d.rot2_rad.abs();
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Motion, s, i as u64);
-            step.apply(x, y, t, OdometryStep::draw_noise(&mut rng));
-        });
+        let (trans, rot) = step.travel();
+        self.moved.0 += trans;
+        self.moved.1 += rot;
+        step.move_particles(&mut self.particles, self.seed, s);
     }
 
     /// Sensor update with one scan (`ranges_cm[i]` = beam `i`, at
@@ -307,28 +293,16 @@ impl ParticleFilter {
         self.fresh = false;
         self.moved = (0.0, 0.0);
         let p = &mut self.particles;
-        self.scan.evaluate(
+        // With the map prior: a robot centre inside an obstacle, unknown or off
+        // the map is impossible.
+        self.scan.evaluate_with_prior(
             &self.table,
+            &self.blocked,
             &p.x_cm,
             &p.y_cm,
             &p.theta_rad,
             &mut self.log_likelihood,
         );
-        // Map prior: a robot centre inside an obstacle, unknown or off the map
-        // is impossible; it gets the same very low score as a laser outside the table.
-        let outside = self.scan.outside_log_likelihood();
-        let mask = &self.blocked;
-        self.log_likelihood
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, ll)| {
-                for (j, l) in ll.iter_mut().enumerate() {
-                    let i = c * CHUNK + j;
-                    if mask.blocks_point(p.x_cm[i], p.y_cm[i]) {
-                        *l = outside;
-                    }
-                }
-            });
         // Normalise in the log domain: w_i = exp(lw_i - max) / sum.
         let mut max = f64::NEG_INFINITY;
         for (lw, ll) in p.log_weight.iter_mut().zip(&self.log_likelihood) {

@@ -54,7 +54,6 @@ use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
-use crate::rng::{Purpose, StreamRng};
 use crate::sensor::ScanLikelihood;
 use resampling::Buffers;
 use serde::{Deserialize, Serialize};
@@ -260,22 +259,13 @@ impl HypothesisFilter {
     pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
         let s = self.next_step();
         let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
-        let d = step.delta;
-        let finite = [d.rot1_rad, d.trans_cm, d.rot2_rad]
-            .iter()
-            .chain(&step.std)
-            .all(|v| v.is_finite());
-        if step.is_still() || !finite || self.hyps.is_empty() {
+        if !step.moves() || self.hyps.is_empty() {
             return;
         }
-        self.moved.0 += d.trans_cm.abs();
-        self.moved.1 += d.rot1_rad.abs() + d.rot2_rad.abs();
-        let seed = self.seed;
-        let p = &mut self.particles;
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Motion, s, i as u64);
-            step.apply(x, y, t, OdometryStep::draw_noise(&mut rng));
-        });
+        let (trans, rot) = step.travel();
+        self.moved.0 += trans;
+        self.moved.1 += rot;
+        step.move_particles(&mut self.particles, self.seed, s);
     }
 
     /// Sensor update (or, for the first used scan, global initialisation).
@@ -372,19 +362,14 @@ impl HypothesisFilter {
     fn weigh(&mut self) {
         let p = &self.particles;
         self.log_likelihood.resize(p.len(), 0.0);
-        self.scan.evaluate(
+        self.scan.evaluate_with_prior(
             &self.table,
+            &self.blocked,
             &p.x_cm,
             &p.y_cm,
             &p.theta_rad,
             &mut self.log_likelihood,
         );
-        let outside = self.scan.outside_log_likelihood();
-        for (i, l) in self.log_likelihood.iter_mut().enumerate() {
-            if self.blocked.blocks_point(p.x_cm[i], p.y_cm[i]) {
-                *l = outside;
-            }
-        }
     }
 
     fn report(&self, mean_ll: f64, skipped: bool, resampled: bool) -> UpdateReport {

@@ -40,8 +40,11 @@
 //! decomposition and the standard deviations are computed once per step and
 //! applied to all particles; given the same noise it gives bit-identical poses.
 
+use crate::init;
 use crate::params::MotionParams;
+use crate::particles::Particles;
 use crate::pose::{Pose2, normalize_angle};
+use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -172,6 +175,33 @@ impl OdometryStep {
         self.delta.rot1_rad == 0.0 && self.delta.trans_cm == 0.0 && self.delta.rot2_rad == 0.0
     }
 
+    /// True if the step moves particles: not still, and every number finite (a
+    /// NaN or infinite odometry reading is ignored rather than spread to the set).
+    pub fn moves(&self) -> bool {
+        let d = &self.delta;
+        !self.is_still()
+            && [d.rot1_rad, d.trans_cm, d.rot2_rad]
+                .iter()
+                .chain(&self.std)
+                .all(|v| v.is_finite())
+    }
+
+    /// How far the odometry went: (|translation| cm, |rot1| + |rot2| rad), what
+    /// `filter.update_min_*` compare against.
+    pub fn travel(&self) -> (f64, f64) {
+        let d = &self.delta;
+        (d.trans_cm.abs(), d.rot1_rad.abs() + d.rot2_rad.abs())
+    }
+
+    /// Moves every particle with its own noise, drawn from the stream
+    /// `(seed, Motion, step, i)`: the result does not depend on the thread count.
+    pub(crate) fn move_particles(&self, p: &mut Particles, seed: u64, step: u64) {
+        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
+            let mut rng = StreamRng::new(seed, Purpose::Motion, step, i as u64);
+            self.apply(x, y, t, Self::draw_noise(&mut rng));
+        });
+    }
+
     /// Moves one particle in place with the given standard-normal draws.
     #[inline]
     pub fn apply(&self, x_cm: &mut f64, y_cm: &mut f64, theta_rad: &mut f64, noise: [f64; 3]) {
@@ -200,7 +230,6 @@ impl OdometryStep {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::{Purpose, StreamRng};
     use proptest::prelude::*;
 
     fn zero_noise() -> MotionParams {

@@ -115,16 +115,8 @@ pub(super) struct Context<'a> {
 /// of the 10,000 particles (seed 0) or all of them (seed 2, which then tracked
 /// a copy of the trajectory 18 m away).
 pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut [f64]) {
-    cx.scan.evaluate(cx.table, x, y, t, out);
-    let outside = cx.scan.outside_log_likelihood();
-    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-        for (j, l) in out.iter_mut().enumerate() {
-            let i = c * CHUNK + j;
-            if cx.blocked.blocks_point(x[i], y[i]) {
-                *l = outside;
-            }
-        }
-    });
+    cx.scan
+        .evaluate_with_prior(cx.table, cx.blocked, x, y, t, out);
 }
 
 /// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the

@@ -28,6 +28,7 @@ use super::{BeamModel, LOG_P_MIN, beam_angle_rad, log_likelihood_reference, usab
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
+use crate::raycast::BlockMask;
 use rayon::prelude::*;
 use std::f64::consts::TAU;
 
@@ -325,6 +326,33 @@ impl ScanLikelihood {
             for (j, o) in out.iter_mut().enumerate() {
                 let i = start + j;
                 *o = self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i]);
+            }
+        });
+    }
+
+    /// [`evaluate`](Self::evaluate) with the map prior: a robot centre in a cell
+    /// `blocked` blocks (an obstacle, unknown, off the map) is impossible and
+    /// scores [`outside_log_likelihood`](Self::outside_log_likelihood), like a
+    /// laser outside the table. Both filters and the multi-hypothesis global
+    /// initialisation weigh their particles with this.
+    pub(crate) fn evaluate_with_prior(
+        &self,
+        table: &RangeTable,
+        blocked: &BlockMask,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let start = c * CHUNK;
+            for (j, o) in out.iter_mut().enumerate() {
+                let i = start + j;
+                *o = if blocked.blocks_point(x_cm[i], y_cm[i]) {
+                    self.outside_total
+                } else {
+                    self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
+                };
             }
         });
     }
