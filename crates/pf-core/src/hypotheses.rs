@@ -482,6 +482,4 @@ fn normalise(hyps: &mut [Hypothesis]) {
 }
 
 #[cfg(test)]
-mod no_alloc;
-#[cfg(test)]
 mod tests;

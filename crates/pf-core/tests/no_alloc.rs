@@ -1,14 +1,17 @@
-//! The filter's steady-state steps do not allocate: predict, update (with
+//! The filters' steady-state steps do not allocate: predict, update (with
 //! and without resampling), estimate and particle access run on a rayon
 //! pool whose threads are marked, and a global allocator wrapper counts the
 //! allocations made on marked threads. (Only those: the test harness's own
 //! threads allocate now and then. An integration test so that the counting
-//! allocator is this binary's only.)
+//! allocator is this binary's only, and one test function so that no other
+//! test's allocations land in the shared counter while it counts.)
 
 // The allocator wrapper is the one use of `unsafe`: GlobalAlloc is an unsafe trait.
 #![allow(unsafe_code)]
 
-use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+use pf_core::{
+    HypothesisFilter, OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig,
+};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -58,6 +61,11 @@ fn steady_state_steps_do_not_allocate() {
         ALLOCATIONS.load(Ordering::Relaxed) > probe,
         "the counter counts"
     );
+    plain_filter();
+    multi_hypothesis_filter();
+}
+
+fn plain_filter() {
     let (w, h) = (80, 50);
     let occ = (0..w * h)
         .map(|i| {
@@ -109,4 +117,73 @@ fn steady_state_steps_do_not_allocate() {
             );
         });
     }
+}
+
+/// A 10 m x 6 m room with two wall stubs: a few look-alike places, so that
+/// several hypotheses live through the counted steps.
+fn room() -> Arc<OccupancyGrid> {
+    let (w, h) = (100, 60);
+    let occ = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let edge = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+            let stub = (x == 33 && y < 30) || (x == 66 && y >= 30);
+            if edge || stub { 1.0 } else { 0.0 }
+        })
+        .collect();
+    Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap())
+}
+
+fn multi_hypothesis_filter() {
+    let grid = room();
+    let mut params = Params::default();
+    params.filter.particles = 3000;
+    params.hypotheses.init_candidates = 30_000;
+    params.sensor.sigma_hit_cm = 20.0;
+    params.sensor.range_bias_cm = 0.0;
+    let table = Arc::new(RangeTable::build(
+        &grid,
+        &RangeTableConfig::from_params(&params),
+    ));
+    // One marked worker thread, created before counting starts (see
+    // plain_filter on rayon's own bookkeeping with more threads).
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .start_handler(|_| COUNTED.with(|c| c.set(true)))
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut f = HypothesisFilter::new(&params, grid, table, 5).unwrap();
+        // The scans along the path, made before counting (`expected_scan`
+        // returns a new vector).
+        let poses: Vec<Pose2> = (0..7)
+            .map(|k| {
+                let th = 0.01 * k as f64;
+                Pose2::new(200.0 + 4.0 * k as f64, 150.0 + 0.02 * k as f64, th)
+            })
+            .collect();
+        let scans: Vec<Vec<f32>> = poses.iter().map(|&p| f.expected_scan(p)).collect();
+        let step = |f: &mut HypothesisFilter, k: usize| {
+            let r = f.update(&scans[k]);
+            assert!(!r.skipped);
+            std::hint::black_box((f.estimate(), f.particles().weight[0], f.hypothesis_count()));
+            let (a, b) = (poses[k], poses[(k + 1).min(6)]);
+            f.predict(a, b);
+        };
+        // Initialisation and a warm-up step (the scan buffers reach their size).
+        step(&mut f, 0);
+        step(&mut f, 1);
+        let hypotheses = f.hypothesis_count();
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        for k in 2..7 {
+            step(&mut f, k);
+        }
+        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        assert!(hypotheses >= 1);
+        assert_eq!(
+            after - before,
+            0,
+            "allocations in 5 steps ({hypotheses} hypotheses at the start)"
+        );
+    });
 }
