@@ -8,6 +8,8 @@
 
 // The allocator wrapper is the one use of `unsafe`: GlobalAlloc is an unsafe trait.
 #![allow(unsafe_code)]
+// The two filters' parts are functions outside the #[test] one: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
 
 use pf_core::{
     HypothesisFilter, OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig,
