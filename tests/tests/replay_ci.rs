@@ -145,20 +145,37 @@ fn thread_independent(
     (one, a)
 }
 
+/// The `/pf/stats` of a run, after checking them against its `/pf/timing`: the timing
+/// keeps the resampling apart from the sensor update (non-zero exactly when the update
+/// resampled), and the parts add up to the total.
+fn stats_with_their_timing(run: &Messages) -> Vec<FilterStats> {
+    let (stats, timing) = (&run[topics::PF_STATS], &run[topics::PF_TIMING]);
+    assert_eq!(stats.len(), timing.len());
+    stats
+        .iter()
+        .zip(timing)
+        .map(|(stats, timing)| {
+            let stats: FilterStats = serde_json::from_slice(&stats.1).unwrap();
+            let timing: FilterTiming = serde_json::from_slice(&timing.1).unwrap();
+            assert_eq!(
+                stats.resampled,
+                timing.resample_ms > 0.0,
+                "{stats:?} {timing:?}"
+            );
+            let parts = timing.motion_ms + timing.sensor_ms + timing.resample_ms;
+            assert!((parts - timing.total_ms).abs() < 1e-9, "{timing:?}");
+            stats
+        })
+        .collect()
+}
+
 #[test]
 fn the_multi_hypothesis_preset_is_independent_of_the_thread_count() {
     let out = pf_tests::output_dir("replay-hypotheses");
     let input = simulated(&out.path, 20);
     let preset = pf_tests::workspace_root().join("data/params.wean.json");
     let (file, a) = thread_independent(&input, &out, "wean", &["--params", path_str(&preset)]);
-    for (stats, timing) in a[topics::PF_STATS].iter().zip(&a[topics::PF_TIMING]) {
-        let stats: FilterStats = serde_json::from_slice(&stats.1).unwrap();
-        let timing: FilterTiming = serde_json::from_slice(&timing.1).unwrap();
-        assert_eq!(
-            stats.resampled,
-            timing.resample_ms > 0.0,
-            "{stats:?} {timing:?}"
-        );
+    for stats in stats_with_their_timing(&a) {
         assert!(
             stats.hypotheses >= 1 || stats.update_index == 0,
             "{stats:?}"
@@ -182,18 +199,7 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
         "{} estimates",
         a[topics::PF_POSE].len()
     );
-    // /pf/timing keeps the resampling apart from the sensor update: it is non-zero exactly
-    // when /pf/stats says the update resampled, and the parts add up to the total.
-    for (stats, timing) in a[topics::PF_STATS].iter().zip(&a[topics::PF_TIMING]) {
-        let stats: FilterStats = serde_json::from_slice(&stats.1).unwrap();
-        let timing: FilterTiming = serde_json::from_slice(&timing.1).unwrap();
-        assert_eq!(
-            stats.resampled,
-            timing.resample_ms > 0.0,
-            "{stats:?} {timing:?}"
-        );
-        let parts = timing.motion_ms + timing.sensor_ms + timing.resample_ms;
-        assert!((parts - timing.total_ms).abs() < 1e-9, "{timing:?}");
+    for stats in stats_with_their_timing(&a) {
         assert_eq!(stats.hypotheses, 1, "the plain filter has one cloud");
     }
     pf_tests::assert_mcap_check(&one, &RUN_TOPICS);
