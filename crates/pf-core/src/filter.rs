@@ -97,6 +97,35 @@ pub struct ParticleFilter {
     last_resample_time: Duration,
 }
 
+/// What both filters check before they start: the parameters are valid,
+/// `table` was built for `grid` with them, and some cell is free. Returns the
+/// free cells (for uniform initialisation).
+pub(crate) fn checked_free_cells(
+    params: &Params,
+    grid: &OccupancyGrid,
+    table: &RangeTable,
+) -> Result<Vec<u32>, ParamError> {
+    params.validate()?;
+    if table.key() != RangeTable::cache_key(grid, &RangeTableConfig::from_params(params)) {
+        return Err(ParamError::new(
+            "range_table",
+            "the table was built for another map or table configuration; rebuild it with \
+             RangeTable::build(&grid, &RangeTableConfig::from_params(&params))",
+        ));
+    }
+    let free_cells = init::free_cells(grid, params.map.free_threshold);
+    if free_cells.is_empty() {
+        return Err(ParamError::new(
+            "map.free_threshold",
+            format!(
+                "no map cell has occupancy below {}",
+                params.map.free_threshold
+            ),
+        ));
+    }
+    Ok(free_cells)
+}
+
 impl ParticleFilter {
     /// Validates the parameters, checks that `table` was built for `grid`
     /// with these parameters, and initialises the particles uniformly in free
@@ -108,24 +137,7 @@ impl ParticleFilter {
         table: Arc<RangeTable>,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        params.validate()?;
-        if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
-            return Err(ParamError::new(
-                "range_table",
-                "the table was built for another map or table configuration; rebuild it with \
-                 RangeTable::build(&grid, &RangeTableConfig::from_params(&params))",
-            ));
-        }
-        let free_cells = init::free_cells(&grid, params.map.free_threshold);
-        if free_cells.is_empty() {
-            return Err(ParamError::new(
-                "map.free_threshold",
-                format!(
-                    "no map cell has occupancy below {}",
-                    params.map.free_threshold
-                ),
-            ));
-        }
+        let free_cells = checked_free_cells(params, &grid, &table)?;
         // Allocated once at the largest size the set can have.
         let n = params.filter.particles.max(params.filter.initial_particles);
         let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);

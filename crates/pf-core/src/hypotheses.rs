@@ -44,14 +44,13 @@ mod resampling;
 use crate::agreement;
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
-use crate::filter::UpdateReport;
-use crate::init;
+use crate::filter::{UpdateReport, checked_free_cells};
 use crate::map::OccupancyGrid;
 use crate::motion::OdometryStep;
 use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
-use crate::range_table::{RangeTable, RangeTableConfig};
+use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
 use crate::sensor::ScanLikelihood;
@@ -214,23 +213,7 @@ impl HypothesisFilter {
         table: Arc<RangeTable>,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        params.validate()?;
-        if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
-            return Err(ParamError::new(
-                "range_table",
-                "the table was built for another map or table configuration",
-            ));
-        }
-        let free_cells = init::free_cells(&grid, params.map.free_threshold);
-        if free_cells.is_empty() {
-            return Err(ParamError::new(
-                "map.free_threshold",
-                format!(
-                    "no map cell has occupancy below {}",
-                    params.map.free_threshold
-                ),
-            ));
-        }
+        let free_cells = checked_free_cells(params, &grid, &table)?;
         Ok(Self {
             blocked: BlockMask::new(&grid, params.map.obstacle_threshold),
             scan: ScanLikelihood::new(&params.sensor),

@@ -1,5 +1,6 @@
 use super::*;
 use crate::params::Params;
+use crate::range_table::RangeTableConfig;
 
 /// A 12 m x 6 m room with a wall stub, so poses are not all alike.
 fn room() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
