@@ -16,18 +16,20 @@ pub fn expected_scan(grid: &OccupancyGrid, params: &Params, robot_pose: Pose2) -
     let s = &params.sensor;
     let laser = robot_pose.laser_pose(s.laser_offset_cm);
     (0..SCAN_BEAMS)
-        .map(|i| {
-            let th = laser.theta_rad + beam_angle_rad(i, SCAN_BEAMS);
-            cast_ray(
-                grid,
-                laser.x_cm,
-                laser.y_cm,
-                th,
-                s.max_range_cm,
-                params.map.obstacle_threshold,
-            ) as f32
-        })
+        .map(|i| cast_beam(grid, params, laser, i, SCAN_BEAMS) as f32)
         .collect()
+}
+
+/// The exact ray cast of beam `i` of `n` from `laser`, cm.
+fn cast_beam(grid: &OccupancyGrid, params: &Params, laser: Pose2, i: usize, n: usize) -> f64 {
+    cast_ray(
+        grid,
+        laser.x_cm,
+        laser.y_cm,
+        laser.theta_rad + beam_angle_rad(i, n),
+        params.sensor.max_range_cm,
+        params.map.obstacle_threshold,
+    )
 }
 
 /// Fraction of the used beams (every `sensor.beam_subsample`-th, usable
@@ -56,17 +58,8 @@ pub fn beam_agreement(
         } else {
             raw
         };
-        let th = laser.theta_rad + beam_angle_rad(i, n);
-        let e = cast_ray(
-            grid,
-            laser.x_cm,
-            laser.y_cm,
-            th,
-            s.max_range_cm,
-            params.map.obstacle_threshold,
-        );
         used += 1;
-        if (z - e).abs() <= tolerance_cm {
+        if (z - cast_beam(grid, params, laser, i, n)).abs() <= tolerance_cm {
             agree += 1;
         }
     }
