@@ -36,7 +36,7 @@ use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
 use crate::init;
 use crate::map::OccupancyGrid;
-use crate::motion::OdometryStep;
+use crate::motion::{OdometryStep, Travel};
 use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
@@ -85,8 +85,8 @@ pub struct ParticleFilter {
     scan: ScanLikelihood,
     /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
     blocked: BlockMask,
-    /// Odometry motion since the last applied update: (|translation| cm, |rotation| rad).
-    moved: (f64, f64),
+    /// Odometry travel since the last applied update.
+    moved: Travel,
     /// No scan applied since the last initialisation.
     fresh: bool,
     /// Used scans left before a large initial set (`filter.initial_particles`)
@@ -154,7 +154,7 @@ impl ParticleFilter {
             initial_left: 0,
             free_cells,
             scan: ScanLikelihood::new(&params.sensor),
-            moved: (0.0, 0.0),
+            moved: Travel::default(),
             fresh: true,
             blocked,
             last_resample_time: Duration::ZERO,
@@ -273,9 +273,7 @@ impl ParticleFilter {
         if !step.moves() {
             return;
         }
-        let (trans, rot) = step.travel();
-        self.moved.0 += trans;
-        self.moved.1 += rot;
+        self.moved.add(&step);
         step.move_particles(&mut self.particles, self.seed, s);
     }
 
@@ -291,10 +289,7 @@ impl ParticleFilter {
     pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
         self.last_resample_time = Duration::ZERO;
-        let f = &self.params.filter;
-        let moved =
-            self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
-        if !(self.fresh || moved) {
+        if !(self.fresh || self.moved.enough(&self.params.filter)) {
             return self.skipped_report();
         }
         self.scan.prepare(&self.table, ranges_cm);
@@ -303,7 +298,7 @@ impl ParticleFilter {
             return self.skipped_report();
         }
         self.fresh = false;
-        self.moved = (0.0, 0.0);
+        self.moved = Travel::default();
         let p = &mut self.particles;
         // With the map prior: a robot centre inside an obstacle, unknown or off
         // the map is impossible.

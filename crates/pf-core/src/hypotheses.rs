@@ -46,7 +46,7 @@ use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
 use crate::filter::{UpdateReport, checked_free_cells};
 use crate::map::OccupancyGrid;
-use crate::motion::OdometryStep;
+use crate::motion::{OdometryStep, Travel};
 use crate::params::Params;
 use crate::particles::{Particles, ParticlesView};
 use crate::pose::Pose2;
@@ -195,7 +195,7 @@ pub struct HypothesisFilter {
     scratch: Particles,
     log_likelihood: Vec<f64>,
     hyps: Vec<Hypothesis>,
-    moved: (f64, f64),
+    moved: Travel,
     /// Reused buffers, so that a steady-state step does not allocate.
     buffers: Buffers,
     /// Wall-clock time the last `update` spent resampling (timing only).
@@ -227,7 +227,7 @@ impl HypothesisFilter {
             scratch: Particles::with_len(0),
             log_likelihood: Vec::new(),
             hyps: Vec::new(),
-            moved: (0.0, 0.0),
+            moved: Travel::default(),
             buffers: Buffers::default(),
             last_resample_time: Duration::ZERO,
         })
@@ -245,9 +245,7 @@ impl HypothesisFilter {
         if !step.moves() || self.hyps.is_empty() {
             return;
         }
-        let (trans, rot) = step.travel();
-        self.moved.0 += trans;
-        self.moved.1 += rot;
+        self.moved.add(&step);
         step.move_particles(&mut self.particles, self.seed, s);
     }
 
@@ -257,17 +255,14 @@ impl HypothesisFilter {
     pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
         self.last_resample_time = Duration::ZERO;
-        let f = &self.params.filter;
-        let moved =
-            self.moved.0 > f.update_min_translation_cm || self.moved.1 > f.update_min_rotation_rad;
-        if !(self.hyps.is_empty() || moved) {
+        if !(self.hyps.is_empty() || self.moved.enough(&self.params.filter)) {
             return self.report(0.0, true, false);
         }
         self.scan.prepare(&self.table, ranges_cm);
         if self.scan.beams() == 0 {
             return self.report(0.0, true, false);
         }
-        self.moved = (0.0, 0.0);
+        self.moved = Travel::default();
         if self.hyps.is_empty() {
             let cx = global::Context {
                 grid: &self.grid,

@@ -41,7 +41,7 @@
 //! applied to all particles; given the same noise it gives bit-identical poses.
 
 use crate::init;
-use crate::params::MotionParams;
+use crate::params::{FilterParams, MotionParams};
 use crate::particles::Particles;
 use crate::pose::{Pose2, normalize_angle};
 use crate::rng::{Purpose, StreamRng};
@@ -151,6 +151,30 @@ pub fn sample_motion_model_odometry_with_noise(
     )
 }
 
+/// Odometry travel summed since the last used scan: what
+/// `filter.update_min_translation_cm` and `update_min_rotation_rad` compare
+/// against, in both filters.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Travel {
+    /// Sum of |translation|, cm.
+    trans_cm: f64,
+    /// Sum of |rot1| + |rot2|, rad.
+    rot_rad: f64,
+}
+
+impl Travel {
+    pub(crate) fn add(&mut self, step: &OdometryStep) {
+        let d = &step.delta;
+        self.trans_cm += d.trans_cm.abs();
+        self.rot_rad += d.rot1_rad.abs() + d.rot2_rad.abs();
+    }
+
+    /// Moved more than the thresholds since the last reset.
+    pub(crate) fn enough(&self, f: &FilterParams) -> bool {
+        self.trans_cm > f.update_min_translation_cm || self.rot_rad > f.update_min_rotation_rad
+    }
+}
+
 /// One odometry step prepared for many particles (the filter's fast path).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OdometryStep {
@@ -184,13 +208,6 @@ impl OdometryStep {
                 .iter()
                 .chain(&self.std)
                 .all(|v| v.is_finite())
-    }
-
-    /// How far the odometry went: (|translation| cm, |rot1| + |rot2| rad), what
-    /// `filter.update_min_*` compare against.
-    pub fn travel(&self) -> (f64, f64) {
-        let d = &self.delta;
-        (d.trans_cm.abs(), d.rot1_rad.abs() + d.rot2_rad.abs())
     }
 
     /// Moves every particle with its own noise, drawn from the stream
