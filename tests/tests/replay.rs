@@ -55,9 +55,7 @@ fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     assert!(std < 0.5, "position std up to {std:.2} m after 20 s");
     let agreement = mean_from(&track.beam_agreement, from);
     assert!(agreement > 0.5, "mean beam agreement {agreement:.2}");
-    let mut all = OUTPUT_TOPICS.to_vec();
-    all.extend(PASSTHROUGH_TOPICS);
-    pf_tests::assert_mcap_check(&output, &all);
+    pf_tests::assert_mcap_check(&output, &run_topics());
 }
 
 /// Where robotdata3 ends (m) with the Wean preset: the place seeds 0-9 agree on (within 2 cm).

@@ -9,40 +9,16 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+#[path = "support/replay_support.rs"]
+mod support;
+use support::*;
+
 use pf_msgs::custom::{FilterStats, FilterTiming};
-use pf_msgs::foxglove::{Grid, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 
-/// Every channel `pf-replay run` writes, and the input channels it passes through.
-const RUN_TOPICS: [&str; 11] = [
-    "/pf/pose:foxglove.PoseInFrame",
-    "/pf/particles:foxglove.PointCloud",
-    "/pf/expected_scan:foxglove.LaserScan",
-    "/tf:foxglove.FrameTransforms",
-    "/pf/stats:pf.FilterStats",
-    "/pf/timing:pf.FilterTiming",
-    "/map:foxglove.Grid",
-    "/scan:foxglove.LaserScan",
-    "/odom:foxglove.PoseInFrame",
-    "/robotlog/odometry:robotlog.Odometry",
-    "/robotlog/laser:robotlog.Laser",
-];
-
-fn cache_dir() -> PathBuf {
-    pf_tests::workspace_root().join("target/pf-test-range-tables")
-}
-
+/// `pf-replay run IN -o OUT ...` with the shared table cache (`args` start with IN -o OUT).
 fn replay(args: &[&str]) -> anyhow::Result<ExitCode> {
-    let cache = cache_dir();
-    let mut all = vec![
-        "pf-replay",
-        "run",
-        "--quiet",
-        "--cache-dir",
-        cache.to_str().unwrap(),
-    ];
-    all.extend(args);
-    pf_replay::cli::run_from_args(all)
+    run_replay(Path::new(args[0]), Path::new(args[2]), &args[3..])
 }
 
 fn path_str(p: &Path) -> &str {
@@ -84,27 +60,6 @@ fn messages(file: &Path) -> Messages {
             .push((m.log_time_ns, m.data));
     }
     by_topic
-}
-
-fn poses(file: &Path, topic: &str) -> Vec<(u64, f64, f64)> {
-    MessageReader::open(file)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.topic() == topic)
-        .map(|m| {
-            let p: PoseInFrame = m.decode().unwrap();
-            (m.log_time_ns, p.pose.position.x, p.pose.position.y)
-        })
-        .collect()
-}
-
-fn map_of(file: &Path) -> MapGrid {
-    let m = MessageReader::open(file)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .find(|m| m.topic() == topics::MAP)
-        .expect("a /map message");
-    MapGrid::from_grid(&m.decode::<Grid>().unwrap()).unwrap()
 }
 
 /// Replays `input` with 1 and 2 threads (and `extra` arguments) into `dir`; checks that
@@ -186,7 +141,7 @@ fn the_multi_hypothesis_preset_is_independent_of_the_thread_count() {
         "{} estimates",
         a[topics::PF_POSE].len()
     );
-    pf_tests::assert_mcap_check(&file, &RUN_TOPICS);
+    pf_tests::assert_mcap_check(&file, &run_topics());
 }
 
 #[test]
@@ -202,7 +157,7 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
     for stats in stats_with_their_timing(&a) {
         assert_eq!(stats.hypotheses, 1, "the plain filter has one cloud");
     }
-    pf_tests::assert_mcap_check(&one, &RUN_TOPICS);
+    pf_tests::assert_mcap_check(&one, &run_topics());
     // The pf.params record says what made the run.
     let meta = pf_msgs::read_metadata(&one).unwrap();
     let params = meta
@@ -261,7 +216,7 @@ fn a_cut_recording_is_replayed_up_to_the_damage() {
         "{text}"
     );
     assert!(
-        !poses(&output, topics::PF_POSE).is_empty(),
+        !read_track(&output).xy_m.is_empty(),
         "the part before the damage is used"
     );
     let code = replay(&[path_str(&cut), "-o", path_str(&output), "--allow-truncated"]).unwrap();
@@ -273,49 +228,34 @@ fn a_cut_recording_is_replayed_up_to_the_damage() {
 /// give the same trajectory over the second half of the log (mean distance under 25 cm).
 #[test]
 fn localizes_robotdata1_with_seeds_that_agree() {
-    let Some(wean) = pf_tests::wean_dir() else {
+    let out = pf_tests::output_dir("replay-wean");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
         return;
     };
-    let out = pf_tests::output_dir("replay-wean");
-    let input = out.join("robotdata1.mcap");
-    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
-        log: wean.join("robotdata1.log"),
-        map: Some(wean.join("wean.dat")),
-        output: input.clone(),
-        lenient: false,
-        compression: pf_msgs::Compression::Zstd,
-        progress: false,
-    })
-    .unwrap();
-    let map = map_of(&input);
+    let map = read_map(&input);
     let mut tracks = Vec::new();
     for seed in ["1", "2"] {
         let output = out.join(&format!("robotdata1.seed{seed}.mcap"));
         let code = replay(&[path_str(&input), "-o", path_str(&output), "--seed", seed]).unwrap();
         assert_eq!(code, ExitCode::SUCCESS);
-        tracks.push(poses(&output, topics::PF_POSE));
+        tracks.push(read_track(&output));
     }
     let (a, b) = (&tracks[0], &tracks[1]);
-    assert_eq!(a.len(), b.len());
     assert!(a.len() > 500, "{} estimates", a.len());
     let half = a.len() / 2;
-    let mut distance_sum = 0.0;
-    for (p, q) in a[half..].iter().zip(&b[half..]) {
-        assert_eq!(p.0, q.0);
-        distance_sum += ((p.1 - q.1).powi(2) + (p.2 - q.2).powi(2)).sqrt();
-        for &(_, x, y) in [p, q] {
-            let (cx, cy) = (
-                (x / map.resolution_m) as usize,
-                (y / map.resolution_m) as usize,
-            );
-            let free = map.free_probability[cy * map.width + cx];
-            assert!(
-                free > 0.5,
-                "estimate ({x:.2}, {y:.2}) m is not in free space ({free})"
-            );
-        }
+    for &(x, y) in a.xy_m[half..].iter().chain(&b.xy_m[half..]) {
+        let (cx, cy) = (
+            (x / map.resolution_m) as usize,
+            (y / map.resolution_m) as usize,
+        );
+        let free = map.free_probability[cy * map.width + cx];
+        assert!(
+            free > 0.5,
+            "estimate ({x:.2}, {y:.2}) m is not in free space ({free})"
+        );
     }
-    let mean_distance_m = distance_sum / (a.len() - half) as f64;
+    // Same updates in both runs (it checks the times), positions compared one by one.
+    let mean_distance_m = mean_distance(a, b, half);
     println!("robotdata1: seeds 1 and 2 are {mean_distance_m:.3} m apart over the second half");
     assert!(
         mean_distance_m < 0.25,

@@ -30,6 +30,13 @@ pub const PASSTHROUGH_TOPICS: [&str; 5] = [
     "/robotlog/laser:robotlog.Laser",
 ];
 
+/// Every channel of a run's output, its own and the passed-through ones.
+pub fn run_topics() -> Vec<&'static str> {
+    let mut all = OUTPUT_TOPICS.to_vec();
+    all.extend(PASSTHROUGH_TOPICS);
+    all
+}
+
 /// A range-table cache shared by the tests of one checkout (the table of the Wean map takes a
 /// second or two to build; every test would otherwise build it again).
 pub fn table_cache_dir() -> PathBuf {
