@@ -34,8 +34,28 @@ pub(crate) fn parse_f32(s: &str) -> Option<f32> {
     }
 }
 
-/// Appends the decimal digits of `n`.
-pub(crate) fn write_u64(mut n: u64, out: &mut Vec<u8>) {
+/// Appends the decimal digits of `n`: the integer printer of the map writer and of the
+/// converter's JSON (ranges and map values are mostly below 10,000, which take a short path
+/// without a memcpy call).
+pub fn write_u64(mut n: u64, out: &mut Vec<u8>) {
+    if n < 10_000 {
+        let d = [
+            (n / 1000) as u8,
+            (n / 100 % 10) as u8,
+            (n / 10 % 10) as u8,
+            (n % 10) as u8,
+        ];
+        let skip = match n {
+            0..10 => 3,
+            10..100 => 2,
+            100..1000 => 1,
+            _ => 0,
+        };
+        for &digit in &d[skip..] {
+            out.push(b'0' + digit);
+        }
+        return;
+    }
     let mut buf = [0u8; 20];
     let mut i = buf.len();
     loop {
@@ -82,6 +102,16 @@ fn decimal(b: &[u8], max_digits: usize) -> Option<(bool, u64, usize)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn digits_are_the_decimal_integer() {
+        let mut out = Vec::new();
+        for n in (0..20_000).chain([99_999, 1 << 40, u64::MAX]) {
+            out.clear();
+            write_u64(n, &mut out);
+            assert_eq!(out, n.to_string().as_bytes());
+        }
+    }
     use proptest::prelude::*;
 
     #[test]

@@ -9,7 +9,7 @@
 use crate::messages::{self, SCAN_END_ANGLE_RAD, SCAN_START_ANGLE_RAD};
 use pf_msgs::foxglove::{Pose, Timestamp};
 use pf_msgs::frames;
-use robotlog::Laser;
+use robotlog::{Laser, write_u64};
 
 /// Largest whole number printed as digits: below 2^53 every integer is exact.
 const MAX_EXACT: f64 = 9.0e15;
@@ -68,7 +68,7 @@ pub fn raw_laser(l: &Laser, line: &str, out: &mut Vec<u8>) -> serde_json::Result
             out.push(b',');
         }
         if whole(r_cm) {
-            digits(r_cm as u64, out);
+            write_u64(r_cm as u64, out);
         } else {
             serde_json::to_writer(&mut *out, &r_cm)?;
         }
@@ -83,44 +83,10 @@ pub fn raw_laser(l: &Laser, line: &str, out: &mut Vec<u8>) -> serde_json::Result
     Ok(())
 }
 
-/// Decimal digits of `n`.
-fn digits(mut n: u64, out: &mut Vec<u8>) {
-    // Ranges are below 10,000 cm: push the few bytes rather than call memcpy for them.
-    if n < 10_000 {
-        let d = [
-            (n / 1000) as u8,
-            (n / 100 % 10) as u8,
-            (n / 10 % 10) as u8,
-            (n % 10) as u8,
-        ];
-        let skip = match n {
-            0..10 => 3,
-            10..100 => 2,
-            100..1000 => 1,
-            _ => 0,
-        };
-        for &digit in &d[skip..] {
-            out.push(b'0' + digit);
-        }
-        return;
-    }
-    let mut buf = [0u8; 20];
-    let mut i = buf.len();
-    loop {
-        i -= 1;
-        buf[i] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
-    }
-    out.extend_from_slice(&buf[i..]);
-}
-
 /// `n / 100` as a decimal: `66` -> `0.66`, `530` -> `5.3`, `100` -> `1`. The text is the
 /// exact value n/100, so it parses to the same double as `n as f64 / 100.0`.
 fn centi(n: u64, out: &mut Vec<u8>) {
-    digits(n / 100, out);
+    write_u64(n / 100, out);
     let cents = (n % 100) as u8;
     if cents != 0 {
         out.push(b'.');
@@ -173,16 +139,6 @@ mod tests {
         assert!(!String::from_utf8_lossy(&fast).contains("line"));
         let decoded: RawLaser = serde_json::from_slice(&fast).unwrap();
         assert_eq!(decoded, messages::raw_laser(l, ""));
-    }
-
-    #[test]
-    fn digits_are_the_decimal_integer() {
-        let mut out = Vec::new();
-        for n in (0..20_000).chain([99_999, 1 << 40, u64::MAX]) {
-            out.clear();
-            digits(n, &mut out);
-            assert_eq!(out, n.to_string().as_bytes());
-        }
     }
 
     #[test]
