@@ -69,6 +69,25 @@ pub struct UpdateReport {
     pub skipped: bool,
 }
 
+impl UpdateReport {
+    /// The report of an update whose normalised weights, before any
+    /// resampling, are `weight`: both filters report this way.
+    pub(crate) fn of_weights(
+        weight: &[f64],
+        mean_log_likelihood: f64,
+        resampled: bool,
+        skipped: bool,
+    ) -> Self {
+        Self {
+            ess: effective_sample_size(weight),
+            max_weight: weight.iter().copied().fold(0.0, f64::max),
+            mean_log_likelihood,
+            resampled,
+            skipped,
+        }
+    }
+}
+
 /// Monte Carlo Localization on one map.
 #[derive(Clone, Debug)]
 pub struct ParticleFilter {
@@ -336,11 +355,10 @@ impl ParticleFilter {
                     *lw -= log_norm;
                 }
             });
-        let ess = effective_sample_size(&p.weight);
-        let max_weight = p.weight.iter().copied().fold(0.0, f64::max);
         let mean_log_likelihood = self.log_likelihood.iter().sum::<f64>() / n as f64;
+        let mut report = UpdateReport::of_weights(&p.weight, mean_log_likelihood, false, false);
         let frac = self.params.filter.resample_ess_fraction;
-        let mut resampled = frac >= 1.0 || ess < frac * n as f64;
+        let mut resampled = frac >= 1.0 || report.ess < frac * n as f64;
         if self.initial_left > 0 {
             self.initial_left -= 1;
             // The large initial set is reduced whatever the ESS says.
@@ -351,25 +369,12 @@ impl ParticleFilter {
             self.resample(s);
             self.last_resample_time = start.elapsed();
         }
-        UpdateReport {
-            ess,
-            max_weight,
-            mean_log_likelihood,
-            resampled,
-            skipped: false,
-        }
+        report.resampled = resampled;
+        report
     }
 
     fn skipped_report(&self) -> UpdateReport {
-        let ess = effective_sample_size(&self.particles.weight);
-        let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
-        UpdateReport {
-            ess,
-            max_weight,
-            mean_log_likelihood: 0.0,
-            resampled: false,
-            skipped: true,
-        }
+        UpdateReport::of_weights(&self.particles.weight, 0.0, false, true)
     }
 
     /// The current estimate.

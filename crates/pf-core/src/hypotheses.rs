@@ -303,8 +303,7 @@ impl HypothesisFilter {
         normalise(&mut self.hyps);
         // The posterior before resampling, for the report.
         self.set_mixture_weights(true);
-        let ess = effective_sample_size(&self.particles.weight);
-        let max_weight = self.particles.weight.iter().copied().fold(0.0, f64::max);
+        let report = self.report(mean_ll, false, true);
         let prune = self.params.hypotheses.prune_nats;
         let best = self
             .hyps
@@ -321,13 +320,7 @@ impl HypothesisFilter {
         let start = Instant::now();
         self.resample(s, true);
         self.last_resample_time = start.elapsed();
-        UpdateReport {
-            ess,
-            max_weight,
-            mean_log_likelihood: mean_ll,
-            resampled: true,
-            skipped: false,
-        }
+        report
     }
 
     /// Wall-clock time the last [`update`](Self::update) spent resampling
@@ -350,15 +343,9 @@ impl HypothesisFilter {
         );
     }
 
+    /// The report from the current (pre-resampling) weights.
     fn report(&self, mean_ll: f64, skipped: bool, resampled: bool) -> UpdateReport {
-        let w = &self.particles.weight;
-        UpdateReport {
-            ess: effective_sample_size(w),
-            max_weight: w.iter().copied().fold(0.0, f64::max),
-            mean_log_likelihood: mean_ll,
-            resampled,
-            skipped,
-        }
+        UpdateReport::of_weights(&self.particles.weight, mean_ll, resampled, skipped)
     }
 
     fn estimate_of(&self, h: &Hypothesis) -> Estimate {
