@@ -118,31 +118,35 @@ pub struct ParticleFilter {
 
 /// What both filters check before they start: the parameters are valid,
 /// `table` was built for `grid` with them, and some cell is free. Returns the
-/// free cells (for uniform initialisation).
-pub(crate) fn checked_free_cells(
+/// map the model uses (`grid` thinned by `map.erode_cm`, see
+/// [`OccupancyGrid::eroded`]) and its free cells (for uniform initialisation).
+pub(crate) fn checked_model_map(
     params: &Params,
-    grid: &OccupancyGrid,
+    grid: Arc<OccupancyGrid>,
     table: &RangeTable,
-) -> Result<Vec<u32>, ParamError> {
+) -> Result<(Arc<OccupancyGrid>, Vec<u32>), ParamError> {
     params.validate()?;
-    if table.key() != RangeTable::cache_key(grid, &RangeTableConfig::from_params(params)) {
+    if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
         return Err(ParamError::new(
             "range_table",
             "the table was built for another map or table configuration; rebuild it with \
              RangeTable::build(&grid, &RangeTableConfig::from_params(&params))",
         ));
     }
-    let free_cells = init::free_cells(grid, params.map.free_threshold);
+    let m = &params.map;
+    let grid = if m.erode_cm > 0.0 {
+        Arc::new(grid.eroded(m.erode_cm, m.obstacle_threshold, m.free_threshold))
+    } else {
+        grid
+    };
+    let free_cells = init::free_cells(&grid, m.free_threshold);
     if free_cells.is_empty() {
         return Err(ParamError::new(
             "map.free_threshold",
-            format!(
-                "no map cell has occupancy below {}",
-                params.map.free_threshold
-            ),
+            format!("no map cell has occupancy below {}", m.free_threshold),
         ));
     }
-    Ok(free_cells)
+    Ok((grid, free_cells))
 }
 
 impl ParticleFilter {
@@ -156,7 +160,7 @@ impl ParticleFilter {
         table: Arc<RangeTable>,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        let free_cells = checked_free_cells(params, &grid, &table)?;
+        let (grid, free_cells) = checked_model_map(params, grid, &table)?;
         // Allocated once at the largest size the set can have.
         let n = params.filter.particles.max(params.filter.initial_particles);
         let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);
@@ -418,7 +422,8 @@ impl ParticleFilter {
         &self.table
     }
 
-    /// The map in use.
+    /// The map the model uses: the one given to [`ParticleFilter::new`],
+    /// thinned by `map.erode_cm` when that is set.
     pub fn grid(&self) -> &Arc<OccupancyGrid> {
         &self.grid
     }

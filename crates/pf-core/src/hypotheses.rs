@@ -44,7 +44,7 @@ mod resampling;
 use crate::agreement;
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
-use crate::filter::{UpdateReport, checked_free_cells};
+use crate::filter::{UpdateReport, checked_model_map};
 use crate::map::OccupancyGrid;
 use crate::motion::{OdometryStep, Travel};
 use crate::params::Params;
@@ -213,7 +213,7 @@ impl HypothesisFilter {
         table: Arc<RangeTable>,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        let free_cells = checked_free_cells(params, &grid, &table)?;
+        let (grid, free_cells) = checked_model_map(params, grid, &table)?;
         Ok(Self {
             blocked: BlockMask::new(&grid, params.map.obstacle_threshold),
             scan: ScanLikelihood::new(&params.sensor),

@@ -48,11 +48,11 @@
 //! OccupancyGrid::from_free_probability(w, h, res_cm, free: &[f32]) -> Result<Self>  (wean.dat)
 //!   .width() .height() .resolution_cm() .occupancy() .occupancy_at(ix, iy) -> f32
 //!   .cell_of(x, y) -> Option<(usize, usize)> .cell_center_cm(ix, iy) .is_free(x, y, thr) .is_cell_free
-//!   .is_cell_blocking(ix, iy, thr) .content_hash() -> [u8; 32]
+//!   .is_cell_blocking(ix, iy, thr) .content_hash() -> [u8; 32] .eroded(radius_cm, obstacle_thr, free_thr) -> Self
 //! Params { motion, sensor, filter, map } (serde default + deny_unknown_fields) .validate() -> Result<(), ParamError>
 //! ParamError { key, reason }          Error (InvalidMap, StaleRangeTable, CorruptRangeTable, Param), Result<T>
 //! cast_ray(&grid, x_cm, y_cm, theta_rad, max_range_cm, obstacle_threshold) -> f64
-//! RangeTableConfig { heading_bins, max_range_cm, obstacle_threshold, free_threshold, margin_cm }::from_params(&Params)
+//! RangeTableConfig { heading_bins, max_range_cm, obstacle_threshold, free_threshold, margin_cm, erode_cm }::from_params(&Params)
 //! RangeTable::build(&grid, &cfg)   RangeTable::cache_key(&grid, &cfg) -> [u8; 32]
 //!   .to_bytes() -> Vec<u8>   RangeTable::from_bytes(&[u8], key: [u8; 32]) -> Result<Self>
 //!   .expected_range_cm(x, y, theta) -> f32 (0 outside)  .lookup_cm(..) -> Option<u16>  .covers(x, y)

@@ -170,6 +170,58 @@ impl OccupancyGrid {
         o < 0.0 || f64::from(o) >= obstacle_threshold
     }
 
+    /// The map with its known obstacles thinned by `radius_cm` (`map.erode_cm`):
+    /// every known cell at or above `obstacle_threshold` whose centre lies within
+    /// `radius_cm` of the centre of a known cell below it becomes grey (occupancy
+    /// halfway between `free_threshold` and `obstacle_threshold`): rays pass it
+    /// and the robot may stand in it, but the initial cloud is not sampled there.
+    /// Decided on the original cells in one pass, so the result does not depend
+    /// on the scan order. Unknown cells stay unknown and erode nothing; a
+    /// radius below one cell returns the map unchanged.
+    ///
+    /// **Why** (measured on `wean.dat`): the mapped walls stand about 16 cm
+    /// inside the corridors the laser sees (218 cm against 250 cm), and small
+    /// mapped objects the laser does not see sit where the robot later drives.
+    /// The robot then has to pass through obstacles that its prior forbids.
+    pub fn eroded(&self, radius_cm: f64, obstacle_threshold: f64, free_threshold: f64) -> Self {
+        let r = if radius_cm.is_finite() && radius_cm > 0.0 {
+            (radius_cm / self.resolution_cm).floor() as isize
+        } else {
+            0
+        };
+        if r == 0 {
+            return self.clone();
+        }
+        let grey = ((free_threshold + obstacle_threshold) / 2.0) as f32;
+        let r2 = (radius_cm / self.resolution_cm).powi(2);
+        let offsets: Vec<(isize, isize)> = (-r..=r)
+            .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| (dx != 0 || dy != 0) && ((dx * dx + dy * dy) as f64) <= r2)
+            .collect();
+        let (w, h) = (self.width as isize, self.height as isize);
+        let open = |x: isize, y: isize| {
+            x >= 0 && y >= 0 && x < w && y < h && {
+                let o = self.occupancy[(y * w + x) as usize];
+                o >= 0.0 && f64::from(o) < obstacle_threshold
+            }
+        };
+        let mut occupancy = self.occupancy.clone();
+        for y in 0..h {
+            for x in 0..w {
+                let o = self.occupancy[(y * w + x) as usize];
+                if f64::from(o) >= obstacle_threshold
+                    && offsets.iter().any(|&(dx, dy)| open(x + dx, y + dy))
+                {
+                    occupancy[(y * w + x) as usize] = grey;
+                }
+            }
+        }
+        Self {
+            occupancy,
+            ..self.clone()
+        }
+    }
+
     /// SHA-256 of the grid's size, resolution and every cell value; the
     /// range table cache key is derived from it.
     pub fn content_hash(&self) -> [u8; 32] {
@@ -213,6 +265,53 @@ mod tests {
         assert_eq!(g.cell_of(30.0, 0.0), None);
         assert_eq!(g.cell_of(-0.01, 0.0), None);
         assert_eq!(g.cell_of(f64::NAN, 0.0), None);
+    }
+
+    /// A 9x5 room: a wall 3 cells thick along y = 0..3 below a free row,
+    /// unknown at the bottom, and a one-cell obstacle in the free area.
+    fn room() -> OccupancyGrid {
+        let mut occ = vec![0.0f32; 9 * 5];
+        for x in 0..9 {
+            occ[x] = -1.0; // y = 0: unknown
+            occ[9 + x] = 1.0; // y = 1..=2: wall
+            occ[18 + x] = 1.0;
+        }
+        occ[4 * 9 + 6] = 0.9; // a small object at (6, 4)
+        OccupancyGrid::new(9, 5, 10.0, occ).unwrap()
+    }
+
+    #[test]
+    fn erosion_thins_known_obstacles_from_the_free_side_only() {
+        let g = room();
+        let e = g.eroded(10.0, 0.5, 0.2);
+        for x in 0..9 {
+            assert_eq!(e.occupancy_at(x, 0), -1.0, "unknown stays unknown");
+            assert_eq!(e.occupancy_at(x, 1), 1.0, "the row next to unknown stays");
+            assert!(
+                !e.is_cell_blocking(x, 2, 0.5),
+                "the wall's free face is thinned"
+            );
+            assert!(
+                !e.is_cell_free(x, 2, 0.2),
+                "an eroded cell is grey, not free"
+            );
+        }
+        assert!(!e.is_cell_blocking(6, 4, 0.5), "the small object is gone");
+        assert_eq!(e.occupancy_at(6, 3), 0.0, "free cells are untouched");
+        // 14.1 cm to the diagonal neighbour: a 12 cm radius still only takes
+        // cells with an open 4-neighbour.
+        let mut occ = vec![1.0f32; 9];
+        occ[0] = 0.0;
+        let corner = OccupancyGrid::new(3, 3, 10.0, occ).unwrap();
+        let e = corner.eroded(12.0, 0.5, 0.2);
+        assert!(!e.is_cell_blocking(1, 0, 0.5) && !e.is_cell_blocking(0, 1, 0.5));
+        assert!(e.is_cell_blocking(1, 1, 0.5), "diagonal at 14.1 cm > 12 cm");
+        assert!(!corner.eroded(15.0, 0.5, 0.2).is_cell_blocking(1, 1, 0.5));
+        // 20 cm takes both rows of the wall (the free row is 20 cm from y = 1).
+        let e2 = g.eroded(20.0, 0.5, 0.2);
+        assert!(!e2.is_cell_blocking(4, 1, 0.5) && !e2.is_cell_blocking(4, 2, 0.5));
+        assert_eq!(g.eroded(0.0, 0.5, 0.2), g);
+        assert_eq!(g.eroded(9.9, 0.5, 0.2), g, "below one cell: unchanged");
     }
 
     #[test]

@@ -74,10 +74,10 @@ pub struct SensorParams {
     /// Weight of the random-measurement component. Textbook `z_rand`. Default 500.
     pub z_rand: f64,
     /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm
-    /// (Table 1). `data/params.wean.json` uses 20 cm with `range_bias_cm` 17: measured on
-    /// the five Wean logs with the multi-hypothesis filter (`pf-replay` survey, 5 seeds
-    /// each), 100 cm leaves the estimate 0.1-1 m loose and loses robotdata2 when the robot
-    /// spins at the end of the corridor; 20 cm with the bias tracks within a few cm.
+    /// (Table 1). `data/params.wean.json` uses 20 cm (with `map.erode_cm` 10 and
+    /// `range_bias_cm` 6): measured on the five Wean logs with the multi-hypothesis filter
+    /// (`pf-replay` survey, 5 seeds each), 100 cm leaves the estimate 0.1-0.2 m loose and
+    /// loses robotdata2 (seeds 6.5 m apart); 20 cm tracks within a few cm.
     pub sigma_hit_cm: f64,
     /// Rate of the short-reading exponential, **per metre**. Textbook
     /// `lambda_short`. Default 15 per m (= 0.15 per cm: mean 6.7 cm).
@@ -105,12 +105,15 @@ pub struct SensorParams {
     /// Subtracted from every reading below `max_range_cm` before the beam
     /// model compares it with the map (clamped at 0), cm. The Wean map draws
     /// walls into the corridors: corridors are about 218 cm wide in the map
-    /// and about 250 cm in the scans; at well-localised poses the readings
-    /// exceed the map's ranges by 15-25 cm (mode +20 cm on robotdata1). With a
-    /// sharp `sigma_hit_cm` that offset alone costs the true pose more than a
-    /// look-alike place. 0 leaves the readings alone (maps that match the
-    /// world, e.g. the simulator's). Default 0 (Table 1 has no such term);
-    /// `data/params.wean.json` uses 17 cm.
+    /// and about 250 cm in the scans, 16 cm per side; at well-localised poses
+    /// the readings exceed the map's ranges by 15-25 cm (mode +20 cm on
+    /// robotdata1). With a sharp `sigma_hit_cm` that offset alone costs the
+    /// true pose more than a look-alike place. 0 leaves the readings alone
+    /// (maps that match the world, e.g. the simulator's). Default 0 (Table 1
+    /// has no such term); `data/params.wean.json` thins the map by one cell
+    /// (`map.erode_cm` 10) and takes the remaining 6 cm here. Measured with
+    /// the erosion (survey, seeds 0-9): 0, 6, 10 and 17 cm all keep every log's
+    /// seeds within 5 cm, 25 cm loses robotdata2.
     pub range_bias_cm: f64,
 }
 
@@ -244,6 +247,12 @@ pub struct MapParams {
     /// table_margin_cm` (rounded up to whole cells), so a particle up to this
     /// far outside free space still has a laser cell in the table. Default 20 cm.
     pub table_margin_cm: f64,
+    /// Thin the map's known obstacles by this much before anything uses the
+    /// map (ray casts, the range table, the free-space prior, the diagnostics),
+    /// cm; see [`crate::OccupancyGrid::eroded`]. Default 0 (the map as given);
+    /// `data/params.wean.json` sets 10 (one cell), because the Wean walls stand
+    /// about 16 cm inside the corridors the laser sees.
+    pub erode_cm: f64,
 }
 
 impl Default for MapParams {
@@ -253,6 +262,7 @@ impl Default for MapParams {
             obstacle_threshold: 0.5,
             heading_bins: 360,
             table_margin_cm: 20.0,
+            erode_cm: 0.0,
         }
     }
 }
@@ -351,6 +361,13 @@ impl Params {
             ));
         }
         non_negative("map.table_margin_cm", mp.table_margin_cm)?;
+        non_negative("map.erode_cm", mp.erode_cm)?;
+        if mp.erode_cm > 100.0 {
+            return Err(ParamError::new(
+                "map.erode_cm",
+                format!("{}: must be at most 100 cm", mp.erode_cm),
+            ));
+        }
         self.hypotheses.validate()?;
         Ok(())
     }
@@ -435,6 +452,7 @@ mod tests {
         assert_eq!(p.filter.roughen_xy_cm, 1.0);
         assert_eq!(p.sensor.max_range_cm, 8183.0);
         assert_eq!(p.sensor.laser_offset_cm, 25.0);
+        assert_eq!(p.map.erode_cm, 0.0, "the map as given");
     }
 
     #[test]
@@ -484,6 +502,9 @@ mod tests {
             "filter.resample_ess_fraction"
         );
         assert_eq!(key_of(|p| p.map.heading_bins = 0), "map.heading_bins");
+        assert_eq!(key_of(|p| p.map.erode_cm = -1.0), "map.erode_cm");
+        assert_eq!(key_of(|p| p.map.erode_cm = 150.0), "map.erode_cm");
+        assert_eq!(key_of(|p| p.map.erode_cm = f64::NAN), "map.erode_cm");
         assert_eq!(
             key_of(|p| p.filter.roughen_xy_cm = -1.0),
             "filter.roughen_xy_cm"

@@ -49,6 +49,8 @@ pub struct RangeTableConfig {
     pub free_threshold: f64,
     /// Dilation of the free cells, cm (`sensor.laser_offset_cm.abs() + map.table_margin_cm`).
     pub margin_cm: f64,
+    /// Obstacle thinning applied to the map before casting (`map.erode_cm`).
+    pub erode_cm: f64,
 }
 
 impl RangeTableConfig {
@@ -60,6 +62,7 @@ impl RangeTableConfig {
             obstacle_threshold: params.map.obstacle_threshold,
             free_threshold: params.map.free_threshold,
             margin_cm: params.sensor.laser_offset_cm.abs() + params.map.table_margin_cm,
+            erode_cm: params.map.erode_cm,
         }
     }
 }
@@ -86,8 +89,18 @@ const ALGORITHM_VERSION: u32 = 1;
 impl RangeTable {
     /// Casts every ray (in parallel over cells with rayon). Invalid config
     /// values (0 bins, NaN) yield a table that is still safe to query; the
-    /// filter validates its parameters before it gets here.
+    /// filter validates its parameters before it gets here. With
+    /// `cfg.erode_cm` set the rays are cast on [`OccupancyGrid::eroded`]; the
+    /// key stays that of `grid` and `cfg`.
     pub fn build(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> Self {
+        let key = Self::cache_key(grid, cfg);
+        let eroded;
+        let grid = if cfg.erode_cm > 0.0 {
+            eroded = grid.eroded(cfg.erode_cm, cfg.obstacle_threshold, cfg.free_threshold);
+            &eroded
+        } else {
+            grid
+        };
         let (w, h) = (grid.width(), grid.height());
         let bins = cfg.heading_bins.max(1);
         let max_range = if cfg.max_range_cm.is_finite() {
@@ -122,13 +135,13 @@ impl RangeTable {
             resolution_cm: grid.resolution_cm(),
             heading_bins: bins,
             max_range_cm: max_range,
-            key: Self::cache_key(grid, cfg),
+            key,
             cell_row,
             ranges,
         }
     }
 
-    /// SHA-256 over the algorithm version, the map's
+    /// SHA-256 over the algorithm version, the (uneroded) map's
     /// [`OccupancyGrid::content_hash`] and every config field.
     pub fn cache_key(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> [u8; 32] {
         let mut h = Sha256::new();
@@ -141,6 +154,7 @@ impl RangeTable {
             cfg.obstacle_threshold,
             cfg.free_threshold,
             cfg.margin_cm,
+            cfg.erode_cm,
         ] {
             h.update(v.to_bits().to_le_bytes());
         }
@@ -353,5 +367,30 @@ mod tests {
         let g2 = OccupancyGrid::new(40, 30, 10.0, occ).unwrap();
         assert_ne!(k, RangeTable::cache_key(&g2, &cfg()));
         assert_eq!(RangeTable::build(&g, &cfg()).key(), k);
+        c = cfg();
+        c.erode_cm = 10.0;
+        assert_ne!(k, RangeTable::cache_key(&g, &c));
+    }
+
+    #[test]
+    fn erosion_casts_on_the_thinned_map_and_keys_the_original() {
+        let g = room();
+        let mut c = cfg();
+        c.erode_cm = 10.0;
+        let t = RangeTable::build(&g, &c);
+        let thin = g.eroded(10.0, c.obstacle_threshold, c.free_threshold);
+        let mut plain = cfg();
+        plain.erode_cm = 0.0;
+        let u = RangeTable::build(&thin, &plain);
+        assert_eq!(t.ranges, u.ranges);
+        assert_eq!(t.key(), RangeTable::cache_key(&g, &c));
+        // The one-cell pillar at (20, 15) is gone; the ring wall is a cell thinner.
+        let looking_at_pillar = t.expected_range_cm(155.0, 155.0, 0.0);
+        assert!(looking_at_pillar > 200.0, "{looking_at_pillar}");
+        // The ring is one cell thick: the ray now stops at the grid's edge.
+        let west = std::f64::consts::PI;
+        let wall = RangeTable::build(&g, &cfg()).expected_range_cm(105.0, 55.0, west);
+        assert_eq!(wall, 95.0);
+        assert_eq!(t.expected_range_cm(105.0, 55.0, west), wall + 10.0);
     }
 }

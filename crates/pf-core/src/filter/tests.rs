@@ -407,3 +407,31 @@ fn roughening_spreads_copies_by_the_given_deviation() {
     );
     assert!((st - 0.01).abs() < 0.0005, "{st}");
 }
+
+#[test]
+fn both_filters_model_the_eroded_map() {
+    let (grid, _) = world();
+    let mut p = Params::default();
+    p.filter.particles = 500;
+    p.filter.initial_particles = 0;
+    p.hypotheses.init_candidates = 5_000;
+    p.map.erode_cm = 10.0;
+    let table = Arc::new(RangeTable::build(&grid, &RangeTableConfig::from_params(&p)));
+    let thin = grid.eroded(10.0, p.map.obstacle_threshold, p.map.free_threshold);
+    // The pillar at x 150..156 loses a cell on each side: from (1400, 330)
+    // looking east the wall is 10 cm further away.
+    let pose = Pose2::new(1400.0 - p.sensor.laser_offset_cm, 330.0, 0.0);
+    let pf = ParticleFilter::new(&p, grid.clone(), table.clone(), 1).unwrap();
+    assert_eq!(**pf.grid(), thin);
+    let east = pf.expected_scan(pose)[90];
+    assert!((east - 110.0).abs() < 1.0, "{east}");
+    let hf = crate::HypothesisFilter::new(&p, grid.clone(), table, 1).unwrap();
+    assert_eq!(hf.expected_scan(pose), pf.expected_scan(pose));
+    // A table built without the erosion is refused.
+    let stale = Arc::new(RangeTable::build(
+        &grid,
+        &RangeTableConfig::from_params(&Params::default()),
+    ));
+    let e = ParticleFilter::new(&p, grid, stale, 1).unwrap_err();
+    assert_eq!(e.key, "range_table");
+}
