@@ -1,9 +1,12 @@
 //! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes with the
-//! Wean preset (`data/params.wean.json`: the multi-hypothesis filter and the tuned sensor
-//! values; the defaults are the report's Table 1), that three seeds agree on robotdata3, that
-//! the `/odom` path and `--map` give the same answer as the raw records and `/map`, output
-//! options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
+//! Wean preset (`data/params.wean.json`: the multi-hypothesis filter, the thinned map and the
+//! tuned sensor values; the defaults are the report's Table 1), that three seeds agree on
+//! robotdata2, 3 and 5, that the `/odom` path and `--map` give the same answer as the raw
+//! records and `/map`, output options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
 //! error and seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
+
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
 
 #[path = "support/replay_support.rs"]
 mod support;
@@ -58,17 +61,19 @@ fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     pf_tests::assert_mcap_check(&output, &run_topics());
 }
 
-/// Where robotdata3 ends (m) with the Wean preset: the place seeds 0-9 agree on (within 2 cm).
-/// Before the initialisation scored candidates with the map prior, some seeds tracked a copy of
-/// the trajectory 18 m south in the same corridor. A regression bound, not ground truth.
+/// Where robotdata2, 3 and 5 end (m) with the Wean preset: the places seeds 0-9 agree on
+/// (robotdata2 within 0.2 m: the robot spins in place at the end). Regression bounds, not
+/// ground truth (there is none for these logs).
+const ROBOTDATA2_FINAL_M: (f64, f64) = (42.55, 40.2);
 const ROBOTDATA3_FINAL_M: (f64, f64) = (39.76, 40.33);
+const ROBOTDATA5_FINAL_M: (f64, f64) = (43.04, 39.96);
 
-/// The hardest real log for the seeds: a long north-south corridor with look-alike places.
-/// Seed 2 is the one that used to lose the true place at initialisation.
-#[test]
-fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
-    let out = pf_tests::output_dir("replay-wean-robotdata3");
-    let Some(input) = convert_wean_log("robotdata3.log", &out.path) else {
+/// Seeds 0-2 of the Wean preset on `log`: every estimate of the second half in free space,
+/// the worst pair of seeds at most 0.25 m apart on average over the second half, and every
+/// run ending within 0.5 m of `final_m`.
+fn assert_seeds_agree(log: &str, final_m: (f64, f64)) {
+    let out = pf_tests::output_dir(&format!("replay-wean-{}", log.trim_end_matches(".log")));
+    let Some(input) = convert_wean_log(log, &out.path) else {
         return;
     };
     let map = read_map(&input);
@@ -76,7 +81,7 @@ fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
     let tracks: Vec<Track> = ["0", "1", "2"]
         .iter()
         .map(|seed| {
-            let output = out.join(&format!("robotdata3.seed{seed}.mcap"));
+            let output = out.join(&format!("{log}.seed{seed}.mcap"));
             let args = [
                 "--params",
                 preset.as_str(),
@@ -91,22 +96,48 @@ fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
             read_track(&output)
         })
         .collect();
-    let v = verdict("robotdata3.log", &map, &tracks);
+    let v = verdict(log, &map, &tracks);
     println!("{v:?}");
-    assert_eq!(v.free_fraction_min, 1.0, "estimates outside free space");
+    assert_eq!(
+        v.free_fraction_min, 1.0,
+        "{log}: estimates outside free space"
+    );
     assert!(
         v.seed_distance_max_m <= 0.25,
-        "seeds 0-2: worst pair {:.3} m apart over the second half",
+        "{log}, seeds 0-2: worst pair {:.3} m apart over the second half",
         v.seed_distance_max_m
     );
     for track in &tracks {
         let (x, y) = *track.xy_m.last().unwrap();
-        let d = (x - ROBOTDATA3_FINAL_M.0).hypot(y - ROBOTDATA3_FINAL_M.1);
+        let d = (x - final_m.0).hypot(y - final_m.1);
         assert!(
             d < 0.5,
-            "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
+            "{log}: final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
         );
     }
+}
+
+/// The log that separated the seeds by up to 1.06 m before `map.erode_cm`: at 87-107 s the
+/// robot drives past (the map says through the edge of) a small mapped object the laser does
+/// not see, and the free-space prior held the cloud back behind it.
+#[test]
+fn the_wean_preset_localizes_robotdata2_with_seeds_that_agree() {
+    assert_seeds_agree("robotdata2.log", ROBOTDATA2_FINAL_M);
+}
+
+/// A long north-south corridor with look-alike places. Seed 2 is the one that used to lose
+/// the true place at initialisation (before the initialisation scored candidates with the
+/// map prior, it tracked a copy of the trajectory 18 m south).
+#[test]
+fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
+    assert_seeds_agree("robotdata3.log", ROBOTDATA3_FINAL_M);
+}
+
+/// Loops in the north half of the corridor; the seeds were up to 0.21 m apart before
+/// `map.erode_cm`.
+#[test]
+fn the_wean_preset_localizes_robotdata5_with_seeds_that_agree() {
+    assert_seeds_agree("robotdata5.log", ROBOTDATA5_FINAL_M);
 }
 
 /// The `/odom` + `/scan` path (metres, as from a recorder other than the converter) gives the
