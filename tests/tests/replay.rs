@@ -366,5 +366,12 @@ fn survey() {
                 .collect::<Vec<_>>()
                 .join(" ")
         );
+        // Seeds that agree can share a wrong answer: where the runs end is the other check.
+        let ends: Vec<String> = tracks
+            .iter()
+            .filter_map(|t| t.xy_m.last())
+            .map(|(x, y)| format!("({x:.2}, {y:.2})"))
+            .collect();
+        println!("{log}: final estimates (m) {}", ends.join(" "));
     }
 }
