@@ -6,7 +6,7 @@
 //!
 //! | step | module | textbook |
 //! |---|---|---|
-//! | map, free space, obstacles | [`map`] | occupancy grid |
+//! | map, free space, obstacles, thinning (`map.erode_cm`) | [`map`] | occupancy grid |
 //! | ray casting | [`raycast`] | Amanatides & Woo traversal |
 //! | expected ranges | [`range_table`] | precomputed ray casts, u16 cm |
 //! | motion | [`motion`] | `sample_motion_model_odometry`, Table 5.6 |
