@@ -321,12 +321,8 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-            let start = c * CHUNK;
-            for (j, o) in out.iter_mut().enumerate() {
-                let i = start + j;
-                *o = self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i]);
-            }
+        par_fill(out, |i| {
+            self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
         });
     }
 
@@ -344,15 +340,11 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-            let start = c * CHUNK;
-            for (j, o) in out.iter_mut().enumerate() {
-                let i = start + j;
-                *o = if blocked.blocks_point(x_cm[i], y_cm[i]) {
-                    self.outside_total
-                } else {
-                    self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-                };
+        par_fill(out, |i| {
+            if blocked.blocks_point(x_cm[i], y_cm[i]) {
+                self.outside_total
+            } else {
+                self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
             }
         });
     }
@@ -368,6 +360,18 @@ impl ScanLikelihood {
             self.subsample,
         )
     }
+}
+
+/// `out[i] = score(i)` for every particle, in parallel over fixed chunks of
+/// [`CHUNK`] particles (each value depends only on its index, so the result
+/// does not depend on the thread count).
+fn par_fill(out: &mut [f64], score: impl Fn(usize) -> f64 + Sync) {
+    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        let start = c * CHUNK;
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = score(start + j);
+        }
+    });
 }
 
 #[cfg(test)]
