@@ -67,6 +67,19 @@ fn steady_state_steps_do_not_allocate() {
     multi_hypothesis_filter();
 }
 
+/// One marked worker thread, created before counting starts: the filters run
+/// in it and only its allocations count. (With two, rayon's own work stealing
+/// allocates now and then: crossbeam's deque/epoch bookkeeping, measured at 0-2
+/// allocations per 10 parallel loops of a bare `par_chunks_mut`; that is not
+/// the filter's code.)
+fn counted_pool() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .start_handler(|_| COUNTED.with(|c| c.set(true)))
+        .build()
+        .unwrap()
+}
+
 fn plain_filter() {
     let (w, h) = (80, 50);
     let occ = (0..w * h)
@@ -85,16 +98,7 @@ fn plain_filter() {
             &grid,
             &RangeTableConfig::from_params(&params),
         ));
-        // One marked worker thread, created before counting starts. (With two,
-        // rayon's own work stealing allocates now and then: crossbeam's
-        // deque/epoch bookkeeping, measured at 0-2 allocations per 10 parallel
-        // loops of a bare `par_chunks_mut`; that is not the filter's code.)
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .start_handler(|_| COUNTED.with(|c| c.set(true)))
-            .build()
-            .unwrap();
-        pool.install(|| {
+        counted_pool().install(|| {
             let mut pf = ParticleFilter::new(&params, grid.clone(), table, 3).unwrap();
             let scan = pf.expected_scan(Pose2::new(500.0, 250.0, 0.5));
             let mut odom = Pose2::new(0.0, 0.0, 0.0);
@@ -147,14 +151,7 @@ fn multi_hypothesis_filter() {
         &grid,
         &RangeTableConfig::from_params(&params),
     ));
-    // One marked worker thread, created before counting starts (see
-    // plain_filter on rayon's own bookkeeping with more threads).
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .start_handler(|_| COUNTED.with(|c| c.set(true)))
-        .build()
-        .unwrap();
-    pool.install(|| {
+    counted_pool().install(|| {
         let mut f = HypothesisFilter::new(&params, grid, table, 5).unwrap();
         // The scans along the path, made before counting (`expected_scan`
         // returns a new vector).
