@@ -42,12 +42,7 @@ fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     assert_eq!(code, ExitCode::SUCCESS);
     let track = read_track(&output);
     let map = read_map(&input);
-    let (x, y) = *track.xy_m.last().unwrap();
-    let d = (x - ROBOTDATA1_FINAL_M.0).hypot(y - ROBOTDATA1_FINAL_M.1);
-    assert!(
-        d < 0.5,
-        "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
-    );
+    assert_ends_near(&track, ROBOTDATA1_FINAL_M, "robotdata1");
     // Converged after 20 s, in free space from then on, and the scans agree with the map.
     let from = track.index_after(20.0);
     assert_eq!(free_fraction(&track, &map, from, 0.8), 1.0);
@@ -108,13 +103,18 @@ fn assert_seeds_agree(log: &str, final_m: (f64, f64)) {
         v.seed_distance_max_m
     );
     for track in &tracks {
-        let (x, y) = *track.xy_m.last().unwrap();
-        let d = (x - final_m.0).hypot(y - final_m.1);
-        assert!(
-            d < 0.5,
-            "{log}: final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
-        );
+        assert_ends_near(track, final_m, log);
     }
+}
+
+/// The run's last estimate is within 0.5 m of the log's reference place (m).
+fn assert_ends_near(track: &Track, reference_m: (f64, f64), log: &str) {
+    let (x, y) = *track.xy_m.last().unwrap();
+    let d = (x - reference_m.0).hypot(y - reference_m.1);
+    assert!(
+        d < 0.5,
+        "{log}: final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
+    );
 }
 
 /// The log that separated the seeds by up to 1.06 m before `map.erode_cm`: at 87-107 s the
@@ -160,12 +160,7 @@ fn odom_and_scan_topics_localize_like_the_raw_records() {
         .1;
     assert_eq!(params["odometry_source"], "topics");
     let track = read_track(&output);
-    let (x, y) = *track.xy_m.last().unwrap();
-    let d = (x - ROBOTDATA1_FINAL_M.0).hypot(y - ROBOTDATA1_FINAL_M.1);
-    assert!(
-        d < 0.5,
-        "final estimate ({x:.2}, {y:.2}) m is {d:.2} m from the reference"
-    );
+    assert_ends_near(&track, ROBOTDATA1_FINAL_M, "robotdata1");
 }
 
 /// `--map wean.dat` reads the same map as the recording's `/map`: identical estimates.
