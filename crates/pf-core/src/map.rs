@@ -217,8 +217,10 @@ impl OccupancyGrid {
             }
         }
         Self {
+            width: self.width,
+            height: self.height,
+            resolution_cm: self.resolution_cm,
             occupancy,
-            ..self.clone()
         }
     }
 
