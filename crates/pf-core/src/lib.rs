@@ -127,6 +127,7 @@ pub mod range_table;
 pub mod raycast;
 pub mod resample;
 pub mod rng;
+pub mod scan;
 pub mod sensor;
 
 pub use error::{Error, ParamError, Result};
@@ -139,3 +140,4 @@ pub use particles::ParticlesView;
 pub use pose::{Pose2, angle_diff, normalize_angle};
 pub use range_table::{RangeTable, RangeTableConfig};
 pub use raycast::cast_ray;
+pub use scan::ScanGeometry;
