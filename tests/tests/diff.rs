@@ -76,7 +76,7 @@ fn write_poses(
 fn diff(args: &[&str]) -> (Result<ExitCode, String>, String) {
     let argv = ["pf-replay", "diff"].iter().chain(args);
     let mut out = Vec::new();
-    let code = pf_replay::diff::run_from_args_to(argv, &mut out).map_err(|e| format!("{e:#}"));
+    let code = pf_replay::cli::diff_from_args_to(argv, &mut out).map_err(|e| format!("{e:#}"));
     (code, String::from_utf8(out).unwrap())
 }
 

@@ -7,11 +7,11 @@
 
 use std::path::{Path, PathBuf};
 
+use pf_eval::accuracy::{self, Accuracy, StampedPose};
 use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::{FrameTransforms, Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MessageReader, topics};
-use pf_replay::demo::accuracy::{self, Accuracy, StampedPose};
-use pf_replay::simulate::stats;
+use pf_sim::stats;
 use robotlog::{LogReader, ReadOptions, Record};
 
 /// The channels a simulation must hold (`--require-topic` of mcap-check).
@@ -149,8 +149,8 @@ fn ground_truth_at_every_reading_and_the_text_converts_to_the_same_channels() {
     assert_eq!(truth.len(), truth_csv.len());
     for (a, b) in truth.iter().zip(&truth_csv) {
         assert_eq!(a.time_ns, b.time_ns);
-        assert!((a.x_m - b.x_m).abs() < 1e-7 && (a.y_m - b.y_m).abs() < 1e-7);
-        assert!(pf_core::angle_diff(a.yaw_rad, b.yaw_rad).abs() < 1e-5);
+        assert!((a.x_m() - b.x_m()).abs() < 1e-7 && (a.y_m() - b.y_m()).abs() < 1e-7);
+        assert!(pf_core::angle_diff(a.yaw_rad(), b.yaw_rad()).abs() < 1e-5);
     }
     let first: PoseInFrame = MessageReader::open(&sim)
         .unwrap()
@@ -215,10 +215,10 @@ fn scans_agree_with_the_map_at_the_true_pose_and_the_path_keeps_clear_of_walls()
     let dir = pf_tests::output_dir("simulate-geometry");
     let sim = dir.join("sim.mcap");
     simulate(&demo_map(), &sim, &["--duration", "60", "--seed", "3"]);
-    let (_, grid) = pf_replay::simulate::load_map(&demo_map()).unwrap();
-    let sim_params = pf_replay::simulate::SimParams::default();
-    let laser = pf_replay::simulate::laser::LaserSim::new(&grid, &sim_params.laser);
-    let world = pf_replay::simulate::route::World::new(&grid, 0.2, &sim_params.drive).unwrap();
+    let (_, grid) = pf_sim::load_map(&demo_map()).unwrap();
+    let sim_params = pf_sim::SimParams::default();
+    let laser = pf_sim::laser::LaserSim::new(&grid, &sim_params.laser);
+    let world = pf_sim::route::World::new(&grid, 0.2, &sim_params.drive).unwrap();
     let truth = accuracy::read_ground_truth(&sim).unwrap();
     let at = |t: u64| truth.iter().find(|p| p.time_ns == t).copied().unwrap();
     let (mut close, mut beams) = (0usize, 0usize);
@@ -229,7 +229,7 @@ fn scans_agree_with_the_map_at_the_true_pose_and_the_path_keeps_clear_of_walls()
         }
         let scan: LaserScan = m.decode().unwrap();
         let t = at(m.log_time_ns);
-        let pose = pf_core::Pose2::new(t.x_m * 100.0, t.y_m * 100.0, t.yaw_rad);
+        let pose = pf_core::Pose2::new(t.x_m() * 100.0, t.y_m() * 100.0, t.yaw_rad());
         let expected = laser.expected_ranges(pose);
         for (z_m, e_cm) in scan.ranges.iter().zip(expected) {
             assert!(
@@ -248,7 +248,7 @@ fn scans_agree_with_the_map_at_the_true_pose_and_the_path_keeps_clear_of_walls()
     );
     // The robot keeps the minimum clearance (checked between the samples too by the planner).
     for p in &truth {
-        let c = world.clearance.at_point(p.x_m * 100.0, p.y_m * 100.0);
+        let c = world.clearance.at_point(p.x_m() * 100.0, p.y_m() * 100.0);
         assert!(
             c >= sim_params.drive.min_clearance_cm - 10.0,
             "{p:?} is {c} cm from a wall"
@@ -285,7 +285,7 @@ fn odometry_drifts_in_its_own_frame_and_kidnap_moves_only_the_truth() {
     let step = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0).hypot(b.1 - a.1);
     let truth_jumps: Vec<f64> = truth
         .windows(2)
-        .map(|w| step((w[0].x_m, w[0].y_m), (w[1].x_m, w[1].y_m)))
+        .map(|w| step((w[0].x_m(), w[0].y_m()), (w[1].x_m(), w[1].y_m())))
         .filter(|&d| d > 1.0)
         .collect();
     assert_eq!(truth_jumps.len(), 1, "one kidnap: {truth_jumps:?}");
@@ -297,8 +297,8 @@ fn odometry_drifts_in_its_own_frame_and_kidnap_moves_only_the_truth() {
     assert!(odom_max_step < 10.0, "odometry jumped {odom_max_step} cm");
     // The odometry frame is rotated and offset from the map...
     let (t0, o0) = (truth[0], odom[0]);
-    let rotation = pf_core::angle_diff(o0.2, t0.yaw_rad);
-    assert!((o0.0 / 100.0 - t0.x_m).abs() > 0.5 || (o0.1 / 100.0 - t0.y_m).abs() > 0.5);
+    let rotation = pf_core::angle_diff(o0.2, t0.yaw_rad());
+    assert!((o0.0 / 100.0 - t0.x_m()).abs() > 0.5 || (o0.1 / 100.0 - t0.y_m()).abs() > 0.5);
     // ...and, mapped onto the truth at the start, drifts: before the kidnap the odometry's
     // idea of the path differs from the truth by more than a centimetre but a few percent of
     // the distance at most.
@@ -306,19 +306,19 @@ fn odometry_drifts_in_its_own_frame_and_kidnap_moves_only_the_truth() {
         .take_while(|&i| {
             i == 0
                 || step(
-                    (truth[i - 1].x_m, truth[i - 1].y_m),
-                    (truth[i].x_m, truth[i].y_m),
+                    (truth[i - 1].x_m(), truth[i - 1].y_m()),
+                    (truth[i].x_m(), truth[i].y_m()),
                 ) <= 1.0
         })
         .collect();
     let last = *before.last().unwrap();
     let (s, c) = (-rotation).sin_cos();
     let (dx, dy) = ((odom[last].0 - o0.0) / 100.0, (odom[last].1 - o0.1) / 100.0);
-    let (mx, my) = (t0.x_m + c * dx - s * dy, t0.y_m + s * dx + c * dy);
-    let drift = (mx - truth[last].x_m).hypot(my - truth[last].y_m);
+    let (mx, my) = (t0.x_m() + c * dx - s * dy, t0.y_m() + s * dx + c * dy);
+    let drift = (mx - truth[last].x_m()).hypot(my - truth[last].y_m());
     let distance: f64 = truth[..=last]
         .windows(2)
-        .map(|w| step((w[0].x_m, w[0].y_m), (w[1].x_m, w[1].y_m)))
+        .map(|w| step((w[0].x_m(), w[0].y_m()), (w[1].x_m(), w[1].y_m())))
         .sum();
     assert!(
         drift > 0.01 && drift < 0.05 * distance + 0.05,
@@ -335,14 +335,14 @@ fn the_symmetric_scenario_starts_along_a_long_corridor() {
         &sim,
         &["--scenario", "symmetric", "--duration", "10"],
     );
-    let (_, grid) = pf_replay::simulate::load_map(&demo_map()).unwrap();
+    let (_, grid) = pf_sim::load_map(&demo_map()).unwrap();
     let t = accuracy::read_ground_truth(&sim).unwrap()[0];
     let ray = |a: f64| {
         pf_core::cast_ray(
             &grid,
-            t.x_m * 100.0,
-            t.y_m * 100.0,
-            t.yaw_rad + a,
+            t.x_m() * 100.0,
+            t.y_m() * 100.0,
+            t.yaw_rad() + a,
             8183.0,
             0.5,
         )
@@ -485,11 +485,10 @@ fn localizes_on_nominal_runs_of_the_wean_map() {
 /// around the true start pose, with the default parameters: the tracking half of the bound.
 fn tracking_accuracy(map: &Path, seed: u64) -> Accuracy {
     use pf_core::{Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
-    use pf_replay::simulate::{Scenario, SimParams};
-    let (_, grid) = pf_replay::simulate::load_map(map).unwrap();
+    use pf_sim::{Scenario, SimParams};
+    let (_, grid) = pf_sim::load_map(map).unwrap();
     let sim =
-        pf_replay::simulate::simulate(&grid, &SimParams::default(), Scenario::Nominal, 60.0, seed)
-            .unwrap();
+        pf_sim::simulate(&grid, &SimParams::default(), Scenario::Nominal, 60.0, seed).unwrap();
     let params = Params::default();
     let grid = std::sync::Arc::new(grid);
     let table = std::sync::Arc::new(RangeTable::build(
@@ -508,12 +507,8 @@ fn tracking_accuracy(map: &Path, seed: u64) -> Accuracy {
     );
     let (mut truth, mut estimates) = (Vec::new(), Vec::new());
     let mut previous: Option<Pose2> = None;
-    let stamped = |t: u64, p: Pose2| StampedPose {
-        time_ns: t,
-        x_m: p.x_cm / 100.0,
-        y_m: p.y_cm / 100.0,
-        yaw_rad: p.theta_rad,
-    };
+    let stamped =
+        |t: u64, p: Pose2| StampedPose::planar(t, p.x_cm / 100.0, p.y_cm / 100.0, p.theta_rad);
     for r in &sim.records {
         let time_ns = r.time_us * 1000;
         truth.push(stamped(time_ns, r.truth));
@@ -627,7 +622,7 @@ fn scenario_report() {
 fn kidnap_time(truth: &[StampedPose]) -> u64 {
     truth
         .windows(2)
-        .find(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m) > 1.0)
+        .find(|w| (w[1].x_m() - w[0].x_m()).hypot(w[1].y_m() - w[0].y_m()) > 1.0)
         .map_or(u64::MAX, |w| w[1].time_ns)
 }
 

@@ -41,6 +41,22 @@ where
     dispatch(cli)
 }
 
+/// Parses a whole `pf-replay diff ...` command line and runs it like
+/// [`crate::diff::execute_to`] (the report to `report_out`), for tests that speak argv.
+pub fn diff_from_args_to<I, T>(
+    args: I,
+    report_out: &mut dyn std::io::Write,
+) -> anyhow::Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    match Cli::try_parse_from(args)?.command {
+        Command::Diff(args) => crate::diff::execute_to(args, report_out),
+        _ => anyhow::bail!("not a diff command line"),
+    }
+}
+
 /// Runs a parsed command.
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {

@@ -4,23 +4,25 @@
 //! 2. write the ground truth (`demo.gt.csv`) as a `/ground_truth` MCAP;
 //! 3. replay the recording through the filter with default parameters (`pf-replay run`);
 //! 4. compare the estimate with the ground truth (`pf-replay diff`, evo-style APE/RPE) and
-//!    report convergence time and post-convergence RMSE ([`accuracy`]);
+//!    report convergence time and post-convergence RMSE ([`pf_eval::accuracy`]);
 //! 5. print accuracy, speed and where the outputs are (default `out/demo/`).
 //!
-//! The data is made by code in this repository ([`data`], `--regenerate`).
+//! The data is made by code in this repository ([`data`], `--regenerate`). Each step calls
+//! the library function its subcommand calls, with typed arguments.
 
-pub mod accuracy;
 pub mod data;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use clap::Parser;
-use pf_msgs::foxglove::PoseInFrame;
+use pf_eval::accuracy;
+use pf_msgs::foxglove::{PoseInFrame, Timestamp};
 use pf_msgs::{McapWriter, WriterOptions, frames, topics};
 
-use crate::cli::{Cli, Command};
+use crate::diff::DiffArgs;
+use crate::params_file::ParamSources;
+use crate::run::RunArgs;
 
 /// Arguments of `pf-replay demo`.
 #[derive(Debug, Clone, clap::Args)]
@@ -49,23 +51,19 @@ pub struct DemoArgs {
 /// What the demo measured.
 #[derive(Debug, Clone)]
 pub struct DemoReport {
+    /// Convergence and RMSE against the ground truth.
     pub accuracy: accuracy::Accuracy,
+    /// What the replay did.
     pub replay: crate::run::RunSummary,
+    /// The filter's output MCAP.
     pub run_output: PathBuf,
-}
-
-fn parse_run(args: &[String]) -> anyhow::Result<crate::run::RunArgs> {
-    match Cli::try_parse_from(args)?.command {
-        Command::Run(run) => Ok(run),
-        _ => anyhow::bail!("internal: not a run command"),
-    }
 }
 
 /// Writes the true poses of a ground-truth CSV as `/ground_truth` (and the map as `/map`, so
 /// the file shows on its own in a viewer).
 fn write_ground_truth_mcap(csv: &Path, map: &Path, out: &Path) -> anyhow::Result<()> {
     let truth = accuracy::read_ground_truth_csv(csv)?;
-    let (loaded, _) = crate::simulate::load_map(map)?;
+    let (loaded, _) = pf_sim::load_map(map)?;
     let options = WriterOptions {
         library: format!("pf-replay {} demo", env!("CARGO_PKG_VERSION")),
         inputs: vec![csv.to_owned(), map.to_owned()],
@@ -75,7 +73,11 @@ fn write_ground_truth_mcap(csv: &Path, map: &Path, out: &Path) -> anyhow::Result
     let t0 = truth.first().map_or(0, |p| p.time_ns);
     w.write(topics::MAP, t0, &loaded.grid().to_grid(t0)?)?;
     for p in &truth {
-        let msg = PoseInFrame::planar(p.time_ns, frames::MAP, p.x_m, p.y_m, p.yaw_rad);
+        let msg = PoseInFrame {
+            timestamp: Timestamp::from_ns(p.time_ns),
+            frame_id: frames::MAP.to_owned(),
+            pose: p.pose,
+        };
         w.write(topics::GROUND_TRUTH, p.time_ns, &msg)?;
     }
     w.finish()?;
@@ -123,18 +125,23 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     );
 
     let run_output = args.out.join("demo.pf.mcap");
-    let mut run_args: Vec<String> = ["pf-replay", "run"].iter().map(|s| s.to_string()).collect();
-    run_args.extend([
-        recording.display().to_string(),
-        "-o".into(),
-        run_output.display().to_string(),
-        "--seed".into(),
-        args.seed.to_string(),
-    ]);
-    if args.quiet {
-        run_args.push("--quiet".into());
-    }
-    let config = crate::run::RunConfig::from_args(parse_run(&run_args)?)?;
+    let config = crate::run::RunConfig::from_args(RunArgs {
+        input: recording.clone(),
+        output: run_output.clone(),
+        params: ParamSources::default(),
+        seed: args.seed,
+        particles: None,
+        threads: None,
+        start: None,
+        end: None,
+        snapshot_every: crate::run::DEFAULT_SNAPSHOT_EVERY,
+        snapshot_max: crate::run::DEFAULT_SNAPSHOT_MAX,
+        no_passthrough: false,
+        allow_truncated: false,
+        map: None,
+        cache_dir: None,
+        quiet: args.quiet,
+    })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;
     let particles = config.params.filter.particles;
@@ -158,16 +165,21 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         run_output.display()
     );
     let plot = args.out.join("demo.diff.png");
-    crate::cli::run_from_args([
-        "pf-replay".to_owned(),
-        "diff".into(),
-        truth_mcap.display().to_string(),
-        run_output.display().to_string(),
-        "--ref-topic".into(),
-        topics::GROUND_TRUTH.into(),
-        "--plot".into(),
-        plot.display().to_string(),
-    ])?;
+    crate::diff::execute(DiffArgs {
+        reference: truth_mcap.clone(),
+        runs: vec![run_output.clone()],
+        topic: topics::PF_POSE.to_owned(),
+        ref_topic: Some(topics::GROUND_TRUTH.to_owned()),
+        max_dt_secs: crate::diff::DEFAULT_MAX_DT_S,
+        align: false,
+        rpe_delta_m: crate::diff::DEFAULT_RPE_DELTA_M,
+        tolerance_m: None,
+        json: false,
+        csv: None,
+        plot: Some(plot),
+        out: None,
+        quiet: args.quiet,
+    })?;
 
     let truth = accuracy::read_ground_truth_csv(&files.ground_truth)?;
     let estimates = accuracy::read_poses(&run_output, topics::PF_POSE)?;
@@ -186,6 +198,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     })
 }
 
+/// Runs `pf-replay demo`.
 pub fn execute(args: DemoArgs) -> anyhow::Result<ExitCode> {
     run_demo(&args)?;
     Ok(ExitCode::SUCCESS)

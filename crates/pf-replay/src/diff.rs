@@ -1,13 +1,11 @@
 //! `pf-replay diff`: compare the pose channel of one or more runs with a reference, with
 //! the numbers evo (`evo_ape`, `evo_rpe`, `evo_res`) gives on the same data.
 //!
-//! For each run, in evo's order: read both pose channels (time = MCAP log time, see
-//! [`trajectory`]); associate poses by nearest time within `--max-dt` exactly as evo's
-//! `associate_trajectories` ([`associate`]); optionally align the run rigidly onto the
-//! reference ([`align`]); take the absolute translation and heading errors ([`ape`]) and
-//! the relative error over `--rpe-delta` metres travelled ([`rpe`]); summarise each as
-//! evo does plus a 95th percentile ([`stats`]); and list what made the two files differ
-//! (`pf.params` metadata: [`provenance`]).
+//! The numbers come from [`pf_eval`] (association, alignment, APE, RPE, statistics, in
+//! evo's order; see its docs); this module reads the files, checks the options, lists what
+//! made the two files differ (`pf.params` metadata: [`provenance`]) and writes the report
+//! ([`table`] or JSON), the per-pose CSV ([`csv`]), the `/diff/error` MCAP ([`mcap_out`])
+//! and the picture ([`plot`]).
 //!
 //! Exit status: 0 when every run's APE translation RMSE is within `--tolerance-m` (or no
 //! tolerance is given), 1 when some run is beyond it, 2 on any error (no matched poses
@@ -21,21 +19,13 @@
 //! ]);
 //! ```
 
-pub mod align;
-pub mod ape;
-pub mod associate;
-pub mod compare;
 pub mod csv;
 pub mod mcap_out;
 pub mod output;
-pub mod planar;
 pub mod plot;
 pub mod provenance;
 pub mod report;
-pub mod rpe;
-pub mod stats;
 pub mod table;
-pub mod trajectory;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -43,11 +33,18 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 
-use self::compare::{Comparison, Settings, compare};
+use pf_eval::compare::{Comparison, Settings, compare};
+use pf_eval::planar::PlanarPose;
+use pf_eval::trajectory::{self, Trajectory};
+use pf_eval::{align, ape};
+
 use self::output::Output;
-use self::planar::PlanarPose;
 use self::report::{Report, RunReport};
-use self::trajectory::Trajectory;
+
+/// Default of `--max-dt`, s (evo's `--t_max_diff` default).
+pub const DEFAULT_MAX_DT_S: f64 = 0.01;
+/// Default of `--rpe-delta`, m.
+pub const DEFAULT_RPE_DELTA_M: f64 = 1.0;
 
 /// Arguments of `pf-replay diff`.
 #[derive(Debug, clap::Args)]
@@ -65,14 +62,14 @@ pub struct DiffArgs {
     #[arg(long, value_name = "TOPIC")]
     pub ref_topic: Option<String>,
     /// Largest time difference of a matched pair, seconds (evo's --t_max_diff).
-    #[arg(long = "max-dt", value_name = "SECS", default_value_t = 0.01)]
+    #[arg(long = "max-dt", value_name = "SECS", default_value_t = DEFAULT_MAX_DT_S)]
     pub max_dt_secs: f64,
     /// Align each run onto the reference first (rigid 2-D Umeyama, no scale; evo's -a).
     #[arg(long)]
     pub align: bool,
     /// Distance travelled between the poses of a relative-error pair, metres
     /// (evo_rpe --delta D --delta_unit m).
-    #[arg(long = "rpe-delta", value_name = "METRES", default_value_t = 1.0)]
+    #[arg(long = "rpe-delta", value_name = "METRES", default_value_t = DEFAULT_RPE_DELTA_M)]
     pub rpe_delta_m: f64,
     /// Exit 1 when a run's APE translation RMSE exceeds this, metres.
     #[arg(long = "tolerance-m", value_name = "X")]
@@ -177,21 +174,25 @@ fn notes(t: &Trajectory, reference_frames: &[String]) -> Vec<String> {
     notes
 }
 
+/// Runs `pf-replay diff`, the report on stdout.
 pub fn execute(args: DiffArgs) -> anyhow::Result<ExitCode> {
     execute_to(args, &mut std::io::stdout().lock())
 }
 
-/// Parses a whole `pf-replay diff ...` command line and runs it like [`execute_to`].
-pub fn run_from_args_to<I, T>(args: I, report_out: &mut dyn Write) -> anyhow::Result<ExitCode>
-where
-    I: IntoIterator<Item = T>,
-    T: Into<std::ffi::OsString> + Clone,
-{
-    let cli = <crate::cli::Cli as clap::Parser>::try_parse_from(args)?;
-    match cli.command {
-        crate::cli::Command::Diff(args) => execute_to(args, report_out),
-        _ => bail!("not a diff command line"),
-    }
+/// Reads a pose channel with [`trajectory::load_with_progress`], showing a progress bar over
+/// the file's bytes on a terminal unless `quiet`.
+pub fn load(
+    path: &Path,
+    topic: &str,
+    with_map: bool,
+    quiet: bool,
+) -> anyhow::Result<trajectory::Recording> {
+    let size = std::fs::metadata(path).map_or(0, |m| m.len());
+    let bar = crate::progress::bar(size, "bytes", quiet);
+    let recording =
+        trajectory::load_with_progress(path, topic, with_map, &mut |n| bar.set_position(n));
+    bar.finish_and_clear();
+    recording
 }
 
 /// [`execute`] with the report written to `report_out` instead of stdout (notes still go
@@ -205,7 +206,7 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
         pf_msgs::ensure_not_an_input(output, &inputs)?;
     }
 
-    let reference = trajectory::load(&args.reference, &ref_topic, args.plot.is_some(), args.quiet)?;
+    let reference = load(&args.reference, &ref_topic, args.plot.is_some(), args.quiet)?;
     let ref_provenance = provenance::read(&args.reference)?;
     let mut stderr_notes = notes(&reference.trajectory, &[]);
     stderr_notes.extend(ref_provenance.notes.iter().cloned());
@@ -214,7 +215,7 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
     let mut runs: Vec<(Trajectory, Comparison)> = Vec::new();
     let mut rows = Vec::new();
     for (path, name) in args.runs.iter().zip(&names) {
-        let run = trajectory::load(path, &args.topic, false, args.quiet)?.trajectory;
+        let run = load(path, &args.topic, false, args.quiet)?.trajectory;
         stderr_notes.extend(notes(&run, &reference.trajectory.frame_ids));
         let comparison = compare(&reference.trajectory, &run, &settings)?;
         let run_provenance = provenance::read(path)?;

@@ -11,8 +11,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use pf_eval::trajectory::{Trajectory, format_secs};
+
 use crate::diff::output::Output;
-use crate::diff::trajectory::{self, Trajectory, format_secs};
 
 /// Output format of `export`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -79,7 +80,7 @@ pub fn write(w: &mut dyn Write, t: &Trajectory, format: Format) -> std::io::Resu
 pub fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
     let inputs = vec![args.input.clone()];
     pf_msgs::ensure_not_an_input(&args.output, &inputs)?;
-    let t = trajectory::load(&args.input, &args.topic, false, args.quiet)?.trajectory;
+    let t = crate::diff::load(&args.input, &args.topic, false, args.quiet)?.trajectory;
     if t.header_mismatches > 0 {
         eprintln!(
             "note: {} of {} poses carry a message timestamp different from their log time; \
@@ -95,7 +96,15 @@ pub fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::diff::trajectory::tests::{at, trajectory};
+    use pf_eval::trajectory::StampedPose;
+
+    fn at(t_s: f64, x_m: f64, y_m: f64, yaw_rad: f64) -> StampedPose {
+        StampedPose::planar(pf_msgs::ns_from_secs(t_s), x_m, y_m, yaw_rad)
+    }
+
+    fn trajectory(poses: Vec<StampedPose>) -> Trajectory {
+        Trajectory::from_poses(std::path::Path::new("test.mcap"), "/pf/pose", poses)
+    }
 
     #[test]
     fn tum_lines_have_eight_fields_and_exact_times() {

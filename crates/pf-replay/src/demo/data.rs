@@ -1,7 +1,7 @@
 //! The shipped demo data (`data/demo/`): where it is, and how it is made again from code.
 //!
 //! `pf-replay demo --regenerate` rebuilds all three files deterministically: the floor plan
-//! from [`crate::simulate::floorplan`] with [`FLOORPLAN_SEED`], and a `nominal` run of
+//! from [`pf_sim::floorplan`] with [`FLOORPLAN_SEED`], and a `nominal` run of
 //! [`RUN_DURATION_S`] seconds on it with [`RUN_SEED`] and the default simulator parameters.
 
 use std::path::{Path, PathBuf};
@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use robotlog::MapFile;
 
-use crate::simulate::floorplan::{self, FloorPlanConfig};
-use crate::simulate::{Scenario, SimulateArgs, output};
+use pf_sim::floorplan::{self, FloorPlanConfig};
+use pf_sim::{Scenario, SimJob, SimParams, output};
 
 /// The floor plan (wean.dat format).
 pub const MAP_FILE: &str = "demo_map.dat";
@@ -86,18 +86,24 @@ pub fn regenerate(dir: &Path, scratch_mcap: &Path, quiet: bool) -> anyhow::Resul
         plan.free_probability,
     )?;
     output::write_atomically(&files.map, &map.to_text(), &[])?;
-    crate::simulate::execute(SimulateArgs {
+    let outcome = pf_sim::run(&SimJob {
         map: files.map.clone(),
         output: scratch_mcap.to_owned(),
         robotlog: Some(files.log.clone()),
         ground_truth: Some(files.ground_truth.clone()),
         seed: RUN_SEED,
-        duration: RUN_DURATION_S,
+        duration_s: RUN_DURATION_S,
         scenario: Scenario::Nominal,
-        params: None,
-        stats: false,
-        compare: Vec::new(),
-        quiet,
+        params: SimParams::default(),
+        other_inputs: Vec::new(),
     })?;
+    if !quiet {
+        println!(
+            "simulated {RUN_DURATION_S} s (nominal, seed {RUN_SEED}): {} readings -> {} ({:.1} MB)",
+            outcome.simulation.records.len(),
+            scratch_mcap.display(),
+            outcome.mcap_bytes as f64 / 1e6
+        );
+    }
     Ok(files)
 }

@@ -3,8 +3,8 @@
 
 use std::io::Write;
 
-use super::ape::PoseError;
-use super::trajectory::format_secs;
+use pf_eval::ape::PoseError;
+use pf_eval::trajectory::format_secs;
 
 pub const HEADER: &str = "run,ref_time_s,run_time_s,dt_s,ref_x_m,ref_y_m,ref_yaw_rad,\
 run_x_m,run_y_m,run_yaw_rad,translation_error_m,heading_error_deg";
@@ -47,7 +47,7 @@ fn quote(field: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::diff::planar::PlanarPose;
+    use pf_eval::planar::PlanarPose;
 
     #[test]
     fn one_line_per_pair_with_exact_times() {

@@ -11,8 +11,8 @@ use pf_msgs::custom::DiffError;
 use pf_msgs::foxglove::Timestamp;
 use pf_msgs::{McapWriter, WriterOptions, topics};
 
-use super::ape::PoseError;
 use super::report::Report;
+use pf_eval::ape::PoseError;
 
 /// The name of the metadata record describing the diff.
 pub const META_DIFF: &str = "pf.diff";

@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 
 use pf_msgs::MapGrid;
 
-use super::ape::PoseError;
 use super::output::Output;
 use crate::render::{BLUE, Canvas, GREEN, ORANGE, PURPLE, RED, Rgb};
+use pf_eval::ape::PoseError;
 
 /// The reference's colour; runs take [`RUN_COLOURS`] in turn.
 pub const REF_COLOUR: Rgb = GREEN;
@@ -219,7 +219,7 @@ pub fn write(
                 points: run
                     .errors
                     .iter()
-                    .map(|e| (super::trajectory::secs_exact(e.run_time_ns), value(e)))
+                    .map(|e| (pf_eval::trajectory::secs_exact(e.run_time_ns), value(e)))
                     .collect(),
             })
             .collect();

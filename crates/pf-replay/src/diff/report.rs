@@ -2,10 +2,11 @@
 
 use serde::Serialize;
 
-use super::compare::{Comparison, Settings};
+use pf_eval::compare::{Comparison, Settings};
+use pf_eval::stats::Stats;
+use pf_eval::trajectory::Trajectory;
+
 use super::provenance::ProvenanceDiff;
-use super::stats::Stats;
-use super::trajectory::Trajectory;
 
 /// How poses were read and matched, stated in every report.
 pub const TIME_SOURCE: &str = "MCAP log_time of each message (the message timestamp is not used)";

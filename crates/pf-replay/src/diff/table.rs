@@ -2,8 +2,9 @@
 
 use std::fmt::Write as _;
 
+use pf_eval::stats::Stats;
+
 use super::report::{Report, RunReport};
-use super::stats::Stats;
 
 /// Left-aligned first column, right-aligned numbers, two spaces between columns.
 fn grid(header: &[&str], rows: &[Vec<String>]) -> String {

@@ -60,25 +60,6 @@ pub fn simulate(
     duration_s: f64,
     seed: u64,
 ) -> anyhow::Result<Simulation> {
-    simulate_with_progress(
-        grid,
-        params,
-        scenario,
-        duration_s,
-        seed,
-        &indicatif::ProgressBar::hidden(),
-    )
-}
-
-/// [`simulate`], advancing `bar` over the readings (its length is set here).
-pub fn simulate_with_progress(
-    grid: &OccupancyGrid,
-    params: &SimParams,
-    scenario: Scenario,
-    duration_s: f64,
-    seed: u64,
-    bar: &indicatif::ProgressBar,
-) -> anyhow::Result<Simulation> {
     let world = World::new(grid, FREE_THRESHOLD, &params.drive)?;
     let traj = scenario::trajectory(
         scenario,
@@ -98,7 +79,6 @@ pub fn simulate_with_progress(
     let mut odom_rng = stream(seed, Stream::Odometry);
     let mut laser_rng = stream(seed, Stream::Laser);
 
-    bar.set_length(events.len() as u64);
     let mut records = Vec::with_capacity(events.len());
     let mut previous: Option<(f64, Pose2, Pose2)> = None;
     for event in events {

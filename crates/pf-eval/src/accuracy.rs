@@ -5,45 +5,19 @@
 use std::path::Path;
 
 use anyhow::{Context, bail};
-use pf_msgs::foxglove::PoseInFrame;
-use pf_msgs::{MessageReader, topics};
+use pf_msgs::topics;
 
-/// A planar pose at a time (SI units).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StampedPose {
-    pub time_ns: u64,
-    pub x_m: f64,
-    pub y_m: f64,
-    pub yaw_rad: f64,
-}
+pub use crate::trajectory::StampedPose;
 
 /// Position error below which the filter counts as converged, m.
 pub const CONVERGED_M: f64 = 0.5;
 
-/// Reads every `foxglove.PoseInFrame` of `topic`, in log-time order.
+/// Reads every `foxglove.PoseInFrame` of `topic`, in log-time order (with
+/// [`crate::trajectory::load`]).
 pub fn read_poses(path: &Path, topic: &str) -> anyhow::Result<Vec<StampedPose>> {
-    let mut out = Vec::new();
-    let reader =
-        MessageReader::open(path).with_context(|| format!("opening {}", path.display()))?;
-    for message in reader {
-        let message = message.with_context(|| format!("reading {}", path.display()))?;
-        if message.topic() != topic {
-            continue;
-        }
-        let pose: PoseInFrame = message
-            .decode()
-            .with_context(|| format!("{}: a {topic} message", path.display()))?;
-        out.push(StampedPose {
-            time_ns: message.log_time_ns,
-            x_m: pose.pose.position.x,
-            y_m: pose.pose.position.y,
-            yaw_rad: pose.pose.orientation.yaw(),
-        });
-    }
-    if out.is_empty() {
-        bail!("{} has no {topic} messages", path.display());
-    }
-    Ok(out)
+    Ok(crate::trajectory::load(path, topic, false)?
+        .trajectory
+        .poses)
 }
 
 /// The `/ground_truth` poses of a simulated recording.
@@ -70,12 +44,12 @@ pub fn read_ground_truth_csv(path: &Path) -> anyhow::Result<Vec<StampedPose>> {
                 i + 1
             ),
         };
-        out.push(StampedPose {
-            time_ns: pf_msgs::ns_from_secs(v[0]),
-            x_m: v[1] / 100.0,
-            y_m: v[2] / 100.0,
-            yaw_rad: v[3],
-        });
+        out.push(StampedPose::planar(
+            pf_msgs::ns_from_secs(v[0]),
+            v[1] / 100.0,
+            v[2] / 100.0,
+            v[3],
+        ));
     }
     if out.is_empty() {
         bail!("{} holds no poses", path.display());
@@ -137,13 +111,13 @@ fn truth_at(truth: &[StampedPose], time_ns: u64) -> Option<StampedPose> {
     }
     let before = truth.get(i.checked_sub(1)?)?;
     let f = (time_ns - before.time_ns) as f64 / (after.time_ns - before.time_ns) as f64;
-    let yaw = before.yaw_rad + f * pf_core::angle_diff(after.yaw_rad, before.yaw_rad);
-    Some(StampedPose {
+    let yaw = before.yaw_rad() + f * pf_core::angle_diff(after.yaw_rad(), before.yaw_rad());
+    Some(StampedPose::planar(
         time_ns,
-        x_m: before.x_m + f * (after.x_m - before.x_m),
-        y_m: before.y_m + f * (after.y_m - before.y_m),
-        yaw_rad: yaw,
-    })
+        before.x_m() + f * (after.x_m() - before.x_m()),
+        before.y_m() + f * (after.y_m() - before.y_m()),
+        yaw,
+    ))
 }
 
 /// Evaluates the estimates with times in `[from_ns, until_ns)`; convergence time is
@@ -159,11 +133,11 @@ pub fn evaluate(
         .filter(|e| e.time_ns >= from_ns && e.time_ns < until_ns)
         .filter_map(|e| {
             let t = truth_at(truth, e.time_ns)?;
-            let d = (e.x_m - t.x_m).hypot(e.y_m - t.y_m);
+            let d = (e.x_m() - t.x_m()).hypot(e.y_m() - t.y_m());
             Some((
                 e.time_ns,
                 d,
-                pf_core::angle_diff(e.yaw_rad, t.yaw_rad).to_degrees(),
+                pf_core::angle_diff(e.yaw_rad(), t.yaw_rad()).to_degrees(),
             ))
         })
         .collect();
@@ -194,12 +168,7 @@ mod tests {
     use super::*;
 
     fn pose(t_s: f64, x_m: f64) -> StampedPose {
-        StampedPose {
-            time_ns: (t_s * 1e9) as u64,
-            x_m,
-            y_m: 0.0,
-            yaw_rad: 0.0,
-        }
+        StampedPose::planar((t_s * 1e9) as u64, x_m, 0.0, 0.0)
     }
 
     #[test]
@@ -237,7 +206,7 @@ mod tests {
     fn truth_is_interpolated_between_samples() {
         let truth = [pose(1.0, 0.0), pose(2.0, 1.0)];
         let t = truth_at(&truth, 1_500_000_000).unwrap();
-        assert!((t.x_m - 0.5).abs() < 1e-12);
+        assert!((t.x_m() - 0.5).abs() < 1e-12);
         assert!(truth_at(&truth, 500_000_000).is_none());
         assert!(truth_at(&truth, 2_500_000_000).is_none());
     }

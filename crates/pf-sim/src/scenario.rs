@@ -16,7 +16,7 @@ use super::route::World;
 use super::trajectory::Trajectory;
 
 /// What the simulated robot does.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scenario {
     Nominal,
@@ -25,12 +25,29 @@ pub enum Scenario {
 }
 
 impl Scenario {
+    /// Every scenario, in the order of [`Scenario::NAMES`].
+    pub const ALL: [Scenario; 3] = [Self::Nominal, Self::Symmetric, Self::Kidnap];
+    /// The scenarios' names as the command line and the MCAP metadata spell them.
+    pub const NAMES: [&'static str; 3] = ["nominal", "symmetric", "kidnap"];
+
+    /// The name as the command line and the MCAP metadata spell it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Nominal => "nominal",
             Self::Symmetric => "symmetric",
             Self::Kidnap => "kidnap",
         }
+    }
+}
+
+impl std::str::FromStr for Scenario {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|sc| sc.name() == s)
+            .ok_or_else(|| format!("unknown scenario {s:?} (expected one of {:?})", Self::NAMES))
     }
 }
 

@@ -23,18 +23,31 @@ pub struct StampedPose {
     pub time_ns: u64,
     /// The `timestamp` field of the message, ns (only reported, never used for matching).
     pub header_time_ns: u64,
+    /// The pose as the message holds it (metres; z and the full orientation kept for export).
     pub pose: Pose,
 }
 
 impl StampedPose {
+    /// A planar pose (z 0, rotation about z only) whose header stamp is its log time.
+    pub fn planar(time_ns: u64, x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self {
+            time_ns,
+            header_time_ns: time_ns,
+            pose: Pose::planar(x_m, y_m, yaw_rad),
+        }
+    }
+
+    /// x, m.
     pub fn x_m(&self) -> f64 {
         self.pose.position.x
     }
 
+    /// y, m.
     pub fn y_m(&self) -> f64 {
         self.pose.position.y
     }
 
+    /// Rotation about z, rad (from the orientation quaternion).
     pub fn yaw_rad(&self) -> f64 {
         self.pose.orientation.yaw()
     }
@@ -117,18 +130,27 @@ pub struct Recording {
 
 /// Reads the `foxglove.PoseInFrame` messages on `topic` of `path` in one pass, and the
 /// first `/map` grid when `with_map` is set. No message on `topic` is an error that lists
-/// the topics the file does have. A progress bar over the file's bytes shows on a terminal
-/// unless `quiet`.
-pub fn load(path: &Path, topic: &str, with_map: bool, quiet: bool) -> anyhow::Result<Recording> {
+/// the topics the file does have. This is the one pose-channel reader: `diff`, `export` and
+/// the demo's accuracy all read through it.
+pub fn load(path: &Path, topic: &str, with_map: bool) -> anyhow::Result<Recording> {
+    load_with_progress(path, topic, with_map, &mut |_| {})
+}
+
+/// [`load`], calling `bytes_read` with how far into the file reading has got (for a
+/// progress bar).
+pub fn load_with_progress(
+    path: &Path,
+    topic: &str,
+    with_map: bool,
+    bytes_read: &mut dyn FnMut(u64),
+) -> anyhow::Result<Recording> {
     let mut reader = MessageReader::open(path)?;
-    let size = std::fs::metadata(path).map_or(0, |m| m.len());
-    let bar = crate::progress::bar(size, "bytes", quiet);
     let mut poses = Vec::new();
     let mut frame_ids: Vec<String> = Vec::new();
     let mut map = None;
     while let Some(message) = reader.next() {
         let message = message?;
-        bar.set_position(reader.bytes_read());
+        bytes_read(reader.bytes_read());
         if message.topic() == topic {
             if message.schema_name() != PoseInFrame::SCHEMA_NAME {
                 bail!(
@@ -158,7 +180,6 @@ pub fn load(path: &Path, topic: &str, with_map: bool, quiet: bool) -> anyhow::Re
             map = Some(grid);
         }
     }
-    bar.finish_and_clear();
     if poses.is_empty() {
         let topics = pf_msgs::list_topics(path)?
             .into_iter()
@@ -182,12 +203,7 @@ pub(crate) mod tests {
 
     /// A pose at `t_s` seconds (header stamp = log time).
     pub(crate) fn at(t_s: f64, x_m: f64, y_m: f64, yaw_rad: f64) -> StampedPose {
-        let time_ns = pf_msgs::ns_from_secs(t_s);
-        StampedPose {
-            time_ns,
-            header_time_ns: time_ns,
-            pose: Pose::planar(x_m, y_m, yaw_rad),
-        }
+        StampedPose::planar(pf_msgs::ns_from_secs(t_s), x_m, y_m, yaw_rad)
     }
 
     pub(crate) fn trajectory(poses: Vec<StampedPose>) -> Trajectory {

@@ -129,7 +129,7 @@ pub fn compare(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::diff::trajectory::tests::{at, trajectory};
+    use crate::trajectory::tests::{at, trajectory};
 
     const SETTINGS: Settings = Settings {
         max_dt_s: 0.01,
