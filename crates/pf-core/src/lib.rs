@@ -41,45 +41,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! ## Public API
-//! ```text
-//! Pose2 { x_cm, y_cm, theta_rad }            .laser_pose(offset_cm)   normalize_angle, angle_diff
-//! OccupancyGrid::new(w, h, res_cm, occupancy: Vec<f32>) -> Result<Self>   (row = y, P(occupied), <0 unknown)
-//! OccupancyGrid::from_free_probability(w, h, res_cm, free: &[f32]) -> Result<Self>  (wean.dat)
-//!   .width() .height() .resolution_cm() .occupancy() .occupancy_at(ix, iy) -> f32
-//!   .cell_of(x, y) -> Option<(usize, usize)> .cell_center_cm(ix, iy) .is_free(x, y, thr) .is_cell_free
-//!   .is_cell_blocking(ix, iy, thr) .content_hash() -> [u8; 32] .eroded(radius_cm, obstacle_thr, free_thr) -> Self
-//! Params { motion, sensor, filter, map } (serde default + deny_unknown_fields) .validate() -> Result<(), ParamError>
-//! ParamError { key, reason }          Error (InvalidMap, StaleRangeTable, CorruptRangeTable, Param), Result<T>
-//! cast_ray(&grid, x_cm, y_cm, theta_rad, max_range_cm, obstacle_threshold) -> f64
-//! RangeTableConfig { heading_bins, max_range_cm, obstacle_threshold, free_threshold, margin_cm, erode_cm }::from_params(&Params)
-//! RangeTable::build(&grid, &cfg)   RangeTable::cache_key(&grid, &cfg) -> [u8; 32]
-//!   .to_bytes() -> Vec<u8>   RangeTable::from_bytes(&[u8], key: [u8; 32]) -> Result<Self>
-//!   .expected_range_cm(x, y, theta) -> f32 (0 outside)  .lookup_cm(..) -> Option<u16>  .covers(x, y)
-//!   .memory_bytes() .covered_cells() .heading_bins() .heading_bin(theta) .key()
-//! ParticleFilter::new(&Params, Arc<OccupancyGrid>, Arc<RangeTable>, seed: u64) -> Result<Self, ParamError>
-//!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3]) .try_init_gaussian(..) -> Result<(), ParamError>
-//!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
-//!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
-//!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
-//!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
-//! HypothesisFilter::new(&Params, grid, table, seed): predict, update, estimate, particles, expected_scan,
-//!   beam_agreement, len, is_empty, params, .hypotheses() -> &[Hypothesis { start, len, log_weight }], .best_hypothesis()
-//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
-//! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
-//! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
-//! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
-//! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, beam_angle_rad, LOG_P_MIN}
-//! init::{free_cells, cholesky3}   estimate::estimate   SCAN_BEAMS = 180
-//! resample::{low_variance_indices, low_variance_indices_reference, effective_sample_size}
-//! rng::{StreamRng, Purpose}
-//! ```
-//!
-//! Additions to the lead's contract (nothing in it was removed or renamed):
-//! `UpdateReport::skipped`, `ParticlesView::log_weight`, `filter.update_min_*`,
-//! `filter.initial_particles`, `filter.initial_updates`, `filter.roughen_*`
-//! and `map.table_margin_cm` parameters, the lambda key is
-//! `sensor.lambda_short_per_m`, `RangeTable::from_bytes` takes the key by value.
+//! Every public item carries its own documentation (`cargo doc -p pf-core --open`).
 //!
 //! ## Design decisions (details in each module)
 //! * **Motion** ([`motion`]): Table 5.6 with `sample(b^2)` drawing a normal of
@@ -111,6 +73,8 @@
 //! ## Determinism
 //! The same parameters, seed and sequence of calls give bit-identical
 //! particles and weights for any number of rayon threads: see [`filter`].
+
+#![warn(missing_docs)]
 
 pub mod agreement;
 pub mod error;

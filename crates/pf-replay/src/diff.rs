@@ -80,7 +80,8 @@ pub struct DiffArgs {
     /// Write every matched pair's errors, with times, to this CSV file.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Draw the trajectories over the map and the errors over time into this PNG.
+    /// Draw the trajectories over the map and the errors over time into this PNG (the name
+    /// must end in .png).
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
     /// Write the per-pose errors as /diff/error (pf.DiffError) to this MCAP.
@@ -204,6 +205,9 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
     inputs.extend(args.runs.iter().cloned());
     for output in [&args.csv, &args.plot, &args.out].into_iter().flatten() {
         pf_msgs::ensure_not_an_input(output, &inputs)?;
+    }
+    if let Some(plot) = &args.plot {
+        crate::render::check_png_name(plot)?;
     }
 
     let reference = load(&args.reference, &ref_topic, args.plot.is_some(), args.quiet)?;

@@ -1,155 +1,302 @@
-//! Drawing maps and trajectories to PNG, for looking at runs without a viewer.
+//! Pictures for looking at runs without a viewer, drawn with `plotters` into an RGB buffer
+//! and written as PNG: a map panel (the occupancy grid with trajectories over it, axes in
+//! metres) and the plain PNG encoding. `diff --plot` ([`crate::diff::plot`]) and the replay
+//! tests use them.
 //!
-//! One map cell is `scale` pixels; image row 0 is the top of the map (largest y), as a person
-//! expects to see it.
+//! Text uses DejaVu Sans, embedded in the binary (the `dejavu` crate), so no system font is
+//! needed. A map cell's colour is its free probability as a grey level (free white, occupied
+//! black); unknown cells and the space beyond the map are light blue-grey.
 
+use std::ops::Range;
 use std::path::Path;
+use std::sync::Once;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use pf_msgs::MapGrid;
+use plotters::coord::{ReverseCoordTranslate, Shift};
+use plotters::prelude::*;
 
-/// An RGB colour.
-pub type Rgb = [u8; 3];
-
-pub const RED: Rgb = [220, 30, 30];
-pub const BLUE: Rgb = [30, 80, 220];
-pub const GREEN: Rgb = [20, 160, 60];
-pub const ORANGE: Rgb = [240, 140, 0];
-pub const PURPLE: Rgb = [140, 50, 180];
+/// Colour of the reference trajectory.
+pub const GREEN: RGBColor = RGBColor(20, 160, 60);
 /// Colours for runs, in order.
-pub const PALETTE: [Rgb; 5] = [RED, BLUE, GREEN, ORANGE, PURPLE];
+pub const PALETTE: [RGBColor; 5] = [
+    RGBColor(220, 30, 30),
+    RGBColor(30, 80, 220),
+    RGBColor(240, 140, 0),
+    RGBColor(140, 50, 180),
+    RGBColor(0, 150, 160),
+];
+/// Unknown map cells and the space beyond the map.
+pub const UNKNOWN: RGBColor = RGBColor(200, 205, 215);
+/// The font family every text uses (registered by [`register_font`]).
+pub const FONT: &str = "sans-serif";
 
-/// An RGB image with a map's geometry.
-#[derive(Debug, Clone)]
-pub struct Canvas {
-    width_px: usize,
-    height_px: usize,
-    resolution_m: f64,
-    scale: usize,
-    pixels: Vec<u8>,
+/// Makes the embedded DejaVu Sans the [`FONT`] (once per process).
+pub fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TrueType font shipped by the `dejavu` crate; a failure here
+        // would only mean text is missing from the pictures.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+    });
 }
 
-impl Canvas {
-    /// The map drawn in grey levels: free white, occupied black, unknown light blue-grey.
-    pub fn from_map(map: &MapGrid, scale: usize) -> Self {
-        let scale = scale.max(1);
-        let (w, h) = (map.width * scale, map.height * scale);
-        let mut pixels = vec![0u8; w * h * 3];
-        for y in 0..map.height {
-            for x in 0..map.width {
-                let free = map.free_probability[y * map.width + x];
-                let rgb = if free < 0.0 {
-                    [200, 205, 215]
-                } else {
-                    let g = (free.clamp(0.0, 1.0) * 255.0) as u8;
-                    [g, g, g]
-                };
-                for dy in 0..scale {
-                    let row = (map.height - 1 - y) * scale + dy;
-                    for dx in 0..scale {
-                        let i = (row * w + x * scale + dx) * 3;
-                        pixels[i..i + 3].copy_from_slice(&rgb);
-                    }
-                }
-            }
+/// A box of map coordinates, metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// Left edge, m.
+    pub x0_m: f64,
+    /// Right edge, m.
+    pub x1_m: f64,
+    /// Bottom edge, m.
+    pub y0_m: f64,
+    /// Top edge, m.
+    pub y1_m: f64,
+}
+
+impl View {
+    /// The smallest box around `points`, grown by 5 % of its larger side (at least 1 m) on
+    /// every side; a unit box at the origin when there are no points.
+    pub fn around(points: impl IntoIterator<Item = (f64, f64)>) -> Self {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for (x, y) in points {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
         }
+        if x0 > x1 {
+            (x0, y0, x1, y1) = (0.0, 0.0, 1.0, 1.0);
+        }
+        let margin = (0.05 * (x1 - x0).max(y1 - y0)).max(1.0);
         Self {
-            width_px: w,
-            height_px: h,
-            resolution_m: map.resolution_m,
-            scale,
-            pixels,
+            x0_m: x0 - margin,
+            x1_m: x1 + margin,
+            y0_m: y0 - margin,
+            y1_m: y1 + margin,
         }
     }
 
-    fn to_px(&self, x_m: f64, y_m: f64) -> (f64, f64) {
-        let k = self.scale as f64 / self.resolution_m;
-        (x_m * k, self.height_px as f64 - y_m * k)
+    /// Width, m.
+    pub fn width_m(&self) -> f64 {
+        self.x1_m - self.x0_m
     }
 
-    fn put(&mut self, px: i64, py: i64, rgb: Rgb) {
-        if px >= 0 && py >= 0 && (px as usize) < self.width_px && (py as usize) < self.height_px {
-            let i = (py as usize * self.width_px + px as usize) * 3;
-            self.pixels[i..i + 3].copy_from_slice(&rgb);
+    /// Height, m.
+    pub fn height_m(&self) -> f64 {
+        self.y1_m - self.y0_m
+    }
+
+    /// The box widened (about its centre) to `width_m` x `height_m` where it is smaller.
+    pub fn at_least(&self, width_m: f64, height_m: f64) -> Self {
+        let grow = |lo: f64, hi: f64, want: f64| {
+            let extra = (want - (hi - lo)).max(0.0) / 2.0;
+            (lo - extra, hi + extra)
+        };
+        let (x0_m, x1_m) = grow(self.x0_m, self.x1_m, width_m);
+        let (y0_m, y1_m) = grow(self.y0_m, self.y1_m, height_m);
+        Self {
+            x0_m,
+            x1_m,
+            y0_m,
+            y1_m,
         }
     }
+}
 
-    /// A filled square dot of `radius_px` at a world point.
-    pub fn dot(&mut self, x_m: f64, y_m: f64, radius_px: i64, rgb: Rgb) {
-        let (px, py) = self.to_px(x_m, y_m);
-        for dy in -radius_px..=radius_px {
-            for dx in -radius_px..=radius_px {
-                self.put(px as i64 + dx, py as i64 + dy, rgb);
+/// One trajectory drawn over the map.
+#[derive(Clone, Debug)]
+pub struct MapTrack {
+    /// The legend's text.
+    pub name: String,
+    /// Line colour.
+    pub colour: RGBColor,
+    /// Line width, px.
+    pub width_px: u32,
+    /// The points, metres, in pieces: no line joins two pieces (see [`segments`]).
+    pub pieces: Vec<Vec<(f64, f64)>>,
+    /// Mark the last point with a dot.
+    pub mark_end: bool,
+}
+
+/// Index ranges of a trajectory `(time s, x m, y m)` (ascending times) between breaks, so
+/// that neither a pause nor a jump is drawn as a line. A break is a time step more than ten
+/// times the median step (and over 0.5 s), or a step of more than 1 m at more than 5 m/s
+/// (the robots here drive under 1 m/s; a kidnapped robot or a re-localising filter jumps).
+pub fn segments(points: &[(f64, f64, f64)]) -> Vec<Range<usize>> {
+    let mut steps: Vec<f64> = points.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
+    let gap_s = (10.0 * median).max(0.5);
+    let breaks = |a: &(f64, f64, f64), b: &(f64, f64, f64)| {
+        let dt_s = b.0 - a.0;
+        let d_m = (b.1 - a.1).hypot(b.2 - a.2);
+        dt_s > gap_s || (d_m > 1.0 && d_m > 5.0 * dt_s)
+    };
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..points.len() {
+        if breaks(&points[i - 1], &points[i]) {
+            out.push(start..i);
+            start = i;
+        }
+    }
+    if start < points.len() {
+        out.push(start..points.len());
+    }
+    out
+}
+
+/// The colour of map coordinates `(x_m, y_m)`: white without a map.
+fn map_colour(map: Option<&MapGrid>, x_m: f64, y_m: f64) -> RGBColor {
+    let Some(map) = map else {
+        return WHITE;
+    };
+    let (ix, iy) = (x_m / map.resolution_m, y_m / map.resolution_m);
+    if ix < 0.0 || iy < 0.0 || ix >= map.width as f64 || iy >= map.height as f64 {
+        return UNKNOWN;
+    }
+    let free = map.free_probability[iy as usize * map.width + ix as usize];
+    if free < 0.0 {
+        UNKNOWN
+    } else {
+        let g = (free.clamp(0.0, 1.0) * 255.0) as u8;
+        RGBColor(g, g, g)
+    }
+}
+
+/// Left and bottom label areas of the map panel, and the space for its caption, px.
+const MAP_LEFT_PX: u32 = 60;
+const MAP_BOTTOM_PX: u32 = 45;
+const MAP_CAPTION_PX: u32 = 40;
+const MAP_RIGHT_PX: u32 = 20;
+
+/// The panel height that shows `view` at `width_px` with equal scales on both axes, and the
+/// view widened to fill the panel when the height is capped at `max_height_px`.
+pub fn map_panel_size(view: View, width_px: u32, max_height_px: u32) -> (u32, View) {
+    let plot_w = f64::from(width_px.saturating_sub(MAP_LEFT_PX + MAP_RIGHT_PX).max(1));
+    let chrome = MAP_BOTTOM_PX + MAP_CAPTION_PX;
+    let max_plot_h = f64::from(max_height_px.saturating_sub(chrome).max(1));
+    let mut m_per_px = view.width_m() / plot_w;
+    if view.height_m() / m_per_px > max_plot_h {
+        m_per_px = view.height_m() / max_plot_h;
+    }
+    let view = view.at_least(plot_w * m_per_px, 0.0);
+    let plot_h = (view.height_m() / m_per_px).round();
+    let view = view.at_least(0.0, plot_h * m_per_px);
+    (plot_h as u32 + chrome, view)
+}
+
+/// Draws `map` (or white) in `view` on `area`, the tracks over it, axes in metres and a
+/// legend.
+pub fn draw_map_panel(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    map: Option<&MapGrid>,
+    view: View,
+    title: &str,
+    tracks: &[MapTrack],
+) -> anyhow::Result<()> {
+    register_font();
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 20))
+        .margin_right(MAP_RIGHT_PX)
+        .x_label_area_size(MAP_BOTTOM_PX)
+        .y_label_area_size(MAP_LEFT_PX)
+        .build_cartesian_2d(view.x0_m..view.x1_m, view.y0_m..view.y1_m)
+        .context("laying out the map panel")?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style((FONT, 14))
+        .draw()
+        .context("drawing the map axes")?;
+    let plot = chart.plotting_area();
+    let (xs, ys) = plot.get_pixel_range();
+    let base = area.get_base_pixel();
+    for py in ys.clone() {
+        for px in xs.clone() {
+            if let Some((x_m, y_m)) = plot.as_coord_spec().reverse_translate((px, py)) {
+                area.draw_pixel((px - base.0, py - base.1), &map_colour(map, x_m, y_m))
+                    .context("drawing the map")?;
             }
         }
     }
-
-    /// A polyline through world points (metres), `width_px` thick.
-    pub fn polyline(&mut self, points_m: &[(f64, f64)], width_px: i64, rgb: Rgb) {
-        for pair in points_m.windows(2) {
-            let (a, b) = (
-                self.to_px(pair[0].0, pair[0].1),
-                self.to_px(pair[1].0, pair[1].1),
-            );
-            let steps = (b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil().max(1.0) as usize;
-            for s in 0..=steps {
-                let t = s as f64 / steps as f64;
-                let (px, py) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
-                for dy in -(width_px / 2)..=(width_px / 2) {
-                    for dx in -(width_px / 2)..=(width_px / 2) {
-                        self.put(px as i64 + dx, py as i64 + dy, rgb);
-                    }
-                }
+    for track in tracks {
+        let style = track.colour.stroke_width(track.width_px);
+        for (k, piece) in track.pieces.iter().enumerate() {
+            let series = chart
+                .draw_series(LineSeries::new(piece.iter().copied(), style))
+                .context("drawing a trajectory")?;
+            if k == 0 {
+                let colour = track.colour;
+                series.label(track.name.as_str()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+                });
             }
         }
+        if let (true, Some(&end)) = (track.mark_end, track.pieces.last().and_then(|p| p.last())) {
+            chart
+                .draw_series(std::iter::once(Circle::new(end, 4, track.colour.filled())))
+                .context("drawing a trajectory's end")?;
+        }
     }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .context("drawing the map legend")?;
+    Ok(())
+}
 
-    /// Writes the image as PNG.
-    pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
-        let file =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let mut encoder = png::Encoder::new(
-            std::io::BufWriter::new(file),
-            self.width_px as u32,
-            self.height_px as u32,
+/// Rejects an output name that does not end in `.png` (any case): the pictures are PNG only.
+pub fn check_png_name(path: &Path) -> anyhow::Result<()> {
+    let png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png {
+        bail!(
+            "{}: pictures are written as PNG only; give a file name ending in .png",
+            path.display()
         );
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder
-            .write_header()
-            .with_context(|| format!("writing {}", path.display()))?;
-        writer
-            .write_image_data(&self.pixels)
-            .with_context(|| format!("writing {}", path.display()))?;
-        writer
-            .finish()
-            .with_context(|| format!("writing {}", path.display()))?;
-        Ok(())
     }
+    Ok(())
+}
 
-    /// Crops to the box of world coordinates `[x0, x1] x [y0, y1]` (metres), clamped to the image.
-    pub fn crop_m(&self, x0_m: f64, y0_m: f64, x1_m: f64, y1_m: f64) -> Self {
-        let (ax, ay) = self.to_px(x0_m.min(x1_m), y0_m.max(y1_m));
-        let (bx, by) = self.to_px(x0_m.max(x1_m), y0_m.min(y1_m));
-        let clamp = |v: f64, hi: usize| (v.max(0.0) as usize).min(hi);
-        let (ax, bx) = (clamp(ax, self.width_px), clamp(bx, self.width_px));
-        let (ay, by) = (clamp(ay, self.height_px), clamp(by, self.height_px));
-        let (w, h) = (bx.saturating_sub(ax).max(1), by.saturating_sub(ay).max(1));
-        let mut pixels = vec![255u8; w * h * 3];
-        for row in 0..h.min(self.height_px - ay) {
-            let src = ((ay + row) * self.width_px + ax) * 3;
-            let n = w.min(self.width_px - ax) * 3;
-            pixels[row * w * 3..row * w * 3 + n].copy_from_slice(&self.pixels[src..src + n]);
-        }
-        // Keep world coordinates meaningful only for the full canvas: a crop is for saving.
-        Self {
-            width_px: w,
-            height_px: h,
-            resolution_m: self.resolution_m,
-            scale: self.scale,
-            pixels,
-        }
+/// Writes an RGB buffer (`width_px * height_px * 3` bytes, rows top to bottom) as PNG.
+pub fn save_png(path: &Path, width_px: u32, height_px: u32, rgb: &[u8]) -> anyhow::Result<()> {
+    let context = || format!("writing {}", path.display());
+    let file = std::fs::File::create(path).with_context(context)?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width_px, height_px);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().with_context(context)?;
+    writer.write_image_data(rgb).with_context(context)?;
+    writer.finish().with_context(context)?;
+    Ok(())
+}
+
+/// Draws `map` in `view` (at most `width_px` wide, scales equal) with `tracks` over it and
+/// writes the PNG to `path`.
+pub fn map_png(
+    path: &Path,
+    map: &MapGrid,
+    view: View,
+    title: &str,
+    tracks: &[MapTrack],
+    width_px: u32,
+) -> anyhow::Result<()> {
+    check_png_name(path)?;
+    let (height_px, view) = map_panel_size(view, width_px, 2 * width_px);
+    let mut rgb = vec![255u8; width_px as usize * height_px as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width_px, height_px)).into_drawing_area();
+        root.fill(&WHITE).context("clearing the picture")?;
+        draw_map_panel(&root, Some(map), view, title, tracks)?;
+        root.present().context("finishing the picture")?;
     }
+    save_png(path, width_px, height_px, &rgb)
 }
 
 #[cfg(test)]
@@ -157,22 +304,66 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_trajectory_draws_over_the_map() {
+    fn a_jump_or_a_pause_breaks_the_line() {
+        // 0.1 s steps along x at 0.5 m/s, a 10 m jump at i = 5, a 3 s pause at i = 8.
+        let mut pts: Vec<(f64, f64, f64)> = (0..5)
+            .map(|i| (0.1 * i as f64, 0.05 * i as f64, 0.0))
+            .collect();
+        pts.extend((5..8).map(|i| (0.1 * i as f64, 10.0 + 0.05 * i as f64, 0.0)));
+        pts.extend((8..12).map(|i| (3.0 + 0.1 * i as f64, 10.0 + 0.05 * i as f64, 0.0)));
+        assert_eq!(segments(&pts), [0..5, 5..8, 8..12]);
+        assert_eq!(segments(&pts[..5]), [0..5]);
+        assert!(segments(&[]).is_empty());
+    }
+
+    #[test]
+    fn only_png_names_are_accepted() {
+        assert!(check_png_name(Path::new("a/b.png")).is_ok());
+        assert!(check_png_name(Path::new("B.PNG")).is_ok());
+        let e = check_png_name(Path::new("x.jpg")).unwrap_err().to_string();
+        assert!(e.contains("x.jpg") && e.contains(".png"), "{e}");
+        assert!(check_png_name(Path::new("noext")).is_err());
+    }
+
+    #[test]
+    fn a_map_picture_shows_the_map_and_the_track() {
+        // 10 m x 5 m, free except an occupied column at x = 5 m.
+        let (w, h) = (100, 50);
+        let free = (0..w * h)
+            .map(|i| if i % w == 50 { 0.0 } else { 1.0 })
+            .collect();
         let map = MapGrid {
-            width: 10,
-            height: 5,
+            width: w,
+            height: h,
             resolution_m: 0.1,
-            free_probability: vec![1.0; 50],
+            free_probability: free,
         };
-        let mut canvas = Canvas::from_map(&map, 2);
-        canvas.polyline(&[(0.05, 0.05), (0.95, 0.05)], 1, RED);
-        // y = 0.05 m is the bottom cell row: image row 2 * (5 - 1) + 1 = 9 (just inside).
-        let row = 9;
-        let red = (0..20)
-            .filter(|x| canvas.pixels[(row * 20 + x) * 3..][..3] == RED)
-            .count();
-        assert!(red >= 18, "{red} red pixels");
+        let track = MapTrack {
+            name: "run".into(),
+            colour: PALETTE[0],
+            width_px: 2,
+            pieces: vec![vec![(1.0, 2.5), (9.0, 2.5)]],
+            mark_end: true,
+        };
         let dir = tempfile::tempdir().unwrap();
-        canvas.save_png(&dir.path().join("a.png")).unwrap();
+        let path = dir.path().join("m.png");
+        let view = View {
+            x0_m: 0.0,
+            x1_m: 10.0,
+            y0_m: 0.0,
+            y1_m: 5.0,
+        };
+        map_png(&path, &map, view, "test", &[track], 400).unwrap();
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!(info.width, 400);
+        let count = |rgb: [u8; 3]| pixels.chunks(3).filter(|p| *p == rgb).count();
+        let red = PALETTE[0];
+        assert!(count([red.0, red.1, red.2]) > 300, "the track is drawn");
+        assert!(count([0, 0, 0]) > 100, "the wall and the axes are drawn");
+        assert!(count([255, 255, 255]) > 10_000, "free space is white");
     }
 }

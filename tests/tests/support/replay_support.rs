@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use pf_msgs::custom::FilterStats;
 use pf_msgs::foxglove::{Grid, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
-use pf_replay::render::{Canvas, PALETTE};
+use pf_replay::render::{MapTrack, PALETTE, View};
 
 /// The channels `pf-replay run` writes, as `--require-topic` arguments.
 pub const OUTPUT_TOPICS: [&str; 6] = [
@@ -199,15 +199,25 @@ pub fn pairwise(tracks: &[Track], from: usize) -> (f64, Vec<f64>) {
 
 /// Draws the tracks over the map (cropped to the map's known part) and saves a PNG.
 pub fn render(map: &MapGrid, tracks: &[Track], png: &Path) {
-    let mut canvas = Canvas::from_map(map, 2);
-    for (k, track) in tracks.iter().enumerate() {
-        let colour = PALETTE[k % PALETTE.len()];
-        canvas.polyline(&track.xy_m, 1, colour);
-        if let Some(&(x, y)) = track.xy_m.last() {
-            canvas.dot(x, y, 3, colour);
-        }
-    }
-    canvas.crop_m(28.0, 2.0, 74.0, 78.0).save_png(png).unwrap();
+    let tracks: Vec<MapTrack> = tracks
+        .iter()
+        .enumerate()
+        .map(|(k, track)| MapTrack {
+            name: format!("run {}", k + 1),
+            colour: PALETTE[k % PALETTE.len()],
+            width_px: 1,
+            pieces: vec![track.xy_m.clone()],
+            mark_end: true,
+        })
+        .collect();
+    let view = View {
+        x0_m: 28.0,
+        x1_m: 74.0,
+        y0_m: 2.0,
+        y1_m: 78.0,
+    };
+    let title = format!("{} over the map", png.display());
+    pf_replay::render::map_png(png, map, view, &title, &tracks, 700).unwrap();
 }
 
 /// Summary figures of one log: used by the CI assertion and the survey.
