@@ -1,6 +1,8 @@
-//! Planar poses (SE(2)) and the few operations the error metrics need.
+//! Planar poses in metres and the few operations the error metrics need. The SE(2) maths
+//! and the angle convention are `pf_core::pose`'s ([`se2`]), shared with the filter's
+//! centimetre `Pose2`: one implementation, two unit-named faces.
 
-use std::f64::consts::PI;
+use pf_core::pose::{normalize_angle, se2};
 
 use super::align::Rigid2;
 use super::trajectory::StampedPose;
@@ -30,13 +32,12 @@ impl PlanarPose {
 
     /// `self^-1 * other`: where `other` sits in this pose's frame.
     pub fn between(&self, other: &Self) -> Self {
-        let (s, c) = self.yaw_rad.sin_cos();
-        let (dx, dy) = (other.x_m - self.x_m, other.y_m - self.y_m);
-        Self::new(
-            c * dx + s * dy,
-            -s * dx + c * dy,
-            wrap_rad(other.yaw_rad - self.yaw_rad),
-        )
+        let (x_m, y_m, yaw_rad) = se2::between(self.triple(), other.triple());
+        Self::new(x_m, y_m, yaw_rad)
+    }
+
+    fn triple(&self) -> (f64, f64, f64) {
+        (self.x_m, self.y_m, self.yaw_rad)
     }
 
     /// Euclidean distance, summed as `numpy.linalg.norm` sums it (not `hypot`), so that a
@@ -47,21 +48,16 @@ impl PlanarPose {
     }
 }
 
-/// An angle wrapped to `(-pi, pi]`.
-pub fn wrap_rad(a: f64) -> f64 {
-    let w = a.sin().atan2(a.cos());
-    if w <= -PI { w + 2.0 * PI } else { w }
-}
-
 /// The absolute angle between two headings, degrees in `[0, 180]`: the rotation angle of
 /// `R_a^T R_b`, as evo's `so3_log_angle` gives it.
 pub fn angle_between_deg(a_rad: f64, b_rad: f64) -> f64 {
-    wrap_rad(b_rad - a_rad).abs().to_degrees()
+    normalize_angle(b_rad - a_rad).abs().to_degrees()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn relative_pose_is_expressed_in_the_first_frame() {

@@ -66,11 +66,10 @@ pub fn of_file(path: &Path) -> anyhow::Result<LogStats> {
     Ok(of_records(&name, &records))
 }
 
+/// The `q` quantile (0..1) of ascending `sorted`, numpy's linear definition (the one
+/// `pf-replay diff` reports, so both tools mean the same by "p90").
 fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    pf_eval::stats::percentile_sorted(sorted, 100.0 * q)
 }
 
 fn sorted(mut v: Vec<f64>) -> Vec<f64> {

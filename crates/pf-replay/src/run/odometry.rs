@@ -41,38 +41,11 @@ impl OdometryTracker {
     }
 }
 
-/// Wraps an angle to `(-pi, pi]`.
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let r = (a + PI).rem_euclid(TAU) - PI;
-    if r <= -PI { r + TAU } else { r }
-}
-
-/// `a * b` for planar poses read as transforms (`a` maps b's frame into a's parent).
-pub fn compose(a: Pose2, b: Pose2) -> Pose2 {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose2::new(
-        a.x_cm + c * b.x_cm - s * b.y_cm,
-        a.y_cm + s * b.x_cm + c * b.y_cm,
-        wrap_angle(a.theta_rad + b.theta_rad),
-    )
-}
-
-/// The inverse transform of `a`.
-pub fn inverse(a: Pose2) -> Pose2 {
-    let (s, c) = a.theta_rad.sin_cos();
-    Pose2::new(
-        -(c * a.x_cm + s * a.y_cm),
-        -(-s * a.x_cm + c * a.y_cm),
-        wrap_angle(-a.theta_rad),
-    )
-}
-
 /// REP-105: the localizer publishes `map -> odom` such that
 /// `map_from_base = map_from_odom * odom_from_base`, i.e.
 /// `map_from_odom = map_from_base * inverse(odom_from_base)`.
 pub fn map_from_odom(map_from_base: Pose2, odom_from_base: Pose2) -> Pose2 {
-    compose(map_from_base, inverse(odom_from_base))
+    map_from_base.compose(&odom_from_base.inverse())
 }
 
 #[cfg(test)]
@@ -82,7 +55,7 @@ mod tests {
     fn close(a: Pose2, b: Pose2) -> bool {
         (a.x_cm - b.x_cm).abs() < 1e-9
             && (a.y_cm - b.y_cm).abs() < 1e-9
-            && wrap_angle(a.theta_rad - b.theta_rad).abs() < 1e-12
+            && pf_core::angle_diff(a.theta_rad, b.theta_rad).abs() < 1e-12
     }
 
     #[test]
@@ -90,8 +63,7 @@ mod tests {
         let map_from_base = Pose2::new(4000.0, 4100.0, 2.5);
         let odom_from_base = Pose2::new(-94.2, -139.9, -1.34);
         let m_o = map_from_odom(map_from_base, odom_from_base);
-        assert!(close(compose(m_o, odom_from_base), map_from_base));
-        assert!(close(compose(inverse(m_o), m_o), Pose2::new(0.0, 0.0, 0.0)));
+        assert!(close(m_o.compose(&odom_from_base), map_from_base));
     }
 
     #[test]
@@ -104,13 +76,5 @@ mod tests {
         assert_eq!(t.advance(b), Some((a, b)));
         assert_eq!((t.poses(), t.moves()), (3, 1));
         assert_eq!(t.latest(), Some(b));
-    }
-
-    #[test]
-    fn angles_wrap_into_the_half_open_range() {
-        use std::f64::consts::PI;
-        assert_eq!(wrap_angle(PI), PI);
-        assert_eq!(wrap_angle(-PI), PI);
-        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
     }
 }

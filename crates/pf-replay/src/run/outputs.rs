@@ -10,7 +10,8 @@ use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
 use pf_msgs::{McapWriter, frames, topics};
 
-use super::odometry::{map_from_odom, wrap_angle};
+use super::odometry::map_from_odom;
+use pf_core::normalize_angle as wrap_angle;
 
 /// A scan's beams lie at `-90 + i` degrees, so the last of 180 is at +89 degrees; a
 /// LaserScan's `end_angle` is the angle of its last range.

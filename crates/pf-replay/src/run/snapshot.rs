@@ -69,7 +69,7 @@ pub fn cloud(
                 (particles.x_cm[i] / 100.0) as f32,
                 (particles.y_cm[i] / 100.0) as f32,
                 0.0,
-                super::odometry::wrap_angle(particles.theta_rad[i]) as f32,
+                pf_core::normalize_angle(particles.theta_rad[i]) as f32,
                 w as f32,
             ]
         })
