@@ -11,11 +11,14 @@ use crate::Message;
 /// `time`: seconds and nanoseconds since the epoch (here: since the start of the run).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Timestamp {
+    /// Whole seconds.
     pub sec: u32,
+    /// Nanoseconds within the second, `< 1e9`.
     pub nsec: u32,
 }
 
 impl Timestamp {
+    /// From nanoseconds since the epoch.
     pub fn from_ns(ns: u64) -> Self {
         Self {
             sec: (ns / 1_000_000_000) as u32,
@@ -23,29 +26,42 @@ impl Timestamp {
         }
     }
 
+    /// Nanoseconds since the epoch.
     pub fn to_ns(self) -> u64 {
         u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
     }
 }
 
+/// `foxglove.Vector2`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Vector2 {
+    /// x.
     pub x: f64,
+    /// y.
     pub y: f64,
 }
 
+/// `foxglove.Vector3`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Vector3 {
+    /// x.
     pub x: f64,
+    /// y.
     pub y: f64,
+    /// z.
     pub z: f64,
 }
 
+/// `foxglove.Quaternion` (unit, `w` last).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
+    /// x.
     pub x: f64,
+    /// y.
     pub y: f64,
+    /// z.
     pub z: f64,
+    /// w (the scalar part).
     pub w: f64,
 }
 
@@ -56,6 +72,7 @@ impl Default for Quaternion {
 }
 
 impl Quaternion {
+    /// No rotation.
     pub const IDENTITY: Self = Self {
         x: 0.0,
         y: 0.0,
@@ -81,9 +98,12 @@ impl Quaternion {
     }
 }
 
+/// `foxglove.Pose`: a position and an orientation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Position, m.
     pub position: Vector3,
+    /// Orientation.
     pub orientation: Quaternion,
 }
 
@@ -104,12 +124,16 @@ impl Pose {
 /// `foxglove.PoseInFrame`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PoseInFrame {
+    /// Time of the pose.
     pub timestamp: Timestamp,
+    /// The frame the pose is in (e.g. `map`).
     pub frame_id: String,
+    /// The pose.
     pub pose: Pose,
 }
 
 impl PoseInFrame {
+    /// A planar pose (z 0, rotation about z by `yaw_rad`) at `time_ns` in `frame_id`, metres.
     pub fn planar(time_ns: u64, frame_id: &str, x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
         Self {
             timestamp: Timestamp::from_ns(time_ns),
@@ -126,12 +150,19 @@ impl Message for PoseInFrame {
 /// `foxglove.LaserScan`: ranges in metres at equal steps from `start_angle` to `end_angle`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LaserScan {
+    /// Time of the scan.
     pub timestamp: Timestamp,
+    /// Frame of the laser (`laser`).
     pub frame_id: String,
+    /// Origin of the scan in that frame.
     pub pose: Pose,
+    /// Angle of the first beam, rad.
     pub start_angle: f64,
+    /// Angle of the last beam, rad.
     pub end_angle: f64,
+    /// Ranges, m, first to last beam.
     pub ranges: Vec<f64>,
+    /// Intensities (empty: the logs have none).
     pub intensities: Vec<f64>,
 }
 
@@ -143,13 +174,21 @@ impl Message for LaserScan {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(into = "u8", try_from = "u8")]
 pub enum NumericType {
+    /// `uint8`.
     Uint8 = 1,
+    /// `int8`.
     Int8 = 2,
+    /// `uint16`.
     Uint16 = 3,
+    /// `int16`.
     Int16 = 4,
+    /// `uint32`.
     Uint32 = 5,
+    /// `int32`.
     Int32 = 6,
+    /// `float32`.
     Float32 = 7,
+    /// `float64`.
     Float64 = 8,
 }
 
@@ -191,8 +230,11 @@ impl TryFrom<u8> for NumericType {
 /// `foxglove.PackedElementField`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PackedElementField {
+    /// Field name (e.g. `x`).
     pub name: String,
+    /// Byte offset within an element.
     pub offset: u32,
+    /// Type of the value.
     #[serde(rename = "type")]
     pub numeric_type: NumericType,
 }
@@ -200,14 +242,23 @@ pub struct PackedElementField {
 /// `foxglove.Grid`: row-major cells, row 0 at the grid pose's origin (lowest y).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Grid {
+    /// Time of the grid.
     pub timestamp: Timestamp,
+    /// Frame of the grid (`map`).
     pub frame_id: String,
+    /// Origin of cell (0, 0) in that frame.
     pub pose: Pose,
+    /// Cells per row.
     pub column_count: u32,
+    /// Size of a cell, m.
     pub cell_size: Vector2,
+    /// Bytes per row.
     pub row_stride: u32,
+    /// Bytes per cell.
     pub cell_stride: u32,
+    /// The fields of a cell.
     pub fields: Vec<PackedElementField>,
+    /// The cells, row-major (base64 in the JSON).
     #[serde(with = "base64_bytes")]
     pub data: Vec<u8>,
 }
@@ -219,11 +270,17 @@ impl Message for Grid {
 /// `foxglove.PointCloud`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PointCloud {
+    /// Time of the cloud.
     pub timestamp: Timestamp,
+    /// Frame of the points.
     pub frame_id: String,
+    /// Origin of the points in that frame.
     pub pose: Pose,
+    /// Bytes per point.
     pub point_stride: u32,
+    /// The fields of a point.
     pub fields: Vec<PackedElementField>,
+    /// The points (base64 in the JSON).
     #[serde(with = "base64_bytes")]
     pub data: Vec<u8>,
 }
@@ -275,10 +332,15 @@ impl PointCloud {
 /// `foxglove.FrameTransform`: where the child frame sits in the parent frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameTransform {
+    /// Time of the transform.
     pub timestamp: Timestamp,
+    /// Parent frame (e.g. `map`).
     pub parent_frame_id: String,
+    /// Child frame (e.g. `odom`).
     pub child_frame_id: String,
+    /// Translation of the child's origin in the parent, m.
     pub translation: Vector3,
+    /// Rotation of the child in the parent.
     pub rotation: Quaternion,
 }
 
@@ -309,6 +371,7 @@ impl FrameTransform {
 /// `foxglove.FrameTransforms`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameTransforms {
+    /// The transforms, all at their own timestamps.
     pub transforms: Vec<FrameTransform>,
 }
 

@@ -15,9 +15,13 @@ const CELL_STRIDE: usize = 5;
 /// probability that the cell is free, negative for unknown; row 0 is y = 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapGrid {
+    /// Cells per row (x).
     pub width: usize,
+    /// Rows (y); row 0 is the lowest y.
     pub height: usize,
+    /// Side of a cell, m.
     pub resolution_m: f64,
+    /// Probability that a cell is free, row-major; negative: unknown.
     pub free_probability: Vec<f32>,
 }
 

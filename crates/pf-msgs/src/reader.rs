@@ -21,30 +21,44 @@ use crate::{Error, Message, Result};
 /// A channel as stored in the file.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ChannelInfo {
+    /// Channel id in the file.
     pub id: u16,
+    /// Topic name.
     pub topic: String,
+    /// Message encoding (`json`).
     pub message_encoding: String,
+    /// The channel's metadata.
     pub metadata: BTreeMap<String, String>,
+    /// Schema name (e.g. `foxglove.PoseInFrame`), empty without a schema.
     pub schema_name: String,
+    /// Schema encoding (`jsonschema`).
     pub schema_encoding: String,
+    /// The schema's bytes.
     pub schema_data: Vec<u8>,
 }
 
 /// One message and the channel it came on.
 #[derive(Clone, Debug)]
 pub struct RawMessage {
+    /// The channel it was written on.
     pub channel: Arc<ChannelInfo>,
+    /// Log time, ns.
     pub log_time_ns: u64,
+    /// Publish time, ns.
     pub publish_time_ns: u64,
+    /// Sequence number.
     pub sequence: u32,
+    /// The encoded message.
     pub data: Vec<u8>,
 }
 
 impl RawMessage {
+    /// The channel's topic.
     pub fn topic(&self) -> &str {
         &self.channel.topic
     }
 
+    /// The channel's schema name.
     pub fn schema_name(&self) -> &str {
         &self.channel.schema_name
     }
@@ -147,6 +161,7 @@ impl MessageReader {
         Self::open_with_order(path, ReadOrder::LogTime)
     }
 
+    /// Opens `path` for reading in `order`.
     pub fn open_with_order(path: &Path, order: ReadOrder) -> Result<Self> {
         let mut file = open(path)?;
         let summary = match order {

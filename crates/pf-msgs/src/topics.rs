@@ -37,8 +37,12 @@ pub const META_PARAMS: &str = "pf.params";
 
 /// Frame names (REP-105).
 pub mod frames {
+    /// The map frame (REP-105).
     pub const MAP: &str = "map";
+    /// The odometry frame.
     pub const ODOM: &str = "odom";
+    /// The robot body frame.
     pub const BASE_LINK: &str = "base_link";
+    /// The laser's frame.
     pub const LASER: &str = "laser";
 }

@@ -14,9 +14,12 @@ use crate::{Error, MESSAGE_ENCODING, Message, Result, SCHEMA_ENCODING};
 /// Chunk compression.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Compression {
+    /// Zstandard (the default: smallest files).
     #[default]
     Zstd,
+    /// LZ4 (faster, larger).
     Lz4,
+    /// Uncompressed chunks.
     None,
 }
 
@@ -37,6 +40,7 @@ impl std::str::FromStr for Compression {
 /// How to write a file.
 #[derive(Clone, Debug)]
 pub struct WriterOptions {
+    /// Chunk compression.
     pub compression: Compression,
     /// The MCAP header's `library`: the tool and version that wrote the file.
     pub library: String,
