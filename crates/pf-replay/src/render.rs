@@ -227,10 +227,9 @@ pub fn draw_map_panel(
                 .draw_series(LineSeries::new(piece.iter().copied(), style))
                 .context("drawing a trajectory")?;
             if k == 0 {
-                let colour = track.colour;
-                series.label(track.name.as_str()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
+                series
+                    .label(track.name.as_str())
+                    .legend(line_legend(track.colour));
             }
         }
         if let (true, Some(&end)) = (track.mark_end, track.pieces.last().and_then(|p| p.last())) {
@@ -239,14 +238,28 @@ pub fn draw_map_panel(
                 .context("drawing a trajectory's end")?;
         }
     }
+    draw_legend(&mut chart).context("drawing the map legend")
+}
+
+/// The legend mark of a line series: a short thick line in `colour`.
+pub fn line_legend(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+}
+
+/// Draws the labelled series' legend in the chart's upper right corner.
+pub fn draw_legend<'a, CT>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+) -> anyhow::Result<()>
+where
+    CT: plotters::coord::CoordTranslate,
+{
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT, 14))
-        .draw()
-        .context("drawing the map legend")?;
+        .draw()?;
     Ok(())
 }
 

@@ -140,21 +140,12 @@ fn error_chart(
                 ))
                 .context("drawing an error series")?;
             if k == 0 {
-                series.label(run.name).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
+                series.label(run.name).legend(render::line_legend(colour));
             }
         }
     }
     if !runs.iter().all(|r| r.errors.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .context("drawing an error chart's legend")?;
+        render::draw_legend(&mut chart).context("drawing an error chart's legend")?;
     }
     Ok(())
 }
