@@ -1,6 +1,6 @@
 //! Pictures for looking at runs without a viewer, drawn with `plotters` into an RGB buffer
 //! and written as PNG: a map panel (the occupancy grid with trajectories over it, axes in
-//! metres) and the plain PNG encoding. `diff --plot` ([`crate::diff::plot`]) and the replay
+//! metres) and the plain PNG encoding. `diff --plot` and the replay
 //! tests use them.
 //!
 //! Text uses DejaVu Sans, embedded in the binary (the `dejavu` crate), so no system font is
