@@ -67,7 +67,9 @@ pub struct Accuracy {
     pub converged_after_s: Option<f64>,
     /// After convergence (zero if never converged).
     pub translation_rmse_m: f64,
+    /// Heading RMSE after convergence, deg.
     pub heading_rmse_deg: f64,
+    /// Largest position error after convergence, m.
     pub max_translation_error_m: f64,
     /// Over the whole window.
     pub final_translation_error_m: f64,

@@ -14,12 +14,16 @@ use nalgebra::{Matrix2, Vector2};
 /// `p -> R(rotation_rad) p + t`, applied to run poses (their yaw gains `rotation_rad`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Rigid2 {
+    /// Rotation, rad (counter-clockwise).
     pub rotation_rad: f64,
+    /// Translation along x, m (applied after the rotation).
     pub tx_m: f64,
+    /// Translation along y, m.
     pub ty_m: f64,
 }
 
 impl Rigid2 {
+    /// No motion.
     pub const IDENTITY: Self = Self {
         rotation_rad: 0.0,
         tx_m: 0.0,

@@ -9,14 +9,21 @@ use super::trajectory::Trajectory;
 /// The error of one matched pair.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseError {
+    /// Index of the pose in the reference trajectory.
     pub ref_index: usize,
+    /// Index of the pose in the run.
     pub run_index: usize,
+    /// Log time of the reference pose, ns.
     pub ref_time_ns: u64,
+    /// Log time of the run's pose, ns.
     pub run_time_ns: u64,
+    /// The reference pose.
     pub reference: PlanarPose,
     /// The run's pose, after alignment.
     pub run: PlanarPose,
+    /// Distance between the two positions, m.
     pub translation_m: f64,
+    /// Absolute angle between the two headings, deg in [0, 180].
     pub heading_deg: f64,
 }
 

@@ -25,19 +25,26 @@ pub struct Settings {
 /// RPE results summarised.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Relative {
+    /// The per-pair errors.
     pub errors: RelativeErrors,
+    /// Statistics of the translation errors, m.
     pub translation: Stats,
+    /// Statistics of the rotation errors, deg.
     pub rotation: Stats,
 }
 
 /// Everything one run's comparison found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Comparison {
+    /// Which poses were matched.
     pub association: Association,
     /// The alignment applied to the run (identity without `--align`).
     pub alignment: Option<Rigid2>,
+    /// The absolute error of every matched pair, in time order.
     pub errors: Vec<PoseError>,
+    /// Statistics of the translation errors, m.
     pub translation: Stats,
+    /// Statistics of the heading errors, deg.
     pub heading: Stats,
     /// `None` when the matched run travels less than one delta.
     pub relative: Option<Relative>,

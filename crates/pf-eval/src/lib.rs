@@ -31,6 +31,8 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod accuracy;
 pub mod align;
 pub mod ape;

@@ -10,16 +10,21 @@ use super::trajectory::StampedPose;
 /// A pose in the plane: position (m) and heading (rad).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlanarPose {
+    /// x, m.
     pub x_m: f64,
+    /// y, m.
     pub y_m: f64,
+    /// Heading, rad.
     pub yaw_rad: f64,
 }
 
 impl PlanarPose {
+    /// A pose from its parts.
     pub fn new(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
         Self { x_m, y_m, yaw_rad }
     }
 
+    /// The planar part of a stamped pose (x, y and the yaw of its orientation).
     pub fn of(p: &StampedPose) -> Self {
         Self::new(p.x_m(), p.y_m(), p.yaw_rad())
     }

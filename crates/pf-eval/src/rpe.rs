@@ -35,7 +35,9 @@ pub fn pairs_by_path(positions: &[PlanarPose], delta_m: f64) -> Vec<(usize, usiz
 pub struct RelativeErrors {
     /// Pairs of indices into the matched sequence.
     pub pairs: Vec<(usize, usize)>,
+    /// Translation error of each pair's relative motion, m.
     pub translation_m: Vec<f64>,
+    /// Rotation error of each pair's relative motion, deg.
     pub rotation_deg: Vec<f64>,
 }
 

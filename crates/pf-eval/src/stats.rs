@@ -13,14 +13,23 @@ use serde::Serialize;
 /// The statistics of one error series (same unit as the errors; `sse` squared).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Stats {
+    /// Number of values.
     pub count: usize,
+    /// `sqrt(mean(e^2))`.
     pub rmse: f64,
+    /// Mean.
     pub mean: f64,
+    /// Median (`numpy.median`).
     pub median: f64,
+    /// Population standard deviation (`numpy.std`, ddof 0).
     pub std: f64,
+    /// Smallest value.
     pub min: f64,
+    /// Largest value.
     pub max: f64,
+    /// Sum of squares.
     pub sse: f64,
+    /// 95th percentile, numpy linear.
     pub p95: f64,
 }
 

@@ -74,10 +74,13 @@ pub fn format_secs(ns: u64) -> String {
 /// The poses of one topic of one file, sorted by log time.
 #[derive(Clone, Debug)]
 pub struct Trajectory {
+    /// The file read.
     pub path: PathBuf,
+    /// The topic read.
     pub topic: String,
     /// The `frame_id`s seen, in order of first appearance.
     pub frame_ids: Vec<String>,
+    /// The poses, sorted by log time.
     pub poses: Vec<StampedPose>,
     /// Poses whose message `timestamp` differs from their log time.
     pub header_mismatches: usize,
@@ -88,10 +91,12 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Number of poses.
     pub fn len(&self) -> usize {
         self.poses.len()
     }
 
+    /// Whether there are no poses.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
     }
@@ -123,6 +128,7 @@ impl Trajectory {
 /// What [`load`] read from one file.
 #[derive(Clone, Debug)]
 pub struct Recording {
+    /// The poses of the topic.
     pub trajectory: Trajectory,
     /// The first `/map` grid, when asked for and present.
     pub map: Option<MapGrid>,

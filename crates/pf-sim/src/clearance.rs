@@ -55,14 +55,17 @@ impl Clearance {
         }
     }
 
+    /// Cells per row.
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Rows.
     pub fn height(&self) -> usize {
         self.height
     }
 
+    /// Side of a cell, cm.
     pub fn resolution_cm(&self) -> f64 {
         self.resolution_cm
     }

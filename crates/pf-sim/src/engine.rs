@@ -21,9 +21,11 @@ pub const FREE_THRESHOLD: f64 = 0.2;
 /// One reading: the record as the log holds it, its text, and the true pose at its time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimRecord {
+    /// Time of the reading, us since the start of the run.
     pub time_us: u64,
     /// Parsed back from `line`, so its numbers are exactly what the text says.
     pub record: Record,
+    /// The record's text line, as the robotlog file holds it.
     pub line: String,
     /// The true robot pose in the map frame (cm, rad).
     pub truth: Pose2,
@@ -32,6 +34,7 @@ pub struct SimRecord {
 /// A whole run.
 #[derive(Clone, Debug)]
 pub struct Simulation {
+    /// The readings, in time order.
     pub records: Vec<SimRecord>,
     /// When the robot was carried away (kidnap), s.
     pub kidnaps_s: Vec<f64>,

@@ -12,9 +12,13 @@ use rand_chacha::ChaCha8Rng;
 /// Size and randomness of a floor plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FloorPlanConfig {
+    /// Width of the plan, m.
     pub width_m: f64,
+    /// Height of the plan, m.
     pub height_m: f64,
+    /// Side of a cell, cm.
     pub resolution_cm: f64,
+    /// Seed of the random layout.
     pub seed: u64,
 }
 
@@ -33,9 +37,13 @@ impl Default for FloorPlanConfig {
 /// A generated map in the robotlog convention (`free[y * width + x]`, row 0 = y 0).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FloorPlan {
+    /// Cells per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// Side of a cell, cm.
     pub resolution_cm: f64,
+    /// Probability that each cell is free, row-major (row 0 lowest y).
     pub free_probability: Vec<f32>,
 }
 

@@ -13,9 +13,13 @@ use super::trajectory::Trajectory;
 /// How a leg is driven.
 #[derive(Clone, Copy, Debug)]
 pub struct FollowConfig {
+    /// Top speed, cm/s.
     pub speed_cm_s: f64,
+    /// Linear acceleration, cm/s^2.
     pub accel_cm_s2: f64,
+    /// Top turn rate, rad/s.
     pub turn_rate_rad_s: f64,
+    /// Angular acceleration, rad/s^2.
     pub turn_accel_rad_s2: f64,
     /// Radius of a corner's arc, cm (smaller when the segments are short).
     pub arc_radius_cm: f64,

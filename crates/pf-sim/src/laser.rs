@@ -22,9 +22,13 @@ pub fn beam_bearing_rad(i: usize) -> f64 {
 /// Which part of the beam model produced a reading.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Component {
+    /// The ray hit the map (Gaussian noise about the true range).
     Hit,
+    /// An unexpected obstacle in front (exponential).
     Short,
+    /// A max-range reading.
     Max,
+    /// A uniformly random reading.
     Rand,
 }
 
@@ -36,6 +40,7 @@ pub struct LaserSim<'a> {
 }
 
 impl<'a> LaserSim<'a> {
+    /// A laser on `grid` with `params`.
     pub fn new(grid: &'a OccupancyGrid, params: &LaserParams) -> Self {
         Self {
             grid,

@@ -35,6 +35,8 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod clearance;
 pub mod engine;
 pub mod floorplan;

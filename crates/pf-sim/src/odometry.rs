@@ -25,6 +25,7 @@ pub struct OdometrySim {
 }
 
 impl OdometrySim {
+    /// Odometry with `params`' noise and drift.
     pub fn new(params: &OdometryParams) -> Self {
         Self {
             params: params.clone(),

@@ -58,10 +58,13 @@ pub fn ground_truth_csv(sim: &Simulation) -> String {
 /// What [`write_mcap`] needs besides the run.
 #[derive(Debug)]
 pub struct McapInfo<'a> {
+    /// The map the run was simulated on.
     pub map: &'a LoadedMap,
+    /// Its file.
     pub map_path: &'a Path,
     /// The `pf.simulation` metadata record.
     pub simulation: BTreeMap<String, String>,
+    /// Every input file, recorded in the MCAP.
     pub inputs: Vec<PathBuf>,
 }
 

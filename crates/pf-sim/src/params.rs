@@ -16,10 +16,15 @@ use std::path::Path;
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimParams {
+    /// How the robot drives.
     pub drive: DriveParams,
+    /// Odometry noise and drift.
     pub odometry: OdometryParams,
+    /// Laser noise.
     pub laser: LaserParams,
+    /// Reading intervals.
     pub timing: TimingParams,
+    /// The kidnap scenario.
     pub kidnap: KidnapParams,
 }
 
@@ -90,8 +95,11 @@ pub struct OdometryParams {
     /// 0.12 cm length jitter and 0.001 rad heading jitter, below the Wean logs' (0.18 cm and
     /// 0.0015 rad from consecutive-step differences, which also hold real speed changes).
     pub alpha1: f64,
+    /// See `alpha1`.
     pub alpha2: f64,
+    /// See `alpha1`.
     pub alpha3: f64,
+    /// See `alpha1`.
     pub alpha4: f64,
     /// Systematic scale error of the odometry's distances (0.005 = reads 0.5% long).
     /// Default 0.005.

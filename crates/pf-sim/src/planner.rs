@@ -51,6 +51,7 @@ impl PartialOrd for Open {
 }
 
 impl<'a> Planner<'a> {
+    /// A planner over `clearance`.
     pub fn new(clearance: &'a Clearance, config: PlannerConfig) -> Self {
         Self { clearance, config }
     }

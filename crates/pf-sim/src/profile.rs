@@ -82,10 +82,12 @@ impl SpeedProfile {
         }
     }
 
+    /// Length of the profile, s.
     pub fn duration_s(&self) -> f64 {
         self.duration_s
     }
 
+    /// Speed at its end (unit of the profile's speeds).
     pub fn end_speed(&self) -> f64 {
         self.v1
     }

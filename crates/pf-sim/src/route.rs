@@ -17,7 +17,9 @@ use super::trajectory::Trajectory;
 /// The map as the robot's drive sees it.
 #[derive(Debug)]
 pub struct World<'a> {
+    /// The map.
     pub grid: &'a OccupancyGrid,
+    /// Its distance transform.
     pub clearance: Clearance,
     drive: DriveParams,
     /// Cells (index `iy * width + ix`) of the largest connected region the robot can drive

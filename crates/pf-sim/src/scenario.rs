@@ -19,8 +19,11 @@ use super::trajectory::Trajectory;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scenario {
+    /// A plain run.
     Nominal,
+    /// A start in the longest straight corridor.
     Symmetric,
+    /// A kidnapping part-way.
     Kidnap,
 }
 

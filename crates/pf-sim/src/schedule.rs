@@ -8,18 +8,23 @@ use super::params::TimingParams;
 /// Which sensor reports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Sensor {
+    /// An odometry (`O`) reading.
     Odometry,
+    /// A laser (`L`) reading.
     Laser,
 }
 
 /// One reading's time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Event {
+    /// Time, us since the start.
     pub time_us: u64,
+    /// Which reading.
     pub sensor: Sensor,
 }
 
 impl Event {
+    /// Time, s.
     pub fn time_s(&self) -> f64 {
         self.time_us as f64 * 1e-6
     }

@@ -18,33 +18,47 @@ pub const RANGE_BINS_CM: [f64; 7] = [0.0, 50.0, 100.0, 200.0, 400.0, 800.0, 8183
 /// Statistics of one log.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LogStats {
+    /// The log's name (file name, or `simulated`).
     pub name: String,
+    /// First to last record, s.
     pub duration_s: f64,
+    /// `O` records.
     pub odometry_count: usize,
+    /// `L` records.
     pub laser_count: usize,
+    /// Median interval between `O` records, s.
     pub odometry_dt_median_s: f64,
+    /// Median interval between `L` records, s.
     pub laser_dt_median_s: f64,
+    /// Mean interval between `L` records, s.
     pub laser_dt_mean_s: f64,
     /// Median and 90th percentile of the odometry speed while moving (> 5 cm/s), cm/s.
     pub speed_median_cm_s: f64,
+    /// 90th percentile of the speed while moving, cm/s.
     pub speed_p90_cm_s: f64,
     /// 90th percentile of the turn rate, rad/s.
     pub turn_rate_p90_rad_s: f64,
     /// Fractions of the time (by odometry step) spent turning in place (> 0.15 rad/s, < 5
     /// cm/s), turning while driving, standing still and driving straight.
     pub time_turning_in_place: f64,
+    /// Fraction of the time turning while driving.
     pub time_turning_while_driving: f64,
+    /// Fraction of the time standing still.
     pub time_still: f64,
+    /// Fraction of the time driving straight.
     pub time_straight: f64,
     /// Distance driven by odometry, m.
     pub distance_m: f64,
     /// Standard deviation of the difference of consecutive step lengths, cm, and of
     /// consecutive heading changes, rad, while driving straight (see the module docs).
     pub step_length_jitter_cm: f64,
+    /// Heading jitter while driving straight, rad.
     pub step_heading_jitter_rad: f64,
     /// Range percentiles, cm.
     pub range_p10_cm: f64,
+    /// Median range, cm.
     pub range_p50_cm: f64,
+    /// 90th percentile of the ranges, cm.
     pub range_p90_cm: f64,
     /// Fraction of readings in each bin of [`RANGE_BINS_CM`] (below 50, 50-100, ...,
     /// 800 to max, and at max range).
