@@ -21,9 +21,11 @@ pub const FREE_THRESHOLD: f64 = 0.2;
 /// One reading: the record as the log holds it, its text, and the true pose at its time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimRecord {
+    /// Time of the reading, us since the start of the run.
     pub time_us: u64,
     /// Parsed back from `line`, so its numbers are exactly what the text says.
     pub record: Record,
+    /// The record's text line, as the robotlog file holds it.
     pub line: String,
     /// The true robot pose in the map frame (cm, rad).
     pub truth: Pose2,
@@ -32,6 +34,7 @@ pub struct SimRecord {
 /// A whole run.
 #[derive(Clone, Debug)]
 pub struct Simulation {
+    /// The readings, in time order.
     pub records: Vec<SimRecord>,
     /// When the robot was carried away (kidnap), s.
     pub kidnaps_s: Vec<f64>,
@@ -60,25 +63,6 @@ pub fn simulate(
     duration_s: f64,
     seed: u64,
 ) -> anyhow::Result<Simulation> {
-    simulate_with_progress(
-        grid,
-        params,
-        scenario,
-        duration_s,
-        seed,
-        &indicatif::ProgressBar::hidden(),
-    )
-}
-
-/// [`simulate`], advancing `bar` over the readings (its length is set here).
-pub fn simulate_with_progress(
-    grid: &OccupancyGrid,
-    params: &SimParams,
-    scenario: Scenario,
-    duration_s: f64,
-    seed: u64,
-    bar: &indicatif::ProgressBar,
-) -> anyhow::Result<Simulation> {
     let world = World::new(grid, FREE_THRESHOLD, &params.drive)?;
     let traj = scenario::trajectory(
         scenario,
@@ -98,7 +82,6 @@ pub fn simulate_with_progress(
     let mut odom_rng = stream(seed, Stream::Odometry);
     let mut laser_rng = stream(seed, Stream::Laser);
 
-    bar.set_length(events.len() as u64);
     let mut records = Vec::with_capacity(events.len());
     let mut previous: Option<(f64, Pose2, Pose2)> = None;
     for event in events {
