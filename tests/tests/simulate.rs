@@ -525,7 +525,7 @@ fn tracking_accuracy(map: &Path, seed: u64) -> Accuracy {
         previous = Some(odom);
         if let Record::Laser(l) = &r.record {
             let ranges: Vec<f32> = l.ranges_cm.iter().map(|&z| z as f32).collect();
-            pf.update(&ranges);
+            pf.update(&pf_core::ScanGeometry::wean(), &ranges);
             estimates.push(stamped(time_ns, pf.estimate().mean));
         }
     }

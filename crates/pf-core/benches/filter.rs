@@ -11,7 +11,9 @@
 //! parsed here by hand (pf-core reads no files).
 
 use pf_core::sensor::ScanLikelihood;
-use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+use pf_core::{
+    OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry,
+};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -103,7 +105,7 @@ fn main() {
             for threads in thread_counts(all) {
                 let t = pool(threads, || {
                     best_of(30, || {
-                        lik.prepare(&table, &scan);
+                        lik.prepare(&table, &ScanGeometry::wean(), &scan);
                         lik.evaluate(&table, &x, &y, &th, &mut out);
                     })
                 });
@@ -135,7 +137,7 @@ fn main() {
             let t = pool(threads, || {
                 best_of(30, || {
                     pf.predict(a, b);
-                    let _ = pf.update(&scan);
+                    let _ = pf.update(&ScanGeometry::wean(), &scan);
                 })
             });
             row(
@@ -254,12 +256,16 @@ fn localize(
         }
         prev = Some(odom);
         if let Some(r) = ranges {
-            if pf.update(r).skipped {
+            if pf.update(&ScanGeometry::wean(), r).skipped {
                 continue;
             }
             last_scan.clone_from(r);
             let m = pf.estimate().mean;
-            agreement.push((pf.beam_agreement(m, r, 20.0), pf.beam_agreement(m, r, 50.0)));
+            let w = ScanGeometry::wean();
+            agreement.push((
+                pf.beam_agreement(&w, m, r, 20.0),
+                pf.beam_agreement(&w, m, r, 50.0),
+            ));
         }
     }
     let seconds = start.elapsed().as_secs_f64();

@@ -1,52 +1,59 @@
 //! What the map predicts at a pose and how well a scan agrees with it: the
 //! diagnostics behind `/pf/expected_scan` and `/pf/stats.beam_agreement`,
-//! shared by both filters. Exact ray casts (not the quantised table), so they
+//! of [`crate::ParticleFilter`]. Exact ray casts (not the quantised table), so they
 //! also check the table's view of the map.
 
-use crate::filter::SCAN_BEAMS;
 use crate::map::OccupancyGrid;
 use crate::params::Params;
 use crate::pose::Pose2;
 use crate::raycast::cast_ray;
-use crate::sensor::{beam_angle_rad, usable};
+use crate::scan::ScanGeometry;
+use crate::sensor::usable;
 
-/// The [`SCAN_BEAMS`] ranges (cm) the map predicts for a robot pose, cast from
-/// its laser pose.
-pub fn expected_scan(grid: &OccupancyGrid, params: &Params, robot_pose: Pose2) -> Vec<f32> {
+/// The ranges (cm) the map predicts for a robot pose, one per beam of
+/// `geometry`, cast from its laser pose.
+pub fn expected_scan(
+    grid: &OccupancyGrid,
+    params: &Params,
+    geometry: &ScanGeometry,
+    robot_pose: Pose2,
+) -> Vec<f32> {
     let s = &params.sensor;
     let laser = robot_pose.laser_pose(s.laser_offset_cm);
-    (0..SCAN_BEAMS)
-        .map(|i| cast_beam(grid, params, laser, i, SCAN_BEAMS) as f32)
+    (0..geometry.beams)
+        .map(|i| cast_beam(grid, params, laser, geometry.beam_angle_rad(i)) as f32)
         .collect()
 }
 
-/// The exact ray cast of beam `i` of `n` from `laser`, cm.
-fn cast_beam(grid: &OccupancyGrid, params: &Params, laser: Pose2, i: usize, n: usize) -> f64 {
+/// The exact ray cast from `laser` at `beam_angle_rad` from its heading, cm.
+fn cast_beam(grid: &OccupancyGrid, params: &Params, laser: Pose2, beam_angle_rad: f64) -> f64 {
     cast_ray(
         grid,
         laser.x_cm,
         laser.y_cm,
-        laser.theta_rad + beam_angle_rad(i, n),
+        laser.theta_rad + beam_angle_rad,
         params.sensor.max_range_cm,
         params.map.obstacle_threshold,
     )
 }
 
-/// Fraction of the used beams (every `sensor.beam_subsample`-th, usable
-/// readings only) within `tolerance_cm` of the ray cast from the laser pose of
+/// Fraction of the used beams (every `sensor.beam_subsample`-th of
+/// `geometry`, usable readings only) within `tolerance_cm` of the ray cast
+/// from the laser pose of
 /// `robot_pose`. Readings are taken as the beam model sees them: above max
 /// range counts as max range, and readings below it are shortened by
 /// `sensor.range_bias_cm` (clamped at 0). 0 if no beam is usable.
 pub fn beam_agreement(
     grid: &OccupancyGrid,
     params: &Params,
+    geometry: &ScanGeometry,
     robot_pose: Pose2,
     ranges_cm: &[f32],
     tolerance_cm: f64,
 ) -> f64 {
     let s = &params.sensor;
     let laser = robot_pose.laser_pose(s.laser_offset_cm);
-    let n = ranges_cm.len();
+    let n = ranges_cm.len().min(geometry.beams);
     let (mut used, mut agree) = (0usize, 0usize);
     for i in (0..n).step_by(s.beam_subsample.max(1)) {
         if !usable(ranges_cm[i]) {
@@ -59,7 +66,7 @@ pub fn beam_agreement(
             raw
         };
         used += 1;
-        if (z - cast_beam(grid, params, laser, i, n)).abs() <= tolerance_cm {
+        if (z - cast_beam(grid, params, laser, geometry.beam_angle_rad(i))).abs() <= tolerance_cm {
             agree += 1;
         }
     }
@@ -95,14 +102,41 @@ mod tests {
         let grid = room();
         let mut params = Params::default();
         let pose = Pose2::new(300.0, 300.0, 0.3);
-        let expected = expected_scan(&grid, &params, pose);
-        assert_eq!(expected.len(), SCAN_BEAMS);
-        assert_eq!(beam_agreement(&grid, &params, pose, &expected, 0.5), 1.0);
+        let g = ScanGeometry::wean();
+        let expected = expected_scan(&grid, &params, &g, pose);
+        assert_eq!(expected.len(), 180);
+        assert_eq!(
+            beam_agreement(&grid, &params, &g, pose, &expected, 0.5),
+            1.0
+        );
         // Readings 30 cm long: they disagree, unless the model takes the bias off.
         let long: Vec<f32> = expected.iter().map(|r| r + 30.0).collect();
-        assert_eq!(beam_agreement(&grid, &params, pose, &long, 20.0), 0.0);
+        assert_eq!(beam_agreement(&grid, &params, &g, pose, &long, 20.0), 0.0);
         params.sensor.range_bias_cm = 30.0;
-        assert_eq!(beam_agreement(&grid, &params, pose, &long, 0.5), 1.0);
-        assert_eq!(beam_agreement(&grid, &params, pose, &[], 20.0), 0.0);
+        assert_eq!(beam_agreement(&grid, &params, &g, pose, &long, 0.5), 1.0);
+        assert_eq!(beam_agreement(&grid, &params, &g, pose, &[], 20.0), 0.0);
+    }
+
+    #[test]
+    fn a_half_degree_laser_gets_its_own_beams() {
+        let grid = room();
+        let params = Params::default();
+        let g = ScanGeometry::from_start_end(
+            361,
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2,
+        );
+        let pose = Pose2::new(300.0, 300.0, 0.0);
+        let expected = expected_scan(&grid, &params, &g, pose);
+        assert_eq!(expected.len(), 361);
+        // Beam 180 looks straight ahead (east wall at x = 590 cm, laser 25 cm
+        // ahead of the centre); the Wean laser's beam 90 does too.
+        let wean = expected_scan(&grid, &params, &ScanGeometry::wean(), pose);
+        assert_eq!(expected[180], wean[90]);
+        assert!((f64::from(expected[180]) - (590.0 - 325.0)).abs() < 10.0);
+        assert_eq!(
+            beam_agreement(&grid, &params, &g, pose, &expected, 0.5),
+            1.0
+        );
     }
 }

@@ -1,55 +1,74 @@
-//! The particle filter: composes the steps, owns the particle set.
+//! The particle filter: one struct that owns the particle set and composes
+//! the steps of Monte Carlo Localization (Thrun et al., Table 8.2), the way
+//! Beluga's `amcl_core.hpp` composes propagate, reweight, resample-if:
 //!
-//! `predict` (motion model on every particle) and `update` (beam model,
-//! normalise, resample-if) are the two steps; everything random is drawn from
-//! per-particle streams keyed by `(seed, purpose, step counter, particle
-//! index)` and every reduction is a sequential sum, so the same seed and the
-//! same sequence of calls give bit-identical particles and weights for any
-//! rayon thread count. Each call of `init_*`, `predict`, `update` and
-//! `resample_now` advances the step counter.
+//! | step | where | what |
+//! |---|---|---|
+//! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
+//! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
+//! | weight | `weigh` below, [`crate::sensor::ScanLikelihood`] | scan log-likelihood with the map prior |
+//! | recover | `update`, marked place | nothing yet (augmented MCL would inject particles here) |
+//! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
+//! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs` | low-variance, when and to how many |
+//! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`] | weighted mean of the cloud or of the best hypothesis |
 //!
-//! `update` = beam model ([`crate::sensor::ScanLikelihood`]) times a map
-//! prior: a particle whose robot centre is in a blocking cell (obstacle,
-//! unknown, off the map) is impossible and scores as low as one whose laser
-//! is outside the range table (1000x less likely per beam than a reading the
-//! map does not explain). Then the log-weights are normalised (log-sum-exp),
-//! and low-variance resampling runs if `ESS < resample_ess_fraction * N`.
-//! Scans taken while the robot stands still are skipped (see
-//! [`crate::FilterParams::update_min_translation_cm`]).
+//! **Multi-hypothesis tracking** (`hypotheses.enabled`, on in
+//! `data/params.wean.json`) is a component of this filter, not a second
+//! filter: [`crate::hypotheses`] owns the hypotheses (particle ranges of the
+//! one set, with weights), initialises them globally from the first used scan,
+//! and supplies the posterior, resampling and estimate steps for a mixture.
+//! Without it the set is one cloud (the report's filter).
 //!
-//! Two additions to the report's filter make global localization reliable
-//! (both documented in [`crate::FilterParams`], both can be switched off):
-//! global initialisation draws `filter.initial_particles` (200,000) and the
-//! first used scan's low-variance resampling reduces them to
+//! Everything random is drawn from per-particle streams keyed by `(seed,
+//! purpose, step counter, particle index)` and every reduction is a sequential
+//! sum (or a sum over fixed chunks), so the same seed and the same sequence of
+//! calls give bit-identical particles and weights for any rayon thread count.
+//! Each call of `init_*`, `predict`, `update` and `resample_now` advances the
+//! step counter (`new` makes step 0).
+//!
+//! The weight step is the beam model ([`crate::sensor::ScanLikelihood`]) times
+//! a map prior: a particle whose robot centre is in a blocking cell (obstacle,
+//! unknown, off the map) is impossible and scores as low as one whose laser is
+//! outside the range table (1000x less likely per beam than a reading the map
+//! does not explain). The single cloud's weights are normalised in the log
+//! domain (log-sum-exp) and low-variance resampling runs if `ESS <
+//! resample_ess_fraction * N`.
+//!
+//! Two additions to the report's filter make global localization of the single
+//! cloud reliable (both documented in [`crate::FilterParams`], both can be
+//! switched off): global initialisation draws `filter.initial_particles`
+//! (200,000) and the first used scan's low-variance resampling reduces them to
 //! `filter.particles` (a fixed-size version of KLD-sampling's large initial
-//! set), and every resampling is followed by roughening
-//! (`filter.roughen_*`, 1 cm and 0.005 rad). Measured on simulated 60 s
-//! nominal runs (issue 6's bound: converged within 20 s, then RMSE <=
-//! 0.15 m and <= 3 deg), filter seeded like the simulation: the report's
-//! filter met it for 1/5 (demo map) and 2/5 (Wean map) of seeds 1-5; the
-//! large set alone 4/5 and 4/5; roughening (2 cm) alone 2/8 and 4/8 of
-//! seeds 6-13; both 13/13 on each map for seeds 1-13. On robotdata1.log,
-//! seeds 1-5 reach one common trajectory with both (2/5 without).
+//! set), and every resampling is followed by roughening (`filter.roughen_*`,
+//! 1 cm and 0.005 rad). Measured on simulated 60 s nominal runs (issue 6's
+//! bound: converged within 20 s, then RMSE <= 0.15 m and <= 3 deg), filter
+//! seeded like the simulation: the report's filter met it for 1/5 (demo map)
+//! and 2/5 (Wean map) of seeds 1-5; the large set alone 4/5 and 4/5;
+//! roughening (2 cm) alone 2/8 and 4/8 of seeds 6-13; both 13/13 on each map
+//! for seeds 1-13. On robotdata1.log, seeds 1-5 reach one common trajectory
+//! with both (2/5 without).
+
+mod init;
+mod resampling;
 
 use crate::agreement;
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
-use crate::init;
+use crate::hypotheses::{GlobalContext, Tracking};
+use crate::init as sampling;
 use crate::map::OccupancyGrid;
 use crate::motion::{OdometryStep, Travel};
 use crate::params::Params;
-use crate::particles::{Particles, ParticlesView};
+use crate::particles::{Cloud, ParticlesView};
 use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::BlockMask;
 use crate::resample::effective_sample_size;
+use crate::scan::ScanGeometry;
 use crate::sensor::ScanLikelihood;
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Number of beams of the Wean laser (and of [`ParticleFilter::expected_scan`]).
-pub const SCAN_BEAMS: usize = 180;
 
 const CHUNK: usize = 1024;
 
@@ -71,8 +90,8 @@ pub struct UpdateReport {
 
 impl UpdateReport {
     /// The report of an update whose normalised weights, before any
-    /// resampling, are `weight`: both filters report this way.
-    pub(crate) fn of_weights(
+    /// resampling, are `weight`.
+    fn of_weights(
         weight: &[f64],
         mean_log_likelihood: f64,
         resampled: bool,
@@ -88,7 +107,7 @@ impl UpdateReport {
     }
 }
 
-/// Monte Carlo Localization on one map.
+/// Monte Carlo Localization on one map; see the module docs.
 #[derive(Clone, Debug)]
 pub struct ParticleFilter {
     params: Params,
@@ -96,14 +115,16 @@ pub struct ParticleFilter {
     table: Arc<RangeTable>,
     seed: u64,
     step: u64,
-    particles: Particles,
-    scratch: Particles,
-    log_likelihood: Vec<f64>,
-    indices: Vec<usize>,
+    /// The particles and their per-particle buffers.
+    cloud: Cloud,
+    /// Free cells of the model's map (uniform initialisation).
     free_cells: Vec<u32>,
+    /// The sensor model, prepared for the current scan.
     scan: ScanLikelihood,
     /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
     blocked: BlockMask,
+    /// Multi-hypothesis tracking (`hypotheses.enabled`); `None`: one cloud.
+    tracking: Option<Tracking>,
     /// Odometry travel since the last applied update.
     moved: Travel,
     /// No scan applied since the last initialisation.
@@ -116,11 +137,11 @@ pub struct ParticleFilter {
     last_resample_time: Duration,
 }
 
-/// What both filters check before they start: the parameters are valid,
-/// `table` was built for `grid` with them, and some cell is free. Returns the
-/// map the model uses (`grid` thinned by `map.erode_cm`, see
-/// [`OccupancyGrid::eroded`]) and its free cells (for uniform initialisation).
-pub(crate) fn checked_model_map(
+/// What the filter checks before it starts: the parameters are valid, `table`
+/// was built for `grid` with them, and some cell is free. Returns the map the
+/// model uses (`grid` thinned by `map.erode_cm`, see [`OccupancyGrid::eroded`])
+/// and its free cells (for uniform initialisation).
+fn checked_model_map(
     params: &Params,
     grid: Arc<OccupancyGrid>,
     table: &RangeTable,
@@ -139,7 +160,7 @@ pub(crate) fn checked_model_map(
     } else {
         grid
     };
-    let free_cells = init::free_cells(&grid, m.free_threshold);
+    let free_cells = sampling::free_cells(&grid, m.free_threshold);
     if free_cells.is_empty() {
         return Err(ParamError::new(
             "map.free_threshold",
@@ -151,9 +172,12 @@ pub(crate) fn checked_model_map(
 
 impl ParticleFilter {
     /// Validates the parameters, checks that `table` was built for `grid`
-    /// with these parameters, and initialises the particles uniformly in free
-    /// space (step 0). Errors name the parameter (`range_table` for a table
-    /// of another map/configuration, `map.free_threshold` if no cell is free).
+    /// with these parameters, and initialises (step 0): uniformly in free
+    /// space, or, with `hypotheses.enabled`, by the first used scan (until
+    /// then the set is empty and the estimate is the origin; see
+    /// [`ParticleFilter::init_uniform_free`]). Errors name the parameter
+    /// (`range_table` for a table of another map/configuration,
+    /// `map.free_threshold` if no cell is free).
     pub fn new(
         params: &Params,
         grid: Arc<OccupancyGrid>,
@@ -161,8 +185,14 @@ impl ParticleFilter {
         seed: u64,
     ) -> Result<Self, ParamError> {
         let (grid, free_cells) = checked_model_map(params, grid, &table)?;
-        // Allocated once at the largest size the set can have.
-        let n = params.filter.particles.max(params.filter.initial_particles);
+        let tracking = params.hypotheses.enabled.then(Tracking::default);
+        // Allocated once at the largest size the set can have (the
+        // hypotheses' global initialisation brings its own set).
+        let n = if tracking.is_some() {
+            0
+        } else {
+            params.filter.particles.max(params.filter.initial_particles)
+        };
         let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);
         let mut pf = Self {
             params: params.clone(),
@@ -170,13 +200,11 @@ impl ParticleFilter {
             table,
             seed,
             step: 0,
-            particles: Particles::with_len(n),
-            scratch: Particles::with_len(n),
-            log_likelihood: vec![0.0; n],
-            indices: vec![0; n],
+            cloud: Cloud::with_len(n),
             initial_left: 0,
             free_cells,
             scan: ScanLikelihood::new(&params.sensor),
+            tracking,
             moved: Travel::default(),
             fresh: true,
             blocked,
@@ -186,106 +214,6 @@ impl ParticleFilter {
         Ok(pf)
     }
 
-    /// Re-initialises uniformly over free cells with uniform headings, with
-    /// `max(filter.initial_particles, filter.particles)` particles; a set
-    /// larger than `filter.particles` is kept for `filter.initial_updates`
-    /// used scans, then reduced by low-variance resampling (see
-    /// [`crate::FilterParams::initial_particles`]).
-    pub fn init_uniform_free(&mut self) {
-        let s = self.next_step();
-        let f = &self.params.filter;
-        let n = f.particles.max(f.initial_particles);
-        self.initial_left = if n > f.particles {
-            f.initial_updates
-        } else {
-            0
-        };
-        self.set_len(n);
-        let p = &mut self.particles;
-        init::uniform_free(
-            &self.free_cells,
-            &self.grid,
-            self.seed,
-            s,
-            &mut p.x_cm,
-            &mut p.y_cm,
-            &mut p.theta_rad,
-        );
-        p.set_uniform_weights();
-        self.fresh = true;
-    }
-
-    /// Re-initialises from a Gaussian about `mean` with covariance `cov` over
-    /// `(x cm, y cm, theta rad)`. A singular or indefinite covariance is
-    /// handled by [`crate::init::cholesky3`] (degenerate directions get no
-    /// spread, NaN entries count as 0). A non-finite `mean` leaves the
-    /// particles unchanged; [`ParticleFilter::try_init_gaussian`] reports it.
-    pub fn init_gaussian(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) {
-        let _ = self.try_init_gaussian(mean, cov);
-    }
-
-    /// [`ParticleFilter::init_gaussian`] that rejects a non-finite mean
-    /// (key `init.mean`) instead of ignoring it.
-    pub fn try_init_gaussian(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) -> Result<(), ParamError> {
-        if !(mean.x_cm.is_finite() && mean.y_cm.is_finite() && mean.theta_rad.is_finite()) {
-            return Err(ParamError::new(
-                "init.mean",
-                format!("{mean:?} is not finite"),
-            ));
-        }
-        let s = self.next_step();
-        self.set_len(self.params.filter.particles);
-        let p = &mut self.particles;
-        init::gaussian(
-            mean,
-            cov,
-            self.seed,
-            s,
-            &mut p.x_cm,
-            &mut p.y_cm,
-            &mut p.theta_rad,
-        );
-        p.set_uniform_weights();
-        self.fresh = true;
-        Ok(())
-    }
-
-    /// Replaces the particle poses (weights become uniform), e.g. to restore
-    /// a saved state. The slices must have `filter.particles` elements (this
-    /// ends a large initial set's phase) or [`ParticleFilter::len`] elements
-    /// (the current size).
-    pub fn set_poses(
-        &mut self,
-        x_cm: &[f64],
-        y_cm: &[f64],
-        theta_rad: &[f64],
-    ) -> Result<(), ParamError> {
-        let n = x_cm.len();
-        let target = self.params.filter.particles;
-        if (n != target && n != self.len()) || y_cm.len() != n || theta_rad.len() != n {
-            return Err(ParamError::new(
-                "filter.particles",
-                format!(
-                    "{target} particles, got {} / {} / {} poses",
-                    x_cm.len(),
-                    y_cm.len(),
-                    theta_rad.len()
-                ),
-            ));
-        }
-        if n != self.len() {
-            self.set_len(n);
-            self.initial_left = 0;
-        }
-        let p = &mut self.particles;
-        p.x_cm.copy_from_slice(x_cm);
-        p.y_cm.copy_from_slice(y_cm);
-        p.theta_rad.copy_from_slice(theta_rad);
-        p.set_uniform_weights();
-        self.fresh = true;
-        Ok(())
-    }
-
     /// Motion update: `sample_motion_model_odometry` on every particle for
     /// the odometry step `odom_prev -> odom_now`. A step with a non-finite
     /// value (NaN or infinite odometry) is ignored rather than poisoning
@@ -293,112 +221,166 @@ impl ParticleFilter {
     pub fn predict(&mut self, odom_prev: Pose2, odom_now: Pose2) {
         let s = self.next_step();
         let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
-        if !step.moves() {
+        if !step.moves() || self.is_empty() {
             return;
         }
         self.moved.add(&step);
-        step.move_particles(&mut self.particles, self.seed, s);
+        step.move_particles(&mut self.cloud.particles, self.seed, s);
     }
 
-    /// Sensor update with one scan (`ranges_cm[i]` = beam `i`, at
-    /// `-90 deg + i * 180 deg / len` from the laser heading; 180 beams in the
-    /// Wean logs): weights, normalisation, then low-variance resampling if
-    /// `ESS < resample_ess_fraction * N` (always when the fraction is 1).
+    /// Sensor update with one scan: `ranges_cm[i]` is beam `i`, at
+    /// `geometry.beam_angle_rad(i)` from the laser heading (beams beyond
+    /// `geometry.beams` are ignored). The steps: gate, weight, recover,
+    /// posterior, resample (see the module docs); with `hypotheses.enabled`
+    /// the first used scan initialises the hypotheses globally instead.
     ///
     /// The scan is skipped (nothing changes, `skipped` is set) if the robot
     /// has not moved enough since the last used scan, see
     /// [`crate::FilterParams::update_min_translation_cm`], or if it has no
     /// usable beam.
-    pub fn update(&mut self, ranges_cm: &[f32]) -> UpdateReport {
+    pub fn update(&mut self, geometry: &ScanGeometry, ranges_cm: &[f32]) -> UpdateReport {
         let s = self.next_step();
         self.last_resample_time = Duration::ZERO;
+        // Gate: fresh particles take any scan; otherwise only after motion.
         if !(self.fresh || self.moved.enough(&self.params.filter)) {
             return self.skipped_report();
         }
-        self.scan.prepare(&self.table, ranges_cm);
-        let n = self.particles.len();
+        self.scan.prepare(&self.table, geometry, ranges_cm);
         if self.scan.beams() == 0 {
             return self.skipped_report();
         }
         self.fresh = false;
         self.moved = Travel::default();
-        let p = &mut self.particles;
-        // With the map prior: a robot centre inside an obstacle, unknown or off
-        // the map is impossible.
+        if self.tracking.as_ref().is_some_and(Tracking::awaits_scan) {
+            self.initialise_hypotheses(s);
+            // Every hypothesis to an equal share of `filter.particles`.
+            self.timed_resampling(|f| f.resample(s, false));
+            return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
+        }
+        self.weigh();
+        // Recover: the place for recovery from a wrong or lost estimate
+        // (augmented MCL, Thrun et al. Table 8.3, or sensor resetting): it
+        // would replace some particles here, after they are weighed and before
+        // the posterior, so that the injected ones are weighed too.
+        let (report, resample) = self.posterior();
+        if resample {
+            self.timed_resampling(|f| f.resample(s, true));
+        }
+        report
+    }
+
+    /// Weight step: the scan log-likelihood of every particle, with the map
+    /// prior, into `cloud.log_likelihood`.
+    fn weigh(&mut self) {
+        let c = &mut self.cloud;
+        let p = &c.particles;
+        c.log_likelihood.resize(p.len(), 0.0);
         self.scan.evaluate_with_prior(
             &self.table,
             &self.blocked,
             &p.x_cm,
             &p.y_cm,
             &p.theta_rad,
-            &mut self.log_likelihood,
+            &mut c.log_likelihood,
         );
-        // Normalise in the log domain: w_i = exp(lw_i - max) / sum.
-        let mut max = f64::NEG_INFINITY;
-        for (lw, ll) in p.log_weight.iter_mut().zip(&self.log_likelihood) {
-            *lw += ll;
-            max = max.max(*lw);
+    }
+
+    /// Posterior step: the particle weights after the weight step, the report
+    /// (from those weights, before resampling) and whether to resample.
+    fn posterior(&mut self) -> (UpdateReport, bool) {
+        let c = &mut self.cloud;
+        let n = c.particles.len();
+        let mean_ll = c.log_likelihood.iter().sum::<f64>() / n.max(1) as f64;
+        if let Some(t) = &mut self.tracking {
+            t.posterior(c, &self.params.hypotheses);
+            let report = UpdateReport::of_weights(&c.particles.weight, mean_ll, true, false);
+            // Mixture tracking resamples within every hypothesis at every update.
+            return (report, true);
         }
-        p.weight
-            .par_chunks_mut(CHUNK)
-            .zip(p.log_weight.par_chunks(CHUNK))
-            .for_each(|(w, lw)| {
-                for (w, lw) in w.iter_mut().zip(lw) {
-                    *w = (lw - max).exp();
-                }
-            });
-        let sum: f64 = p.weight.iter().sum();
-        let log_norm = max + sum.ln();
-        let inv = 1.0 / sum;
-        p.weight
-            .par_chunks_mut(CHUNK)
-            .zip(p.log_weight.par_chunks_mut(CHUNK))
-            .for_each(|(w, lw)| {
-                for (w, lw) in w.iter_mut().zip(lw) {
-                    *w *= inv;
-                    *lw -= log_norm;
-                }
-            });
-        let mean_log_likelihood = self.log_likelihood.iter().sum::<f64>() / n as f64;
-        let mut report = UpdateReport::of_weights(&p.weight, mean_log_likelihood, false, false);
+        normalise_log_weights(c);
+        let mut report = UpdateReport::of_weights(&c.particles.weight, mean_ll, false, false);
         let frac = self.params.filter.resample_ess_fraction;
-        let mut resampled = frac >= 1.0 || report.ess < frac * n as f64;
+        let mut resample = frac >= 1.0 || report.ess < frac * n as f64;
         if self.initial_left > 0 {
             self.initial_left -= 1;
             // The large initial set is reduced whatever the ESS says.
-            resampled |= self.initial_left == 0;
+            resample |= self.initial_left == 0;
         }
-        if resampled {
-            let start = Instant::now();
-            self.resample(s);
-            self.last_resample_time = start.elapsed();
+        report.resampled = resample;
+        (report, resample)
+    }
+
+    /// Global initialisation of the hypotheses from the prepared scan (see
+    /// [`crate::hypotheses`]); resampling follows.
+    fn initialise_hypotheses(&mut self, step: u64) {
+        if let Some(t) = &mut self.tracking {
+            let cx = GlobalContext {
+                grid: &self.grid,
+                table: &self.table,
+                scan: &self.scan,
+                free_cells: &self.free_cells,
+                blocked: &self.blocked,
+                params: &self.params.hypotheses,
+                particles: self.params.filter.particles,
+                seed: self.seed,
+                step,
+            };
+            t.initialise(&cx, &mut self.cloud);
         }
-        report.resampled = resampled;
-        report
+    }
+
+    /// Runs `f`, recording its wall-clock time as resampling time.
+    fn timed_resampling<T>(&mut self, f: impl FnOnce(&mut Self) -> T) -> T {
+        let start = Instant::now();
+        let out = f(self);
+        self.last_resample_time = start.elapsed();
+        out
     }
 
     fn skipped_report(&self) -> UpdateReport {
-        UpdateReport::of_weights(&self.particles.weight, 0.0, false, true)
+        UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, false, true)
     }
 
-    /// The current estimate.
+    /// The current estimate: the weighted mean of the cloud, or with
+    /// `hypotheses.enabled` of the most probable hypothesis (a mean between
+    /// two corridors is in a wall); `ess` is always the whole set's.
     pub fn estimate(&self) -> Estimate {
-        estimate(&self.particles.view())
+        match &self.tracking {
+            Some(t) => t.estimate(&self.cloud.particles),
+            None => estimate(&self.cloud.particles.view()),
+        }
     }
 
-    /// The particle set.
+    /// The particle set (with hypotheses: weights `pi_h / len_h`, summing to 1).
     pub fn particles(&self) -> ParticlesView<'_> {
-        self.particles.view()
+        self.cloud.particles.view()
     }
 
-    /// Number of particles.
+    /// Number of particles in use.
     pub fn len(&self) -> usize {
-        self.particles.len()
+        self.cloud.particles.len()
     }
 
-    /// Always false: a filter has at least one particle.
+    /// True only with `hypotheses.enabled` before the first used scan.
     pub fn is_empty(&self) -> bool {
-        self.particles.len() == 0
+        self.cloud.particles.len() == 0
+    }
+
+    /// The hypotheses (particle ranges and weights), with
+    /// `hypotheses.enabled`; empty without it and before the first used scan.
+    pub fn hypotheses(&self) -> &[crate::Hypothesis] {
+        self.tracking.as_ref().map_or(&[], Tracking::hypotheses)
+    }
+
+    /// Number of hypotheses alive: 1 for the single cloud; with
+    /// `hypotheses.enabled` 0 before the first used scan.
+    pub fn hypothesis_count(&self) -> usize {
+        self.tracking.as_ref().map_or(1, |t| t.hypotheses().len())
+    }
+
+    /// The most probable hypothesis, with `hypotheses.enabled` once initialised.
+    pub fn best_hypothesis(&self) -> Option<crate::Hypothesis> {
+        self.tracking.as_ref().and_then(Tracking::best)
     }
 
     /// Wall-clock time the last [`update`](Self::update) spent resampling
@@ -428,20 +410,27 @@ impl ParticleFilter {
         &self.grid
     }
 
-    /// The [`SCAN_BEAMS`] ranges (cm) the map predicts for a robot pose:
-    /// exact ray casts from its laser pose (not the quantised table). See
-    /// [`crate::agreement::expected_scan`].
-    pub fn expected_scan(&self, robot_pose: Pose2) -> Vec<f32> {
-        agreement::expected_scan(&self.grid, &self.params, robot_pose)
+    /// The ranges (cm) the map predicts for a robot pose, one per beam of
+    /// `geometry`: exact ray casts from its laser pose (not the quantised
+    /// table). See [`crate::agreement::expected_scan`].
+    pub fn expected_scan(&self, geometry: &ScanGeometry, robot_pose: Pose2) -> Vec<f32> {
+        agreement::expected_scan(&self.grid, &self.params, geometry, robot_pose)
     }
 
     /// Fraction of the used beams whose reading (as the beam model sees it) is
     /// within `tolerance_cm` of the exact ray cast from the laser pose of
     /// `robot_pose`; see [`crate::agreement::beam_agreement`].
-    pub fn beam_agreement(&self, robot_pose: Pose2, ranges_cm: &[f32], tolerance_cm: f64) -> f64 {
+    pub fn beam_agreement(
+        &self,
+        geometry: &ScanGeometry,
+        robot_pose: Pose2,
+        ranges_cm: &[f32],
+        tolerance_cm: f64,
+    ) -> f64 {
         agreement::beam_agreement(
             &self.grid,
             &self.params,
+            geometry,
             robot_pose,
             ranges_cm,
             tolerance_cm,
@@ -455,6 +444,36 @@ impl ParticleFilter {
     }
 }
 
-mod resampling;
+/// The single cloud's posterior: `lw_i += ll_i`, then normalised in the log
+/// domain: `w_i = exp(lw_i - max) / sum`.
+fn normalise_log_weights(c: &mut Cloud) {
+    let p = &mut c.particles;
+    let mut max = f64::NEG_INFINITY;
+    for (lw, ll) in p.log_weight.iter_mut().zip(&c.log_likelihood) {
+        *lw += ll;
+        max = max.max(*lw);
+    }
+    p.weight
+        .par_chunks_mut(CHUNK)
+        .zip(p.log_weight.par_chunks(CHUNK))
+        .for_each(|(w, lw)| {
+            for (w, lw) in w.iter_mut().zip(lw) {
+                *w = (lw - max).exp();
+            }
+        });
+    let sum: f64 = p.weight.iter().sum();
+    let log_norm = max + sum.ln();
+    let inv = 1.0 / sum;
+    p.weight
+        .par_chunks_mut(CHUNK)
+        .zip(p.log_weight.par_chunks_mut(CHUNK))
+        .for_each(|(w, lw)| {
+            for (w, lw) in w.iter_mut().zip(lw) {
+                *w *= inv;
+                *lw -= log_norm;
+            }
+        });
+}
+
 #[cfg(test)]
 mod tests;

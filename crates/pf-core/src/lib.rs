@@ -14,11 +14,12 @@
 //! | initialisation | [`init`] | uniform in free space / Gaussian |
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
-//! | one filter step | [`filter`] | MCL, Table 8.2 |
-//! | multi-hypothesis MCL (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
+//! | laser geometry (beam angles, from the recording) | [`scan`] | `sensor_msgs/LaserScan` layout |
+//! | the filter: one step composed of the above | [`filter`] | MCL, Table 8.2 |
+//! | multi-hypothesis tracking, a component of the filter (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
-//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry};
 //! use std::sync::Arc;
 //!
 //! // A 10 m x 6 m room with 10 cm cells, walls around it.
@@ -33,8 +34,9 @@
 //! let mut pf = ParticleFilter::new(&params, grid, table, 42)?;
 //! pf.init_gaussian(Pose2::new(300.0, 300.0, 0.0), [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 0.01]]);
 //! pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(10.0, 0.0, 0.0));
-//! let scan = pf.expected_scan(Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
-//! let report = pf.update(&scan);
+//! let laser = ScanGeometry::wean(); // 180 beams, 1 degree apart, from -90 degrees
+//! let scan = pf.expected_scan(&laser, Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
+//! let report = pf.update(&laser, &scan);
 //! assert!(report.resampled);
 //! let est = pf.estimate();
 //! assert!((est.mean.x_cm - 310.0).abs() < 30.0);
@@ -59,18 +61,18 @@
 //!   .memory_bytes() .covered_cells() .heading_bins() .heading_bin(theta) .key()
 //! ParticleFilter::new(&Params, Arc<OccupancyGrid>, Arc<RangeTable>, seed: u64) -> Result<Self, ParamError>
 //!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3]) .try_init_gaussian(..) -> Result<(), ParamError>
-//!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
-//!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
-//!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
+//!   .predict(odom_prev, odom_now) .update(&ScanGeometry, ranges_cm: &[f32]) -> UpdateReport
+//!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(&ScanGeometry, pose) -> Vec<f32>
+//!   .beam_agreement(&ScanGeometry, pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
 //!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
-//! HypothesisFilter::new(&Params, grid, table, seed): predict, update, estimate, particles, expected_scan,
-//!   beam_agreement, len, is_empty, params, .hypotheses() -> &[Hypothesis { start, len, log_weight }], .best_hypothesis()
+//!   .hypotheses() -> &[Hypothesis { start, len, log_weight }] .best_hypothesis() .hypothesis_count()
+//! ScanGeometry { beams, start_angle_rad, angle_increment_rad }::wean() ::from_start_end(..) .beam_angle_rad(i)
 //! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
 //! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
 //! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
 //! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
-//! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, beam_angle_rad, LOG_P_MIN}
-//! init::{free_cells, cholesky3}   estimate::estimate   SCAN_BEAMS = 180
+//! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, LOG_P_MIN}
+//! init::{free_cells, cholesky3}   estimate::estimate
 //! resample::{low_variance_indices, low_variance_indices_reference, effective_sample_size}
 //! rng::{StreamRng, Purpose}
 //! ```
@@ -101,6 +103,10 @@
 //!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
 //! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
 //!   (default 1.0 = every used scan); scans while standing still are skipped.
+//! * **Multi-hypothesis tracking** ([`hypotheses`], `hypotheses.enabled`): the
+//!   same particle set as a mixture of hypotheses, resampled within each,
+//!   initialised globally from the first used scan; the estimate is the best
+//!   hypothesis's mean.
 //! * **Global localization** ([`filter`]): `init_uniform_free` draws
 //!   `filter.initial_particles` (200,000), reduced to `filter.particles` by the
 //!   first used scan's resampling (KLD-sampling's large initial set, fixed
@@ -132,8 +138,8 @@ pub mod sensor;
 
 pub use error::{Error, ParamError, Result};
 pub use estimate::Estimate;
-pub use filter::{ParticleFilter, SCAN_BEAMS, UpdateReport};
-pub use hypotheses::{Hypothesis, HypothesisFilter, HypothesisParams};
+pub use filter::{ParticleFilter, UpdateReport};
+pub use hypotheses::{Hypothesis, HypothesisParams};
 pub use map::OccupancyGrid;
 pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
 pub use particles::ParticlesView;

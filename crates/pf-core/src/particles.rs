@@ -87,3 +87,39 @@ impl ParticlesView<'_> {
         self.x_cm.is_empty()
     }
 }
+
+/// The particle set with the per-particle buffers the filter's steps share:
+/// the scan log-likelihood of each particle (written by the weight step, read
+/// by the posterior and resampling steps) and the resampling scratch space.
+/// Allocated once at the largest size the set can have, so that resizing
+/// within it does not allocate.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Cloud {
+    /// The particles.
+    pub particles: Particles,
+    /// Where resampling writes the next set (then swapped in).
+    pub scratch: Particles,
+    /// Scan log-likelihood of each particle in the last weight step.
+    pub log_likelihood: Vec<f64>,
+    /// Resampled indices.
+    pub indices: Vec<usize>,
+}
+
+impl Cloud {
+    /// `n` particles at the origin (uniform weights), room for `n`.
+    pub fn with_len(n: usize) -> Self {
+        Self {
+            particles: Particles::with_len(n),
+            scratch: Particles::with_len(n),
+            log_likelihood: vec![0.0; n],
+            indices: vec![0; n],
+        }
+    }
+
+    /// Sets the number of particles and of their buffers (weights uniform).
+    pub fn set_len(&mut self, n: usize) {
+        self.particles.resize(n);
+        self.scratch.resize(n);
+        self.log_likelihood.resize(n, 0.0);
+    }
+}

@@ -31,7 +31,7 @@ impl ScanGeometry {
 
     /// The CMU robotlog laser of the Wean Hall logs: 180 beams, one degree
     /// apart, beam 0 at -90 degrees (the last at +89 degrees).
-    pub fn wean() -> Self {
+    pub const fn wean() -> Self {
         Self::new(180, -PI / 2.0, PI / 180.0)
     }
 
@@ -52,6 +52,14 @@ impl ScanGeometry {
         self.start_angle_rad + i as f64 * self.angle_increment_rad
     }
 
+    /// True if `other` has as many beams and each points within `tol_rad` of
+    /// this one's (the first and the last within it: the angles are linear).
+    pub fn same_beams(&self, other: &Self, tol_rad: f64) -> bool {
+        self.beams == other.beams
+            && (self.start_angle_rad - other.start_angle_rad).abs() <= tol_rad
+            && (self.end_angle_rad() - other.end_angle_rad()).abs() <= tol_rad
+    }
+
     /// Angle of the last beam relative to the laser heading, rad.
     pub fn end_angle_rad(&self) -> f64 {
         self.beam_angle_rad(self.beams.saturating_sub(1))
@@ -68,6 +76,17 @@ mod tests {
         assert_eq!(g.beam_angle_rad(0), -PI / 2.0);
         assert!(g.beam_angle_rad(90).abs() < 1e-15);
         assert!((g.end_angle_rad() - 89f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn same_beams_compares_every_angle() {
+        let w = ScanGeometry::wean();
+        let stored = ScanGeometry::from_start_end(180, -PI / 2.0, w.end_angle_rad() + 1e-12);
+        assert!(stored.same_beams(&w, 1e-9) && stored != w);
+        assert!(!ScanGeometry::from_start_end(180, -PI / 2.0, PI / 2.0).same_beams(&w, 1e-9));
+        assert!(
+            !ScanGeometry::new(181, w.start_angle_rad, w.angle_increment_rad).same_beams(&w, 1.0)
+        );
     }
 
     #[test]

@@ -33,8 +33,9 @@
 //! below at [`LOG_P_MIN`] so a zero-probability beam cannot produce `-inf`.
 //!
 //! Conventions:
-//! * beam `i` of `n` points at `-90 deg + i * 180 deg / n` relative to the
-//!   laser heading (`n = 180`: `-90 + i` degrees);
+//! * beam `i` points at [`ScanGeometry::beam_angle_rad`]`(i)` relative to the
+//!   laser heading, the geometry of the recording (the Wean logs: `-90 + i`
+//!   degrees, [`ScanGeometry::wean`]);
 //! * readings above `max_range_cm` count as `max_range_cm`; NaN or negative
 //!   readings are ignored (they add 0 to every particle);
 //! * a particle whose laser cell is not in the table (inside walls / off the
@@ -52,15 +53,11 @@ pub use fast::ScanLikelihood;
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
+use crate::scan::ScanGeometry;
 use std::f64::consts::PI;
 
 /// Lower clamp of a single beam's `ln p`.
 pub const LOG_P_MIN: f64 = -50.0;
-
-/// Angle of beam `i` of `n` relative to the laser heading, rad.
-pub fn beam_angle_rad(i: usize, n: usize) -> f64 {
-    -PI / 2.0 + i as f64 * (PI / n as f64)
-}
 
 /// The beam model's parameters in the units the maths uses (cm, per cm).
 #[derive(Clone, Debug, PartialEq)]
@@ -143,24 +140,26 @@ pub(crate) fn usable(z: f32) -> bool {
 }
 
 /// Reference: the per-beam loop of the pseudo-code for one robot pose.
-/// `ranges_cm[i]` is beam `i`; every `subsample`-th beam is used.
+/// `ranges_cm[i]` is beam `i` of `geometry` (readings beyond
+/// `geometry.beams` are ignored); every `subsample`-th beam is used.
 pub fn log_likelihood_reference(
     model: &BeamModel,
     table: &RangeTable,
     robot: Pose2,
     laser_offset_cm: f64,
+    geometry: &ScanGeometry,
     ranges_cm: &[f32],
     subsample: usize,
 ) -> f64 {
     let laser = robot.laser_pose(laser_offset_cm);
-    let n = ranges_cm.len();
+    let n = ranges_cm.len().min(geometry.beams);
     let mut sum = 0.0;
     for i in (0..n).step_by(subsample.max(1)) {
         let z = ranges_cm[i];
         if !usable(z) {
             continue;
         }
-        let theta = laser.theta_rad + beam_angle_rad(i, n);
+        let theta = laser.theta_rad + geometry.beam_angle_rad(i);
         sum += match table.lookup_cm(laser.x_cm, laser.y_cm, theta) {
             Some(e) => model.log_probability(f64::from(z), f64::from(e)),
             None => model.outside_log_p(),
@@ -203,10 +202,13 @@ mod tests {
     }
 
     #[test]
-    fn beam_angles() {
-        assert_eq!(beam_angle_rad(0, 180), -PI / 2.0);
-        assert!((beam_angle_rad(90, 180)).abs() < 1e-15);
-        assert!((beam_angle_rad(179, 180) - 89f64.to_radians()).abs() < 1e-12);
+    fn wean_beam_angles_are_the_former_minus_90_plus_i_degrees() {
+        // Bit for bit the angles the filter used before the geometry came
+        // from the data (`-PI / 2 + i * (PI / 180)`), so Wean results stay.
+        let g = ScanGeometry::wean();
+        for i in 0..180 {
+            assert_eq!(g.beam_angle_rad(i), -PI / 2.0 + i as f64 * (PI / 180.0));
+        }
     }
 
     #[test]

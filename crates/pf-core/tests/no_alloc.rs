@@ -1,4 +1,4 @@
-//! The filters' steady-state steps do not allocate: predict, update (with
+//! The filter's steady-state steps do not allocate (one cloud, and with hypotheses): predict, update (with
 //! and without resampling), estimate and particle access run on a rayon
 //! pool whose threads are marked, and a global allocator wrapper counts the
 //! allocations made on marked threads. (Only those: the test harness's own
@@ -8,11 +8,11 @@
 
 // The allocator wrapper is the one use of `unsafe`: GlobalAlloc is an unsafe trait.
 #![allow(unsafe_code)]
-// The two filters' parts are functions outside the #[test] one: a failure is a test failure.
+// The two configurations' parts are functions outside the #[test] one: a failure is a test failure.
 #![allow(clippy::unwrap_used)]
 
 use pf_core::{
-    HypothesisFilter, OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig,
+    OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry,
 };
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Arc;
@@ -63,8 +63,8 @@ fn steady_state_steps_do_not_allocate() {
         ALLOCATIONS.load(Ordering::Relaxed) > probe,
         "the counter counts"
     );
-    plain_filter();
-    multi_hypothesis_filter();
+    single_cloud();
+    multi_hypothesis_tracking();
 }
 
 /// One marked worker thread, created before counting starts: the filters run
@@ -80,7 +80,7 @@ fn counted_pool() -> rayon::ThreadPool {
         .unwrap()
 }
 
-fn plain_filter() {
+fn single_cloud() {
     let (w, h) = (80, 50);
     let occ = (0..w * h)
         .map(|i| {
@@ -100,13 +100,14 @@ fn plain_filter() {
         ));
         counted_pool().install(|| {
             let mut pf = ParticleFilter::new(&params, grid.clone(), table, 3).unwrap();
-            let scan = pf.expected_scan(Pose2::new(500.0, 250.0, 0.5));
+            let laser = ScanGeometry::wean();
+            let scan = pf.expected_scan(&laser, Pose2::new(500.0, 250.0, 0.5));
             let mut odom = Pose2::new(0.0, 0.0, 0.0);
             let mut step = |pf: &mut ParticleFilter| {
                 let next = Pose2::new(odom.x_cm + 3.0, odom.y_cm, odom.theta_rad + 0.01);
                 pf.predict(odom, next);
                 odom = next;
-                let r = pf.update(&scan);
+                let r = pf.update(&laser, &scan);
                 assert!(!r.skipped);
                 std::hint::black_box((pf.estimate(), pf.particles().weight[0]));
             };
@@ -140,9 +141,10 @@ fn room() -> Arc<OccupancyGrid> {
     Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap())
 }
 
-fn multi_hypothesis_filter() {
+fn multi_hypothesis_tracking() {
     let grid = room();
     let mut params = Params::default();
+    params.hypotheses.enabled = true;
     params.filter.particles = 3000;
     params.hypotheses.init_candidates = 30_000;
     params.sensor.sigma_hit_cm = 20.0;
@@ -152,7 +154,8 @@ fn multi_hypothesis_filter() {
         &RangeTableConfig::from_params(&params),
     ));
     counted_pool().install(|| {
-        let mut f = HypothesisFilter::new(&params, grid, table, 5).unwrap();
+        let mut f = ParticleFilter::new(&params, grid, table, 5).unwrap();
+        let laser = ScanGeometry::wean();
         // The scans along the path, made before counting (`expected_scan`
         // returns a new vector).
         let poses: Vec<Pose2> = (0..7)
@@ -161,9 +164,9 @@ fn multi_hypothesis_filter() {
                 Pose2::new(200.0 + 4.0 * k as f64, 150.0 + 0.02 * k as f64, th)
             })
             .collect();
-        let scans: Vec<Vec<f32>> = poses.iter().map(|&p| f.expected_scan(p)).collect();
-        let step = |f: &mut HypothesisFilter, k: usize| {
-            let r = f.update(&scans[k]);
+        let scans: Vec<Vec<f32>> = poses.iter().map(|&p| f.expected_scan(&laser, p)).collect();
+        let step = |f: &mut ParticleFilter, k: usize| {
+            let r = f.update(&laser, &scans[k]);
             assert!(!r.skipped);
             std::hint::black_box((f.estimate(), f.particles().weight[0], f.hypothesis_count()));
             let (a, b) = (poses[k], poses[(k + 1).min(6)]);

@@ -21,7 +21,6 @@
 //! sensor update runs on every scan.
 
 pub mod input;
-pub mod localizer;
 pub mod odometry;
 pub mod outputs;
 pub mod pipeline;

@@ -1,6 +1,6 @@
-//! Resampling of the filter's particle set: low-variance resampling (to
-//! `filter.particles`, or keeping a large initial set's size), roughening
-//! after it, and resizing the set within its first allocation.
+//! The resample step: low-variance resampling of the single cloud (to
+//! `filter.particles`, or keeping a large initial set's size) with roughening
+//! after it, or within each hypothesis (see [`crate::hypotheses`]).
 
 use super::ParticleFilter;
 use crate::resample::low_variance_indices;
@@ -9,48 +9,49 @@ use rand::Rng;
 
 impl ParticleFilter {
     /// Resamples now (low-variance), whatever the ESS; advances the step.
-    /// A large initial set is reduced to `filter.particles`.
+    /// A large initial set is reduced to `filter.particles`; hypotheses are
+    /// each resampled to an equal share of it.
     pub fn resample_now(&mut self) {
         let s = self.next_step();
         self.initial_left = 0;
-        self.resample(s);
+        if let Some(t) = &mut self.tracking {
+            if t.awaits_scan() {
+                return;
+            }
+            t.keep_all();
+        }
+        self.resample(s, false);
     }
 
-    /// Low-variance resampling into the scratch set, then swap. Draws
-    /// `filter.particles` copies, or keeps the size while a large initial set
-    /// has updates left.
-    pub(super) fn resample(&mut self, step: u64) {
+    /// The resample step. The single cloud: low-variance resampling into the
+    /// scratch set, then swap; draws `filter.particles` copies, or keeps the
+    /// size while a large initial set has updates left. With hypotheses: each
+    /// kept hypothesis to an equal share, by its particles' likelihoods when
+    /// `weighted` (after a weight step), else uniformly.
+    pub(super) fn resample(&mut self, step: u64, weighted: bool) {
+        if let Some(t) = &mut self.tracking {
+            t.resample(&mut self.cloud, &self.params, self.seed, step, weighted);
+            return;
+        }
+        let c = &mut self.cloud;
         let m_out = if self.initial_left > 0 {
-            self.particles.len()
+            c.particles.len()
         } else {
             self.params.filter.particles
         };
         let r01: f64 = StreamRng::new(self.seed, Purpose::Resample, step, 0).random();
-        let indices = &mut self.indices[..m_out];
-        low_variance_indices(&self.particles.weight, r01, indices);
-        self.scratch.resize(m_out);
-        let (src, dst) = (&self.particles, &mut self.scratch);
+        let indices = &mut c.indices[..m_out];
+        low_variance_indices(&c.particles.weight, r01, indices);
+        c.scratch.resize(m_out);
+        let (src, dst) = (&c.particles, &mut c.scratch);
         for (m, &i) in indices.iter().enumerate() {
             dst.x_cm[m] = src.x_cm[i];
             dst.y_cm[m] = src.y_cm[i];
             dst.theta_rad[m] = src.theta_rad[i];
         }
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.particles.set_uniform_weights();
-        self.log_likelihood.truncate(m_out);
-        self.roughen(step);
-    }
-
-    /// Roughening (`filter.roughen_*`), see [`crate::resample::roughen`].
-    fn roughen(&mut self, step: u64) {
-        crate::resample::roughen(&mut self.particles, &self.params.filter, self.seed, step);
-    }
-
-    /// Sets the size of the particle set and its per-particle buffers (within
-    /// the capacity allocated by `new`: no allocation).
-    pub(super) fn set_len(&mut self, n: usize) {
-        self.particles.resize(n);
-        self.scratch.resize(n);
-        self.log_likelihood.resize(n, 0.0);
+        std::mem::swap(&mut c.particles, &mut c.scratch);
+        c.particles.set_uniform_weights();
+        c.log_likelihood.truncate(m_out);
+        crate::resample::roughen(&mut c.particles, &self.params.filter, self.seed, step);
     }
 }

@@ -6,6 +6,11 @@ use crate::pose::angle_diff;
 use std::f64::consts::PI;
 use std::sync::OnceLock;
 
+/// The Wean laser: 180 beams, one degree apart, from -90 degrees.
+fn laser() -> ScanGeometry {
+    ScanGeometry::wean()
+}
+
 /// Outer walls, an L-shaped inner wall, asymmetric pillars, an unknown patch.
 fn world() -> (Arc<OccupancyGrid>, Arc<RangeTable>) {
     static W: OnceLock<(Arc<OccupancyGrid>, Arc<RangeTable>)> = OnceLock::new();
@@ -83,7 +88,7 @@ fn trajectory(steps: usize) -> Vec<Pose2> {
 
 /// The map's scan at a pose with deterministic pseudo-noise of a few cm.
 fn scan(pf: &ParticleFilter, pose: Pose2, k: usize) -> Vec<f32> {
-    pf.expected_scan(pose)
+    pf.expected_scan(&laser(), pose)
         .iter()
         .enumerate()
         .map(|(i, &r)| r + (((i * 31 + k * 17) % 11) as f32 - 5.0))
@@ -115,7 +120,7 @@ fn bit_identical_for_1_2_4_threads() {
             for k in 1..truth.len() {
                 pf.predict(truth[k - 1], truth[k]);
                 let s = scan(&pf, truth[k], k);
-                reports.push(pf.update(&s));
+                reports.push(pf.update(&laser(), &s));
             }
             (bits(&pf), reports, pf.estimate())
         })
@@ -144,7 +149,7 @@ fn better_pose_scores_higher() {
     let truth = Pose2::new(1000.0, 400.0, 0.3);
     let z = scan(&pf, truth, 0);
     let mut s = ScanLikelihood::new(&pf.params().sensor);
-    s.prepare(pf.range_table(), &z);
+    s.prepare(pf.range_table(), &laser(), &z);
     let score = |p: Pose2| s.log_likelihood(pf.range_table(), p.x_cm, p.y_cm, p.theta_rad);
     let best = score(truth);
     for off in [
@@ -165,7 +170,7 @@ fn better_pose_scores_higher() {
         .map(|i| if i % 2 == 0 { 1000.0 } else { 1040.0 })
         .collect();
     pf.set_poses(&xs, &[400.0; 200], &[0.3; 200]).unwrap();
-    let r = pf.update(&z);
+    let r = pf.update(&laser(), &z);
     assert!(!r.resampled && !r.skipped);
     let v = pf.particles();
     assert!(
@@ -190,7 +195,7 @@ fn particles_in_walls_or_off_the_map_get_very_low_weight() {
     )
     .unwrap();
     pf.params.filter.resample_ess_fraction = 0.0;
-    pf.update(&z);
+    pf.update(&laser(), &z);
     let v = pf.particles();
     assert!(v.weight[0] > 0.999999, "{:?}", v.weight);
     for i in 1..4 {
@@ -215,7 +220,7 @@ fn tracks_from_a_known_start() {
     for k in 1..truth.len() {
         pf.predict(truth[k - 1], truth[k]);
         let s = scan(&pf, truth[k], k);
-        pf.update(&s);
+        pf.update(&laser(), &s);
         let e = pf.estimate();
         let err = (e.mean.x_cm - truth[k].x_cm).hypot(e.mean.y_cm - truth[k].y_cm);
         if k > 5 {
@@ -236,31 +241,37 @@ fn localizes_globally_in_an_asymmetric_room() {
     for k in 1..truth.len() {
         pf.predict(truth[k - 1], truth[k]);
         let s = scan(&pf, truth[k], k);
-        pf.update(&s);
+        pf.update(&laser(), &s);
     }
     let e = pf.estimate();
     let last = truth[truth.len() - 1];
     let err = (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm);
     assert!(err < 30.0, "error {err} cm, estimate {e:?}");
-    assert!(pf.beam_agreement(e.mean, &scan(&pf, last, 0), 20.0) > 0.9);
+    assert!(pf.beam_agreement(&laser(), e.mean, &scan(&pf, last, 0), 20.0) > 0.9);
 }
 
 #[test]
 fn stationary_scans_are_skipped() {
     let mut pf = filter(500, 3);
     let z = scan(&pf, Pose2::new(400.0, 500.0, 0.0), 0);
-    assert!(!pf.update(&z).skipped, "first scan after init is used");
+    assert!(
+        !pf.update(&laser(), &z).skipped,
+        "first scan after init is used"
+    );
     let before = bits(&pf);
-    let r = pf.update(&z);
+    let r = pf.update(&laser(), &z);
     assert!(r.skipped && !r.resampled);
     assert_eq!(bits(&pf), before);
     pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.0, 0.0, 0.0));
-    assert!(pf.update(&z).skipped, "no motion");
+    assert!(pf.update(&laser(), &z).skipped, "no motion");
     pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.0));
-    assert!(!pf.update(&z).skipped);
+    assert!(!pf.update(&laser(), &z).skipped);
     pf.init_uniform_free();
-    assert!(!pf.update(&z).skipped, "fresh particles take the next scan");
-    assert!(pf.update(&[f32::NAN; 180]).skipped || pf.update(&[]).skipped);
+    assert!(
+        !pf.update(&laser(), &z).skipped,
+        "fresh particles take the next scan"
+    );
+    assert!(pf.update(&laser(), &[f32::NAN; 180]).skipped || pf.update(&laser(), &[]).skipped);
 }
 
 #[test]
@@ -309,21 +320,21 @@ fn expected_scan_and_agreement() {
     let pf = filter(10, 1);
     // Robot at (300, 300) facing +x: laser at (325, 300); beam 90 points ahead
     // to the L wall at x = 600, beam 0 to the right (-y) to the wall at y = 20.
-    let s = pf.expected_scan(Pose2::new(300.0, 300.0, 0.0));
-    assert_eq!(s.len(), SCAN_BEAMS);
+    let s = pf.expected_scan(&laser(), Pose2::new(300.0, 300.0, 0.0));
+    assert_eq!(s.len(), 180);
     assert!((s[90] - 275.0).abs() < 1e-3, "{}", s[90]);
     assert!((s[0] - 280.0).abs() < 1e-3, "{}", s[0]);
     assert_eq!(
-        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &s, 0.5),
+        pf.beam_agreement(&laser(), Pose2::new(300.0, 300.0, 0.0), &s, 0.5),
         1.0
     );
     let shifted: Vec<f32> = s.iter().map(|r| r + 30.0).collect();
     assert_eq!(
-        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &shifted, 20.0),
+        pf.beam_agreement(&laser(), Pose2::new(300.0, 300.0, 0.0), &shifted, 20.0),
         0.0
     );
     assert_eq!(
-        pf.beam_agreement(Pose2::new(300.0, 300.0, 0.0), &[], 20.0),
+        pf.beam_agreement(&laser(), Pose2::new(300.0, 300.0, 0.0), &[], 20.0),
         0.0
     );
 }
@@ -349,7 +360,7 @@ fn non_finite_odometry_is_ignored() {
         .unwrap_err();
     assert_eq!(e.key, "init.mean");
     let z = scan(&pf, Pose2::new(1000.0, 400.0, 0.0), 0);
-    let r = pf.update(&z);
+    let r = pf.update(&laser(), &z);
     assert!(r.ess.is_finite() && r.mean_log_likelihood.is_finite());
 }
 
@@ -362,10 +373,10 @@ fn a_large_initial_set_is_reduced_after_the_first_used_scan() {
     let mut pf = ParticleFilter::new(&p, g, t, 4).unwrap();
     assert_eq!(pf.len(), 20_000);
     let truth = trajectory(3);
-    assert!(pf.update(&scan(&pf, truth[0], 0)).resampled);
+    assert!(pf.update(&laser(), &scan(&pf, truth[0], 0)).resampled);
     assert_eq!(pf.len(), 20_000, "kept for initial_updates = 2 scans");
     pf.predict(truth[0], truth[1]);
-    assert!(pf.update(&scan(&pf, truth[1], 1)).resampled);
+    assert!(pf.update(&laser(), &scan(&pf, truth[1], 1)).resampled);
     assert_eq!(pf.len(), 500);
     assert!((pf.particles().weight.iter().sum::<f64>() - 1.0).abs() < 1e-12);
     // From a pose, and after a reduction, the set has filter.particles.
@@ -409,7 +420,7 @@ fn roughening_spreads_copies_by_the_given_deviation() {
 }
 
 #[test]
-fn both_filters_model_the_eroded_map() {
+fn the_single_cloud_and_the_hypotheses_model_the_eroded_map() {
     let (grid, _) = world();
     let mut p = Params::default();
     p.filter.particles = 500;
@@ -423,10 +434,16 @@ fn both_filters_model_the_eroded_map() {
     let pose = Pose2::new(1400.0 - p.sensor.laser_offset_cm, 330.0, 0.0);
     let pf = ParticleFilter::new(&p, grid.clone(), table.clone(), 1).unwrap();
     assert_eq!(**pf.grid(), thin);
-    let east = pf.expected_scan(pose)[90];
+    let east = pf.expected_scan(&laser(), pose)[90];
     assert!((east - 110.0).abs() < 1.0, "{east}");
-    let hf = crate::HypothesisFilter::new(&p, grid.clone(), table, 1).unwrap();
-    assert_eq!(hf.expected_scan(pose), pf.expected_scan(pose));
+    p.hypotheses.enabled = true;
+    let hf = ParticleFilter::new(&p, grid.clone(), table, 1).unwrap();
+    assert_eq!(**hf.grid(), thin);
+    assert_eq!(
+        hf.expected_scan(&laser(), pose),
+        pf.expected_scan(&laser(), pose)
+    );
+    p.hypotheses.enabled = false;
     // A table built without the erosion is refused.
     let stale = Arc::new(RangeTable::build(
         &grid,

@@ -1,4 +1,5 @@
-//! Global initialisation of the [`super::HypothesisFilter`] from its first scan.
+//! Global initialisation of the hypotheses (`hypotheses.enabled`) from the
+//! filter's first used scan.
 //!
 //! 1. **Candidates:** `hypotheses.init_candidates` poses uniform over the free
 //!    cells (uniform heading), each scored with the scan's log-likelihood and
@@ -92,7 +93,7 @@ pub(super) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
 }
 
 /// Everything the initialisation reads.
-pub(super) struct Context<'a> {
+pub(crate) struct Context<'a> {
     pub grid: &'a OccupancyGrid,
     pub table: &'a RangeTable,
     pub scan: &'a ScanLikelihood,
@@ -107,7 +108,7 @@ pub(super) struct Context<'a> {
 
 /// Scores poses with the prepared scan, in parallel (per-index, so the result
 /// does not depend on the thread count), with the map prior the tracking uses
-/// ([`super::HypothesisFilter`]'s weights): a robot centre in a blocking cell
+/// (the filter's weight step): a robot centre in a blocking cell
 /// (an obstacle, unknown, or off the map) scores like a laser outside the
 /// table. Without it the annealing's moves climb into walls and unknown space,
 /// where the table's rows (cast from inside an obstacle) can fit a scan better
@@ -121,7 +122,7 @@ pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut
 
 /// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
 /// hypotheses.
-pub(super) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
+pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
     let n = cx.particles;
     let m0 = cx.params.init_candidates.max(n);
     let (w, res) = (cx.grid.width(), cx.grid.resolution_cm());

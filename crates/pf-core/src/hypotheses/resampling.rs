@@ -1,15 +1,17 @@
-//! Resampling within each hypothesis, merging coinciding hypotheses,
-//! roughening and the mixture weights of the particles (steps 3-4 of
-//! [`super::HypothesisFilter`]'s update), on buffers kept between updates so
-//! that the steady state does not allocate.
+//! The resample step of multi-hypothesis tracking: resampling within each
+//! hypothesis, merging coinciding hypotheses, roughening and the mixture
+//! weights of the particles, on buffers kept between updates so that the
+//! steady state does not allocate.
 
-use super::{Hypothesis, HypothesisFilter, MERGE_CM, MERGE_RAD, global, normalise};
+use super::{Hypothesis, MERGE_CM, MERGE_RAD, Tracking, estimate_of, global, normalise};
+use crate::params::Params;
+use crate::particles::Cloud;
 use crate::pose::{Pose2, angle_diff};
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
 
-/// Scratch space of [`HypothesisFilter::update`], kept between calls.
+/// Scratch space of [`Tracking`]'s steps, kept between calls.
 #[derive(Clone, Debug, Default)]
 pub(super) struct Buffers {
     /// The hypotheses being resampled or merged.
@@ -38,18 +40,25 @@ impl Buffers {
     }
 }
 
-impl HypothesisFilter {
-    /// Resamples each kept hypothesis (`buffers.hyps`) to an equal share (by
-    /// `exp(e * ll)` when `weighted`, else uniformly: right after
-    /// initialisation), merges coinciding ones, roughens, and sets the
-    /// particle weights to `pi_h / len_h`.
-    pub(super) fn resample(&mut self, step: u64, weighted: bool) {
-        let n = self.params.filter.particles;
-        let e = self.params.hypotheses.evidence_exponent;
+impl Tracking {
+    /// Resamples each kept hypothesis (`buffers.hyps`) to an equal share of
+    /// `filter.particles` (by `exp(e * ll)` when `weighted`, else uniformly:
+    /// right after initialisation), merges coinciding ones, roughens, and
+    /// sets the particle weights to `pi_h / len_h`.
+    pub(crate) fn resample(
+        &mut self,
+        cloud: &mut Cloud,
+        params: &Params,
+        seed: u64,
+        step: u64,
+        weighted: bool,
+    ) {
+        let n = params.filter.particles;
+        let e = params.hypotheses.evidence_exponent;
         let mut hyps = std::mem::take(&mut self.buffers.hyps);
         normalise(&mut hyps);
         let k = hyps.len().max(1);
-        self.scratch.resize(n);
+        cloud.scratch.resize(n);
         self.hyps.clear();
         let mut at = 0;
         for (j, h) in hyps.iter().enumerate() {
@@ -58,19 +67,18 @@ impl HypothesisFilter {
             let w = &mut self.buffers.weights;
             w.resize(h.len, 0.0);
             if weighted {
-                global::tempered_weights_into(&self.log_likelihood[src.clone()], e, w);
+                global::tempered_weights_into(&cloud.log_likelihood[src.clone()], e, w);
             } else {
                 w.fill(1.0 / h.len as f64);
             }
             let idx = &mut self.buffers.indices;
             idx.resize(share, 0);
-            let r01: f64 =
-                StreamRng::new(self.seed, Purpose::Resample, step, j as u64 + 1).random();
+            let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, j as u64 + 1).random();
             low_variance_indices(w, r01, idx);
             for (m, &i) in idx.iter().enumerate() {
-                self.scratch.x_cm[at + m] = self.particles.x_cm[h.start + i];
-                self.scratch.y_cm[at + m] = self.particles.y_cm[h.start + i];
-                self.scratch.theta_rad[at + m] = self.particles.theta_rad[h.start + i];
+                cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
+                cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
+                cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
             }
             self.hyps.push(Hypothesis {
                 start: at,
@@ -80,19 +88,19 @@ impl HypothesisFilter {
             at += share;
         }
         self.buffers.hyps = hyps;
-        std::mem::swap(&mut self.particles, &mut self.scratch);
-        self.merge();
-        self.roughen(step);
-        self.set_mixture_weights(false);
+        std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
+        self.merge(cloud);
+        crate::resample::roughen(&mut cloud.particles, &params.filter, seed, step);
+        self.set_mixture_weights(cloud, e, false);
     }
 
     /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
     /// particles of a group are copied together, its weight is the sum.
-    pub(super) fn merge(&mut self) {
+    fn merge(&mut self, cloud: &mut Cloud) {
         let mut b = std::mem::take(&mut self.buffers);
         b.means.clear();
         for h in &self.hyps {
-            b.means.push(self.estimate_of(h).mean);
+            b.means.push(estimate_of(&cloud.particles, h).mean);
         }
         let close = |a: &Pose2, b: &Pose2| {
             (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
@@ -113,7 +121,8 @@ impl HypothesisFilter {
             self.buffers = b;
             return;
         }
-        self.scratch.resize(self.particles.len());
+        let (src, dst) = (&cloud.particles, &mut cloud.scratch);
+        dst.resize(src.len());
         let mut at = 0;
         b.hyps.clear();
         for g in 0..b.reps.len() {
@@ -128,9 +137,9 @@ impl HypothesisFilter {
             for hi in members() {
                 let h = self.hyps[hi];
                 for i in h.start..h.start + h.len {
-                    self.scratch.x_cm[at] = self.particles.x_cm[i];
-                    self.scratch.y_cm[at] = self.particles.y_cm[i];
-                    self.scratch.theta_rad[at] = self.particles.theta_rad[i];
+                    dst.x_cm[at] = src.x_cm[i];
+                    dst.y_cm[at] = src.y_cm[i];
+                    dst.theta_rad[at] = src.theta_rad[i];
                     at += 1;
                 }
             }
@@ -140,27 +149,21 @@ impl HypothesisFilter {
                 log_weight: max + sum.ln(),
             });
         }
-        std::mem::swap(&mut self.particles, &mut self.scratch);
+        std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
         std::mem::swap(&mut self.hyps, &mut b.hyps);
         self.buffers = b;
         normalise(&mut self.hyps);
     }
 
-    /// Roughening (`filter.roughen_*`), see [`crate::resample::roughen`].
-    pub(super) fn roughen(&mut self, step: u64) {
-        crate::resample::roughen(&mut self.particles, &self.params.filter, self.seed, step);
-    }
-
     /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
     /// hypothesis when `with_likelihood` (the posterior before resampling).
-    pub(super) fn set_mixture_weights(&mut self, with_likelihood: bool) {
-        let e = self.params.hypotheses.evidence_exponent;
-        let p = &mut self.particles;
+    pub(super) fn set_mixture_weights(&self, cloud: &mut Cloud, e: f64, with_likelihood: bool) {
+        let p = &mut cloud.particles;
         for h in &self.hyps {
             let r = h.start..h.start + h.len;
             if with_likelihood {
                 let w = &mut p.weight[r.clone()];
-                global::tempered_weights_into(&self.log_likelihood[r], e, w);
+                global::tempered_weights_into(&cloud.log_likelihood[r], e, w);
                 let pi = h.log_weight.exp();
                 for dst in w.iter_mut() {
                     *dst *= pi;

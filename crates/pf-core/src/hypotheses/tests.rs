@@ -1,6 +1,18 @@
+//! Multi-hypothesis tracking, through the one filter with `hypotheses.enabled`.
+
 use super::*;
+use crate::ParticleFilter;
+use crate::map::OccupancyGrid;
 use crate::params::Params;
-use crate::range_table::RangeTableConfig;
+use crate::pose::Pose2;
+use crate::range_table::{RangeTable, RangeTableConfig};
+use crate::scan::ScanGeometry;
+use crate::sensor::ScanLikelihood;
+use std::sync::Arc;
+
+fn laser() -> ScanGeometry {
+    ScanGeometry::wean()
+}
 
 /// A 12 m x 6 m room with a wall stub, so poses are not all alike.
 fn room() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
@@ -17,6 +29,7 @@ fn room() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
     }
     let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
     let mut p = Params::default();
+    p.hypotheses.enabled = true;
     p.filter.particles = 2000;
     p.hypotheses.init_candidates = 50_000;
     p.sensor.sigma_hit_cm = 20.0;
@@ -33,12 +46,12 @@ fn run(seed: u64, threads: usize) -> (Vec<f64>, Estimate) {
         .build()
         .unwrap();
     pool.install(|| {
-        let mut f = HypothesisFilter::new(&p, grid, table, seed).unwrap();
+        let mut f = ParticleFilter::new(&p, grid, table, seed).unwrap();
         let mut truth = Pose2::new(250.0, 450.0, 0.3);
         let mut odom = Pose2::new(0.0, 0.0, 0.0);
         for _ in 0..30 {
-            let scan = f.expected_scan(truth);
-            f.update(&scan);
+            let scan = f.expected_scan(&laser(), truth);
+            f.update(&laser(), &scan);
             let next_truth = Pose2::new(
                 truth.x_cm + 10.0 * truth.theta_rad.cos(),
                 truth.y_cm + 10.0 * truth.theta_rad.sin(),
@@ -49,8 +62,8 @@ fn run(seed: u64, threads: usize) -> (Vec<f64>, Estimate) {
             truth = next_truth;
             odom = next_odom;
         }
-        let scan = f.expected_scan(truth);
-        f.update(&scan);
+        let scan = f.expected_scan(&laser(), truth);
+        f.update(&laser(), &scan);
         let e = f.estimate();
         let mut all = f.particles().x_cm.to_vec();
         all.extend_from_slice(f.particles().weight);
@@ -83,10 +96,10 @@ fn results_do_not_depend_on_the_thread_count() {
 #[test]
 fn weights_sum_to_one_and_hypotheses_cover_the_set() {
     let (grid, p, table) = room();
-    let mut f = HypothesisFilter::new(&p, grid, table, 1).unwrap();
+    let mut f = ParticleFilter::new(&p, grid, table, 1).unwrap();
     assert!(f.is_empty());
-    let scan = f.expected_scan(Pose2::new(900.0, 300.0, 2.0));
-    let r = f.update(&scan);
+    let scan = f.expected_scan(&laser(), Pose2::new(900.0, 300.0, 2.0));
+    let r = f.update(&laser(), &scan);
     assert!(r.resampled && !r.skipped);
     assert_eq!(f.len(), p.filter.particles);
     let total: usize = f.hypotheses().iter().map(|h| h.len).sum();
@@ -94,7 +107,7 @@ fn weights_sum_to_one_and_hypotheses_cover_the_set() {
     let s: f64 = f.particles().weight.iter().sum();
     assert!((s - 1.0).abs() < 1e-9, "{s}");
     // No motion since: the next scan is skipped.
-    assert!(f.update(&scan).skipped);
+    assert!(f.update(&laser(), &scan).skipped);
 }
 
 #[test]
@@ -127,11 +140,11 @@ fn largest_exponent_meets_its_target() {
 fn the_range_bias_is_the_same_as_shorter_readings() {
     let (grid, mut p, table) = room();
     let pose = Pose2::new(500.0, 300.0, 1.0);
-    let f = HypothesisFilter::new(&p, grid.clone(), table.clone(), 0).unwrap();
-    let scan = f.expected_scan(pose);
+    let f = ParticleFilter::new(&p, grid.clone(), table.clone(), 0).unwrap();
+    let scan = f.expected_scan(&laser(), pose);
     p.sensor.range_bias_cm = 17.0;
     let mut biased = ScanLikelihood::new(&p.sensor);
-    biased.prepare(&table, &scan);
+    biased.prepare(&table, &laser(), &scan);
     p.sensor.range_bias_cm = 0.0;
     let mut plain = ScanLikelihood::new(&p.sensor);
     let max = p.sensor.max_range_cm as f32;
@@ -139,7 +152,7 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
         .iter()
         .map(|&z| if z < max { (z - 17.0).max(0.0) } else { z })
         .collect();
-    plain.prepare(&table, &shorter);
+    plain.prepare(&table, &laser(), &shorter);
     for (x, y, t) in [
         (500.0, 300.0, 1.0),
         (480.0, 310.0, 0.9),

@@ -24,11 +24,12 @@
 //! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
 //! within ~1e-13 rad of a bin boundary.
 
-use super::{BeamModel, LOG_P_MIN, beam_angle_rad, log_likelihood_reference, usable};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
+use crate::scan::ScanGeometry;
 use rayon::prelude::*;
 use std::f64::consts::TAU;
 
@@ -66,6 +67,7 @@ pub struct ScanLikelihood {
     fixed_len: usize,
     stride: usize,
     // Per scan:
+    geometry: ScanGeometry,
     bins: usize,
     /// Every beam angle is a whole number of heading bins.
     aligned: bool,
@@ -138,6 +140,7 @@ impl ScanLikelihood {
             max_row: (max_base, lo, e_max - lo),
             fixed_len,
             stride,
+            geometry: ScanGeometry::new(0, 0.0, 0.0),
             bins: 0,
             aligned: false,
             ranges: Vec::new(),
@@ -175,12 +178,13 @@ impl ScanLikelihood {
         self.lut.len() * size_of::<f32>()
     }
 
-    /// Prepares the rows for a scan (`ranges_cm[i]` = beam `i`). Reuses its
-    /// buffers: after the first scan of a given size it does not allocate.
+    /// Prepares the rows for a scan: `ranges_cm[i]` is beam `i` of `geometry`
+    /// (readings beyond `geometry.beams` are ignored). Reuses its buffers:
+    /// after the first scan of a given size it does not allocate.
     /// The tolerance holds for a table built with the same maximum range
     /// (`RangeTableConfig::from_params` of the same parameters), whose entries
     /// never exceed it.
-    pub fn prepare(&mut self, table: &RangeTable, ranges_cm: &[f32]) {
+    pub fn prepare(&mut self, table: &RangeTable, geometry: &ScanGeometry, ranges_cm: &[f32]) {
         let m = &self.model;
         let bins = table.heading_bins();
         self.bins = bins;
@@ -188,6 +192,8 @@ impl ScanLikelihood {
         // `sensor.range_bias_cm`: readings below the max range come closer by
         // the bias (stored biased, so `reference` sees what the rows see).
         let (bias, max) = (self.range_bias_cm, m.max_range_cm);
+        self.geometry = *geometry;
+        let ranges_cm = &ranges_cm[..ranges_cm.len().min(geometry.beams)];
         self.ranges.extend(ranges_cm.iter().map(|&z| {
             if bias > 0.0 && usable(z) && f64::from(z) < max {
                 (f64::from(z) - bias).max(0.0) as f32
@@ -208,7 +214,10 @@ impl ScanLikelihood {
                 continue;
             }
             let z = f64::from(ranges_cm[i]).min(m.max_range_cm);
-            let in_bins = beam_angle_rad(i, n) * per_bin;
+            let in_bins = geometry.beam_angle_rad(i) * per_bin;
+            // Into half a turn either side (unchanged for such beams), so that
+            // `phi + bin_offset` below stays positive for any laser.
+            let in_bins = in_bins - (in_bins / bins as f64).round() * bins as f64;
             let bin_offset = in_bins + 0.5 + bins as f64;
             let whole = in_bins.round();
             aligned &= (in_bins - whole).abs() < 1e-9;
@@ -300,7 +309,7 @@ impl ScanLikelihood {
             let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
             let mut sum = 0.0f64;
             for b in &self.beams {
-                // phi + offset is in [0.75 bins, 2.25 bins + 1.5]: positive, so `as` floors.
+                // phi + offset is in [0.5 bins, 2.5 bins + 0.5]: positive, so `as` floors.
                 let mut k = (phi + b.bin_offset) as usize;
                 while k >= bins {
                     k -= bins;
@@ -356,6 +365,7 @@ impl ScanLikelihood {
             table,
             robot,
             self.laser_offset_cm,
+            &self.geometry,
             &self.ranges,
             self.subsample,
         )
@@ -419,10 +429,28 @@ mod tests {
         (g, &tables[i])
     }
 
+    /// `n` beams spread over half a turn from -90 degrees (180: the Wean laser).
+    fn half_turn(n: usize) -> ScanGeometry {
+        ScanGeometry::new(
+            n,
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::PI / n as f64,
+        )
+    }
+
     fn check(params: &SensorParams, ranges: &[f32], poses: &[Pose2]) -> Result<(), TestCaseError> {
+        check_geometry(params, &half_turn(ranges.len()), ranges, poses)
+    }
+
+    fn check_geometry(
+        params: &SensorParams,
+        geometry: &ScanGeometry,
+        ranges: &[f32],
+        poses: &[Pose2],
+    ) -> Result<(), TestCaseError> {
         let (_, t) = fixture(params.max_range_cm);
         let mut s = ScanLikelihood::new(params);
-        s.prepare(t, ranges);
+        s.prepare(t, geometry, ranges);
         let tol = 4e-6 * s.beams() as f64 + 1e-9;
         for p in poses {
             let fast = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
@@ -478,6 +506,24 @@ mod tests {
         }
 
         #[test]
+        fn fast_matches_reference_half_degree_and_other_lasers(
+            ranges in prop::collection::vec(reading(), 361), poses in poses(), sub in 1usize..4,
+            beams in prop::sample::select(vec![360usize, 361, 100, 181]),
+            start in -3.2..0.0f64, increment in -0.02..0.02f64, half_degree in any::<bool>(),
+        ) {
+            // Half-degree beams on the 1-degree bins (every other beam between
+            // two bins), and arbitrary start angles and increments (clockwise
+            // lasers too): the unaligned path.
+            let g = if half_degree {
+                ScanGeometry::from_start_end(beams, -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2)
+            } else {
+                ScanGeometry::new(beams, start, increment)
+            };
+            let p = SensorParams { beam_subsample: sub, ..Default::default() };
+            check_geometry(&p, &g, &ranges, &poses)?;
+        }
+
+        #[test]
         fn fast_matches_reference_other_params(
             ranges in prop::collection::vec(reading(), 1..200), poses in poses(),
             z in prop::array::uniform4(0.0..20.0f64), sigma in 5.0..300.0f64, lambda in 0.5..200.0f64,
@@ -511,7 +557,7 @@ mod tests {
         let (g, t) = fixture(8183.0);
         let mut s = ScanLikelihood::new(&SensorParams::default());
         let ranges = vec![300.0f32; 180];
-        s.prepare(t, &ranges);
+        s.prepare(t, &ScanGeometry::wean(), &ranges);
         let out = s.log_likelihood(t, -100.0, -100.0, 0.0);
         assert_eq!(out, 90.0 * s.model().outside_log_p());
         let inside = s.log_likelihood(t, 300.0, 50.0, 0.0);
@@ -530,7 +576,7 @@ mod tests {
         let ranges: Vec<f32> = (0..180)
             .map(|i| if i < 10 { 50.0 } else { 300.0 + i as f32 })
             .collect();
-        s.prepare(t, &ranges);
+        s.prepare(t, &ScanGeometry::wean(), &ranges);
         assert_eq!(s.beams(), 90);
         assert_eq!(
             s.custom_rows(),

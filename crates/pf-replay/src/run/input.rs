@@ -3,13 +3,16 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use pf_core::Pose2;
+use pf_core::{Pose2, ScanGeometry};
 use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, MessageReader, RawMessage, ReadOrder, topics};
 
-/// Number of beams the filter expects per scan (beam `i` at `-90 + i` degrees).
-pub const SCAN_BEAMS: usize = 180;
+/// A `/scan` geometry whose every beam is within this of the Wean laser's is taken as
+/// exactly [`ScanGeometry::wean`]: `foxglove.LaserScan` stores only the first and last angle,
+/// and the increment recomputed from them differs from `pi / 180` in the last bits, which would
+/// move some beams across a heading bin boundary of the range table.
+pub const SNAP_TO_WEAN_RAD: f64 = 1e-9;
 
 /// One channel of the input: topic, schema name, message count.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -216,6 +219,8 @@ pub enum Event {
     Scan {
         time_ns: u64,
         odom: Option<Pose2>,
+        /// Where its beams point (`ranges_cm.len() == geometry.beams`).
+        geometry: ScanGeometry,
         ranges_cm: Vec<f32>,
     },
 }
@@ -238,10 +243,13 @@ pub fn event_of(
         (OdometrySource::RawRecords, topics::RAW_LASER) => {
             let l: RawLaser = decode(message, input)?;
             let ranges_cm = l.ranges_cm.iter().map(|&r| r as f32).collect();
+            // The robotlog format's laser: 180 ranges, one degree apart, from -90 degrees.
+            let geometry = ScanGeometry::wean();
             Event::Scan {
                 time_ns,
                 odom: Some(Pose2::new(l.x_cm, l.y_cm, l.theta_rad)),
-                ranges_cm: check_ranges(ranges_cm, message, input)?,
+                ranges_cm: check_ranges(ranges_cm, &geometry, message, input)?,
+                geometry,
             }
         }
         (OdometrySource::Topics, topics::ODOM) => {
@@ -258,20 +266,13 @@ pub fn event_of(
         }
         (OdometrySource::Topics, topics::SCAN) => {
             let scan: LaserScan = decode(message, input)?;
-            if (scan.start_angle + std::f64::consts::FRAC_PI_2).abs() > 1e-6 {
-                bail!(
-                    "{}: {} at {time_ns} ns starts at {} rad; the filter expects scans from \
-                     -pi/2 (beam i at -90 + i degrees)",
-                    input.display(),
-                    topics::SCAN,
-                    scan.start_angle
-                );
-            }
+            let geometry = scan_geometry(&scan, message, input)?;
             let ranges_cm = scan.ranges.iter().map(|&r| (r * 100.0) as f32).collect();
             Event::Scan {
                 time_ns,
                 odom: None,
-                ranges_cm: check_ranges(ranges_cm, message, input)?,
+                ranges_cm: check_ranges(ranges_cm, &geometry, message, input)?,
+                geometry,
             }
         }
         _ => return Ok(None),
@@ -279,14 +280,49 @@ pub fn event_of(
     Ok(Some(event))
 }
 
-fn check_ranges(ranges: Vec<f32>, message: &RawMessage, input: &Path) -> anyhow::Result<Vec<f32>> {
-    if ranges.len() != SCAN_BEAMS {
+/// The geometry of a `foxglove.LaserScan`: `ranges.len()` beams from `start_angle` to
+/// `end_angle` (inclusive), snapped to [`ScanGeometry::wean`] within [`SNAP_TO_WEAN_RAD`].
+fn scan_geometry(
+    scan: &LaserScan,
+    message: &RawMessage,
+    input: &Path,
+) -> anyhow::Result<ScanGeometry> {
+    if !(scan.start_angle.is_finite() && scan.end_angle.is_finite()) || scan.ranges.is_empty() {
         bail!(
-            "{}: {} at {} ns has {} ranges; the filter expects {SCAN_BEAMS}",
+            "{}: {} at {} ns: {} ranges from {} to {} rad; a scan needs at least one range and \
+             finite start and end angles",
             input.display(),
             message.topic(),
             message.log_time_ns,
-            ranges.len()
+            scan.ranges.len(),
+            scan.start_angle,
+            scan.end_angle
+        );
+    }
+    let geometry =
+        ScanGeometry::from_start_end(scan.ranges.len(), scan.start_angle, scan.end_angle);
+    let wean = ScanGeometry::wean();
+    Ok(if geometry.same_beams(&wean, SNAP_TO_WEAN_RAD) {
+        wean
+    } else {
+        geometry
+    })
+}
+
+fn check_ranges(
+    ranges: Vec<f32>,
+    geometry: &ScanGeometry,
+    message: &RawMessage,
+    input: &Path,
+) -> anyhow::Result<Vec<f32>> {
+    if ranges.len() != geometry.beams {
+        bail!(
+            "{}: {} at {} ns has {} ranges; its laser has {} beams",
+            input.display(),
+            message.topic(),
+            message.log_time_ns,
+            ranges.len(),
+            geometry.beams
         );
     }
     Ok(ranges)

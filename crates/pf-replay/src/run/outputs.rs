@@ -2,21 +2,14 @@
 //! scan's time). Everything here is a pure function of the filter state, so it is as
 //! reproducible as the filter; only `/pf/timing` carries wall-clock numbers.
 
-use std::f64::consts::FRAC_PI_2;
 use std::time::Duration;
 
-use pf_core::{Estimate, Pose2, UpdateReport};
+use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
 use pf_msgs::{McapWriter, frames, topics};
 
 use super::odometry::{map_from_odom, wrap_angle};
-
-/// A scan's beams lie at `-90 + i` degrees, so the last of 180 is at +89 degrees; a
-/// LaserScan's `end_angle` is the angle of its last range.
-pub fn scan_end_angle(beams: usize) -> f64 {
-    -FRAC_PI_2 + (beams.saturating_sub(1)) as f64 * (std::f64::consts::PI / beams.max(1) as f64)
-}
 
 /// Beams whose measured range is within this of the range the map predicts at the estimate
 /// count as agreeing (`/pf/stats` `beam_agreement`).
@@ -34,7 +27,9 @@ pub struct UpdateOutput<'a> {
     pub report: UpdateReport,
     /// The odometry pose at the scan's time (`odom -> base_link`), if known.
     pub odom: Option<Pose2>,
-    /// The ranges the map predicts at the estimate, cm.
+    /// The geometry of the scan (and of `expected_ranges_cm`).
+    pub geometry: ScanGeometry,
+    /// The ranges the map predicts at the estimate, one per beam of `geometry`, cm.
     pub expected_ranges_cm: &'a [f32],
     pub beam_agreement: f64,
     pub laser_offset_cm: f64,
@@ -85,8 +80,9 @@ impl UpdateOutput<'_> {
                 laser.y_cm / 100.0,
                 wrap_angle(laser.theta_rad),
             ),
-            start_angle: -FRAC_PI_2,
-            end_angle: scan_end_angle(self.expected_ranges_cm.len()),
+            // A LaserScan's `end_angle` is the angle of its last range.
+            start_angle: self.geometry.start_angle_rad,
+            end_angle: self.geometry.end_angle_rad(),
             ranges: self
                 .expected_ranges_cm
                 .iter()
@@ -157,7 +153,45 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_last_beam_is_at_89_degrees() {
-        assert!((scan_end_angle(180).to_degrees() - 89.0).abs() < 1e-9);
+    fn the_expected_scan_spans_the_scan_geometry() {
+        let estimate = Estimate {
+            mean: Pose2::new(100.0, 0.0, 0.0),
+            best: Pose2::new(100.0, 0.0, 0.0),
+            cov: [[0.0; 3]; 3],
+            ess: 1.0,
+        };
+        let report = UpdateReport {
+            ess: 1.0,
+            max_weight: 1.0,
+            mean_log_likelihood: 0.0,
+            resampled: false,
+            skipped: false,
+        };
+        let ranges = [100.0f32; 361];
+        let out = |geometry: ScanGeometry, n: usize| {
+            UpdateOutput {
+                time_ns: 0,
+                update_index: 0,
+                particle_count: 1,
+                hypotheses: 1,
+                estimate,
+                report,
+                odom: None,
+                geometry,
+                expected_ranges_cm: &ranges[..n],
+                beam_agreement: 1.0,
+                laser_offset_cm: 25.0,
+            }
+            .expected_scan_message()
+        };
+        let wean = out(ScanGeometry::wean(), 180);
+        assert_eq!(wean.start_angle, -std::f64::consts::FRAC_PI_2);
+        assert!(
+            (wean.end_angle.to_degrees() - 89.0).abs() < 1e-9,
+            "last beam at +89 degrees"
+        );
+        let half = out(ScanGeometry::from_start_end(361, -1.5, 1.5), 361);
+        assert_eq!((half.start_angle, half.ranges.len()), (-1.5, 361));
+        assert!((half.end_angle - 1.5).abs() < 1e-12);
     }
 }

@@ -5,11 +5,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use pf_core::{OccupancyGrid, Pose2, RangeTableConfig};
+use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
 use super::input::{self, Event, MapSource, Probe};
-use super::localizer::Localizer;
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
@@ -57,7 +56,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         &mut |m| warn(m),
     )?;
     let (table_time, table_outcome) = (loaded.elapsed, loaded.outcome.clone());
-    let filter = Localizer::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
+    let filter = ParticleFilter::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
 
     let mut inputs = vec![config.input.clone()];
     inputs.extend(config.map_file.iter().cloned());
@@ -145,7 +144,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
 struct Loop<'a> {
     config: &'a RunConfig,
     probe: &'a Probe,
-    filter: Localizer,
+    filter: ParticleFilter,
     out: McapWriter,
     odometry: OdometryTracker,
     /// Time spent since the last update's timing was written.
@@ -214,12 +213,13 @@ impl Loop<'_> {
                 Some(Event::Scan {
                     time_ns,
                     odom,
+                    geometry,
                     ranges_cm,
                 }) => {
                     if let Some(pose) = odom {
                         self.odometry_step(pose);
                     }
-                    self.sensor_step(time_ns, &ranges_cm)?;
+                    self.sensor_step(time_ns, &geometry, &ranges_cm)?;
                     self.last_ns = Some(time_ns);
                     on_scan();
                 }
@@ -247,9 +247,14 @@ impl Loop<'_> {
         }
     }
 
-    fn sensor_step(&mut self, time_ns: u64, ranges_cm: &[f32]) -> anyhow::Result<()> {
+    fn sensor_step(
+        &mut self,
+        time_ns: u64,
+        geometry: &ScanGeometry,
+        ranges_cm: &[f32],
+    ) -> anyhow::Result<()> {
         let start = Instant::now();
-        let report = self.filter.update(ranges_cm);
+        let report = self.filter.update(geometry, ranges_cm);
         let spent = start.elapsed();
         let resampling = self.filter.last_resample_time().min(spent);
         self.times.sensor += spent - resampling;
@@ -262,8 +267,9 @@ impl Loop<'_> {
         self.beam_evaluations += (self.filter.len() * used_beams) as u64;
 
         let estimate = self.filter.estimate();
-        let expected = self.filter.expected_scan(estimate.mean);
+        let expected = self.filter.expected_scan(geometry, estimate.mean);
         let beam_agreement = self.filter.beam_agreement(
+            geometry,
             estimate.mean,
             ranges_cm,
             super::outputs::BEAM_AGREEMENT_TOLERANCE_CM,
@@ -276,6 +282,7 @@ impl Loop<'_> {
             estimate,
             report,
             odom: self.odometry.latest(),
+            geometry: *geometry,
             expected_ranges_cm: &expected,
             beam_agreement,
             laser_offset_cm: params.sensor.laser_offset_cm,

@@ -5,19 +5,14 @@
 //! or a uniformly random reading, with the mixture probabilities of [`LaserParams`].
 //! Readings are whole centimetres, as in the Wean logs.
 
-use pf_core::{OccupancyGrid, Pose2, cast_ray};
+use pf_core::{OccupancyGrid, Pose2, ScanGeometry, cast_ray};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::params::LaserParams;
 
-/// Number of beams per scan.
-pub const BEAMS: usize = 180;
-
-/// Bearing of beam `i` relative to the laser's heading, rad.
-pub fn beam_bearing_rad(i: usize) -> f64 {
-    (i as f64 - 90.0).to_radians()
-}
+/// The simulated laser: the Wean logs' (robotlog records carry its 180 ranges).
+const LASER: ScanGeometry = ScanGeometry::wean();
 
 /// Which part of the beam model produced a reading.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,14 +39,14 @@ impl<'a> LaserSim<'a> {
     }
 
     /// The noise-free ranges (cm) from a robot pose (the laser sits `offset_cm` ahead).
-    pub fn expected_ranges(&self, robot: Pose2) -> [f64; BEAMS] {
+    pub fn expected_ranges(&self, robot: Pose2) -> [f64; LASER.beams] {
         let laser = robot.laser_pose(self.params.offset_cm);
         std::array::from_fn(|i| {
             cast_ray(
                 self.grid,
                 laser.x_cm,
                 laser.y_cm,
-                laser.theta_rad + beam_bearing_rad(i),
+                laser.theta_rad + LASER.beam_angle_rad(i),
                 self.params.max_range_cm,
                 self.params.obstacle_threshold,
             )
@@ -59,7 +54,7 @@ impl<'a> LaserSim<'a> {
     }
 
     /// One noisy scan (whole cm) from the true robot pose.
-    pub fn scan(&self, robot: Pose2, rng: &mut impl Rng) -> [f64; BEAMS] {
+    pub fn scan(&self, robot: Pose2, rng: &mut impl Rng) -> [f64; LASER.beams] {
         let expected = self.expected_ranges(robot);
         std::array::from_fn(|i| self.corrupt(expected[i], rng).0)
     }
