@@ -88,7 +88,12 @@ fn trajectory(steps: usize) -> Vec<Pose2> {
 
 /// The map's scan at a pose with deterministic pseudo-noise of a few cm.
 fn scan(pf: &ParticleFilter, pose: Pose2, k: usize) -> Vec<f32> {
-    pf.expected_scan(&laser(), pose)
+    scan_of(pf, &laser(), pose, k)
+}
+
+/// [`scan`] for another laser.
+fn scan_of(pf: &ParticleFilter, geometry: &ScanGeometry, pose: Pose2, k: usize) -> Vec<f32> {
+    pf.expected_scan(geometry, pose)
         .iter()
         .enumerate()
         .map(|(i, &r)| r + (((i * 31 + k * 17) % 11) as f32 - 5.0))
@@ -248,6 +253,72 @@ fn localizes_globally_in_an_asymmetric_room() {
     let err = (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm);
     assert!(err < 30.0, "error {err} cm, estimate {e:?}");
     assert!(pf.beam_agreement(&laser(), e.mean, &scan(&pf, last, 0), 20.0) > 0.9);
+}
+
+#[test]
+fn localizes_globally_and_tracks_with_half_degree_lasers() {
+    // 361 beams from -90 to +90 degrees and 360 over a full turn: beams that
+    // fall between the range table's 1-degree heading bins (see the README).
+    for (geometry, seed) in [
+        (ScanGeometry::from_start_end(361, -PI / 2.0, PI / 2.0), 2),
+        (ScanGeometry::new(360, -PI, PI / 180.0), 3),
+    ] {
+        let truth = trajectory(40);
+        let mut pf = filter(20_000, seed);
+        for k in 1..truth.len() {
+            pf.predict(truth[k - 1], truth[k]);
+            let s = scan_of(&pf, &geometry, truth[k], k);
+            assert_eq!(s.len(), geometry.beams);
+            assert!(!pf.update(&geometry, &s).skipped);
+        }
+        let e = pf.estimate();
+        let last = truth[truth.len() - 1];
+        let err = (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm);
+        assert!(err < 30.0, "{geometry:?}: error {err} cm, estimate {e:?}");
+        assert!(angle_diff(e.mean.theta_rad, last.theta_rad).abs() < 0.05);
+        let agreement =
+            pf.beam_agreement(&geometry, e.mean, &scan_of(&pf, &geometry, last, 0), 20.0);
+        assert!(agreement > 0.9, "{agreement}");
+    }
+}
+
+#[test]
+fn a_known_start_with_hypotheses_is_one_hypothesis() {
+    let (g, t) = world();
+    let mut p = params(1000);
+    p.hypotheses.enabled = true;
+    let mut pf = ParticleFilter::new(&p, g, t, 6).unwrap();
+    assert!(
+        pf.is_empty() && pf.hypotheses().is_empty(),
+        "waits for a scan"
+    );
+    let truth = trajectory(20);
+    pf.init_gaussian(
+        truth[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    assert_eq!(pf.len(), 1000);
+    assert_eq!(pf.hypothesis_count(), 1);
+    for k in 1..truth.len() {
+        pf.predict(truth[k - 1], truth[k]);
+        let s = scan(&pf, truth[k], k);
+        assert!(pf.update(&laser(), &s).resampled);
+    }
+    let e = pf.estimate();
+    let last = truth[truth.len() - 1];
+    assert!(
+        (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm) < 25.0,
+        "{e:?}"
+    );
+    assert_eq!(pf.len(), 1000);
+    pf.resample_now();
+    assert!((pf.particles().weight.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    // Back to global localization: the next scan initialises the hypotheses.
+    pf.init_uniform_free();
+    assert!(pf.is_empty() && pf.hypothesis_count() == 0);
+    assert!(!pf.update(&laser(), &scan(&pf, last, 0)).skipped);
+    assert_eq!(pf.len(), 1000);
+    assert!(pf.hypothesis_count() >= 1);
 }
 
 #[test]
