@@ -301,6 +301,7 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
         resampled: false,
         skipped: false,
         hypotheses: 0,
+        sensor_model: String::new(),
         position_std_m: 0.0,
         heading_std_rad: 0.0,
     })

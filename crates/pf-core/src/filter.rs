@@ -383,6 +383,12 @@ impl ParticleFilter {
         self.tracking.as_ref().and_then(Tracking::best)
     }
 
+    /// Name of the sensor model that weighs the particles: `beam` (the beam
+    /// range finder model, [`crate::sensor`]), the only one so far.
+    pub fn sensor_model(&self) -> &'static str {
+        "beam"
+    }
+
     /// Wall-clock time the last [`update`](Self::update) spent resampling
     /// (zero when it did not resample). Timing only: not reproducible.
     pub fn last_resample_time(&self) -> Duration {

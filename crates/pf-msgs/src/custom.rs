@@ -48,6 +48,7 @@ impl Message for RawLaser {
 pub struct FilterStats {
     pub timestamp: Timestamp,
     pub update_index: u64,
+    /// Particles in use after this update (with hypotheses: 0 before the first used scan).
     pub particle_count: u64,
     pub ess: f64,
     pub ess_fraction: f64,
@@ -57,8 +58,10 @@ pub struct FilterStats {
     pub resampled: bool,
     /// The scan was not used (robot standing still): nothing changed.
     pub skipped: bool,
-    /// Live hypotheses of the multi-hypothesis filter; 1 for the plain filter.
+    /// Live hypotheses with multi-hypothesis tracking; 1 for a single cloud.
     pub hypotheses: u64,
+    /// The sensor model that weighed the particles (`beam`).
+    pub sensor_model: String,
     pub position_std_m: f64,
     pub heading_std_rad: f64,
 }

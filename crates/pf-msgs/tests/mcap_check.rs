@@ -128,6 +128,7 @@ fn every_message_type_passes_mcap_check_strict() {
             resampled: true,
             skipped: false,
             hypotheses: 1,
+            sensor_model: "beam".to_owned(),
             position_std_m: 0.2,
             heading_std_rad: 0.05,
         };

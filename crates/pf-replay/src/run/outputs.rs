@@ -21,8 +21,10 @@ pub struct UpdateOutput<'a> {
     pub time_ns: u64,
     pub update_index: u64,
     pub particle_count: usize,
-    /// Live hypotheses (1 for the plain filter).
+    /// Live hypotheses (1 for a single cloud).
     pub hypotheses: usize,
+    /// Name of the sensor model in use (`/pf/stats` `sensor_model`).
+    pub sensor_model: &'static str,
     pub estimate: Estimate,
     pub report: UpdateReport,
     /// The odometry pose at the scan's time (`odom -> base_link`), if known.
@@ -107,6 +109,7 @@ impl UpdateOutput<'_> {
             resampled: self.report.resampled,
             skipped: self.report.skipped,
             hypotheses: self.hypotheses as u64,
+            sensor_model: self.sensor_model.to_owned(),
             position_std_m: finite((cov[0][0] + cov[1][1]).max(0.0).sqrt() / 100.0, 0.0),
             heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
         }
@@ -174,6 +177,7 @@ mod tests {
                 update_index: 0,
                 particle_count: 1,
                 hypotheses: 1,
+                sensor_model: "beam",
                 estimate,
                 report,
                 odom: None,

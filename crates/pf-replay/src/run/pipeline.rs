@@ -279,6 +279,7 @@ impl Loop<'_> {
             update_index: self.updates,
             particle_count: self.filter.len(),
             hypotheses: self.filter.hypothesis_count(),
+            sensor_model: self.filter.sensor_model(),
             estimate,
             report,
             odom: self.odometry.latest(),
