@@ -155,7 +155,7 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
         a[topics::PF_POSE].len()
     );
     for stats in stats_with_their_timing(&a) {
-        assert_eq!(stats.hypotheses, 1, "the plain filter has one cloud");
+        assert_eq!(stats.hypotheses, 1, "a single cloud is one hypothesis");
     }
     pf_tests::assert_mcap_check(&one, &run_topics());
     // The pf.params record says what made the run.

@@ -51,7 +51,7 @@ use serde::{Deserialize, Serialize};
 const MERGE_CM: f64 = 50.0;
 const MERGE_RAD: f64 = 0.2;
 
-/// Parameters of the multi-hypothesis filter (`hypotheses.*`).
+/// Parameters of multi-hypothesis tracking (`hypotheses.*`).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HypothesisParams {

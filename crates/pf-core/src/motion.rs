@@ -153,7 +153,7 @@ pub fn sample_motion_model_odometry_with_noise(
 
 /// Odometry travel summed since the last used scan: what
 /// `filter.update_min_translation_cm` and `update_min_rotation_rad` compare
-/// against, in both filters.
+/// against (single cloud and hypotheses alike).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Travel {
     /// Sum of |translation|, cm.

@@ -20,7 +20,7 @@ pub struct Params {
     pub filter: FilterParams,
     /// Map interpretation and the range lookup table.
     pub map: MapParams,
-    /// The multi-hypothesis filter ([`crate::hypotheses`]).
+    /// Multi-hypothesis tracking ([`crate::hypotheses`]), a component of the filter.
     pub hypotheses: crate::hypotheses::HypothesisParams,
 }
 

@@ -12,7 +12,7 @@ pub const SCAN_START_ANGLE_RAD: f64 = -FRAC_PI_2;
 /// Bearing of the last beam (leftmost), radians: beam i is at -90 + i degrees, so the 180th
 /// is at +89 degrees. Foxglove spaces ranges evenly from `start_angle` to `end_angle`, so an
 /// end angle of +90 degrees would draw every beam up to 1 degree away from where the filter
-/// (pf-core's `beam_angle_rad`) and the expected scan put it.
+/// (pf-core's `ScanGeometry::wean`) and the expected scan put it.
 pub const SCAN_END_ANGLE_RAD: f64 = FRAC_PI_2 - std::f64::consts::PI / 180.0;
 /// The laser mount is rounded to this step (m): the log's poses are float32-precise, so the
 /// per-scan offset jitters by about 1e-6 m around the true 0.25 m.
