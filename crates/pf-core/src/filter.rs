@@ -9,7 +9,7 @@
 //! | weight | `weigh` below, [`crate::sensor::ScanLikelihood`] | scan log-likelihood with the map prior |
 //! | recover | `update`, marked place | nothing yet (augmented MCL would inject particles here) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
-//! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs` | low-variance, when and to how many |
+//! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
 //! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`] | weighted mean of the cloud or of the best hypothesis |
 //!
 //! **Multi-hypothesis tracking** (`hypotheses.enabled`, on in
@@ -56,6 +56,7 @@ use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
 use crate::hypotheses::{GlobalContext, Tracking};
 use crate::init as sampling;
+use crate::kld::KldSampler;
 use crate::map::OccupancyGrid;
 use crate::motion::{OdometryStep, Travel};
 use crate::params::Params;
@@ -125,6 +126,8 @@ pub struct ParticleFilter {
     blocked: BlockMask,
     /// Multi-hypothesis tracking (`hypotheses.enabled`); `None`: one cloud.
     tracking: Option<Tracking>,
+    /// KLD-sampling (`filter.kld.enabled`); `None`: a fixed count.
+    kld: Option<KldSampler>,
     /// Odometry travel since the last applied update.
     moved: Travel,
     /// No scan applied since the last initialisation.
@@ -188,10 +191,15 @@ impl ParticleFilter {
         let tracking = params.hypotheses.enabled.then(Tracking::default);
         // Allocated once at the largest size the set can have (the
         // hypotheses' global initialisation brings its own set).
+        let f = &params.filter;
         let n = if tracking.is_some() {
             0
+        } else if f.kld.enabled {
+            f.particles
+                .max(f.initial_particles)
+                .max(f.kld.max_particles)
         } else {
-            params.filter.particles.max(params.filter.initial_particles)
+            f.particles.max(f.initial_particles)
         };
         let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);
         let mut pf = Self {
@@ -205,6 +213,10 @@ impl ParticleFilter {
             free_cells,
             scan: ScanLikelihood::new(&params.sensor),
             tracking,
+            kld: f
+                .kld
+                .enabled
+                .then(|| KldSampler::new(n, f.kld.max_particles)),
             moved: Travel::default(),
             fresh: true,
             blocked,

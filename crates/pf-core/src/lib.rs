@@ -13,6 +13,7 @@
 //! | sensor | [`sensor`] | `beam_range_finder_model`, Table 6.1 |
 //! | initialisation | [`init`] | uniform in free space / Gaussian |
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
+//! | adaptive particle count (`filter.kld`) | [`kld`] | KLD-sampling, Table 8.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
 //! | laser geometry (beam angles, from the recording) | [`scan`] | `sensor_msgs/LaserScan` layout |
 //! | the filter: one step composed of the above | [`filter`] | MCL, Table 8.2 |
@@ -124,6 +125,7 @@ pub mod estimate;
 pub mod filter;
 pub mod hypotheses;
 pub mod init;
+pub mod kld;
 pub mod map;
 pub mod motion;
 pub mod params;

@@ -212,6 +212,9 @@ pub struct FilterParams {
     pub update_min_translation_cm: f64,
     /// See `update_min_translation_cm`; rad. ROS amcl's `update_min_a`. Default 0.
     pub update_min_rotation_rad: f64,
+    /// KLD-sampling: an adaptive particle count at every resampling, in
+    /// place of `particles` (see [`crate::kld`]). Off by default.
+    pub kld: crate::kld::KldParams,
 }
 
 impl Default for FilterParams {
@@ -225,6 +228,7 @@ impl Default for FilterParams {
             resample_ess_fraction: 1.0,
             update_min_translation_cm: 0.0,
             update_min_rotation_rad: 0.0,
+            kld: crate::kld::KldParams::default(),
         }
     }
 }
@@ -333,6 +337,14 @@ impl Params {
             return Err(ParamError::new(
                 "filter.initial_updates",
                 format!("{}: must be in 1..=1000", f.initial_updates),
+            ));
+        }
+        f.kld.validate()?;
+        if f.kld.enabled && self.hypotheses.enabled {
+            return Err(ParamError::new(
+                "filter.kld.enabled",
+                "KLD-sampling does not work with hypotheses.enabled yet (each hypothesis \
+                 gets an equal share of filter.particles)",
             ));
         }
         non_negative("filter.roughen_xy_cm", f.roughen_xy_cm)?;

@@ -90,10 +90,12 @@ fn single_cloud() {
         })
         .collect();
     let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
-    for fraction in [1.0, 0.0] {
+    for (fraction, kld) in [(1.0, false), (0.0, false), (1.0, true)] {
         let mut params = Params::default();
         params.filter.particles = 4000;
         params.filter.resample_ess_fraction = fraction;
+        params.filter.kld.enabled = kld;
+        params.filter.kld.max_particles = 4000;
         let table = Arc::new(RangeTable::build(
             &grid,
             &RangeTableConfig::from_params(&params),
@@ -120,7 +122,7 @@ fn single_cloud() {
             assert_eq!(
                 after - before,
                 0,
-                "allocations in 5 steps (resample fraction {fraction})"
+                "allocations in 5 steps (resample fraction {fraction}, KLD {kld})"
             );
         });
     }

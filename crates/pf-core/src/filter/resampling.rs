@@ -25,7 +25,9 @@ impl ParticleFilter {
 
     /// The resample step. The single cloud: low-variance resampling into the
     /// scratch set, then swap; draws `filter.particles` copies, or keeps the
-    /// size while a large initial set has updates left. With hypotheses: each
+    /// size while a large initial set has updates left; with `filter.kld`
+    /// (after a large initial set's phase) as many as KLD-sampling asks for,
+    /// see [`crate::kld`]. With hypotheses: each
     /// kept hypothesis to an equal share, by its particles' likelihoods when
     /// `weighted` (after a weight step), else uniformly.
     pub(super) fn resample(&mut self, step: u64, weighted: bool) {
@@ -34,6 +36,11 @@ impl ParticleFilter {
             return;
         }
         let c = &mut self.cloud;
+        if let Some(kld) = self.kld.as_mut().filter(|_| self.initial_left == 0) {
+            kld.resample(c, &self.params.filter.kld, self.seed, step);
+            crate::resample::roughen(&mut c.particles, &self.params.filter, self.seed, step);
+            return;
+        }
         let m_out = if self.initial_left > 0 {
             c.particles.len()
         } else {

@@ -523,3 +523,88 @@ fn the_single_cloud_and_the_hypotheses_model_the_eroded_map() {
     let e = ParticleFilter::new(&p, grid, stale, 1).unwrap_err();
     assert_eq!(e.key, "range_table");
 }
+
+/// [`params`] with KLD-sampling on (no large initial set).
+fn kld_params(particles: usize) -> Params {
+    let mut p = params(particles);
+    p.filter.initial_particles = 0;
+    p.filter.kld.enabled = true;
+    p.filter.kld.min_particles = 300;
+    p.filter.kld.max_particles = 15_000;
+    p
+}
+
+#[test]
+fn kld_sampling_shrinks_a_converged_cloud_and_keeps_a_uniform_one_large() {
+    let (g, t) = world();
+    let p = kld_params(15_000);
+    let mut pf = ParticleFilter::new(&p, g, t, 3).unwrap();
+    assert_eq!(pf.len(), 15_000);
+    // Uniform over the whole world (thousands of bins): the bound exceeds the cap.
+    pf.resample_now();
+    assert_eq!(pf.len(), 15_000, "uniform cloud");
+    // Converged: every particle at one pose; roughening keeps it in a bin or few.
+    pf.set_poses(&[1000.0; 15_000], &[400.0; 15_000], &[0.3; 15_000])
+        .unwrap();
+    pf.resample_now();
+    assert_eq!(pf.len(), 300, "converged cloud: min_particles");
+    assert!((pf.particles().weight.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    // Tracking on from there: the count adapts and stays small.
+    let truth = trajectory(20);
+    pf.init_gaussian(
+        truth[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    for k in 1..truth.len() {
+        pf.predict(truth[k - 1], truth[k]);
+        let s = scan(&pf, truth[k], k);
+        pf.update(&laser(), &s);
+    }
+    assert!(pf.len() < 2_000, "{} particles on a tracked pose", pf.len());
+    let e = pf.estimate();
+    let last = truth[truth.len() - 1];
+    assert!(
+        (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm) < 25.0,
+        "{e:?}"
+    );
+}
+
+#[test]
+fn kld_sampling_is_bit_identical_for_1_and_2_threads() {
+    let truth = trajectory(15);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (g, t) = world();
+            let mut pf = ParticleFilter::new(&kld_params(15_000), g, t, 8).unwrap();
+            let mut counts = Vec::new();
+            for k in 1..truth.len() {
+                pf.predict(truth[k - 1], truth[k]);
+                let s = scan(&pf, truth[k], k);
+                pf.update(&laser(), &s);
+                counts.push(pf.len());
+            }
+            (bits(&pf), counts, pf.estimate())
+        })
+    };
+    let (a, ca, ea) = run(1);
+    let (b, cb, eb) = run(2);
+    assert_eq!(ca, cb);
+    assert!(ca.iter().any(|&n| n < 15_000), "the count adapts: {ca:?}");
+    assert_eq!(a, b);
+    assert_eq!(ea, eb);
+}
+
+#[test]
+fn kld_sampling_with_hypotheses_is_refused() {
+    let (g, t) = world();
+    let mut p = kld_params(1000);
+    p.hypotheses.enabled = true;
+    assert_eq!(
+        ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
+        "filter.kld.enabled"
+    );
+}

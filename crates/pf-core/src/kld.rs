@@ -1,0 +1,240 @@
+//! KLD-sampling: an adaptive particle count (Fox 2003, "Adapting the sample
+//! size in particle filters through KLD-sampling"; Thrun et al., Table 8.4).
+//!
+//! Resampling draws particles one at a time from the weighted set and counts
+//! the distinct histogram bins (`bin_x_cm` x `bin_y_cm` x `bin_theta_rad`) the
+//! drawn poses fall in. With `k` bins occupied, the number of samples that
+//! keeps the Kullback-Leibler distance between the sample-based and the true
+//! posterior below `epsilon` with probability `1 - delta` is (Wilson-Hilferty
+//! approximation of the chi-square quantile, Table 8.4)
+//!
+//! ```text
+//! M_x = (k - 1) / (2 epsilon) * (1 - 2 / (9 (k - 1)) + sqrt(2 / (9 (k - 1))) z_{1-delta})^3
+//! ```
+//!
+//! and drawing stops once `M >= max(M_x, min_particles)` (or at
+//! `max_particles`). A converged cloud occupies few bins and gets few
+//! particles; a spread one gets many.
+//!
+//! Deviation from Table 8.4: there each new sample is also moved by the motion
+//! model inside the loop; here the filter's resample step draws the samples
+//! from the weighted set after the sensor update and the motion model moves
+//! them at the next `predict` (the order of nav2's AMCL), so bins are counted
+//! on the resampled poses. The draws are multinomial (one counter-based random
+//! number per sample), not low-variance: the count is not known in advance.
+//! The loop is sequential, so the count and the particles are the same for
+//! any thread count; bins are counted in a hash set reserved at construction
+//! for `max_particles` keys, so the loop does not allocate.
+
+use crate::error::ParamError;
+use crate::particles::Cloud;
+use crate::pose::normalize_angle;
+use crate::rng::{Purpose, StreamRng};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::hash::{BuildHasherDefault, DefaultHasher};
+
+/// Parameters of KLD-sampling (`filter.kld.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct KldParams {
+    /// Adapt the particle count by KLD-sampling at every resampling. Default
+    /// false: a fixed `filter.particles` (the report's filter). A fresh set
+    /// still has `filter.particles` (or `filter.initial_particles`)
+    /// particles; every resampling after that, including the large initial
+    /// set's reduction, draws the KLD count. Not available with
+    /// `hypotheses.enabled` yet (rejected).
+    pub enabled: bool,
+    /// Bound on the Kullback-Leibler distance, `epsilon` (Thrun et al.,
+    /// Table 8.4). Range `(0, 1)`. Default 0.05 (nav2 AMCL's `pf_err`).
+    pub epsilon: f64,
+    /// Upper `1 - delta` quantile of the standard normal, `z_{1-delta}`
+    /// (Table 8.4). Default 2.326 (`delta = 0.01`). Must be positive.
+    pub quantile_z: f64,
+    /// Bin size in x, cm (Table 8.4's histogram `H`). Default 50.
+    pub bin_x_cm: f64,
+    /// Bin size in y, cm. Default 50.
+    pub bin_y_cm: f64,
+    /// Bin size in heading, rad. Default 0.1745 (10 deg).
+    pub bin_theta_rad: f64,
+    /// Fewest particles after resampling (`M_x_min`). Default 500.
+    pub min_particles: usize,
+    /// Most particles after resampling. Default 10,000 (`filter.particles`'s
+    /// default: never more than the fixed filter uses).
+    pub max_particles: usize,
+}
+
+impl Default for KldParams {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            epsilon: 0.05,
+            quantile_z: 2.326,
+            bin_x_cm: 50.0,
+            bin_y_cm: 50.0,
+            bin_theta_rad: 0.1745,
+            min_particles: 500,
+            max_particles: 10_000,
+        }
+    }
+}
+
+impl KldParams {
+    /// Range checks; the error names the dotted key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let bad = |k: &str, why: String| Err(ParamError::new(format!("filter.kld.{k}"), why));
+        if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
+            return bad("epsilon", format!("{}: must be in (0, 1)", self.epsilon));
+        }
+        for (k, v) in [
+            ("quantile_z", self.quantile_z),
+            ("bin_x_cm", self.bin_x_cm),
+            ("bin_y_cm", self.bin_y_cm),
+            ("bin_theta_rad", self.bin_theta_rad),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, format!("{v}: must be a number greater than 0"));
+            }
+        }
+        if self.min_particles == 0 || self.min_particles > self.max_particles {
+            return bad(
+                "min_particles",
+                format!(
+                    "{}: must be at least 1 and at most max_particles ({})",
+                    self.min_particles, self.max_particles
+                ),
+            );
+        }
+        if self.max_particles > u32::MAX as usize {
+            return bad(
+                "max_particles",
+                format!("{}: must be at most {}", self.max_particles, u32::MAX),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// `M_x` of Table 8.4 for `bins` occupied bins: `(k-1)/(2 epsilon)` times the
+/// Wilson-Hilferty cube (0 for fewer than two bins).
+pub fn kld_bound(bins: usize, epsilon: f64, quantile_z: f64) -> f64 {
+    if bins < 2 {
+        return 0.0;
+    }
+    let k1 = (bins - 1) as f64;
+    let a = 2.0 / (9.0 * k1);
+    k1 / (2.0 * epsilon) * (1.0 - a + a.sqrt() * quantile_z).powi(3)
+}
+
+/// A histogram bin of a pose.
+type Bin = (i64, i64, i64);
+
+/// The buffers of KLD resampling, reserved once.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct KldSampler {
+    /// Cumulative weights of the set being resampled.
+    cumulative: Vec<f64>,
+    /// Occupied bins of the samples drawn so far.
+    bins: HashSet<Bin, BuildHasherDefault<DefaultHasher>>,
+}
+
+impl KldSampler {
+    /// Room for sets of up to `n` particles and `max_particles` samples.
+    pub(crate) fn new(n: usize, max_particles: usize) -> Self {
+        Self {
+            cumulative: Vec::with_capacity(n),
+            bins: HashSet::with_capacity_and_hasher(max_particles, BuildHasherDefault::default()),
+        }
+    }
+
+    /// Draws the next set into `cloud.scratch` (multinomial by weight, one
+    /// stream value per sample), as many as KLD-sampling asks for, then swaps
+    /// it in with uniform weights. Returns the new count.
+    pub(crate) fn resample(
+        &mut self,
+        cloud: &mut Cloud,
+        p: &KldParams,
+        seed: u64,
+        step: u64,
+    ) -> usize {
+        let src = &cloud.particles;
+        self.cumulative.clear();
+        let mut total = 0.0;
+        for &w in &src.weight {
+            total += w;
+            self.cumulative.push(total);
+        }
+        self.bins.clear();
+        let last = src.len().saturating_sub(1);
+        let dst = &mut cloud.scratch;
+        dst.resize(p.max_particles);
+        let mut target = p.min_particles;
+        let mut m = 0;
+        while m < target {
+            let u: f64 = StreamRng::new(seed, Purpose::Resample, step, m as u64).random();
+            let i = self
+                .cumulative
+                .partition_point(|&c| c <= u * total)
+                .min(last);
+            let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
+            dst.x_cm[m] = x;
+            dst.y_cm[m] = y;
+            dst.theta_rad[m] = t;
+            m += 1;
+            let bin = (
+                (x / p.bin_x_cm).floor() as i64,
+                (y / p.bin_y_cm).floor() as i64,
+                (normalize_angle(t) / p.bin_theta_rad).floor() as i64,
+            );
+            if self.bins.insert(bin) {
+                let bound = kld_bound(self.bins.len(), p.epsilon, p.quantile_z).ceil();
+                target = (bound as usize).clamp(p.min_particles, p.max_particles);
+            }
+        }
+        dst.resize(m);
+        std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
+        cloud.particles.set_uniform_weights();
+        cloud.log_likelihood.truncate(m);
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bound_is_the_chi_square_quantile_over_two_epsilon() {
+        // chi^2 quantiles at 0.99 (tables): 10 dof 23.209, 100 dof 135.807.
+        for (bins, chi2) in [(11, 23.209), (101, 135.807)] {
+            let m = kld_bound(bins, 0.05, 2.326);
+            let want = chi2 / (2.0 * 0.05);
+            assert!(
+                (m - want).abs() / want < 0.005,
+                "{bins} bins: {m} vs {want}"
+            );
+        }
+        assert_eq!(kld_bound(1, 0.05, 2.326), 0.0);
+        assert!(kld_bound(50, 0.01, 2.326) > kld_bound(50, 0.05, 2.326));
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let key = |f: fn(&mut KldParams)| {
+            let mut p = KldParams::default();
+            f(&mut p);
+            p.validate().unwrap_err().key
+        };
+        assert_eq!(key(|p| p.epsilon = 0.0), "filter.kld.epsilon");
+        assert_eq!(
+            key(|p| p.bin_theta_rad = f64::NAN),
+            "filter.kld.bin_theta_rad"
+        );
+        assert_eq!(
+            key(|p| p.min_particles = 20_000),
+            "filter.kld.min_particles"
+        );
+        assert!(KldParams::default().validate().is_ok());
+    }
+}
