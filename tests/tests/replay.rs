@@ -163,6 +163,37 @@ fn odom_and_scan_topics_localize_like_the_raw_records() {
     assert_ends_near(&track, ROBOTDATA1_FINAL_M, "robotdata1");
 }
 
+/// A 361-beam half-degree laser (robotdata1's scans interpolated to half a degree, see
+/// `half_degree_copy`) localizes like the recorded 180-beam one: the geometry comes from
+/// `/scan`'s `start_angle`, `end_angle` and `ranges.len()`, and `/pf/expected_scan` has it.
+#[test]
+fn a_half_degree_laser_localizes_like_the_one_degree_one() {
+    let out = pf_tests::output_dir("replay-wean-half-degree");
+    let Some(input) = half_degree_copy(&out.path) else {
+        return;
+    };
+    let topics_only = out.path.join("robotdata1.topics-only.mcap");
+    let preset = wean_preset();
+    let (half, whole) = (out.join("half.mcap"), out.join("whole.mcap"));
+    for (i, o) in [(&input, &half), (&topics_only, &whole)] {
+        let code = run_replay(i, o, &["--params", &preset, "--seed", "1"]).unwrap();
+        assert_eq!(code, ExitCode::SUCCESS);
+    }
+    pf_tests::assert_mcap_check(&half, &OUTPUT_TOPICS);
+    let (a, b) = (read_track(&half), read_track(&whole));
+    assert_ends_near(&a, ROBOTDATA1_FINAL_M, "robotdata1 at half a degree");
+    let from = a.index_after(67.5);
+    let d = mean_distance(&a, &b, from);
+    assert!(
+        d < 0.10,
+        "{d:.3} m from the 180-beam run over the second half"
+    );
+    let expected = &payloads_by_topic(&half)[topics::PF_EXPECTED_SCAN];
+    let scan: pf_msgs::foxglove::LaserScan = serde_json::from_slice(&expected[0].1).unwrap();
+    assert_eq!(scan.ranges.len(), 361);
+    assert!((scan.end_angle - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+}
+
 /// `--map wean.dat` reads the same map as the recording's `/map`: identical estimates.
 #[test]
 fn a_map_file_gives_the_estimates_of_the_recorded_map() {

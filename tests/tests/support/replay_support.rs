@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pf_msgs::custom::FilterStats;
-use pf_msgs::foxglove::{Grid, PoseInFrame};
+use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 use pf_replay::render::{Canvas, PALETTE};
 
@@ -273,4 +273,38 @@ pub fn robotlog_free_copy(dir: &Path) -> Option<PathBuf> {
     }
     w.finish().unwrap();
     Some(stripped)
+}
+
+/// [`robotlog_free_copy`] with `/scan` turned into a 361-beam laser, half a degree apart
+/// from -90 to +90 degrees: beam `2i` is the recorded beam `i`, an odd beam the mean of its
+/// two recorded neighbours (the nearer one across a jump of 20 cm or more), the last two the
+/// last recorded beam. A cheap stand-in for a half-degree laser's recording.
+pub fn half_degree_copy(dir: &Path) -> Option<PathBuf> {
+    let topics_only = robotlog_free_copy(dir)?;
+    let out = dir.join("robotdata1.half-degree.mcap");
+    let mut w = McapWriter::create(&out, &WriterOptions::default()).unwrap();
+    for m in MessageReader::open(&topics_only).unwrap() {
+        let m = m.unwrap();
+        if m.topic() != topics::SCAN {
+            w.write_raw(&m).unwrap();
+            continue;
+        }
+        let mut scan: LaserScan = m.decode().unwrap();
+        let r = &scan.ranges;
+        assert_eq!(r.len(), 180);
+        let ranges = (0..361)
+            .map(|k| match (k / 2, k % 2) {
+                (i, _) if i >= 179 => r[179],
+                (i, 0) => r[i],
+                (i, _) if (r[i] - r[i + 1]).abs() < 0.2 => 0.5 * (r[i] + r[i + 1]),
+                (i, _) => r[i].min(r[i + 1]),
+            })
+            .collect();
+        scan.ranges = ranges;
+        scan.start_angle = -std::f64::consts::FRAC_PI_2;
+        scan.end_angle = std::f64::consts::FRAC_PI_2;
+        w.write(topics::SCAN, m.log_time_ns, &scan).unwrap();
+    }
+    w.finish().unwrap();
+    Some(out)
 }
