@@ -104,6 +104,12 @@
 //!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
 //! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
 //!   (default 1.0 = every used scan); scans while standing still are skipped.
+//!   With `filter.kld.enabled` ([`kld`]) each resampling draws the
+//!   KLD-sampling count instead (multinomial draws, bins counted in a
+//!   reserved hash set).
+//! * **Laser geometry** ([`scan`]): every scan comes with its
+//!   [`ScanGeometry`] (beam count, start angle, increment), taken from the
+//!   recording by the caller; nothing assumes 180 beams.
 //! * **Multi-hypothesis tracking** ([`hypotheses`], `hypotheses.enabled`): the
 //!   same particle set as a mixture of hypotheses, resampled within each,
 //!   initialised globally from the first used scan; the estimate is the best

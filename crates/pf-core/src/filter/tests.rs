@@ -108,15 +108,20 @@ fn bits(pf: &ParticleFilter) -> Vec<u64> {
         .collect()
 }
 
+/// Runs `f` on a rayon pool of `threads` threads.
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 #[test]
 fn bit_identical_for_1_2_4_threads() {
     let truth = trajectory(12);
     let run = |threads: usize, fraction: f64| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let (g, t) = world();
             let mut p = params(3000);
             p.filter.resample_ess_fraction = fraction;
@@ -573,11 +578,7 @@ fn kld_sampling_shrinks_a_converged_cloud_and_keeps_a_uniform_one_large() {
 fn kld_sampling_is_bit_identical_for_1_and_2_threads() {
     let truth = trajectory(15);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let (g, t) = world();
             let mut pf = ParticleFilter::new(&kld_params(15_000), g, t, 8).unwrap();
             let mut counts = Vec::new();
