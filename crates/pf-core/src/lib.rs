@@ -13,12 +13,14 @@
 //! | sensor | [`sensor`] | `beam_range_finder_model`, Table 6.1 |
 //! | initialisation | [`init`] | uniform in free space / Gaussian |
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
+//! | adaptive particle count (`filter.kld`) | [`kld`] | KLD-sampling, Table 8.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
-//! | one filter step | [`filter`] | MCL, Table 8.2 |
-//! | multi-hypothesis MCL (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
+//! | laser geometry (beam angles, from the recording) | [`scan`] | `sensor_msgs/LaserScan` layout |
+//! | the filter: one step composed of the above | [`filter`] | MCL, Table 8.2 |
+//! | multi-hypothesis tracking, a component of the filter (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
-//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry};
 //! use std::sync::Arc;
 //!
 //! // A 10 m x 6 m room with 10 cm cells, walls around it.
@@ -33,8 +35,9 @@
 //! let mut pf = ParticleFilter::new(&params, grid, table, 42)?;
 //! pf.init_gaussian(Pose2::new(300.0, 300.0, 0.0), [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 0.01]]);
 //! pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(10.0, 0.0, 0.0));
-//! let scan = pf.expected_scan(Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
-//! let report = pf.update(&scan);
+//! let laser = ScanGeometry::wean(); // 180 beams, 1 degree apart, from -90 degrees
+//! let scan = pf.expected_scan(&laser, Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
+//! let report = pf.update(&laser, &scan);
 //! assert!(report.resampled);
 //! let est = pf.estimate();
 //! assert!((est.mean.x_cm - 310.0).abs() < 30.0);
@@ -63,6 +66,16 @@
 //!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
 //! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
 //!   (default 1.0 = every used scan); scans while standing still are skipped.
+//!   With `filter.kld.enabled` ([`kld`]) each resampling draws the
+//!   KLD-sampling count instead (multinomial draws, bins counted in a
+//!   reserved hash set).
+//! * **Laser geometry** ([`scan`]): every scan comes with its
+//!   [`ScanGeometry`] (beam count, start angle, increment), taken from the
+//!   recording by the caller; nothing assumes 180 beams.
+//! * **Multi-hypothesis tracking** ([`hypotheses`], `hypotheses.enabled`): the
+//!   same particle set as a mixture of hypotheses, resampled within each,
+//!   initialised globally from the first used scan; the estimate is the best
+//!   hypothesis's mean.
 //! * **Global localization** ([`filter`]): `init_uniform_free` draws
 //!   `filter.initial_particles` (200,000), reduced to `filter.particles` by the
 //!   first used scan's resampling (KLD-sampling's large initial set, fixed
@@ -82,6 +95,7 @@ pub mod estimate;
 pub mod filter;
 pub mod hypotheses;
 pub mod init;
+pub mod kld;
 pub mod map;
 pub mod motion;
 pub mod params;
@@ -96,8 +110,8 @@ pub mod sensor;
 
 pub use error::{Error, ParamError, Result};
 pub use estimate::Estimate;
-pub use filter::{ParticleFilter, SCAN_BEAMS, UpdateReport};
-pub use hypotheses::{Hypothesis, HypothesisFilter, HypothesisParams};
+pub use filter::{ParticleFilter, UpdateReport};
+pub use hypotheses::{Hypothesis, HypothesisParams};
 pub use map::OccupancyGrid;
 pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
 pub use particles::ParticlesView;

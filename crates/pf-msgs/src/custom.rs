@@ -62,7 +62,7 @@ pub struct FilterStats {
     pub timestamp: Timestamp,
     /// Sensor updates before this one (0 for the first).
     pub update_index: u64,
-    /// Particles after the update.
+    /// Particles in use after this update (with hypotheses: 0 before the first used scan).
     pub particle_count: u64,
     /// Effective sample size before resampling, `1 / sum w^2`.
     pub ess: f64,
@@ -79,8 +79,10 @@ pub struct FilterStats {
     pub resampled: bool,
     /// The scan was not used (robot standing still): nothing changed.
     pub skipped: bool,
-    /// Live hypotheses of the multi-hypothesis filter; 1 for the plain filter.
+    /// Live hypotheses with multi-hypothesis tracking; 1 for a single cloud.
     pub hypotheses: u64,
+    /// The sensor model that weighed the particles (`beam`).
+    pub sensor_model: String,
     /// Square root of the trace of the position covariance, m.
     pub position_std_m: f64,
     /// Standard deviation of the heading, rad (from the estimate's covariance).
