@@ -31,6 +31,7 @@
 //! ```
 
 mod error;
+pub mod lines;
 mod map;
 mod number;
 mod parse;
@@ -41,7 +42,7 @@ mod writer;
 
 pub use error::{Error, ParseError, ParseErrorKind, Result};
 pub use map::{MAX_MAP_SIDE, MapFile, RESOLUTION_KEY};
-pub use number::write_u64;
+pub use number::{parse_f64, write_u64};
 pub use parse::{LineError, MAX_TIMESTAMP_SECS, parse_line};
 pub use reader::{Entry, LenientSummary, LogReader, MAX_LINE_BYTES, ReadOptions};
 pub use record::{LASER_BEAMS, LASER_FIELDS, Laser, ODOMETRY_FIELDS, Odometry, Pose, Record};

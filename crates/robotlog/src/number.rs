@@ -11,8 +11,9 @@ const POW10: [f64; 16] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
 ];
 
-/// Parses `s` exactly as `s.parse::<f64>()` would.
-pub(crate) fn parse_f64(s: &str) -> Option<f64> {
+/// Parses `s` exactly as `s.parse::<f64>()` would, faster for plain decimals (shared by the
+/// robotlog and CARMEN parsers).
+pub fn parse_f64(s: &str) -> Option<f64> {
     match decimal(s.as_bytes(), 15) {
         Some((negative, mantissa, fraction_digits)) => {
             let value = mantissa as f64 / POW10[fraction_digits];

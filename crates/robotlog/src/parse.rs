@@ -1,6 +1,7 @@
 //! Parsing one line of text into a [`Record`], without file context.
 
 use crate::error::{ParseError, ParseErrorKind};
+use crate::lines::{column_of, shorten as truncate};
 use crate::record::{LASER_BEAMS, LASER_FIELDS, Laser, ODOMETRY_FIELDS, Odometry, Pose, Record};
 use std::path::Path;
 
@@ -193,20 +194,6 @@ fn field_name(laser: bool, field: usize) -> String {
         f @ 2..=7 if laser || f <= 4 => POSE[f - 2].into(),
         f if laser && f < 8 + LASER_BEAMS => format!("r{}", f - 7),
         _ => "ts".into(),
-    }
-}
-
-/// 1-based byte column of `token`, a subslice of `line`.
-fn column_of(line: &str, token: &str) -> usize {
-    (token.as_ptr() as usize).saturating_sub(line.as_ptr() as usize) + 1
-}
-
-/// Keeps error messages short when a field is a megabyte of garbage.
-fn truncate(s: &str) -> String {
-    const MAX: usize = 40;
-    match s.char_indices().nth(MAX) {
-        Some((i, _)) => format!("{}...", &s[..i]),
-        None => s.to_owned(),
     }
 }
 

@@ -1,15 +1,13 @@
 //! Streaming reader of robotlog files: one [`Entry`] per line, strict or lenient.
 
 use crate::error::{Error, ParseError, ParseErrorKind, Result};
+pub use crate::lines::{LenientSummary, MAX_LINE_BYTES};
+use crate::lines::{LineFault, LineReader};
 use crate::parse::{LineError, parse_line};
 use crate::record::Record;
 use crate::source::{ByteCounter, Source};
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
-
-/// Longest line accepted, in bytes; a real `L` line is under 1 kB. Guards memory against a
-/// binary file without newlines.
-pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 /// How to treat bad lines.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -60,14 +58,6 @@ impl Entry {
     }
 }
 
-/// The lines a lenient reader skipped.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct LenientSummary {
-    pub skipped_lines: u64,
-    /// The first [`ReadOptions::max_kept_errors`] errors, in file order.
-    pub first_errors: Vec<ParseError>,
-}
-
 /// Reads a robotlog file line by line.
 ///
 /// Strict mode yields the first bad line as an error and then ends. Lenient mode skips bad
@@ -78,16 +68,13 @@ pub struct LenientSummary {
 /// lenient reading kept nothing, is an error at the end.
 pub struct LogReader {
     path: PathBuf,
-    reader: Box<dyn BufRead + Send>,
+    lines: LineReader,
     counter: ByteCounter,
     file_bytes: u64,
     gzip: bool,
     options: ReadOptions,
-    line: u64,
     records: u64,
-    text_bytes: u64,
     last_ts: Option<(f64, u64)>,
-    ends_with_newline: bool,
     summary: LenientSummary,
     first_error: Option<ParseError>,
     done: bool,
@@ -97,7 +84,7 @@ impl std::fmt::Debug for LogReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogReader")
             .field("path", &self.path)
-            .field("line", &self.line)
+            .field("line", &self.lines.lines())
             .field("options", &self.options)
             .finish_non_exhaustive()
     }
@@ -118,16 +105,13 @@ impl LogReader {
     pub fn from_reader(reader: Box<dyn BufRead + Send>, path: &Path, options: ReadOptions) -> Self {
         Self {
             path: path.to_owned(),
-            reader,
+            lines: LineReader::new(reader),
             counter: ByteCounter::default(),
             file_bytes: 0,
             gzip: false,
             options,
-            line: 0,
             records: 0,
-            text_bytes: 0,
             last_ts: None,
-            ends_with_newline: true,
             summary: LenientSummary::default(),
             first_error: None,
             done: false,
@@ -154,17 +138,17 @@ impl LogReader {
 
     /// Bytes of (decompressed) log text read so far.
     pub fn text_bytes(&self) -> u64 {
-        self.text_bytes
+        self.lines.text_bytes()
     }
 
     /// Lines read so far.
     pub fn lines(&self) -> u64 {
-        self.line
+        self.lines.lines()
     }
 
     /// Whether the last line ended with `\n` (meaningful once the reader is exhausted).
     pub fn ends_with_newline(&self) -> bool {
-        self.ends_with_newline
+        self.lines.ends_with_newline()
     }
 
     /// What lenient reading skipped.
@@ -175,17 +159,17 @@ impl LogReader {
     /// The next good entry, `Ok(None)` at the end.
     pub fn next_entry(&mut self) -> Result<Option<Entry>> {
         while !self.done {
-            let Some((bytes, terminated)) = self.read_line()? else {
+            let line = self
+                .lines
+                .next_line()
+                .map_err(|e| Error::io(&self.path, e))?;
+            let Some(line) = line else {
                 self.done = true;
                 return self.finish_empty().map(|()| None);
             };
-            self.line += 1;
-            if !terminated {
-                self.ends_with_newline = false;
-            }
-            let result = match bytes {
-                Ok(text) => self.check(text, terminated),
-                Err(e) => Err(e),
+            let result = match line.text {
+                Ok(text) => self.check(text, line.number, line.terminated),
+                Err(fault) => Err(line_fault(fault)),
             };
             match result {
                 Ok(entry) => {
@@ -194,15 +178,12 @@ impl LogReader {
                     return Ok(Some(entry));
                 }
                 Err(e) => {
-                    let e = e.at(&self.path, self.line);
+                    let e = e.at(&self.path, line.number);
                     if !self.options.lenient {
                         self.done = true;
                         return Err(e.into());
                     }
-                    self.summary.skipped_lines += 1;
-                    if self.summary.first_errors.len() < self.options.max_kept_errors {
-                        self.summary.first_errors.push(e.clone());
-                    }
+                    self.summary.skip(e.clone(), self.options.max_kept_errors);
                     self.first_error.get_or_insert(e);
                 }
             }
@@ -210,7 +191,7 @@ impl LogReader {
         Ok(None)
     }
 
-    fn check(&self, text: String, terminated: bool) -> Result<Entry, LineError> {
+    fn check(&self, text: String, line: u64, terminated: bool) -> Result<Entry, LineError> {
         let body = text.strip_suffix('\r').unwrap_or(&text);
         let record = parse_line(body).map_err(|mut e| {
             if !terminated {
@@ -231,68 +212,7 @@ impl LogReader {
                 },
             });
         }
-        Ok(Entry {
-            line: self.line,
-            record,
-            text,
-        })
-    }
-
-    /// Reads one line: `None` at the end, else the text (or why it is unusable) and whether
-    /// it ended with `\n`.
-    #[allow(clippy::type_complexity)]
-    fn read_line(&mut self) -> Result<Option<(Result<String, LineError>, bool)>> {
-        let mut buf = Vec::with_capacity(1024);
-        let limit = MAX_LINE_BYTES as u64 + 1;
-        let n = (&mut self.reader)
-            .take(limit)
-            .read_until(b'\n', &mut buf)
-            .map_err(|e| Error::io(&self.path, e))?;
-        if n == 0 {
-            return Ok(None);
-        }
-        self.text_bytes += n as u64;
-        let terminated = buf.last() == Some(&b'\n');
-        if !terminated && n as u64 == limit {
-            let rest = self.skip_rest_of_line()?;
-            self.text_bytes += rest.0;
-            let too_long = LineError {
-                column: None,
-                kind: ParseErrorKind::LineTooLong {
-                    max: MAX_LINE_BYTES,
-                },
-            };
-            return Ok(Some((Err(too_long), rest.1)));
-        }
-        if terminated {
-            buf.pop();
-        }
-        let text = String::from_utf8(buf).map_err(|e| LineError {
-            column: Some(e.utf8_error().valid_up_to() + 1),
-            kind: ParseErrorKind::NotUtf8,
-        });
-        Ok(Some((text, terminated)))
-    }
-
-    /// Consumes the remainder of an over-long line without buffering it.
-    fn skip_rest_of_line(&mut self) -> Result<(u64, bool)> {
-        let mut skipped = 0u64;
-        loop {
-            let chunk = self
-                .reader
-                .fill_buf()
-                .map_err(|e| Error::io(&self.path, e))?;
-            if chunk.is_empty() {
-                return Ok((skipped, false));
-            }
-            if let Some(i) = chunk.iter().position(|&b| b == b'\n') {
-                self.reader.consume(i + 1);
-                return Ok((skipped + i as u64 + 1, true));
-            }
-            let len = chunk.len();
-            self.reader.consume(len);
-            skipped += len as u64;
-        }
+        Ok(Entry { line, record, text })
     }
 
     fn finish_empty(&mut self) -> Result<()> {
@@ -309,6 +229,22 @@ impl LogReader {
                 first: Box::new(first),
             }),
         }
+    }
+}
+
+/// The error of a line whose bytes are not text.
+fn line_fault(fault: LineFault) -> LineError {
+    match fault {
+        LineFault::NotUtf8 { column } => LineError {
+            column: Some(column),
+            kind: ParseErrorKind::NotUtf8,
+        },
+        LineFault::TooLong => LineError {
+            column: None,
+            kind: ParseErrorKind::LineTooLong {
+                max: MAX_LINE_BYTES,
+            },
+        },
     }
 }
 
