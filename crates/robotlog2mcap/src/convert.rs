@@ -5,7 +5,10 @@
 //! order, so the output does not depend on timing. On two free cores the stages overlap and
 //! the writer (mostly zstd) bounds the wall time; `benches/RESULTS.md` has the split.
 
+mod carmen;
 mod produce;
+
+pub use carmen::CarmenReport;
 
 use crate::error::{Error, Result};
 use crate::map_meta::LoadedMap;
@@ -38,6 +41,51 @@ pub struct ConvertOptions {
     pub progress: bool,
 }
 
+/// The log formats the converter reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// CMU robotlog (`O`/`L` lines, cm): the Wean Hall logs.
+    Robotlog,
+    /// CARMEN (`FLASER`, `ODOM`, ... lines, m): the Radish logs.
+    Carmen,
+}
+
+impl LogFormat {
+    /// The format of the log at `path` from its first line (decompressed): CARMEN when it is
+    /// a `#` comment or starts with a CARMEN message name, robotlog otherwise.
+    pub fn detect(path: &std::path::Path) -> Result<Self> {
+        let mut source = robotlog::Source::open(path)?;
+        let head =
+            std::io::BufRead::fill_buf(&mut source.reader).map_err(|e| Error::io(path, e))?;
+        Ok(if ::carmen::looks_like_carmen(head) {
+            Self::Carmen
+        } else {
+            Self::Robotlog
+        })
+    }
+}
+
+/// How to read the log, beyond [`ConvertOptions`]: the format and the CARMEN-only settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputOptions {
+    /// `None`: detect from the content ([`LogFormat::detect`]).
+    pub format: Option<LogFormat>,
+    /// Beam angles for `FLASER`/`RLASER` scans, replacing the inferred ones.
+    pub geometry: ::carmen::GeometryOverride,
+    /// How far a CARMEN stamp may go back (out-of-order arrival), s.
+    pub max_backstep_secs: f64,
+}
+
+impl Default for InputOptions {
+    fn default() -> Self {
+        Self {
+            format: None,
+            geometry: ::carmen::GeometryOverride::default(),
+            max_backstep_secs: ::carmen::ReadOptions::default().max_backstep_secs,
+        }
+    }
+}
+
 /// What a conversion did.
 #[derive(Clone, Debug)]
 pub struct ConvertReport {
@@ -51,10 +99,66 @@ pub struct ConvertReport {
     /// `Some(canonical)` when a map was converted: whether its text is rebuilt exactly.
     pub map_canonical: Option<bool>,
     pub elapsed: Duration,
+    /// What the CARMEN reader did, for a CARMEN log (its skipped lines are here, not in
+    /// [`ConvertReport::skipped`]).
+    pub carmen: Option<CarmenReport>,
 }
 
-/// Converts one log (and map) to MCAP. On any error nothing is left under the output name.
+/// Converts one log (and map) to MCAP, detecting the log's format. On any error nothing is
+/// left under the output name.
 pub fn convert(options: &ConvertOptions) -> Result<ConvertReport> {
+    convert_with(options, &InputOptions::default())
+}
+
+/// [`convert`] with the format and CARMEN settings given.
+pub fn convert_with(options: &ConvertOptions, input: &InputOptions) -> Result<ConvertReport> {
+    let format = match input.format {
+        Some(f) => f,
+        None => LogFormat::detect(&options.log)?,
+    };
+    match format {
+        LogFormat::Robotlog => convert_robotlog(options),
+        LogFormat::Carmen => carmen::convert(options, input),
+    }
+}
+
+/// The `robotlog.source` metadata record: what the log was and what the way back must
+/// rebuild. A plain log read without skipping anything hashes to its own text; otherwise
+/// the file is hashed as it is on disk.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn source_metadata(
+    options: &ConvertOptions,
+    gzip: bool,
+    skipped_lines: u64,
+    text_bytes: u64,
+    text_sha256: &str,
+    final_newline: bool,
+    records: u64,
+) -> Result<BTreeMap<String, String>> {
+    let log_digest = if !gzip && skipped_lines == 0 {
+        FileDigest {
+            bytes: text_bytes,
+            sha256: text_sha256.to_owned(),
+        }
+    } else {
+        FileDigest::of_file(&options.log)?
+    };
+    Ok(BTreeMap::from([
+        (keys::TOOL.into(), tool()),
+        (keys::LOG_NAME.into(), file_name(&options.log)),
+        (keys::LOG_BYTES.into(), log_digest.bytes.to_string()),
+        (keys::LOG_SHA256.into(), log_digest.sha256),
+        (keys::LOG_GZIP.into(), gzip.to_string()),
+        (keys::TEXT_BYTES.into(), text_bytes.to_string()),
+        (keys::TEXT_SHA256.into(), text_sha256.to_owned()),
+        (keys::FINAL_NEWLINE.into(), final_newline.to_string()),
+        (keys::RECORDS.into(), records.to_string()),
+        (keys::LENIENT.into(), options.lenient.to_string()),
+        (keys::SKIPPED_LINES.into(), skipped_lines.to_string()),
+    ]))
+}
+
+fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
     let started = Instant::now();
     let mut inputs = vec![options.log.as_path()];
     inputs.extend(options.map.as_deref());
@@ -103,35 +207,15 @@ pub fn convert(options: &ConvertOptions) -> Result<ConvertReport> {
         .first_ts_secs
         .ok_or_else(|| Error::content(&options.log, "no records"))?;
 
-    // A plain log read without skipping anything hashes to its own text; otherwise hash
-    // the file as it is on disk.
-    let log_digest = if !reader.is_gzip() && reader.summary().skipped_lines == 0 {
-        FileDigest {
-            bytes: reader.text_bytes(),
-            sha256: produced.text_sha256.clone(),
-        }
-    } else {
-        FileDigest::of_file(&options.log)?
-    };
-    let mut source = BTreeMap::from([
-        (keys::TOOL.into(), tool()),
-        (keys::LOG_NAME.into(), file_name(&options.log)),
-        (keys::LOG_BYTES.into(), log_digest.bytes.to_string()),
-        (keys::LOG_SHA256.into(), log_digest.sha256),
-        (keys::LOG_GZIP.into(), reader.is_gzip().to_string()),
-        (keys::TEXT_BYTES.into(), reader.text_bytes().to_string()),
-        (keys::TEXT_SHA256.into(), produced.text_sha256.clone()),
-        (
-            keys::FINAL_NEWLINE.into(),
-            reader.ends_with_newline().to_string(),
-        ),
-        (keys::RECORDS.into(), produced.counts.records().to_string()),
-        (keys::LENIENT.into(), options.lenient.to_string()),
-        (
-            keys::SKIPPED_LINES.into(),
-            reader.summary().skipped_lines.to_string(),
-        ),
-    ]);
+    let mut source = source_metadata(
+        options,
+        reader.is_gzip(),
+        reader.summary().skipped_lines,
+        reader.text_bytes(),
+        &produced.text_sha256,
+        reader.ends_with_newline(),
+        produced.counts.records(),
+    )?;
     if let (Some(map), Some(path)) = (&map, &options.map) {
         source.insert(keys::MAP_NAME.into(), file_name(path));
         source.insert(keys::MAP_BYTES.into(), map.digest.bytes.to_string());
@@ -150,5 +234,6 @@ pub fn convert(options: &ConvertOptions) -> Result<ConvertReport> {
         skipped: reader.summary().clone(),
         map_canonical: map.map(|m| m.canonical),
         elapsed: started.elapsed(),
+        carmen: None,
     })
 }

@@ -12,6 +12,9 @@ pub enum Error {
     /// A bad log or map file (the inner error names file, line and column).
     #[error(transparent)]
     Text(#[from] robotlog::Error),
+    /// A bad CARMEN log (the inner error names file, line and column).
+    #[error(transparent)]
+    Carmen(#[from] carmen::Error),
     /// The MCAP side failed.
     #[error(transparent)]
     Mcap(#[from] pf_msgs::Error),

@@ -1,5 +1,6 @@
 //! MCAP -> robotlog (+ map): the way back, from the raw `/robotlog/*` records.
 
+use crate::carmen_msgs::{RAW_LINES, RawLine};
 use crate::error::{Error, Result};
 use crate::map_meta::{self, RebuiltMap};
 use crate::messages;
@@ -88,8 +89,8 @@ pub fn export(options: &ExportOptions) -> Result<ExportReport> {
         if records.lines == 0 {
             return Err(Error::content(
                 input,
-                "no /robotlog/odometry or /robotlog/laser messages (was it written by \
-                 robotlog2mcap?)",
+                "no /robotlog/odometry, /robotlog/laser or /carmen/log messages (was it \
+                 written by robotlog2mcap?)",
             ));
         }
         writer.finish(final_newline)?;
@@ -169,6 +170,13 @@ impl Records {
                     bad_message(message, input, what)
                 })?;
                 (record, raw.line)
+            }
+            (RAW_LINES, RawLine::SCHEMA_NAME) => {
+                // A CARMEN line is its own record: written as it stood.
+                let raw: RawLine = decode(message, input)?;
+                writer.write_line(&raw.line)?;
+                self.lines += 1;
+                return Ok(());
             }
             (topics::MAP, Grid::SCHEMA_NAME)
                 if options.map_out.is_some() && self.grid.is_none() =>

@@ -41,6 +41,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod carmen_msgs;
 pub mod cli;
 mod convert;
 mod error;
@@ -53,7 +54,9 @@ mod progress;
 pub mod provenance;
 mod summary;
 
-pub use convert::{ConvertOptions, ConvertReport, convert};
+pub use convert::{
+    CarmenReport, ConvertOptions, ConvertReport, InputOptions, LogFormat, convert, convert_with,
+};
 pub use error::{Error, Result};
 pub use export::{ExportOptions, ExportReport, ExportedMap, export};
 pub use summary::{TopicCounts, human_bytes};

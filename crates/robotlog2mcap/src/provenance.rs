@@ -26,6 +26,8 @@ pub mod keys {
     pub const RECORDS: &str = "log.records";
     pub const LENIENT: &str = "log.lenient";
     pub const SKIPPED_LINES: &str = "log.skipped_lines";
+    /// `carmen` for a CARMEN log (absent for robotlog, the original format).
+    pub const FORMAT: &str = "log.format";
     pub const MAP_NAME: &str = "map.name";
     pub const MAP_BYTES: &str = "map.bytes";
     pub const MAP_SHA256: &str = "map.sha256";

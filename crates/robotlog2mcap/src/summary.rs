@@ -4,13 +4,16 @@ use pf_msgs::topics;
 use std::fmt::Write as _;
 
 /// Topics in the order the summary lists them.
-const ORDER: [&str; 6] = [
+const ORDER: [&str; 9] = [
     topics::MAP,
     topics::ODOM,
     topics::SCAN,
     topics::TF,
     topics::RAW_ODOMETRY,
     topics::RAW_LASER,
+    crate::carmen_msgs::REFERENCE_POSE,
+    topics::GROUND_TRUTH,
+    crate::carmen_msgs::RAW_LINES,
 ];
 
 /// Messages written per topic.
@@ -40,9 +43,11 @@ impl TopicCounts {
             .map_or(0, |i| self.counts[i])
     }
 
-    /// Records converted (one raw message each).
+    /// Records converted (one raw message each: robotlog records or CARMEN lines).
     pub fn records(&self) -> u64 {
-        self.get(topics::RAW_ODOMETRY) + self.get(topics::RAW_LASER)
+        self.get(topics::RAW_ODOMETRY)
+            + self.get(topics::RAW_LASER)
+            + self.get(crate::carmen_msgs::RAW_LINES)
     }
 
     /// `/map 1, /odom 1505, ...` for the topics that have messages.

@@ -1,6 +1,7 @@
-//! `robotlog2mcap LOG [--map MAP] -o OUT.mcap [--lenient] [--compression zstd|lz4|none] [--quiet]`
+//! `robotlog2mcap LOG [--map MAP] -o OUT.mcap [--format robotlog|carmen] [--lenient]
+//! [--compression zstd|lz4|none] [--laser-fov-deg F] [--laser-step-deg S] [--quiet]`
 
-use crate::convert::{ConvertOptions, ConvertReport, convert};
+use crate::convert::{ConvertOptions, ConvertReport, InputOptions, LogFormat, convert_with};
 use crate::summary::human_bytes;
 use anyhow::Context as _;
 use clap::Parser;
@@ -9,14 +10,18 @@ use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Convert a CMU robotlog log (and its occupancy map) to MCAP, losslessly: Foxglove
-/// schemas for viewers (/map, /odom, /scan, /tf) plus the raw records (/robotlog/odometry,
-/// /robotlog/laser) from which mcap2robotlog rebuilds the log byte for byte.
+/// Convert a CMU robotlog or CARMEN log (and an occupancy map) to MCAP, losslessly:
+/// Foxglove schemas for viewers (/map, /odom, /scan, /tf; for CARMEN also /reference_pose
+/// and /ground_truth) plus the raw records (/robotlog/odometry and /robotlog/laser, or
+/// /carmen/log) from which mcap2log rebuilds the log byte for byte.
 #[derive(Debug, Parser)]
 #[command(name = "robotlog2mcap", version)]
 pub struct Args {
-    /// The robotlog file (`.log`, or gzip-compressed `.log.gz`).
+    /// The log file (`.log`, or gzip-compressed `.log.gz`): robotlog or CARMEN.
     pub log: PathBuf,
+    /// The log's format; detected from its first line when not given.
+    #[arg(long, value_enum)]
+    pub format: Option<LogFormat>,
     /// The occupancy map (`wean.dat` format), written once to /map.
     #[arg(long)]
     pub map: Option<PathBuf>,
@@ -29,6 +34,18 @@ pub struct Args {
     /// Chunk compression: zstd, lz4 or none.
     #[arg(long, default_value = "zstd")]
     pub compression: Compression,
+    /// CARMEN `FLASER`/`RLASER`: the laser's field of view, degrees (the first beam is at
+    /// minus half of it). Default: the log's PARAM `laser_front_laser_fov`, else 180.
+    #[arg(long)]
+    pub laser_fov_deg: Option<f64>,
+    /// CARMEN `FLASER`/`RLASER`: degrees between beams. Default: the log's PARAM
+    /// `laser_front_laser_resolution`, else from the count (180 or 181 beams: 1; 360 or 361: 0.5).
+    #[arg(long)]
+    pub laser_step_deg: Option<f64>,
+    /// CARMEN: how far a timestamp may go back behind the latest (messages arriving out of
+    /// order), s; further is an error.
+    #[arg(long, default_value_t = 1.0)]
+    pub max_backstep_secs: f64,
     /// No progress bar and no summary (errors and skipped-line warnings still print).
     #[arg(short, long)]
     pub quiet: bool,
@@ -50,7 +67,15 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
         compression: args.compression,
         progress: !args.quiet,
     };
-    let report = convert(&options).with_context(|| {
+    let input = InputOptions {
+        format: args.format,
+        geometry: carmen::GeometryOverride {
+            fov_rad: args.laser_fov_deg.map(f64::to_radians),
+            step_rad: args.laser_step_deg.map(f64::to_radians),
+        },
+        max_backstep_secs: args.max_backstep_secs,
+    };
+    let report = convert_with(&options, &input).with_context(|| {
         format!(
             "converting {} to {}",
             args.log.display(),
@@ -69,6 +94,9 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
             eprintln!("  {e}");
         }
     }
+    if let Some(c) = &report.carmen {
+        print_carmen(args, c);
+    }
     if !args.quiet {
         if report.map_canonical == Some(false) {
             eprintln!(
@@ -79,6 +107,50 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
         eprintln!("{}", summary_line(args, &report));
     }
     Ok(report)
+}
+
+/// Skipped lines always; the lasers and how the timestamps were read unless `--quiet`.
+fn print_carmen(args: &Args, c: &crate::CarmenReport) {
+    if c.skipped.skipped_lines > 0 {
+        eprintln!(
+            "warning: skipped {} bad line(s) of {}; the first {}:",
+            c.skipped.skipped_lines,
+            args.log.display(),
+            c.skipped.first_errors.len()
+        );
+        for e in &c.skipped.first_errors {
+            eprintln!("  {e}");
+        }
+    }
+    if args.quiet {
+        return;
+    }
+    for (id, (topic, g)) in &c.lasers {
+        eprintln!(
+            "laser {id} -> {topic}: {} beams from {:.2} to {:.2} deg, {:.3} deg apart ({:?})",
+            g.beams,
+            g.start_angle_rad.to_degrees(),
+            g.end_angle_rad().to_degrees(),
+            g.angle_step_rad.to_degrees(),
+            g.source
+        );
+    }
+    let t = &c.timing;
+    eprintln!(
+        "timestamps: {} scan-pose copies took their scan's time, {} lines without a usable \
+         stamp took the latest, {} stamps up to {:.3} s behind were clamped; {} messages share \
+         the time of the one before{}",
+        t.scan_pose_copies,
+        t.unstamped,
+        t.clamped,
+        t.max_clamped_secs,
+        t.equal_times,
+        if t.coarsest_stamp_secs > 1.0 {
+            format!(" (stamps printed to {} s only)", t.coarsest_stamp_secs)
+        } else {
+            String::new()
+        }
+    );
 }
 
 fn summary_line(args: &Args, r: &ConvertReport) -> String {

@@ -1,0 +1,243 @@
+//! CARMEN log (+ map) -> MCAP, in one pass, in one thread: the logs are small (the largest
+//! Radish log, Freiburg 079, is 9.5 MB of text) and every line becomes a few small messages.
+//!
+//! What a converted CARMEN log holds (log time = publish time = the entry's time, see
+//! [`carmen::reader`]):
+//!
+//! | topic | schema | content |
+//! |---|---|---|
+//! | `/scan` (`/scan/laserN`) | `foxglove.LaserScan` | each scan of laser 1 (N), metres, frame `laser` (`laserN`), the beams' angles from the message or inferred ([`carmen::geometry`]) |
+//! | `/odom` | `foxglove.PoseInFrame` | each `ODOM`, frame `odom` |
+//! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for each `ODOM` and scan robot pose, plus `base_link -> laser` for scans with both poses |
+//! | `/reference_pose` | `foxglove.PoseInFrame` | each scan's robot pose, frame `map` (scan-matched in a corrected log) |
+//! | `/ground_truth` | `foxglove.PoseInFrame` | each `TRUEPOS` true pose, frame `map` |
+//! | `/carmen/log` | `carmen.Line` | every line, exactly, in file order |
+
+use super::{ConvertOptions, ConvertReport, InputOptions, source_metadata};
+use crate::carmen_msgs::{self, META_LASERS, RAW_LINES, REFERENCE_POSE, RawLine};
+use crate::error::{Error, Result};
+use crate::map_meta::LoadedMap;
+use crate::output::check_outputs;
+use crate::progress::bytes_bar;
+use crate::provenance::{hex, keys, tool};
+use crate::summary::TopicCounts;
+use carmen::{Entry, LogReader, Message, ReadOptions, ScanGeometry};
+use pf_msgs::foxglove::FrameTransforms;
+use pf_msgs::{McapWriter, WriterOptions, frames, ns_from_secs, topics};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// What the CARMEN conversion learned, beyond the common report.
+#[derive(Clone, Debug, Default)]
+pub struct CarmenReport {
+    /// How the entries got their times.
+    pub timing: carmen::TimingSummary,
+    /// Per laser id: the topic and the geometry of its last scan.
+    pub lasers: BTreeMap<u8, (String, ScanGeometry)>,
+    /// Lines a lenient read skipped.
+    pub skipped: robotlog::lines::LenientSummary<carmen::ParseError>,
+}
+
+struct Stage<'a> {
+    out: &'a mut McapWriter,
+    counts: TopicCounts,
+    params: carmen::LaserParams,
+    geometry_override: carmen::GeometryOverride,
+    lasers: BTreeMap<u8, (String, ScanGeometry)>,
+    text_sha: Sha256,
+    first: bool,
+}
+
+impl Stage<'_> {
+    fn write<M: pf_msgs::Message>(&mut self, topic: &str, time_ns: u64, m: &M) -> Result<()> {
+        self.out.write(topic, time_ns, m)?;
+        self.counts.add(topic);
+        Ok(())
+    }
+
+    fn entry(&mut self, entry: &Entry, path: &std::path::Path) -> Result<()> {
+        if !self.first {
+            self.text_sha.update(b"\n");
+        }
+        self.first = false;
+        self.text_sha.update(entry.text.as_bytes());
+        let t = ns_from_secs(entry.time_secs);
+        match &entry.record.message {
+            Message::Param { name, value } => {
+                self.params.observe(name, value);
+            }
+            Message::Odom { pose, .. } => {
+                self.write(
+                    topics::ODOM,
+                    t,
+                    &carmen_msgs::pose_in(frames::ODOM, pose, t),
+                )?;
+                let tf = FrameTransforms {
+                    transforms: vec![carmen_msgs::odom_from_base(pose, t)],
+                };
+                self.write(topics::TF, t, &tf)?;
+            }
+            Message::TruePos { truth, .. } => {
+                let p = carmen_msgs::pose_in(frames::MAP, truth, t);
+                self.write(topics::GROUND_TRUTH, t, &p)?;
+            }
+            Message::Laser(laser) => {
+                let geometry = self
+                    .params
+                    .geometry(laser, &self.geometry_override)
+                    .map_err(|e| Error::content(path, format!("line {}: {e}", entry.line)))?;
+                let (topic, frame) = carmen_msgs::laser_topic_and_frame(laser.kind.laser_id());
+                let scan = carmen_msgs::scan(laser, &geometry, &frame, t);
+                self.write(&topic, t, &scan)?;
+                let mut transforms = Vec::new();
+                if let Some(robot) = &laser.robot_pose {
+                    transforms.push(carmen_msgs::odom_from_base(robot, t));
+                    if let Some(laser_pose) = &laser.laser_pose {
+                        transforms.push(carmen_msgs::base_from_laser(robot, laser_pose, &frame, t));
+                    }
+                    let reference = carmen_msgs::pose_in(frames::MAP, robot, t);
+                    self.write(REFERENCE_POSE, t, &reference)?;
+                }
+                if !transforms.is_empty() {
+                    self.write(topics::TF, t, &FrameTransforms { transforms })?;
+                }
+                self.lasers.insert(laser.kind.laser_id(), (topic, geometry));
+            }
+            _ => {}
+        }
+        let raw = RawLine {
+            message: entry.record.message.name(),
+            line_number: entry.line,
+            line: entry.text.clone(),
+        };
+        self.write(RAW_LINES, t, &raw)
+    }
+}
+
+/// Converts a CARMEN log; the caller checked the format.
+pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<ConvertReport> {
+    let started = Instant::now();
+    let mut inputs = vec![options.log.as_path()];
+    inputs.extend(options.map.as_deref());
+    check_outputs(&[&options.output], &inputs)?;
+    let map = options.map.as_deref().map(LoadedMap::read).transpose()?;
+    let read_options = ReadOptions {
+        lenient: options.lenient,
+        max_backstep_secs: input.max_backstep_secs,
+        ..ReadOptions::default()
+    };
+    let mut reader = LogReader::open(&options.log, read_options)?;
+    let writer_options = WriterOptions {
+        compression: options.compression,
+        library: tool(),
+        inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
+    };
+    let mut out = McapWriter::create(&options.output, &writer_options)?;
+    let bar = bytes_bar(reader.file_bytes(), options.progress);
+    let mut stage = Stage {
+        out: &mut out,
+        counts: TopicCounts::default(),
+        params: carmen::LaserParams::default(),
+        geometry_override: input.geometry,
+        lasers: BTreeMap::new(),
+        text_sha: Sha256::new(),
+        first: true,
+    };
+    let (mut first_ts_secs, mut last_ts_secs) = (None, 0.0);
+    while let Some(entry) = reader.next_entry()? {
+        if first_ts_secs.is_none()
+            && let Some(map) = &map
+        {
+            let t = ns_from_secs(entry.time_secs);
+            stage.write(topics::MAP, t, &map.grid().to_grid(t)?)?;
+        }
+        first_ts_secs.get_or_insert(entry.time_secs);
+        last_ts_secs = entry.time_secs;
+        stage.entry(&entry, &options.log)?;
+        if entry.line % 512 == 0 {
+            bar.set_position(reader.byte_counter().get());
+        }
+    }
+    if reader.ends_with_newline() {
+        stage.text_sha.update(b"\n");
+    }
+    let Stage {
+        counts,
+        lasers,
+        text_sha,
+        ..
+    } = stage;
+    let text_sha256 = hex(&text_sha.finalize());
+    let first_ts_secs = first_ts_secs.ok_or_else(|| Error::content(&options.log, "no records"))?;
+    let skipped = reader.summary().clone();
+    let mut source = source_metadata(
+        options,
+        reader.is_gzip(),
+        skipped.skipped_lines,
+        reader.text_bytes(),
+        &text_sha256,
+        reader.ends_with_newline(),
+        counts.records(),
+    )?;
+    source.insert(keys::FORMAT.into(), "carmen".into());
+    if let (Some(map), Some(path)) = (&map, &options.map) {
+        source.insert(keys::MAP_NAME.into(), crate::provenance::file_name(path));
+        source.insert(keys::MAP_BYTES.into(), map.digest.bytes.to_string());
+        source.insert(keys::MAP_SHA256.into(), map.digest.sha256.clone());
+        out.metadata(topics::META_MAP_HEADER, map.header_metadata())?;
+    }
+    out.metadata(topics::META_SOURCE, source)?;
+    out.metadata(META_LASERS, lasers_metadata(&lasers, reader.timing()))?;
+    let output_bytes = out.finish()?;
+    bar.finish_and_clear();
+    Ok(ConvertReport {
+        counts,
+        first_ts_secs,
+        last_ts_secs,
+        text_bytes: reader.text_bytes(),
+        output_bytes,
+        skipped: robotlog::LenientSummary::default(),
+        map_canonical: map.map(|m| m.canonical),
+        elapsed: started.elapsed(),
+        carmen: Some(CarmenReport {
+            timing: reader.timing().clone(),
+            lasers,
+            skipped,
+        }),
+    })
+}
+
+fn lasers_metadata(
+    lasers: &BTreeMap<u8, (String, ScanGeometry)>,
+    timing: &carmen::TimingSummary,
+) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    for (id, (topic, g)) in lasers {
+        let k = |what: &str| format!("laser{id}.{what}");
+        m.insert(k("topic"), topic.clone());
+        m.insert(k("beams"), g.beams.to_string());
+        m.insert(k("start_angle_rad"), g.start_angle_rad.to_string());
+        m.insert(k("angle_step_rad"), g.angle_step_rad.to_string());
+        if let Some(max) = g.max_range_m {
+            m.insert(k("max_range_m"), max.to_string());
+        }
+        m.insert(k("geometry"), format!("{:?}", g.source));
+    }
+    m.insert("timing.unstamped".into(), timing.unstamped.to_string());
+    m.insert("timing.clamped".into(), timing.clamped.to_string());
+    m.insert(
+        "timing.max_clamped_s".into(),
+        timing.max_clamped_secs.to_string(),
+    );
+    m.insert(
+        "timing.scan_pose_copies".into(),
+        timing.scan_pose_copies.to_string(),
+    );
+    m.insert("timing.equal_times".into(), timing.equal_times.to_string());
+    m.insert(
+        "timing.coarsest_stamp_s".into(),
+        timing.coarsest_stamp_secs.to_string(),
+    );
+    m
+}
