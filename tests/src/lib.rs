@@ -40,6 +40,23 @@ pub fn wean_dir() -> Option<PathBuf> {
     }
 }
 
+/// The CARMEN data directory (`CARMEN_DATA_DIR`, default `../shared/data/carmen` beside the
+/// workspace), if it holds the four Radish logs.
+pub fn carmen_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("CARMEN_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join("../shared/data/carmen"));
+    if dir.join("intel-corrected.log.gz").is_file() {
+        Some(dir)
+    } else {
+        missing(&format!(
+            "CARMEN data in {} (set CARMEN_DATA_DIR)",
+            dir.display()
+        ));
+        None
+    }
+}
+
 /// The mcap-check bundle (`MCAP_CHECK`, default `../shared/tools/mcap-check/dist/mcap-check.cjs`),
 /// if it and `node` are there.
 pub fn mcap_checker() -> Option<PathBuf> {
