@@ -31,12 +31,34 @@ pub struct LoadedMap {
     pub digest: FileDigest,
     /// SHA-256 of the map text (after decompression).
     pub text_sha256: String,
-    /// Whether [`MapFile::write_to`] reproduces the text exactly.
+    /// Whether [`MapFile::write_to`] reproduces the text exactly (never for a ROS map:
+    /// `--map-out` writes its values in the `wean.dat` format).
     pub canonical: bool,
+    /// Where the lower-left corner of cell (0, 0) is in the `map` frame, m ((0, 0) for a
+    /// `wean.dat`-format map; a ROS map's `origin`).
+    pub origin_m: (f64, f64),
 }
 
 impl LoadedMap {
+    /// Reads a `wean.dat`-format map or a ROS map_server YAML map (see [`crate::map_io`]).
     pub fn read(path: &Path) -> Result<Self> {
+        if crate::map_io::is_ros_yaml(path) {
+            let placed = crate::map_io::load_placed(path)?;
+            let digest = FileDigest::of_file(path)?;
+            let g = placed.grid;
+            return Ok(Self {
+                map: MapFile::new(
+                    g.width,
+                    g.height,
+                    g.resolution_m * 100.0,
+                    g.free_probability,
+                )?,
+                text_sha256: digest.sha256.clone(),
+                digest,
+                canonical: false,
+                origin_m: (placed.origin_x_m, placed.origin_y_m),
+            });
+        }
         let digest = FileDigest::of_file(path)?;
         let mut source = Source::open(path)?;
         let mut text = Vec::with_capacity(source.file_bytes as usize);
@@ -57,7 +79,18 @@ impl LoadedMap {
             digest,
             text_sha256,
             canonical,
+            origin_m: (0.0, 0.0),
         })
+    }
+
+    /// The `/map` message: the grid at its origin, frame `map`.
+    pub fn grid_message(&self, time_ns: u64) -> Result<pf_msgs::foxglove::Grid> {
+        crate::map_io::PlacedMap {
+            grid: self.grid(),
+            origin_x_m: self.origin_m.0,
+            origin_y_m: self.origin_m.1,
+        }
+        .grid_message(time_ns)
     }
 
     /// Cell size in cm: from the header, else [`DEFAULT_RESOLUTION_CM`].

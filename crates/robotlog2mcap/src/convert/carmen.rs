@@ -150,7 +150,7 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
             && let Some(map) = &map
         {
             let t = ns_from_secs(entry.time_secs);
-            stage.write(topics::MAP, t, &map.grid().to_grid(t)?)?;
+            stage.write(topics::MAP, t, &map.grid_message(t)?)?;
         }
         first_ts_secs.get_or_insert(entry.time_secs);
         last_ts_secs = entry.time_secs;

@@ -144,7 +144,7 @@ impl Stage<'_> {
         let time_ns = ns_from_secs(ts);
         if self.first_ts_secs.is_none() {
             if let Some(map) = self.map {
-                self.push(Topic::Map, time_ns, &map.grid().to_grid(time_ns)?)?;
+                self.push(Topic::Map, time_ns, &map.grid_message(time_ns)?)?;
             }
             self.first_ts_secs = Some(ts);
         } else {

@@ -1,0 +1,82 @@
+//! `pf-replay map export IN -o OUT.yaml [--mode trinary|scale|raw] [--origin X,Y]`: writes
+//! any map we hold (`wean.dat`-format, ROS YAML, or the `/map` of an MCAP) as a ROS
+//! map_server map (YAML + PGM) that map_server and nav2 load.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+use robotlog2mcap::map_io::{PlacedMap, ros::MapMode, write_ros_map};
+
+/// Map files in and out.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    #[command(subcommand)]
+    pub command: MapCommand,
+}
+
+/// The `map` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum MapCommand {
+    /// Write a map (wean.dat, ROS YAML, or an MCAP's /map) as ROS map_server YAML + PGM.
+    Export(ExportArgs),
+}
+
+/// `pf-replay map export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The map: a `wean.dat`-format file, a ROS map `.yaml`, or an `.mcap` with a /map grid.
+    pub input: PathBuf,
+    /// The YAML file to write; the image goes beside it with the extension `.pgm`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// trinary (map_saver's 254 free / 0 occupied / 205 unknown, what AMCL expects), raw
+    /// (the occupancy percent itself: loads back identical), or scale.
+    #[arg(long, value_enum, default_value = "trinary")]
+    pub mode: MapMode,
+    /// Put the map's lower-left corner here (x,y in metres) instead of where it is.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        num_args = 2,
+        allow_negative_numbers = true
+    )]
+    pub origin: Option<Vec<f64>>,
+}
+
+/// Runs `pf-replay map ...`.
+pub fn execute(args: MapArgs) -> anyhow::Result<ExitCode> {
+    match args.command {
+        MapCommand::Export(args) => export(&args),
+    }
+}
+
+fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
+    let image = args.output.with_extension("pgm");
+    let input = args.input.canonicalize().unwrap_or(args.input.clone());
+    for out in [&args.output, &image] {
+        if out.canonicalize().is_ok_and(|o| o == input) {
+            bail!("{}: refusing to write over the input", out.display());
+        }
+    }
+    let mut map = PlacedMap::open(&args.input)
+        .with_context(|| format!("reading the map {}", args.input.display()))?;
+    if let Some(origin) = &args.origin {
+        (map.origin_x_m, map.origin_y_m) = (origin[0], origin[1]);
+    }
+    let image = write_ros_map(&args.output, &map, args.mode)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    eprintln!(
+        "{} -> {} + {}: {} x {} cells of {} m, origin ({}, {}) m",
+        args.input.display(),
+        args.output.display(),
+        image.display(),
+        map.grid.width,
+        map.grid.height,
+        map.grid.resolution_m,
+        map.origin_x_m,
+        map.origin_y_m
+    );
+    Ok(ExitCode::SUCCESS)
+}
