@@ -29,6 +29,8 @@ pub enum Command {
     Simulate(crate::simulate::SimulateArgs),
     /// Measure the filter's throughput on real data.
     Bench(crate::bench::BenchArgs),
+    /// Map files: export any map as ROS map_server YAML + PGM.
+    Map(crate::map_cmd::MapArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -51,6 +53,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Export(args) => crate::export::execute(args),
         Command::Simulate(args) => crate::simulate::execute(args),
         Command::Bench(args) => crate::bench::execute(args),
+        Command::Map(args) => crate::map_cmd::execute(args),
     }
 }
 

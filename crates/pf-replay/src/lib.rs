@@ -11,6 +11,7 @@ pub mod cli;
 pub mod demo;
 pub mod diff;
 pub mod export;
+pub mod map_cmd;
 pub mod params_cmd;
 pub mod params_file;
 pub mod progress;

@@ -93,7 +93,10 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
         );
     }
     let (map, map_source) = match map_file {
-        Some(path) => (read_map_file(path)?, MapSource::File(path.to_owned())),
+        Some(path) => (
+            robotlog2mcap::map_io::load_map(path)?,
+            MapSource::File(path.to_owned()),
+        ),
         None => {
             if count(topics::MAP) == 0 {
                 bail!(
