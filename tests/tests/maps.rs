@@ -1,0 +1,120 @@
+//! End-to-end tests of map files: the Wean map written as a ROS map loads back to the same
+//! grid, exported again gives the same files, and a ROS map given to the converter lands
+//! on /map at its origin.
+
+#![allow(clippy::unwrap_used)]
+
+use pf_msgs::foxglove::Grid;
+use pf_msgs::{MapGrid, MessageReader, topics};
+use robotlog2mcap::map_io::{self, PlacedMap, percent_from_free};
+
+fn percents(grid: &MapGrid) -> Vec<i8> {
+    grid.free_probability
+        .iter()
+        .map(|&f| percent_from_free(f))
+        .collect()
+}
+
+fn map_export(input: &std::path::Path, output: &std::path::Path, mode: &str) {
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "export".as_ref(),
+        input.as_os_str(),
+        "-o".as_ref(),
+        output.as_os_str(),
+        "--mode".as_ref(),
+        mode.as_ref(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+}
+
+#[test]
+fn the_wean_map_as_a_ros_map_loads_back_to_the_same_grid() {
+    let Some(dir) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let wean = map_io::load_map(&dir.join("wean.dat")).unwrap();
+    let raw = out.path().join("wean-raw.yaml");
+    map_export(&dir.join("wean.dat"), &raw, "raw");
+    let back = map_io::load_map(&raw).unwrap();
+    assert_eq!(
+        (back.width, back.height, back.resolution_m),
+        (800, 800, 0.1)
+    );
+    assert_eq!(percents(&back), percents(&wean));
+
+    // Trinary is map_saver's format: exporting what it loads gives the same bytes again.
+    let trinary = out.path().join("wean.yaml");
+    map_export(&dir.join("wean.dat"), &trinary, "trinary");
+    let again = out.path().join("again.yaml");
+    map_export(&trinary, &again, "trinary");
+    assert_eq!(
+        std::fs::read(out.path().join("wean.pgm")).unwrap(),
+        std::fs::read(out.path().join("again.pgm")).unwrap()
+    );
+    let t = map_io::load_map(&trinary).unwrap();
+    assert!(percents(&t).iter().all(|p| [-1, 0, 100].contains(p)));
+    // Trinary keeps every cell's class: occupied above 65 %, free below 19.6 %.
+    for (a, b) in percents(&wean).iter().zip(percents(&t)) {
+        let class = |p: i8| {
+            if p < 0 {
+                -1
+            } else if p > 65 {
+                100
+            } else if p < 20 {
+                0
+            } else {
+                -1
+            }
+        };
+        assert_eq!(class(*a), b);
+    }
+}
+
+#[test]
+fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = PlacedMap {
+        grid: MapGrid {
+            width: 3,
+            height: 2,
+            resolution_m: 0.05,
+            free_probability: vec![1.0, 0.0, -1.0, 1.0, 1.0, 0.0],
+        },
+        origin_x_m: -10.0,
+        origin_y_m: -2.5,
+    };
+    let yaml = dir.path().join("m.yaml");
+    map_io::write_ros_map(&yaml, &map, map_io::ros::MapMode::Trinary).unwrap();
+    let log = dir.path().join("tiny.log");
+    std::fs::write(&log, "ODOM 0 0 0 0 0 0 1 h 1\n").unwrap();
+    let mcap = dir.path().join("tiny.mcap");
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log,
+        map: Some(yaml.clone()),
+        output: mcap.clone(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .unwrap();
+    let grid: Grid = MessageReader::open(&mcap)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.topic() == topics::MAP)
+        .unwrap()
+        .decode()
+        .unwrap();
+    assert_eq!((grid.pose.position.x, grid.pose.position.y), (-10.0, -2.5));
+    assert_eq!(PlacedMap::from_mcap(&mcap).unwrap(), map);
+    pf_tests::assert_mcap_check(&mcap, &["/map:foxglove.Grid"]);
+    // The filter's grid must start at (0, 0): this one cannot, and says why.
+    let e = map_io::load_map(&yaml).unwrap_err().to_string();
+    assert!(
+        e.contains("negative coordinates") && e.contains("m.yaml"),
+        "{e}"
+    );
+}
