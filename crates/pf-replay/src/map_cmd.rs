@@ -36,12 +36,7 @@ pub struct ExportArgs {
     #[arg(long, value_enum, default_value = "trinary")]
     pub mode: MapMode,
     /// Put the map's lower-left corner here (x,y in metres) instead of where it is.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        num_args = 2,
-        allow_negative_numbers = true
-    )]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub origin: Option<Vec<f64>>,
 }
 
