@@ -118,3 +118,128 @@ fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
         "{e}"
     );
 }
+
+/// Builds the ACES map from the log's corrected poses and checks it against the log's own
+/// scans: the end points of the hits land on (or next to) occupied cells.
+#[test]
+fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
+    let Some(dir) = pf_tests::carmen_dir() else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let mcap = out.path().join("aces.mcap");
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log: dir.join("aces-corrected.log.gz"),
+        map: None,
+        output: mcap.clone(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .unwrap();
+    let yaml = out.path().join("aces.yaml");
+    let built = out.path().join("aces-map.mcap");
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "build".as_ref(),
+        mcap.as_os_str(),
+        "-o".as_ref(),
+        yaml.as_os_str(),
+        "--mcap".as_ref(),
+        built.as_os_str(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    pf_tests::assert_mcap_check(&built, &["/map:foxglove.Grid"]);
+    let map = map_io::load_placed(&yaml).unwrap();
+    // The MCAP keeps the percents, the trinary PGM their classes.
+    let from_mcap = PlacedMap::from_mcap(&built).unwrap();
+    assert_eq!(
+        (
+            from_mcap.grid.width,
+            from_mcap.grid.height,
+            from_mcap.origin_x_m,
+            from_mcap.origin_y_m
+        ),
+        (
+            map.grid.width,
+            map.grid.height,
+            map.origin_x_m,
+            map.origin_y_m
+        )
+    );
+    let class = |p: i8| {
+        if p < 0 {
+            -1
+        } else if p > 65 {
+            100
+        } else if p < 20 {
+            0
+        } else {
+            -1
+        }
+    };
+    let same = percents(&from_mcap.grid)
+        .iter()
+        .zip(percents(&map.grid))
+        .all(|(a, b)| class(*a) == b);
+    assert!(same, "the PGM's classes differ from the MCAP's percents");
+    let occupied = |x: f64, y: f64| {
+        let r = map.grid.resolution_m;
+        let (cx, cy) = (
+            ((x - map.origin_x_m) / r).floor() as i64,
+            ((y - map.origin_y_m) / r).floor() as i64,
+        );
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let (i, j) = (cx + dx, cy + dy);
+                i >= 0
+                    && j >= 0
+                    && (i as usize) < map.grid.width
+                    && (j as usize) < map.grid.height
+                    && percent_from_free(
+                        map.grid.free_probability[j as usize * map.grid.width + i as usize],
+                    ) == 100
+            })
+        })
+    };
+    let (mut hits, mut on_walls) = (0u32, 0u32);
+    let mut scans = MessageReader::open_with_order(&mcap, pf_msgs::ReadOrder::File)
+        .unwrap()
+        .map(|m| m.unwrap());
+    let mut pose = None;
+    let mut index = 0;
+    while let Some(m) = scans.next() {
+        match m.topic() {
+            "/scan" => {
+                let scan: pf_msgs::foxglove::LaserScan = m.decode().unwrap();
+                // The pose follows its scan in file order.
+                let p = scans.find(|m| m.topic() == "/reference_pose").unwrap();
+                pose = Some((scan, p.decode::<pf_msgs::foxglove::PoseInFrame>().unwrap()));
+            }
+            _ => continue,
+        }
+        index += 1;
+        let Some((scan, p)) = pose.take().filter(|_| index % 20 == 0) else {
+            continue;
+        };
+        let step = (scan.end_angle - scan.start_angle) / (scan.ranges.len() - 1) as f64;
+        let yaw = p.pose.orientation.yaw();
+        for (i, &z) in scan.ranges.iter().enumerate().step_by(5) {
+            if z < 30.0 {
+                let b = yaw + scan.start_angle + step * i as f64;
+                hits += 1;
+                on_walls += u32::from(occupied(
+                    p.pose.position.x + z * b.cos(),
+                    p.pose.position.y + z * b.sin(),
+                ));
+            }
+        }
+    }
+    let fraction = f64::from(on_walls) / f64::from(hits);
+    eprintln!(
+        "ACES: {on_walls} of {hits} scan end points on a wall cell (+-1 cell): {fraction:.3}"
+    );
+    assert!(hits > 500 && fraction > 0.9, "{on_walls} of {hits}");
+}

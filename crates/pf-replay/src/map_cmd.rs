@@ -1,6 +1,10 @@
 //! `pf-replay map export IN -o OUT.yaml [--mode trinary|scale|raw] [--origin X,Y]`: writes
 //! any map we hold (`wean.dat`-format, ROS YAML, or the `/map` of an MCAP) as a ROS
-//! map_server map (YAML + PGM) that map_server and nav2 load.
+//! map_server map (YAML + PGM) that map_server and nav2 load. `pf-replay map build`: a map
+//! from a recording's scans at known poses ([`build`]).
+
+pub mod build;
+pub mod occupancy;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,6 +25,8 @@ pub struct MapArgs {
 pub enum MapCommand {
     /// Write a map (wean.dat, ROS YAML, or an MCAP's /map) as ROS map_server YAML + PGM.
     Export(ExportArgs),
+    /// Build an occupancy grid from a recording's scans at known poses (log odds).
+    Build(build::BuildArgs),
 }
 
 /// `pf-replay map export`.
@@ -44,6 +50,7 @@ pub struct ExportArgs {
 pub fn execute(args: MapArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         MapCommand::Export(args) => export(&args),
+        MapCommand::Build(args) => build::execute(&args),
     }
 }
 

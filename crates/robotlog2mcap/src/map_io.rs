@@ -145,6 +145,24 @@ impl PlacedMap {
         Ok(grid)
     }
 
+    /// The `/map` message with only the int8 `occupancy` field (percent, -1 unknown): a
+    /// fifth of [`PlacedMap::grid_message`]'s size, for maps whose values are percents
+    /// anyway (built maps, ROS maps). mcap-check's reader overflows its stack on a message
+    /// of about 3.3 MB or more: a 1140 x 1139 grid with both fields is 6.5 MB.
+    pub fn occupancy_grid_message(&self, time_ns: u64) -> Result<Grid> {
+        let mut grid = self.grid_message(time_ns)?;
+        grid.cell_stride = 1;
+        grid.row_stride = self.grid.width as u32;
+        grid.fields.truncate(1);
+        grid.data = self
+            .grid
+            .free_probability
+            .iter()
+            .map(|&f| percent_from_free(f) as u8)
+            .collect();
+        Ok(grid)
+    }
+
     /// The first `/map` grid of an MCAP file and its origin.
     pub fn from_mcap(path: &Path) -> Result<Self> {
         for message in MessageReader::open(path)? {

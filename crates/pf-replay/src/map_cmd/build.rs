@@ -1,0 +1,226 @@
+//! `pf-replay map build IN.mcap -o MAP.yaml [--pose-topic T] [--resolution 0.05]`: an
+//! occupancy grid from a recording's scans at known poses (a corrected CARMEN log's
+//! `/reference_pose`, or a replay's `/pf/pose`), written as a ROS map (and `/map` in an
+//! MCAP with `--mcap`).
+
+use super::occupancy::{LaserPose, LogOddsGrid, MappingParams};
+use anyhow::{Context, bail};
+use clap::Args;
+use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
+use pf_msgs::{MapGrid, McapWriter, MessageReader, ReadOrder, WriterOptions, topics};
+use robotlog2mcap::map_io::{PlacedMap, ros::MapMode, write_ros_map};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// `pf-replay map build`.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// The recording: `/scan` (`foxglove.LaserScan`), `/tf` (for the laser mount) and a pose
+    /// topic.
+    pub input: PathBuf,
+    /// The YAML file to write (the PGM goes beside it).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The robot poses to map from (`foxglove.PoseInFrame`, frame `map`).
+    #[arg(long, default_value = "/reference_pose")]
+    pub pose_topic: String,
+    /// Cell size, m.
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution: f64,
+    /// Readings at or beyond this (m) mark no obstacle and clear only up to it.
+    #[arg(long, default_value_t = 30.0)]
+    pub max_range_m: f64,
+    /// A scan uses the pose nearest in time, at most this far away, s.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_dt_s: f64,
+    /// Read the poses from this MCAP instead (e.g. a replay's output, `--pose-topic
+    /// /pf/pose`), the scans from the input.
+    #[arg(long)]
+    pub poses_from: Option<PathBuf>,
+    /// Also write the map as `/map` (`foxglove.Grid`) into this MCAP.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+}
+
+fn read_poses(
+    path: &std::path::Path,
+    topic: &str,
+    poses: &mut Vec<(u64, LaserPose)>,
+) -> anyhow::Result<()> {
+    for message in MessageReader::open_with_order(path, ReadOrder::File)? {
+        let message = message.with_context(|| format!("reading {}", path.display()))?;
+        if message.topic() == topic {
+            poses.push((message.log_time_ns, pose_of(&message.decode()?)));
+        }
+    }
+    Ok(())
+}
+
+fn pose_of(p: &PoseInFrame) -> LaserPose {
+    LaserPose {
+        x_m: p.pose.position.x,
+        y_m: p.pose.position.y,
+        theta_rad: p.pose.orientation.yaw(),
+    }
+}
+
+struct Scan {
+    time_ns: u64,
+    start_rad: f64,
+    step_rad: f64,
+    ranges: Vec<f64>,
+}
+
+/// Runs `pf-replay map build`.
+pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
+    if !(args.resolution.is_finite() && args.resolution > 0.0) {
+        bail!(
+            "--resolution {}: expected a positive cell size in metres",
+            args.resolution
+        );
+    }
+    let mut poses: Vec<(u64, LaserPose)> = Vec::new();
+    let mut scans = Vec::new();
+    let mut mount = None;
+    let input = &args.input;
+    let pose_file = args.poses_from.as_ref().unwrap_or(input);
+    if let Some(other) = &args.poses_from {
+        read_poses(other, &args.pose_topic, &mut poses)?;
+    }
+    // File order: where stamps are equal (the CSAIL log's are printed to 10,000 s) the k-th
+    // scan of a stamp goes with the k-th pose of that stamp.
+    for message in MessageReader::open_with_order(input, ReadOrder::File)? {
+        let message = message.with_context(|| format!("reading {}", input.display()))?;
+        let topic = message.topic();
+        if topic == args.pose_topic && args.poses_from.is_none() {
+            poses.push((message.log_time_ns, pose_of(&message.decode()?)));
+        } else if topic == topics::SCAN {
+            let s: LaserScan = message.decode()?;
+            let n = s.ranges.len();
+            let step_rad = if n > 1 {
+                (s.end_angle - s.start_angle) / (n - 1) as f64
+            } else {
+                0.0
+            };
+            scans.push(Scan {
+                time_ns: message.log_time_ns,
+                start_rad: s.start_angle,
+                step_rad,
+                ranges: s.ranges,
+            });
+        } else if topic == topics::TF && mount.is_none() {
+            let tf: FrameTransforms = message.decode()?;
+            mount = tf
+                .transforms
+                .iter()
+                .find(|t| t.parent_frame_id == "base_link" && t.child_frame_id == "laser")
+                .map(|t| (t.translation.x, t.translation.y, t.rotation.yaw()));
+        }
+    }
+    if poses.is_empty() {
+        bail!("{}: no poses on {}", pose_file.display(), args.pose_topic);
+    }
+    if scans.is_empty() {
+        bail!("{}: no scans on {}", input.display(), topics::SCAN);
+    }
+    // Stable: equal stamps keep file order.
+    poses.sort_by_key(|p| p.0);
+    let (mx, my, myaw) = mount.unwrap_or((0.0, 0.0, 0.0));
+    let max_dt_ns = (args.max_dt_s * 1e9) as u64;
+    let mut seen_at: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
+    let placed: Vec<(LaserPose, &Scan)> = scans
+        .iter()
+        .filter_map(|s| {
+            let i = poses.partition_point(|p| p.0 < s.time_ns);
+            let k = seen_at.entry(s.time_ns).or_insert(0);
+            let same = poses.get(i + *k).filter(|p| p.0 == s.time_ns);
+            *k += 1;
+            let near = same.or_else(|| {
+                [i.checked_sub(1), Some(i)]
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|j| poses.get(j))
+                    .min_by_key(|p| p.0.abs_diff(s.time_ns))
+            })?;
+            (near.0.abs_diff(s.time_ns) <= max_dt_ns).then(|| {
+                let r = near.1;
+                let (sin, cos) = r.theta_rad.sin_cos();
+                let laser = LaserPose {
+                    x_m: r.x_m + cos * mx - sin * my,
+                    y_m: r.y_m + sin * mx + cos * my,
+                    theta_rad: r.theta_rad + myaw,
+                };
+                (laser, s)
+            })
+        })
+        .collect();
+    if placed.is_empty() {
+        bail!(
+            "no scan has a pose on {} within {} s",
+            args.pose_topic,
+            args.max_dt_s
+        );
+    }
+    let params = MappingParams {
+        resolution_m: args.resolution,
+        max_range_m: args.max_range_m,
+        ..MappingParams::default()
+    };
+    // The grid covers every hit and the poses, plus a cell.
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+    for (laser, scan) in &placed {
+        let mut extend = |x: f64, y: f64| {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        };
+        extend(laser.x_m, laser.y_m);
+        for (i, &z) in scan.ranges.iter().enumerate() {
+            if z.is_finite() && z > 0.0 && z < args.max_range_m {
+                let b = laser.theta_rad + scan.start_rad + scan.step_rad * i as f64;
+                extend(laser.x_m + z * b.cos(), laser.y_m + z * b.sin());
+            }
+        }
+    }
+    let pad = args.resolution;
+    let mut grid =
+        LogOddsGrid::covering((lo.0 - pad, lo.1 - pad), (hi.0 + pad, hi.1 + pad), params);
+    for (laser, scan) in &placed {
+        grid.integrate(*laser, scan.start_rad, scan.step_rad, &scan.ranges);
+    }
+    let map = PlacedMap {
+        grid: MapGrid {
+            width: grid.width,
+            height: grid.height,
+            resolution_m: args.resolution,
+            free_probability: grid
+                .occupancy()
+                .iter()
+                .map(|&p| if p < 0.0 { -1.0 } else { 1.0 - p })
+                .collect(),
+        },
+        origin_x_m: grid.origin_x_m,
+        origin_y_m: grid.origin_y_m,
+    };
+    let image = write_ros_map(&args.output, &map, MapMode::Trinary)
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    if let Some(path) = &args.mcap {
+        let mut out = McapWriter::create(path, &WriterOptions::default())?;
+        let t = placed.first().map_or(0, |p| p.1.time_ns);
+        out.write(topics::MAP, t, &map.occupancy_grid_message(t)?)?;
+        out.finish()?;
+    }
+    eprintln!(
+        "{} scans of {} at poses from {} -> {} + {}: {} x {} cells of {} m, origin ({:.2}, {:.2}) m",
+        placed.len(),
+        input.display(),
+        args.pose_topic,
+        args.output.display(),
+        image.display(),
+        map.grid.width,
+        map.grid.height,
+        args.resolution,
+        map.origin_x_m,
+        map.origin_y_m
+    );
+    Ok(ExitCode::SUCCESS)
+}
