@@ -589,6 +589,10 @@ fn the_cli_prints_errors_with_their_cause_and_exits_2() {
         output: case.path("out.mcap"),
         lenient: false,
         compression: pf_msgs::Compression::Lz4,
+        format: None,
+        laser_fov_deg: None,
+        laser_step_deg: None,
+        max_backstep_secs: 1.0,
         quiet: true,
     };
     let err = robotlog2mcap::cli::to_mcap::run(&args).unwrap_err();
