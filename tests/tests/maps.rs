@@ -208,22 +208,22 @@ fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
     let mut scans = MessageReader::open_with_order(&mcap, pf_msgs::ReadOrder::File)
         .unwrap()
         .map(|m| m.unwrap());
-    let mut pose = None;
     let mut index = 0;
     while let Some(m) = scans.next() {
-        match m.topic() {
-            "/scan" => {
-                let scan: pf_msgs::foxglove::LaserScan = m.decode().unwrap();
-                // The pose follows its scan in file order.
-                let p = scans.find(|m| m.topic() == "/reference_pose").unwrap();
-                pose = Some((scan, p.decode::<pf_msgs::foxglove::PoseInFrame>().unwrap()));
-            }
-            _ => continue,
-        }
-        index += 1;
-        let Some((scan, p)) = pose.take().filter(|_| index % 20 == 0) else {
+        if m.topic() != "/scan" {
             continue;
-        };
+        }
+        let scan: pf_msgs::foxglove::LaserScan = m.decode().unwrap();
+        // The pose follows its scan in file order.
+        let p: pf_msgs::foxglove::PoseInFrame = scans
+            .find(|m| m.topic() == "/reference_pose")
+            .unwrap()
+            .decode()
+            .unwrap();
+        index += 1;
+        if index % 20 != 0 {
+            continue;
+        }
         let step = (scan.end_angle - scan.start_angle) / (scan.ranges.len() - 1) as f64;
         let yaw = p.pose.orientation.yaw();
         for (i, &z) in scan.ranges.iter().enumerate().step_by(5) {
