@@ -30,10 +30,10 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
         }
-        if !reader.ends_with_newline() {
+        if !reader.file().ends_with_newline() {
             out.pop();
         }
-        if !failed && reader.summary().skipped_lines == 0 {
+        if !failed && reader.file().summary().skipped_lines == 0 {
             assert_eq!(out, data);
         }
     }

@@ -15,6 +15,18 @@ fn percents(grid: &MapGrid) -> Vec<i8> {
         .collect()
 }
 
+fn convert(log: &std::path::Path, map: Option<&std::path::Path>, output: &std::path::Path) {
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log: log.to_owned(),
+        map: map.map(std::path::Path::to_owned),
+        output: output.to_owned(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .unwrap();
+}
+
 fn map_export(input: &std::path::Path, output: &std::path::Path, mode: &str) {
     let code = pf_replay::cli::run_from_args([
         "pf-replay".as_ref(),
@@ -92,15 +104,7 @@ fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
     let log = dir.path().join("tiny.log");
     std::fs::write(&log, "ODOM 0 0 0 0 0 0 1 h 1\n").unwrap();
     let mcap = dir.path().join("tiny.mcap");
-    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
-        log,
-        map: Some(yaml.clone()),
-        output: mcap.clone(),
-        lenient: false,
-        compression: pf_msgs::Compression::Zstd,
-        progress: false,
-    })
-    .unwrap();
+    convert(&log, Some(&yaml), &mcap);
     let grid: Grid = MessageReader::open(&mcap)
         .unwrap()
         .map(|m| m.unwrap())
@@ -128,15 +132,7 @@ fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
     };
     let out = tempfile::tempdir().unwrap();
     let mcap = out.path().join("aces.mcap");
-    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
-        log: dir.join("aces-corrected.log.gz"),
-        map: None,
-        output: mcap.clone(),
-        lenient: false,
-        compression: pf_msgs::Compression::Zstd,
-        progress: false,
-    })
-    .unwrap();
+    convert(&dir.join("aces-corrected.log.gz"), None, &mcap);
     let yaml = out.path().join("aces.yaml");
     let built = out.path().join("aces-map.mcap");
     let code = pf_replay::cli::run_from_args([

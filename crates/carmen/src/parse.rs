@@ -27,24 +27,7 @@ const CONFIG: [&str; 7] = [
 ];
 
 /// A problem in one line, before it is placed in a file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LineError {
-    /// 1-based byte column of the offending field, if one field is to blame.
-    pub column: Option<usize>,
-    pub kind: ParseErrorKind,
-}
-
-impl LineError {
-    /// Places the error at `line` of `path`.
-    pub fn at(self, path: &std::path::Path, line: u64) -> crate::ParseError {
-        crate::ParseError {
-            path: path.to_owned(),
-            line,
-            column: self.column,
-            kind: self.kind,
-        }
-    }
-}
+pub type LineError = robotlog::lines::LineError<ParseErrorKind>;
 
 /// Parses one line (without its `\n`; a trailing `\r` is tolerated).
 ///

@@ -30,11 +30,11 @@
 use crate::error::{Error, ParseError, ParseErrorKind, Result};
 use crate::message::{Message, Pose, Record};
 use crate::parse::{LineError, parse_line};
-use robotlog::lines::{LenientSummary, LineFault, LineReader, MAX_LINE_BYTES, column_of};
-use robotlog::{ByteCounter, MAX_TIMESTAMP_SECS, Source};
+use robotlog::MAX_TIMESTAMP_SECS;
+use robotlog::lines::{Ending, LineFault, MAX_LINE_BYTES, TextFile, column_of};
 use std::collections::VecDeque;
 use std::io::BufRead;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// How to read.
 #[derive(Clone, Debug, PartialEq)]
@@ -102,22 +102,14 @@ pub struct Entry {
 /// rules; a complete last line without `\n` is accepted ([`LogReader::ends_with_newline`]),
 /// a cut one is a [`ParseErrorKind::TruncatedLastLine`]; an empty file is an error.
 pub struct LogReader {
-    path: PathBuf,
-    lines: LineReader,
-    counter: ByteCounter,
-    file_bytes: u64,
-    gzip: bool,
-    options: ReadOptions,
-    records: u64,
+    file: TextFile<ParseError>,
+    max_backstep_secs: f64,
     /// The latest stamp: (time, line, printed precision).
     latest: Option<(f64, u64, f64)>,
     last_time: Option<f64>,
     /// The previous entry's laser pose, if it was a scan.
     last_scan_pose: Option<Pose>,
-    summary: LenientSummary<ParseError>,
     timing: TimingSummary,
-    first_error: Option<ParseError>,
-    done: bool,
     /// Header lines waiting for the first stamp that counts.
     pending: VecDeque<Entry>,
     /// Entries ready to be returned, in file order.
@@ -130,8 +122,7 @@ const MAX_PENDING: usize = 10_000;
 impl std::fmt::Debug for LogReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogReader")
-            .field("path", &self.path)
-            .field("line", &self.lines.lines())
+            .field("file", &self.file)
             .finish_non_exhaustive()
     }
 }
@@ -139,67 +130,33 @@ impl std::fmt::Debug for LogReader {
 impl LogReader {
     /// Opens a log, gzip-compressed or not.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self> {
-        let source = Source::open(path)?;
-        let mut reader = Self::from_reader(source.reader, path, options);
-        reader.counter = source.counter;
-        reader.file_bytes = source.file_bytes;
-        reader.gzip = source.gzip;
-        Ok(reader)
+        let file = TextFile::open(path, options.lenient, options.max_kept_errors)?;
+        Ok(Self::with_file(file, &options))
     }
 
     /// Reads from any buffered reader; `path` names it in errors.
     pub fn from_reader(reader: Box<dyn BufRead + Send>, path: &Path, options: ReadOptions) -> Self {
+        let file = TextFile::from_reader(reader, path, options.lenient, options.max_kept_errors);
+        Self::with_file(file, &options)
+    }
+
+    fn with_file(file: TextFile<ParseError>, options: &ReadOptions) -> Self {
         Self {
-            path: path.to_owned(),
-            lines: LineReader::new(reader),
-            counter: ByteCounter::default(),
-            file_bytes: 0,
-            gzip: false,
-            options,
-            records: 0,
+            file,
+            max_backstep_secs: options.max_backstep_secs,
             latest: None,
             last_time: None,
             last_scan_pose: None,
-            summary: LenientSummary::default(),
             timing: TimingSummary::default(),
-            first_error: None,
-            done: false,
             pending: VecDeque::new(),
             ready: VecDeque::new(),
         }
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// Bytes read from disk so far (compressed bytes for gzip).
-    pub fn byte_counter(&self) -> ByteCounter {
-        self.counter.clone()
-    }
-
-    /// Size of the file on disk (0 for [`LogReader::from_reader`]).
-    pub fn file_bytes(&self) -> u64 {
-        self.file_bytes
-    }
-
-    pub fn is_gzip(&self) -> bool {
-        self.gzip
-    }
-
-    /// Bytes of (decompressed) text read so far.
-    pub fn text_bytes(&self) -> u64 {
-        self.lines.text_bytes()
-    }
-
-    /// Whether the last line ended with `\n` (meaningful once the reader is exhausted).
-    pub fn ends_with_newline(&self) -> bool {
-        self.lines.ends_with_newline()
-    }
-
-    /// What lenient reading skipped.
-    pub fn summary(&self) -> &LenientSummary<ParseError> {
-        &self.summary
+    /// The file: path, sizes, bytes read, whether it ended with a newline, what lenient
+    /// reading skipped.
+    pub fn file(&self) -> &TextFile<ParseError> {
+        &self.file
     }
 
     /// How the entries so far got their times.
@@ -241,14 +198,22 @@ impl LogReader {
 
     /// The next good line, timed but maybe held back.
     fn next_parsed(&mut self) -> Result<Option<Entry>> {
-        while !self.done {
-            let line = self.lines.next_line().map_err(|error| Error::Io {
-                path: self.path.clone(),
+        loop {
+            let line = self.file.next_line().map_err(|error| Error::Io {
+                path: self.file.path().to_owned(),
                 error,
             })?;
             let Some(line) = line else {
-                self.done = true;
-                return self.finish_empty().map(|()| None);
+                let path = self.file.path().to_owned();
+                return match self.file.finish() {
+                    Ending::Records => Ok(None),
+                    Ending::Empty => Err(Error::Empty { path }),
+                    Ending::NoValidRecords { skipped, first } => Err(Error::NoValidRecords {
+                        path,
+                        skipped,
+                        first: Box::new(first),
+                    }),
+                };
             };
             let result = match line.text {
                 Ok(text) => self.check(text, line.number, line.terminated),
@@ -265,25 +230,20 @@ impl LogReader {
             };
             match result {
                 Ok(entry) => {
+                    self.file.accept();
                     self.accept(&entry);
                     return Ok(Some(entry));
                 }
                 Err(e) => {
-                    let e = e.at(&self.path, line.number);
-                    if !self.options.lenient {
-                        self.done = true;
+                    if let Some(e) = self.file.reject(e.at(self.file.path(), line.number)) {
                         return Err(e.into());
                     }
-                    self.summary.skip(e.clone(), self.options.max_kept_errors);
-                    self.first_error.get_or_insert(e);
                 }
             }
         }
-        Ok(None)
     }
 
     fn accept(&mut self, entry: &Entry) {
-        self.records += 1;
         let t = &mut self.timing;
         let resolution = entry
             .record
@@ -354,7 +314,6 @@ impl LogReader {
                         {
                             let back_secs = previous_ts - ts;
                             let allowed = self
-                                .options
                                 .max_backstep_secs
                                 .max(previous_resolution)
                                 .max(stamp.printed_resolution_secs);
@@ -366,7 +325,7 @@ impl LogReader {
                                         back_secs,
                                         previous_ts,
                                         previous_line,
-                                        tolerance_secs: self.options.max_backstep_secs,
+                                        tolerance_secs: self.max_backstep_secs,
                                     },
                                 });
                             }
@@ -399,22 +358,6 @@ impl LogReader {
                 Some(scan),
             ) => *pose == scan && *tv_m_s == 0.0 && *rv_rad_s == 0.0 && *accel_m_s2 == 0.0,
             _ => false,
-        }
-    }
-
-    fn finish_empty(&mut self) -> Result<()> {
-        if self.records > 0 {
-            return Ok(());
-        }
-        match self.first_error.take() {
-            None => Err(Error::Empty {
-                path: self.path.clone(),
-            }),
-            Some(first) => Err(Error::NoValidRecords {
-                path: self.path.clone(),
-                skipped: self.summary.skipped_lines,
-                first: Box::new(first),
-            }),
         }
     }
 }
@@ -554,7 +497,7 @@ mod tests {
         );
         let lines: Vec<u64> = r.by_ref().map(|e| e.unwrap().line).collect();
         assert_eq!(lines, [1, 3]);
-        assert_eq!(r.summary().skipped_lines, 1);
+        assert_eq!(r.file().summary().skipped_lines, 1);
         let mut r = reader(
             b"x\n",
             ReadOptions {

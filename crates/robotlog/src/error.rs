@@ -1,7 +1,6 @@
 //! The crate's error type: every parse error names the file, the line, the column (when one
 //! field is to blame) and what was expected.
 
-use std::fmt;
 use std::io;
 use std::path::PathBuf;
 
@@ -59,26 +58,9 @@ impl From<ParseError> for Error {
     }
 }
 
-/// A malformed line or value, located in its file.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub struct ParseError {
-    pub path: PathBuf,
-    /// 1-based line number.
-    pub line: u64,
-    /// 1-based byte column of the offending field, when one field is to blame.
-    pub column: Option<usize>,
-    pub kind: ParseErrorKind,
-}
-
-impl fmt::Display for ParseError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}", self.path.display(), self.line)?;
-        if let Some(column) = self.column {
-            write!(f, ":{column}")?;
-        }
-        write!(f, ": {}", self.kind)
-    }
-}
+/// A malformed line or value, located in its file: path, 1-based line, 1-based byte
+/// column (when one field is to blame) and the [`ParseErrorKind`].
+pub type ParseError = crate::lines::Located<ParseErrorKind>;
 
 /// What exactly is wrong. Field numbers are 1-based and count the record letter as field 1,
 /// so in `L x y theta ...` field 2 is `x`.

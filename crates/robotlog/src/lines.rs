@@ -4,7 +4,10 @@
 //! bookkeeping of skipped lines. The robotlog reader and the `carmen` crate's reader both sit
 //! on it, each with its own record parser and error kinds.
 
+use crate::source::{ByteCounter, Source};
+use std::fmt;
 use std::io::{self, BufRead, Read};
+use std::path::{Path, PathBuf};
 
 /// Longest line accepted, in bytes; a real robotlog `L` line is under 1 kB, a 361-beam
 /// CARMEN `FLASER` line under 3 kB. Guards memory against a binary file without newlines.
@@ -151,6 +154,197 @@ impl<E> LenientSummary<E> {
         if self.first_errors.len() < max_kept {
             self.first_errors.push(error);
         }
+    }
+}
+
+/// An error `kind` located in a file: what every parse error of a line-oriented format
+/// carries (robotlog's and CARMEN's `ParseError` are this with their own kinds).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Located<K> {
+    pub path: PathBuf,
+    /// 1-based line number.
+    pub line: u64,
+    /// 1-based byte column of the offending field, when one field is to blame.
+    pub column: Option<usize>,
+    pub kind: K,
+}
+
+impl<K: fmt::Display> fmt::Display for Located<K> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}", self.path.display(), self.line)?;
+        if let Some(column) = self.column {
+            write!(f, ":{column}")?;
+        }
+        write!(f, ": {}", self.kind)
+    }
+}
+
+impl<K: fmt::Display + fmt::Debug> std::error::Error for Located<K> {}
+
+/// A problem in one line before it is placed in a file: the column to blame and what.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LineError<K> {
+    /// 1-based byte column of the offending field, if one field is to blame.
+    pub column: Option<usize>,
+    pub kind: K,
+}
+
+impl<K> LineError<K> {
+    /// Places the error at `line` of `path`.
+    pub fn at(self, path: &Path, line: u64) -> Located<K> {
+        Located {
+            path: path.to_owned(),
+            line,
+            column: self.column,
+            kind: self.kind,
+        }
+    }
+}
+
+/// How a text file ended, for the reader to turn into its own error.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ending<E> {
+    /// At least one good line, or the reading already ended (with an error it returned).
+    Records,
+    /// No bytes at all.
+    Empty,
+    /// Lenient reading skipped every line.
+    NoValidRecords { skipped: u64, first: E },
+}
+
+/// What a reader of a line-oriented log keeps about its file, whatever the format: where it
+/// is, its lines, how many were good, and the lenient bookkeeping. Strict mode stops at the
+/// first bad line; lenient mode skips and counts.
+pub struct TextFile<E> {
+    path: PathBuf,
+    lines: LineReader,
+    counter: ByteCounter,
+    file_bytes: u64,
+    gzip: bool,
+    lenient: bool,
+    max_kept_errors: usize,
+    records: u64,
+    summary: LenientSummary<E>,
+    first_error: Option<E>,
+    done: bool,
+}
+
+impl<E> fmt::Debug for TextFile<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("TextFile")
+            .field("path", &self.path)
+            .field("line", &self.lines.lines())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<E: Clone> TextFile<E> {
+    /// Opens a plain or gzip file.
+    pub fn open(path: &Path, lenient: bool, max_kept_errors: usize) -> crate::Result<Self> {
+        let source = Source::open(path)?;
+        let mut file = Self::from_reader(source.reader, path, lenient, max_kept_errors);
+        file.counter = source.counter;
+        file.file_bytes = source.file_bytes;
+        file.gzip = source.gzip;
+        Ok(file)
+    }
+
+    /// Reads from any buffered reader; `path` names it in errors.
+    pub fn from_reader(
+        reader: Box<dyn BufRead + Send>,
+        path: &Path,
+        lenient: bool,
+        max_kept_errors: usize,
+    ) -> Self {
+        Self {
+            path: path.to_owned(),
+            lines: LineReader::new(reader),
+            counter: ByteCounter::default(),
+            file_bytes: 0,
+            gzip: false,
+            lenient,
+            max_kept_errors,
+            records: 0,
+            summary: LenientSummary::default(),
+            first_error: None,
+            done: false,
+        }
+    }
+
+    /// The next line, `None` at the end or after a strict error.
+    pub fn next_line(&mut self) -> io::Result<Option<Line>> {
+        if self.done {
+            return Ok(None);
+        }
+        self.lines.next_line()
+    }
+
+    /// Counts a good line.
+    pub fn accept(&mut self) {
+        self.records += 1;
+    }
+
+    /// A bad line: strict mode returns the error (and stops), lenient mode counts it.
+    pub fn reject(&mut self, error: E) -> Option<E> {
+        if !self.lenient {
+            self.done = true;
+            return Some(error);
+        }
+        self.summary.skip(error.clone(), self.max_kept_errors);
+        self.first_error.get_or_insert(error);
+        None
+    }
+
+    /// Called at the end of the input: whether anything was read.
+    pub fn finish(&mut self) -> Ending<E> {
+        if std::mem::replace(&mut self.done, true) || self.records > 0 {
+            return Ending::Records;
+        }
+        match self.first_error.take() {
+            None => Ending::Empty,
+            Some(first) => Ending::NoValidRecords {
+                skipped: self.summary.skipped_lines,
+                first,
+            },
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Bytes read from disk so far (compressed bytes for gzip); clone it for a progress bar.
+    pub fn byte_counter(&self) -> ByteCounter {
+        self.counter.clone()
+    }
+
+    /// Size of the file on disk (0 for [`TextFile::from_reader`]).
+    pub fn file_bytes(&self) -> u64 {
+        self.file_bytes
+    }
+
+    pub fn is_gzip(&self) -> bool {
+        self.gzip
+    }
+
+    /// Bytes of (decompressed) text read so far.
+    pub fn text_bytes(&self) -> u64 {
+        self.lines.text_bytes()
+    }
+
+    /// Lines read so far.
+    pub fn lines(&self) -> u64 {
+        self.lines.lines()
+    }
+
+    /// Whether the last line ended with `\n` (meaningful once the input is exhausted).
+    pub fn ends_with_newline(&self) -> bool {
+        self.lines.ends_with_newline()
+    }
+
+    /// What lenient reading skipped.
+    pub fn summary(&self) -> &LenientSummary<E> {
+        &self.summary
     }
 }
 

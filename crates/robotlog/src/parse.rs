@@ -1,9 +1,8 @@
 //! Parsing one line of text into a [`Record`], without file context.
 
-use crate::error::{ParseError, ParseErrorKind};
+use crate::error::ParseErrorKind;
 use crate::lines::{column_of, shorten as truncate};
 use crate::record::{LASER_BEAMS, LASER_FIELDS, Laser, ODOMETRY_FIELDS, Odometry, Pose, Record};
-use std::path::Path;
 
 /// Largest timestamp accepted: the whole seconds must fit the unsigned 32-bit `sec` of a
 /// Foxglove time (and so the nanoseconds an unsigned 64-bit MCAP log time).
@@ -13,27 +12,10 @@ const ODOMETRY_LAYOUT: &str = "O x y theta ts";
 const LASER_LAYOUT: &str = "L x y theta xl yl thetal r1 .. r180 ts";
 
 /// A problem in one line, before it is placed in a file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct LineError {
-    /// 1-based byte column of the offending field, if one field is to blame.
-    pub column: Option<usize>,
-    pub kind: ParseErrorKind,
-}
+pub type LineError = crate::lines::LineError<ParseErrorKind>;
 
-impl LineError {
-    fn new(column: Option<usize>, kind: ParseErrorKind) -> Self {
-        Self { column, kind }
-    }
-
-    /// Places the error at `line` of `path`.
-    pub fn at(self, path: &Path, line: u64) -> ParseError {
-        ParseError {
-            path: path.to_owned(),
-            line,
-            column: self.column,
-            kind: self.kind,
-        }
-    }
+fn line_error(column: Option<usize>, kind: ParseErrorKind) -> LineError {
+    LineError { column, kind }
 }
 
 /// Parses one line (without its `\n`; a trailing `\r` is tolerated) into a record.
@@ -46,7 +28,7 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
     let mut tokens = line.split_ascii_whitespace();
     let first = tokens
         .next()
-        .ok_or(LineError::new(None, ParseErrorKind::EmptyLine))?;
+        .ok_or(line_error(None, ParseErrorKind::EmptyLine))?;
     let (letter, expected, layout) = match first {
         "O" => ('O', ODOMETRY_FIELDS, ODOMETRY_LAYOUT),
         "L" => ('L', LASER_FIELDS, LASER_LAYOUT),
@@ -54,7 +36,7 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
             let kind = ParseErrorKind::UnknownRecordType {
                 found: truncate(other),
             };
-            return Err(LineError::new(Some(column_of(line, other)), kind));
+            return Err(line_error(Some(column_of(line, other)), kind));
         }
     };
     // One pass: keep the expected fields, count the rest, remember the first surplus one.
@@ -80,7 +62,7 @@ pub fn parse_line(line: &str) -> Result<Record, LineError> {
             found,
             layout,
         };
-        return Err(LineError::new(Some(column), kind));
+        return Err(line_error(Some(column), kind));
     }
     let tokens = kept[1..expected].iter().copied();
     let mut fields = Fields {
@@ -127,7 +109,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
         let column = Some(column_of(self.line, tok));
         match crate::number::parse_f64(tok) {
             Some(v) if v.is_finite() => Ok((v, tok)),
-            Some(_) => Err(LineError::new(
+            Some(_) => Err(line_error(
                 column,
                 ParseErrorKind::NotFinite {
                     field,
@@ -135,7 +117,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
                     found: truncate(tok),
                 },
             )),
-            None => Err(LineError::new(
+            None => Err(line_error(
                 column,
                 ParseErrorKind::NotANumber {
                     field,
@@ -167,7 +149,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
                 name: self.name_of(field),
                 found: v,
             };
-            return Err(LineError::new(Some(column_of(self.line, tok)), kind));
+            return Err(line_error(Some(column_of(self.line, tok)), kind));
         }
         Ok(v)
     }
@@ -180,7 +162,7 @@ impl<'a, I: Iterator<Item = &'a str>> Fields<'a, I> {
                 found: v,
                 max: MAX_TIMESTAMP_SECS,
             };
-            return Err(LineError::new(Some(column_of(self.line, tok)), kind));
+            return Err(line_error(Some(column_of(self.line, tok)), kind));
         }
         Ok(v)
     }

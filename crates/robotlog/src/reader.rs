@@ -1,13 +1,13 @@
 //! Streaming reader of robotlog files: one [`Entry`] per line, strict or lenient.
 
 use crate::error::{Error, ParseError, ParseErrorKind, Result};
+use crate::lines::{Ending, LineFault, TextFile};
 pub use crate::lines::{LenientSummary, MAX_LINE_BYTES};
-use crate::lines::{LineFault, LineReader};
 use crate::parse::{LineError, parse_line};
 use crate::record::Record;
-use crate::source::{ByteCounter, Source};
+use crate::source::ByteCounter;
 use std::io::BufRead;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// How to treat bad lines.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -67,25 +67,14 @@ impl Entry {
 /// a cut last line is a [`ParseErrorKind::TruncatedLastLine`]. An empty file, or one where
 /// lenient reading kept nothing, is an error at the end.
 pub struct LogReader {
-    path: PathBuf,
-    lines: LineReader,
-    counter: ByteCounter,
-    file_bytes: u64,
-    gzip: bool,
-    options: ReadOptions,
-    records: u64,
+    file: TextFile<ParseError>,
     last_ts: Option<(f64, u64)>,
-    summary: LenientSummary,
-    first_error: Option<ParseError>,
-    done: bool,
 }
 
 impl std::fmt::Debug for LogReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogReader")
-            .field("path", &self.path)
-            .field("line", &self.lines.lines())
-            .field("options", &self.options)
+            .field("file", &self.file)
             .finish_non_exhaustive()
     }
 }
@@ -93,79 +82,77 @@ impl std::fmt::Debug for LogReader {
 impl LogReader {
     /// Opens a `.log` or `.log.gz` file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self> {
-        let source = Source::open(path)?;
-        let mut reader = Self::from_reader(source.reader, path, options);
-        reader.counter = source.counter;
-        reader.file_bytes = source.file_bytes;
-        reader.gzip = source.gzip;
-        Ok(reader)
+        Ok(Self {
+            file: TextFile::open(path, options.lenient, options.max_kept_errors)?,
+            last_ts: None,
+        })
     }
 
     /// Reads from any buffered reader; `path` names it in errors.
     pub fn from_reader(reader: Box<dyn BufRead + Send>, path: &Path, options: ReadOptions) -> Self {
         Self {
-            path: path.to_owned(),
-            lines: LineReader::new(reader),
-            counter: ByteCounter::default(),
-            file_bytes: 0,
-            gzip: false,
-            options,
-            records: 0,
+            file: TextFile::from_reader(reader, path, options.lenient, options.max_kept_errors),
             last_ts: None,
-            summary: LenientSummary::default(),
-            first_error: None,
-            done: false,
         }
     }
 
     pub fn path(&self) -> &Path {
-        &self.path
+        self.file.path()
     }
 
     /// Bytes read from disk so far (compressed bytes for gzip); clone it for a progress bar.
     pub fn byte_counter(&self) -> ByteCounter {
-        self.counter.clone()
+        self.file.byte_counter()
     }
 
     /// Size of the file on disk (0 for [`LogReader::from_reader`]).
     pub fn file_bytes(&self) -> u64 {
-        self.file_bytes
+        self.file.file_bytes()
     }
 
     pub fn is_gzip(&self) -> bool {
-        self.gzip
+        self.file.is_gzip()
     }
 
     /// Bytes of (decompressed) log text read so far.
     pub fn text_bytes(&self) -> u64 {
-        self.lines.text_bytes()
+        self.file.text_bytes()
     }
 
     /// Lines read so far.
     pub fn lines(&self) -> u64 {
-        self.lines.lines()
+        self.file.lines()
     }
 
     /// Whether the last line ended with `\n` (meaningful once the reader is exhausted).
     pub fn ends_with_newline(&self) -> bool {
-        self.lines.ends_with_newline()
+        self.file.ends_with_newline()
     }
 
     /// What lenient reading skipped.
     pub fn summary(&self) -> &LenientSummary {
-        &self.summary
+        self.file.summary()
     }
 
     /// The next good entry, `Ok(None)` at the end.
     pub fn next_entry(&mut self) -> Result<Option<Entry>> {
-        while !self.done {
+        loop {
             let line = self
-                .lines
+                .file
                 .next_line()
-                .map_err(|e| Error::io(&self.path, e))?;
+                .map_err(|e| Error::io(self.path(), e))?;
             let Some(line) = line else {
-                self.done = true;
-                return self.finish_empty().map(|()| None);
+                return match self.file.finish() {
+                    Ending::Records => Ok(None),
+                    Ending::Empty => Err(Error::Empty {
+                        path: self.path().to_owned(),
+                    }),
+                    Ending::NoValidRecords { skipped, first } => Err(Error::NoValidRecords {
+                        path: self.path().to_owned(),
+                        skipped,
+                        first: Box::new(first),
+                    }),
+                };
             };
             let result = match line.text {
                 Ok(text) => self.check(text, line.number, line.terminated),
@@ -173,22 +160,17 @@ impl LogReader {
             };
             match result {
                 Ok(entry) => {
-                    self.records += 1;
+                    self.file.accept();
                     self.last_ts = Some((entry.record.ts_secs(), entry.line));
                     return Ok(Some(entry));
                 }
                 Err(e) => {
-                    let e = e.at(&self.path, line.number);
-                    if !self.options.lenient {
-                        self.done = true;
+                    if let Some(e) = self.file.reject(e.at(self.file.path(), line.number)) {
                         return Err(e.into());
                     }
-                    self.summary.skip(e.clone(), self.options.max_kept_errors);
-                    self.first_error.get_or_insert(e);
                 }
             }
         }
-        Ok(None)
     }
 
     fn check(&self, text: String, line: u64, terminated: bool) -> Result<Entry, LineError> {
@@ -213,22 +195,6 @@ impl LogReader {
             });
         }
         Ok(Entry { line, record, text })
-    }
-
-    fn finish_empty(&mut self) -> Result<()> {
-        if self.records > 0 {
-            return Ok(());
-        }
-        match self.first_error.take() {
-            None => Err(Error::Empty {
-                path: self.path.clone(),
-            }),
-            Some(first) => Err(Error::NoValidRecords {
-                path: self.path.clone(),
-                skipped: self.summary.skipped_lines,
-                first: Box::new(first),
-            }),
-        }
     }
 }
 

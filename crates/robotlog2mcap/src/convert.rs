@@ -19,7 +19,7 @@ use crate::summary::TopicCounts;
 use pf_msgs::{Compression, McapWriter, WriterOptions, topics};
 use robotlog::{LenientSummary, LogReader, ReadOptions};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 
@@ -158,13 +158,35 @@ pub(crate) fn source_metadata(
     ]))
 }
 
-fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
-    let started = Instant::now();
+/// The inputs (log and map), checked against the output, and the map read: a bad map
+/// fails before anything is written.
+pub(crate) fn inputs_and_map(options: &ConvertOptions) -> Result<(Vec<&Path>, Option<LoadedMap>)> {
     let mut inputs = vec![options.log.as_path()];
     inputs.extend(options.map.as_deref());
     check_outputs(&[&options.output], &inputs)?;
-    // The map first: a bad map fails before anything is written.
     let map = options.map.as_deref().map(LoadedMap::read).transpose()?;
+    Ok((inputs, map))
+}
+
+/// Adds the map's name, size and hash to `source` and writes its header record.
+pub(crate) fn record_map(
+    out: &mut McapWriter,
+    source: &mut BTreeMap<String, String>,
+    map: Option<&LoadedMap>,
+    path: Option<&Path>,
+) -> Result<()> {
+    if let (Some(map), Some(path)) = (map, path) {
+        source.insert(keys::MAP_NAME.into(), file_name(path));
+        source.insert(keys::MAP_BYTES.into(), map.digest.bytes.to_string());
+        source.insert(keys::MAP_SHA256.into(), map.digest.sha256.clone());
+        out.metadata(topics::META_MAP_HEADER, map.header_metadata())?;
+    }
+    Ok(())
+}
+
+fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
+    let started = Instant::now();
+    let (inputs, map) = inputs_and_map(options)?;
     let read_options = ReadOptions {
         lenient: options.lenient,
         ..ReadOptions::default()
@@ -216,12 +238,7 @@ fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
         reader.ends_with_newline(),
         produced.counts.records(),
     )?;
-    if let (Some(map), Some(path)) = (&map, &options.map) {
-        source.insert(keys::MAP_NAME.into(), file_name(path));
-        source.insert(keys::MAP_BYTES.into(), map.digest.bytes.to_string());
-        source.insert(keys::MAP_SHA256.into(), map.digest.sha256.clone());
-        out.metadata(topics::META_MAP_HEADER, map.header_metadata())?;
-    }
+    record_map(&mut out, &mut source, map.as_ref(), options.map.as_deref())?;
     out.metadata(topics::META_SOURCE, source)?;
     let output_bytes = out.finish()?;
     bar.finish_and_clear();

@@ -16,8 +16,6 @@
 use super::{ConvertOptions, ConvertReport, InputOptions, source_metadata};
 use crate::carmen_msgs::{self, META_LASERS, RAW_LINES, REFERENCE_POSE, RawLine};
 use crate::error::{Error, Result};
-use crate::map_meta::LoadedMap;
-use crate::output::check_outputs;
 use crate::progress::bytes_bar;
 use crate::provenance::{hex, keys, tool};
 use crate::summary::TopicCounts;
@@ -118,10 +116,7 @@ impl Stage<'_> {
 /// Converts a CARMEN log; the caller checked the format.
 pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<ConvertReport> {
     let started = Instant::now();
-    let mut inputs = vec![options.log.as_path()];
-    inputs.extend(options.map.as_deref());
-    check_outputs(&[&options.output], &inputs)?;
-    let map = options.map.as_deref().map(LoadedMap::read).transpose()?;
+    let (inputs, map) = super::inputs_and_map(options)?;
     let read_options = ReadOptions {
         lenient: options.lenient,
         max_backstep_secs: input.max_backstep_secs,
@@ -134,7 +129,7 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
     };
     let mut out = McapWriter::create(&options.output, &writer_options)?;
-    let bar = bytes_bar(reader.file_bytes(), options.progress);
+    let bar = bytes_bar(reader.file().file_bytes(), options.progress);
     let mut stage = Stage {
         out: &mut out,
         counts: TopicCounts::default(),
@@ -156,10 +151,10 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         last_ts_secs = entry.time_secs;
         stage.entry(&entry, &options.log)?;
         if entry.line % 512 == 0 {
-            bar.set_position(reader.byte_counter().get());
+            bar.set_position(reader.file().byte_counter().get());
         }
     }
-    if reader.ends_with_newline() {
+    if reader.file().ends_with_newline() {
         stage.text_sha.update(b"\n");
     }
     let Stage {
@@ -170,23 +165,18 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
     } = stage;
     let text_sha256 = hex(&text_sha.finalize());
     let first_ts_secs = first_ts_secs.ok_or_else(|| Error::content(&options.log, "no records"))?;
-    let skipped = reader.summary().clone();
+    let skipped = reader.file().summary().clone();
     let mut source = source_metadata(
         options,
-        reader.is_gzip(),
+        reader.file().is_gzip(),
         skipped.skipped_lines,
-        reader.text_bytes(),
+        reader.file().text_bytes(),
         &text_sha256,
-        reader.ends_with_newline(),
+        reader.file().ends_with_newline(),
         counts.records(),
     )?;
     source.insert(keys::FORMAT.into(), "carmen".into());
-    if let (Some(map), Some(path)) = (&map, &options.map) {
-        source.insert(keys::MAP_NAME.into(), crate::provenance::file_name(path));
-        source.insert(keys::MAP_BYTES.into(), map.digest.bytes.to_string());
-        source.insert(keys::MAP_SHA256.into(), map.digest.sha256.clone());
-        out.metadata(topics::META_MAP_HEADER, map.header_metadata())?;
-    }
+    super::record_map(&mut out, &mut source, map.as_ref(), options.map.as_deref())?;
     out.metadata(topics::META_SOURCE, source)?;
     out.metadata(META_LASERS, lasers_metadata(&lasers, reader.timing()))?;
     let output_bytes = out.finish()?;
@@ -195,7 +185,7 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         counts,
         first_ts_secs,
         last_ts_secs,
-        text_bytes: reader.text_bytes(),
+        text_bytes: reader.file().text_bytes(),
         output_bytes,
         skipped: robotlog::LenientSummary::default(),
         map_canonical: map.map(|m| m.canonical),
