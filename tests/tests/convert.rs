@@ -629,7 +629,7 @@ fn an_mcap_without_raw_records_cannot_become_a_log() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("no /robotlog/odometry or /robotlog/laser messages"),
+        err.contains("no /robotlog/odometry, /robotlog/laser or /carmen/log messages"),
         "{err}"
     );
     assert!(!case.path("out.log").exists());
