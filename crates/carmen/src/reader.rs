@@ -510,4 +510,54 @@ mod tests {
             Err(Error::NoValidRecords { skipped: 1, .. })
         ));
     }
+
+    /// Lines of a plausible log, some of them broken, some stamps going back.
+    fn log_text() -> impl proptest::strategy::Strategy<Value = String> {
+        use proptest::prelude::*;
+        let line = prop_oneof![
+            (0u32..5000).prop_map(|t| format!("ODOM 0 0 0 0 0 0 {t} h {t}")),
+            (0u32..5000).prop_map(|t| format!("FLASER 2 1 2 0 0 0 0 0 0 {t} h {t}")),
+            Just("ODOM 0 0 0 0 0 0 0 pippo 0".to_owned()),
+            Just("NEFF 15".to_owned()),
+            Just("# comment".to_owned()),
+            "[ -~]{0,30}",
+        ];
+        (proptest::collection::vec(line, 0..30), any::<bool>()).prop_map(|(lines, newline)| {
+            let mut text = lines.join("\n");
+            if newline && !text.is_empty() {
+                text.push('\n');
+            }
+            text
+        })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn times_never_decrease_and_kept_lines_rebuild_the_text(text in log_text(), lenient in proptest::bool::ANY) {
+            let options = ReadOptions { lenient, ..ReadOptions::default() };
+            let mut r = reader(text.as_bytes(), options);
+            let (mut out, mut last, mut failed) = (String::new(), f64::NEG_INFINITY, false);
+            loop {
+                match r.next_entry() {
+                    Ok(Some(e)) => {
+                        proptest::prop_assert!(e.time_secs >= last);
+                        last = e.time_secs;
+                        out += &e.text;
+                        out.push('\n');
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        failed = true;
+                        break;
+                    }
+                }
+            }
+            if !r.file().ends_with_newline() {
+                out.pop();
+            }
+            if !failed && r.file().summary().skipped_lines == 0 {
+                proptest::prop_assert_eq!(out, text);
+            }
+        }
+    }
 }
