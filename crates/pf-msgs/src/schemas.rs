@@ -190,6 +190,7 @@ mod tests {
                 resampled: true,
                 skipped: false,
                 hypotheses: 1,
+                sensor_model: "beam".into(),
                 position_std_m: 0.1,
                 heading_std_rad: 0.01,
             }),

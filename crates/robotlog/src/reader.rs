@@ -1,15 +1,13 @@
 //! Streaming reader of robotlog files: one [`Entry`] per line, strict or lenient.
 
 use crate::error::{Error, ParseError, ParseErrorKind, Result};
+use crate::lines::{Ending, LineFault, TextFile};
+pub use crate::lines::{LenientSummary, MAX_LINE_BYTES};
 use crate::parse::{LineError, parse_line};
 use crate::record::Record;
-use crate::source::{ByteCounter, Source};
-use std::io::{BufRead, Read};
-use std::path::{Path, PathBuf};
-
-/// Longest line accepted, in bytes; a real `L` line is under 1 kB. Guards memory against a
-/// binary file without newlines.
-pub const MAX_LINE_BYTES: usize = 64 * 1024;
+use crate::source::ByteCounter;
+use std::io::BufRead;
+use std::path::Path;
 
 /// How to treat bad lines.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -60,14 +58,6 @@ impl Entry {
     }
 }
 
-/// The lines a lenient reader skipped.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct LenientSummary {
-    pub skipped_lines: u64,
-    /// The first [`ReadOptions::max_kept_errors`] errors, in file order.
-    pub first_errors: Vec<ParseError>,
-}
-
 /// Reads a robotlog file line by line.
 ///
 /// Strict mode yields the first bad line as an error and then ends. Lenient mode skips bad
@@ -77,28 +67,14 @@ pub struct LenientSummary {
 /// a cut last line is a [`ParseErrorKind::TruncatedLastLine`]. An empty file, or one where
 /// lenient reading kept nothing, is an error at the end.
 pub struct LogReader {
-    path: PathBuf,
-    reader: Box<dyn BufRead + Send>,
-    counter: ByteCounter,
-    file_bytes: u64,
-    gzip: bool,
-    options: ReadOptions,
-    line: u64,
-    records: u64,
-    text_bytes: u64,
+    file: TextFile<ParseError>,
     last_ts: Option<(f64, u64)>,
-    ends_with_newline: bool,
-    summary: LenientSummary,
-    first_error: Option<ParseError>,
-    done: bool,
 }
 
 impl std::fmt::Debug for LogReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogReader")
-            .field("path", &self.path)
-            .field("line", &self.line)
-            .field("options", &self.options)
+            .field("file", &self.file)
             .finish_non_exhaustive()
     }
 }
@@ -106,111 +82,98 @@ impl std::fmt::Debug for LogReader {
 impl LogReader {
     /// Opens a `.log` or `.log.gz` file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self> {
-        let source = Source::open(path)?;
-        let mut reader = Self::from_reader(source.reader, path, options);
-        reader.counter = source.counter;
-        reader.file_bytes = source.file_bytes;
-        reader.gzip = source.gzip;
-        Ok(reader)
+        Ok(Self {
+            file: TextFile::open(path, options.lenient, options.max_kept_errors)?,
+            last_ts: None,
+        })
     }
 
     /// Reads from any buffered reader; `path` names it in errors.
     pub fn from_reader(reader: Box<dyn BufRead + Send>, path: &Path, options: ReadOptions) -> Self {
         Self {
-            path: path.to_owned(),
-            reader,
-            counter: ByteCounter::default(),
-            file_bytes: 0,
-            gzip: false,
-            options,
-            line: 0,
-            records: 0,
-            text_bytes: 0,
+            file: TextFile::from_reader(reader, path, options.lenient, options.max_kept_errors),
             last_ts: None,
-            ends_with_newline: true,
-            summary: LenientSummary::default(),
-            first_error: None,
-            done: false,
         }
     }
 
     pub fn path(&self) -> &Path {
-        &self.path
+        self.file.path()
     }
 
     /// Bytes read from disk so far (compressed bytes for gzip); clone it for a progress bar.
     pub fn byte_counter(&self) -> ByteCounter {
-        self.counter.clone()
+        self.file.byte_counter()
     }
 
     /// Size of the file on disk (0 for [`LogReader::from_reader`]).
     pub fn file_bytes(&self) -> u64 {
-        self.file_bytes
+        self.file.file_bytes()
     }
 
     pub fn is_gzip(&self) -> bool {
-        self.gzip
+        self.file.is_gzip()
     }
 
     /// Bytes of (decompressed) log text read so far.
     pub fn text_bytes(&self) -> u64 {
-        self.text_bytes
+        self.file.text_bytes()
     }
 
     /// Lines read so far.
     pub fn lines(&self) -> u64 {
-        self.line
+        self.file.lines()
     }
 
     /// Whether the last line ended with `\n` (meaningful once the reader is exhausted).
     pub fn ends_with_newline(&self) -> bool {
-        self.ends_with_newline
+        self.file.ends_with_newline()
     }
 
     /// What lenient reading skipped.
     pub fn summary(&self) -> &LenientSummary {
-        &self.summary
+        self.file.summary()
     }
 
     /// The next good entry, `Ok(None)` at the end.
     pub fn next_entry(&mut self) -> Result<Option<Entry>> {
-        while !self.done {
-            let Some((bytes, terminated)) = self.read_line()? else {
-                self.done = true;
-                return self.finish_empty().map(|()| None);
+        loop {
+            let line = self
+                .file
+                .next_line()
+                .map_err(|e| Error::io(self.path(), e))?;
+            let Some(line) = line else {
+                return match self.file.finish() {
+                    Ending::Records => Ok(None),
+                    Ending::Empty => Err(Error::Empty {
+                        path: self.path().to_owned(),
+                    }),
+                    Ending::NoValidRecords { skipped, first } => Err(Error::NoValidRecords {
+                        path: self.path().to_owned(),
+                        skipped,
+                        first: Box::new(first),
+                    }),
+                };
             };
-            self.line += 1;
-            if !terminated {
-                self.ends_with_newline = false;
-            }
-            let result = match bytes {
-                Ok(text) => self.check(text, terminated),
-                Err(e) => Err(e),
+            let result = match line.text {
+                Ok(text) => self.check(text, line.number, line.terminated),
+                Err(fault) => Err(line_fault(fault)),
             };
             match result {
                 Ok(entry) => {
-                    self.records += 1;
+                    self.file.accept();
                     self.last_ts = Some((entry.record.ts_secs(), entry.line));
                     return Ok(Some(entry));
                 }
                 Err(e) => {
-                    let e = e.at(&self.path, self.line);
-                    if !self.options.lenient {
-                        self.done = true;
+                    if let Some(e) = self.file.reject(e.at(self.file.path(), line.number)) {
                         return Err(e.into());
                     }
-                    self.summary.skipped_lines += 1;
-                    if self.summary.first_errors.len() < self.options.max_kept_errors {
-                        self.summary.first_errors.push(e.clone());
-                    }
-                    self.first_error.get_or_insert(e);
                 }
             }
         }
-        Ok(None)
     }
 
-    fn check(&self, text: String, terminated: bool) -> Result<Entry, LineError> {
+    fn check(&self, text: String, line: u64, terminated: bool) -> Result<Entry, LineError> {
         let body = text.strip_suffix('\r').unwrap_or(&text);
         let record = parse_line(body).map_err(|mut e| {
             if !terminated {
@@ -231,84 +194,23 @@ impl LogReader {
                 },
             });
         }
-        Ok(Entry {
-            line: self.line,
-            record,
-            text,
-        })
+        Ok(Entry { line, record, text })
     }
+}
 
-    /// Reads one line: `None` at the end, else the text (or why it is unusable) and whether
-    /// it ended with `\n`.
-    #[allow(clippy::type_complexity)]
-    fn read_line(&mut self) -> Result<Option<(Result<String, LineError>, bool)>> {
-        let mut buf = Vec::with_capacity(1024);
-        let limit = MAX_LINE_BYTES as u64 + 1;
-        let n = (&mut self.reader)
-            .take(limit)
-            .read_until(b'\n', &mut buf)
-            .map_err(|e| Error::io(&self.path, e))?;
-        if n == 0 {
-            return Ok(None);
-        }
-        self.text_bytes += n as u64;
-        let terminated = buf.last() == Some(&b'\n');
-        if !terminated && n as u64 == limit {
-            let rest = self.skip_rest_of_line()?;
-            self.text_bytes += rest.0;
-            let too_long = LineError {
-                column: None,
-                kind: ParseErrorKind::LineTooLong {
-                    max: MAX_LINE_BYTES,
-                },
-            };
-            return Ok(Some((Err(too_long), rest.1)));
-        }
-        if terminated {
-            buf.pop();
-        }
-        let text = String::from_utf8(buf).map_err(|e| LineError {
-            column: Some(e.utf8_error().valid_up_to() + 1),
+/// The error of a line whose bytes are not text.
+fn line_fault(fault: LineFault) -> LineError {
+    match fault {
+        LineFault::NotUtf8 { column } => LineError {
+            column: Some(column),
             kind: ParseErrorKind::NotUtf8,
-        });
-        Ok(Some((text, terminated)))
-    }
-
-    /// Consumes the remainder of an over-long line without buffering it.
-    fn skip_rest_of_line(&mut self) -> Result<(u64, bool)> {
-        let mut skipped = 0u64;
-        loop {
-            let chunk = self
-                .reader
-                .fill_buf()
-                .map_err(|e| Error::io(&self.path, e))?;
-            if chunk.is_empty() {
-                return Ok((skipped, false));
-            }
-            if let Some(i) = chunk.iter().position(|&b| b == b'\n') {
-                self.reader.consume(i + 1);
-                return Ok((skipped + i as u64 + 1, true));
-            }
-            let len = chunk.len();
-            self.reader.consume(len);
-            skipped += len as u64;
-        }
-    }
-
-    fn finish_empty(&mut self) -> Result<()> {
-        if self.records > 0 {
-            return Ok(());
-        }
-        match self.first_error.take() {
-            None => Err(Error::Empty {
-                path: self.path.clone(),
-            }),
-            Some(first) => Err(Error::NoValidRecords {
-                path: self.path.clone(),
-                skipped: self.summary.skipped_lines,
-                first: Box::new(first),
-            }),
-        }
+        },
+        LineFault::TooLong => LineError {
+            column: None,
+            kind: ParseErrorKind::LineTooLong {
+                max: MAX_LINE_BYTES,
+            },
+        },
     }
 }
 

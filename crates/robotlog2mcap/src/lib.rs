@@ -41,11 +41,13 @@
 //! # Ok(()) }
 //! ```
 
+pub mod carmen_msgs;
 pub mod cli;
 mod convert;
 mod error;
 mod export;
 mod fast_json;
+pub mod map_io;
 pub mod map_meta;
 pub mod messages;
 mod output;
@@ -53,7 +55,9 @@ mod progress;
 pub mod provenance;
 mod summary;
 
-pub use convert::{ConvertOptions, ConvertReport, convert};
+pub use convert::{
+    CarmenReport, ConvertOptions, ConvertReport, InputOptions, LogFormat, convert, convert_with,
+};
 pub use error::{Error, Result};
 pub use export::{ExportOptions, ExportReport, ExportedMap, export};
 pub use summary::{TopicCounts, human_bytes};

@@ -1,0 +1,241 @@
+//! End-to-end tests of map files: the Wean map written as a ROS map loads back to the same
+//! grid, exported again gives the same files, and a ROS map given to the converter lands
+//! on /map at its origin.
+
+#![allow(clippy::unwrap_used)]
+
+use pf_msgs::foxglove::Grid;
+use pf_msgs::{MapGrid, MessageReader, topics};
+use robotlog2mcap::map_io::{self, PlacedMap, percent_from_free};
+
+fn percents(grid: &MapGrid) -> Vec<i8> {
+    grid.free_probability
+        .iter()
+        .map(|&f| percent_from_free(f))
+        .collect()
+}
+
+fn convert(log: &std::path::Path, map: Option<&std::path::Path>, output: &std::path::Path) {
+    robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+        log: log.to_owned(),
+        map: map.map(std::path::Path::to_owned),
+        output: output.to_owned(),
+        lenient: false,
+        compression: pf_msgs::Compression::Zstd,
+        progress: false,
+    })
+    .unwrap();
+}
+
+fn map_export(input: &std::path::Path, output: &std::path::Path, mode: &str) {
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "export".as_ref(),
+        input.as_os_str(),
+        "-o".as_ref(),
+        output.as_os_str(),
+        "--mode".as_ref(),
+        mode.as_ref(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+}
+
+#[test]
+fn the_wean_map_as_a_ros_map_loads_back_to_the_same_grid() {
+    let Some(dir) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let wean = map_io::load_map(&dir.join("wean.dat")).unwrap();
+    let raw = out.path().join("wean-raw.yaml");
+    map_export(&dir.join("wean.dat"), &raw, "raw");
+    let back = map_io::load_map(&raw).unwrap();
+    assert_eq!(
+        (back.width, back.height, back.resolution_m),
+        (800, 800, 0.1)
+    );
+    assert_eq!(percents(&back), percents(&wean));
+
+    // Trinary is map_saver's format: exporting what it loads gives the same bytes again.
+    let trinary = out.path().join("wean.yaml");
+    map_export(&dir.join("wean.dat"), &trinary, "trinary");
+    let again = out.path().join("again.yaml");
+    map_export(&trinary, &again, "trinary");
+    assert_eq!(
+        std::fs::read(out.path().join("wean.pgm")).unwrap(),
+        std::fs::read(out.path().join("again.pgm")).unwrap()
+    );
+    let t = map_io::load_map(&trinary).unwrap();
+    assert!(percents(&t).iter().all(|p| [-1, 0, 100].contains(p)));
+    // Trinary keeps every cell's class: occupied above 65 %, free below 19.6 %.
+    for (a, b) in percents(&wean).iter().zip(percents(&t)) {
+        let class = |p: i8| {
+            if p < 0 {
+                -1
+            } else if p > 65 {
+                100
+            } else if p < 20 {
+                0
+            } else {
+                -1
+            }
+        };
+        assert_eq!(class(*a), b);
+    }
+}
+
+#[test]
+fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = PlacedMap {
+        grid: MapGrid {
+            width: 3,
+            height: 2,
+            resolution_m: 0.05,
+            free_probability: vec![1.0, 0.0, -1.0, 1.0, 1.0, 0.0],
+        },
+        origin_x_m: -10.0,
+        origin_y_m: -2.5,
+    };
+    let yaml = dir.path().join("m.yaml");
+    map_io::write_ros_map(&yaml, &map, map_io::ros::MapMode::Trinary).unwrap();
+    let log = dir.path().join("tiny.log");
+    std::fs::write(&log, "ODOM 0 0 0 0 0 0 1 h 1\n").unwrap();
+    let mcap = dir.path().join("tiny.mcap");
+    convert(&log, Some(&yaml), &mcap);
+    let grid: Grid = MessageReader::open(&mcap)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.topic() == topics::MAP)
+        .unwrap()
+        .decode()
+        .unwrap();
+    assert_eq!((grid.pose.position.x, grid.pose.position.y), (-10.0, -2.5));
+    assert_eq!(PlacedMap::from_mcap(&mcap).unwrap(), map);
+    pf_tests::assert_mcap_check(&mcap, &["/map:foxglove.Grid"]);
+    // The filter's grid must start at (0, 0): this one cannot, and says why.
+    let e = map_io::load_map(&yaml).unwrap_err().to_string();
+    assert!(
+        e.contains("negative coordinates") && e.contains("m.yaml"),
+        "{e}"
+    );
+}
+
+/// Builds the ACES map from the log's corrected poses and checks it against the log's own
+/// scans: the end points of the hits land on (or next to) occupied cells.
+#[test]
+fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
+    let Some(dir) = pf_tests::carmen_dir() else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let mcap = out.path().join("aces.mcap");
+    convert(&dir.join("aces-corrected.log.gz"), None, &mcap);
+    let yaml = out.path().join("aces.yaml");
+    let built = out.path().join("aces-map.mcap");
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "build".as_ref(),
+        mcap.as_os_str(),
+        "-o".as_ref(),
+        yaml.as_os_str(),
+        "--mcap".as_ref(),
+        built.as_os_str(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    pf_tests::assert_mcap_check(&built, &["/map:foxglove.Grid"]);
+    let map = map_io::load_placed(&yaml).unwrap();
+    // The MCAP keeps the percents, the trinary PGM their classes.
+    let from_mcap = PlacedMap::from_mcap(&built).unwrap();
+    assert_eq!(
+        (
+            from_mcap.grid.width,
+            from_mcap.grid.height,
+            from_mcap.origin_x_m,
+            from_mcap.origin_y_m
+        ),
+        (
+            map.grid.width,
+            map.grid.height,
+            map.origin_x_m,
+            map.origin_y_m
+        )
+    );
+    let class = |p: i8| {
+        if p < 0 {
+            -1
+        } else if p > 65 {
+            100
+        } else if p < 20 {
+            0
+        } else {
+            -1
+        }
+    };
+    let same = percents(&from_mcap.grid)
+        .iter()
+        .zip(percents(&map.grid))
+        .all(|(a, b)| class(*a) == b);
+    assert!(same, "the PGM's classes differ from the MCAP's percents");
+    let occupied = |x: f64, y: f64| {
+        let r = map.grid.resolution_m;
+        let (cx, cy) = (
+            ((x - map.origin_x_m) / r).floor() as i64,
+            ((y - map.origin_y_m) / r).floor() as i64,
+        );
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let (i, j) = (cx + dx, cy + dy);
+                i >= 0
+                    && j >= 0
+                    && (i as usize) < map.grid.width
+                    && (j as usize) < map.grid.height
+                    && percent_from_free(
+                        map.grid.free_probability[j as usize * map.grid.width + i as usize],
+                    ) == 100
+            })
+        })
+    };
+    let (mut hits, mut on_walls) = (0u32, 0u32);
+    let mut scans = MessageReader::open_with_order(&mcap, pf_msgs::ReadOrder::File)
+        .unwrap()
+        .map(|m| m.unwrap());
+    let mut index = 0;
+    while let Some(m) = scans.next() {
+        if m.topic() != "/scan" {
+            continue;
+        }
+        let scan: pf_msgs::foxglove::LaserScan = m.decode().unwrap();
+        // The pose follows its scan in file order.
+        let p: pf_msgs::foxglove::PoseInFrame = scans
+            .find(|m| m.topic() == "/reference_pose")
+            .unwrap()
+            .decode()
+            .unwrap();
+        index += 1;
+        if index % 20 != 0 {
+            continue;
+        }
+        let step = (scan.end_angle - scan.start_angle) / (scan.ranges.len() - 1) as f64;
+        let yaw = p.pose.orientation.yaw();
+        for (i, &z) in scan.ranges.iter().enumerate().step_by(5) {
+            if z < 30.0 {
+                let b = yaw + scan.start_angle + step * i as f64;
+                hits += 1;
+                on_walls += u32::from(occupied(
+                    p.pose.position.x + z * b.cos(),
+                    p.pose.position.y + z * b.sin(),
+                ));
+            }
+        }
+    }
+    let fraction = f64::from(on_walls) / f64::from(hits);
+    eprintln!(
+        "ACES: {on_walls} of {hits} scan end points on a wall cell (+-1 cell): {fraction:.3}"
+    );
+    assert!(hits > 500 && fraction > 0.9, "{on_walls} of {hits}");
+}
