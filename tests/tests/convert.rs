@@ -296,22 +296,27 @@ fn messages_follow_the_channel_contract() {
                 assert!((pose.pose.orientation.yaw() - field(first_odom, 3)).abs() < 1e-12);
             }
             topics::TF => {
-                // Log 1 starts with a scan: odom -> base_link at its robot pose, and the mount.
+                // Log 1 starts with a scan: odom -> base_link at its robot pose.
                 let tf: FrameTransforms = m.decode().unwrap();
-                assert_eq!(tf.transforms.len(), 2);
-                let (base, laser) = (&tf.transforms[0], &tf.transforms[1]);
+                assert_eq!(tf.transforms.len(), 1);
+                let base = &tf.transforms[0];
                 assert_eq!(
                     (base.parent_frame_id.as_str(), base.child_frame_id.as_str()),
                     ("odom", "base_link")
                 );
                 assert_eq!(base.translation.x, field(first_laser, 1) / 100.0);
-                assert_eq!(
-                    (
-                        laser.parent_frame_id.as_str(),
-                        laser.child_frame_id.as_str()
-                    ),
-                    ("base_link", "laser")
-                );
+            }
+            topics::TF_STATIC => {
+                // The unlocalized map -> odom (identity) and the 25 cm mount, in one message.
+                let tf: FrameTransforms = m.decode().unwrap();
+                let frames: Vec<_> = tf
+                    .transforms
+                    .iter()
+                    .map(|t| (t.parent_frame_id.as_str(), t.child_frame_id.as_str()))
+                    .collect();
+                assert_eq!(frames, [("map", "odom"), ("base_link", "laser")]);
+                let (map, laser) = (&tf.transforms[0], &tf.transforms[1]);
+                assert_eq!((map.translation.x, map.translation.y), (0.0, 0.0));
                 assert_eq!((laser.translation.x, laser.translation.y), (0.25, 0.0));
             }
             topics::RAW_LASER => {
@@ -328,7 +333,7 @@ fn messages_follow_the_channel_contract() {
             other => panic!("unexpected topic {other}"),
         }
     }
-    assert_eq!(seen.len(), 5);
+    assert_eq!(seen.len(), 6);
 }
 
 // ---------------------------------------------------------------------------------------

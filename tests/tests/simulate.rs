@@ -184,7 +184,9 @@ fn ground_truth_at_every_reading_and_the_text_converts_to_the_same_channels() {
         let same = match a.0.as_str() {
             topics::SCAN => decoded::<LaserScan>(&a.2) == decoded::<LaserScan>(&b.2),
             topics::ODOM => decoded::<PoseInFrame>(&a.2) == decoded::<PoseInFrame>(&b.2),
-            topics::TF => decoded::<FrameTransforms>(&a.2) == decoded::<FrameTransforms>(&b.2),
+            topics::TF | topics::TF_STATIC => {
+                decoded::<FrameTransforms>(&a.2) == decoded::<FrameTransforms>(&b.2)
+            }
             topics::RAW_ODOMETRY => decoded::<RawOdometry>(&a.2) == decoded::<RawOdometry>(&b.2),
             topics::RAW_LASER => decoded::<RawLaser>(&a.2) == decoded::<RawLaser>(&b.2),
             topics::MAP => decoded::<Grid>(&a.2) == decoded::<Grid>(&b.2),

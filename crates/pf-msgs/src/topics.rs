@@ -6,9 +6,15 @@ pub const MAP: &str = "/map";
 pub const ODOM: &str = "/odom";
 /// Laser scans (`foxglove.LaserScan`, frame `laser`).
 pub const SCAN: &str = "/scan";
-/// Transforms (`foxglove.FrameTransforms`): `odom -> base_link`, `base_link -> laser`,
-/// and from the localizer `map -> odom`.
+/// Transforms that move (`foxglove.FrameTransforms`): `odom -> base_link` in a converted
+/// recording; `map -> odom` and `odom -> base_link` together, in one message per update, from
+/// the localizer. A viewer that replays only the latest `/tf` message after a seek (Lichtblick
+/// without transform preloading) then still has the whole chain.
 pub const TF: &str = "/tf";
+/// Transforms that do not move (`foxglove.FrameTransforms`), each message the whole static set:
+/// `base_link -> laser` (the laser mount) and, in a converted recording, an identity
+/// `map -> odom` (the odometry frame, not localized) so that the map shows with the scans.
+pub const TF_STATIC: &str = "/tf_static";
 /// Raw robotlog `O` records, original units (`robotlog.Odometry`).
 pub const RAW_ODOMETRY: &str = "/robotlog/odometry";
 /// Raw robotlog `L` records, original units (`robotlog.Laser`).

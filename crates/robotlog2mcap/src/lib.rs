@@ -10,7 +10,8 @@
 //! | `/map` | `foxglove.Grid` | the map once, at the first timestamp, frame `map`, 0.1 m cells, row 0 = y 0; int8 `occupancy` (0-100, -1 unknown) and float32 `free_probability` (the file's value) |
 //! | `/odom` | `foxglove.PoseInFrame` | each `O` record, frame `odom`, metres |
 //! | `/scan` | `foxglove.LaserScan` | each `L` record, 180 ranges in metres, frame `laser`, -pi/2 .. +pi/2 |
-//! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for every record (a scan's own interpolated robot pose), plus `base_link -> laser` for scans, from the log's laser pose |
+//! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for every record (a scan's own interpolated robot pose) |
+//! | `/tf_static` | `foxglove.FrameTransforms` | the whole static set in each message: `map -> odom` as the identity (the odometry frame, not localized, so a viewer with fixed frame `map` shows the map) and `base_link -> laser` (the mount, from the log's laser pose); written at the first record and again only when the mount changes |
 //! | `/robotlog/odometry`, `/robotlog/laser` | `robotlog.Odometry`, `robotlog.Laser` | the record in cm with its exact original line |
 //!
 //! Metadata `robotlog.source` names the sources (name, size, SHA-256), the tool and version,

@@ -80,14 +80,59 @@ pub fn base_from_laser(l: &Laser, time_ns: u64) -> FrameTransform {
     )
 }
 
-/// `/tf` for one record: `odom -> base_link` at its robot pose, plus `base_link -> laser`
-/// for a scan.
+/// `/tf` for one record: `odom -> base_link` at its robot pose. The laser mount goes to
+/// `/tf_static` ([`StaticTransforms`]).
 pub fn transforms(record: &Record, time_ns: u64) -> FrameTransforms {
-    let mut transforms = vec![odom_from_base(record.robot_pose(), time_ns)];
-    if let Record::Laser(l) = record {
-        transforms.push(base_from_laser(l, time_ns));
+    FrameTransforms {
+        transforms: vec![odom_from_base(record.robot_pose(), time_ns)],
     }
-    FrameTransforms { transforms }
+}
+
+/// `map -> odom` as the identity: a converted recording is not localized, so its odometry
+/// frame stands in for the map frame, and a viewer with fixed frame `map` shows the map under
+/// the scans (placed by odometry alone) instead of "missing transform".
+pub fn map_from_odom_unlocalized(time_ns: u64) -> FrameTransform {
+    FrameTransform::planar(time_ns, frames::MAP, frames::ODOM, 0.0, 0.0, 0.0)
+}
+
+/// The `/tf_static` messages of a converted recording. Each message holds the whole static
+/// set (a viewer replays only the latest after a seek): the unlocalized `map -> odom` from
+/// the first record, and `base_link -> laser` from the first scan; a new message only when
+/// the mount changes.
+#[derive(Debug, Default, Clone)]
+pub struct StaticTransforms {
+    mount: Option<FrameTransform>,
+    started: bool,
+}
+
+impl StaticTransforms {
+    /// The `/tf_static` message to write before `record`, if the static set changes with it.
+    pub fn update(&mut self, record: &Record, time_ns: u64) -> Option<FrameTransforms> {
+        let mount = match record {
+            Record::Laser(l) => Some(base_from_laser(l, time_ns)),
+            Record::Odometry(_) => None,
+        };
+        let changed = match (&mount, &self.mount) {
+            (Some(new), Some(old)) => {
+                (new.translation, new.rotation) != (old.translation, old.rotation)
+            }
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        if !changed && self.started {
+            return None;
+        }
+        self.started = true;
+        if changed {
+            self.mount = mount;
+        }
+        let mut transforms = vec![map_from_odom_unlocalized(time_ns)];
+        transforms.extend(self.mount.iter().map(|m| FrameTransform {
+            timestamp: Timestamp::from_ns(time_ns),
+            ..m.clone()
+        }));
+        Some(FrameTransforms { transforms })
+    }
 }
 
 fn wrap_angle(a: f64) -> f64 {
@@ -213,6 +258,41 @@ mod tests {
         let tf = transforms(&Record::Odometry(o), 1_500_000_000);
         assert_eq!(tf.transforms.len(), 1);
         assert_eq!(tf.transforms[0].child_frame_id, "base_link");
+    }
+
+    #[test]
+    fn each_static_message_holds_the_whole_static_set() {
+        let odometry = Record::Odometry(Odometry {
+            pose: robotlog::Pose::default(),
+            ts_secs: 0.0,
+        });
+        let scan = Record::Laser(Box::new(laser()));
+        let frames_of = |tf: &FrameTransforms| -> Vec<(String, String)> {
+            tf.transforms
+                .iter()
+                .map(|t| (t.parent_frame_id.clone(), t.child_frame_id.clone()))
+                .collect()
+        };
+        let pair = |a: &str, b: &str| (a.to_owned(), b.to_owned());
+        let mut statics = StaticTransforms::default();
+        let first = statics
+            .update(&odometry, 1)
+            .expect("map -> odom at the first record");
+        assert_eq!(frames_of(&first), [pair("map", "odom")]);
+        assert_eq!(first.transforms[0].translation.x, 0.0);
+        assert!(statics.update(&odometry, 2).is_none());
+        let with_mount = statics
+            .update(&scan, 3)
+            .expect("the mount at the first scan");
+        assert_eq!(
+            frames_of(&with_mount),
+            [pair("map", "odom"), pair("base_link", "laser")]
+        );
+        assert!(statics.update(&scan, 4).is_none(), "an unchanged mount");
+        let mut moved = laser();
+        moved.laser.x_cm += 10.0;
+        let again = statics.update(&Record::Laser(Box::new(moved)), 5);
+        assert_eq!(again.map(|t| t.transforms.len()), Some(2));
     }
 
     #[test]

@@ -4,11 +4,12 @@ use pf_msgs::topics;
 use std::fmt::Write as _;
 
 /// Topics in the order the summary lists them.
-const ORDER: [&str; 6] = [
+const ORDER: [&str; 7] = [
     topics::MAP,
     topics::ODOM,
     topics::SCAN,
     topics::TF,
+    topics::TF_STATIC,
     topics::RAW_ODOMETRY,
     topics::RAW_LASER,
 ];

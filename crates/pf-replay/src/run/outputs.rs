@@ -58,19 +58,32 @@ impl UpdateOutput<'_> {
         )
     }
 
-    /// `map -> odom` (REP-105), if the odometry pose is known.
+    /// The update's whole transform chain in one message: `map -> odom` (REP-105) and
+    /// `odom -> base_link` (the odometry pose the update used), if that pose is known. One
+    /// message, so a viewer that keeps only the latest `/tf` message after a seek still
+    /// places the scan where the filter saw it.
     pub fn tf_message(&self) -> Option<FrameTransforms> {
         let odom = self.odom?;
         let t = map_from_odom(self.estimate.mean, odom);
         Some(FrameTransforms {
-            transforms: vec![FrameTransform::planar(
-                self.time_ns,
-                frames::MAP,
-                frames::ODOM,
-                t.x_cm / 100.0,
-                t.y_cm / 100.0,
-                t.theta_rad,
-            )],
+            transforms: vec![
+                FrameTransform::planar(
+                    self.time_ns,
+                    frames::MAP,
+                    frames::ODOM,
+                    t.x_cm / 100.0,
+                    t.y_cm / 100.0,
+                    t.theta_rad,
+                ),
+                FrameTransform::planar(
+                    self.time_ns,
+                    frames::ODOM,
+                    frames::BASE_LINK,
+                    odom.x_cm / 100.0,
+                    odom.y_cm / 100.0,
+                    wrap_angle(odom.theta_rad),
+                ),
+            ],
         })
     }
 
@@ -116,7 +129,8 @@ impl UpdateOutput<'_> {
         }
     }
 
-    /// Writes `/pf/pose`, `/tf` (map -> odom), `/pf/expected_scan` and `/pf/stats`.
+    /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
+    /// `/pf/stats`.
     pub fn write(&self, out: &mut McapWriter) -> pf_msgs::Result<()> {
         out.write(topics::PF_POSE, self.time_ns, &self.pose_message())?;
         if let Some(tf) = self.tf_message() {
@@ -128,6 +142,23 @@ impl UpdateOutput<'_> {
             &self.expected_scan_message(),
         )?;
         out.write(topics::PF_STATS, self.time_ns, &self.stats_message())
+    }
+}
+
+/// `/tf_static` of the output: the laser mount the filter used (`base_link -> laser`,
+/// `laser_offset_cm` straight ahead), written once at the recording's first time. The input's
+/// `/tf` and `/tf_static` are not copied: the output's own chain replaces them (a converted
+/// recording's identity `map -> odom` would contradict the localizer's).
+pub fn static_tf_message(time_ns: u64, laser_offset_cm: f64) -> FrameTransforms {
+    FrameTransforms {
+        transforms: vec![FrameTransform::planar(
+            time_ns,
+            frames::BASE_LINK,
+            frames::LASER,
+            laser_offset_cm / 100.0,
+            0.0,
+            0.0,
+        )],
     }
 }
 

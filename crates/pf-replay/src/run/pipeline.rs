@@ -93,6 +93,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         final_estimate: None,
         final_std_cm: 0.0,
         map_written: false,
+        static_tf_written: false,
     };
     let truncated = state.stream(&mut |m| warn(m), &mut || bar.inc(1))?;
     bar.finish_and_clear();
@@ -160,6 +161,8 @@ struct Loop<'a> {
     final_std_cm: f64,
     /// Whether the `--map` file was written as `/map` yet.
     map_written: bool,
+    /// Whether `/tf_static` was written yet.
+    static_tf_written: bool,
 }
 
 impl Loop<'_> {
@@ -189,6 +192,12 @@ impl Loop<'_> {
             if override_map && self.config.passthrough && !self.map_written {
                 self.write_map_file(first_ns)?;
             }
+            if !self.static_tf_written {
+                let mount_cm = self.config.params.sensor.laser_offset_cm;
+                let statics = super::outputs::static_tf_message(first_ns, mount_cm);
+                self.out.write(topics::TF_STATIC, first_ns, &statics)?;
+                self.static_tf_written = true;
+            }
             let since_first = time_ns.saturating_sub(first_ns);
             if window.end_ns.is_some_and(|end| since_first > end) {
                 if indexed {
@@ -199,7 +208,9 @@ impl Loop<'_> {
             let in_window = since_first >= window.start_ns;
             if self.config.passthrough {
                 let is_map = message.topic() == topics::MAP;
-                if (is_map && !override_map) || (!is_map && in_window) {
+                // The output's own transforms replace the input's (see `static_tf_message`).
+                let is_tf = [topics::TF, topics::TF_STATIC].contains(&message.topic());
+                if (is_map && !override_map) || (!is_map && !is_tf && in_window) {
                     self.out.write_raw(&message)?;
                 }
             }

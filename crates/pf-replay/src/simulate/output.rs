@@ -73,10 +73,14 @@ pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow:
         ..WriterOptions::default()
     };
     let mut out = McapWriter::create(path, &options)?;
+    let mut statics = messages::StaticTransforms::default();
     for (i, r) in sim.records.iter().enumerate() {
         let time_ns = r.time_us * 1000;
         if i == 0 {
             out.write(topics::MAP, time_ns, &info.map.grid().to_grid(time_ns)?)?;
+        }
+        if let Some(tf) = statics.update(&r.record, time_ns) {
+            out.write(topics::TF_STATIC, time_ns, &tf)?;
         }
         // As the converter: a canonical line (always, for simulated records) is left out.
         let line = if r.record.is_canonical_text(&r.line) {

@@ -40,6 +40,7 @@ struct Channels {
     odom: Arc<ChannelInfo>,
     scan: Arc<ChannelInfo>,
     tf: Arc<ChannelInfo>,
+    tf_static: Arc<ChannelInfo>,
     raw_odometry: Arc<ChannelInfo>,
     raw_laser: Arc<ChannelInfo>,
 }
@@ -56,7 +57,7 @@ fn channel<M: Message>(topic: &str) -> Arc<ChannelInfo> {
     })
 }
 
-const TOPICS: usize = 6;
+const TOPICS: usize = 7;
 
 #[derive(Clone, Copy)]
 enum Topic {
@@ -64,6 +65,7 @@ enum Topic {
     Odom,
     Scan,
     Tf,
+    TfStatic,
     RawOdometry,
     RawLaser,
 }
@@ -75,6 +77,7 @@ impl Channels {
             Topic::Odom => &self.odom,
             Topic::Scan => &self.scan,
             Topic::Tf => &self.tf,
+            Topic::TfStatic => &self.tf_static,
             Topic::RawOdometry => &self.raw_odometry,
             Topic::RawLaser => &self.raw_laser,
         }
@@ -86,6 +89,7 @@ impl Channels {
             odom: channel::<PoseInFrame>(topics::ODOM),
             scan: channel::<LaserScan>(topics::SCAN),
             tf: channel::<FrameTransforms>(topics::TF),
+            tf_static: channel::<FrameTransforms>(topics::TF_STATIC),
             raw_odometry: channel::<RawOdometry>(topics::RAW_ODOMETRY),
             raw_laser: channel::<RawLaser>(topics::RAW_LASER),
         }
@@ -101,6 +105,7 @@ struct Stage<'a> {
     first_ts_secs: Option<f64>,
     last_ts_secs: f64,
     batch: Batch,
+    statics: messages::StaticTransforms,
     /// JSON size of the last message per topic.
     size_hints: [usize; TOPICS],
 }
@@ -159,6 +164,9 @@ impl Stage<'_> {
         } else {
             entry.text.as_str()
         };
+        if let Some(statics) = self.statics.update(record, time_ns) {
+            self.push(Topic::TfStatic, time_ns, &statics)?;
+        }
         let tf = messages::transforms(record, time_ns);
         match record {
             Record::Odometry(o) => {
@@ -196,6 +204,7 @@ pub(super) fn produce(
         first_ts_secs: None,
         last_ts_secs: 0.0,
         batch: Vec::with_capacity(BATCH_RECORDS * 3 + 1),
+        statics: messages::StaticTransforms::default(),
         size_hints: [0; TOPICS],
     };
     let mut records_in_batch = 0;
