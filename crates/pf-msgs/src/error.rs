@@ -15,6 +15,16 @@ pub enum Error {
         #[source]
         source: mcap::McapError,
     },
+    #[error(
+        "{path}: this is not an MCAP file (it does not start with the MCAP magic bytes{found}); \
+         convert a robotlog text log with robotlog2mcap first: robotlog2mcap LOG --map MAP -o \
+         OUT.mcap"
+    )]
+    NotMcap {
+        path: PathBuf,
+        /// What the file starts with instead, e.g. `; it starts with text "O 49.02..."`.
+        found: String,
+    },
     #[error("{path}: file is damaged after {messages_read} messages (byte {offset}): {reason}")]
     Truncated {
         path: PathBuf,

@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -102,12 +102,38 @@ impl std::fmt::Debug for MessageReader {
     }
 }
 
+/// Opens `path` and checks that it starts with the MCAP magic, so that a text log or any
+/// other file gets "not an MCAP file" instead of "no messages".
 fn open(path: &Path) -> Result<BufReader<File>> {
-    let file = File::open(path).map_err(|source| Error::Io {
+    let io = |source| Error::Io {
         path: path.to_owned(),
         source,
-    })?;
-    Ok(BufReader::with_capacity(1 << 16, file))
+    };
+    let file = File::open(path).map_err(io)?;
+    let mut reader = BufReader::with_capacity(1 << 16, file);
+    let start = reader.fill_buf().map_err(io)?;
+    if !start.starts_with(mcap::MAGIC) {
+        return Err(Error::NotMcap {
+            path: path.to_owned(),
+            found: describe_start(start),
+        });
+    }
+    Ok(reader)
+}
+
+/// `; it is empty`, `; it starts with text "O 49.021999 ..."`, or nothing for binary data.
+fn describe_start(start: &[u8]) -> String {
+    if start.is_empty() {
+        return "; it is empty".to_owned();
+    }
+    let head = &start[..start.len().min(40)];
+    match std::str::from_utf8(head) {
+        Ok(text) if text.chars().all(|c| !c.is_control() || c.is_whitespace()) => {
+            let line = text.lines().next().unwrap_or_default();
+            format!("; it starts with text \"{line}...\"")
+        }
+        _ => String::new(),
+    }
 }
 
 /// The summary section, if the file has a readable one.
@@ -568,5 +594,33 @@ mod tests {
         let err = McapWriter::create(&path, &options).unwrap_err();
         assert!(matches!(err, Error::WouldOverwriteInput { .. }));
         assert_eq!(std::fs::read(&path).unwrap(), b"data");
+    }
+
+    /// Issue 16: `pf-replay run robotdata1.log` said "no /scan messages"; every reading entry
+    /// point now says what the file is not.
+    #[test]
+    fn a_text_log_is_not_an_mcap_file_for_every_reader() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("robotdata1.log");
+        std::fs::write(&log, "O 49.021999 19.049999 -2.857103 0.025466\n").unwrap();
+        let errors = [
+            MessageReader::open(&log).unwrap_err(),
+            read_metadata(&log).unwrap_err(),
+            list_topics(&log).unwrap_err(),
+        ];
+        for err in errors {
+            assert!(matches!(err, Error::NotMcap { .. }), "{err}");
+            let text = err.to_string();
+            assert!(
+                text.contains("robotdata1.log: this is not an MCAP file"),
+                "{text}"
+            );
+            assert!(text.contains("starts with text \"O 49.021999"), "{text}");
+            assert!(text.contains("robotlog2mcap"), "{text}");
+        }
+        let empty = dir.path().join("empty.mcap");
+        std::fs::write(&empty, b"").unwrap();
+        let err = MessageReader::open(&empty).unwrap_err().to_string();
+        assert!(err.contains("it is empty"), "{err}");
     }
 }
