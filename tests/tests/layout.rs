@@ -1,5 +1,6 @@
-//! The shipped viewer layouts (`data/layout.json` for a replay's output,
-//! `data/layout.converted.json` for a converted recording) against the keys Lichtblick and
+//! The shipped viewer layouts (`data/layout.json` for a replay of a Wean log,
+//! `data/layout.demo.json` for the demo's, `data/layout.converted.json` for a converted Wean
+//! recording) against the keys Lichtblick and
 //! Foxglove really read (found with `../shared/tools/viewer-check`), and against the channels
 //! and transforms our outputs have: the shipped demo run is converted and replayed here, so
 //! the test needs no outside data.
@@ -101,6 +102,16 @@ fn demo_outputs(dir: &Path) -> (PathBuf, PathBuf) {
     (converted, replayed)
 }
 
+/// The known (not -1) part of a layout's map, metres: (x range, y range). Measured from the
+/// files: `wean.dat` x 30.6-71.0, y 0-75.8; `data/demo/demo_map.dat` x 1.0-38.9, y 1.0-23.9.
+fn known_part(layout: &str) -> ((f64, f64), (f64, f64)) {
+    if layout.contains("demo") {
+        ((1.0, 38.9), (1.0, 23.9))
+    } else {
+        ((30.6, 71.0), (0.0, 75.8))
+    }
+}
+
 /// Checks one layout's keys against what the viewer reads and what `rec` holds.
 fn check_layout(name: &str, rec: &Recording) {
     let layout = layout(name);
@@ -115,7 +126,7 @@ fn check_layout(name: &str, rec: &Recording) {
         }
         if id.starts_with("3D!") {
             scene_panels += 1;
-            check_scene(name, id, config, rec);
+            check_scene(name, id, config, rec, known_part(name));
         }
         if let Some(paths) = config["paths"].as_array() {
             for path in paths {
@@ -131,11 +142,16 @@ fn check_layout(name: &str, rec: &Recording) {
     assert!(scene_panels > 0, "{name}: no 3D panel");
 }
 
-fn check_scene(name: &str, id: &str, config: &Value, rec: &Recording) {
+fn check_scene(
+    name: &str,
+    id: &str,
+    config: &Value,
+    rec: &Recording,
+    ((x_min, x_max), (y_min, y_max)): ((f64, f64), (f64, f64)),
+) {
     let camera = &config["cameraState"];
-    // The 3D panel ignores `target`; the view is centred on `targetOffset`. The map's known
-    // part (Wean Hall, and the demo map) lies in x 30-71 m, y 0-76 m, so the centre must not
-    // be the empty corner at the origin.
+    // The 3D panel ignores `target`; the view is centred on `targetOffset`, which must be on
+    // the map's known part (not the empty corner at the origin).
     let offset: Vec<f64> = camera["targetOffset"]
         .as_array()
         .expect("cameraState.targetOffset")
@@ -144,7 +160,7 @@ fn check_scene(name: &str, id: &str, config: &Value, rec: &Recording) {
         .collect();
     assert_eq!(offset.len(), 3, "{name} {id}: targetOffset");
     assert!(
-        (25.0..=75.0).contains(&offset[0]) && (10.0..=70.0).contains(&offset[1]),
+        (x_min..=x_max).contains(&offset[0]) && (y_min..=y_max).contains(&offset[1]),
         "{name} {id}: targetOffset {offset:?} is not on the map's known part"
     );
     assert_eq!(
@@ -200,8 +216,23 @@ fn check_scene(name: &str, id: &str, config: &Value, rec: &Recording) {
 fn the_layouts_use_the_keys_the_viewer_reads_and_the_channels_we_write() {
     let dir = tempfile::tempdir().unwrap();
     let (converted, replayed) = demo_outputs(dir.path());
-    check_layout("layout.json", &read(&replayed));
-    check_layout("layout.converted.json", &read(&converted));
+    let (converted, replayed) = (read(&converted), read(&replayed));
+    check_layout("layout.json", &replayed);
+    check_layout("layout.demo.json", &replayed);
+    check_layout("layout.converted.json", &converted);
+}
+
+/// The demo's layout is the shipped one with the camera on the demo map.
+#[test]
+fn the_demo_layout_differs_from_the_shipped_one_only_in_the_camera() {
+    let (mut shipped, mut demo) = (layout("layout.json"), layout("layout.demo.json"));
+    for l in [&mut shipped, &mut demo] {
+        let camera = &mut l["configById"]["3D!pfscene"]["cameraState"];
+        assert!(camera.is_object(), "no 3D!pfscene camera");
+        camera["targetOffset"] = Value::Null;
+        camera["distance"] = Value::Null;
+    }
+    assert_eq!(shipped, demo);
 }
 
 /// After a seek the viewer (without preloading) keeps only the latest `/tf` message, so every
