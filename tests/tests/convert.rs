@@ -80,6 +80,10 @@ fn count_lines(text: &[u8], letter: u8) -> u64 {
 // The real data
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn all_five_wean_logs_and_the_map_round_trip_byte_for_byte() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -132,6 +136,10 @@ fn all_five_wean_logs_and_the_map_round_trip_byte_for_byte() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn map_values_survive_the_grid_exactly() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -191,6 +199,10 @@ fn map_values_survive_the_grid_exactly() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_gzip_log_converts_to_the_same_text() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -224,6 +236,10 @@ fn the_gzip_log_converts_to_the_same_text() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn metadata_names_the_sources_and_the_tool() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -256,6 +272,10 @@ fn metadata_names_the_sources_and_the_tool() {
 
 /// The channel contract of issue 2, message by message, on the first records of log 1.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn messages_follow_the_channel_contract() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;

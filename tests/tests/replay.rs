@@ -31,6 +31,10 @@ fn wean_preset() -> String {
 const ROBOTDATA1_FINAL_M: (f64, f64) = (41.38, 40.16);
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_wean_preset_puts_robotdata1_at_the_reference_place_in_free_space() {
     let out = pf_tests::output_dir("replay-wean-default");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
@@ -121,6 +125,10 @@ fn assert_ends_near(track: &Track, reference_m: (f64, f64), log: &str) {
 /// robot drives past (the map says through the edge of) a small mapped object the laser does
 /// not see, and the free-space prior held the cloud back behind it.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_wean_preset_localizes_robotdata2_with_seeds_that_agree() {
     assert_seeds_agree("robotdata2.log", ROBOTDATA2_FINAL_M);
 }
@@ -129,6 +137,10 @@ fn the_wean_preset_localizes_robotdata2_with_seeds_that_agree() {
 /// the true place at initialisation (before the initialisation scored candidates with the
 /// map prior, it tracked a copy of the trajectory 18 m south).
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
     assert_seeds_agree("robotdata3.log", ROBOTDATA3_FINAL_M);
 }
@@ -136,6 +148,10 @@ fn the_wean_preset_localizes_robotdata3_with_seeds_that_agree() {
 /// Loops in the north half of the corridor; the seeds were up to 0.21 m apart before
 /// `map.erode_cm`.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_wean_preset_localizes_robotdata5_with_seeds_that_agree() {
     assert_seeds_agree("robotdata5.log", ROBOTDATA5_FINAL_M);
 }
@@ -143,6 +159,10 @@ fn the_wean_preset_localizes_robotdata5_with_seeds_that_agree() {
 /// The `/odom` + `/scan` path (metres, as from a recorder other than the converter) gives the
 /// trajectory the raw robotlog records give.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn odom_and_scan_topics_localize_like_the_raw_records() {
     let out = pf_tests::output_dir("replay-wean-odom");
     let Some(input) = robotlog_free_copy(&out.path) else {
@@ -165,6 +185,10 @@ fn odom_and_scan_topics_localize_like_the_raw_records() {
 
 /// `--map wean.dat` reads the same map as the recording's `/map`: identical estimates.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn a_map_file_gives_the_estimates_of_the_recorded_map() {
     let out = pf_tests::output_dir("replay-wean-map");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
@@ -199,6 +223,10 @@ fn a_map_file_gives_the_estimates_of_the_recorded_map() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn snapshot_and_window_options_shape_the_output() {
     let out = pf_tests::output_dir("replay-wean-options");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
@@ -242,6 +270,10 @@ fn snapshot_and_window_options_shape_the_output() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_input_is_never_overwritten() {
     let out = pf_tests::output_dir("replay-wean-inplace");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {

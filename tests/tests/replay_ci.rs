@@ -227,6 +227,10 @@ fn a_cut_recording_is_replayed_up_to_the_damage() {
 /// The system test: on robotdata1 the estimate converges, stays in free space, and two seeds
 /// give the same trajectory over the second half of the log (mean distance under 25 cm).
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn localizes_robotdata1_with_seeds_that_agree() {
     let out = pf_tests::output_dir("replay-wean");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {

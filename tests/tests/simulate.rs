@@ -370,6 +370,10 @@ fn real_stats() -> Option<Vec<stats::LogStats>> {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn simulated_logs_look_like_the_wean_logs() {
     let Some(real) = real_stats() else { return };
     let Some(wean) = pf_tests::wean_dir() else {
@@ -476,6 +480,10 @@ fn localizes_on_nominal_runs_of_the_demo_map() {
 
 /// The bound on nominal runs of the Wean map.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn localizes_on_nominal_runs_of_the_wean_map() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -550,6 +558,10 @@ fn tracks_nominal_runs_of_the_demo_map_from_the_true_start() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn tracks_nominal_runs_of_the_wean_map_from_the_true_start() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
