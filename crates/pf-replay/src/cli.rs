@@ -29,6 +29,8 @@ pub enum Command {
     Simulate(crate::simulate::SimulateArgs),
     /// Measure the filter's throughput on real data.
     Bench(crate::bench::BenchArgs),
+    /// List (`--list`) or clear (`--clear`) the range-table cache.
+    Cache(crate::cache_cmd::CacheArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -51,6 +53,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Export(args) => crate::export::execute(args),
         Command::Simulate(args) => crate::simulate::execute(args),
         Command::Bench(args) => crate::bench::execute(args),
+        Command::Cache(args) => crate::cache_cmd::execute(args),
     }
 }
 

@@ -7,6 +7,7 @@
 //! ```
 
 pub mod bench;
+pub mod cache_cmd;
 pub mod cli;
 pub mod demo;
 pub mod diff;

@@ -9,6 +9,12 @@
 //! replaced. Files are written to a temporary file in the same directory and renamed, so a
 //! concurrent or interrupted run never sees half a table. A cache that cannot be written
 //! (read-only directory) is a warning, not an error: the run goes on with the built table.
+//!
+//! Size bound: a table of the Wean map is 62-65 MB, and each new map or table setting adds
+//! one. After storing a table the cache keeps at most `$PF_CACHE_MAX_MB` megabytes (default
+//! [`DEFAULT_MAX_MB`]), removing the least recently used tables first (a cache hit refreshes
+//! a table's modification time) but never the one just written. `pf-replay cache --list`
+//! shows the tables, `--clear` removes them.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -19,6 +25,20 @@ use pf_core::{OccupancyGrid, RangeTable, RangeTableConfig};
 
 /// Environment variable naming the cache directory (below `--cache-dir`, above the default).
 pub const CACHE_DIR_ENV: &str = "PF_CACHE_DIR";
+
+/// Environment variable bounding the cache's size, in megabytes (10^6 bytes).
+pub const MAX_MB_ENV: &str = "PF_CACHE_MAX_MB";
+/// Default size bound of the cache: four tables of the Wean map.
+pub const DEFAULT_MAX_MB: u64 = 260;
+
+/// The size bound in bytes: `$PF_CACHE_MAX_MB` if it is a whole number, else the default.
+pub fn max_bytes() -> u64 {
+    std::env::var(MAX_MB_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .unwrap_or(DEFAULT_MAX_MB)
+        .saturating_mul(1_000_000)
+}
 
 /// The cache directory for an optional `--cache-dir`, or `None` where the platform has none.
 pub fn resolve_dir(cli: Option<&Path>) -> Option<PathBuf> {
@@ -97,6 +117,11 @@ pub fn load_or_build(
     match std::fs::read(&path) {
         Ok(bytes) => match RangeTable::from_bytes(&bytes, key) {
             Ok(table) => {
+                // Least recently used goes first when the cache is over its bound.
+                let _ = std::fs::File::options()
+                    .write(true)
+                    .open(&path)
+                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
                 return Ok(LoadedTable {
                     table,
                     outcome: CacheOutcome::Hit,
@@ -124,7 +149,21 @@ pub fn load_or_build(
     }
     let table = RangeTable::build(grid, config);
     let stored = match store(dir, &path, &table.to_bytes()) {
-        Ok(()) => true,
+        Ok(()) => {
+            match evict(dir, max_bytes(), &path) {
+                Ok(removed) if !removed.is_empty() => warn(format!(
+                    "range-table cache {} over {} MB ({MAX_MB_ENV}): removed the {} least \
+                     recently used tables ({:.0} MB)",
+                    dir.display(),
+                    max_bytes() / 1_000_000,
+                    removed.len(),
+                    removed.iter().map(|t| t.bytes).sum::<u64>() as f64 / 1e6
+                )),
+                Ok(_) => {}
+                Err(e) => warn(format!("range-table cache not trimmed: {e:#}")),
+            }
+            true
+        }
         Err(e) => {
             warn(format!("range table not cached: {e:#}"));
             false
@@ -140,6 +179,65 @@ pub fn load_or_build(
         path: Some(path),
         elapsed: start.elapsed(),
     })
+}
+
+/// One table file of the cache.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CachedTable {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// Last written or used.
+    pub modified: std::time::SystemTime,
+}
+
+/// The tables in `dir` (files `range-table-*.bin`), most recently used first; an empty list
+/// when the directory does not exist.
+pub fn list(dir: &Path) -> anyhow::Result<Vec<CachedTable>> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("listing {}", dir.display())),
+    };
+    let mut tables = Vec::new();
+    for entry in entries {
+        let entry = entry.with_context(|| format!("listing {}", dir.display()))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with("range-table-") && name.ends_with(".bin")) {
+            continue;
+        }
+        let meta = entry
+            .metadata()
+            .with_context(|| format!("reading {}", entry.path().display()))?;
+        tables.push(CachedTable {
+            path: entry.path(),
+            bytes: meta.len(),
+            modified: meta.modified().unwrap_or(std::time::UNIX_EPOCH),
+        });
+    }
+    tables.sort_by(|a, b| b.modified.cmp(&a.modified).then(a.path.cmp(&b.path)));
+    Ok(tables)
+}
+
+/// Removes the least recently used tables of `dir` until the rest fit in `max_bytes`, never
+/// `keep`; returns what it removed.
+pub fn evict(dir: &Path, max_bytes: u64, keep: &Path) -> anyhow::Result<Vec<CachedTable>> {
+    let tables = list(dir)?;
+    let mut total: u64 = tables.iter().map(|t| t.bytes).sum();
+    let mut removed = Vec::new();
+    for table in tables.into_iter().rev() {
+        if total <= max_bytes {
+            break;
+        }
+        if table.path == keep {
+            continue;
+        }
+        std::fs::remove_file(&table.path)
+            .with_context(|| format!("removing {}", table.path.display()))?;
+        total -= table.bytes;
+        removed.push(table);
+    }
+    Ok(removed)
 }
 
 /// Writes `bytes` to `path` through a temporary file in `dir`, renamed into place.
@@ -248,6 +346,39 @@ mod tests {
         .unwrap();
         assert_eq!(loaded.outcome, CacheOutcome::Built { stored: false });
         assert_eq!(warnings.len(), 1);
+    }
+
+    #[test]
+    fn the_cache_keeps_the_most_recently_used_tables_within_its_bound() {
+        let dir = tempfile::tempdir().unwrap();
+        let epoch = std::time::UNIX_EPOCH;
+        let mut paths = Vec::new();
+        for (i, name) in ["a", "b", "c"].iter().enumerate() {
+            let path = dir.path().join(format!("range-table-{name}.bin"));
+            std::fs::write(&path, vec![0u8; 100]).unwrap();
+            let when = epoch + Duration::from_secs(1000 + i as u64);
+            std::fs::File::options()
+                .write(true)
+                .open(&path)
+                .unwrap()
+                .set_modified(when)
+                .unwrap();
+            paths.push(path);
+        }
+        std::fs::write(dir.path().join("other.txt"), b"not a table").unwrap();
+        let listed = list(dir.path()).unwrap();
+        let names: Vec<_> = listed.iter().map(|t| t.path.clone()).collect();
+        assert_eq!(
+            names,
+            [paths[2].clone(), paths[1].clone(), paths[0].clone()]
+        );
+        // 300 bytes, bound 150: the oldest two go, unless one of them is the table to keep.
+        let removed = evict(dir.path(), 150, &paths[0]).unwrap();
+        let removed: Vec<_> = removed.into_iter().map(|t| t.path).collect();
+        assert_eq!(removed, [paths[1].clone(), paths[2].clone()]);
+        assert_eq!(list(dir.path()).unwrap().len(), 1);
+        assert!(paths[0].is_file());
+        assert!(list(&dir.path().join("missing")).unwrap().is_empty());
     }
 
     #[test]
