@@ -174,6 +174,15 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     let start_ns = truth.first().map_or(0, |p| p.time_ns);
     let acc = accuracy::evaluate(&truth, &estimates, start_ns, u64::MAX);
     println!("5. accuracy: {}", acc.describe());
+    if let Some(t) = acc.converged_after_s {
+        println!(
+            "   Why two RMSE figures: the APE rmse of step 4 covers every estimate, including \
+             the first {t:.1} s while the filter was still converging (its max is that start); \
+             this one covers only the estimates after convergence (error below {} m from then \
+             to the end).",
+            accuracy::CONVERGED_M
+        );
+    }
     println!(
         "   outputs in {}: demo.mcap (recording), demo.pf.mcap (filter output: /pf/pose, \
          /pf/particles, ...; open it in Foxglove or Lichtblick), demo.gt.mcap, demo.diff.png",

@@ -240,14 +240,22 @@ pub fn execute_to(args: DiffArgs, report_out: &mut dyn Write) -> anyhow::Result<
         .zip(&runs)
         .map(|(n, (_, c))| (n.as_str(), c.errors.as_slice()))
         .collect();
+    let wrote = |path: &std::path::Path, what: &str| {
+        if !args.quiet {
+            eprintln!("wrote {}: {what}", path.display());
+        }
+    };
     if let Some(path) = &args.csv {
         Output::write_with(path, &inputs, |w| Ok(csv::write(w, &errors)?))?;
+        wrote(path, "the error of every matched pose (CSV)");
     }
     if let Some(path) = &args.out {
         mcap_out::write(path, &inputs, &report, &errors)?;
+        wrote(path, "the errors as /diff/error messages (MCAP)");
     }
     if let Some(path) = &args.plot {
         write_plot(path, &inputs, &reference, &names, &runs)?;
+        wrote(path, "the tracks and the error over time (PNG)");
     }
 
     let text = if args.json {

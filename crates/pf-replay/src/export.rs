@@ -89,6 +89,18 @@ pub fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Output::write_with(&args.output, &inputs, |w| Ok(write(w, &t, args.format)?))?;
+    if !args.quiet {
+        let format = match args.format {
+            Format::Tum => "TUM lines `t x y z qx qy qz qw`, as evo reads them",
+            Format::Csv => "CSV with a header line",
+        };
+        eprintln!(
+            "wrote {}: {} poses of {}, {format}",
+            args.output.display(),
+            t.len(),
+            args.topic
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

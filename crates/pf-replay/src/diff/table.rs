@@ -113,6 +113,7 @@ pub fn render(report: &Report) -> String {
         })
         .collect();
     out += &grid(&header, &rows);
+    out += &legend(s.max_dt_s);
     if s.align {
         out.push('\n');
         let rows: Vec<Vec<String>> = report
@@ -175,6 +176,22 @@ pub fn render(report: &Report) -> String {
         }
     }
     out
+}
+
+/// What the association columns and the statistics below them mean, in words.
+fn legend(max_dt_s: f64) -> String {
+    format!(
+        "  poses: estimates on the run's topic; matched: run poses paired with a reference pose \
+         within {max_dt_s} s, the pairs every figure below uses;\n  \
+         ref unmatched: reference poses with no run pose that close (e.g. ground truth at every \
+         odometry line, estimates only at scans);\n  \
+         run unmatched: run poses with no reference pose that close; repeated: pairs that reuse \
+         a pose already paired; max |dt|: the largest time gap within a pair.\n\
+         Every figure below covers all matched pairs, from the run's first estimate to its last \
+         (the filter's convergence included);\n\
+         rmse: root mean square, sse: sum of squares, p95: 95th percentile. APE: absolute error \
+         of each pose; RPE: error of the motion between poses that far apart.\n"
+    )
 }
 
 fn provenance_line(run: &RunReport) -> String {

@@ -42,6 +42,13 @@ pub fn main_with_args(args: impl IntoIterator<Item = impl Into<OsString> + Clone
 
 /// Converts and prints what the command prints.
 pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
+    if args.map.is_none() {
+        // Printed even with --quiet: the output cannot be replayed without a map.
+        eprintln!(
+            "warning: no --map: the output has no /map, so a viewer shows the scans without \
+             walls and `pf-replay run` needs `--map wean.dat`"
+        );
+    }
     let options = ConvertOptions {
         log: args.log.clone(),
         map: args.map.clone(),
