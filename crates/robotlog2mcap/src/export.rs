@@ -81,7 +81,7 @@ pub fn export(options: &ExportOptions) -> Result<ExportReport> {
         };
         while let Some(message) = reader.next() {
             records.take(&message?, &mut writer, options)?;
-            if records.lines % 512 == 0 {
+            if records.lines.is_multiple_of(512) {
                 bar.set_position(reader.bytes_read());
             }
         }

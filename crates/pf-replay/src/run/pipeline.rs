@@ -293,7 +293,7 @@ impl Loop<'_> {
         };
         output.write(&mut self.out)?;
         let every = self.config.snapshot_every;
-        if every > 0 && self.updates % every == 0 {
+        if every > 0 && self.updates.is_multiple_of(every) {
             let view = self.filter.particles();
             let particles = snapshot::Particles {
                 x_cm: view.x_cm,
