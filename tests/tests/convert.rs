@@ -80,6 +80,10 @@ fn count_lines(text: &[u8], letter: u8) -> u64 {
 // The real data
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn all_five_wean_logs_and_the_map_round_trip_byte_for_byte() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -132,6 +136,10 @@ fn all_five_wean_logs_and_the_map_round_trip_byte_for_byte() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn map_values_survive_the_grid_exactly() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -191,6 +199,10 @@ fn map_values_survive_the_grid_exactly() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_gzip_log_converts_to_the_same_text() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -224,6 +236,10 @@ fn the_gzip_log_converts_to_the_same_text() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn metadata_names_the_sources_and_the_tool() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -256,6 +272,10 @@ fn metadata_names_the_sources_and_the_tool() {
 
 /// The channel contract of issue 2, message by message, on the first records of log 1.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn messages_follow_the_channel_contract() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -296,22 +316,27 @@ fn messages_follow_the_channel_contract() {
                 assert!((pose.pose.orientation.yaw() - field(first_odom, 3)).abs() < 1e-12);
             }
             topics::TF => {
-                // Log 1 starts with a scan: odom -> base_link at its robot pose, and the mount.
+                // Log 1 starts with a scan: odom -> base_link at its robot pose.
                 let tf: FrameTransforms = m.decode().unwrap();
-                assert_eq!(tf.transforms.len(), 2);
-                let (base, laser) = (&tf.transforms[0], &tf.transforms[1]);
+                assert_eq!(tf.transforms.len(), 1);
+                let base = &tf.transforms[0];
                 assert_eq!(
                     (base.parent_frame_id.as_str(), base.child_frame_id.as_str()),
                     ("odom", "base_link")
                 );
                 assert_eq!(base.translation.x, field(first_laser, 1) / 100.0);
-                assert_eq!(
-                    (
-                        laser.parent_frame_id.as_str(),
-                        laser.child_frame_id.as_str()
-                    ),
-                    ("base_link", "laser")
-                );
+            }
+            topics::TF_STATIC => {
+                // The unlocalized map -> odom (identity) and the 25 cm mount, in one message.
+                let tf: FrameTransforms = m.decode().unwrap();
+                let frames: Vec<_> = tf
+                    .transforms
+                    .iter()
+                    .map(|t| (t.parent_frame_id.as_str(), t.child_frame_id.as_str()))
+                    .collect();
+                assert_eq!(frames, [("map", "odom"), ("base_link", "laser")]);
+                let (map, laser) = (&tf.transforms[0], &tf.transforms[1]);
+                assert_eq!((map.translation.x, map.translation.y), (0.0, 0.0));
                 assert_eq!((laser.translation.x, laser.translation.y), (0.25, 0.0));
             }
             topics::RAW_LASER => {
@@ -328,7 +353,7 @@ fn messages_follow_the_channel_contract() {
             other => panic!("unexpected topic {other}"),
         }
     }
-    assert_eq!(seen.len(), 5);
+    assert_eq!(seen.len(), 6);
 }
 
 // ---------------------------------------------------------------------------------------

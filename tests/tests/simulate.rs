@@ -184,7 +184,9 @@ fn ground_truth_at_every_reading_and_the_text_converts_to_the_same_channels() {
         let same = match a.0.as_str() {
             topics::SCAN => decoded::<LaserScan>(&a.2) == decoded::<LaserScan>(&b.2),
             topics::ODOM => decoded::<PoseInFrame>(&a.2) == decoded::<PoseInFrame>(&b.2),
-            topics::TF => decoded::<FrameTransforms>(&a.2) == decoded::<FrameTransforms>(&b.2),
+            topics::TF | topics::TF_STATIC => {
+                decoded::<FrameTransforms>(&a.2) == decoded::<FrameTransforms>(&b.2)
+            }
             topics::RAW_ODOMETRY => decoded::<RawOdometry>(&a.2) == decoded::<RawOdometry>(&b.2),
             topics::RAW_LASER => decoded::<RawLaser>(&a.2) == decoded::<RawLaser>(&b.2),
             topics::MAP => decoded::<Grid>(&a.2) == decoded::<Grid>(&b.2),
@@ -368,6 +370,10 @@ fn real_stats() -> Option<Vec<stats::LogStats>> {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn simulated_logs_look_like_the_wean_logs() {
     let Some(real) = real_stats() else { return };
     let Some(wean) = pf_tests::wean_dir() else {
@@ -474,6 +480,10 @@ fn localizes_on_nominal_runs_of_the_demo_map() {
 
 /// The bound on nominal runs of the Wean map.
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn localizes_on_nominal_runs_of_the_wean_map() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;
@@ -543,6 +553,10 @@ fn tracks_nominal_runs_of_the_demo_map_from_the_true_start() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn tracks_nominal_runs_of_the_wean_map_from_the_true_start() {
     let Some(wean) = pf_tests::wean_dir() else {
         return;

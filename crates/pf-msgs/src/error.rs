@@ -21,6 +21,18 @@ pub enum Error {
         #[source]
         source: mcap::McapError,
     },
+    /// The file does not start with the MCAP magic bytes.
+    #[error(
+        "{path}: this is not an MCAP file (it does not start with the MCAP magic bytes{found}); \
+         convert a robotlog or CARMEN text log with robotlog2mcap first: robotlog2mcap LOG --map MAP -o \
+         OUT.mcap"
+    )]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// What the file starts with instead, e.g. `; it starts with text "O 49.02..."`.
+        found: String,
+    },
     /// The file ends or breaks part-way; what came before it was read.
     #[error("{path}: file is damaged after {messages_read} messages (byte {offset}): {reason}")]
     Truncated {

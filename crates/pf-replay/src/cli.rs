@@ -31,6 +31,8 @@ pub enum Command {
     Bench(crate::bench::BenchArgs),
     /// Map files: export any map as ROS map_server YAML + PGM.
     Map(crate::map_cmd::MapArgs),
+    /// List (`--list`) or clear (`--clear`) the range-table cache.
+    Cache(crate::cache_cmd::CacheArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -70,6 +72,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Simulate(args) => crate::simulate::execute(args),
         Command::Bench(args) => crate::bench::execute(args),
         Command::Map(args) => crate::map_cmd::execute(args),
+        Command::Cache(args) => crate::cache_cmd::execute(args),
     }
 }
 
