@@ -202,12 +202,24 @@ pub fn render(map: &MapGrid, tracks: &[Track], png: &Path) {
     let tracks: Vec<MapTrack> = tracks
         .iter()
         .enumerate()
-        .map(|(k, track)| MapTrack {
-            name: format!("run {}", k + 1),
-            colour: PALETTE[k % PALETTE.len()],
-            width_px: 1,
-            pieces: vec![track.xy_m.clone()],
-            mark_end: true,
+        .map(|(k, track)| {
+            // Break the line where the estimate jumps (global localisation settling).
+            let points: Vec<(f64, f64, f64)> = track
+                .time_ns
+                .iter()
+                .zip(&track.xy_m)
+                .map(|(&t, &(x, y))| (t as f64 * 1e-9, x, y))
+                .collect();
+            MapTrack {
+                name: format!("run {}", k + 1),
+                colour: PALETTE[k % PALETTE.len()],
+                width_px: 1,
+                pieces: pf_replay::render::segments(&points)
+                    .into_iter()
+                    .map(|r| track.xy_m[r].to_vec())
+                    .collect(),
+                mark_end: true,
+            }
         })
         .collect();
     let view = View {
