@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, bail};
+use crate::error::invalid as bail;
 use pf_msgs::topics;
 
 pub use crate::trajectory::StampedPose;
@@ -14,21 +14,23 @@ pub const CONVERGED_M: f64 = 0.5;
 
 /// Reads every `foxglove.PoseInFrame` of `topic`, in log-time order (with
 /// [`crate::trajectory::load`]).
-pub fn read_poses(path: &Path, topic: &str) -> anyhow::Result<Vec<StampedPose>> {
+pub fn read_poses(path: &Path, topic: &str) -> crate::Result<Vec<StampedPose>> {
     Ok(crate::trajectory::load(path, topic, false)?
         .trajectory
         .poses)
 }
 
 /// The `/ground_truth` poses of a simulated recording.
-pub fn read_ground_truth(path: &Path) -> anyhow::Result<Vec<StampedPose>> {
+pub fn read_ground_truth(path: &Path) -> crate::Result<Vec<StampedPose>> {
     read_poses(path, topics::GROUND_TRUTH)
 }
 
 /// Reads a ground-truth CSV written by `pf-replay simulate --ground-truth` (cm, rad, s).
-pub fn read_ground_truth_csv(path: &Path) -> anyhow::Result<Vec<StampedPose>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+pub fn read_ground_truth_csv(path: &Path) -> crate::Result<Vec<StampedPose>> {
+    let text = std::fs::read_to_string(path).map_err(|source| crate::Error::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if i == 0 && line.starts_with("ts_s") {

@@ -8,7 +8,7 @@
 //! a straight-line trajectory is degenerate for evo's 3-D test (rank 1 < 2) but is a
 //! well-posed 2-D problem (rank 1 = m - 1), which we solve.
 
-use anyhow::bail;
+use crate::error::invalid as bail;
 use nalgebra::{Matrix2, Vector2};
 
 /// `p -> R(rotation_rad) p + t`, applied to run poses (their yaw gains `rotation_rad`).
@@ -39,7 +39,7 @@ impl Rigid2 {
 
 /// The rigid transform that best maps `run` points onto `ref_` points (same length, paired
 /// by index). Fails when there are no points or they all coincide.
-pub fn umeyama_rigid(run: &[(f64, f64)], ref_: &[(f64, f64)]) -> anyhow::Result<Rigid2> {
+pub fn umeyama_rigid(run: &[(f64, f64)], ref_: &[(f64, f64)]) -> crate::Result<Rigid2> {
     if run.len() != ref_.len() {
         bail!(
             "alignment needs paired points, got {} and {}",

@@ -1,7 +1,7 @@
 //! One reference/run comparison, in evo's order: associate by time, align (optional),
 //! absolute errors, relative errors.
 
-use anyhow::bail;
+use crate::error::invalid as bail;
 
 use super::align::{Rigid2, umeyama_rigid};
 use super::ape::{PoseError, ape};
@@ -67,7 +67,7 @@ pub fn compare(
     reference: &Trajectory,
     run: &Trajectory,
     settings: &Settings,
-) -> anyhow::Result<Comparison> {
+) -> crate::Result<Comparison> {
     let stamps = |t: &Trajectory| t.poses.iter().map(|p| p.time_s()).collect::<Vec<_>>();
     let association = associate(&stamps(reference), &stamps(run), settings.max_dt_s);
     if association.pairs.is_empty() {
@@ -90,8 +90,9 @@ pub fn compare(
             .map(|&(r, e)| (pick(run, e), pick(reference, r)))
             .unzip();
         Some(
-            umeyama_rigid(&run_xy, &ref_xy)
-                .map_err(|e| anyhow::anyhow!("{}: {e:#}", run.path.display()))?,
+            umeyama_rigid(&run_xy, &ref_xy).map_err(|e| crate::Error::Invalid {
+                what: format!("{}: {e}", run.path.display()),
+            })?,
         )
     } else {
         None

@@ -28,7 +28,7 @@
 //! let c = compare(&reference, &run, &settings)?;
 //! assert_eq!(c.translation.count, 50);
 //! assert!((c.translation.rmse - 0.1).abs() < 1e-12);
-//! # Ok::<(), anyhow::Error>(())
+//! # Ok::<(), pf_eval::Error>(())
 //! ```
 
 #![warn(missing_docs)]
@@ -38,7 +38,10 @@ pub mod align;
 pub mod ape;
 pub mod associate;
 pub mod compare;
+mod error;
 pub mod planar;
 pub mod rpe;
 pub mod stats;
 pub mod trajectory;
+
+pub use error::{Error, Result};

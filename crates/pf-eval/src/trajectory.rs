@@ -12,7 +12,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use crate::error::invalid as bail;
 use pf_msgs::foxglove::{Grid, Pose, PoseInFrame};
 use pf_msgs::{MapGrid, Message, MessageReader, topics};
 
@@ -138,7 +138,7 @@ pub struct Recording {
 /// first `/map` grid when `with_map` is set. No message on `topic` is an error that lists
 /// the topics the file does have. This is the one pose-channel reader: `diff`, `export` and
 /// the demo's accuracy all read through it.
-pub fn load(path: &Path, topic: &str, with_map: bool) -> anyhow::Result<Recording> {
+pub fn load(path: &Path, topic: &str, with_map: bool) -> crate::Result<Recording> {
     load_with_progress(path, topic, with_map, &mut |_| {})
 }
 
@@ -149,7 +149,7 @@ pub fn load_with_progress(
     topic: &str,
     with_map: bool,
     bytes_read: &mut dyn FnMut(u64),
-) -> anyhow::Result<Recording> {
+) -> crate::Result<Recording> {
     let mut reader = MessageReader::open(path)?;
     let mut poses = Vec::new();
     let mut frame_ids: Vec<String> = Vec::new();
@@ -166,9 +166,10 @@ pub fn load_with_progress(
                     PoseInFrame::SCHEMA_NAME
                 );
             }
-            let pose: PoseInFrame = message
-                .decode()
-                .with_context(|| format!("reading {}", path.display()))?;
+            let pose: PoseInFrame = message.decode().map_err(|source| crate::Error::Decode {
+                context: format!("reading {}", path.display()),
+                source,
+            })?;
             if !frame_ids.contains(&pose.frame_id) {
                 frame_ids.push(pose.frame_id.clone());
             }
@@ -178,11 +179,14 @@ pub fn load_with_progress(
                 pose: pose.pose,
             });
         } else if with_map && map.is_none() && message.topic() == topics::MAP {
-            let grid: Grid = message
-                .decode()
-                .with_context(|| format!("reading {}", path.display()))?;
-            let grid = MapGrid::from_grid(&grid)
-                .with_context(|| format!("reading the map of {}", path.display()))?;
+            let grid: Grid = message.decode().map_err(|source| crate::Error::Decode {
+                context: format!("reading {}", path.display()),
+                source,
+            })?;
+            let grid = MapGrid::from_grid(&grid).map_err(|source| crate::Error::Decode {
+                context: format!("reading the map of {}", path.display()),
+                source,
+            })?;
             map = Some(grid);
         }
     }

@@ -193,7 +193,7 @@ pub fn load(
     let recording =
         trajectory::load_with_progress(path, topic, with_map, &mut |n| bar.set_position(n));
     bar.finish_and_clear();
-    recording
+    Ok(recording?)
 }
 
 /// [`execute`] with the report written to `report_out` instead of stdout (notes still go
