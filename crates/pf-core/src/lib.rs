@@ -113,6 +113,7 @@
 //! particles and weights for any number of rayon threads: see [`filter`].
 
 pub mod agreement;
+pub mod distance_field;
 pub mod error;
 pub mod estimate;
 pub mod filter;

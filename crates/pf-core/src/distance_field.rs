@@ -1,0 +1,295 @@
+//! Exact Euclidean distance transform of a map's obstacle cells
+//! (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled Functions",
+//! Theory of Computing 8, 2012): for every cell, the squared distance, in
+//! cells, from its centre to the centre of the nearest obstacle cell.
+//!
+//! The 2-D squared transform is separable: a 1-D transform along every row
+//! (of the indicator "0 on an obstacle, infinite elsewhere") followed by a
+//! 1-D transform along every column of that result. Each 1-D pass computes
+//! the lower envelope of the parabolas `(q - p)^2 + f(p)` in O(n), so the
+//! whole transform is O(cells). Squared distances between cell centres are
+//! integers, and the parabola intersections are compared as exact rationals
+//! in `i64`, so the result equals the brute-force minimum
+//! ([`squared_distances_reference`]) exactly (proptested).
+//!
+//! **What counts as an obstacle**: a known cell whose P(occupied) is at least
+//! `map.obstacle_threshold`, the threshold the beam model's ray casts stop
+//! at. Unknown cells are **not** obstacles (as in AMCL's likelihood field: an
+//! endpoint in unexplored space is scored by its distance to the nearest
+//! mapped obstacle), and nothing outside the grid is an obstacle; the
+//! likelihood field decides what an endpoint off the map scores
+//! ([`crate::sensor::likelihood_field`]).
+//!
+//! Speed (`cargo bench -p pf-core --bench filter`, "distance transform"): a
+//! few milliseconds on the 800 x 800 Wean map, so it is computed when the
+//! sensor model is built and not cached (the range table takes seconds and is).
+
+use crate::map::OccupancyGrid;
+
+/// "No obstacle anywhere" (the map has no obstacle cell).
+pub const NO_OBSTACLE: u32 = u32::MAX;
+
+/// Squared distances, in cells, from every cell's centre to the nearest
+/// obstacle cell's centre.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistanceField {
+    width: usize,
+    height: usize,
+    resolution_cm: f64,
+    squared_cells: Vec<u32>,
+}
+
+impl DistanceField {
+    /// The transform of `grid`'s obstacle cells (known, P(occupied) at least
+    /// `obstacle_threshold`).
+    pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64) -> Self {
+        let squared_cells = squared_distances(
+            grid.width(),
+            grid.height(),
+            &obstacle_mask(grid, obstacle_threshold),
+        );
+        Self {
+            width: grid.width(),
+            height: grid.height(),
+            resolution_cm: grid.resolution_cm(),
+            squared_cells,
+        }
+    }
+
+    /// Number of cells along x.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Number of cells along y.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Cell edge length, cm.
+    pub fn resolution_cm(&self) -> f64 {
+        self.resolution_cm
+    }
+
+    /// Every cell's squared distance in cells, row-major (`iy * width + ix`);
+    /// [`NO_OBSTACLE`] when the map has no obstacle.
+    pub fn squared_cells(&self) -> &[u32] {
+        &self.squared_cells
+    }
+
+    /// Distance from cell `(ix, iy)`'s centre to the nearest obstacle
+    /// cell's centre, cm (infinite without obstacles). `None` off the grid.
+    pub fn distance_cm(&self, ix: usize, iy: usize) -> Option<f64> {
+        if ix >= self.width || iy >= self.height {
+            return None;
+        }
+        Some(match self.squared_cells[iy * self.width + ix] {
+            NO_OBSTACLE => f64::INFINITY,
+            d2 => f64::from(d2).sqrt() * self.resolution_cm,
+        })
+    }
+}
+
+/// `true` for the obstacle cells of `grid`, row-major: known and at or above
+/// `obstacle_threshold` (unknown cells are not obstacles).
+pub fn obstacle_mask(grid: &OccupancyGrid, obstacle_threshold: f64) -> Vec<bool> {
+    grid.occupancy()
+        .iter()
+        .map(|&o| o >= 0.0 && f64::from(o) >= obstacle_threshold)
+        .collect()
+}
+
+/// The exact squared EDT of a `width x height` row-major obstacle mask
+/// (Felzenszwalb & Huttenlocher): squared distances in cells, [`NO_OBSTACLE`]
+/// everywhere when there is no obstacle.
+pub fn squared_distances(width: usize, height: usize, obstacle: &[bool]) -> Vec<u32> {
+    assert_eq!(obstacle.len(), width * height, "mask size");
+    let n = width.max(height);
+    let mut scratch = Envelope::with_capacity(n);
+    let mut f = vec![0u64; n];
+    let mut d = vec![0u64; n];
+    // Rows: the 1-D transform of the 0 / infinity indicator.
+    let mut rows = vec![INF; width * height];
+    for y in 0..height {
+        for x in 0..width {
+            f[x] = if obstacle[y * width + x] { 0 } else { INF };
+        }
+        scratch.transform(&f[..width], &mut d[..width]);
+        rows[y * width..(y + 1) * width].copy_from_slice(&d[..width]);
+    }
+    // Columns of the row result.
+    let mut out = vec![NO_OBSTACLE; width * height];
+    for x in 0..width {
+        for y in 0..height {
+            f[y] = rows[y * width + x];
+        }
+        scratch.transform(&f[..height], &mut d[..height]);
+        for y in 0..height {
+            // Only grids over 46,340 cells a side can exceed u32; saturate.
+            out[y * width + x] = if d[y] == INF {
+                NO_OBSTACLE
+            } else {
+                u32::try_from(d[y]).unwrap_or(NO_OBSTACLE - 1)
+            };
+        }
+    }
+    out
+}
+
+/// Brute force: for each cell the minimum of `dx^2 + dy^2` over all obstacle
+/// cells. O(cells x obstacles); for tests.
+pub fn squared_distances_reference(width: usize, height: usize, obstacle: &[bool]) -> Vec<u32> {
+    let obstacles: Vec<(i64, i64)> = (0..width * height)
+        .filter(|&i| obstacle[i])
+        .map(|i| ((i % width) as i64, (i / width) as i64))
+        .collect();
+    (0..width * height)
+        .map(|i| {
+            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            obstacles
+                .iter()
+                .map(|&(ox, oy)| ((x - ox).pow(2) + (y - oy).pow(2)) as u32)
+                .min()
+                .unwrap_or(NO_OBSTACLE)
+        })
+        .collect()
+}
+
+/// Infinity of the 1-D passes (never used in arithmetic).
+const INF: u64 = u64::MAX;
+
+/// Buffers of the 1-D lower-envelope computation.
+struct Envelope {
+    /// Sample positions of the parabolas in the envelope.
+    v: Vec<usize>,
+    /// Left boundary of parabola `k`'s interval as a rational `num / den`
+    /// (`den > 0`); `None` is minus infinity.
+    z: Vec<Option<(i64, i64)>>,
+}
+
+impl Envelope {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            v: Vec::with_capacity(n),
+            z: Vec::with_capacity(n + 1),
+        }
+    }
+
+    /// `d[q] = min_p (q - p)^2 + f[p]` over the finite `f[p]` (INF if none).
+    fn transform(&mut self, f: &[u64], d: &mut [u64]) {
+        self.v.clear();
+        self.z.clear();
+        let height = |p: usize| f[p] as i64 + (p * p) as i64;
+        for (q, &fq) in f.iter().enumerate() {
+            if fq == INF {
+                continue;
+            }
+            // Intersection of parabola q with the envelope's last one:
+            // s = ((f[q] + q^2) - (f[p] + p^2)) / (2q - 2p), q > p.
+            loop {
+                let Some(&p) = self.v.last() else {
+                    self.v.push(q);
+                    self.z.push(None);
+                    break;
+                };
+                let s = (height(q) - height(p), 2 * (q as i64 - p as i64));
+                let left = self.z.last().copied().flatten();
+                if left.is_some_and(|zk| rational_le(s, zk)) {
+                    // Parabola p is nowhere lowest: drop it.
+                    self.v.pop();
+                    self.z.pop();
+                } else {
+                    self.v.push(q);
+                    self.z.push(Some(s));
+                    break;
+                }
+            }
+        }
+        if self.v.is_empty() {
+            d.fill(INF);
+            return;
+        }
+        let mut k = 0;
+        for (q, out) in d.iter_mut().enumerate() {
+            // Advance while the next parabola's interval starts at or before q.
+            while k + 1 < self.v.len()
+                && self.z[k + 1].is_some_and(|zk| rational_le(zk, (q as i64, 1)))
+            {
+                k += 1;
+            }
+            let p = self.v[k];
+            let dq = q.abs_diff(p) as u64;
+            *out = dq * dq + f[p];
+        }
+    }
+}
+
+/// `a <= b` for rationals `num / den` with positive denominators.
+fn rational_le(a: (i64, i64), b: (i64, i64)) -> bool {
+    i128::from(a.0) * i128::from(b.1) <= i128::from(b.0) * i128::from(a.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn hand_made_map() {
+        // 5 x 3 with one obstacle at (1, 1) and an unknown cell at (4, 0).
+        let mut occ = vec![0.0f32; 15];
+        occ[6] = 1.0;
+        occ[4] = -1.0;
+        let g = OccupancyGrid::new(5, 3, 10.0, occ).unwrap();
+        let df = DistanceField::build(&g, 0.5);
+        #[rustfmt::skip]
+        let want = [
+            2, 1, 2, 5, 10,
+            1, 0, 1, 4, 9,
+            2, 1, 2, 5, 10,
+        ];
+        assert_eq!(df.squared_cells(), &want, "unknown is not an obstacle");
+        assert_eq!(df.distance_cm(3, 1), Some(20.0));
+        assert_eq!(df.distance_cm(5, 0), None);
+        let empty = OccupancyGrid::new(2, 2, 10.0, vec![0.4; 4]).unwrap();
+        let df = DistanceField::build(&empty, 0.5);
+        assert!(df.squared_cells().iter().all(|&d| d == NO_OBSTACLE));
+        assert_eq!(df.distance_cm(0, 0), Some(f64::INFINITY));
+    }
+
+    #[test]
+    fn threshold_is_inclusive_like_the_ray_casts() {
+        let g = OccupancyGrid::new(2, 1, 10.0, vec![0.5, 0.49]).unwrap();
+        assert_eq!(DistanceField::build(&g, 0.5).squared_cells(), &[0, 1]);
+    }
+
+    proptest! {
+        #[test]
+        fn matches_brute_force_exactly(
+            (w, h, mask) in (1usize..40, 1usize..40).prop_flat_map(|(w, h)| {
+                (Just(w), Just(h), prop::collection::vec(prop::bool::weighted(0.08), w * h))
+            }),
+        ) {
+            prop_assert_eq!(
+                squared_distances(w, h, &mask),
+                squared_distances_reference(w, h, &mask)
+            );
+        }
+
+        #[test]
+        fn matches_brute_force_with_few_obstacles(
+            (w, h, cells) in (1usize..60, 1usize..60).prop_flat_map(|(w, h)| {
+                (Just(w), Just(h), prop::collection::vec(0..w * h, 0..4))
+            }),
+        ) {
+            let mut mask = vec![false; w * h];
+            for c in cells {
+                mask[c] = true;
+            }
+            prop_assert_eq!(
+                squared_distances(w, h, &mask),
+                squared_distances_reference(w, h, &mask)
+            );
+        }
+    }
+}
