@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 pub struct Params {
     /// Odometry motion model.
     pub motion: MotionParams,
-    /// Beam range finder model.
+    /// Sensor models (beam range finder, likelihood field).
     pub sensor: SensorParams,
     /// Particle set and resampling.
     pub filter: FilterParams,
@@ -62,6 +62,10 @@ impl Default for MotionParams {
 /// with the report's definitions: per beam
 /// `p = z_hit*p_hit + z_short*p_short + z_max*p_max + z_rand*p_rand`, the
 /// mixture weights unnormalised as in the report. See [`crate::sensor`].
+/// `model` selects it or the likelihood field (Table 6.3,
+/// [`crate::sensor::likelihood_field`]), whose own keys start with `lf_`;
+/// `max_range_cm`, `beam_subsample`, `laser_offset_cm` and `range_bias_cm`
+/// apply to both.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensorParams {
@@ -115,6 +119,42 @@ pub struct SensorParams {
     /// the erosion (survey, seeds 0-9): 0, 6, 10 and 17 cm all keep every log's
     /// seeds within 5 cm, 25 cm loses robotdata2.
     pub range_bias_cm: f64,
+    /// Which sensor model weighs the particles: `"beam"` (Table 6.1 over the
+    /// range table, the report's model) or `"likelihood_field"` (Table 6.3
+    /// over the map's distance transform, no ray casting at run time; uses the
+    /// `lf_*` keys below). Not in the textbook (a choice between its models).
+    /// Default `"beam"`. See [`crate::sensor::SensorModelKind`].
+    pub model: crate::sensor::SensorModelKind,
+    /// Likelihood field: weight of the hit component, Thrun et al. Table 6.3
+    /// `z_hit` (AMCL `laser_z_hit`). Default 0.5.
+    ///
+    /// The likelihood field has its own mixture weights rather than reusing
+    /// `z_hit` / `z_rand`: those are the report's unnormalised beam-model
+    /// weights (15 and 500), balanced against the beam model's short and max
+    /// components and kept exact for `data/params.report.json`. Table 6.3's
+    /// `z_hit + z_rand` is 1 (max readings are skipped, not scored); with
+    /// AMCL's 0.5 / 0.5 and 20 cm a perfect endpoint is worth
+    /// `ln(1 + 0.5 N(0; 0, 20^2) / (0.5 / 8183)) = 5.1` nats over one in
+    /// empty space (AMCL's own defaults, whose Gaussian has no normaliser
+    /// and whose `z_rand / z_max` is per metre of a 100 m range: 4.6 nats).
+    /// Keeping both sets lets one file switch `model` without silently
+    /// reusing values tuned for the other model.
+    pub lf_z_hit: f64,
+    /// Likelihood field: weight of the random-measurement component (its
+    /// density is `1 / max_range_cm`, per cm). Table 6.3 `z_random` (AMCL
+    /// `laser_z_rand`). Default 0.5.
+    pub lf_z_rand: f64,
+    /// Likelihood field: standard deviation of the Gaussian of an endpoint's
+    /// distance to the nearest obstacle, cm. Table 6.3 `sigma_hit` (AMCL
+    /// `laser_sigma_hit`, 0.2 m). Default 20 cm. Separate from
+    /// `sigma_hit_cm` because Table 1's 100 cm (the beam model's range noise)
+    /// would blur the field across a 2 m corridor.
+    pub lf_sigma_hit_cm: f64,
+    /// Likelihood field: distances to the nearest obstacle are clamped to
+    /// this, cm (AMCL `laser_likelihood_max_dist`, 2.0 m). Beyond about 4
+    /// `lf_sigma_hit_cm` the hit term is negligible anyway; the clamp bounds
+    /// the lookup table. Not in the textbook. Default 200 cm.
+    pub lf_max_distance_cm: f64,
 }
 
 impl Default for SensorParams {
@@ -130,6 +170,11 @@ impl Default for SensorParams {
             beam_subsample: 2,
             laser_offset_cm: 25.0,
             range_bias_cm: 0.0,
+            model: crate::sensor::SensorModelKind::Beam,
+            lf_z_hit: 0.5,
+            lf_z_rand: 0.5,
+            lf_sigma_hit_cm: 20.0,
+            lf_max_distance_cm: 200.0,
         }
     }
 }
@@ -316,6 +361,16 @@ impl Params {
         }
         finite("sensor.laser_offset_cm", s.laser_offset_cm)?;
         non_negative("sensor.range_bias_cm", s.range_bias_cm)?;
+        non_negative("sensor.lf_z_hit", s.lf_z_hit)?;
+        non_negative("sensor.lf_z_rand", s.lf_z_rand)?;
+        if s.lf_z_hit + s.lf_z_rand <= 0.0 {
+            return Err(ParamError::new(
+                "sensor.lf_z_hit",
+                "both likelihood-field weights lf_z_hit and lf_z_rand are 0",
+            ));
+        }
+        positive("sensor.lf_sigma_hit_cm", s.lf_sigma_hit_cm)?;
+        positive("sensor.lf_max_distance_cm", s.lf_max_distance_cm)?;
         let f = &self.filter;
         if f.particles == 0 || f.particles > u32::MAX as usize {
             return Err(ParamError::new(
@@ -465,6 +520,14 @@ mod tests {
         assert_eq!(q.sensor.z_hit, 15.0);
         assert!(serde_json::from_str::<Params>(r#"{"sensor": {"sigma_hit": 50}}"#).is_err());
         assert!(serde_json::from_str::<Params>(r#"{"sensr": {}}"#).is_err());
+        let lf: Params =
+            serde_json::from_str(r#"{"sensor": {"model": "likelihood_field"}}"#).unwrap();
+        assert_eq!(
+            lf.sensor.model,
+            crate::sensor::SensorModelKind::LikelihoodField
+        );
+        let e = serde_json::from_str::<Params>(r#"{"sensor": {"model": "field"}}"#).unwrap_err();
+        assert!(e.to_string().contains("likelihood_field"), "{e}");
     }
 
     fn key_of(f: impl FnOnce(&mut Params)) -> String {
@@ -519,6 +582,26 @@ mod tests {
         );
         assert_eq!(key_of(|p| p.map.free_threshold = 0.9), "map.free_threshold");
         assert_eq!(key_of(|p| p.sensor.z_rand = -0.5), "sensor.z_rand");
+        assert_eq!(key_of(|p| p.sensor.lf_z_hit = -1.0), "sensor.lf_z_hit");
+        assert_eq!(
+            key_of(|p| p.sensor.lf_z_rand = f64::NAN),
+            "sensor.lf_z_rand"
+        );
+        assert_eq!(
+            key_of(|p| {
+                p.sensor.lf_z_hit = 0.0;
+                p.sensor.lf_z_rand = 0.0;
+            }),
+            "sensor.lf_z_hit"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.lf_sigma_hit_cm = 0.0),
+            "sensor.lf_sigma_hit_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.lf_max_distance_cm = -3.0),
+            "sensor.lf_max_distance_cm"
+        );
         let e = Params {
             sensor: SensorParams {
                 sigma_hit_cm: -1.0,

@@ -44,22 +44,323 @@
 //! [`log_likelihood_reference`] is the plain pseudo-code loop (f64 `exp` and
 //! `ln` per particle and beam). [`ScanLikelihood`] is the fast path; see its
 //! docs for the lookup table and its tolerance.
+//!
+//! **Two models, one trait.** [`SensorModel`] is what the filter asks of a
+//! sensor model (prepare a scan with its [`ScanGeometry`], score poses,
+//! fill a particle set's log-likelihoods in parallel, the outside score).
+//! [`BeamSensor`] (this beam model over its range table) and
+//! [`FieldScanLikelihood`] (the likelihood field, Table 6.3,
+//! [`likelihood_field`]) implement it; [`Sensor`] is the enum over both
+//! that `sensor.model` selects ([`Sensor::new`]).
 
 mod fast;
+pub mod likelihood_field;
 
 pub use fast::ScanLikelihood;
+pub use likelihood_field::{FieldScanLikelihood, LikelihoodField, LikelihoodFieldModel};
 
-use crate::params::SensorParams;
+use crate::error::ParamError;
+use crate::map::OccupancyGrid;
+use crate::params::{Params, SensorParams};
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
+use crate::scan::ScanGeometry;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use std::sync::Arc;
 
 /// Lower clamp of a single beam's `ln p`.
 pub const LOG_P_MIN: f64 = -50.0;
 
+/// Particles per rayon task of [`par_fill`].
+const CHUNK: usize = 256;
+
 /// Angle of beam `i` of `n` relative to the laser heading, rad.
 pub fn beam_angle_rad(i: usize, n: usize) -> f64 {
     -PI / 2.0 + i as f64 * (PI / n as f64)
+}
+
+/// The geometry [`ScanLikelihood::prepare`] assumes for a scan of `n`
+/// beams: beam `i` at [`beam_angle_rad`]`(i, n)` (180 beams: the Wean laser).
+pub fn legacy_geometry(n: usize) -> ScanGeometry {
+    ScanGeometry::new(n, -PI / 2.0, PI / n.max(1) as f64)
+}
+
+/// `sensor.model`: which sensor model weighs the particles.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorModelKind {
+    /// Beam range finder model over the range table (Table 6.1, the report's).
+    #[default]
+    Beam,
+    /// Likelihood field over the map's distance transform (Table 6.3).
+    LikelihoodField,
+}
+
+impl SensorModelKind {
+    /// The name used in parameter files and diagnostics.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Beam => "beam",
+            Self::LikelihoodField => "likelihood_field",
+        }
+    }
+}
+
+/// What the filter needs from a sensor model. Implemented by the beam model
+/// ([`BeamSensor`]) and the likelihood field ([`FieldScanLikelihood`]);
+/// [`Sensor`] is the enum over both that the filter holds, so the hot loop
+/// ([`evaluate`](Self::evaluate)) is statically dispatched, one `match` per
+/// scan.
+pub trait SensorModel {
+    /// `"beam"` or `"likelihood_field"` ([`SensorModelKind::name`]).
+    fn name(&self) -> &'static str;
+    /// Prepares for a scan: `ranges_cm[i]` is beam `i`, pointing where
+    /// `geometry` says. Does not allocate after the first scan of a size.
+    fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry);
+    /// Number of beams of the prepared scan that take part (0: skip the scan).
+    fn beams(&self) -> usize;
+    /// Per-beam log-likelihood of an impossible pose (the map prior).
+    fn outside_log_p(&self) -> f64;
+    /// [`outside_log_p`](Self::outside_log_p) times [`beams`](Self::beams).
+    fn outside_log_likelihood(&self) -> f64 {
+        self.beams() as f64 * self.outside_log_p()
+    }
+    /// Log-likelihood of the prepared scan for one robot pose.
+    fn log_likelihood(&self, robot: Pose2) -> f64;
+    /// The slow, obviously-correct f64 evaluation of the same.
+    fn reference(&self, robot: Pose2) -> f64;
+    /// Log-likelihoods of all particles, in parallel over fixed chunks (the
+    /// result does not depend on the thread count).
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]);
+    /// [`evaluate`](Self::evaluate) with the map prior: a particle for which
+    /// `blocked(x, y)` holds scores [`outside_log_likelihood`](Self::outside_log_likelihood).
+    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    );
+}
+
+/// The beam model ([`ScanLikelihood`]) with the range table it reads.
+#[derive(Clone, Debug)]
+pub struct BeamSensor {
+    scan: ScanLikelihood,
+    table: Arc<RangeTable>,
+}
+
+impl BeamSensor {
+    /// The beam model for these (validated) parameters over `table`.
+    pub fn new(params: &SensorParams, table: Arc<RangeTable>) -> Self {
+        Self {
+            scan: ScanLikelihood::new(params),
+            table,
+        }
+    }
+
+    /// The fast per-scan evaluation.
+    pub fn scan_likelihood(&self) -> &ScanLikelihood {
+        &self.scan
+    }
+
+    /// The range table.
+    pub fn table(&self) -> &Arc<RangeTable> {
+        &self.table
+    }
+}
+
+impl SensorModel for BeamSensor {
+    fn name(&self) -> &'static str {
+        SensorModelKind::Beam.name()
+    }
+    fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry) {
+        self.scan
+            .prepare_with_geometry(&self.table, ranges_cm, geometry);
+    }
+    fn beams(&self) -> usize {
+        self.scan.beams()
+    }
+    fn outside_log_p(&self) -> f64 {
+        self.scan.model().outside_log_p()
+    }
+    fn outside_log_likelihood(&self) -> f64 {
+        self.scan.outside_log_likelihood()
+    }
+    fn log_likelihood(&self, robot: Pose2) -> f64 {
+        self.scan
+            .log_likelihood(&self.table, robot.x_cm, robot.y_cm, robot.theta_rad)
+    }
+    fn reference(&self, robot: Pose2) -> f64 {
+        self.scan.reference(&self.table, robot)
+    }
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        self.scan.evaluate(&self.table, x_cm, y_cm, theta_rad, out);
+    }
+    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let outside = self.scan.outside_log_likelihood();
+        par_fill(out, |i| {
+            if blocked(x_cm[i], y_cm[i]) {
+                outside
+            } else {
+                self.scan
+                    .log_likelihood(&self.table, x_cm[i], y_cm[i], theta_rad[i])
+            }
+        });
+    }
+}
+
+impl SensorModel for FieldScanLikelihood {
+    fn name(&self) -> &'static str {
+        SensorModelKind::LikelihoodField.name()
+    }
+    fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry) {
+        FieldScanLikelihood::prepare(self, ranges_cm, geometry);
+    }
+    fn beams(&self) -> usize {
+        FieldScanLikelihood::beams(self)
+    }
+    fn outside_log_p(&self) -> f64 {
+        self.field().model().outside_log_p()
+    }
+    fn outside_log_likelihood(&self) -> f64 {
+        FieldScanLikelihood::outside_log_likelihood(self)
+    }
+    fn log_likelihood(&self, robot: Pose2) -> f64 {
+        FieldScanLikelihood::log_likelihood(self, robot.x_cm, robot.y_cm, robot.theta_rad)
+    }
+    fn reference(&self, robot: Pose2) -> f64 {
+        FieldScanLikelihood::reference(self, robot)
+    }
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        FieldScanLikelihood::evaluate(self, x_cm, y_cm, theta_rad, out);
+    }
+    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let outside = FieldScanLikelihood::outside_log_likelihood(self);
+        par_fill(out, |i| {
+            if blocked(x_cm[i], y_cm[i]) {
+                outside
+            } else {
+                FieldScanLikelihood::log_likelihood(self, x_cm[i], y_cm[i], theta_rad[i])
+            }
+        });
+    }
+}
+
+/// The sensor model `sensor.model` selects: what the filter holds.
+#[derive(Clone, Debug)]
+pub enum Sensor {
+    /// `"beam"`.
+    Beam(BeamSensor),
+    /// `"likelihood_field"`.
+    LikelihoodField(FieldScanLikelihood),
+}
+
+impl Sensor {
+    /// Validates `params` and builds the model `sensor.model` names over
+    /// `grid` (the model map, after `map.erode_cm`). `table` is only called
+    /// for the beam model, so a likelihood-field run never builds or loads
+    /// the range table; the likelihood field computes the map's distance
+    /// transform here (milliseconds, see [`crate::distance_field`]).
+    pub fn new(
+        params: &Params,
+        grid: &OccupancyGrid,
+        table: impl FnOnce() -> Arc<RangeTable>,
+    ) -> Result<Self, ParamError> {
+        params.validate()?;
+        Ok(match params.sensor.model {
+            SensorModelKind::Beam => Self::Beam(BeamSensor::new(&params.sensor, table())),
+            SensorModelKind::LikelihoodField => {
+                let field =
+                    LikelihoodField::build(grid, params.map.obstacle_threshold, &params.sensor);
+                Self::LikelihoodField(FieldScanLikelihood::new(Arc::new(field), &params.sensor))
+            }
+        })
+    }
+
+    /// Which model this is.
+    pub fn kind(&self) -> SensorModelKind {
+        match self {
+            Self::Beam(_) => SensorModelKind::Beam,
+            Self::LikelihoodField(_) => SensorModelKind::LikelihoodField,
+        }
+    }
+}
+
+/// Forwards a [`SensorModel`] method to the variant's implementation.
+macro_rules! each {
+    ($self:expr, $m:ident => $e:expr) => {
+        match $self {
+            Sensor::Beam($m) => $e,
+            Sensor::LikelihoodField($m) => $e,
+        }
+    };
+}
+
+impl SensorModel for Sensor {
+    fn name(&self) -> &'static str {
+        self.kind().name()
+    }
+    fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry) {
+        each!(self, m => m.prepare(ranges_cm, geometry))
+    }
+    fn beams(&self) -> usize {
+        each!(self, m => SensorModel::beams(m))
+    }
+    fn outside_log_p(&self) -> f64 {
+        each!(self, m => m.outside_log_p())
+    }
+    fn outside_log_likelihood(&self) -> f64 {
+        each!(self, m => SensorModel::outside_log_likelihood(m))
+    }
+    fn log_likelihood(&self, robot: Pose2) -> f64 {
+        each!(self, m => SensorModel::log_likelihood(m, robot))
+    }
+    fn reference(&self, robot: Pose2) -> f64 {
+        each!(self, m => SensorModel::reference(m, robot))
+    }
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        each!(self, m => SensorModel::evaluate(m, x_cm, y_cm, theta_rad, out))
+    }
+    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        each!(self, m => m.evaluate_with_prior(blocked, x_cm, y_cm, theta_rad, out))
+    }
+}
+
+/// `out[i] = score(i)` for every particle, in parallel over fixed chunks of
+/// [`CHUNK`] particles (each value depends only on its index, so the result
+/// does not depend on the thread count).
+pub(crate) fn par_fill(out: &mut [f64], score: impl Fn(usize) -> f64 + Sync) {
+    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        let start = c * CHUNK;
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = score(start + j);
+        }
+    });
 }
 
 /// The beam model's parameters in the units the maths uses (cm, per cm).
@@ -152,15 +453,38 @@ pub fn log_likelihood_reference(
     ranges_cm: &[f32],
     subsample: usize,
 ) -> f64 {
+    let geometry = legacy_geometry(ranges_cm.len());
+    log_likelihood_reference_with_geometry(
+        model,
+        table,
+        robot,
+        laser_offset_cm,
+        ranges_cm,
+        &geometry,
+        subsample,
+    )
+}
+
+/// [`log_likelihood_reference`] with beam `i` pointing where `geometry` says
+/// (beams beyond `geometry.beams` are ignored).
+pub fn log_likelihood_reference_with_geometry(
+    model: &BeamModel,
+    table: &RangeTable,
+    robot: Pose2,
+    laser_offset_cm: f64,
+    ranges_cm: &[f32],
+    geometry: &ScanGeometry,
+    subsample: usize,
+) -> f64 {
     let laser = robot.laser_pose(laser_offset_cm);
-    let n = ranges_cm.len();
+    let n = ranges_cm.len().min(geometry.beams);
     let mut sum = 0.0;
     for i in (0..n).step_by(subsample.max(1)) {
         let z = ranges_cm[i];
         if !usable(z) {
             continue;
         }
-        let theta = laser.theta_rad + beam_angle_rad(i, n);
+        let theta = laser.theta_rad + geometry.beam_angle_rad(i);
         sum += match table.lookup_cm(laser.x_cm, laser.y_cm, theta) {
             Some(e) => model.log_probability(f64::from(z), f64::from(e)),
             None => model.outside_log_p(),
@@ -200,6 +524,129 @@ mod tests {
             (m.probability(3.0, 200.0) - (short(3.0, 200.0) + hit(197.0) + floor)).abs() < 1e-15
         );
         assert!(m.outside_log_p() < floor.ln() - 6.9);
+    }
+
+    #[test]
+    fn legacy_geometry_is_beam_angle_rad() {
+        for n in [1, 90, 180, 361] {
+            let g = legacy_geometry(n);
+            for i in 0..n {
+                assert_eq!(g.beam_angle_rad(i), beam_angle_rad(i, n));
+            }
+        }
+        assert_eq!(legacy_geometry(180), ScanGeometry::wean());
+    }
+
+    /// A 40 x 30 room (10 cm cells) with a pillar, and parameters for `kind`.
+    fn sensor(kind: SensorModelKind) -> (Sensor, OccupancyGrid) {
+        let (w, h) = (40, 30);
+        let occ = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let ring = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+                if ring || ((15..18).contains(&x) && (10..14).contains(&y)) {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let grid = OccupancyGrid::new(w, h, 10.0, occ).unwrap();
+        let mut params = Params::default();
+        params.sensor.model = kind;
+        let cfg = crate::RangeTableConfig::from_params(&params);
+        let s = Sensor::new(&params, &grid, || Arc::new(RangeTable::build(&grid, &cfg))).unwrap();
+        (s, grid)
+    }
+
+    #[test]
+    fn sensor_new_builds_the_selected_model() {
+        let (beam, _) = sensor(SensorModelKind::Beam);
+        assert_eq!(beam.name(), "beam");
+        let (lf, _) = sensor(SensorModelKind::LikelihoodField);
+        assert_eq!(lf.name(), "likelihood_field");
+        assert_eq!(lf.kind(), SensorModelKind::LikelihoodField);
+        let mut params = Params::default();
+        params.sensor.model = SensorModelKind::LikelihoodField;
+        params.sensor.lf_sigma_hit_cm = -1.0;
+        let g = OccupancyGrid::new(2, 2, 10.0, vec![0.0; 4]).unwrap();
+        let e = Sensor::new(&params, &g, || {
+            unreachable!("no table for the likelihood field")
+        });
+        assert_eq!(e.unwrap_err().key, "sensor.lf_sigma_hit_cm");
+        params.sensor.lf_sigma_hit_cm = 20.0;
+        assert!(Sensor::new(&params, &g, || unreachable!()).is_ok());
+    }
+
+    #[test]
+    fn the_beam_sensor_gives_scan_likelihood_results_unchanged() {
+        let (mut s, grid) = sensor(SensorModelKind::Beam);
+        let Sensor::Beam(b) = &s else { unreachable!() };
+        let table = b.table().clone();
+        let mut plain = ScanLikelihood::new(&SensorParams::default());
+        let ranges: Vec<f32> = (0..180).map(|i| 40.0 + (i * 13 % 300) as f32).collect();
+        plain.prepare(&table, &ranges);
+        s.prepare(&ranges, &ScanGeometry::wean());
+        assert_eq!(s.beams(), plain.beams());
+        assert_eq!(s.outside_log_likelihood(), plain.outside_log_likelihood());
+        let xs: Vec<f64> = (0..700).map(|i| 15.0 + (i % 37) as f64 * 10.0).collect();
+        let ys: Vec<f64> = (0..700).map(|i| 15.0 + (i % 27) as f64 * 10.0).collect();
+        let th: Vec<f64> = (0..700).map(|i| i as f64 * 0.1).collect();
+        let (mut a, mut b2) = (vec![0.0; 700], vec![0.0; 700]);
+        plain.evaluate(&table, &xs, &ys, &th, &mut a);
+        s.evaluate(&xs, &ys, &th, &mut b2);
+        assert_eq!(a, b2);
+        let blocked = crate::raycast::BlockMask::new(&grid, 0.5);
+        plain.evaluate_with_prior(&table, &blocked, &xs, &ys, &th, &mut a);
+        s.evaluate_with_prior(|x, y| blocked.blocks_point(x, y), &xs, &ys, &th, &mut b2);
+        assert_eq!(a, b2);
+    }
+
+    #[test]
+    fn both_models_fill_the_same_values_for_any_thread_count() {
+        for kind in [SensorModelKind::Beam, SensorModelKind::LikelihoodField] {
+            let (mut s, grid) = sensor(kind);
+            let geometry = ScanGeometry::from_start_end(361, -PI / 2.0, PI / 2.0);
+            let ranges: Vec<f32> = (0..361).map(|i| 30.0 + (i * 7 % 250) as f32).collect();
+            s.prepare(&ranges, &geometry);
+            assert!(s.beams() > 100);
+            let n = 3000;
+            let xs: Vec<f64> = (0..n).map(|i| -20.0 + (i * 7 % 440) as f64).collect();
+            let ys: Vec<f64> = (0..n).map(|i| -20.0 + (i * 13 % 340) as f64).collect();
+            let th: Vec<f64> = (0..n).map(|i| i as f64 * 0.37).collect();
+            let blocked = crate::raycast::BlockMask::new(&grid, 0.5);
+            let fill = |threads: usize| {
+                let mut out = vec![0.0; n];
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| {
+                        s.evaluate_with_prior(
+                            |x, y| blocked.blocks_point(x, y),
+                            &xs,
+                            &ys,
+                            &th,
+                            &mut out,
+                        )
+                    });
+                out
+            };
+            let one = fill(1);
+            assert_eq!(one, fill(3), "{}", s.name());
+            for i in 0..n {
+                let p = Pose2::new(xs[i], ys[i], th[i]);
+                let want = if blocked.blocks_point(xs[i], ys[i]) {
+                    s.outside_log_likelihood()
+                } else {
+                    s.log_likelihood(p)
+                };
+                assert_eq!(one[i], want);
+                assert!(
+                    (s.log_likelihood(p) - s.reference(p)).abs() < 4e-6 * s.beams() as f64 + 1e-9
+                );
+            }
+        }
     }
 
     #[test]

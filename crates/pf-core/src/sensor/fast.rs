@@ -24,18 +24,20 @@
 //! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
 //! within ~1e-13 rad of a bin boundary.
 
-use super::{BeamModel, LOG_P_MIN, beam_angle_rad, log_likelihood_reference, usable};
+use super::par_fill;
+use super::{
+    BeamModel, LOG_P_MIN, legacy_geometry, log_likelihood_reference_with_geometry, usable,
+};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
+use crate::scan::ScanGeometry;
 use rayon::prelude::*;
 use std::f64::consts::TAU;
 
 /// Relative size of what the row windows cut off.
 const TAIL_EPS: f64 = 1e-7;
-/// Particles per rayon task.
-const CHUNK: usize = 256;
 
 #[derive(Clone, Copy, Debug)]
 struct Beam {
@@ -66,6 +68,7 @@ pub struct ScanLikelihood {
     fixed_len: usize,
     stride: usize,
     // Per scan:
+    geometry: ScanGeometry,
     bins: usize,
     /// Every beam angle is a whole number of heading bins.
     aligned: bool,
@@ -138,6 +141,7 @@ impl ScanLikelihood {
             max_row: (max_base, lo, e_max - lo),
             fixed_len,
             stride,
+            geometry: legacy_geometry(0),
             bins: 0,
             aligned: false,
             ranges: Vec::new(),
@@ -181,6 +185,20 @@ impl ScanLikelihood {
     /// (`RangeTableConfig::from_params` of the same parameters), whose entries
     /// never exceed it.
     pub fn prepare(&mut self, table: &RangeTable, ranges_cm: &[f32]) {
+        self.prepare_with_geometry(table, ranges_cm, &legacy_geometry(ranges_cm.len()));
+    }
+
+    /// [`prepare`](Self::prepare) for beams pointing where `geometry` says
+    /// (beams beyond `geometry.beams` are ignored). With
+    /// [`legacy_geometry`] of the scan's length it is `prepare` exactly.
+    pub fn prepare_with_geometry(
+        &mut self,
+        table: &RangeTable,
+        ranges_cm: &[f32],
+        geometry: &ScanGeometry,
+    ) {
+        let ranges_cm = &ranges_cm[..ranges_cm.len().min(geometry.beams)];
+        self.geometry = *geometry;
         let m = &self.model;
         let bins = table.heading_bins();
         self.bins = bins;
@@ -201,6 +219,7 @@ impl ScanLikelihood {
         self.lut.truncate(self.fixed_len);
         let n = ranges_cm.len();
         let per_bin = bins as f64 / TAU;
+        let geometry = self.geometry;
         let w = self.window_cm;
         let mut aligned = true;
         for i in (0..n).step_by(self.subsample) {
@@ -208,7 +227,7 @@ impl ScanLikelihood {
                 continue;
             }
             let z = f64::from(ranges_cm[i]).min(m.max_range_cm);
-            let in_bins = beam_angle_rad(i, n) * per_bin;
+            let in_bins = geometry.beam_angle_rad(i) * per_bin;
             let bin_offset = in_bins + 0.5 + bins as f64;
             let whole = in_bins.round();
             aligned &= (in_bins - whole).abs() < 1e-9;
@@ -351,27 +370,16 @@ impl ScanLikelihood {
 
     /// The reference loop on the prepared scan (for tests and fallbacks).
     pub fn reference(&self, table: &RangeTable, robot: Pose2) -> f64 {
-        log_likelihood_reference(
+        log_likelihood_reference_with_geometry(
             &self.model,
             table,
             robot,
             self.laser_offset_cm,
             &self.ranges,
+            &self.geometry,
             self.subsample,
         )
     }
-}
-
-/// `out[i] = score(i)` for every particle, in parallel over fixed chunks of
-/// [`CHUNK`] particles (each value depends only on its index, so the result
-/// does not depend on the thread count).
-fn par_fill(out: &mut [f64], score: impl Fn(usize) -> f64 + Sync) {
-    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-        let start = c * CHUNK;
-        for (j, o) in out.iter_mut().enumerate() {
-            *o = score(start + j);
-        }
-    });
 }
 
 #[cfg(test)]
@@ -488,6 +496,49 @@ mod tests {
                 lambda_short_per_m: lambda, max_range_cm: max_range, ..Default::default()
             };
             check(&p, &ranges, &poses)?;
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn fast_matches_reference_any_geometry(
+            ranges in prop::collection::vec(reading(), 1..400), poses in poses(),
+            sub in 1usize..4, start in -3.2..0.0f64, span in 0.0..6.3f64,
+        ) {
+            // Beam angles from a ScanGeometry (e.g. 361 half-degree beams:
+            // not on the 1-degree bins, the unaligned path).
+            let p = SensorParams { beam_subsample: sub, ..Default::default() };
+            let (_, t) = fixture(p.max_range_cm);
+            let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
+            let mut s = ScanLikelihood::new(&p);
+            s.prepare_with_geometry(t, &ranges, &geometry);
+            let tol = 4e-6 * s.beams() as f64 + 1e-9;
+            for q in &poses {
+                let fast = s.log_likelihood(t, q.x_cm, q.y_cm, q.theta_rad);
+                let slow = log_likelihood_reference_with_geometry(
+                    s.model(), t, *q, p.laser_offset_cm, &ranges, &geometry, sub,
+                );
+                prop_assert!((fast - slow).abs() <= tol, "{:?}: fast {} ref {}", q, fast, slow);
+            }
+        }
+    }
+
+    #[test]
+    fn legacy_prepare_is_prepare_with_the_legacy_geometry() {
+        let (_, t) = fixture(8183.0);
+        let ranges: Vec<f32> = (0..180).map(|i| 100.0 + i as f32 * 5.5).collect();
+        let mut a = ScanLikelihood::new(&SensorParams::default());
+        let mut b = a.clone();
+        a.prepare(t, &ranges);
+        b.prepare_with_geometry(t, &ranges, &ScanGeometry::wean());
+        for i in 0..40 {
+            let (x, y, th) = (50.0 + i as f64 * 12.0, 120.0, i as f64 * 0.41);
+            let va = a.log_likelihood(t, x, y, th);
+            assert_eq!(va, b.log_likelihood(t, x, y, th));
+            assert_eq!(
+                a.reference(t, Pose2::new(x, y, th)),
+                b.reference(t, Pose2::new(x, y, th))
+            );
         }
     }
 

@@ -1,0 +1,691 @@
+//! Likelihood-field range finder model (Thrun et al., Section 6.4, Table 6.3
+//! `likelihood_field_range_finder_model`), over the map's exact distance
+//! transform ([`crate::distance_field`]); no ray casting at run time.
+//!
+//! For each used beam `i` with reading `z_i` (every `beam_subsample`-th,
+//! `range_bias_cm` subtracted as the beam model does) the endpoint is
+//!
+//! ```text
+//! x_end = x_laser + z_i cos(theta + a_i),   y_end = y_laser + z_i sin(theta + a_i)
+//! ln p_i = max(ln(z_hit * N(d; 0, sigma_hit^2) + z_rand / z_max), LOG_P_MIN)
+//! ```
+//!
+//! where the laser sits `laser_offset_cm` ahead of the robot centre, `a_i` is
+//! the beam's angle from the scan's [`ScanGeometry`], `d` is the distance
+//! from the centre of the endpoint's cell to the centre of the nearest
+//! obstacle cell, clamped to `lf_max_distance_cm` (AMCL's
+//! `laser_likelihood_max_dist`), `N` the Gaussian density per cm and
+//! `z_max` the maximum range `max_range_cm`, so both terms are densities per
+//! cm like the beam model's. The scan's log-likelihood is `sum_i ln p_i`.
+//!
+//! **Decisions** (AMCL's `likelihood_field` model, nav2 `amcl/sensors/laser`):
+//! * max-range readings (`z >= max_range_cm`) are skipped, as Table 6.3 and
+//!   AMCL do; NaN and negative readings are ignored;
+//! * unknown cells are not obstacles ([`crate::distance_field`]);
+//! * an endpoint off the map scores the random floor only,
+//!   `ln(z_rand / z_max)` (AMCL uses the clamped maximum distance there,
+//!   which is the floor plus a hit tail of `exp(-50)` with its defaults);
+//! * the textbook product `prod_i p_i` (a sum of logs), **not** AMCL's
+//!   `p = 1 + sum_i p_i^3`. The cube sum is a heuristic that bounds how much
+//!   one scan can separate particles (AMCL's beams are not independent);
+//!   it is not a likelihood, cannot be compared with the beam model's scores
+//!   nor combined with the multi-hypothesis filter's log-domain hypothesis
+//!   weights and exponent, and a product of per-beam terms in the log domain
+//!   is what the filter's normalisation, ESS and `mean_log_likelihood`
+//!   assume for both models. Overconfidence is handled where the filter
+//!   already handles it for the beam model (beam subsampling, the
+//!   hypotheses' likelihood exponent);
+//! * a robot whose laser is anywhere (even off the map) is scored; the filter's
+//!   map prior ([`super::SensorModel::evaluate_with_prior`]) gives robots in
+//!   obstacles, unknown or off the map [`LikelihoodFieldModel::outside_log_p`]
+//!   per beam, the same `ln(floor) - ln 1000` as the beam model's outside score.
+//!
+//! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
+//! depend on the scan, so [`LikelihoodField`] stores it per cell once, as a
+//! small code into a lookup table: `u8` when the distinct squared distances
+//! up to the clamp fit in 255 codes (they do for 200 cm at 10 cm cells: 125
+//! codes; the Wean map's 640,000 cells are 640 KB, inside this machine's
+//! 2 MB L2), else `u16`; `f32` per cell is kept for the benchmark that chose
+//! this. Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
+//! cells; per particle one `sin_cos`, then per beam two multiply-adds, a
+//! bounds check, one byte load and one table load.
+//!
+//! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
+//! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
+//! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
+//! `50 * 2^-24 = 3e-6` nats), so `|fast - reference| <= 4e-6` nats per used
+//! beam (sums in `f64`); proptested on random maps, poses and scans. The fast
+//! path rotates the beam by `cos(theta) cos(a) - sin(theta) sin(a)` and
+//! multiplies by `1 / resolution` instead of dividing: an endpoint within
+//! about 1e-9 cm of a cell boundary can land in the neighbouring cell.
+
+use super::{LOG_P_MIN, usable};
+use crate::distance_field::DistanceField;
+use crate::map::OccupancyGrid;
+use crate::params::SensorParams;
+use crate::pose::Pose2;
+use crate::scan::ScanGeometry;
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// Largest squared distance (cells^2) the tables distinguish: distances
+/// beyond 255.998 cells count as that (25.6 m at 10 cm cells; only matters if
+/// `lf_max_distance_cm` is larger).
+pub const MAX_SQUARED_CELLS: u32 = u16::MAX as u32 - 1;
+
+/// The likelihood field's parameters in the units the maths uses (cm).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LikelihoodFieldModel {
+    /// `z_hit` weight (`sensor.lf_z_hit`).
+    pub z_hit: f64,
+    /// `z_rand` weight (`sensor.lf_z_rand`).
+    pub z_rand: f64,
+    /// `sigma_hit`, cm (`sensor.lf_sigma_hit_cm`).
+    pub sigma_hit_cm: f64,
+    /// Distance clamp, cm (`sensor.lf_max_distance_cm`).
+    pub max_distance_cm: f64,
+    /// Maximum range `z_max`, cm (`sensor.max_range_cm`).
+    pub max_range_cm: f64,
+}
+
+impl LikelihoodFieldModel {
+    /// From the validated sensor parameters.
+    pub fn new(p: &SensorParams) -> Self {
+        Self {
+            z_hit: p.lf_z_hit,
+            z_rand: p.lf_z_rand,
+            sigma_hit_cm: p.lf_sigma_hit_cm,
+            max_distance_cm: p.lf_max_distance_cm,
+            max_range_cm: p.max_range_cm,
+        }
+    }
+
+    /// The random floor `z_rand / z_max`, per cm.
+    pub fn floor(&self) -> f64 {
+        self.z_rand / self.max_range_cm
+    }
+
+    /// `max(ln(z_hit N(d; 0, sigma^2) + z_rand / z_max), LOG_P_MIN)` for an
+    /// endpoint `distance_cm` from the nearest obstacle (clamped to
+    /// `max_distance_cm`).
+    pub fn log_probability(&self, distance_cm: f64) -> f64 {
+        let d = distance_cm.min(self.max_distance_cm);
+        let s = self.sigma_hit_cm;
+        let hit = (-(d * d) / (2.0 * s * s)).exp() / (s * (2.0 * PI).sqrt());
+        (self.z_hit * hit + self.floor()).ln().max(LOG_P_MIN)
+    }
+
+    /// `ln p` of an endpoint off the map: the floor only.
+    pub fn off_map_log_p(&self) -> f64 {
+        self.floor().ln().max(LOG_P_MIN)
+    }
+
+    /// Per-beam score of an impossible robot pose (the filter's map prior):
+    /// `ln(z_rand / z_max) - ln(1000)`, clamped at [`LOG_P_MIN`], as the beam
+    /// model's [`super::BeamModel::outside_log_p`].
+    pub fn outside_log_p(&self) -> f64 {
+        (self.off_map_log_p() - 1000f64.ln()).max(LOG_P_MIN)
+    }
+
+    /// `ln p` of a cell whose squared distance to the nearest obstacle is
+    /// `squared_cells` (cells^2, [`crate::distance_field::NO_OBSTACLE`] for
+    /// none) on a grid of `resolution_cm`.
+    fn log_probability_squared(&self, squared_cells: u32, resolution_cm: f64) -> f64 {
+        let d2 = squared_cells.min(MAX_SQUARED_CELLS);
+        self.log_probability(f64::from(d2).sqrt() * resolution_cm)
+    }
+}
+
+/// How [`LikelihoodField`] stores each cell's `ln p`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellStorage {
+    /// The smallest exact one: `U8` if the codes fit, else `U16`.
+    Auto,
+    /// `ln p` itself, 4 bytes per cell.
+    F32,
+    /// The clamped squared distance, 2 bytes per cell, and a table of `ln p`.
+    U16,
+    /// The rank of the clamped squared distance, 1 byte per cell, and a
+    /// 256-entry table; falls back to `U16` when more than 255 codes are needed.
+    U8,
+}
+
+/// Per-cell codes; the last cell is the off-map sentinel.
+#[derive(Clone, Debug)]
+enum Cells {
+    F32(Vec<f32>),
+    U16(Vec<u16>, Vec<f32>),
+    U8(Vec<u8>, Box<[f32; 256]>),
+}
+
+/// The likelihood field of one map: each cell's `ln p` for these
+/// parameters. Built once (it does not depend on the scan), shared by
+/// [`Arc`] between filters.
+#[derive(Clone, Debug)]
+pub struct LikelihoodField {
+    model: LikelihoodFieldModel,
+    distances: DistanceField,
+    cells: Cells,
+}
+
+impl LikelihoodField {
+    /// The field of `grid` (the model map, after `map.erode_cm`) with
+    /// `obstacle_threshold` (`map.obstacle_threshold`), stored the smallest
+    /// exact way.
+    pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64, params: &SensorParams) -> Self {
+        Self::build_with(grid, obstacle_threshold, params, CellStorage::Auto)
+    }
+
+    /// [`build`](Self::build) with a chosen storage (for the benchmark).
+    pub fn build_with(
+        grid: &OccupancyGrid,
+        obstacle_threshold: f64,
+        params: &SensorParams,
+        storage: CellStorage,
+    ) -> Self {
+        let model = LikelihoodFieldModel::new(params);
+        let distances = DistanceField::build(grid, obstacle_threshold);
+        let res = grid.resolution_cm();
+        // Smallest squared distance whose distance reaches the clamp: every
+        // larger one has the same ln p.
+        let mut cap = ((model.max_distance_cm / res).powi(2).floor())
+            .min(f64::from(MAX_SQUARED_CELLS)) as u32;
+        while cap < MAX_SQUARED_CELLS && f64::from(cap).sqrt() * res < model.max_distance_cm {
+            cap += 1;
+        }
+        let squared = distances.squared_cells();
+        let off_map = model.off_map_log_p() as f32;
+        let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
+        let cells = match storage {
+            CellStorage::F32 => {
+                Cells::F32(squared.iter().map(|&d2| lnp(d2)).chain([off_map]).collect())
+            }
+            CellStorage::U16 => u16_cells(squared, cap, &lnp, off_map),
+            CellStorage::U8 | CellStorage::Auto => {
+                // Codes = ranks of the squared distances that occur (<= cap).
+                let mut seen = vec![false; cap as usize + 1];
+                for &d2 in squared {
+                    seen[d2.min(cap) as usize] = true;
+                }
+                let used: Vec<u32> = (0..=cap).filter(|&d2| seen[d2 as usize]).collect();
+                if used.len() > 255 {
+                    u16_cells(squared, cap, &lnp, off_map)
+                } else {
+                    let mut rank = vec![0u8; cap as usize + 1];
+                    let mut lut = Box::new([off_map; 256]);
+                    for (r, &d2) in used.iter().enumerate() {
+                        rank[d2 as usize] = r as u8;
+                        lut[r] = lnp(d2);
+                    }
+                    let codes = squared
+                        .iter()
+                        .map(|&d2| rank[d2.min(cap) as usize])
+                        .chain([255])
+                        .collect();
+                    Cells::U8(codes, lut)
+                }
+            }
+        };
+        Self {
+            model,
+            distances,
+            cells,
+        }
+    }
+
+    /// The model's parameters.
+    pub fn model(&self) -> &LikelihoodFieldModel {
+        &self.model
+    }
+
+    /// The distance transform under the field.
+    pub fn distances(&self) -> &DistanceField {
+        &self.distances
+    }
+
+    /// Bytes per cell of the stored codes (1, 2 or 4).
+    pub fn bytes_per_cell(&self) -> usize {
+        match &self.cells {
+            Cells::F32(_) => 4,
+            Cells::U16(..) => 2,
+            Cells::U8(..) => 1,
+        }
+    }
+
+    /// Bytes of cell codes and lookup table.
+    pub fn memory_bytes(&self) -> usize {
+        match &self.cells {
+            Cells::F32(c) => c.len() * 4,
+            Cells::U16(c, l) => c.len() * 2 + l.len() * 4,
+            Cells::U8(c, _) => c.len() + 256 * 4,
+        }
+    }
+
+    /// The reference `ln p` of an endpoint: its cell by
+    /// [`OccupancyGrid::cell_of`] semantics, the distance transform, `exp`/`ln`.
+    fn reference_log_p(&self, x_cm: f64, y_cm: f64) -> f64 {
+        let d = &self.distances;
+        let res = d.resolution_cm();
+        let (fx, fy) = ((x_cm / res).floor(), (y_cm / res).floor());
+        if fx >= 0.0 && fy >= 0.0 && fx < d.width() as f64 && fy < d.height() as f64 {
+            let i = fy as usize * d.width() + fx as usize;
+            self.model
+                .log_probability_squared(d.squared_cells()[i], res)
+        } else {
+            self.model.off_map_log_p()
+        }
+    }
+}
+
+fn u16_cells(squared: &[u32], cap: u32, lnp: &impl Fn(u32) -> f32, off_map: f32) -> Cells {
+    let mut lut: Vec<f32> = (0..=cap).map(lnp).collect();
+    lut.push(off_map);
+    let codes = squared
+        .iter()
+        .map(|&d2| d2.min(cap) as u16)
+        .chain([(cap + 1) as u16])
+        .collect();
+    Cells::U16(codes, lut)
+}
+
+/// One beam of the prepared scan: its endpoint in the laser frame, in cells.
+#[derive(Clone, Copy, Debug)]
+struct Beam {
+    forward: f64,
+    left: f64,
+}
+
+/// The likelihood field prepared for one scan; evaluate it for many poses.
+#[derive(Clone, Debug)]
+pub struct FieldScanLikelihood {
+    field: Arc<LikelihoodField>,
+    laser_offset_cm: f64,
+    range_bias_cm: f64,
+    subsample: usize,
+    inv_resolution: f64,
+    width: usize,
+    height: usize,
+    // Per scan:
+    geometry: ScanGeometry,
+    ranges: Vec<f32>,
+    beams: Vec<Beam>,
+    outside_total: f64,
+}
+
+impl FieldScanLikelihood {
+    /// The model over `field` for these (validated) sensor parameters (the
+    /// field must have been built with the same `lf_*` and `max_range_cm`).
+    pub fn new(field: Arc<LikelihoodField>, params: &SensorParams) -> Self {
+        let d = field.distances();
+        Self {
+            inv_resolution: 1.0 / d.resolution_cm(),
+            width: d.width(),
+            height: d.height(),
+            field,
+            laser_offset_cm: params.laser_offset_cm,
+            range_bias_cm: params.range_bias_cm,
+            subsample: params.beam_subsample.max(1),
+            geometry: ScanGeometry::wean(),
+            ranges: Vec::new(),
+            beams: Vec::new(),
+            outside_total: 0.0,
+        }
+    }
+
+    /// The field.
+    pub fn field(&self) -> &Arc<LikelihoodField> {
+        &self.field
+    }
+
+    /// Number of beams used in the current scan (max-range readings are not).
+    pub fn beams(&self) -> usize {
+        self.beams.len()
+    }
+
+    /// [`LikelihoodFieldModel::outside_log_p`] per used beam of the scan.
+    pub fn outside_log_likelihood(&self) -> f64 {
+        self.outside_total
+    }
+
+    /// The (range-biased) reading of beam `i`, or `None` if it is not used.
+    fn used_reading(&self, i: usize) -> Option<f64> {
+        let z = self.ranges[i];
+        let max = self.field.model.max_range_cm;
+        (usable(z) && f64::from(z) < max).then(|| {
+            let z = f64::from(z);
+            if self.range_bias_cm > 0.0 {
+                (z - self.range_bias_cm).max(0.0)
+            } else {
+                z
+            }
+        })
+    }
+
+    /// Prepares for a scan (`ranges_cm[i]` = beam `i`, pointing where
+    /// `geometry` says). Reuses its buffers: after the first scan of a given
+    /// size it does not allocate. Beams beyond `geometry.beams` are ignored.
+    pub fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry) {
+        self.geometry = *geometry;
+        self.ranges.clear();
+        self.ranges
+            .extend_from_slice(&ranges_cm[..ranges_cm.len().min(geometry.beams)]);
+        self.beams.clear();
+        for i in (0..self.ranges.len()).step_by(self.subsample) {
+            if let Some(z) = self.used_reading(i) {
+                let (s, c) = geometry.beam_angle_rad(i).sin_cos();
+                let z = z * self.inv_resolution;
+                self.beams.push(Beam {
+                    forward: z * c,
+                    left: z * s,
+                });
+            }
+        }
+        self.outside_total = self.beams.len() as f64 * self.field.model.outside_log_p();
+    }
+
+    /// Log-likelihood of the prepared scan for one robot pose.
+    #[inline]
+    pub fn log_likelihood(&self, x_cm: f64, y_cm: f64, theta_rad: f64) -> f64 {
+        let (s, c) = theta_rad.sin_cos();
+        let k = self.inv_resolution;
+        let lx = (x_cm + self.laser_offset_cm * c) * k;
+        let ly = (y_cm + self.laser_offset_cm * s) * k;
+        match &self.field.cells {
+            Cells::F32(cells) => self.sum(lx, ly, s, c, cells, |v| v),
+            Cells::U16(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
+            Cells::U8(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
+        }
+    }
+
+    /// `sum_beams value(cells[cell of the endpoint])`, the off-map sentinel
+    /// being the last cell.
+    #[inline(always)]
+    fn sum<T: Copy>(
+        &self,
+        lx: f64,
+        ly: f64,
+        s: f64,
+        c: f64,
+        cells: &[T],
+        value: impl Fn(T) -> f32,
+    ) -> f64 {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let sentinel = cells.len() - 1;
+        let width = self.width;
+        let at = |b: &Beam| {
+            let gx = lx + c * b.forward - s * b.left;
+            let gy = ly + s * b.forward + c * b.left;
+            // Non-negative, so `as` truncation is the floor.
+            let inside = gx >= 0.0 && gy >= 0.0 && gx < w && gy < h;
+            let i = if inside {
+                gy as usize * width + gx as usize
+            } else {
+                sentinel
+            };
+            f64::from(value(cells[i]))
+        };
+        // Four sums break the add latency chain.
+        let mut acc = [0.0f64; 4];
+        let mut quads = self.beams.chunks_exact(4);
+        for q in &mut quads {
+            for (a, b) in acc.iter_mut().zip(q) {
+                *a += at(b);
+            }
+        }
+        let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        for b in quads.remainder() {
+            sum += at(b);
+        }
+        sum
+    }
+
+    /// Log-likelihoods of all poses (parallel over fixed chunks of particles,
+    /// so thread-count independent).
+    pub fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        super::par_fill(out, |i| self.log_likelihood(x_cm[i], y_cm[i], theta_rad[i]));
+    }
+
+    /// The reference: Table 6.3's loop for one robot pose on the prepared
+    /// scan, in f64 with `cos`/`sin`/`exp`/`ln` per beam.
+    pub fn reference(&self, robot: Pose2) -> f64 {
+        let laser = robot.laser_pose(self.laser_offset_cm);
+        let mut sum = 0.0;
+        for i in (0..self.ranges.len()).step_by(self.subsample) {
+            let Some(z) = self.used_reading(i) else {
+                continue;
+            };
+            let a = laser.theta_rad + self.geometry.beam_angle_rad(i);
+            sum += self
+                .field
+                .reference_log_p(laser.x_cm + z * a.cos(), laser.y_cm + z * a.sin());
+        }
+        sum
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn room(
+        w: usize,
+        h: usize,
+        extra: &[(usize, usize)],
+        unknown: &[(usize, usize)],
+    ) -> OccupancyGrid {
+        let mut occ = vec![0.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                if x == 0 || y == 0 || x == w - 1 || y == h - 1 {
+                    occ[y * w + x] = 1.0;
+                }
+            }
+        }
+        for &(x, y) in extra {
+            occ[y * w + x] = 0.8;
+        }
+        for &(x, y) in unknown {
+            occ[y * w + x] = -1.0;
+        }
+        OccupancyGrid::new(w, h, 10.0, occ).unwrap()
+    }
+
+    fn lf_params() -> SensorParams {
+        SensorParams {
+            model: super::super::SensorModelKind::LikelihoodField,
+            ..SensorParams::default()
+        }
+    }
+
+    #[test]
+    fn hand_computed_beam() {
+        // 20 x 10 room with a ring wall; laser at (55, 55) cm facing +x, one
+        // 25 cm beam straight ahead: endpoint cell (8, 5), 4 cells below the
+        // top wall row y = 9 (5 from y = 0, 8 from x = 0, 11 from x = 19).
+        let g = room(20, 10, &[], &[]);
+        let p = lf_params();
+        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let mut s = FieldScanLikelihood::new(f.clone(), &p);
+        s.prepare(&[25.0], &ScanGeometry::new(1, 0.0, 0.0));
+        assert_eq!(s.beams(), 1);
+        let robot = Pose2::new(55.0 - 25.0, 55.0, 0.0);
+        let want = f.model().log_probability(40.0);
+        assert!((s.reference(robot) - want).abs() < 1e-12);
+        assert!((s.log_likelihood(robot.x_cm, robot.y_cm, 0.0) - want).abs() < 4e-6);
+        let m = f.model();
+        let n0 = 1.0 / (20.0 * (2.0 * PI).sqrt());
+        let floor = 0.5 / 8183.0;
+        assert!((m.log_probability(0.0) - (0.5 * n0 + floor).ln()).abs() < 1e-12);
+        assert!((m.log_probability(1e9) - m.log_probability(200.0)).abs() < 1e-15);
+        assert_eq!(m.off_map_log_p(), floor.ln());
+        assert!((m.outside_log_p() - (floor.ln() - 1000f64.ln())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn max_range_nan_and_negative_readings_are_skipped() {
+        let g = room(20, 10, &[], &[]);
+        let p = SensorParams {
+            beam_subsample: 1,
+            ..lf_params()
+        };
+        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let mut s = FieldScanLikelihood::new(f, &p);
+        let ranges = [100.0, 8183.0, 9000.0, f32::NAN, -1.0, 50.0];
+        s.prepare(&ranges, &ScanGeometry::from_start_end(6, -1.0, 1.0));
+        assert_eq!(s.beams(), 2);
+        assert_eq!(
+            s.outside_log_likelihood(),
+            2.0 * s.field().model().outside_log_p()
+        );
+    }
+
+    #[test]
+    fn off_map_endpoints_score_the_floor_and_unknown_is_not_an_obstacle() {
+        let g = room(20, 10, &[], &[(10, 5)]);
+        let p = lf_params();
+        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let mut s = FieldScanLikelihood::new(f.clone(), &p);
+        s.prepare(&[5000.0], &ScanGeometry::new(1, 0.0, 0.0));
+        let v = s.log_likelihood(50.0, 50.0, 0.0);
+        assert_eq!(v, f64::from(f.model().off_map_log_p() as f32));
+        // The unknown cell (10, 5) is 4 cells from the ring, not 0.
+        assert_eq!(f.distances().distance_cm(10, 5), Some(40.0));
+    }
+
+    #[test]
+    fn every_storage_gives_the_same_values() {
+        let g = room(30, 20, &[(7, 7), (20, 12)], &[(3, 3)]);
+        let p = lf_params();
+        let scan: Vec<f32> = (0..181).map(|i| 20.0 + (i * 7 % 250) as f32).collect();
+        let geometry = ScanGeometry::from_start_end(181, -PI / 2.0, PI / 2.0);
+        let mut values = Vec::new();
+        for storage in [CellStorage::F32, CellStorage::U16, CellStorage::U8] {
+            let f = Arc::new(LikelihoodField::build_with(&g, 0.5, &p, storage));
+            let mut s = FieldScanLikelihood::new(f, &p);
+            s.prepare(&scan, &geometry);
+            values.push(s.log_likelihood(123.0, 87.0, 0.4));
+        }
+        assert_eq!(values[0], values[1]);
+        assert_eq!(values[0], values[2]);
+        let auto = LikelihoodField::build(&g, 0.5, &p);
+        assert_eq!(
+            auto.bytes_per_cell(),
+            1,
+            "200 cm at 10 cm cells fits u8 codes"
+        );
+        let far = SensorParams {
+            lf_max_distance_cm: 2000.0,
+            ..p
+        };
+        // One obstacle in a 300 x 300 map: every sum of two squares up to
+        // 200^2 occurs, far more than 255 codes.
+        let mut occ = vec![0.0f32; 300 * 300];
+        occ[150 * 300 + 150] = 1.0;
+        let big = OccupancyGrid::new(300, 300, 10.0, occ).unwrap();
+        assert_eq!(LikelihoodField::build(&big, 0.5, &far).bytes_per_cell(), 2);
+    }
+
+    #[test]
+    fn the_true_pose_scores_best() {
+        // A simulated scan (exact ray casts, 361 half-degree beams) from a
+        // pose in an L-shaped room scores higher there than 20 cm or 5 deg off.
+        let g = room(60, 40, &[(30, 20), (31, 20), (30, 21), (31, 21)], &[]);
+        let sp = SensorParams {
+            beam_subsample: 1,
+            ..lf_params()
+        };
+        let geometry = ScanGeometry::from_start_end(361, -PI / 2.0, PI / 2.0);
+        let truth = Pose2::new(150.0, 120.0, 0.3);
+        let laser = truth.laser_pose(sp.laser_offset_cm);
+        let scan: Vec<f32> = (0..361)
+            .map(|i| {
+                crate::cast_ray(
+                    &g,
+                    laser.x_cm,
+                    laser.y_cm,
+                    laser.theta_rad + geometry.beam_angle_rad(i),
+                    sp.max_range_cm,
+                    0.5,
+                ) as f32
+            })
+            .collect();
+        let f = Arc::new(LikelihoodField::build(&g, 0.5, &sp));
+        let mut s = FieldScanLikelihood::new(f, &sp);
+        s.prepare(&scan, &geometry);
+        let at = |p: Pose2| s.log_likelihood(p.x_cm, p.y_cm, p.theta_rad);
+        let best = at(truth);
+        for off in [
+            Pose2::new(20.0, 0.0, 0.0),
+            Pose2::new(-20.0, 0.0, 0.0),
+            Pose2::new(0.0, 20.0, 0.0),
+            Pose2::new(0.0, -20.0, 0.0),
+            Pose2::new(0.0, 0.0, 0.09),
+            Pose2::new(0.0, 0.0, -0.09),
+        ] {
+            let p = Pose2::new(
+                truth.x_cm + off.x_cm,
+                truth.y_cm + off.y_cm,
+                truth.theta_rad + off.theta_rad,
+            );
+            assert!(at(p) < best - 10.0, "{off:?}: {} vs {best}", at(p));
+        }
+    }
+
+    /// A random map: `w x h` cells of 5-20 cm, obstacles, unknown and free.
+    fn map() -> impl Strategy<Value = OccupancyGrid> {
+        (5usize..40, 5usize..40, 5.0..20.0f64).prop_flat_map(|(w, h, res)| {
+            prop::collection::vec(
+                prop_oneof![6 => Just(0.0f32), 1 => Just(1.0f32), 1 => Just(-1.0f32), 1 => 0.0f32..1.0],
+                w * h,
+            )
+            .prop_map(move |occ| OccupancyGrid::new(w, h, res, occ).unwrap())
+        })
+    }
+
+    fn reading() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            6 => 0.0f32..600.0,
+            1 => Just(8183.0f32),
+            1 => Just(-1.0f32),
+            1 => Just(f32::NAN),
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn fast_matches_reference(
+            grid in map(),
+            ranges in prop::collection::vec(reading(), 1..400),
+            poses in prop::collection::vec((-50.0..450.0f64, -50.0..450.0f64, -7.0..7.0f64), 1..10),
+            sub in 1usize..4,
+            start in -3.2..0.0f64,
+            span in 0.0..6.3f64,
+            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::F32, CellStorage::U16]),
+            sigma in 3.0..100.0f64,
+            max_distance in 5.0..400.0f64,
+            z in (0.0..1.0f64, 0.001..1.0f64),
+            bias in prop::sample::select(vec![0.0, 6.0]),
+        ) {
+            let p = SensorParams {
+                beam_subsample: sub,
+                lf_sigma_hit_cm: sigma,
+                lf_max_distance_cm: max_distance,
+                lf_z_hit: z.0,
+                lf_z_rand: z.1,
+                range_bias_cm: bias,
+                ..lf_params()
+            };
+            let f = Arc::new(LikelihoodField::build_with(&grid, 0.5, &p, storage));
+            let mut s = FieldScanLikelihood::new(f, &p);
+            let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
+            s.prepare(&ranges, &geometry);
+            let tol = 4e-6 * s.beams() as f64 + 1e-9;
+            for (x, y, t) in poses {
+                let fast = s.log_likelihood(x, y, t);
+                let slow = s.reference(Pose2::new(x, y, t));
+                prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
+            }
+        }
+    }
+}
