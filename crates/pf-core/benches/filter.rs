@@ -10,8 +10,14 @@
 //! workspace; skipped with a message when missing. The map and log are
 //! parsed here by hand (pf-core reads no files).
 
-use pf_core::sensor::ScanLikelihood;
-use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+use pf_core::distance_field::DistanceField;
+use pf_core::sensor::likelihood_field::CellStorage;
+use pf_core::sensor::{
+    BeamSensor, FieldScanLikelihood, LikelihoodField, ScanLikelihood, SensorModel,
+};
+use pf_core::{
+    OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry,
+};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -19,6 +25,11 @@ use std::time::{Duration, Instant};
 const PARTICLES: usize = 10_000;
 
 fn main() {
+    // `cargo bench -p pf-core --bench filter -- NAME` runs only the sections
+    // whose name contains NAME: table, kernel, sensor_models, steps, memory,
+    // localization.
+    let only: Option<String> = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    let want = |section: &str| only.as_deref().is_none_or(|o| section.contains(o));
     let Some(dir) = data_dir() else { return };
     let grid = Arc::new(load_map(&dir.join("wean.dat")));
     let log = load_log(&dir.join("robotdata1.log"));
@@ -39,7 +50,7 @@ fn main() {
     let params = Params::default();
     let cfg = RangeTableConfig::from_params(&params);
     // Range table (the map as the guide reads it, row = y).
-    for threads in thread_counts(all) {
+    for threads in thread_counts(all).into_iter().filter(|_| want("table")) {
         let t = best_of_n_builds(2, threads, &grid, &cfg);
         row(
             "table build, best of 2 (each from scratch)",
@@ -86,11 +97,25 @@ fn main() {
     let uniform =
         ParticleFilter::new(&params, grid.clone(), table.clone(), 7).expect("valid params");
     let shuffled = shuffle(&uniform);
+    if want("sensor_models") {
+        sensor_models(
+            &params,
+            &grid,
+            &table,
+            &scan,
+            &uniform,
+            &shuffled,
+            &run.filter,
+        );
+    }
     for (cloud, name) in [
         (&uniform, "uniform (cell order)"),
         (&shuffled, "uniform shuffled"),
         (&run.filter, "converged"),
-    ] {
+    ]
+    .into_iter()
+    .filter(|_| want("kernel"))
+    {
         let v = cloud.particles();
         let (x, y, th) = (v.x_cm.to_vec(), v.y_cm.to_vec(), v.theta_rad.to_vec());
         for subsample in [2, 1] {
@@ -122,7 +147,7 @@ fn main() {
     }
 
     // Full filter steps on the converged cloud.
-    for threads in thread_counts(all) {
+    for threads in thread_counts(all).into_iter().filter(|_| want("steps")) {
         let mut no_resample = params.clone();
         no_resample.filter.resample_ess_fraction = 0.0;
         for (p, what) in [
@@ -167,8 +192,8 @@ fn main() {
     }
 
     // For the memory-bandwidth comparison: a sequential read of 256 MB.
-    let big = vec![1u64; 32 << 20];
-    for threads in thread_counts(all) {
+    let big = vec![1u64; if want("memory") { 32 << 20 } else { 0 }];
+    for threads in thread_counts(all).into_iter().filter(|_| want("memory")) {
         let t = pool(threads, || {
             best_of(5, || {
                 use rayon::prelude::*;
@@ -183,6 +208,10 @@ fn main() {
         );
     }
     drop(big);
+    if !want("localization") {
+        println!("load average at end: {}", load_average());
+        return;
+    }
 
     println!("\nlocalization check on robotdata1.log, default parameters, global (uniform) init:");
     println!(
@@ -219,6 +248,109 @@ fn main() {
         );
     }
     println!("load average at end: {}", load_average());
+}
+
+/// Both sensor models through [`SensorModel`] (`prepare` + `evaluate`, as
+/// the filter calls them) on the same scan and clouds: particle-beam
+/// evaluations per second, counting the beams each model uses (the
+/// likelihood field skips max-range readings). Also the distance transform
+/// and field build times (decides whether the field needs a cache).
+fn sensor_models(
+    params: &Params,
+    grid: &OccupancyGrid,
+    table: &Arc<RangeTable>,
+    scan: &[f32],
+    uniform: &ParticleFilter,
+    shuffled: &ParticleFilter,
+    converged: &ParticleFilter,
+) {
+    let all = rayon::current_num_threads();
+    let thr = params.map.obstacle_threshold;
+    let t = best_of(5, || {
+        std::hint::black_box(DistanceField::build(grid, thr));
+    });
+    row(
+        &format!(
+            "distance transform (exact EDT, {}x{} cells), best of 5",
+            grid.width(),
+            grid.height()
+        ),
+        1,
+        ms(t),
+    );
+    let mut fields = Vec::new();
+    for (storage, what) in [
+        (CellStorage::U8, "u8"),
+        (CellStorage::U16, "u16"),
+        (CellStorage::F32, "f32"),
+    ] {
+        let t = best_of(5, || {
+            std::hint::black_box(LikelihoodField::build_with(
+                grid,
+                thr,
+                &params.sensor,
+                storage,
+            ));
+        });
+        let f = Arc::new(LikelihoodField::build_with(
+            grid,
+            thr,
+            &params.sensor,
+            storage,
+        ));
+        row(
+            &format!(
+                "likelihood field build, {what} cells ({:.2} MB), best of 5",
+                f.memory_bytes() as f64 / 1e6
+            ),
+            1,
+            ms(t),
+        );
+        fields.push((f, what));
+    }
+    let geometry = ScanGeometry::wean();
+    for (cloud, name) in [
+        (converged, "converged"),
+        (uniform, "uniform (cell order)"),
+        (shuffled, "uniform shuffled"),
+    ] {
+        let v = cloud.particles();
+        let (x, y, th) = (v.x_cm.to_vec(), v.y_cm.to_vec(), v.theta_rad.to_vec());
+        let mut out = vec![0.0; x.len()];
+        let reps = if x.len() > 20_000 { 8 } else { 30 };
+        let mut measure = |model: &mut (dyn FnMut(&mut Vec<f64>) -> usize + Send), what: &str| {
+            for threads in thread_counts(all) {
+                let mut beams = 0;
+                let t = pool(threads, || best_of(reps, || beams = model(&mut out)));
+                let evals = (x.len() * beams) as f64;
+                row(
+                    &format!("{what}, {name}, {} x {beams} beams", x.len()),
+                    threads,
+                    format!("{} = {:.0} M/s", ms(t), evals / t.as_secs_f64() / 1e6),
+                );
+            }
+        };
+        let mut beam = BeamSensor::new(&params.sensor, table.clone());
+        measure(
+            &mut |out| {
+                beam.prepare(scan, &geometry);
+                beam.evaluate(&x, &y, &th, out);
+                SensorModel::beams(&beam)
+            },
+            "beam model",
+        );
+        for (f, what) in &fields {
+            let mut lf = FieldScanLikelihood::new(f.clone(), &params.sensor);
+            measure(
+                &mut |out| {
+                    SensorModel::prepare(&mut lf, scan, &geometry);
+                    SensorModel::evaluate(&lf, &x, &y, &th, out);
+                    lf.beams()
+                },
+                &format!("likelihood field {what}"),
+            );
+        }
+    }
 }
 
 struct Run {

@@ -288,11 +288,29 @@ fn u16_cells(squared: &[u32], cap: u32, lnp: &impl Fn(u32) -> f32, off_map: f32)
     Cells::U16(codes, lut)
 }
 
-/// One beam of the prepared scan: its endpoint in the laser frame, in cells.
-#[derive(Clone, Copy, Debug)]
-struct Beam {
-    forward: f64,
-    left: f64,
+/// Beams per block of [`FieldScanLikelihood`]'s inner loop.
+const BLOCK: usize = 8;
+/// `1.5 * 2^52`: `(x + ROUND) - ROUND` is `x` rounded to an integer, and the
+/// low 51 bits of `x + ROUND` hold that integer (for `|x| < 2^51`).
+const ROUND: f64 = 6_755_399_441_055_744.0;
+
+/// `floor(x)` for `|x| < 2^51` in plain arithmetic (no SSE4.1 `roundsd`
+/// on the baseline x86-64 target; `f64::floor` is a library call there).
+#[inline(always)]
+fn floor_small(x: f64) -> f64 {
+    let r = (x + ROUND) - ROUND;
+    if r > x { r - 1.0 } else { r }
+}
+
+/// Row-major index of the cell containing `(gx, gy)` (in cells) on a grid of
+/// `(width, height)` cells, or `sentinel` off the grid (and for NaN).
+#[inline(always)]
+fn cell_index((width, height, sentinel): (f64, f64, f64), gx: f64, gy: f64) -> usize {
+    let (fx, fy) = (floor_small(gx), floor_small(gy));
+    let inside = (fx >= 0.0) & (fx < width) & (fy >= 0.0) & (fy < height);
+    let i = if inside { fy * width + fx } else { sentinel };
+    // i is a whole number below 2^51: read it from the mantissa.
+    ((i + ROUND).to_bits() & ((1 << 51) - 1)) as usize
 }
 
 /// The likelihood field prepared for one scan; evaluate it for many poses.
@@ -308,7 +326,9 @@ pub struct FieldScanLikelihood {
     // Per scan:
     geometry: ScanGeometry,
     ranges: Vec<f32>,
-    beams: Vec<Beam>,
+    /// Each used beam's endpoint in the laser frame, in cells: ahead, left.
+    forward: Vec<f64>,
+    left: Vec<f64>,
     outside_total: f64,
 }
 
@@ -327,7 +347,8 @@ impl FieldScanLikelihood {
             subsample: params.beam_subsample.max(1),
             geometry: ScanGeometry::wean(),
             ranges: Vec::new(),
-            beams: Vec::new(),
+            forward: Vec::new(),
+            left: Vec::new(),
             outside_total: 0.0,
         }
     }
@@ -339,7 +360,7 @@ impl FieldScanLikelihood {
 
     /// Number of beams used in the current scan (max-range readings are not).
     pub fn beams(&self) -> usize {
-        self.beams.len()
+        self.forward.len()
     }
 
     /// [`LikelihoodFieldModel::outside_log_p`] per used beam of the scan.
@@ -369,18 +390,17 @@ impl FieldScanLikelihood {
         self.ranges.clear();
         self.ranges
             .extend_from_slice(&ranges_cm[..ranges_cm.len().min(geometry.beams)]);
-        self.beams.clear();
+        self.forward.clear();
+        self.left.clear();
         for i in (0..self.ranges.len()).step_by(self.subsample) {
             if let Some(z) = self.used_reading(i) {
                 let (s, c) = geometry.beam_angle_rad(i).sin_cos();
                 let z = z * self.inv_resolution;
-                self.beams.push(Beam {
-                    forward: z * c,
-                    left: z * s,
-                });
+                self.forward.push(z * c);
+                self.left.push(z * s);
             }
         }
-        self.outside_total = self.beams.len() as f64 * self.field.model.outside_log_p();
+        self.outside_total = self.forward.len() as f64 * self.field.model.outside_log_p();
     }
 
     /// Log-likelihood of the prepared scan for one robot pose.
@@ -399,6 +419,11 @@ impl FieldScanLikelihood {
 
     /// `sum_beams value(cells[cell of the endpoint])`, the off-map sentinel
     /// being the last cell.
+    ///
+    /// In blocks of [`BLOCK`] beams: first every endpoint's cell index
+    /// (branch-free f64 arithmetic, which the compiler vectorises), then the
+    /// loads. Measured (`cargo bench -p pf-core --bench filter --
+    /// sensor_models`) against one loop doing both per beam; see RESULTS.md.
     #[inline(always)]
     fn sum<T: Copy>(
         &self,
@@ -409,32 +434,31 @@ impl FieldScanLikelihood {
         cells: &[T],
         value: impl Fn(T) -> f32,
     ) -> f64 {
-        let (w, h) = (self.width as f64, self.height as f64);
-        let sentinel = cells.len() - 1;
-        let width = self.width;
-        let at = |b: &Beam| {
-            let gx = lx + c * b.forward - s * b.left;
-            let gy = ly + s * b.forward + c * b.left;
-            // Non-negative, so `as` truncation is the floor.
-            let inside = gx >= 0.0 && gy >= 0.0 && gx < w && gy < h;
-            let i = if inside {
-                gy as usize * width + gx as usize
-            } else {
-                sentinel
-            };
-            f64::from(value(cells[i]))
-        };
-        // Four sums break the add latency chain.
-        let mut acc = [0.0f64; 4];
-        let mut quads = self.beams.chunks_exact(4);
-        for q in &mut quads {
-            for (a, b) in acc.iter_mut().zip(q) {
-                *a += at(b);
+        let grid = (
+            self.width as f64,
+            self.height as f64,
+            (cells.len() - 1) as f64,
+        );
+        let mut sum = 0.0f64;
+        let mut fwd = self.forward.chunks_exact(BLOCK);
+        let mut left = self.left.chunks_exact(BLOCK);
+        let mut idx = [0usize; BLOCK];
+        for (f, l) in (&mut fwd).zip(&mut left) {
+            for ((i, &f), &l) in idx.iter_mut().zip(f).zip(l) {
+                *i = cell_index(grid, lx + c * f - s * l, ly + s * f + c * l);
             }
+            // Four sums break the add latency chain.
+            let mut acc = [0.0f64; 4];
+            for q in idx.chunks_exact(4) {
+                for (a, &i) in acc.iter_mut().zip(q) {
+                    *a += f64::from(value(cells[i]));
+                }
+            }
+            sum += (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
-        let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-        for b in quads.remainder() {
-            sum += at(b);
+        for (&f, &l) in fwd.remainder().iter().zip(left.remainder()) {
+            let i = cell_index(grid, lx + c * f - s * l, ly + s * f + c * l);
+            sum += f64::from(value(cells[i]));
         }
         sum
     }
@@ -495,6 +519,50 @@ mod tests {
         SensorParams {
             model: super::super::SensorModelKind::LikelihoodField,
             ..SensorParams::default()
+        }
+    }
+
+    #[test]
+    fn floor_small_is_floor() {
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.0,
+            3.0,
+            7.999999999,
+            8.0,
+            -7.0,
+            1e-300,
+            -1e-300,
+            123456.5,
+            2f64.powi(50) + 1.0,
+            -(2f64.powi(50)) - 0.5,
+        ] {
+            assert_eq!(floor_small(x), x.floor(), "{x}");
+        }
+        let grid = (10.0, 5.0, 50.0);
+        assert_eq!(cell_index(grid, 9.99, 4.5), 49);
+        assert_eq!(cell_index(grid, 0.0, 0.0), 0);
+        assert_eq!(cell_index(grid, 3.0, 2.0), 23);
+        for (x, y) in [
+            (-0.01, 1.0),
+            (10.0, 1.0),
+            (1.0, 5.0),
+            (f64::NAN, 1.0),
+            (f64::INFINITY, 1.0),
+        ] {
+            assert_eq!(cell_index(grid, x, y), 50, "({x}, {y})");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn floor_small_matches_floor(x in -1e12..1e12f64) {
+            prop_assert_eq!(floor_small(x), x.floor());
         }
     }
 
