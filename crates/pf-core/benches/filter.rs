@@ -208,6 +208,9 @@ fn main() {
         );
     }
     drop(big);
+    if want("lf_localization") {
+        lf_localization(&params, &grid, &log);
+    }
     if !want("localization") {
         println!("load average at end: {}", load_average());
         return;
@@ -350,6 +353,256 @@ fn sensor_models(
                 &format!("likelihood field {what}"),
             );
         }
+    }
+}
+
+/// Both sensor models in one plain MCL loop (until the filter takes
+/// `sensor.model`): `ParticleFilter` moves the particles (motion model), the
+/// model weighs them with the map prior, low-variance resampling plus the
+/// filter's roughening every used scan hands the copies back by `set_poses`.
+/// On `robotdata1.log` (no ground truth: final pose and beam agreement) and
+/// on the shipped simulated demo run (`data/demo`, error against its ground
+/// truth). `PF_BENCH_LF="z_hit,z_rand,sigma_cm;..."` tries other `lf_*` values;
+/// `PF_BENCH_DEMO_ONLY=1` skips robotdata1.
+fn lf_localization(params: &Params, grid: &Arc<OccupancyGrid>, log: &[Event]) {
+    let sets = std::env::var("PF_BENCH_LF").unwrap_or_else(|_| "0.5,0.5,20".into());
+    let mut variants: Vec<Params> = vec![params.clone()];
+    for set in sets.split(';').filter(|s| !s.is_empty()) {
+        let v: Vec<f64> = set.split(',').map(|x| x.parse().expect("number")).collect();
+        let mut p = params.clone();
+        p.sensor.model = pf_core::sensor::SensorModelKind::LikelihoodField;
+        (
+            p.sensor.lf_z_hit,
+            p.sensor.lf_z_rand,
+            p.sensor.lf_sigma_hit_cm,
+        ) = (v[0], v[1], v[2]);
+        variants.push(p);
+    }
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demo");
+    let demo_grid = Arc::new(flip_rows(&load_map(&demo.join("demo_map.dat"))));
+    let demo_log = load_log(&demo.join("demo.log"));
+    let demo_times = load_times(&demo.join("demo.log"));
+    let truth = load_truth(&demo.join("demo.gt.csv"));
+    for p in &variants {
+        let s = &p.sensor;
+        let what = match s.model {
+            pf_core::sensor::SensorModelKind::Beam => "beam model (Table 1)".to_string(),
+            pf_core::sensor::SensorModelKind::LikelihoodField => {
+                let m = pf_core::sensor::LikelihoodFieldModel::new(s);
+                format!(
+                    "likelihood field, lf_z_hit {} lf_z_rand {} lf_sigma_hit_cm {} (a hit is worth {:.1} nats over the floor)",
+                    s.lf_z_hit,
+                    s.lf_z_rand,
+                    s.lf_sigma_hit_cm,
+                    m.log_probability(0.0) - m.off_map_log_p()
+                )
+            }
+        };
+        println!("\nplain MCL loop, {what}, global init, resample + roughen every used scan:");
+        let demo_only = std::env::var_os("PF_BENCH_DEMO_ONLY").is_some();
+        if !demo_only {
+            println!("  robotdata1.log (transposed map):");
+        }
+        for seed in (1..=5u64).filter(|_| !demo_only) {
+            let (r, per_scan) = mcl(p, grid, log, seed, None);
+            let n = r.agreement.len();
+            let half = &r.agreement[n / 2..];
+            let mean = |k: usize| {
+                half.iter()
+                    .map(|a| if k == 0 { a.0 } else { a.1 })
+                    .sum::<f64>()
+                    / half.len().max(1) as f64
+            };
+            let e = r.filter.estimate().mean;
+            println!(
+                "    seed {seed}: {} updates, {:.1} ms/scan; final mean ({:.0}, {:.0}) cm {:.0} deg; a20 {:.2} a50 {:.2}",
+                r.updates,
+                r.seconds * 1e3 / r.updates.max(1) as f64,
+                e.x_cm,
+                e.y_cm,
+                e.theta_rad.to_degrees(),
+                mean(0),
+                mean(1)
+            );
+            drop(per_scan);
+        }
+        for (start, what) in [
+            (None, "global init"),
+            (
+                Some(nearest(&truth, demo_times[0])),
+                "tracking from 1 m / 10 deg around the true start",
+            ),
+        ] {
+            println!(
+                "  demo.log (simulated, 180 s; error of the mean against ground truth), {what}:"
+            );
+            for seed in 1..=5u64 {
+                let (r, per_scan) = mcl(p, &demo_grid, &demo_log, seed, start);
+                let err: Vec<(f64, f64)> = per_scan
+                    .iter()
+                    .map(|&(i, m)| {
+                        let t = nearest(&truth, demo_times[i]);
+                        let d = ((m.x_cm - t.x_cm).powi(2) + (m.y_cm - t.y_cm).powi(2)).sqrt();
+                        let a = pf_core::angle_diff(m.theta_rad, t.theta_rad).abs();
+                        (d, a)
+                    })
+                    .collect();
+                let half = &err[err.len() / 2..];
+                let rmse =
+                    (half.iter().map(|e| e.0 * e.0).sum::<f64>() / half.len().max(1) as f64).sqrt();
+                let first_ok = err.iter().position(|e| e.0 < 50.0);
+                let last = err.last().copied().unwrap_or_default();
+                println!(
+                    "    seed {seed}: {} updates; final error {:.0} cm {:.1} deg; second-half RMSE {:.0} cm; first within 50 cm at update {}",
+                    r.updates,
+                    last.0,
+                    last.1.to_degrees(),
+                    rmse,
+                    first_ok.map_or("never".to_string(), |i| i.to_string())
+                );
+            }
+        }
+    }
+}
+
+/// The plain MCL loop of [`lf_localization`] with the model `params`
+/// selects; also the (event index, mean) of every used scan.
+fn mcl(
+    params: &Params,
+    grid: &Arc<OccupancyGrid>,
+    log: &[Event],
+    seed: u64,
+    start_near: Option<Pose2>,
+) -> (Run, Vec<(usize, Pose2)>) {
+    use pf_core::sensor::Sensor;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let p = params;
+    let cfg = RangeTableConfig::from_params(p);
+    let mut table = None;
+    let mut model = Sensor::new(p, grid, || {
+        table
+            .get_or_insert_with(|| Arc::new(RangeTable::build(grid, &cfg)))
+            .clone()
+    })
+    .expect("valid params");
+    // ParticleFilter::new wants a table; a 4-bin one is cheap when the
+    // likelihood field weighs (the beam model's own table is reused).
+    let mut tp = p.clone();
+    if table.is_none() {
+        tp.map.heading_bins = 4;
+    }
+    let t = table
+        .unwrap_or_else(|| Arc::new(RangeTable::build(grid, &RangeTableConfig::from_params(&tp))));
+    let mut pf = ParticleFilter::new(&tp, grid.clone(), t, seed).expect("valid params");
+    if let Some(p0) = start_near {
+        // 1 m and 10 deg standard deviation around it.
+        pf.init_gaussian(p0, [[1e4, 0.0, 0.0], [0.0, 1e4, 0.0], [0.0, 0.0, 0.03]]);
+    }
+    let blocked = |x: f64, y: f64| !grid.is_free(x, y, p.map.obstacle_threshold);
+    let geometry = ScanGeometry::wean();
+    let rough_xy = Normal::new(0.0, p.filter.roughen_xy_cm).expect("sigma");
+    let rough_th = Normal::new(0.0, p.filter.roughen_theta_rad).expect("sigma");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut prev, mut last_used, mut ll, mut idx) = (None, None, Vec::new(), Vec::new());
+    let (mut agreement, mut per_scan, mut last_scan) = (Vec::new(), Vec::new(), Vec::new());
+    let start = Instant::now();
+    for (k, e) in log.iter().enumerate() {
+        let (odom, ranges) = match e {
+            Event::Odometry(o) => (*o, None),
+            Event::Laser(o, r) => (*o, Some(r)),
+        };
+        if let Some(pr) = prev {
+            pf.predict(pr, odom);
+        }
+        prev = Some(odom);
+        let Some(r) = ranges else { continue };
+        if last_used == Some(odom) {
+            continue; // not moved since the last used scan, as the filter skips
+        }
+        last_used = Some(odom);
+        model.prepare(r, &geometry);
+        let v = pf.particles();
+        ll.resize(v.len(), 0.0);
+        model.evaluate_with_prior(blocked, v.x_cm, v.y_cm, v.theta_rad, &mut ll);
+        let max = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut w: Vec<f64> = ll.iter().map(|l| (l - max).exp()).collect();
+        let total: f64 = w.iter().sum();
+        w.iter_mut().for_each(|x| *x /= total);
+        idx.resize(p.filter.particles, 0);
+        let r01 = rand::Rng::random::<f64>(&mut rng);
+        pf_core::resample::low_variance_indices(&w, r01, &mut idx);
+        let pick = |a: &[f64]| idx.iter().map(|&i| a[i]).collect::<Vec<f64>>();
+        let (mut x, mut y, mut th) = (pick(v.x_cm), pick(v.y_cm), pick(v.theta_rad));
+        for i in 0..x.len() {
+            x[i] += rough_xy.sample(&mut rng);
+            y[i] += rough_xy.sample(&mut rng);
+            th[i] += rough_th.sample(&mut rng);
+        }
+        pf.set_poses(&x, &y, &th).expect("particle count");
+        let m = pf.estimate().mean;
+        per_scan.push((k, m));
+        agreement.push((pf.beam_agreement(m, r, 20.0), pf.beam_agreement(m, r, 50.0)));
+        last_scan.clone_from(r);
+    }
+    let c = pf.estimate().cov;
+    let run = Run {
+        updates: agreement.len(),
+        final_std: [c[0][0].sqrt(), c[1][1].sqrt(), c[2][2].sqrt()],
+        seconds: start.elapsed().as_secs_f64(),
+        filter: pf,
+        last_scan,
+        agreement,
+    };
+    (run, per_scan)
+}
+
+/// The map upside down (row y taken as row `height - 1 - y`): how the
+/// project's reader (`robotlog::map`) orients a `wean.dat`-format file.
+fn flip_rows(g: &OccupancyGrid) -> OccupancyGrid {
+    let (w, h) = (g.width(), g.height());
+    let occ = (0..w * h)
+        .map(|i| g.occupancy_at(i % w, h - 1 - i / w))
+        .collect();
+    OccupancyGrid::new(w, h, g.resolution_cm(), occ).expect("valid map")
+}
+
+/// The timestamp of every event [`load_log`] returns, in order.
+fn load_times(path: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(path).expect("read log");
+    text.lines()
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            match f.first() {
+                Some(&"O") if f.len() >= 5 => f[4].parse().ok(),
+                Some(&"L") if f.len() >= 188 => f[187].parse().ok(),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// `demo.gt.csv`: `ts_s,x_cm,y_cm,theta_rad` per line.
+fn load_truth(path: &Path) -> Vec<(f64, Pose2)> {
+    let text = std::fs::read_to_string(path).expect("read ground truth");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            (v[0], Pose2::new(v[1], v[2], v[3]))
+        })
+        .collect()
+}
+
+fn nearest(truth: &[(f64, Pose2)], t: f64) -> Pose2 {
+    let i = truth
+        .partition_point(|&(ts, _)| ts < t)
+        .min(truth.len() - 1);
+    let j = i.saturating_sub(1);
+    if (truth[j].0 - t).abs() < (truth[i].0 - t).abs() {
+        truth[j].1
+    } else {
+        truth[i].1
     }
 }
 

@@ -113,7 +113,7 @@ impl SensorModelKind {
 /// [`Sensor`] is the enum over both that the filter holds, so the hot loop
 /// ([`evaluate`](Self::evaluate)) is statically dispatched, one `match` per
 /// scan.
-pub trait SensorModel {
+pub trait SensorModel: Sync {
     /// `"beam"` or `"likelihood_field"` ([`SensorModelKind::name`]).
     fn name(&self) -> &'static str;
     /// Prepares for a scan: `ranges_cm[i]` is beam `i`, pointing where
@@ -133,7 +133,11 @@ pub trait SensorModel {
     fn reference(&self, robot: Pose2) -> f64;
     /// Log-likelihoods of all particles, in parallel over fixed chunks (the
     /// result does not depend on the thread count).
-    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]);
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        par_fill(out, |i| {
+            self.log_likelihood(Pose2::new(x_cm[i], y_cm[i], theta_rad[i]))
+        });
+    }
     /// [`evaluate`](Self::evaluate) with the map prior: a particle for which
     /// `blocked(x, y)` holds scores [`outside_log_likelihood`](Self::outside_log_likelihood).
     fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
@@ -143,7 +147,16 @@ pub trait SensorModel {
         y_cm: &[f64],
         theta_rad: &[f64],
         out: &mut [f64],
-    );
+    ) {
+        let outside = self.outside_log_likelihood();
+        par_fill(out, |i| {
+            if blocked(x_cm[i], y_cm[i]) {
+                outside
+            } else {
+                self.log_likelihood(Pose2::new(x_cm[i], y_cm[i], theta_rad[i]))
+            }
+        });
+    }
 }
 
 /// The beam model ([`ScanLikelihood`]) with the range table it reads.
@@ -197,27 +210,6 @@ impl SensorModel for BeamSensor {
     fn reference(&self, robot: Pose2) -> f64 {
         self.scan.reference(&self.table, robot)
     }
-    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
-        self.scan.evaluate(&self.table, x_cm, y_cm, theta_rad, out);
-    }
-    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
-        &self,
-        blocked: B,
-        x_cm: &[f64],
-        y_cm: &[f64],
-        theta_rad: &[f64],
-        out: &mut [f64],
-    ) {
-        let outside = self.scan.outside_log_likelihood();
-        par_fill(out, |i| {
-            if blocked(x_cm[i], y_cm[i]) {
-                outside
-            } else {
-                self.scan
-                    .log_likelihood(&self.table, x_cm[i], y_cm[i], theta_rad[i])
-            }
-        });
-    }
 }
 
 impl SensorModel for FieldScanLikelihood {
@@ -241,26 +233,6 @@ impl SensorModel for FieldScanLikelihood {
     }
     fn reference(&self, robot: Pose2) -> f64 {
         FieldScanLikelihood::reference(self, robot)
-    }
-    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
-        FieldScanLikelihood::evaluate(self, x_cm, y_cm, theta_rad, out);
-    }
-    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
-        &self,
-        blocked: B,
-        x_cm: &[f64],
-        y_cm: &[f64],
-        theta_rad: &[f64],
-        out: &mut [f64],
-    ) {
-        let outside = FieldScanLikelihood::outside_log_likelihood(self);
-        par_fill(out, |i| {
-            if blocked(x_cm[i], y_cm[i]) {
-                outside
-            } else {
-                FieldScanLikelihood::log_likelihood(self, x_cm[i], y_cm[i], theta_rad[i])
-            }
-        });
     }
 }
 

@@ -12,8 +12,10 @@
 //!
 //! where the laser sits `laser_offset_cm` ahead of the robot centre, `a_i` is
 //! the beam's angle from the scan's [`ScanGeometry`], `d` is the distance
-//! from the centre of the endpoint's cell to the centre of the nearest
-//! obstacle cell, clamped to `lf_max_distance_cm` (AMCL's
+//! from the centre of the endpoint's cell to the near edge of the nearest
+//! obstacle cell ([`LikelihoodFieldModel::distance_cm`]: the exact centre
+//! distance of the transform minus half a cell), clamped to
+//! `lf_max_distance_cm` (AMCL's
 //! `laser_likelihood_max_dist`), `N` the Gaussian density per cm and
 //! `z_max` the maximum range `max_range_cm`, so both terms are densities per
 //! cm like the beam model's. The scan's log-likelihood is `sum_i ln p_i`.
@@ -127,12 +129,29 @@ impl LikelihoodFieldModel {
         (self.off_map_log_p() - 1000f64.ln()).max(LOG_P_MIN)
     }
 
-    /// `ln p` of a cell whose squared distance to the nearest obstacle is
-    /// `squared_cells` (cells^2, [`crate::distance_field::NO_OBSTACLE`] for
-    /// none) on a grid of `resolution_cm`.
-    fn log_probability_squared(&self, squared_cells: u32, resolution_cm: f64) -> f64 {
+    /// The distance `d` of a cell whose centre is `squared_cells` (cells^2,
+    /// [`crate::distance_field::NO_OBSTACLE`] for none) from the nearest
+    /// obstacle cell's centre, on a grid of `resolution_cm`: the centre
+    /// distance minus half a cell (at least 0), i.e. to the obstacle cell's
+    /// near edge, exact for obstacles along a row or column.
+    ///
+    /// Why not the centre distance (AMCL's): an endpoint on a wall's face
+    /// lands in the wall cell (`d = 0`) or in the free cell before it, which
+    /// the centre distance puts a whole cell away although the points in it
+    /// are 0 to 1 cell from the face. Measured on the simulated demo run
+    /// (`cargo bench -p pf-core --bench filter -- lf_localization`,
+    /// tracking, 5 seeds): second-half RMSE 8 cm with the centre distance,
+    /// 7 cm with this (the beam model: 1 cm); see RESULTS.md. The rest of
+    /// that bias is the model's: endpoints inside a wall cost nothing.
+    pub fn distance_cm(squared_cells: u32, resolution_cm: f64) -> f64 {
         let d2 = squared_cells.min(MAX_SQUARED_CELLS);
-        self.log_probability(f64::from(d2).sqrt() * resolution_cm)
+        (f64::from(d2).sqrt() - 0.5).max(0.0) * resolution_cm
+    }
+
+    /// `ln p` of a cell `squared_cells` from the nearest obstacle (see
+    /// [`distance_cm`](Self::distance_cm)).
+    fn log_probability_squared(&self, squared_cells: u32, resolution_cm: f64) -> f64 {
+        self.log_probability(Self::distance_cm(squared_cells, resolution_cm))
     }
 }
 
@@ -190,7 +209,9 @@ impl LikelihoodField {
         // larger one has the same ln p.
         let mut cap = ((model.max_distance_cm / res).powi(2).floor())
             .min(f64::from(MAX_SQUARED_CELLS)) as u32;
-        while cap < MAX_SQUARED_CELLS && f64::from(cap).sqrt() * res < model.max_distance_cm {
+        while cap < MAX_SQUARED_CELLS
+            && LikelihoodFieldModel::distance_cm(cap, res) < model.max_distance_cm
+        {
             cap += 1;
         }
         let squared = distances.squared_cells();
@@ -578,7 +599,7 @@ mod tests {
         s.prepare(&[25.0], &ScanGeometry::new(1, 0.0, 0.0));
         assert_eq!(s.beams(), 1);
         let robot = Pose2::new(55.0 - 25.0, 55.0, 0.0);
-        let want = f.model().log_probability(40.0);
+        let want = f.model().log_probability(35.0);
         assert!((s.reference(robot) - want).abs() < 1e-12);
         assert!((s.log_likelihood(robot.x_cm, robot.y_cm, 0.0) - want).abs() < 4e-6);
         let m = f.model();
