@@ -20,9 +20,10 @@
 //! likelihood field decides what an endpoint off the map scores
 //! ([`crate::sensor::likelihood_field`]).
 //!
-//! Speed (`cargo bench -p pf-core --bench filter`, "distance transform"): a
-//! few milliseconds on the 800 x 800 Wean map, so it is computed when the
-//! sensor model is built and not cached (the range table takes seconds and is).
+//! Speed (`cargo bench -p pf-core --bench filter -- sensor_models`,
+//! "distance transform"): 12-18 ms on the 800 x 800 Wean map (a loaded 2-core
+//! Xeon VM, RESULTS.md), so it is computed when the sensor model is built and
+//! not cached (the range table takes seconds and is).
 
 use crate::map::OccupancyGrid;
 

@@ -65,6 +65,7 @@ fn steady_state_steps_do_not_allocate() {
     );
     plain_filter();
     multi_hypothesis_filter();
+    both_sensor_models();
 }
 
 /// One marked worker thread, created before counting starts: the filters run
@@ -185,4 +186,51 @@ fn multi_hypothesis_filter() {
             "allocations in 5 steps ({hypotheses} hypotheses at the start)"
         );
     });
+}
+
+/// `pf_core::sensor::Sensor`, both models: after the first scan, preparing
+/// further scans (of the same size) and filling the particles'
+/// log-likelihoods does not allocate (readings of 150 cm and more: the beam
+/// model computes rows for shorter ones per scan, see `sensor::fast`).
+fn both_sensor_models() {
+    use pf_core::ScanGeometry;
+    use pf_core::sensor::{Sensor, SensorModel, SensorModelKind};
+    let grid = room();
+    let n = 2000;
+    let x: Vec<f64> = (0..n).map(|i| 20.0 + (i * 37 % 960) as f64).collect();
+    let y: Vec<f64> = (0..n).map(|i| 20.0 + (i * 53 % 560) as f64).collect();
+    let th: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
+    let geometry = ScanGeometry::from_start_end(361, -1.57, 1.57);
+    let scans: Vec<Vec<f32>> = (0..6)
+        .map(|k| {
+            (0..361)
+                .map(|i| 150.0 + ((i * 7 + k * 13) % 400) as f32)
+                .collect()
+        })
+        .collect();
+    for kind in [SensorModelKind::Beam, SensorModelKind::LikelihoodField] {
+        let mut params = Params::default();
+        params.sensor.model = kind;
+        let cfg = RangeTableConfig::from_params(&params);
+        let mut sensor =
+            Sensor::new(&params, &grid, || Arc::new(RangeTable::build(&grid, &cfg))).unwrap();
+        let mut out = vec![0.0; n];
+        counted_pool().install(|| {
+            sensor.prepare(&scans[0], &geometry); // warm-up: buffers reach their size
+            sensor.evaluate(&x, &y, &th, &mut out);
+            let before = ALLOCATIONS.load(Ordering::Relaxed);
+            for scan in &scans[1..] {
+                sensor.prepare(scan, &geometry);
+                sensor.evaluate_with_prior(|x, _| x < 15.0, &x, &y, &th, &mut out);
+                std::hint::black_box(out[0]);
+            }
+            let after = ALLOCATIONS.load(Ordering::Relaxed);
+            assert_eq!(
+                after - before,
+                0,
+                "allocations in 5 scans ({})",
+                sensor.name()
+            );
+        });
+    }
 }

@@ -45,10 +45,11 @@
 //! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
 //! depend on the scan, so [`LikelihoodField`] stores it per cell once, as a
 //! small code into a lookup table: `u8` when the distinct squared distances
-//! up to the clamp fit in 255 codes (they do for 200 cm at 10 cm cells: 125
-//! codes; the Wean map's 640,000 cells are 640 KB, inside this machine's
-//! 2 MB L2), else `u16`; `f32` per cell is kept for the benchmark that chose
-//! this. Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
+//! up to the clamp fit in 255 codes (they always do for 200 cm at 10 cm
+//! cells: at most 153 sums of two squares up to 421; the Wean map's 640,000
+//! cells are 640 KB, inside this machine's 2 MB L2), else `u16`; `u16` and
+//! `f32` per cell are kept for the benchmark that compared them (equal
+//! speed within its noise, RESULTS.md). Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
 //! cells; per particle one `sin_cos`, then per beam two multiply-adds, a
 //! bounds check, one byte load and one table load.
 //!
