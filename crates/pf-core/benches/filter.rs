@@ -128,7 +128,7 @@ fn main() {
             for threads in thread_counts(all) {
                 let t = pool(threads, || {
                     best_of(30, || {
-                        lik.prepare(&table, &scan);
+                        lik.prepare(&table, &ScanGeometry::wean(), &scan);
                         lik.evaluate(&table, &x, &y, &th, &mut out);
                     })
                 });
@@ -160,7 +160,7 @@ fn main() {
             let t = pool(threads, || {
                 best_of(30, || {
                     pf.predict(a, b);
-                    let _ = pf.update(&scan);
+                    let _ = pf.update(&ScanGeometry::wean(), &scan);
                 })
             });
             row(
@@ -475,7 +475,6 @@ fn mcl(
     start_near: Option<Pose2>,
 ) -> (Run, Vec<(usize, Pose2)>) {
     use pf_core::sensor::Sensor;
-    use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
     let p = params;
     let cfg = RangeTableConfig::from_params(p);
@@ -503,7 +502,7 @@ fn mcl(
     let geometry = ScanGeometry::wean();
     let rough_xy = Normal::new(0.0, p.filter.roughen_xy_cm).expect("sigma");
     let rough_th = Normal::new(0.0, p.filter.roughen_theta_rad).expect("sigma");
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut rng = pf_core::rng::StreamRng::new(seed, pf_core::rng::Purpose::Roughen, 0, 0);
     let (mut prev, mut last_used, mut ll, mut idx) = (None, None, Vec::new(), Vec::new());
     let (mut agreement, mut per_scan, mut last_scan) = (Vec::new(), Vec::new(), Vec::new());
     let start = Instant::now();
@@ -542,7 +541,10 @@ fn mcl(
         pf.set_poses(&x, &y, &th).expect("particle count");
         let m = pf.estimate().mean;
         per_scan.push((k, m));
-        agreement.push((pf.beam_agreement(m, r, 20.0), pf.beam_agreement(m, r, 50.0)));
+        agreement.push((
+            pf.beam_agreement(&geometry, m, r, 20.0),
+            pf.beam_agreement(&geometry, m, r, 50.0),
+        ));
         last_scan.clone_from(r);
     }
     let c = pf.estimate().cov;
@@ -639,12 +641,16 @@ fn localize(
         }
         prev = Some(odom);
         if let Some(r) = ranges {
-            if pf.update(r).skipped {
+            if pf.update(&ScanGeometry::wean(), r).skipped {
                 continue;
             }
             last_scan.clone_from(r);
             let m = pf.estimate().mean;
-            agreement.push((pf.beam_agreement(m, r, 20.0), pf.beam_agreement(m, r, 50.0)));
+            let w = ScanGeometry::wean();
+            agreement.push((
+                pf.beam_agreement(&w, m, r, 20.0),
+                pf.beam_agreement(&w, m, r, 50.0),
+            ));
         }
     }
     let seconds = start.elapsed().as_secs_f64();

@@ -13,12 +13,14 @@
 //! | sensor | [`sensor`] | `beam_range_finder_model`, Table 6.1 |
 //! | initialisation | [`init`] | uniform in free space / Gaussian |
 //! | resampling | [`resample`] | low-variance sampler, Table 4.4 |
+//! | adaptive particle count (`filter.kld`) | [`kld`] | KLD-sampling, Table 8.4 |
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
-//! | one filter step | [`filter`] | MCL, Table 8.2 |
-//! | multi-hypothesis MCL (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
+//! | laser geometry (beam angles, from the recording) | [`scan`] | `sensor_msgs/LaserScan` layout |
+//! | the filter: one step composed of the above | [`filter`] | MCL, Table 8.2 |
+//! | multi-hypothesis tracking, a component of the filter (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
-//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig};
+//! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry};
 //! use std::sync::Arc;
 //!
 //! // A 10 m x 6 m room with 10 cm cells, walls around it.
@@ -33,53 +35,16 @@
 //! let mut pf = ParticleFilter::new(&params, grid, table, 42)?;
 //! pf.init_gaussian(Pose2::new(300.0, 300.0, 0.0), [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 0.01]]);
 //! pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(10.0, 0.0, 0.0));
-//! let scan = pf.expected_scan(Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
-//! let report = pf.update(&scan);
+//! let laser = ScanGeometry::wean(); // 180 beams, 1 degree apart, from -90 degrees
+//! let scan = pf.expected_scan(&laser, Pose2::new(310.0, 300.0, 0.0)); // a perfect scan
+//! let report = pf.update(&laser, &scan);
 //! assert!(report.resampled);
 //! let est = pf.estimate();
 //! assert!((est.mean.x_cm - 310.0).abs() < 30.0);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! ## Public API
-//! ```text
-//! Pose2 { x_cm, y_cm, theta_rad }            .laser_pose(offset_cm)   normalize_angle, angle_diff
-//! OccupancyGrid::new(w, h, res_cm, occupancy: Vec<f32>) -> Result<Self>   (row = y, P(occupied), <0 unknown)
-//! OccupancyGrid::from_free_probability(w, h, res_cm, free: &[f32]) -> Result<Self>  (wean.dat)
-//!   .width() .height() .resolution_cm() .occupancy() .occupancy_at(ix, iy) -> f32
-//!   .cell_of(x, y) -> Option<(usize, usize)> .cell_center_cm(ix, iy) .is_free(x, y, thr) .is_cell_free
-//!   .is_cell_blocking(ix, iy, thr) .content_hash() -> [u8; 32] .eroded(radius_cm, obstacle_thr, free_thr) -> Self
-//! Params { motion, sensor, filter, map } (serde default + deny_unknown_fields) .validate() -> Result<(), ParamError>
-//! ParamError { key, reason }          Error (InvalidMap, StaleRangeTable, CorruptRangeTable, Param), Result<T>
-//! cast_ray(&grid, x_cm, y_cm, theta_rad, max_range_cm, obstacle_threshold) -> f64
-//! RangeTableConfig { heading_bins, max_range_cm, obstacle_threshold, free_threshold, margin_cm, erode_cm }::from_params(&Params)
-//! RangeTable::build(&grid, &cfg)   RangeTable::cache_key(&grid, &cfg) -> [u8; 32]
-//!   .to_bytes() -> Vec<u8>   RangeTable::from_bytes(&[u8], key: [u8; 32]) -> Result<Self>
-//!   .expected_range_cm(x, y, theta) -> f32 (0 outside)  .lookup_cm(..) -> Option<u16>  .covers(x, y)
-//!   .memory_bytes() .covered_cells() .heading_bins() .heading_bin(theta) .key()
-//! ParticleFilter::new(&Params, Arc<OccupancyGrid>, Arc<RangeTable>, seed: u64) -> Result<Self, ParamError>
-//!   .init_uniform_free() .init_gaussian(mean: Pose2, cov: [[f64; 3]; 3]) .try_init_gaussian(..) -> Result<(), ParamError>
-//!   .predict(odom_prev, odom_now) .update(ranges_cm: &[f32]) -> UpdateReport
-//!   .estimate() -> Estimate .particles() -> ParticlesView .expected_scan(pose) -> Vec<f32> (180)
-//!   .beam_agreement(pose, ranges_cm, tolerance_cm) -> f64 .len() .is_empty() .step_count() .params()
-//!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
-//! HypothesisFilter::new(&Params, grid, table, seed): predict, update, estimate, particles, expected_scan,
-//!   beam_agreement, len, is_empty, params, .hypotheses() -> &[Hypothesis { start, len, log_weight }], .best_hypothesis()
-//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
-//! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
-//! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
-//! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
-//! sensor::{BeamModel, log_likelihood_reference, ScanLikelihood, beam_angle_rad, LOG_P_MIN}
-//! init::{free_cells, cholesky3}   estimate::estimate   SCAN_BEAMS = 180
-//! resample::{low_variance_indices, low_variance_indices_reference, effective_sample_size}
-//! rng::{StreamRng, Purpose}
-//! ```
-//!
-//! Additions to the lead's contract (nothing in it was removed or renamed):
-//! `UpdateReport::skipped`, `ParticlesView::log_weight`, `filter.update_min_*`,
-//! `filter.initial_particles`, `filter.initial_updates`, `filter.roughen_*`
-//! and `map.table_margin_cm` parameters, the lambda key is
-//! `sensor.lambda_short_per_m`, `RangeTable::from_bytes` takes the key by value.
+//! Every public item carries its own documentation (`cargo doc -p pf-core --open`).
 //!
 //! ## Design decisions (details in each module)
 //! * **Motion** ([`motion`]): Table 5.6 with `sample(b^2)` drawing a normal of
@@ -101,6 +66,16 @@
 //!   lasers outside the table, score `ln(z_rand/max_range) - ln 1000` per beam.
 //! * **Resampling**: low-variance, when `ESS < resample_ess_fraction * N`
 //!   (default 1.0 = every used scan); scans while standing still are skipped.
+//!   With `filter.kld.enabled` ([`kld`]) each resampling draws the
+//!   KLD-sampling count instead (multinomial draws, bins counted in a
+//!   reserved hash set).
+//! * **Laser geometry** ([`scan`]): every scan comes with its
+//!   [`ScanGeometry`] (beam count, start angle, increment), taken from the
+//!   recording by the caller; nothing assumes 180 beams.
+//! * **Multi-hypothesis tracking** ([`hypotheses`], `hypotheses.enabled`): the
+//!   same particle set as a mixture of hypotheses, resampled within each,
+//!   initialised globally from the first used scan; the estimate is the best
+//!   hypothesis's mean.
 //! * **Global localization** ([`filter`]): `init_uniform_free` draws
 //!   `filter.initial_particles` (200,000), reduced to `filter.particles` by the
 //!   first used scan's resampling (KLD-sampling's large initial set, fixed
@@ -112,6 +87,8 @@
 //! The same parameters, seed and sequence of calls give bit-identical
 //! particles and weights for any number of rayon threads: see [`filter`].
 
+#![warn(missing_docs)]
+
 pub mod agreement;
 pub mod distance_field;
 pub mod error;
@@ -119,6 +96,7 @@ pub mod estimate;
 pub mod filter;
 pub mod hypotheses;
 pub mod init;
+pub mod kld;
 pub mod map;
 pub mod motion;
 pub mod params;
@@ -133,8 +111,8 @@ pub mod sensor;
 
 pub use error::{Error, ParamError, Result};
 pub use estimate::Estimate;
-pub use filter::{ParticleFilter, SCAN_BEAMS, UpdateReport};
-pub use hypotheses::{Hypothesis, HypothesisFilter, HypothesisParams};
+pub use filter::{ParticleFilter, UpdateReport};
+pub use hypotheses::{Hypothesis, HypothesisParams};
 pub use map::OccupancyGrid;
 pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
 pub use particles::ParticlesView;

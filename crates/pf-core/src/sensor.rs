@@ -33,8 +33,9 @@
 //! below at [`LOG_P_MIN`] so a zero-probability beam cannot produce `-inf`.
 //!
 //! Conventions:
-//! * beam `i` of `n` points at `-90 deg + i * 180 deg / n` relative to the
-//!   laser heading (`n = 180`: `-90 + i` degrees);
+//! * beam `i` points at [`ScanGeometry::beam_angle_rad`]`(i)` relative to the
+//!   laser heading, the geometry of the recording (the Wean logs: `-90 + i`
+//!   degrees, [`ScanGeometry::wean`]);
 //! * readings above `max_range_cm` count as `max_range_cm`; NaN or negative
 //!   readings are ignored (they add 0 to every particle);
 //! * a particle whose laser cell is not in the table (inside walls / off the
@@ -75,17 +76,6 @@ pub const LOG_P_MIN: f64 = -50.0;
 
 /// Particles per rayon task of [`par_fill`].
 const CHUNK: usize = 256;
-
-/// Angle of beam `i` of `n` relative to the laser heading, rad.
-pub fn beam_angle_rad(i: usize, n: usize) -> f64 {
-    -PI / 2.0 + i as f64 * (PI / n as f64)
-}
-
-/// The geometry [`ScanLikelihood::prepare`] assumes for a scan of `n`
-/// beams: beam `i` at [`beam_angle_rad`]`(i, n)` (180 beams: the Wean laser).
-pub fn legacy_geometry(n: usize) -> ScanGeometry {
-    ScanGeometry::new(n, -PI / 2.0, PI / n.max(1) as f64)
-}
 
 /// `sensor.model`: which sensor model weighs the particles.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -191,8 +181,7 @@ impl SensorModel for BeamSensor {
         SensorModelKind::Beam.name()
     }
     fn prepare(&mut self, ranges_cm: &[f32], geometry: &ScanGeometry) {
-        self.scan
-            .prepare_with_geometry(&self.table, ranges_cm, geometry);
+        self.scan.prepare(&self.table, geometry, ranges_cm);
     }
     fn beams(&self) -> usize {
         self.scan.beams()
@@ -416,36 +405,15 @@ pub(crate) fn usable(z: f32) -> bool {
 }
 
 /// Reference: the per-beam loop of the pseudo-code for one robot pose.
-/// `ranges_cm[i]` is beam `i`; every `subsample`-th beam is used.
+/// `ranges_cm[i]` is beam `i` of `geometry` (readings beyond
+/// `geometry.beams` are ignored); every `subsample`-th beam is used.
 pub fn log_likelihood_reference(
     model: &BeamModel,
     table: &RangeTable,
     robot: Pose2,
     laser_offset_cm: f64,
-    ranges_cm: &[f32],
-    subsample: usize,
-) -> f64 {
-    let geometry = legacy_geometry(ranges_cm.len());
-    log_likelihood_reference_with_geometry(
-        model,
-        table,
-        robot,
-        laser_offset_cm,
-        ranges_cm,
-        &geometry,
-        subsample,
-    )
-}
-
-/// [`log_likelihood_reference`] with beam `i` pointing where `geometry` says
-/// (beams beyond `geometry.beams` are ignored).
-pub fn log_likelihood_reference_with_geometry(
-    model: &BeamModel,
-    table: &RangeTable,
-    robot: Pose2,
-    laser_offset_cm: f64,
-    ranges_cm: &[f32],
     geometry: &ScanGeometry,
+    ranges_cm: &[f32],
     subsample: usize,
 ) -> f64 {
     let laser = robot.laser_pose(laser_offset_cm);
@@ -499,14 +467,13 @@ mod tests {
     }
 
     #[test]
-    fn legacy_geometry_is_beam_angle_rad() {
-        for n in [1, 90, 180, 361] {
-            let g = legacy_geometry(n);
-            for i in 0..n {
-                assert_eq!(g.beam_angle_rad(i), beam_angle_rad(i, n));
-            }
+    fn wean_beam_angles_are_the_former_minus_90_plus_i_degrees() {
+        // Bit for bit the angles the filter used before the geometry came
+        // from the data (`-PI / 2 + i * (PI / 180)`), so Wean results stay.
+        let g = ScanGeometry::wean();
+        for i in 0..180 {
+            assert_eq!(g.beam_angle_rad(i), -PI / 2.0 + i as f64 * (PI / 180.0));
         }
-        assert_eq!(legacy_geometry(180), ScanGeometry::wean());
     }
 
     /// A 40 x 30 room (10 cm cells) with a pillar, and parameters for `kind`.
@@ -557,7 +524,7 @@ mod tests {
         let table = b.table().clone();
         let mut plain = ScanLikelihood::new(&SensorParams::default());
         let ranges: Vec<f32> = (0..180).map(|i| 40.0 + (i * 13 % 300) as f32).collect();
-        plain.prepare(&table, &ranges);
+        plain.prepare(&table, &ScanGeometry::wean(), &ranges);
         s.prepare(&ranges, &ScanGeometry::wean());
         assert_eq!(s.beams(), plain.beams());
         assert_eq!(s.outside_log_likelihood(), plain.outside_log_likelihood());
@@ -619,13 +586,6 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn beam_angles() {
-        assert_eq!(beam_angle_rad(0, 180), -PI / 2.0);
-        assert!((beam_angle_rad(90, 180)).abs() < 1e-15);
-        assert!((beam_angle_rad(179, 180) - 89f64.to_radians()).abs() < 1e-12);
     }
 
     #[test]

@@ -7,9 +7,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use pf_msgs::custom::FilterStats;
-use pf_msgs::foxglove::{Grid, PoseInFrame};
+use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
-use pf_replay::render::{Canvas, PALETTE};
+use pf_replay::render::{MapTrack, PALETTE, View};
 
 /// The channels `pf-replay run` writes, as `--require-topic` arguments.
 pub const OUTPUT_TOPICS: [&str; 6] = [
@@ -199,15 +199,25 @@ pub fn pairwise(tracks: &[Track], from: usize) -> (f64, Vec<f64>) {
 
 /// Draws the tracks over the map (cropped to the map's known part) and saves a PNG.
 pub fn render(map: &MapGrid, tracks: &[Track], png: &Path) {
-    let mut canvas = Canvas::from_map(map, 2);
-    for (k, track) in tracks.iter().enumerate() {
-        let colour = PALETTE[k % PALETTE.len()];
-        canvas.polyline(&track.xy_m, 1, colour);
-        if let Some(&(x, y)) = track.xy_m.last() {
-            canvas.dot(x, y, 3, colour);
-        }
-    }
-    canvas.crop_m(28.0, 2.0, 74.0, 78.0).save_png(png).unwrap();
+    let tracks: Vec<MapTrack> = tracks
+        .iter()
+        .enumerate()
+        .map(|(k, track)| MapTrack {
+            name: format!("run {}", k + 1),
+            colour: PALETTE[k % PALETTE.len()],
+            width_px: 1,
+            pieces: vec![track.xy_m.clone()],
+            mark_end: true,
+        })
+        .collect();
+    let view = View {
+        x0_m: 28.0,
+        x1_m: 74.0,
+        y0_m: 2.0,
+        y1_m: 78.0,
+    };
+    let title = format!("{} over the map", png.display());
+    pf_replay::render::map_png(png, map, view, &title, &tracks, 700).unwrap();
 }
 
 /// Summary figures of one log: used by the CI assertion and the survey.
@@ -273,4 +283,38 @@ pub fn robotlog_free_copy(dir: &Path) -> Option<PathBuf> {
     }
     w.finish().unwrap();
     Some(stripped)
+}
+
+/// [`robotlog_free_copy`] with `/scan` turned into a 361-beam laser, half a degree apart
+/// from -90 to +90 degrees: beam `2i` is the recorded beam `i`, an odd beam the mean of its
+/// two recorded neighbours (the nearer one across a jump of 20 cm or more), the last two the
+/// last recorded beam. A cheap stand-in for a half-degree laser's recording.
+pub fn half_degree_copy(dir: &Path) -> Option<PathBuf> {
+    let topics_only = robotlog_free_copy(dir)?;
+    let out = dir.join("robotdata1.half-degree.mcap");
+    let mut w = McapWriter::create(&out, &WriterOptions::default()).unwrap();
+    for m in MessageReader::open(&topics_only).unwrap() {
+        let m = m.unwrap();
+        if m.topic() != topics::SCAN {
+            w.write_raw(&m).unwrap();
+            continue;
+        }
+        let mut scan: LaserScan = m.decode().unwrap();
+        let r = &scan.ranges;
+        assert_eq!(r.len(), 180);
+        let ranges = (0..361)
+            .map(|k| match (k / 2, k % 2) {
+                (i, _) if i >= 179 => r[179],
+                (i, 0) => r[i],
+                (i, _) if (r[i] - r[i + 1]).abs() < 0.2 => 0.5 * (r[i] + r[i + 1]),
+                (i, _) => r[i].min(r[i + 1]),
+            })
+            .collect();
+        scan.ranges = ranges;
+        scan.start_angle = -std::f64::consts::FRAC_PI_2;
+        scan.end_angle = std::f64::consts::FRAC_PI_2;
+        w.write(topics::SCAN, m.log_time_ns, &scan).unwrap();
+    }
+    w.finish().unwrap();
+    Some(out)
 }

@@ -24,10 +24,7 @@
 //! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
 //! within ~1e-13 rad of a bin boundary.
 
-use super::par_fill;
-use super::{
-    BeamModel, LOG_P_MIN, legacy_geometry, log_likelihood_reference_with_geometry, usable,
-};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
@@ -141,7 +138,7 @@ impl ScanLikelihood {
             max_row: (max_base, lo, e_max - lo),
             fixed_len,
             stride,
-            geometry: legacy_geometry(0),
+            geometry: ScanGeometry::new(0, 0.0, 0.0),
             bins: 0,
             aligned: false,
             ranges: Vec::new(),
@@ -179,26 +176,13 @@ impl ScanLikelihood {
         self.lut.len() * size_of::<f32>()
     }
 
-    /// Prepares the rows for a scan (`ranges_cm[i]` = beam `i`). Reuses its
-    /// buffers: after the first scan of a given size it does not allocate.
+    /// Prepares the rows for a scan: `ranges_cm[i]` is beam `i` of `geometry`
+    /// (readings beyond `geometry.beams` are ignored). Reuses its buffers:
+    /// after the first scan of a given size it does not allocate.
     /// The tolerance holds for a table built with the same maximum range
     /// (`RangeTableConfig::from_params` of the same parameters), whose entries
     /// never exceed it.
-    pub fn prepare(&mut self, table: &RangeTable, ranges_cm: &[f32]) {
-        self.prepare_with_geometry(table, ranges_cm, &legacy_geometry(ranges_cm.len()));
-    }
-
-    /// [`prepare`](Self::prepare) for beams pointing where `geometry` says
-    /// (beams beyond `geometry.beams` are ignored). With
-    /// [`legacy_geometry`] of the scan's length it is `prepare` exactly.
-    pub fn prepare_with_geometry(
-        &mut self,
-        table: &RangeTable,
-        ranges_cm: &[f32],
-        geometry: &ScanGeometry,
-    ) {
-        let ranges_cm = &ranges_cm[..ranges_cm.len().min(geometry.beams)];
-        self.geometry = *geometry;
+    pub fn prepare(&mut self, table: &RangeTable, geometry: &ScanGeometry, ranges_cm: &[f32]) {
         let m = &self.model;
         let bins = table.heading_bins();
         self.bins = bins;
@@ -206,6 +190,8 @@ impl ScanLikelihood {
         // `sensor.range_bias_cm`: readings below the max range come closer by
         // the bias (stored biased, so `reference` sees what the rows see).
         let (bias, max) = (self.range_bias_cm, m.max_range_cm);
+        self.geometry = *geometry;
+        let ranges_cm = &ranges_cm[..ranges_cm.len().min(geometry.beams)];
         self.ranges.extend(ranges_cm.iter().map(|&z| {
             if bias > 0.0 && usable(z) && f64::from(z) < max {
                 (f64::from(z) - bias).max(0.0) as f32
@@ -219,7 +205,6 @@ impl ScanLikelihood {
         self.lut.truncate(self.fixed_len);
         let n = ranges_cm.len();
         let per_bin = bins as f64 / TAU;
-        let geometry = self.geometry;
         let w = self.window_cm;
         let mut aligned = true;
         for i in (0..n).step_by(self.subsample) {
@@ -228,6 +213,9 @@ impl ScanLikelihood {
             }
             let z = f64::from(ranges_cm[i]).min(m.max_range_cm);
             let in_bins = geometry.beam_angle_rad(i) * per_bin;
+            // Into half a turn either side (unchanged for such beams), so that
+            // `phi + bin_offset` below stays positive for any laser.
+            let in_bins = in_bins - (in_bins / bins as f64).round() * bins as f64;
             let bin_offset = in_bins + 0.5 + bins as f64;
             let whole = in_bins.round();
             aligned &= (in_bins - whole).abs() < 1e-9;
@@ -319,7 +307,7 @@ impl ScanLikelihood {
             let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
             let mut sum = 0.0f64;
             for b in &self.beams {
-                // phi + offset is in [0.75 bins, 2.25 bins + 1.5]: positive, so `as` floors.
+                // phi + offset is in [0.5 bins, 2.5 bins + 0.5]: positive, so `as` floors.
                 let mut k = (phi + b.bin_offset) as usize;
                 while k >= bins {
                     k -= bins;
@@ -370,13 +358,13 @@ impl ScanLikelihood {
 
     /// The reference loop on the prepared scan (for tests and fallbacks).
     pub fn reference(&self, table: &RangeTable, robot: Pose2) -> f64 {
-        log_likelihood_reference_with_geometry(
+        log_likelihood_reference(
             &self.model,
             table,
             robot,
             self.laser_offset_cm,
-            &self.ranges,
             &self.geometry,
+            &self.ranges,
             self.subsample,
         )
     }
@@ -427,10 +415,28 @@ mod tests {
         (g, &tables[i])
     }
 
+    /// `n` beams spread over half a turn from -90 degrees (180: the Wean laser).
+    fn half_turn(n: usize) -> ScanGeometry {
+        ScanGeometry::new(
+            n,
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::PI / n as f64,
+        )
+    }
+
     fn check(params: &SensorParams, ranges: &[f32], poses: &[Pose2]) -> Result<(), TestCaseError> {
+        check_geometry(params, &half_turn(ranges.len()), ranges, poses)
+    }
+
+    fn check_geometry(
+        params: &SensorParams,
+        geometry: &ScanGeometry,
+        ranges: &[f32],
+        poses: &[Pose2],
+    ) -> Result<(), TestCaseError> {
         let (_, t) = fixture(params.max_range_cm);
         let mut s = ScanLikelihood::new(params);
-        s.prepare(t, ranges);
+        s.prepare(t, geometry, ranges);
         let tol = 4e-6 * s.beams() as f64 + 1e-9;
         for p in poses {
             let fast = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
@@ -486,6 +492,24 @@ mod tests {
         }
 
         #[test]
+        fn fast_matches_reference_half_degree_and_other_lasers(
+            ranges in prop::collection::vec(reading(), 361), poses in poses(), sub in 1usize..4,
+            beams in prop::sample::select(vec![360usize, 361, 100, 181]),
+            start in -3.2..0.0f64, increment in -0.02..0.02f64, half_degree in any::<bool>(),
+        ) {
+            // Half-degree beams on the 1-degree bins (every other beam between
+            // two bins), and arbitrary start angles and increments (clockwise
+            // lasers too): the unaligned path.
+            let g = if half_degree {
+                ScanGeometry::from_start_end(beams, -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2)
+            } else {
+                ScanGeometry::new(beams, start, increment)
+            };
+            let p = SensorParams { beam_subsample: sub, ..Default::default() };
+            check_geometry(&p, &g, &ranges, &poses)?;
+        }
+
+        #[test]
         fn fast_matches_reference_other_params(
             ranges in prop::collection::vec(reading(), 1..200), poses in poses(),
             z in prop::array::uniform4(0.0..20.0f64), sigma in 5.0..300.0f64, lambda in 0.5..200.0f64,
@@ -496,49 +520,6 @@ mod tests {
                 lambda_short_per_m: lambda, max_range_cm: max_range, ..Default::default()
             };
             check(&p, &ranges, &poses)?;
-        }
-    }
-
-    proptest! {
-        #[test]
-        fn fast_matches_reference_any_geometry(
-            ranges in prop::collection::vec(reading(), 1..400), poses in poses(),
-            sub in 1usize..4, start in -3.2..0.0f64, span in 0.0..6.3f64,
-        ) {
-            // Beam angles from a ScanGeometry (e.g. 361 half-degree beams:
-            // not on the 1-degree bins, the unaligned path).
-            let p = SensorParams { beam_subsample: sub, ..Default::default() };
-            let (_, t) = fixture(p.max_range_cm);
-            let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
-            let mut s = ScanLikelihood::new(&p);
-            s.prepare_with_geometry(t, &ranges, &geometry);
-            let tol = 4e-6 * s.beams() as f64 + 1e-9;
-            for q in &poses {
-                let fast = s.log_likelihood(t, q.x_cm, q.y_cm, q.theta_rad);
-                let slow = log_likelihood_reference_with_geometry(
-                    s.model(), t, *q, p.laser_offset_cm, &ranges, &geometry, sub,
-                );
-                prop_assert!((fast - slow).abs() <= tol, "{:?}: fast {} ref {}", q, fast, slow);
-            }
-        }
-    }
-
-    #[test]
-    fn legacy_prepare_is_prepare_with_the_legacy_geometry() {
-        let (_, t) = fixture(8183.0);
-        let ranges: Vec<f32> = (0..180).map(|i| 100.0 + i as f32 * 5.5).collect();
-        let mut a = ScanLikelihood::new(&SensorParams::default());
-        let mut b = a.clone();
-        a.prepare(t, &ranges);
-        b.prepare_with_geometry(t, &ranges, &ScanGeometry::wean());
-        for i in 0..40 {
-            let (x, y, th) = (50.0 + i as f64 * 12.0, 120.0, i as f64 * 0.41);
-            let va = a.log_likelihood(t, x, y, th);
-            assert_eq!(va, b.log_likelihood(t, x, y, th));
-            assert_eq!(
-                a.reference(t, Pose2::new(x, y, th)),
-                b.reference(t, Pose2::new(x, y, th))
-            );
         }
     }
 
@@ -562,7 +543,7 @@ mod tests {
         let (g, t) = fixture(8183.0);
         let mut s = ScanLikelihood::new(&SensorParams::default());
         let ranges = vec![300.0f32; 180];
-        s.prepare(t, &ranges);
+        s.prepare(t, &ScanGeometry::wean(), &ranges);
         let out = s.log_likelihood(t, -100.0, -100.0, 0.0);
         assert_eq!(out, 90.0 * s.model().outside_log_p());
         let inside = s.log_likelihood(t, 300.0, 50.0, 0.0);
@@ -581,7 +562,7 @@ mod tests {
         let ranges: Vec<f32> = (0..180)
             .map(|i| if i < 10 { 50.0 } else { 300.0 + i as f32 })
             .collect();
-        s.prepare(t, &ranges);
+        s.prepare(t, &ScanGeometry::wean(), &ranges);
         assert_eq!(s.beams(), 90);
         assert_eq!(
             s.custom_rows(),
