@@ -90,6 +90,7 @@
 #![warn(missing_docs)]
 
 pub mod agreement;
+pub mod distance_field;
 pub mod error;
 pub mod estimate;
 pub mod filter;

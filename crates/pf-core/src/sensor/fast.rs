@@ -24,7 +24,7 @@
 //! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
 //! within ~1e-13 rad of a bin boundary.
 
-use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, usable};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
@@ -35,8 +35,6 @@ use std::f64::consts::TAU;
 
 /// Relative size of what the row windows cut off.
 const TAIL_EPS: f64 = 1e-7;
-/// Particles per rayon task.
-const CHUNK: usize = 256;
 
 #[derive(Clone, Copy, Debug)]
 struct Beam {
@@ -370,18 +368,6 @@ impl ScanLikelihood {
             self.subsample,
         )
     }
-}
-
-/// `out[i] = score(i)` for every particle, in parallel over fixed chunks of
-/// [`CHUNK`] particles (each value depends only on its index, so the result
-/// does not depend on the thread count).
-fn par_fill(out: &mut [f64], score: impl Fn(usize) -> f64 + Sync) {
-    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
-        let start = c * CHUNK;
-        for (j, o) in out.iter_mut().enumerate() {
-            *o = score(start + j);
-        }
-    });
 }
 
 #[cfg(test)]
