@@ -62,6 +62,10 @@ pub enum MapSource {
 pub struct Probe {
     pub topics: Vec<TopicCount>,
     pub map: MapGrid,
+    /// Where the map's cell (0, 0) corner lies in the `map` frame, m (0, 0 for `wean.dat`
+    /// and a recording's `/map`). The filter works in the grid's own frame (corner at 0, 0);
+    /// [`super::frame::MapShift`] moves what it writes into the `map` frame.
+    pub map_origin_m: (f64, f64),
     pub map_source: MapSource,
     pub source: OdometrySource,
     /// Number of scans to filter (before any time window), for the progress bar.
@@ -95,11 +99,15 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
             describe_topics(&topics)
         );
     }
-    let (map, map_source) = match map_file {
-        Some(path) => (
-            robotlog2mcap::map_io::load_map(path)?,
-            MapSource::File(path.to_owned()),
-        ),
+    let (map, map_origin_m, map_source) = match map_file {
+        Some(path) => {
+            let placed = robotlog2mcap::map_io::load_placed(path)?;
+            (
+                placed.grid,
+                (placed.origin_x_m, placed.origin_y_m),
+                MapSource::File(path.to_owned()),
+            )
+        }
         None => {
             if count(topics::MAP) == 0 {
                 bail!(
@@ -109,7 +117,7 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
                     describe_topics(&topics)
                 );
             }
-            (read_map_channel(input)?, MapSource::Recording)
+            (read_map_channel(input)?, (0.0, 0.0), MapSource::Recording)
         }
     };
     if source == OdometrySource::Topics && count(topics::ODOM) == 0 {
@@ -123,6 +131,7 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
         scan_count: count(source.scan_topic()),
         topics,
         map,
+        map_origin_m,
         map_source,
         source,
         warnings,

@@ -8,6 +8,7 @@ use anyhow::Context;
 use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
+use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
@@ -231,7 +232,8 @@ impl Loop<'_> {
 
     /// The `--map` file as `/map`, at the recording's first time, before anything else.
     fn write_map_file(&mut self, time_ns: u64) -> anyhow::Result<()> {
-        let grid = self.probe.map.to_grid(time_ns)?;
+        let mut grid = self.probe.map.to_grid(time_ns)?;
+        (grid.pose.position.x, grid.pose.position.y) = self.probe.map_origin_m;
         self.out.write(topics::MAP, time_ns, &grid)?;
         self.map_written = true;
         Ok(())
@@ -274,6 +276,9 @@ impl Loop<'_> {
             ranges_cm,
             super::outputs::BEAM_AGREEMENT_TOLERANCE_CM,
         );
+        // The filter works in the grid's frame; what is written is in `map`.
+        let shift = MapShift::from_origin_m(self.probe.map_origin_m);
+        let estimate = shift.estimate(estimate);
         let output = UpdateOutput {
             time_ns,
             update_index: self.updates,
@@ -292,9 +297,17 @@ impl Loop<'_> {
         let every = self.config.snapshot_every;
         if every > 0 && self.updates % every == 0 {
             let view = self.filter.particles();
+            let (x_map, y_map): (Vec<f64>, Vec<f64>) = if shift.is_zero() {
+                (Vec::new(), Vec::new())
+            } else {
+                (
+                    view.x_cm.iter().map(|&x| shift.x(x)).collect(),
+                    view.y_cm.iter().map(|&y| shift.y(y)).collect(),
+                )
+            };
             let particles = snapshot::Particles {
-                x_cm: view.x_cm,
-                y_cm: view.y_cm,
+                x_cm: if shift.is_zero() { view.x_cm } else { &x_map },
+                y_cm: if shift.is_zero() { view.y_cm } else { &y_map },
                 theta_rad: view.theta_rad,
                 weight: view.weight,
             };
