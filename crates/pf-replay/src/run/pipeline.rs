@@ -14,6 +14,7 @@ use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
+use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
 
 /// The time window of a run, in nanoseconds after the recording's first message.
 #[derive(Debug, Clone, Copy)]
@@ -232,8 +233,17 @@ impl Loop<'_> {
 
     /// The `--map` file as `/map`, at the recording's first time, before anything else.
     fn write_map_file(&mut self, time_ns: u64) -> anyhow::Result<()> {
-        let mut grid = self.probe.map.to_grid(time_ns)?;
-        (grid.pose.position.x, grid.pose.position.y) = self.probe.map_origin_m;
+        let placed = PlacedMap {
+            grid: self.probe.map.clone(),
+            origin_x_m: self.probe.map_origin_m.0,
+            origin_y_m: self.probe.map_origin_m.1,
+        };
+        // A ROS map holds percents anyway: its int8-only message is a fifth of the size
+        // (mcap-check's reader overflows its stack on a built CARMEN map with both fields).
+        let grid = match &self.probe.map_source {
+            MapSource::File(path) if is_ros_yaml(path) => placed.occupancy_grid_message(time_ns)?,
+            _ => placed.grid_message(time_ns)?,
+        };
         self.out.write(topics::MAP, time_ns, &grid)?;
         self.map_written = true;
         Ok(())
