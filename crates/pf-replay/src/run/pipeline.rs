@@ -8,11 +8,13 @@ use anyhow::Context;
 use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
+use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
+use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
 
 /// The time window of a run, in nanoseconds after the recording's first message.
 #[derive(Debug, Clone, Copy)]
@@ -242,7 +244,17 @@ impl Loop<'_> {
 
     /// The `--map` file as `/map`, at the recording's first time, before anything else.
     fn write_map_file(&mut self, time_ns: u64) -> anyhow::Result<()> {
-        let grid = self.probe.map.to_grid(time_ns)?;
+        let placed = PlacedMap {
+            grid: self.probe.map.clone(),
+            origin_x_m: self.probe.map_origin_m.0,
+            origin_y_m: self.probe.map_origin_m.1,
+        };
+        // A ROS map holds percents anyway: its int8-only message is a fifth of the size
+        // (mcap-check's reader overflows its stack on a built CARMEN map with both fields).
+        let grid = match &self.probe.map_source {
+            MapSource::File(path) if is_ros_yaml(path) => placed.occupancy_grid_message(time_ns)?,
+            _ => placed.grid_message(time_ns)?,
+        };
         self.out.write(topics::MAP, time_ns, &grid)?;
         self.map_written = true;
         Ok(())
@@ -285,6 +297,9 @@ impl Loop<'_> {
             ranges_cm,
             super::outputs::BEAM_AGREEMENT_TOLERANCE_CM,
         );
+        // The filter works in the grid's frame; what is written is in `map`.
+        let shift = MapShift::from_origin_m(self.probe.map_origin_m);
+        let estimate = shift.estimate(estimate);
         let output = UpdateOutput {
             time_ns,
             update_index: self.updates,
@@ -303,9 +318,17 @@ impl Loop<'_> {
         let every = self.config.snapshot_every;
         if every > 0 && self.updates.is_multiple_of(every) {
             let view = self.filter.particles();
+            let (x_map, y_map): (Vec<f64>, Vec<f64>) = if shift.is_zero() {
+                (Vec::new(), Vec::new())
+            } else {
+                (
+                    view.x_cm.iter().map(|&x| shift.x(x)).collect(),
+                    view.y_cm.iter().map(|&y| shift.y(y)).collect(),
+                )
+            };
             let particles = snapshot::Particles {
-                x_cm: view.x_cm,
-                y_cm: view.y_cm,
+                x_cm: if shift.is_zero() { view.x_cm } else { &x_map },
+                y_cm: if shift.is_zero() { view.y_cm } else { &y_map },
                 theta_rad: view.theta_rad,
                 weight: view.weight,
             };
