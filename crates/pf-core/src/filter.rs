@@ -7,7 +7,7 @@
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
 //! | weight | `weigh` below, [`crate::sensor::ScanLikelihood`] | scan log-likelihood with the map prior |
-//! | recover | `update`, marked place | nothing yet (augmented MCL would inject particles here) |
+//! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
 //! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`] | weighted mean of the cloud or of the best hypothesis |
@@ -64,6 +64,7 @@ use crate::particles::{Cloud, ParticlesView};
 use crate::pose::Pose2;
 use crate::range_table::{RangeTable, RangeTableConfig};
 use crate::raycast::BlockMask;
+use crate::recovery::{Recovery, Scorer};
 use crate::resample::effective_sample_size;
 use crate::scan::ScanGeometry;
 use crate::sensor::ScanLikelihood;
@@ -87,6 +88,15 @@ pub struct UpdateReport {
     /// The scan was not used because the robot had not moved enough since
     /// the last used scan (`filter.update_min_*`); nothing changed.
     pub skipped: bool,
+    /// Particles replaced by the recover step at this update
+    /// (`filter.recovery`, see [`crate::recovery`]); 0 when it is off.
+    pub injected: usize,
+    /// Long-term average likelihood after this update, `ln w_slow` in nats
+    /// per used beam (see [`crate::recovery`]); NaN before the first used
+    /// scan. Tracked whether or not recovery is enabled.
+    pub log_w_slow: f64,
+    /// Short-term average likelihood, `ln w_fast`, nats per used beam.
+    pub log_w_fast: f64,
 }
 
 impl UpdateReport {
@@ -104,6 +114,9 @@ impl UpdateReport {
             mean_log_likelihood,
             resampled,
             skipped,
+            injected: 0,
+            log_w_slow: f64::NAN,
+            log_w_fast: f64::NAN,
         }
     }
 }
@@ -128,6 +141,8 @@ pub struct ParticleFilter {
     tracking: Option<Tracking>,
     /// KLD-sampling (`filter.kld.enabled`); `None`: a fixed count.
     kld: Option<KldSampler>,
+    /// The recover step's averages and buffers (`filter.recovery`).
+    recovery: Recovery,
     /// Odometry travel since the last applied update.
     moved: Travel,
     /// No scan applied since the last initialisation.
@@ -217,6 +232,7 @@ impl ParticleFilter {
                 .kld
                 .enabled
                 .then(|| KldSampler::new(n, f.kld.max_particles)),
+            recovery: Recovery::new(&f.recovery, n),
             moved: Travel::default(),
             fresh: true,
             blocked,
@@ -270,15 +286,39 @@ impl ParticleFilter {
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
         }
         self.weigh();
-        // Recover: the place for recovery from a wrong or lost estimate
-        // (augmented MCL, Thrun et al. Table 8.3, or sensor resetting): it
-        // would replace some particles here, after they are weighed and before
-        // the posterior, so that the injected ones are weighed too.
-        let (report, resample) = self.posterior();
+        let injected = self.recover(s);
+        let (mut report, resample) = self.posterior();
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
         }
+        let a = self.recovery.averages();
+        report.injected = injected;
+        report.log_w_slow = a.log_w_slow;
+        report.log_w_fast = a.log_w_fast;
         report
+    }
+
+    /// Recover step (augmented MCL with sensor-based resetting, see
+    /// [`crate::recovery`]): after the weight step and before the posterior,
+    /// so that the injected particles are weighed too. Returns how many were
+    /// injected.
+    fn recover(&mut self, step: u64) -> usize {
+        let sc = Scorer {
+            grid: &self.grid,
+            table: &self.table,
+            scan: &self.scan,
+            blocked: &self.blocked,
+            free_cells: &self.free_cells,
+        };
+        let beams = self.scan.beams();
+        self.recovery.recover(
+            &mut self.cloud,
+            beams,
+            &sc,
+            &self.params.filter.recovery,
+            self.seed,
+            step,
+        )
     }
 
     /// Weight step: the scan log-likelihood of every particle, with the map

@@ -35,7 +35,7 @@
 //! Same seed, parameters and calls: bit-identical particles for any rayon
 //! thread count (per-particle random streams, sums in fixed chunks).
 
-mod global;
+pub(crate) mod global;
 mod resampling;
 
 pub(crate) use global::Context as GlobalContext;

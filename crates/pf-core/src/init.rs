@@ -41,12 +41,27 @@ pub(crate) fn uniform_free(
     let (w, res) = (grid.width(), grid.resolution_cm());
     for_each_particle(x, y, th, |i, px, py, pt| {
         let mut rng = StreamRng::new(seed, Purpose::Init, step, i as u64);
-        let c = cells[rng.random_range(0..cells.len())] as usize;
-        *px = ((c % w) as f64 + rng.random::<f64>()) * res;
-        *py = ((c / w) as f64 + rng.random::<f64>()) * res;
-        *pt = rng.random_range(-PI..PI);
+        draw_free_pose(&mut rng, cells, w, res, px, py, pt);
     });
     sort_by_cell(grid, x, y, th);
+}
+
+/// One pose uniform over the free area: a free cell of `cells` (row-major
+/// indices in a grid `width` cells wide, `res_cm` per cell) uniformly, a
+/// uniform point inside it, a heading uniform in `[-pi, pi)`.
+pub(crate) fn draw_free_pose(
+    rng: &mut StreamRng,
+    cells: &[u32],
+    width: usize,
+    res_cm: f64,
+    x: &mut f64,
+    y: &mut f64,
+    th: &mut f64,
+) {
+    let c = cells[rng.random_range(0..cells.len())] as usize;
+    *x = ((c % width) as f64 + rng.random::<f64>()) * res_cm;
+    *y = ((c / width) as f64 + rng.random::<f64>()) * res_cm;
+    *th = rng.random_range(-PI..PI);
 }
 
 /// Reorders particles by grid cell (ties by index: deterministic).

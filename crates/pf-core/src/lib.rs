@@ -68,7 +68,8 @@
 //!   .resample_now() .set_poses(x, y, theta) -> Result<(), ParamError> .range_table() .grid()
 //!   .hypotheses() -> &[Hypothesis { start, len, log_weight }] .best_hypothesis() .hypothesis_count()
 //! ScanGeometry { beams, start_angle_rad, angle_increment_rad }::wean() ::from_start_end(..) .beam_angle_rad(i)
-//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped }
+//! UpdateReport { ess, max_weight, mean_log_likelihood, resampled, skipped, injected, log_w_slow, log_w_fast }
+//! recovery::{RecoveryParams, Averages}   kld::KldParams
 //! Estimate { mean: Pose2, best: Pose2, cov: [[f64; 3]; 3], ess }
 //! ParticlesView { x_cm, y_cm, theta_rad, weight, log_weight: &[f64] }
 //! motion::{sample_motion_model_odometry, sample_motion_model_odometry_with_noise, OdometryDelta, OdometryStep}
@@ -139,6 +140,7 @@ mod particles;
 pub mod pose;
 pub mod range_table;
 pub mod raycast;
+pub mod recovery;
 pub mod resample;
 pub mod rng;
 pub mod scan;

@@ -215,6 +215,9 @@ pub struct FilterParams {
     /// KLD-sampling: an adaptive particle count at every resampling, in
     /// place of `particles` (see [`crate::kld`]). Off by default.
     pub kld: crate::kld::KldParams,
+    /// Recovery from a wrong or lost estimate: augmented MCL with
+    /// sensor-based resetting (see [`crate::recovery`]). Off by default.
+    pub recovery: crate::recovery::RecoveryParams,
 }
 
 impl Default for FilterParams {
@@ -229,6 +232,7 @@ impl Default for FilterParams {
             update_min_translation_cm: 0.0,
             update_min_rotation_rad: 0.0,
             kld: crate::kld::KldParams::default(),
+            recovery: crate::recovery::RecoveryParams::default(),
         }
     }
 }
@@ -345,6 +349,14 @@ impl Params {
                 "filter.kld.enabled",
                 "KLD-sampling does not work with hypotheses.enabled yet (each hypothesis \
                  gets an equal share of filter.particles)",
+            ));
+        }
+        f.recovery.validate()?;
+        if f.recovery.enabled && self.hypotheses.enabled {
+            return Err(ParamError::new(
+                "filter.recovery.enabled",
+                "recovery does not work with hypotheses.enabled yet (injected particles \
+                 would belong to no hypothesis)",
             ));
         }
         non_negative("filter.roughen_xy_cm", f.roughen_xy_cm)?;

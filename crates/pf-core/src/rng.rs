@@ -28,6 +28,8 @@ pub enum Purpose {
     GlobalInit = 5,
     /// Metropolis-Hastings acceptance draws of that initialisation.
     Accept = 6,
+    /// Candidates and selection of the recover step (sensor-based resetting).
+    Recovery = 7,
 }
 
 /// A deterministic random stream keyed by `(seed, purpose, step, index)`.

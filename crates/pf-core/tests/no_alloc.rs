@@ -90,12 +90,20 @@ fn single_cloud() {
         })
         .collect();
     let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
-    for (fraction, kld) in [(1.0, false), (0.0, false), (1.0, true)] {
+    // Recovery: the scan stays that of one pose while the odometry drives on,
+    // so the fit falls and the recover step injects (checked below).
+    for (fraction, kld, recovery) in [
+        (1.0, false, false),
+        (0.0, false, false),
+        (1.0, true, false),
+        (1.0, false, true),
+    ] {
         let mut params = Params::default();
         params.filter.particles = 4000;
         params.filter.resample_ess_fraction = fraction;
         params.filter.kld.enabled = kld;
         params.filter.kld.max_particles = 4000;
+        params.filter.recovery.enabled = recovery;
         let table = Arc::new(RangeTable::build(
             &grid,
             &RangeTableConfig::from_params(&params),
@@ -112,18 +120,25 @@ fn single_cloud() {
                 let r = pf.update(&laser, &scan);
                 assert!(!r.skipped);
                 std::hint::black_box((pf.estimate(), pf.particles().weight[0]));
+                r.injected
             };
             step(&mut pf); // warm-up: the scan buffers reach their size
+            for _ in 0..20 {
+                step(&mut pf); // the fit falls: recovery injects from here on
+            }
             let before = ALLOCATIONS.load(Ordering::Relaxed);
+            let mut injected = 0;
             for _ in 0..5 {
-                step(&mut pf);
+                injected += step(&mut pf);
             }
             let after = ALLOCATIONS.load(Ordering::Relaxed);
             assert_eq!(
                 after - before,
                 0,
-                "allocations in 5 steps (resample fraction {fraction}, KLD {kld})"
+                "allocations in 5 steps (resample fraction {fraction}, KLD {kld}, recovery \
+                 {recovery})"
             );
+            assert_eq!(injected > 0, recovery, "injected in the counted steps: {injected}");
         });
     }
 }

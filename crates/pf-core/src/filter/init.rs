@@ -19,6 +19,7 @@ impl ParticleFilter {
     pub fn init_uniform_free(&mut self) {
         let s = self.next_step();
         self.fresh = true;
+        self.recovery.reset();
         if let Some(t) = &mut self.tracking {
             t.reset();
             self.cloud.set_len(0);
@@ -65,6 +66,7 @@ impl ParticleFilter {
             ));
         }
         let s = self.next_step();
+        self.recovery.reset();
         self.set_known_len(self.params.filter.particles);
         let p = &mut self.cloud.particles;
         init::gaussian(
@@ -116,6 +118,7 @@ impl ParticleFilter {
         p.theta_rad.copy_from_slice(theta_rad);
         p.set_uniform_weights();
         self.fresh = true;
+        self.recovery.reset();
         Ok(())
     }
 

@@ -609,3 +609,95 @@ fn kld_sampling_with_hypotheses_is_refused() {
         "filter.kld.enabled"
     );
 }
+
+fn recovery_params(particles: usize, enabled: bool) -> Params {
+    let mut p = params(particles);
+    p.filter.recovery.enabled = enabled;
+    p
+}
+
+/// Tracks `trajectory()` from its known start for 15 steps, then the robot is
+/// carried to the other side of the L wall and driven left along y = 900 (the
+/// odometry does not see the jump). Returns, per step after the jump, the
+/// position error (cm) and the particles injected, plus the final particles.
+fn kidnapped_run(p: &Params, seed: u64) -> (Vec<(f64, usize)>, Vec<u64>) {
+    let (g, t) = world();
+    let mut pf = ParticleFilter::new(p, g, t, seed).unwrap();
+    let a = trajectory(15);
+    pf.init_gaussian(
+        a[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    for k in 1..a.len() {
+        pf.predict(a[k - 1], a[k]);
+        pf.update(&laser(), &scan(&pf, a[k], k));
+    }
+    let b: Vec<Pose2> = (0..30)
+        .map(|k| Pose2::new(1300.0 - 25.0 * k as f64, 900.0, PI))
+        .collect();
+    let mut out = Vec::new();
+    for k in 1..b.len() {
+        pf.predict(b[k - 1], b[k]);
+        let r = pf.update(&laser(), &scan(&pf, b[k], 100 + k));
+        let e = pf.estimate().mean;
+        out.push(((e.x_cm - b[k].x_cm).hypot(e.y_cm - b[k].y_cm), r.injected));
+    }
+    (out, bits(&pf))
+}
+
+#[test]
+fn recovery_finds_a_kidnapped_robot_and_without_it_the_filter_stays_lost() {
+    let (with, _) = kidnapped_run(&recovery_params(2000, true), 3);
+    let (without, _) = kidnapped_run(&recovery_params(2000, false), 3);
+    assert!(with.iter().any(|&(_, n)| n > 0), "{with:?}");
+    assert!(
+        with[with.len() - 10..].iter().all(|&(e, _)| e < 30.0),
+        "with recovery: {with:?}"
+    );
+    assert!(without.iter().all(|&(_, n)| n == 0));
+    assert!(
+        without[without.len() - 1].0 > 100.0,
+        "without recovery: {without:?}"
+    );
+}
+
+#[test]
+fn recovery_is_bit_identical_for_1_and_2_threads() {
+    let p = recovery_params(2000, true);
+    let a = on_threads(1, || kidnapped_run(&p, 4));
+    let b = on_threads(2, || kidnapped_run(&p, 4));
+    assert!(a.0.iter().any(|&(_, n)| n > 0));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn a_filter_that_is_where_it_thinks_injects_little_and_is_not_moved() {
+    let truth = trajectory(60);
+    let (g, t) = world();
+    let mut pf = ParticleFilter::new(&recovery_params(2000, true), g, t, 5).unwrap();
+    pf.init_gaussian(
+        truth[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    let mut worst: f64 = 0.0;
+    for k in 1..truth.len() {
+        pf.predict(truth[k - 1], truth[k]);
+        pf.update(&laser(), &scan(&pf, truth[k], k));
+        let e = pf.estimate().mean;
+        if k > 5 {
+            worst = worst.max((e.x_cm - truth[k].x_cm).hypot(e.y_cm - truth[k].y_cm));
+        }
+    }
+    assert!(worst < 25.0, "worst position error {worst} cm");
+}
+
+#[test]
+fn recovery_with_hypotheses_is_refused() {
+    let (g, t) = world();
+    let mut p = recovery_params(1000, true);
+    p.hypotheses.enabled = true;
+    assert_eq!(
+        ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
+        "filter.recovery.enabled"
+    );
+}

@@ -36,29 +36,32 @@ use crate::sensor::ScanLikelihood;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use std::f64::consts::PI;
 
 /// Values per rayon task in the reductions (fixed, so sums do not depend on
 /// the thread count).
 const CHUNK: usize = 4096;
 
-/// Effective sample size of `exp(beta * (l - max))`, summed in fixed chunks.
+/// Effective sample size of `exp(beta * (l - max))`, summed in fixed chunks
+/// (one chunk, the recover step's candidates: sequentially, without
+/// allocating; the same sums either way).
 fn tempered_ess(beta: f64, l: &[f64], max: f64) -> f64 {
-    let parts: Vec<(f64, f64)> = l
-        .par_chunks(CHUNK)
-        .map(|c| {
-            c.iter().fold((0.0, 0.0), |(s1, s2), v| {
-                let w = (beta * (v - max)).exp();
-                (s1 + w, s2 + w * w)
-            })
+    let sums = |c: &[f64]| {
+        c.iter().fold((0.0, 0.0), |(s1, s2), v| {
+            let w = (beta * (v - max)).exp();
+            (s1 + w, s2 + w * w)
         })
-        .collect();
+    };
+    if l.len() <= CHUNK {
+        let (s1, s2) = sums(l);
+        return if s2 > 0.0 { s1 * s1 / s2 } else { 0.0 };
+    }
+    let parts: Vec<(f64, f64)> = l.par_chunks(CHUNK).map(sums).collect();
     let (s1, s2) = parts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
     if s2 > 0.0 { s1 * s1 / s2 } else { 0.0 }
 }
 
 /// The largest exponent in `(0, cap]` whose tempered ESS is at least `target`.
-pub(super) fn largest_exponent(l: &[f64], target: f64, cap: f64) -> f64 {
+pub(crate) fn largest_exponent(l: &[f64], target: f64, cap: f64) -> f64 {
     let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if !max.is_finite() || tempered_ess(cap, l, max) >= target {
         return cap;
@@ -83,7 +86,7 @@ pub(super) fn tempered_weights(l: &[f64], beta: f64) -> Vec<f64> {
 }
 
 /// [`tempered_weights`] into `out` (same length as `l`), without allocating.
-pub(super) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
+pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
     let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     for (w, v) in out.iter_mut().zip(l) {
         *w = (beta * (v - max)).exp();
@@ -133,10 +136,7 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
         &mut cand.theta_rad,
         |i, x, y, t| {
             let mut rng = StreamRng::new(cx.seed, Purpose::GlobalInit, cx.step, i as u64);
-            let c = cx.free_cells[rng.random_range(0..cx.free_cells.len())] as usize;
-            *x = ((c % w) as f64 + rng.random::<f64>()) * res;
-            *y = ((c / w) as f64 + rng.random::<f64>()) * res;
-            *t = rng.random_range(-PI..PI);
+            init::draw_free_pose(&mut rng, cx.free_cells, w, res, x, y, t);
         },
     );
     let mut ll = vec![0.0; m0];
@@ -192,35 +192,87 @@ fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
         std::mem::swap(cur, &mut next_ll);
         let scale = 1.0 / (1.0 + 0.3 * stage as f64);
         let (sd_xy, sd_th) = (hp.init_jitter_cm * scale, hp.init_jitter_rad * scale);
-        for mv in 0..hp.init_moves as u64 {
-            let (x, y, t) = (&p.x_cm, &p.y_cm, &p.theta_rad);
-            init::for_each_particle(
-                &mut prop.x_cm,
-                &mut prop.y_cm,
-                &mut prop.theta_rad,
-                |i, px, py, pt| {
-                    let mut rng =
-                        StreamRng::new(cx.seed, Purpose::GlobalInit, step + 1 + mv, i as u64);
-                    let d: [f64; 3] = [
-                        rng.sample(StandardNormal),
-                        rng.sample(StandardNormal),
-                        rng.sample(StandardNormal),
-                    ];
-                    *px = x[i] + sd_xy * d[0];
-                    *py = y[i] + sd_xy * d[1];
-                    *pt = normalize_angle(t[i] + sd_th * d[2]);
-                },
-            );
-            score(cx, &prop.x_cm, &prop.y_cm, &prop.theta_rad, &mut prop_ll);
-            for i in 0..n {
-                let u: f64 =
-                    StreamRng::new(cx.seed, Purpose::Accept, step + 1 + mv, i as u64).random();
-                if u.ln() < beta * (prop_ll[i] - cur[i]) {
-                    p.x_cm[i] = prop.x_cm[i];
-                    p.y_cm[i] = prop.y_cm[i];
-                    p.theta_rad[i] = prop.theta_rad[i];
-                    cur[i] = prop_ll[i];
-                }
+        let moves = Moves {
+            scan: cx.scan,
+            table: cx.table,
+            blocked: cx.blocked,
+            seed: cx.seed,
+            purpose: Purpose::GlobalInit,
+            step: step + 1,
+            moves: hp.init_moves,
+            sd_xy_cm: sd_xy,
+            sd_rad: sd_th,
+            beta,
+        };
+        metropolis_moves(&moves, p, cur, &mut prop, &mut prop_ll);
+    }
+}
+
+/// Metropolis-Hastings moves that target `p(z | x)^beta` (the scan's
+/// likelihood with the map prior): used by the annealing above and by the
+/// recover step ([`crate::recovery`]) to refine poses onto the likelihood's
+/// peaks.
+pub(crate) struct Moves<'a> {
+    pub scan: &'a ScanLikelihood,
+    pub table: &'a RangeTable,
+    pub blocked: &'a BlockMask,
+    pub seed: u64,
+    /// Stream purpose of the proposals (acceptances use [`Purpose::Accept`]).
+    pub purpose: Purpose,
+    /// Move `mv` draws from streams at step `step + mv`.
+    pub step: u64,
+    pub moves: usize,
+    /// Standard deviations of the Gaussian proposal, cm and rad.
+    pub sd_xy_cm: f64,
+    pub sd_rad: f64,
+    pub beta: f64,
+}
+
+/// Runs `m.moves` moves on the first `cur.len()` poses of `p` (`cur` their
+/// scores), with `prop` / `prop_ll` (at least as long) as scratch. Per-index
+/// streams: the same for any thread count; allocates nothing.
+pub(crate) fn metropolis_moves(
+    m: &Moves<'_>,
+    p: &mut Particles,
+    cur: &mut [f64],
+    prop: &mut Particles,
+    prop_ll: &mut [f64],
+) {
+    let n = cur.len();
+    let prop_ll = &mut prop_ll[..n];
+    for mv in 0..m.moves as u64 {
+        let (x, y, t) = (&p.x_cm, &p.y_cm, &p.theta_rad);
+        init::for_each_particle(
+            &mut prop.x_cm[..n],
+            &mut prop.y_cm[..n],
+            &mut prop.theta_rad[..n],
+            |i, px, py, pt| {
+                let mut rng = StreamRng::new(m.seed, m.purpose, m.step + mv, i as u64);
+                let d: [f64; 3] = [
+                    rng.sample(StandardNormal),
+                    rng.sample(StandardNormal),
+                    rng.sample(StandardNormal),
+                ];
+                *px = x[i] + m.sd_xy_cm * d[0];
+                *py = y[i] + m.sd_xy_cm * d[1];
+                *pt = normalize_angle(t[i] + m.sd_rad * d[2]);
+            },
+        );
+        m.scan.evaluate_with_prior(
+            m.table,
+            m.blocked,
+            &prop.x_cm[..n],
+            &prop.y_cm[..n],
+            &prop.theta_rad[..n],
+            prop_ll,
+        );
+        for i in 0..n {
+            let u: f64 = StreamRng::new(m.seed, Purpose::Accept, m.step + mv, i as u64).random();
+            if u.ln() < m.beta * (prop_ll[i] - cur[i]) {
+                p.x_cm[i] = prop.x_cm[i];
+                p.y_cm[i] = prop.y_cm[i];
+                p.theta_rad[i] = prop.theta_rad[i];
+                cur[i] = prop_ll[i];
             }
         }
     }

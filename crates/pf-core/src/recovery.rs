@@ -1,0 +1,465 @@
+//! The recover step: augmented MCL (Thrun et al., Table 8.3) with
+//! sensor-based resetting, so that a filter that holds a wrong place (a
+//! kidnapped robot, a wrong look-alike) finds the right one again.
+//!
+//! **When, and how many.** After each weight step the filter's marginal scan
+//! likelihood `w_avg = sum_i w_i p(z | x_i)` (its previous normalised weights
+//! times the new likelihoods; after resampling the mean likelihood of Table
+//! 8.3) updates a long- and a short-term average,
+//! `w_slow += alpha_slow (w_avg - w_slow)`, `w_fast += alpha_fast (w_avg -
+//! w_fast)`, and a share `max(0, 1 - w_fast / w_slow)` of the set (at most
+//! `recovery.max_share`) is replaced.
+//!
+//! Two deviations from Table 8.3, both because our log-likelihoods are sums
+//! over ~90 beams (a well-localized robot's scan log-likelihood moves by tens
+//! of nats from one scan to the next):
+//! - the averages are kept in the log domain (`ln w = logaddexp(ln(1 - a) +
+//!   ln w, ln a + ln w_avg)`), and `ln w_avg` is divided by the number of used
+//!   beams: the averages are of the *per-beam* geometric-mean likelihood.
+//!   Without that, `w_fast / w_slow` is `exp(+-tens)` and the share jumps
+//!   between 0 and 1 on a robot that is where it thinks;
+//! - the replaced particles are not uniform in free space but **sensor-based
+//!   resetting** (Lenser & Veloso 2000): `recovery.candidates` poses uniform
+//!   over free space are scored with the current scan (the beam model with
+//!   the map prior, the score of the hypotheses' global initialisation,
+//!   [`crate::hypotheses`]), refined by `recovery.moves` Metropolis-Hastings
+//!   moves onto the likelihood's peaks (the global initialisation's moves),
+//!   and the injected poses are drawn from them by the global
+//!   initialisation's tempered low-variance selection (keeping the effective
+//!   sample size at half the injected count). They are injected
+//!   *before* the posterior, with their scores as their likelihoods, so they
+//!   are weighed like every other particle: on a robot that is where it
+//!   thinks, an injected pose that explains the scan worse than the cloud gets
+//!   no weight and is gone after resampling (the estimate does not move),
+//!   while after a kidnap the first candidate that fits the scan takes the set.
+//!
+//! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
+//! per update, and only when something is injected; all buffers are sized at construction. Every draw
+//! comes from a per-index stream and every sum is sequential, so the result
+//! is the same for any thread count.
+
+use crate::error::ParamError;
+use crate::hypotheses::global::{Moves, largest_exponent, metropolis_moves, tempered_weights_into};
+use crate::init;
+use crate::map::OccupancyGrid;
+use crate::particles::{Cloud, Particles};
+use crate::range_table::RangeTable;
+use crate::raycast::BlockMask;
+use crate::resample::low_variance_indices;
+use crate::rng::{Purpose, StreamRng};
+use crate::sensor::ScanLikelihood;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the recover step (`filter.recovery.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecoveryParams {
+    /// Inject particles when the short-term average likelihood falls below
+    /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
+    /// false. Not available with `hypotheses.enabled` (rejected). The
+    /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
+    /// either way.
+    pub enabled: bool,
+    /// Decay rate of the long-term average, `alpha_slow` (Table 8.3). Range
+    /// `(0, 1)`, below `alpha_fast`. Default 0.001 (nav2 AMCL's suggested
+    /// `recovery_alpha_slow`).
+    pub alpha_slow: f64,
+    /// Decay rate of the short-term average, `alpha_fast` (Table 8.3). Range
+    /// `(0, 1)`. Default 0.1 (nav2 AMCL's suggested `recovery_alpha_fast`).
+    pub alpha_fast: f64,
+    /// Free-space poses scored with the scan at each update that injects
+    /// (sensor-based resetting). Default 2000.
+    pub candidates: usize,
+    /// Largest share of the set replaced at one update. Range `(0, 1]`.
+    /// Default 0.5.
+    pub max_share: f64,
+    /// Metropolis-Hastings moves refining every candidate onto the scan's
+    /// likelihood peak before the injected ones are drawn from them (the moves of the hypotheses'
+    /// global initialisation; 0: none). A uniform candidate is rarely within
+    /// the beam model's reach of the truth (tens of nats below the peak at
+    /// 30 cm / 5 deg off), so unrefined it loses against a cloud that has
+    /// settled on a look-alike place. Default 4.
+    pub moves: usize,
+    /// Proposal standard deviation of the first move, cm; move `m` uses
+    /// `jitter_cm / (1 + 0.5 m)`. Default 20 (`hypotheses.init_jitter_cm`).
+    pub jitter_cm: f64,
+    /// Proposal standard deviation of the first move's heading, rad.
+    /// Default 0.087 (5 deg, `hypotheses.init_jitter_rad`).
+    pub jitter_rad: f64,
+    /// An injected particle is weighed with its scan log-likelihood minus
+    /// this, nats: the log prior odds against the robot being somewhere the
+    /// motion model did not take it. Without it, on real logs (where
+    /// `w_fast < w_slow` for much of a localized run, because the map fits
+    /// some places better than others) a candidate refined onto a look-alike
+    /// peak out-scored the true cloud for single scans and the estimate
+    /// jumped 6-24 m away for seconds at a time (robotdata3, seed 1, with the
+    /// Wean calibration: at 30 it still did, at 60 it agrees with the run
+    /// without recovery). But on simulated kidnaps (default sensor model, its
+    /// broad `sigma_hit_cm`) the kidnapped cloud scores less than 60 nats
+    /// below the truth, and at 60 only 1 of the first 6 runs re-converged
+    /// (at 0: all of them). Default 0 (the figures in the README).
+    pub penalty_nats: f64,
+}
+
+impl Default for RecoveryParams {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            alpha_slow: 0.001,
+            alpha_fast: 0.1,
+            candidates: 2000,
+            max_share: 0.5,
+            moves: 4,
+            jitter_cm: 20.0,
+            jitter_rad: 0.087,
+            penalty_nats: 0.0,
+        }
+    }
+}
+
+impl RecoveryParams {
+    /// Rejects rates outside `(0, 1)` or not ordered, no candidates, a share
+    /// outside `(0, 1]`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (key, a) in [
+            ("filter.recovery.alpha_slow", self.alpha_slow),
+            ("filter.recovery.alpha_fast", self.alpha_fast),
+        ] {
+            if !(a > 0.0 && a < 1.0) {
+                return Err(ParamError::new(key, format!("{a}: must be in (0, 1)")));
+            }
+        }
+        if self.alpha_slow >= self.alpha_fast {
+            return Err(ParamError::new(
+                "filter.recovery.alpha_slow",
+                format!(
+                    "{} must be below filter.recovery.alpha_fast = {}",
+                    self.alpha_slow, self.alpha_fast
+                ),
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.candidates) {
+            return Err(ParamError::new(
+                "filter.recovery.candidates",
+                format!("{}: must be in 1..=1000000", self.candidates),
+            ));
+        }
+        if self.moves > 100 {
+            return Err(ParamError::new(
+                "filter.recovery.moves",
+                format!("{}: must be at most 100", self.moves),
+            ));
+        }
+        for (key, v) in [
+            ("filter.recovery.jitter_cm", self.jitter_cm),
+            ("filter.recovery.jitter_rad", self.jitter_rad),
+            ("filter.recovery.penalty_nats", self.penalty_nats),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ParamError::new(
+                    key,
+                    format!("{v}: must be finite and >= 0"),
+                ));
+            }
+        }
+        if !(self.max_share > 0.0 && self.max_share <= 1.0) {
+            return Err(ParamError::new(
+                "filter.recovery.max_share",
+                format!("{}: must be in (0, 1]", self.max_share),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The long- and short-term averages, log domain, nats per used beam.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Averages {
+    /// `ln w_slow`; NaN before the first used scan.
+    pub log_w_slow: f64,
+    /// `ln w_fast`; NaN before the first used scan.
+    pub log_w_fast: f64,
+    /// Used scans averaged so far.
+    pub updates: u64,
+}
+
+impl Averages {
+    fn unset() -> Self {
+        Self {
+            log_w_slow: f64::NAN,
+            log_w_fast: f64::NAN,
+            updates: 0,
+        }
+    }
+
+    /// Table 8.3's update with `ln w_avg`, warm-started: the rate is
+    /// `max(alpha, 1 / updates)`, so each average is the plain mean of the
+    /// scans so far until it has seen `1 / alpha` of them (the first one sets
+    /// both). Table 8.3 starts both at 0 and nav2 AMCL at the first `w_avg`;
+    /// either way `w_slow` trails the likelihood of a localized robot for
+    /// thousands of updates (at 0.001: 20 minutes at 5 Hz), and while it does
+    /// `w_fast > w_slow` whatever happens: measured on simulated 120 s kidnap
+    /// runs (Wean map), the filter stayed locked on a look-alike place after
+    /// the jump with `w_fast` 0.1 nats per beam *above* `w_slow`.
+    fn observe(&mut self, log_w_avg: f64, p: &RecoveryParams) {
+        if !log_w_avg.is_finite() {
+            return;
+        }
+        self.updates += 1;
+        if self.log_w_slow.is_nan() {
+            self.log_w_slow = log_w_avg;
+            self.log_w_fast = log_w_avg;
+            return;
+        }
+        let warm = 1.0 / self.updates as f64;
+        self.log_w_slow = blend(self.log_w_slow, log_w_avg, p.alpha_slow.max(warm));
+        self.log_w_fast = blend(self.log_w_fast, log_w_avg, p.alpha_fast.max(warm));
+    }
+
+    /// `max(0, 1 - w_fast / w_slow)`.
+    pub fn reset_share(&self) -> f64 {
+        let r = self.log_w_fast - self.log_w_slow;
+        if r.is_finite() {
+            (1.0 - r.exp()).max(0.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// `ln((1 - a) e^l + a e^x)`, stably.
+fn blend(l: f64, x: f64, a: f64) -> f64 {
+    let (u, v) = ((1.0 - a).ln() + l, a.ln() + x);
+    let m = u.max(v);
+    m + ((u - m).exp() + (v - m).exp()).ln()
+}
+
+/// `ln sum_i w_i exp(ll_i)`: the log marginal likelihood of the scan under
+/// the weighted set, summed sequentially (thread-count independent).
+pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64]) -> f64 {
+    let term = |(w, l): (&f64, &f64)| {
+        if *w > 0.0 {
+            w.ln() + l
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
+    let max = weight
+        .iter()
+        .zip(log_likelihood)
+        .map(term)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return max;
+    }
+    let sum: f64 = weight
+        .iter()
+        .zip(log_likelihood)
+        .map(|p| (term(p) - max).exp())
+        .sum();
+    max + sum.ln()
+}
+
+/// What the sensor-based resetting reads from the filter.
+pub(crate) struct Scorer<'a> {
+    pub grid: &'a OccupancyGrid,
+    pub table: &'a RangeTable,
+    pub scan: &'a ScanLikelihood,
+    pub blocked: &'a BlockMask,
+    pub free_cells: &'a [u32],
+}
+
+/// The recover step's state and buffers.
+#[derive(Clone, Debug)]
+pub(crate) struct Recovery {
+    averages: Averages,
+    candidates: Particles,
+    candidate_ll: Vec<f64>,
+    candidate_w: Vec<f64>,
+    picks: Vec<usize>,
+    /// The moves' scratch.
+    proposal: Particles,
+    proposal_ll: Vec<f64>,
+}
+
+impl Recovery {
+    /// Buffers for `p.candidates` candidates and (when enabled) up to
+    /// `max_share * max_particles` injected particles.
+    pub fn new(p: &RecoveryParams, max_particles: usize) -> Self {
+        let (m, k) = if p.enabled {
+            let k = (p.max_share * max_particles as f64).ceil() as usize;
+            (p.candidates, k.min(max_particles))
+        } else {
+            (0, 0)
+        };
+        Self {
+            averages: Averages::unset(),
+            candidates: Particles::with_len(m),
+            candidate_ll: vec![0.0; m],
+            candidate_w: vec![0.0; m],
+            picks: vec![0; k],
+            proposal: Particles::with_len(m),
+            proposal_ll: vec![0.0; m],
+        }
+    }
+
+    /// Forgets the averages (a re-initialised filter starts them again).
+    pub fn reset(&mut self) {
+        self.averages = Averages::unset();
+    }
+
+    /// The averages after the last used scan.
+    pub fn averages(&self) -> Averages {
+        self.averages
+    }
+
+    /// Updates the averages with the weighed cloud (`cloud.log_likelihood`
+    /// filled, weights those before this scan) and, when enabled, injects;
+    /// returns how many particles were replaced.
+    pub fn recover(
+        &mut self,
+        cloud: &mut Cloud,
+        beams: usize,
+        sc: &Scorer<'_>,
+        p: &RecoveryParams,
+        seed: u64,
+        step: u64,
+    ) -> usize {
+        let lm = log_marginal(&cloud.particles.weight, &cloud.log_likelihood);
+        self.averages.observe(lm / beams.max(1) as f64, p);
+        if !p.enabled {
+            return 0;
+        }
+        let n = cloud.particles.len();
+        let share = self.averages.reset_share().min(p.max_share);
+        let k = ((share * n as f64).round() as usize).min(self.picks.len());
+        if k == 0 {
+            return 0;
+        }
+        self.score_candidates(sc, seed, step);
+        self.refine(sc, p, seed, step);
+        let picks = &mut self.picks[..k];
+        let target = 0.5 * k.min(self.candidate_ll.len()) as f64;
+        let beta = largest_exponent(&self.candidate_ll, target, 1.0);
+        tempered_weights_into(&self.candidate_ll, beta, &mut self.candidate_w);
+        let r01: f64 = StreamRng::new(seed, Purpose::Recovery, step, u64::MAX).random();
+        low_variance_indices(&self.candidate_w, r01, picks);
+        // Evenly spread slots, so every part of the set loses its share.
+        let lw = -(n as f64).ln();
+        let (c, ps) = (&self.candidates, &mut cloud.particles);
+        for (j, &i) in picks.iter().enumerate() {
+            let slot = j * n / k;
+            ps.x_cm[slot] = c.x_cm[i];
+            ps.y_cm[slot] = c.y_cm[i];
+            ps.theta_rad[slot] = c.theta_rad[i];
+            ps.log_weight[slot] = lw;
+            ps.weight[slot] = 1.0 / n as f64;
+            cloud.log_likelihood[slot] = self.candidate_ll[i] - p.penalty_nats;
+        }
+        k
+    }
+
+    /// `p.moves` Metropolis-Hastings moves (target `p(z | x)`, shrinking
+    /// proposals) on every candidate.
+    fn refine(&mut self, sc: &Scorer<'_>, p: &RecoveryParams, seed: u64, step: u64) {
+        for mv in 0..p.moves {
+            let scale = 1.0 / (1.0 + 0.5 * mv as f64);
+            let moves = Moves {
+                scan: sc.scan,
+                table: sc.table,
+                blocked: sc.blocked,
+                seed,
+                purpose: Purpose::Recovery,
+                // Stream steps apart from the candidates' (`step`).
+                step: step.wrapping_mul(1000) + 500 + mv as u64,
+                moves: 1,
+                sd_xy_cm: p.jitter_cm * scale,
+                sd_rad: p.jitter_rad * scale,
+                beta: 1.0,
+            };
+            metropolis_moves(
+                &moves,
+                &mut self.candidates,
+                &mut self.candidate_ll,
+                &mut self.proposal,
+                &mut self.proposal_ll,
+            );
+        }
+    }
+
+    /// `candidates` poses uniform over free space, scored with the scan.
+    fn score_candidates(&mut self, sc: &Scorer<'_>, seed: u64, step: u64) {
+        let c = &mut self.candidates;
+        let (w, res) = (sc.grid.width(), sc.grid.resolution_cm());
+        let cells = sc.free_cells;
+        init::for_each_particle(&mut c.x_cm, &mut c.y_cm, &mut c.theta_rad, |i, x, y, t| {
+            let mut rng = StreamRng::new(seed, Purpose::Recovery, step, i as u64);
+            init::draw_free_pose(&mut rng, cells, w, res, x, y, t);
+        });
+        sc.scan.evaluate_with_prior(
+            sc.table,
+            sc.blocked,
+            &c.x_cm,
+            &c.y_cm,
+            &c.theta_rad,
+            &mut self.candidate_ll,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blend_matches_the_plain_domain() {
+        let (l, x, a) = (-2.0f64, -3.0f64, 0.1);
+        let plain = (1.0 - a) * l.exp() + a * x.exp();
+        assert!((blend(l, x, a) - plain.ln()).abs() < 1e-12);
+        // Far below f64's range in the plain domain, still exact in logs.
+        let (l, x) = (-2000.0, -2000.0 - 10.0f64);
+        let want = l + ((1.0 - a) + a * (-10.0f64).exp()).ln();
+        assert!((blend(l, x, a) - want).abs() < 1e-9);
+    }
+
+    #[test]
+    fn log_marginal_is_the_weighted_mean_likelihood() {
+        let w = [0.25, 0.25, 0.5, 0.0];
+        let ll = [-1.0f64, -2.0, -3.0, 5.0];
+        let plain: f64 = w.iter().zip(&ll).map(|(w, l)| w * l.exp()).sum();
+        assert!((log_marginal(&w, &ll) - plain.ln()).abs() < 1e-12);
+        let shifted: Vec<f64> = ll.iter().map(|l| l - 900.0).collect();
+        assert!((log_marginal(&w, &shifted) - (plain.ln() - 900.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn share_is_zero_while_the_likelihood_holds_and_grows_when_it_drops() {
+        let p = RecoveryParams::default();
+        let mut a = Averages::unset();
+        for _ in 0..200 {
+            a.observe(-3.0, &p);
+        }
+        assert_eq!(a.reset_share(), 0.0);
+        a.observe(-2.5, &p);
+        assert_eq!(a.reset_share(), 0.0, "a better scan never injects");
+        for _ in 0..10 {
+            a.observe(-6.0, &p);
+        }
+        // w_fast ~ (0.9^10 e^-3 + (1 - 0.9^10) e^-6), w_slow ~ e^-3.
+        assert!(a.reset_share() > 0.5, "{}", a.reset_share());
+    }
+
+    #[test]
+    fn params_are_checked() {
+        let mut p = RecoveryParams::default();
+        p.validate().unwrap();
+        p.alpha_slow = 0.2;
+        assert_eq!(p.validate().unwrap_err().key, "filter.recovery.alpha_slow");
+        let p = RecoveryParams {
+            max_share: 0.0,
+            ..RecoveryParams::default()
+        };
+        assert_eq!(p.validate().unwrap_err().key, "filter.recovery.max_share");
+    }
+}
