@@ -333,6 +333,9 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
         skipped: false,
         hypotheses: 0,
         sensor_model: String::new(),
+        w_slow: 0.0,
+        w_fast: 0.0,
+        injected: 0,
         position_std_m: 0.0,
         heading_std_rad: 0.0,
     })

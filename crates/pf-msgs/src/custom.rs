@@ -62,6 +62,13 @@ pub struct FilterStats {
     pub hypotheses: u64,
     /// The sensor model that weighed the particles (`beam`).
     pub sensor_model: String,
+    /// Long-term average likelihood of augmented MCL, `ln w_slow`, nats per
+    /// used beam (log domain; tracked even with recovery off).
+    pub w_slow: f64,
+    /// Short-term average likelihood, `ln w_fast`, nats per used beam.
+    pub w_fast: f64,
+    /// Particles injected by the recover step at this update.
+    pub injected: u64,
     pub position_std_m: f64,
     pub heading_std_rad: f64,
 }

@@ -129,6 +129,9 @@ fn every_message_type_passes_mcap_check_strict() {
             skipped: false,
             hypotheses: 1,
             sensor_model: "beam".to_owned(),
+            w_slow: -3.0,
+            w_fast: -3.1,
+            injected: 5,
             position_std_m: 0.2,
             heading_std_rad: 0.05,
         };

@@ -110,6 +110,9 @@ impl UpdateOutput<'_> {
             skipped: self.report.skipped,
             hypotheses: self.hypotheses as u64,
             sensor_model: self.sensor_model.to_owned(),
+            w_slow: finite(self.report.log_w_slow, 0.0),
+            w_fast: finite(self.report.log_w_fast, 0.0),
+            injected: self.report.injected as u64,
             position_std_m: finite((cov[0][0] + cov[1][1]).max(0.0).sqrt() / 100.0, 0.0),
             heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
         }
@@ -169,6 +172,9 @@ mod tests {
             mean_log_likelihood: 0.0,
             resampled: false,
             skipped: false,
+            injected: 0,
+            log_w_slow: -3.0,
+            log_w_fast: -3.0,
         };
         let ranges = [100.0f32; 361];
         let out = |geometry: ScanGeometry, n: usize| {
