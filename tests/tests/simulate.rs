@@ -623,6 +623,65 @@ fn scenario_report() {
     }
 }
 
+/// Held in CI, the cheapest of the recovery measurements (README "Recovery"): on simulated
+/// 60 s kidnap runs of the demo map (carried at least 10 m at 30 s), the filter with
+/// `filter.recovery.enabled` is localized before the jump and re-converges within 20 s of
+/// it (error below 0.5 m for good, then the nominal RMSE bound).
+#[test]
+fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
+    let dir = pf_tests::output_dir("simulate-kidnap");
+    for seed in [1u64, 2] {
+        let sim = dir.join(&format!("demo-kidnap-{seed}.sim.mcap"));
+        let run = dir.join(&format!("demo-kidnap-{seed}.pf.mcap"));
+        let s = seed.to_string();
+        simulate(
+            &demo_map(),
+            &sim,
+            &["--scenario", "kidnap", "--seed", &s, "--duration", "60"],
+        );
+        let cache = dir.join("table-cache");
+        let code = pf_replay::cli::run_from_args([
+            "pf-replay",
+            "run",
+            sim.to_str().unwrap(),
+            "-o",
+            run.to_str().unwrap(),
+            "--quiet",
+            "--seed",
+            &s,
+            "--set",
+            "filter.recovery.enabled=true",
+            "--snapshot-every",
+            "0",
+            "--cache-dir",
+            cache.to_str().unwrap(),
+        ])
+        .expect("run");
+        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        let truth = accuracy::read_ground_truth(&sim).unwrap();
+        let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
+        let k = kidnap_time(&truth);
+        assert!(k < u64::MAX, "seed {seed}: no kidnap in the ground truth");
+        let before = accuracy::evaluate(&truth, &est, truth[0].time_ns, k);
+        let after = accuracy::evaluate(&truth, &est, k, u64::MAX);
+        println!(
+            "seed {seed}: before {}; after {}",
+            before.describe(),
+            after.describe()
+        );
+        assert!(
+            before.meets(20.0),
+            "seed {seed} before the kidnap: {}",
+            before.describe()
+        );
+        assert!(
+            after.meets(20.0),
+            "seed {seed} after the kidnap: {}",
+            after.describe()
+        );
+    }
+}
+
 /// The time of the one jump in a ground truth, ns.
 fn kidnap_time(truth: &[StampedPose]) -> u64 {
     truth
