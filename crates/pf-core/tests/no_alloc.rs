@@ -138,7 +138,11 @@ fn single_cloud() {
                 "allocations in 5 steps (resample fraction {fraction}, KLD {kld}, recovery \
                  {recovery})"
             );
-            assert_eq!(injected > 0, recovery, "injected in the counted steps: {injected}");
+            assert_eq!(
+                injected > 0,
+                recovery,
+                "injected in the counted steps: {injected}"
+            );
         });
     }
 }
