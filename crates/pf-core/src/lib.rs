@@ -104,6 +104,7 @@ mod particles;
 pub mod pose;
 pub mod range_table;
 pub mod raycast;
+pub mod recovery;
 pub mod resample;
 pub mod rng;
 pub mod scan;

@@ -83,6 +83,13 @@ pub struct FilterStats {
     pub hypotheses: u64,
     /// The sensor model that weighed the particles (`beam`).
     pub sensor_model: String,
+    /// Long-term average likelihood of augmented MCL, `ln w_slow`, nats per
+    /// used beam (log domain; tracked even with recovery off).
+    pub w_slow: f64,
+    /// Short-term average likelihood, `ln w_fast`, nats per used beam.
+    pub w_fast: f64,
+    /// Particles injected by the recover step at this update.
+    pub injected: u64,
     /// Square root of the trace of the position covariance, m.
     pub position_std_m: f64,
     /// Standard deviation of the heading, rad (from the estimate's covariance).
