@@ -31,6 +31,8 @@ pub enum Command {
     Bench(crate::bench::BenchArgs),
     /// Map files: export any map as ROS map_server YAML + PGM.
     Map(crate::map_cmd::MapArgs),
+    /// Draw a replay output as a movie (GIF or PNG frames): map, particles, scans, path, stats.
+    Render(crate::render_cmd::RenderArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -70,6 +72,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Simulate(args) => crate::simulate::execute(args),
         Command::Bench(args) => crate::bench::execute(args),
         Command::Map(args) => crate::map_cmd::execute(args),
+        Command::Render(args) => crate::render_cmd::execute(args),
     }
 }
 

@@ -16,6 +16,7 @@ pub mod params_cmd;
 pub mod params_file;
 pub mod progress;
 pub mod render;
+pub mod render_cmd;
 pub mod run;
 pub mod simulate;
 pub mod table_cache;

@@ -13,6 +13,7 @@ use std::sync::Once;
 
 use anyhow::{Context, bail};
 use pf_msgs::MapGrid;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::{ReverseCoordTranslate, Shift};
 use plotters::prelude::*;
 
@@ -184,6 +185,10 @@ pub fn map_panel_size(view: View, width_px: u32, max_height_px: u32) -> (u32, Vi
     (plot_h as u32 + chrome, view)
 }
 
+/// A chart of map coordinates (metres) on a bitmap.
+pub type MapChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 /// Draws `map` (or white) in `view` on `area`, the tracks over it, axes in metres and a
 /// legend.
 pub fn draw_map_panel(
@@ -193,6 +198,20 @@ pub fn draw_map_panel(
     title: &str,
     tracks: &[MapTrack],
 ) -> anyhow::Result<()> {
+    let mut chart = map_chart(area, map, view, title)?;
+    draw_tracks(&mut chart, tracks)?;
+    draw_legend(&mut chart).context("drawing the map legend")
+}
+
+/// Lays out the map panel on `area` (caption, axes in metres) and fills its plot with `map`
+/// (or white) in `view`: the one place the map is drawn. Series drawn on the returned chart
+/// lie over the map.
+pub fn map_chart<'a, 'b: 'a>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    map: Option<&MapGrid>,
+    view: View,
+    title: &str,
+) -> anyhow::Result<MapChart<'a, 'b>> {
     register_font();
     let mut chart = ChartBuilder::on(area)
         .caption(title, (FONT, 20))
@@ -220,6 +239,14 @@ pub fn draw_map_panel(
             }
         }
     }
+    Ok(chart)
+}
+
+/// Draws `tracks` on a map chart, each labelled for the legend.
+pub fn draw_tracks<'a, 'b: 'a>(
+    chart: &mut MapChart<'a, 'b>,
+    tracks: &[MapTrack],
+) -> anyhow::Result<()> {
     for track in tracks {
         let style = track.colour.stroke_width(track.width_px);
         for (k, piece) in track.pieces.iter().enumerate() {
@@ -238,7 +265,7 @@ pub fn draw_map_panel(
                 .context("drawing a trajectory's end")?;
         }
     }
-    draw_legend(&mut chart).context("drawing the map legend")
+    Ok(())
 }
 
 /// The legend mark of a line series: a short thick line in `colour`.
@@ -247,8 +274,8 @@ pub fn line_legend(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32,
 }
 
 /// Draws the labelled series' legend in the chart's upper right corner.
-pub fn draw_legend<'a, CT>(
-    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+pub fn draw_legend<'a, 'b: 'a, CT>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
 ) -> anyhow::Result<()>
 where
     CT: plotters::coord::CoordTranslate,

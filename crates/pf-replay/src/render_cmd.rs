@@ -1,0 +1,528 @@
+//! `pf-replay render`: the filter as a movie. Each frame shows the map, the particle cloud
+//! (`/pf/particles`), the scan (`/scan`) drawn from the estimate (`/pf/pose` composed with
+//! the laser mount from `/tf` or `/tf_static`), the expected scan (`/pf/expected_scan`), the
+//! path so far, the time and the filter's stats (`/pf/stats`).
+//!
+//! Frames are drawn with the map panel of [`crate::render`] (the one place the map is drawn)
+//! into an RGB buffer, then encoded as GIF (the `gif` crate) and/or written as PNG files.
+//! The recording is streamed twice: once for the path (poses only, to size the camera and
+//! the time window), once for the frames, which keep only the latest message of each topic,
+//! so memory does not grow with the recording.
+//!
+//! The camera by default fits the area the robot visits in the window (`--camera fit`): the
+//! picture stays still, so motion on it is the robot's and the cloud's, and the whole path
+//! stays in view. `--camera follow` centres each frame on the estimate with a fixed width.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use pf_msgs::custom::FilterStats;
+use pf_msgs::foxglove::{FrameTransforms, LaserScan, PointCloud, Pose, PoseInFrame};
+use pf_msgs::{MapGrid, MessageReader, RawMessage, frames, topics};
+use plotters::prelude::*;
+
+use crate::diff::output::Output;
+use crate::render::{self, MapTrack, PALETTE, View};
+
+/// How the camera moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Camera {
+    /// One still view around the whole path of the window.
+    Fit,
+    /// Centred on the estimate, `--follow-width-m` wide.
+    Follow,
+}
+
+/// Arguments of `pf-replay render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// A replay output (`pf-replay run ... -o RUN.pf.mcap`).
+    #[arg(value_name = "RUN.pf.mcap")]
+    pub input: PathBuf,
+    /// The movie: a `.gif` file, or a directory (existing, or a name ending in `/`) for one PNG
+    /// per frame.
+    #[arg(short = 'o', long = "output", value_name = "OUT.gif|DIR/")]
+    pub output: Option<PathBuf>,
+    /// Also write every frame as PNG into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub png_frames: Option<PathBuf>,
+    /// Start of the window, s after the first estimate.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+    /// End of the window, s after the first estimate (default: the last estimate).
+    #[arg(long)]
+    pub end: Option<f64>,
+    /// Playback speed relative to real time (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Frames per second of the movie.
+    #[arg(long, default_value_t = 10.0)]
+    pub fps: f64,
+    /// Frame width, px.
+    #[arg(long, default_value_t = 800)]
+    pub width: u32,
+    /// Frame height, px.
+    #[arg(long, default_value_t = 600)]
+    pub height: u32,
+    /// How the camera moves.
+    #[arg(long, value_enum, default_value_t = Camera::Fit)]
+    pub camera: Camera,
+    /// Width of the followed view, m (with `--camera follow`).
+    #[arg(long, default_value_t = 15.0)]
+    pub follow_width_m: f64,
+    /// No progress bar (it only shows on a terminal anyway).
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+/// A planar pose in the map, m and rad.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+struct Planar {
+    x_m: f64,
+    y_m: f64,
+    yaw_rad: f64,
+}
+
+impl Planar {
+    fn of(pose: &Pose) -> Self {
+        Self {
+            x_m: pose.position.x,
+            y_m: pose.position.y,
+            yaw_rad: pose.orientation.yaw(),
+        }
+    }
+
+    /// `self ⊕ local`: `local` (given in this pose's frame) in the outer frame.
+    fn compose(&self, local: Planar) -> Self {
+        let (s, c) = self.yaw_rad.sin_cos();
+        Self {
+            x_m: self.x_m + c * local.x_m - s * local.y_m,
+            y_m: self.y_m + s * local.x_m + c * local.y_m,
+            yaw_rad: self.yaw_rad + local.yaw_rad,
+        }
+    }
+}
+
+/// The map points a scan's beams end at, seen from `origin` (the laser in the map).
+fn beam_ends(scan: &LaserScan, origin: Planar) -> Vec<(f64, f64)> {
+    let origin = origin.compose(Planar::of(&scan.pose));
+    let n = scan.ranges.len();
+    let step = if n > 1 {
+        (scan.end_angle - scan.start_angle) / (n - 1) as f64
+    } else {
+        0.0
+    };
+    scan.ranges
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.is_finite() && **r > 0.0)
+        .map(|(i, r)| {
+            let a = origin.yaw_rad + scan.start_angle + step * i as f64;
+            (origin.x_m + r * a.cos(), origin.y_m + r * a.sin())
+        })
+        .collect()
+}
+
+/// `(x, y)` of every point of a cloud with float32 `x` and `y` fields.
+fn cloud_points(cloud: &PointCloud) -> anyhow::Result<Vec<(f64, f64)>> {
+    let offset = |name: &str| {
+        cloud
+            .fields
+            .iter()
+            .find(|f| f.name == name)
+            .map(|f| f.offset as usize)
+            .with_context(|| format!("{}: the cloud has no {name} field", topics::PF_PARTICLES))
+    };
+    let (ox, oy) = (offset("x")?, offset("y")?);
+    let stride = cloud.point_stride as usize;
+    if stride == 0 || ox + 4 > stride || oy + 4 > stride {
+        bail!(
+            "{}: point stride {stride} is too small",
+            topics::PF_PARTICLES
+        );
+    }
+    let f32_at =
+        |row: &[u8], o: usize| f32::from_le_bytes([row[o], row[o + 1], row[o + 2], row[o + 3]]);
+    Ok(cloud
+        .data
+        .chunks_exact(stride)
+        .map(|row| (f64::from(f32_at(row, ox)), f64::from(f32_at(row, oy))))
+        .collect())
+}
+
+/// The first pass: the map, the estimate's path (log time ns, pose) and whether the file is
+/// an MCAP replay output at all.
+struct Survey {
+    map: Option<MapGrid>,
+    path: Vec<(u64, Planar)>,
+}
+
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+fn survey(input: &Path) -> anyhow::Result<Survey> {
+    let mut head = [0u8; 8];
+    let n = std::fs::File::open(input)
+        .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+        .with_context(|| format!("reading {}", input.display()))?;
+    if &head[..n] != MCAP_MAGIC {
+        bail!(
+            "{}: this is not an MCAP file; render reads the output of pf-replay run",
+            input.display()
+        );
+    }
+    let mut map = None;
+    let mut path = Vec::new();
+    for message in MessageReader::open(input)? {
+        let message = message.with_context(|| format!("reading {}", input.display()))?;
+        match message.topic() {
+            topics::MAP if map.is_none() => {
+                let grid = decode(&message, input)?;
+                map = Some(MapGrid::from_grid(&grid).with_context(|| {
+                    format!("{}: the {} message", input.display(), topics::MAP)
+                })?);
+            }
+            topics::PF_POSE => {
+                let pose: PoseInFrame = decode(&message, input)?;
+                path.push((message.log_time_ns, Planar::of(&pose.pose)));
+            }
+            _ => {}
+        }
+    }
+    if path.is_empty() {
+        bail!(
+            "{}: no {} messages: this is not a replay output; run pf-replay run first",
+            input.display(),
+            topics::PF_POSE
+        );
+    }
+    Ok(Survey { map, path })
+}
+
+fn decode<M: pf_msgs::Message>(message: &RawMessage, input: &Path) -> anyhow::Result<M> {
+    message
+        .decode()
+        .with_context(|| format!("{}: a {} message", input.display(), message.topic()))
+}
+
+/// What the frames show at one moment: the latest message of each topic.
+#[derive(Default)]
+struct Latest {
+    pose: Option<Planar>,
+    mount: Option<Planar>,
+    scan: Option<LaserScan>,
+    expected: Option<LaserScan>,
+    particles: Vec<(f64, f64)>,
+    stats: Option<FilterStats>,
+    path: Vec<(f64, f64, f64)>,
+}
+
+impl Latest {
+    fn take(&mut self, message: &RawMessage, input: &Path) -> anyhow::Result<()> {
+        match message.topic() {
+            topics::PF_POSE => {
+                let p = Planar::of(&decode::<PoseInFrame>(message, input)?.pose);
+                self.path
+                    .push((pf_msgs::secs_from_ns(message.log_time_ns), p.x_m, p.y_m));
+                self.pose = Some(p);
+            }
+            topics::PF_PARTICLES => {
+                self.particles = cloud_points(&decode(message, input)?).with_context(|| {
+                    format!("{}: at {} ns", input.display(), message.log_time_ns)
+                })?;
+            }
+            topics::SCAN => self.scan = Some(decode(message, input)?),
+            topics::PF_EXPECTED_SCAN => self.expected = Some(decode(message, input)?),
+            topics::PF_STATS => self.stats = Some(decode(message, input)?),
+            topics::TF | TF_STATIC => {
+                let tfs: FrameTransforms = decode(message, input)?;
+                for t in tfs.transforms.iter().filter(|t| {
+                    t.parent_frame_id == frames::BASE_LINK && t.child_frame_id == frames::LASER
+                }) {
+                    self.mount = Some(Planar {
+                        x_m: t.translation.x,
+                        y_m: t.translation.y,
+                        yaw_rad: t.rotation.yaw(),
+                    });
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Static transforms (the laser mount, when a writer puts it there).
+const TF_STATIC: &str = "/tf_static";
+
+/// Colours of the movie's layers.
+const PARTICLE: RGBColor = PALETTE[2];
+const SCAN: RGBColor = PALETTE[0];
+const EXPECTED: RGBColor = PALETTE[4];
+const PATH: RGBColor = PALETTE[1];
+
+/// Draws one frame of `latest` at `t_s` (s after the first estimate) into `rgb`.
+fn draw_frame(
+    rgb: &mut [u8],
+    (width_px, height_px): (u32, u32),
+    map: Option<&MapGrid>,
+    view: View,
+    t_s: f64,
+    latest: &Latest,
+) -> anyhow::Result<()> {
+    let root = BitMapBackend::with_buffer(rgb, (width_px, height_px)).into_drawing_area();
+    root.fill(&WHITE).context("clearing the frame")?;
+    let title = format!("t = {t_s:.1} s");
+    let mut chart = render::map_chart(&root, map, view, &title)?;
+    chart
+        .draw_series(
+            latest
+                .particles
+                .iter()
+                .map(|&p| Circle::new(p, 1, PARTICLE.filled())),
+        )
+        .context("drawing the particles")?
+        .label("particles")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, PARTICLE.filled()));
+    if let Some(expected) = &latest.expected {
+        let origin = Planar::default();
+        chart
+            .draw_series(
+                beam_ends(expected, origin)
+                    .into_iter()
+                    .map(|p| Circle::new(p, 2, EXPECTED.filled())),
+            )
+            .context("drawing the expected scan")?
+            .label("expected scan")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, EXPECTED.filled()));
+    }
+    if let (Some(scan), Some(pose)) = (&latest.scan, latest.pose) {
+        let laser = pose.compose(latest.mount.unwrap_or_default());
+        chart
+            .draw_series(
+                beam_ends(scan, laser)
+                    .into_iter()
+                    .map(|p| Circle::new(p, 1, SCAN.filled())),
+            )
+            .context("drawing the scan")?
+            .label("scan from the estimate")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, SCAN.filled()));
+    }
+    let pieces = render::segments(&latest.path)
+        .into_iter()
+        .map(|r| latest.path[r].iter().map(|&(_, x, y)| (x, y)).collect())
+        .collect();
+    let track = MapTrack {
+        name: "estimate".into(),
+        colour: PATH,
+        width_px: 2,
+        pieces,
+        mark_end: true,
+    };
+    render::draw_tracks(&mut chart, std::slice::from_ref(&track))?;
+    if let Some(p) = latest.pose {
+        let len_m = 0.05 * view.width_m();
+        let tip = (
+            p.x_m + len_m * p.yaw_rad.cos(),
+            p.y_m + len_m * p.yaw_rad.sin(),
+        );
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(p.x_m, p.y_m), tip],
+                PATH.stroke_width(3),
+            )))
+            .context("drawing the heading")?;
+    }
+    render::draw_legend(&mut chart)?;
+    let stats = match &latest.stats {
+        Some(s) => format!(
+            "ESS {:.0} of {} particles   beam agreement {:.2}",
+            s.ess, s.particle_count, s.beam_agreement
+        ),
+        None => "no stats yet".to_owned(),
+    };
+    root.draw(&Text::new(
+        stats,
+        (70, 45),
+        (render::FONT, 15).into_font().color(&BLACK),
+    ))
+    .context("drawing the stats")?;
+    root.present().context("finishing the frame")?;
+    Ok(())
+}
+
+/// Where frames go.
+enum Sink {
+    Gif {
+        out: Output,
+        encoder: gif::Encoder<std::io::BufWriter<std::fs::File>>,
+    },
+    None,
+}
+
+/// Whether `path` names a directory for PNG frames rather than a file.
+fn is_dir_name(path: &Path) -> bool {
+    path.is_dir() || path.as_os_str().to_string_lossy().ends_with('/')
+}
+
+/// Writes one PNG frame (temporary name, then renamed).
+fn write_png_frame(dir: &Path, index: u64, size: (u32, u32), rgb: &[u8]) -> anyhow::Result<()> {
+    let target = dir.join(format!("frame_{index:05}.png"));
+    let out = Output::new(&target, &[])?;
+    render::save_png(out.path(), size.0, size.1, rgb)?;
+    out.commit()
+}
+
+/// Runs `pf-replay render`.
+pub fn execute(args: RenderArgs) -> anyhow::Result<ExitCode> {
+    let frames = render_movie(&args)?;
+    if !args.quiet {
+        for target in args.output.iter().chain(args.png_frames.iter()) {
+            eprintln!("wrote {frames} frames to {}", target.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Renders the movie `args` ask for; returns the number of frames.
+pub fn render_movie(args: &RenderArgs) -> anyhow::Result<u64> {
+    let mut png_dirs: Vec<PathBuf> = args.png_frames.iter().cloned().collect();
+    let mut gif_path = None;
+    match &args.output {
+        Some(o) if is_dir_name(o) => png_dirs.push(o.clone()),
+        Some(o) if o.extension().is_some_and(|e| e.eq_ignore_ascii_case("gif")) => {
+            gif_path = Some(o.clone())
+        }
+        Some(o) => bail!(
+            "{}: the movie is written as GIF (a name ending in .gif) or as PNG frames (a directory, ending in /)",
+            o.display()
+        ),
+        None if png_dirs.is_empty() => {
+            bail!("nothing to write: give -o OUT.gif, -o DIR/ or --png-frames DIR")
+        }
+        None => {}
+    }
+    if !(args.fps > 0.0 && args.fps <= 100.0) {
+        bail!(
+            "--fps {}: give a rate above 0 and at most 100 frames per second",
+            args.fps
+        );
+    }
+    if !(args.speed > 0.0 && args.speed.is_finite()) {
+        bail!("--speed {}: give a positive playback speed", args.speed);
+    }
+    if args.width < 200 || args.height < 150 || args.width > 4000 || args.height > 4000 {
+        bail!(
+            "frame size {}x{}: give 200..4000 x 150..4000 px",
+            args.width,
+            args.height
+        );
+    }
+    let input = &args.input;
+    let survey = survey(input)?;
+    let t0_ns = survey.path[0].0;
+    let last_s = pf_msgs::secs_from_ns(survey.path[survey.path.len() - 1].0 - t0_ns);
+    let (start_s, end_s) = (args.start.max(0.0), args.end.unwrap_or(last_s).min(last_s));
+    if !(end_s > start_s) {
+        bail!(
+            "{}: the window {start_s} s to {end_s} s is empty; the estimates span 0 to {last_s:.1} s",
+            input.display()
+        );
+    }
+    let step_s = args.speed / args.fps;
+    let frame_count = ((end_s - start_s) / step_s).floor() as u64 + 1;
+    let in_window = survey.path.iter().filter(|(t, _)| {
+        let s = pf_msgs::secs_from_ns(t - t0_ns);
+        (start_s..=end_s).contains(&s)
+    });
+    let size = (args.width, args.height);
+    let fit = View::around(in_window.map(|(_, p)| (p.x_m, p.y_m)));
+    let camera = |pose: Option<Planar>| -> View {
+        let wanted = match (args.camera, pose) {
+            (Camera::Follow, Some(p)) => {
+                let h = args.follow_width_m / 2.0;
+                View {
+                    x0_m: p.x_m - h,
+                    x1_m: p.x_m + h,
+                    y0_m: p.y_m - h,
+                    y1_m: p.y_m + h,
+                }
+            }
+            _ => fit,
+        };
+        render::map_panel_size(wanted, args.width, args.height).1
+    };
+    for dir in &png_dirs {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut sink = match &gif_path {
+        Some(path) => {
+            let out = Output::new(path, std::slice::from_ref(input))?;
+            let file = std::fs::File::create(out.path())
+                .with_context(|| format!("writing {}", path.display()))?;
+            let mut encoder = gif::Encoder::new(
+                std::io::BufWriter::new(file),
+                args.width as u16,
+                args.height as u16,
+                &[],
+            )
+            .with_context(|| format!("writing {}", path.display()))?;
+            encoder
+                .set_repeat(gif::Repeat::Infinite)
+                .with_context(|| format!("writing {}", path.display()))?;
+            Sink::Gif { out, encoder }
+        }
+        None => Sink::None,
+    };
+    let delay_cs = (100.0 / args.fps).round().max(1.0) as u16;
+    let bar = crate::progress::bar(frame_count, "frames", args.quiet);
+    let mut rgb = vec![255u8; args.width as usize * args.height as usize * 3];
+    let mut latest = Latest::default();
+    let mut frame = 0u64;
+    let frame_ns = |k: u64| t0_ns + pf_msgs::ns_from_secs(start_s + k as f64 * step_s);
+    let emit =
+        |latest: &Latest, k: u64, rgb: &mut Vec<u8>, sink: &mut Sink| -> anyhow::Result<()> {
+            let t_s = start_s + k as f64 * step_s;
+            draw_frame(
+                rgb,
+                size,
+                survey.map.as_ref(),
+                camera(latest.pose),
+                t_s,
+                latest,
+            )?;
+            if let Sink::Gif { encoder, .. } = sink {
+                let mut f = gif::Frame::from_rgb_speed(size.0 as u16, size.1 as u16, rgb, 10);
+                f.delay = delay_cs;
+                encoder.write_frame(&f).context("encoding a GIF frame")?;
+            }
+            for dir in &png_dirs {
+                write_png_frame(dir, k, size, rgb)?;
+            }
+            bar.inc(1);
+            Ok(())
+        };
+    for message in MessageReader::open(input)? {
+        let message = message.with_context(|| format!("reading {}", input.display()))?;
+        while frame < frame_count && message.log_time_ns > frame_ns(frame) {
+            emit(&latest, frame, &mut rgb, &mut sink)?;
+            frame += 1;
+        }
+        if frame >= frame_count {
+            break;
+        }
+        latest.take(&message, input)?;
+    }
+    while frame < frame_count {
+        emit(&latest, frame, &mut rgb, &mut sink)?;
+        frame += 1;
+    }
+    bar.finish_and_clear();
+    if let Sink::Gif { out, encoder } = sink {
+        let mut writer = encoder.into_inner().context("finishing the GIF")?;
+        std::io::Write::flush(&mut writer).context("finishing the GIF")?;
+        drop(writer);
+        out.commit()?;
+    }
+    Ok(frame_count)
+}
