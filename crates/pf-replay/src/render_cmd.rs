@@ -341,6 +341,11 @@ fn draw_frame(
         ),
         None => "no stats yet".to_owned(),
     };
+    root.draw(&Rectangle::new(
+        [(65, 40), (470, 62)],
+        WHITE.mix(0.85).filled(),
+    ))
+    .context("drawing the stats")?;
     root.draw(&Text::new(
         stats,
         (70, 45),
@@ -436,7 +441,8 @@ pub fn render_movie(args: &RenderArgs) -> anyhow::Result<u64> {
         (start_s..=end_s).contains(&s)
     });
     let size = (args.width, args.height);
-    let fit = View::around(in_window.map(|(_, p)| (p.x_m, p.y_m)));
+    // At least 10 m on a side, so a short window still shows the corridor around the robot.
+    let fit = View::around(in_window.map(|(_, p)| (p.x_m, p.y_m))).at_least(10.0, 10.0);
     let camera = |pose: Option<Planar>| -> View {
         let wanted = match (args.camera, pose) {
             (Camera::Follow, Some(p)) => {
