@@ -532,3 +532,55 @@ pub fn render_movie(args: &RenderArgs) -> anyhow::Result<u64> {
     }
     Ok(frame_count)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_beam_ends_where_the_mounted_laser_points() {
+        // Robot at (1, 2) facing +y, laser 0.5 m ahead of it: a 2 m beam straight ahead ends
+        // at (1, 4.5); a beam at +90 degrees (to the robot's left, -x) ends at (-1, 2.5).
+        let robot = Planar {
+            x_m: 1.0,
+            y_m: 2.0,
+            yaw_rad: std::f64::consts::FRAC_PI_2,
+        };
+        let laser = robot.compose(Planar {
+            x_m: 0.5,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        });
+        let scan = LaserScan {
+            timestamp: Default::default(),
+            frame_id: frames::LASER.into(),
+            pose: Pose::planar(0.0, 0.0, 0.0),
+            start_angle: 0.0,
+            end_angle: std::f64::consts::FRAC_PI_2,
+            ranges: vec![2.0, 2.0],
+            intensities: vec![],
+        };
+        let ends = beam_ends(&scan, laser);
+        assert_eq!(ends.len(), 2);
+        assert!(
+            (ends[0].0 - 1.0).abs() < 1e-12 && (ends[0].1 - 4.5).abs() < 1e-12,
+            "{ends:?}"
+        );
+        assert!(
+            (ends[1].0 + 1.0).abs() < 1e-12 && (ends[1].1 - 2.5).abs() < 1e-12,
+            "{ends:?}"
+        );
+    }
+
+    #[test]
+    fn a_text_file_is_not_an_mcap_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("robotdata1.log");
+        std::fs::write(&log, "O 0 0 0 0\n").unwrap();
+        let e = survey(&log).err().unwrap().to_string();
+        assert!(
+            e.contains("not an MCAP file") && e.contains("robotdata1.log"),
+            "{e}"
+        );
+    }
+}
