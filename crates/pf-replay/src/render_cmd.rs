@@ -428,7 +428,7 @@ pub fn render_movie(args: &RenderArgs) -> anyhow::Result<u64> {
     let t0_ns = survey.path[0].0;
     let last_s = pf_msgs::secs_from_ns(survey.path[survey.path.len() - 1].0 - t0_ns);
     let (start_s, end_s) = (args.start.max(0.0), args.end.unwrap_or(last_s).min(last_s));
-    if !(end_s > start_s) {
+    if end_s <= start_s || end_s.is_nan() {
         bail!(
             "{}: the window {start_s} s to {end_s} s is empty; the estimates span 0 to {last_s:.1} s",
             input.display()
