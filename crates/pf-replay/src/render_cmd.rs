@@ -261,6 +261,26 @@ const SCAN: RGBColor = PALETTE[0];
 const EXPECTED: RGBColor = PALETTE[4];
 const PATH: RGBColor = PALETTE[1];
 
+/// Draws `points` as dots of `radius_px` in `colour`, labelled `name` in the legend.
+fn dots<'a, 'b: 'a>(
+    chart: &mut render::MapChart<'a, 'b>,
+    points: &[(f64, f64)],
+    radius_px: i32,
+    colour: RGBColor,
+    name: &str,
+) -> anyhow::Result<()> {
+    chart
+        .draw_series(
+            points
+                .iter()
+                .map(|&p| Circle::new(p, radius_px, colour.filled())),
+        )
+        .with_context(|| format!("drawing the {name}"))?
+        .label(name)
+        .legend(move |(x, y)| Circle::new((x + 10, y), 3, colour.filled()));
+    Ok(())
+}
+
 /// Draws one frame of `latest` at `t_s` (s after the first estimate) into `rgb`.
 fn draw_frame(
     rgb: &mut [u8],
@@ -274,39 +294,20 @@ fn draw_frame(
     root.fill(&WHITE).context("clearing the frame")?;
     let title = format!("t = {t_s:.1} s");
     let mut chart = render::map_chart(&root, map, view, &title)?;
-    chart
-        .draw_series(
-            latest
-                .particles
-                .iter()
-                .map(|&p| Circle::new(p, 1, PARTICLE.filled())),
-        )
-        .context("drawing the particles")?
-        .label("particles")
-        .legend(|(x, y)| Circle::new((x + 10, y), 3, PARTICLE.filled()));
+    dots(&mut chart, &latest.particles, 1, PARTICLE, "particles")?;
     if let Some(expected) = &latest.expected {
-        let origin = Planar::default();
-        chart
-            .draw_series(
-                beam_ends(expected, origin)
-                    .into_iter()
-                    .map(|p| Circle::new(p, 2, EXPECTED.filled())),
-            )
-            .context("drawing the expected scan")?
-            .label("expected scan")
-            .legend(|(x, y)| Circle::new((x + 10, y), 3, EXPECTED.filled()));
+        let ends = beam_ends(expected, Planar::default());
+        dots(&mut chart, &ends, 2, EXPECTED, "expected scan")?;
     }
     if let (Some(scan), Some(pose)) = (&latest.scan, latest.pose) {
         let laser = pose.compose(latest.mount.unwrap_or_default());
-        chart
-            .draw_series(
-                beam_ends(scan, laser)
-                    .into_iter()
-                    .map(|p| Circle::new(p, 1, SCAN.filled())),
-            )
-            .context("drawing the scan")?
-            .label("scan from the estimate")
-            .legend(|(x, y)| Circle::new((x + 10, y), 3, SCAN.filled()));
+        dots(
+            &mut chart,
+            &beam_ends(scan, laser),
+            1,
+            SCAN,
+            "scan from the estimate",
+        )?;
     }
     let pieces = render::segments(&latest.path)
         .into_iter()
