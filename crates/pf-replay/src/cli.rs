@@ -33,6 +33,8 @@ pub enum Command {
     Map(crate::map_cmd::MapArgs),
     /// List (`--list`) or clear (`--clear`) the range-table cache.
     Cache(crate::cache_cmd::CacheArgs),
+    /// Draw a replay output as a movie (GIF or PNG frames): map, particles, scans, path, stats.
+    Render(crate::render_cmd::RenderArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -73,6 +75,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(args) => crate::bench::execute(args),
         Command::Map(args) => crate::map_cmd::execute(args),
         Command::Cache(args) => crate::cache_cmd::execute(args),
+        Command::Render(args) => crate::render_cmd::execute(args),
     }
 }
 
