@@ -99,7 +99,7 @@ pub struct Entry {
 }
 
 /// Reads a CARMEN log (plain or gzip) line by line. See the module docs for the timestamp
-/// rules; a complete last line without `\n` is accepted ([`LogReader::ends_with_newline`]),
+/// rules; a complete last line without `\n` is accepted (`LogReader::file().ends_with_newline()`),
 /// a cut one is a [`ParseErrorKind::TruncatedLastLine`]; an empty file is an error.
 pub struct LogReader {
     file: TextFile<ParseError>,

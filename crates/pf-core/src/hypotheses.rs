@@ -6,7 +6,7 @@
 //! 2003): each hypothesis is a contiguous range of particles with its own
 //! weight, and resampling happens *within* a hypothesis, never across. The
 //! filter's predict and weight steps are the same as for a single cloud; this
-//! module supplies the steps that differ ([`Tracking`]):
+//! module supplies the steps that differ (`Tracking`):
 //!
 //! * posterior: hypothesis weights `log pi_h += e * log mean_{i in h}
 //!   exp(ll_i)` with `e = hypotheses.evidence_exponent`; renormalise; keep
