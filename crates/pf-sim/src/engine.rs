@@ -55,6 +55,12 @@ fn stream(seed: u64, s: Stream) -> ChaCha8Rng {
     rng
 }
 
+/// The odometry noise stream of `seed`, the one a simulated run draws its odometry from
+/// (the semi-real mode, [`crate::recorded`], draws from it too).
+pub(crate) fn odometry_stream(seed: u64) -> ChaCha8Rng {
+    stream(seed, Stream::Odometry)
+}
+
 /// Runs the simulation. The same inputs and seed give the same records.
 pub fn simulate(
     grid: &OccupancyGrid,

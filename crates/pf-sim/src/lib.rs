@@ -16,7 +16,8 @@
 //! [`follow`] (arcs, turns and speeds along a path), [`profile`] (speed profiles),
 //! [`trajectory`] (the true pose over time), [`scenario`] (nominal, symmetric,
 //! kidnap), [`schedule`] (reading times), [`odometry`], [`laser`], [`engine`] (one run),
-//! [`output`] (files) and [`stats`] (does it look like a real log?). [`run`] does one whole
+//! [`output`] (files) and [`stats`] (does it look like a real log?). [`recorded`] is the
+//! semi-real mode: a recording's real scans along its reference poses, simulated odometry. [`run`] does one whole
 //! job (simulate and write the files); [`simulate`] only simulates.
 //!
 //! ```
@@ -47,6 +48,7 @@ pub mod output;
 pub mod params;
 pub mod planner;
 pub mod profile;
+pub mod recorded;
 pub mod route;
 pub mod scenario;
 pub mod schedule;
