@@ -20,6 +20,11 @@
 //! likelihood field decides what an endpoint off the map scores
 //! ([`crate::sensor::likelihood_field`]).
 //!
+//! **The grid's edge**: [`squared_distances`] counts nothing outside the grid
+//! as an obstacle; [`squared_distances_beyond`] with [`Beyond::Blocked`] counts
+//! the ring of cells just outside it as obstacles (the simulator's clearance:
+//! the robot may not leave the map). One transform serves both.
+//!
 //! Speed (`cargo bench -p pf-core --bench filter -- sensor_models`,
 //! "distance transform"): 12-18 ms on the 800 x 800 Wean map (a loaded 2-core
 //! Xeon VM, RESULTS.md), so it is computed when the sensor model is built and
@@ -100,31 +105,63 @@ pub fn obstacle_mask(grid: &OccupancyGrid, obstacle_threshold: f64) -> Vec<bool>
         .collect()
 }
 
+/// What the transform takes the cells beyond the grid's edge to be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Beyond {
+    /// Nothing outside the grid is an obstacle (the likelihood field's view).
+    Free,
+    /// The ring of cells just outside the grid is an obstacle (a robot may not
+    /// leave the map: the simulator's clearance).
+    Blocked,
+}
+
 /// The exact squared EDT of a `width x height` row-major obstacle mask
 /// (Felzenszwalb & Huttenlocher): squared distances in cells, [`NO_OBSTACLE`]
-/// everywhere when there is no obstacle.
+/// everywhere when there is no obstacle. Nothing outside the grid is an
+/// obstacle ([`squared_distances_beyond`] with [`Beyond::Free`]).
 pub fn squared_distances(width: usize, height: usize, obstacle: &[bool]) -> Vec<u32> {
+    squared_distances_beyond(width, height, obstacle, Beyond::Free)
+}
+
+/// The exact squared EDT of a `width x height` row-major obstacle mask, with
+/// the cells beyond the grid's edge as `beyond` says: with
+/// [`Beyond::Blocked`] each 1-D pass gets an obstacle sample just before and
+/// just after its row or column, which is the ring of cells around the grid
+/// (its corners never matter: a side cell is always nearer).
+pub fn squared_distances_beyond(
+    width: usize,
+    height: usize,
+    obstacle: &[bool],
+    beyond: Beyond,
+) -> Vec<u32> {
     assert_eq!(obstacle.len(), width * height, "mask size");
-    let n = width.max(height);
+    let pad = usize::from(beyond == Beyond::Blocked);
+    let n = width.max(height) + 2 * pad;
     let mut scratch = Envelope::with_capacity(n);
     let mut f = vec![0u64; n];
     let mut d = vec![0u64; n];
-    // Rows: the 1-D transform of the 0 / infinity indicator.
+    // Rows: the 1-D transform of the 0 / infinity indicator (the padding
+    // samples, if any, stay 0: obstacles).
     let mut rows = vec![INF; width * height];
     for y in 0..height {
         for x in 0..width {
-            f[x] = if obstacle[y * width + x] { 0 } else { INF };
+            f[x + pad] = if obstacle[y * width + x] { 0 } else { INF };
         }
-        scratch.transform(&f[..width], &mut d[..width]);
-        rows[y * width..(y + 1) * width].copy_from_slice(&d[..width]);
+        let m = width + 2 * pad;
+        scratch.transform(&f[..m], &mut d[..m]);
+        rows[y * width..(y + 1) * width].copy_from_slice(&d[pad..width + pad]);
     }
     // Columns of the row result.
     let mut out = vec![NO_OBSTACLE; width * height];
     for x in 0..width {
+        f[..pad].fill(0);
         for y in 0..height {
-            f[y] = rows[y * width + x];
+            f[y + pad] = rows[y * width + x];
         }
-        scratch.transform(&f[..height], &mut d[..height]);
+        f[height + pad..height + 2 * pad].fill(0);
+        let m = height + 2 * pad;
+        scratch.transform(&f[..m], &mut d[..m]);
+        let d = &d[pad..height + pad];
         for y in 0..height {
             // Only grids over 46,340 cells a side can exceed u32; saturate.
             out[y * width + x] = if d[y] == INF {
@@ -140,10 +177,30 @@ pub fn squared_distances(width: usize, height: usize, obstacle: &[bool]) -> Vec<
 /// Brute force: for each cell the minimum of `dx^2 + dy^2` over all obstacle
 /// cells. O(cells x obstacles); for tests.
 pub fn squared_distances_reference(width: usize, height: usize, obstacle: &[bool]) -> Vec<u32> {
-    let obstacles: Vec<(i64, i64)> = (0..width * height)
+    squared_distances_reference_beyond(width, height, obstacle, Beyond::Free)
+}
+
+/// Brute force of [`squared_distances_beyond`]: the obstacle cells, plus with
+/// [`Beyond::Blocked`] the whole ring of cells around the grid. For tests.
+pub fn squared_distances_reference_beyond(
+    width: usize,
+    height: usize,
+    obstacle: &[bool],
+    beyond: Beyond,
+) -> Vec<u32> {
+    let (w, h) = (width as i64, height as i64);
+    let mut obstacles: Vec<(i64, i64)> = (0..width * height)
         .filter(|&i| obstacle[i])
         .map(|i| ((i % width) as i64, (i / width) as i64))
         .collect();
+    if beyond == Beyond::Blocked {
+        for x in -1..=w {
+            obstacles.extend([(x, -1), (x, h)]);
+        }
+        for y in 0..h {
+            obstacles.extend([(-1, y), (w, y)]);
+        }
+    }
     (0..width * height)
         .map(|i| {
             let (x, y) = ((i % width) as i64, (i / width) as i64);
@@ -274,6 +331,18 @@ mod tests {
             prop_assert_eq!(
                 squared_distances(w, h, &mask),
                 squared_distances_reference(w, h, &mask)
+            );
+        }
+
+        #[test]
+        fn a_blocked_edge_matches_brute_force_exactly(
+            (w, h, mask) in (1usize..30, 1usize..30).prop_flat_map(|(w, h)| {
+                (Just(w), Just(h), prop::collection::vec(prop::bool::weighted(0.05), w * h))
+            }),
+        ) {
+            prop_assert_eq!(
+                squared_distances_beyond(w, h, &mask, Beyond::Blocked),
+                squared_distances_reference_beyond(w, h, &mask, Beyond::Blocked)
             );
         }
 

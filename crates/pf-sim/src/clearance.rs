@@ -1,5 +1,8 @@
-//! Clearance: the distance from each cell to the nearest cell the robot may not enter, by the
-//! exact Euclidean distance transform of Felzenszwalb & Huttenlocher (2012), two 1-D passes.
+//! Clearance: the distance from each cell to the nearest cell the robot may not enter, by
+//! pf-core's exact Euclidean distance transform (Felzenszwalb & Huttenlocher 2012,
+//! [`pf_core::distance_field`]) with the grid's edge counted as a wall.
+
+use pf_core::distance_field::{Beyond, squared_distances_beyond};
 
 /// Per-cell distance (cm, between cell centres) to the nearest blocked cell; cells outside
 /// the grid count as blocked. Row-major like the map (`iy * width + ix`).
@@ -14,38 +17,11 @@ pub struct Clearance {
 impl Clearance {
     /// `blocked[iy * width + ix]` is true where the robot may not be.
     pub fn new(width: usize, height: usize, resolution_cm: f64, blocked: &[bool]) -> Self {
-        assert_eq!(blocked.len(), width * height, "mask size");
-        // Squared distances in cells; "infinity" large but finite so sums stay finite.
-        let inf = ((width + height) as f64 + 2.0).powi(2);
-        let mut sq: Vec<f64> = blocked.iter().map(|&b| if b { 0.0 } else { inf }).collect();
-        let n = width.max(height);
-        let mut f = vec![0.0; n + 2];
-        let mut d = vec![0.0; n + 2];
-        let mut v = vec![0usize; n + 2];
-        let mut z = vec![0.0; n + 3];
-        // Columns (along y), then rows (along x); one blocked sentinel beyond each end so
-        // the grid's edge counts as a wall.
-        for ix in 0..width {
-            f[0] = 0.0;
-            for iy in 0..height {
-                f[iy + 1] = sq[iy * width + ix];
-            }
-            f[height + 1] = 0.0;
-            dt_1d(&f[..height + 2], &mut d, &mut v, &mut z);
-            for iy in 0..height {
-                sq[iy * width + ix] = d[iy + 1];
-            }
-        }
-        for iy in 0..height {
-            f[0] = 0.0;
-            f[1..=width].copy_from_slice(&sq[iy * width..(iy + 1) * width]);
-            f[width + 1] = 0.0;
-            dt_1d(&f[..width + 2], &mut d, &mut v, &mut z);
-            sq[iy * width..(iy + 1) * width].copy_from_slice(&d[1..=width]);
-        }
-        let dist_cm = sq
+        // pf-core's exact transform, with the grid's edge as a wall.
+        let squared = squared_distances_beyond(width, height, blocked, Beyond::Blocked);
+        let dist_cm = squared
             .iter()
-            .map(|&s| (s.sqrt() * resolution_cm) as f32)
+            .map(|&s| (f64::from(s).sqrt() * resolution_cm) as f32)
             .collect();
         Self {
             width,
@@ -108,38 +84,6 @@ impl Clearance {
             (ix as f64 + 0.5) * self.resolution_cm,
             (iy as f64 + 0.5) * self.resolution_cm,
         )
-    }
-}
-
-/// 1-D squared distance transform of `f` (lower envelope of parabolas) into `d`.
-fn dt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
-    let n = f.len();
-    let mut k = 0usize;
-    v[0] = 0;
-    z[0] = f64::NEG_INFINITY;
-    z[1] = f64::INFINITY;
-    let intersect = |q: usize, p: usize| {
-        let (qf, pf) = (q as f64, p as f64);
-        ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * (qf - pf))
-    };
-    for q in 1..n {
-        let mut s = intersect(q, v[k]);
-        while s <= z[k] {
-            k -= 1;
-            s = intersect(q, v[k]);
-        }
-        k += 1;
-        v[k] = q;
-        z[k] = s;
-        z[k + 1] = f64::INFINITY;
-    }
-    k = 0;
-    for (q, dq) in d.iter_mut().enumerate().take(n) {
-        while z[k + 1] < q as f64 {
-            k += 1;
-        }
-        let diff = q as f64 - v[k] as f64;
-        *dq = diff * diff + f[v[k]];
     }
 }
 
