@@ -1,7 +1,6 @@
 //! One simulated run: the true trajectory sampled at every reading's time, the odometry and
 //! laser readings made from it, and each reading as a robotlog record with its text line.
 
-use anyhow::Context;
 use pf_core::{OccupancyGrid, Pose2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -68,7 +67,7 @@ pub fn simulate(
     scenario: Scenario,
     duration_s: f64,
     seed: u64,
-) -> anyhow::Result<Simulation> {
+) -> crate::Result<Simulation> {
     let world = World::new(grid, FREE_THRESHOLD, &params.drive)?;
     let traj = scenario::trajectory(
         scenario,
@@ -76,8 +75,7 @@ pub fn simulate(
         params,
         duration_s,
         &mut stream(seed, Stream::Route),
-    )
-    .context("planning the route")?;
+    )?;
     let events = schedule::schedule(
         &params.timing,
         duration_s,
@@ -118,8 +116,10 @@ pub fn simulate(
             }
         };
         let line = record.to_canonical();
-        let record = robotlog::parse_line(&line)
-            .map_err(|e| anyhow::anyhow!("simulated line does not parse back ({e:?}): {line}"))?;
+        let record = robotlog::parse_line(&line).map_err(|e| crate::Error::Roundtrip {
+            what: format!("{e:?}"),
+            line: line.clone(),
+        })?;
         records.push(SimRecord {
             time_us: event.time_us,
             record,

@@ -33,13 +33,14 @@
 //! )?;
 //! let sim = pf_sim::simulate(&grid, &SimParams::default(), Scenario::Nominal, 5.0, 1)?;
 //! assert!(!sim.records.is_empty());
-//! # Ok::<(), anyhow::Error>(())
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 #![warn(missing_docs)]
 
 pub mod clearance;
 pub mod engine;
+pub mod error;
 pub mod floorplan;
 pub mod follow;
 pub mod laser;
@@ -58,11 +59,11 @@ pub mod trajectory;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
 use pf_core::OccupancyGrid;
 use robotlog2mcap::map_meta::LoadedMap;
 
 pub use engine::{SimRecord, Simulation, simulate};
+pub use error::{Error, Result};
 pub use params::SimParams;
 pub use scenario::Scenario;
 
@@ -107,10 +108,12 @@ pub struct SimOutcome {
 
 impl SimJob {
     /// Checks the duration and that no output is an input or named twice.
-    fn check(&self) -> anyhow::Result<Vec<PathBuf>> {
+    fn check(&self) -> Result<Vec<PathBuf>> {
         let duration = self.duration_s;
         if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
-            bail!("--duration {duration}: expected seconds in (0, {MAX_DURATION_S}]");
+            return Err(Error::job(format!(
+                "--duration {duration}: expected seconds in (0, {MAX_DURATION_S}]"
+            )));
         }
         let mut inputs = vec![self.map.clone()];
         inputs.extend(self.other_inputs.iter().cloned());
@@ -121,7 +124,10 @@ impl SimJob {
         for (i, a) in outputs.iter().enumerate() {
             pf_msgs::ensure_not_an_input(a, &inputs)?;
             if outputs[..i].contains(a) {
-                bail!("{} is named as two outputs", a.display());
+                return Err(Error::job(format!(
+                    "{} is named as two outputs",
+                    a.display()
+                )));
             }
         }
         Ok(inputs)
@@ -129,21 +135,24 @@ impl SimJob {
 }
 
 /// Loads a map file as the simulator and the filter see it.
-pub fn load_map(path: &Path) -> anyhow::Result<(LoadedMap, OccupancyGrid)> {
+pub fn load_map(path: &Path) -> Result<(LoadedMap, OccupancyGrid)> {
     // The error names the file already.
-    let map = LoadedMap::read(path).context("reading the map")?;
+    let map = LoadedMap::read(path)?;
     let grid = OccupancyGrid::from_free_probability(
         map.map.width(),
         map.map.height(),
         map.resolution_cm(),
         map.map.free_probability(),
     )
-    .with_context(|| format!("{}", path.display()))?;
+    .map_err(|error| Error::Grid {
+        path: path.to_owned(),
+        error,
+    })?;
     Ok((map, grid))
 }
 
 /// Simulates `job` and writes its files (each atomically). The same job gives the same bytes.
-pub fn run(job: &SimJob) -> anyhow::Result<SimOutcome> {
+pub fn run(job: &SimJob) -> Result<SimOutcome> {
     let inputs = job.check()?;
     let (map, grid) = load_map(&job.map)?;
     let sim = simulate(&grid, &job.params, job.scenario, job.duration_s, job.seed)?;

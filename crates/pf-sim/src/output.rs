@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use pf_msgs::foxglove::PoseInFrame;
 use pf_msgs::{McapWriter, WriterOptions, frames, topics};
 use robotlog::Record;
@@ -69,7 +68,7 @@ pub struct McapInfo<'a> {
 }
 
 /// Writes the MCAP; returns its size in bytes.
-pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow::Result<u64> {
+pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> crate::Result<u64> {
     let options = WriterOptions {
         library: tool(),
         inputs: info.inputs.clone(),
@@ -173,30 +172,31 @@ pub fn write_mcap(path: &Path, sim: &Simulation, info: &McapInfo<'_>) -> anyhow:
 }
 
 /// Writes `bytes` to `path` through a temporary file beside it, renamed on success.
-pub fn write_atomically(path: &Path, bytes: &[u8], inputs: &[PathBuf]) -> anyhow::Result<()> {
+pub fn write_atomically(path: &Path, bytes: &[u8], inputs: &[PathBuf]) -> crate::Result<()> {
     pf_msgs::ensure_not_an_input(path, inputs)?;
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let context = || format!("writing {}", path.display());
+    let context = |error| crate::Error::Io {
+        path: path.to_owned(),
+        error,
+    };
     let mut temp = tempfile::Builder::new()
         .prefix(&format!(".{}.", file_name(path)))
         .suffix(".tmp")
         .tempfile_in(dir)
-        .with_context(context)?;
-    temp.write_all(bytes).with_context(context)?;
+        .map_err(context)?;
+    temp.write_all(bytes).map_err(context)?;
     // A temporary file is private (0600); the result is an ordinary file.
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
         let mode = std::fs::Permissions::from_mode(0o644);
-        temp.as_file().set_permissions(mode).with_context(context)?;
+        temp.as_file().set_permissions(mode).map_err(context)?;
     }
-    temp.as_file().sync_all().with_context(context)?;
-    temp.persist(path)
-        .map_err(|e| e.error)
-        .with_context(context)?;
+    temp.as_file().sync_all().map_err(context)?;
+    temp.persist(path).map_err(|e| context(e.error))?;
     Ok(())
 }
 

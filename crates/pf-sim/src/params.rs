@@ -7,7 +7,7 @@
 //! robotdataN.log`, see `stats.rs`); they are *not* the filter's parameters, which stay
 //! separate so a test can replay a simulation with the filter's defaults.
 
-use anyhow::{Context, bail};
+use crate::error::{Error, Result};
 use pf_core::MotionParams;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -230,19 +230,21 @@ impl Default for KidnapParams {
 
 impl SimParams {
     /// Reads a JSON file (any subset of keys) over the defaults and validates it.
-    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let in_file = |what: String| Error::ParamFile {
+            path: path.to_owned(),
+            what,
+        };
         let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading simulator parameters {}", path.display()))?;
+            .map_err(|e| in_file(format!("reading simulator parameters: {e}")))?;
         let params: Self = serde_json::from_str(&text)
-            .with_context(|| format!("{}: invalid simulator parameters", path.display()))?;
-        params
-            .validate()
-            .with_context(|| format!("{}", path.display()))?;
+            .map_err(|e| in_file(format!("invalid simulator parameters: {e}")))?;
+        params.validate().map_err(|e| in_file(e.to_string()))?;
         Ok(params)
     }
 
     /// Checks every value; the error names the dotted key.
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Result<()> {
         let d = &self.drive;
         let o = &self.odometry;
         let l = &self.laser;
@@ -266,7 +268,7 @@ impl SimParams {
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                bail!("{key} = {v}: must be a positive number");
+                return Err(Error::param(key, format!("{v}: must be a positive number")));
             }
         }
         let non_negative = [
@@ -288,7 +290,10 @@ impl SimParams {
         ];
         for (key, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                bail!("{key} = {v}: must be a non-negative number");
+                return Err(Error::param(
+                    key,
+                    format!("{v}: must be a non-negative number"),
+                ));
             }
         }
         for (key, v) in [
@@ -299,59 +304,66 @@ impl SimParams {
             ),
         ] {
             if !(v.is_finite() && v.abs() < 0.5) {
-                bail!("{key} = {v}: must be a number in (-0.5, 0.5)");
+                return Err(Error::param(
+                    key,
+                    format!("{v}: must be a number in (-0.5, 0.5)"),
+                ));
             }
         }
         if !(d.speed_m_s[1].is_finite() && d.speed_m_s[1] >= d.speed_m_s[0]) {
-            bail!(
-                "drive.speed_m_s = {:?}: expected [min, max] with min <= max",
-                d.speed_m_s
-            );
+            return Err(Error::param(
+                "drive.speed_m_s",
+                format!("{:?}: expected [min, max] with min <= max", d.speed_m_s),
+            ));
         }
         if d.min_clearance_cm < l.offset_cm {
-            bail!(
-                "drive.min_clearance_cm = {}: must be at least laser.offset_cm ({}) so the \
-                 laser never sits inside a wall",
-                d.min_clearance_cm,
-                l.offset_cm
-            );
+            return Err(Error::param(
+                "drive.min_clearance_cm",
+                format!(
+                    "{}: must be at least laser.offset_cm ({}) so the laser never sits \
+                     inside a wall",
+                    d.min_clearance_cm, l.offset_cm
+                ),
+            ));
         }
         let total = l.p_hit + l.p_short + l.p_max + l.p_rand;
         if (total - 1.0).abs() > 1e-6 {
-            bail!("laser.p_hit + p_short + p_max + p_rand = {total}: must be 1");
+            return Err(Error::param(
+                "laser.p_hit + p_short + p_max + p_rand",
+                format!("{total}: must be 1"),
+            ));
         }
         if l.max_range_cm > f64::from(u16::MAX) {
-            bail!(
-                "laser.max_range_cm = {}: above {} cm",
-                l.max_range_cm,
-                u16::MAX
-            );
+            return Err(Error::param(
+                "laser.max_range_cm",
+                format!("{}: above {} cm", l.max_range_cm, u16::MAX),
+            ));
         }
         if !(0.0..1.0).contains(&t.odometry_drop_probability) {
-            bail!(
-                "timing.odometry_drop_probability = {}: must be in [0, 1)",
-                t.odometry_drop_probability
-            );
+            return Err(Error::param(
+                "timing.odometry_drop_probability",
+                format!("{}: must be in [0, 1)", t.odometry_drop_probability),
+            ));
         }
         for (key, period) in [
             ("timing.odometry_period_s", t.odometry_period_s),
             ("timing.scan_period_s", t.scan_period_s),
         ] {
             if t.jitter_s >= period / 2.0 {
-                bail!(
-                    "timing.jitter_s = {}: must be below half of {key}",
-                    t.jitter_s
-                );
+                return Err(Error::param(
+                    "timing.jitter_s",
+                    format!("{}: must be below half of {key}", t.jitter_s),
+                ));
             }
             if period > 5.0 {
-                bail!("{key} = {period}: at most 5 s");
+                return Err(Error::param(key, format!("{period}: at most 5 s")));
             }
         }
         if !(self.kidnap.at_fraction > 0.0 && self.kidnap.at_fraction < 1.0) {
-            bail!(
-                "kidnap.at_fraction = {}: must be in (0, 1)",
-                self.kidnap.at_fraction
-            );
+            return Err(Error::param(
+                "kidnap.at_fraction",
+                format!("{}: must be in (0, 1)", self.kidnap.at_fraction),
+            ));
         }
         Ok(())
     }

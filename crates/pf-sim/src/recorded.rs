@@ -24,7 +24,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use crate::error::{Error, Result};
 use pf_core::Pose2;
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, PoseInFrame, Timestamp};
 use pf_msgs::{McapWriter, MessageReader, ReadOrder, WriterOptions, frames, topics};
@@ -149,25 +149,25 @@ struct Recording {
     mount: Option<FrameTransform>,
 }
 
-fn read_recording(path: &Path, reference_topics: &[&str]) -> anyhow::Result<Recording> {
+fn read_recording(path: &Path, reference_topics: &[&str]) -> Result<Recording> {
     let mut rec = Recording {
         scans: Vec::new(),
         references: BTreeMap::new(),
         mount: None,
     };
-    let context = || format!("reading {}", path.display());
-    // File order: equal stamps (the CSAIL log's) keep the order the log has them in.
-    for message in MessageReader::open_with_order(path, ReadOrder::File).with_context(context)? {
-        let message = message.with_context(context)?;
+    // File order: equal stamps (the CSAIL log's) keep the order the log has them in. The
+    // reader's errors name the file (and the topic and time where a message is bad).
+    for message in MessageReader::open_with_order(path, ReadOrder::File)? {
+        let message = message?;
         let topic = message.topic();
         if topic == topics::SCAN {
-            let scan: LaserScan = message.decode().with_context(context)?;
+            let scan: LaserScan = message.decode()?;
             rec.scans.push(Scan {
                 time_ns: message.log_time_ns,
                 message: scan,
             });
         } else if reference_topics.contains(&topic) {
-            let p: PoseInFrame = message.decode().with_context(context)?;
+            let p: PoseInFrame = message.decode()?;
             let pose = (
                 p.pose.position.x,
                 p.pose.position.y,
@@ -178,7 +178,7 @@ fn read_recording(path: &Path, reference_topics: &[&str]) -> anyhow::Result<Reco
                 .or_default()
                 .push((message.log_time_ns, pose));
         } else if topic == topics::TF && rec.mount.is_none() {
-            let tf: FrameTransforms = message.decode().with_context(context)?;
+            let tf: FrameTransforms = message.decode()?;
             rec.mount = tf.transforms.into_iter().find(|t| {
                 t.parent_frame_id == frames::BASE_LINK && t.child_frame_id == frames::LASER
             });
@@ -215,15 +215,17 @@ fn pair(scans: &[Scan], poses: &[(u64, (f64, f64, f64))]) -> (Vec<Option<(f64, f
 
 /// Makes the semi-real run of `job` and writes it (atomically). The same job gives the same
 /// bytes.
-pub fn run_recorded(job: &RecordedJob) -> anyhow::Result<RecordedOutcome> {
+pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
     if !(job.scan_period_s.is_finite() && job.scan_period_s > 0.0) {
-        bail!(
+        return Err(Error::job(format!(
             "--scan-period {}: expected a positive number of seconds",
             job.scan_period_s
-        );
+        )));
     }
     if let Some(d) = job.duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
-        bail!("--duration {d}: expected a positive number of seconds");
+        return Err(Error::job(format!(
+            "--duration {d}: expected a positive number of seconds"
+        )));
     }
     pf_msgs::ensure_not_an_input(&job.output, std::slice::from_ref(&job.input))?;
     let candidates: Vec<&str> = match &job.reference_topic {
@@ -235,15 +237,21 @@ pub fn run_recorded(job: &RecordedJob) -> anyhow::Result<RecordedOutcome> {
         .iter()
         .find_map(|t| rec.references.get(*t).map(|p| (*t, p)))
     else {
-        bail!(
-            "{}: no reference poses on {}: a semi-real run needs the poses its scans were \
-             taken at (a converted corrected CARMEN log's /reference_pose, or /ground_truth)",
-            job.input.display(),
-            candidates.join(" or ")
-        );
+        return Err(Error::recording(
+            &job.input,
+            format!(
+                "no reference poses on {}: a semi-real run needs the poses its scans were \
+                 taken at (a converted corrected CARMEN log's /reference_pose, or \
+                 /ground_truth)",
+                candidates.join(" or ")
+            ),
+        ));
     };
     if rec.scans.is_empty() {
-        bail!("{}: no {} messages", job.input.display(), topics::SCAN);
+        return Err(Error::recording(
+            &job.input,
+            format!("no {} messages", topics::SCAN),
+        ));
     }
     let (paired, by_index) = pair(&rec.scans, poses);
     let kept: Vec<(&Scan, (f64, f64, f64))> = rec
@@ -253,12 +261,14 @@ pub fn run_recorded(job: &RecordedJob) -> anyhow::Result<RecordedOutcome> {
         .filter_map(|(s, p)| Some((s, p?)))
         .collect();
     if kept.len() < 2 {
-        bail!(
-            "{}: {} of {} scans have a pose on {topic} within {MAX_PAIRING_DT_S} s; need 2",
-            job.input.display(),
-            kept.len(),
-            rec.scans.len()
-        );
+        return Err(Error::recording(
+            &job.input,
+            format!(
+                "{} of {} scans have a pose on {topic} within {MAX_PAIRING_DT_S} s; need 2",
+                kept.len(),
+                rec.scans.len()
+            ),
+        ));
     }
     let t0 = kept[0].0.time_ns;
     let stamps: Vec<u64> = kept.iter().map(|k| k.0.time_ns).collect();

@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use anyhow::bail;
+use crate::error::{Error, Result};
 use pf_core::{OccupancyGrid, Pose2};
 use rand::Rng;
 use rand::seq::IndexedRandom;
@@ -30,11 +30,7 @@ pub struct World<'a> {
 impl<'a> World<'a> {
     /// Free cells are those with occupancy below `free_threshold`; everything else (walls,
     /// grey cells, unknown) is kept away from.
-    pub fn new(
-        grid: &'a OccupancyGrid,
-        free_threshold: f64,
-        drive: &DriveParams,
-    ) -> anyhow::Result<Self> {
+    pub fn new(grid: &'a OccupancyGrid, free_threshold: f64, drive: &DriveParams) -> Result<Self> {
         let (w, h) = (grid.width(), grid.height());
         let blocked: Vec<bool> = (0..w * h)
             .map(|i| !grid.is_cell_free(i % w, i / w, free_threshold))
@@ -49,11 +45,13 @@ impl<'a> World<'a> {
             .filter(|&i| clearance.at(i % w, i / w) >= drive.waypoint_clearance_cm)
             .collect();
         if waypoints.len() < 10 {
-            bail!(
-                "the map has no room to drive: fewer than 10 cells are {} cm from any wall \
-                 (drive.waypoint_clearance_cm) in one connected free region",
-                drive.waypoint_clearance_cm
-            );
+            return Err(Error::Map {
+                what: format!(
+                    "the map has no room to drive: fewer than 10 cells are {} cm from any \
+                     wall (drive.waypoint_clearance_cm) in one connected free region",
+                    drive.waypoint_clearance_cm
+                ),
+            });
         }
         Ok(Self {
             grid,
@@ -119,7 +117,7 @@ impl<'a> World<'a> {
         until_s: f64,
         mut first_goal: Option<(f64, f64)>,
         rng: &mut impl Rng,
-    ) -> anyhow::Result<()> {
+    ) -> Result<()> {
         let d = &self.drive;
         let planner = self.planner();
         let res = self.grid.resolution_cm();
@@ -142,11 +140,12 @@ impl<'a> World<'a> {
             let Some(path) = planner.plan(cell((here.x_cm, here.y_cm)), cell(goal)) else {
                 failures += 1;
                 if failures > 100 {
-                    bail!(
-                        "no path found from ({:.0}, {:.0}) cm to 100 waypoints in a row",
-                        here.x_cm,
-                        here.y_cm
-                    );
+                    return Err(Error::Plan {
+                        what: format!(
+                            "no path found from ({:.0}, {:.0}) cm to 100 waypoints in a row",
+                            here.x_cm, here.y_cm
+                        ),
+                    });
                 }
                 continue;
             };

@@ -65,7 +65,7 @@ pub fn trajectory(
     params: &SimParams,
     duration_s: f64,
     rng: &mut impl Rng,
-) -> anyhow::Result<Trajectory> {
+) -> crate::Result<Trajectory> {
     match scenario {
         Scenario::Nominal => {
             let mut traj = Trajectory::new(world.random_pose(None, 0.0, rng));

@@ -9,7 +9,6 @@
 
 use std::path::Path;
 
-use anyhow::Context;
 use robotlog::{LogReader, ReadOptions, Record};
 
 /// Range histogram bin edges, cm (the last bin is the max-range reading).
@@ -66,9 +65,9 @@ pub struct LogStats {
 }
 
 /// Reads a `.log` or `.log.gz` file and computes its statistics.
-pub fn of_file(path: &Path) -> anyhow::Result<LogStats> {
-    let mut reader = LogReader::open(path, ReadOptions::default())
-        .with_context(|| format!("opening {}", path.display()))?;
+pub fn of_file(path: &Path) -> crate::Result<LogStats> {
+    // robotlog's errors name the file.
+    let mut reader = LogReader::open(path, ReadOptions::default())?;
     let mut records = Vec::new();
     while let Some(entry) = reader.next_entry()? {
         records.push(entry.record);
