@@ -4,9 +4,9 @@
 
 #![allow(clippy::unwrap_used)]
 
+use pf_maps::{self as map_io, PlacedMap, percent_from_free};
 use pf_msgs::foxglove::Grid;
 use pf_msgs::{MapGrid, MessageReader, topics};
-use robotlog2mcap::map_io::{self, PlacedMap, percent_from_free};
 
 fn percents(grid: &MapGrid) -> Vec<i8> {
     grid.free_probability
@@ -121,6 +121,63 @@ fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
         e.contains("negative coordinates") && e.contains("m.yaml"),
         "{e}"
     );
+}
+
+/// A recording whose `/map` has an origin (converted with a ROS `--map`) replays in the
+/// `map` frame as with that map given as `--map`: the run takes the channel's origin too
+/// (it used to take the grid and drop the origin, so every pose came out shifted).
+#[test]
+fn a_recordings_map_is_replayed_at_its_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = pf_tests::workspace_root().join("data/demo");
+    let yaml = dir.path().join("shifted.yaml");
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "export".as_ref(),
+        demo.join("demo_map.dat").as_os_str(),
+        "-o".as_ref(),
+        yaml.as_os_str(),
+        "--mode".as_ref(),
+        "raw".as_ref(),
+        "--origin".as_ref(),
+        "-5,3".as_ref(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    let recording = dir.path().join("demo.mcap");
+    convert(&demo.join("demo.log"), Some(&yaml), &recording);
+    let run = |out: &std::path::Path, map: Option<&std::path::Path>| {
+        let mut args: Vec<&std::ffi::OsStr> = vec![
+            "pf-replay".as_ref(),
+            "run".as_ref(),
+            recording.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "--end".as_ref(),
+            "15".as_ref(),
+            "--particles".as_ref(),
+            "500".as_ref(),
+            "--cache-dir".as_ref(),
+            dir.path().as_os_str(),
+            "-q".as_ref(),
+        ];
+        if let Some(map) = map {
+            args.extend(["--map".as_ref(), map.as_os_str()]);
+        }
+        let code = pf_replay::cli::run_from_args(args).unwrap();
+        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        MessageReader::open(out)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.topic() == topics::PF_POSE)
+            .map(|m| m.data.to_vec())
+            .collect::<Vec<_>>()
+    };
+    let from_channel = run(&dir.path().join("channel.mcap"), None);
+    let from_file = run(&dir.path().join("file.mcap"), Some(&yaml));
+    assert!(!from_channel.is_empty());
+    assert!(from_channel == from_file, "the /map origin was not applied");
 }
 
 /// Builds the ACES map from the log's corrected poses and checks it against the log's own

@@ -10,10 +10,13 @@ pub const MAX_IMAGE_SIDE: usize = 20_000;
 /// An 8-bit image: `pixels[(row * width + column) * channels + channel]`, row 0 at the top.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Image {
+    /// Pixels per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
     /// 1 gray, 2 gray + alpha, 3 RGB, 4 RGBA.
     pub channels: usize,
+    /// The samples, row 0 (the top) first.
     pub pixels: Vec<u8>,
 }
 
@@ -26,7 +29,7 @@ impl Image {
         } else if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
             read_pgm(&bytes, path)
         } else {
-            Err(Error::content(
+            Err(Error::image(
                 path,
                 "expected a PGM (P2/P5) or PNG image: the file starts with neither",
             ))
@@ -36,7 +39,7 @@ impl Image {
 
 fn check_size(width: usize, height: usize, path: &Path) -> Result<()> {
     if width == 0 || height == 0 || width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
-        return Err(Error::content(
+        return Err(Error::image(
             path,
             format!("image size {width} x {height}: expected 1 to {MAX_IMAGE_SIDE} pixels a side"),
         ));
@@ -45,7 +48,7 @@ fn check_size(width: usize, height: usize, path: &Path) -> Result<()> {
 }
 
 fn read_png(bytes: &[u8], path: &Path) -> Result<Image> {
-    let bad = |e: png::DecodingError| Error::content(path, format!("PNG: {e}"));
+    let bad = |e: png::DecodingError| Error::image(path, format!("PNG: {e}"));
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     // Palettes and low bit depths expand to 8 bits, 16-bit samples drop their low byte.
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
@@ -65,7 +68,7 @@ fn read_png(bytes: &[u8], path: &Path) -> Result<Image> {
 
 /// P5 (binary) or P2 (text) PGM; a maxval above 255 is scaled to 8 bits.
 fn read_pgm(bytes: &[u8], path: &Path) -> Result<Image> {
-    let bad = |what: String| Error::content(path, format!("PGM: {what}"));
+    let bad = |what: String| Error::image(path, format!("PGM: {what}"));
     let mut at = 2;
     let mut header = [0usize; 3];
     for (i, value) in header.iter_mut().enumerate() {
@@ -151,7 +154,7 @@ fn read_pgm(bytes: &[u8], path: &Path) -> Result<Image> {
 pub fn pgm_bytes(width: usize, height: usize, pixels: &[u8]) -> Vec<u8> {
     let mut out = format!(
         "P5\n# written by {}\n{width} {height}\n255\n",
-        crate::provenance::tool()
+        crate::tool()
     )
     .into_bytes();
     out.extend_from_slice(pixels);

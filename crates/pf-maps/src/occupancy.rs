@@ -39,17 +39,24 @@ impl Default for MappingParams {
 /// A laser pose in the map frame, m and rad.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LaserPose {
+    /// x, m.
     pub x_m: f64,
+    /// y, m.
     pub y_m: f64,
+    /// Heading, rad.
     pub theta_rad: f64,
 }
 
 /// A log-odds grid with its lower-left corner at `origin`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LogOddsGrid {
+    /// Cells per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// x of the lower-left corner, m.
     pub origin_x_m: f64,
+    /// y of the lower-left corner, m.
     pub origin_y_m: f64,
     params: MappingParams,
     log_odds: Vec<f32>,

@@ -1,25 +1,25 @@
 //! Maps in and out in the formats people hold them in: the Wean `wean.dat` format and ROS
-//! map_server YAML + PGM/PNG ([`ros`] has the reading rules). One entry point for every
-//! `--map`: [`load_map`] (the filter's grid, lower-left corner at 0, 0) or [`load_placed`]
-//! (the grid and where its corner is); one writer, [`write_ros_map`], whose files
-//! map_server and nav2 load.
-
-pub mod image;
-pub mod ros;
+//! map_server YAML + PGM/PNG ([`crate::ros`] has the reading rules). One entry point for
+//! every `--map`: [`load_map`] (the filter's grid, lower-left corner at 0, 0) or
+//! [`load_placed`] (the grid and where its corner is); one writer, [`write_ros_map`], whose
+//! files map_server and nav2 load.
 
 use crate::error::{Error, Result};
-use crate::output::AtomicFile;
+use crate::image;
+use crate::ros::{self, MapMode, RosMapYaml};
 use pf_msgs::foxglove::Grid;
 use pf_msgs::{MapGrid, Message, MessageReader, topics};
-use ros::{MapMode, RosMapYaml};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// A grid and where it lies: the lower-left corner of cell (0, 0) in the `map` frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlacedMap {
+    /// The cells.
     pub grid: MapGrid,
+    /// `map` x of the grid's lower-left corner, m.
     pub origin_x_m: f64,
+    /// `map` y of the grid's lower-left corner, m.
     pub origin_y_m: f64,
 }
 
@@ -42,9 +42,7 @@ pub fn load_map(path: &Path) -> Result<MapGrid> {
 pub fn load_placed(path: &Path) -> Result<PlacedMap> {
     if !is_ros_yaml(path) {
         let file = robotlog::MapFile::open(path)?;
-        let resolution_cm = file
-            .resolution_cm()
-            .unwrap_or(crate::map_meta::DEFAULT_RESOLUTION_CM);
+        let resolution_cm = file.resolution_cm().unwrap_or(crate::DEFAULT_RESOLUTION_CM);
         return Ok(PlacedMap {
             grid: MapGrid {
                 width: file.width(),
@@ -208,7 +206,7 @@ impl PlacedMap {
 /// grays between the thresholds. Returns the image's path.
 pub fn write_ros_map(yaml_path: &Path, map: &PlacedMap, mode: MapMode) -> Result<PathBuf> {
     let image_path = yaml_path.with_extension("pgm");
-    let image_name = crate::provenance::file_name(&image_path);
+    let image_name = file_name(&image_path);
     let g = &map.grid;
     if g.free_probability.len() != g.width * g.height || g.width == 0 {
         return Err(Error::content(
@@ -222,22 +220,46 @@ pub fn write_ros_map(yaml_path: &Path, map: &PlacedMap, mode: MapMode) -> Result
         let row = &g.free_probability[y * g.width..(y + 1) * g.width];
         pixels.extend(row.iter().map(|&f| ros::pixel(percent_from_free(f), mode)));
     }
-    let mut image = AtomicFile::create(&image_path)?;
-    image
-        .write_all(&image::pgm_bytes(g.width, g.height, &pixels))
-        .map_err(|e| Error::io(&image_path, e))?;
-    let mut yaml = AtomicFile::create(yaml_path)?;
+    let image = temp_with(&image_path, &image::pgm_bytes(g.width, g.height, &pixels))?;
     let text = ros::yaml_text(
         &image_name,
         g.resolution_m,
         (map.origin_x_m, map.origin_y_m),
         mode,
     );
-    yaml.write_all(text.as_bytes())
-        .map_err(|e| Error::io(yaml_path, e))?;
-    image.commit()?;
-    yaml.commit()?;
+    let yaml = temp_with(yaml_path, text.as_bytes())?;
+    // The image first: a YAML file never names an image that is not there yet.
+    for (temp, path) in [(image, image_path.as_path()), (yaml, yaml_path)] {
+        temp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    }
     Ok(image_path)
+}
+
+/// The last component of `path`, as the YAML names its image.
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// A temporary file beside `path` holding `bytes`, synced, with an ordinary file's mode,
+/// to be renamed onto `path`.
+fn temp_with(path: &Path, bytes: &[u8]) -> Result<tempfile::NamedTempFile> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let io = |e| Error::io(path, e);
+    let mut builder = tempfile::Builder::new();
+    let prefix = format!(".{}.", file_name(path));
+    builder.prefix(&prefix).suffix(".tmp");
+    // A temporary file is private (0600); the output gets the usual mode (umask applies).
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut temp = builder.tempfile_in(dir).map_err(io)?;
+    temp.write_all(bytes).map_err(io)?;
+    temp.as_file().sync_all().map_err(io)?;
+    Ok(temp)
 }
 
 #[cfg(test)]
@@ -345,7 +367,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let cases: [(&[u8], &str); 4] = [
             (b"image: x.pgm\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.2\n", "resolution"),
-            (b"image: x.pgm\nresolution: 0.1\norigin: [0, 0, 0.3]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.2\n", "`origin` yaw 0.3"),
+            (b"image: x.pgm\nresolution: 0.1\norigin: [0, 0, 0.3]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.2\n", "`origin`: yaw 0.3"),
             (b"image: x.pgm\nresolution: 0.1\norigin: [0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.2\n", "[x, y, yaw]"),
             (b"image: x.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 2\noccupied_thresh: 0.65\nfree_thresh: 0.2\n", "`negate`"),
         ];

@@ -22,30 +22,69 @@
 //! nav2 differs for colour images (it takes luminance, not the channel mean) and in `raw`
 //! mode with `negate` (nav2 does not invert); neither occurs in maps `map_saver` writes.
 
-use super::image::Image;
 use crate::error::{Error, Result};
+use crate::image::Image;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// How pixel values become occupancy.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MapMode {
+    /// Free, occupied or unknown by the thresholds (map_server's default, what AMCL expects).
     Trinary,
+    /// Grays between the thresholds keep a scaled occupancy.
     Scale,
+    /// The value is the occupancy percent itself.
     Raw,
+}
+
+impl MapMode {
+    /// The names the YAML's `mode` key (and the command line) use.
+    pub const NAMES: [&'static str; 3] = ["trinary", "scale", "raw"];
+
+    /// The name of this mode, as the YAML's `mode` key spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Trinary => "trinary",
+            Self::Scale => "scale",
+            Self::Raw => "raw",
+        }
+    }
+}
+
+impl std::str::FromStr for MapMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "trinary" => Ok(Self::Trinary),
+            "scale" => Ok(Self::Scale),
+            "raw" => Ok(Self::Raw),
+            other => Err(format!("expected trinary, scale or raw, found {other:?}")),
+        }
+    }
 }
 
 /// The YAML file's content, as map_server reads it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RosMapYaml {
+    /// `image`, joined to the YAML file's folder.
     pub image: PathBuf,
+    /// `resolution`, m per pixel.
     pub resolution_m: f64,
+    /// `origin[0]`, m.
     pub origin_x_m: f64,
+    /// `origin[1]`, m.
     pub origin_y_m: f64,
+    /// `origin[2]`, rad.
     pub origin_yaw_rad: f64,
+    /// `negate`.
     pub negate: bool,
+    /// `occupied_thresh`.
     pub occupied_thresh: f64,
+    /// `free_thresh`.
     pub free_thresh: f64,
+    /// `mode` (default trinary).
     pub mode: MapMode,
 }
 
@@ -71,53 +110,54 @@ enum IntOrBool {
 impl RosMapYaml {
     /// Parses the YAML text of the map file at `path`.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let bad = |what: String| Error::content(path, what);
-        let raw: Raw = serde_norway::from_str(text).map_err(|e| bad(format!("map YAML: {e}")))?;
+        let bad = |key: &'static str, what: String| Error::key(path, key, what);
+        let raw: Raw = serde_norway::from_str(text).map_err(|e| Error::Yaml {
+            path: path.to_owned(),
+            what: e.to_string(),
+        })?;
         if !(raw.resolution.is_finite() && raw.resolution > 0.0) {
-            return Err(bad(format!(
-                "`resolution`: expected a positive number of metres per pixel, found {}",
-                raw.resolution
-            )));
+            return Err(bad(
+                "resolution",
+                format!(
+                    "expected a positive number of metres per pixel, found {}",
+                    raw.resolution
+                ),
+            ));
         }
         let [x, y, yaw] = raw.origin[..] else {
-            return Err(bad(format!(
-                "`origin`: expected [x, y, yaw], found {} values",
-                raw.origin.len()
-            )));
+            return Err(bad(
+                "origin",
+                format!("expected [x, y, yaw], found {} values", raw.origin.len()),
+            ));
         };
         if ![x, y, yaw].iter().all(|v| v.is_finite()) {
-            return Err(bad("`origin`: expected finite numbers".into()));
+            return Err(bad("origin", "expected finite numbers".into()));
         }
         let negate = match raw.negate {
             IntOrBool::Int(0) | IntOrBool::Bool(false) => false,
             IntOrBool::Int(1) | IntOrBool::Bool(true) => true,
-            IntOrBool::Int(n) => return Err(bad(format!("`negate`: expected 0 or 1, found {n}"))),
+            IntOrBool::Int(n) => return Err(bad("negate", format!("expected 0 or 1, found {n}"))),
         };
         for (key, v) in [
             ("occupied_thresh", raw.occupied_thresh),
             ("free_thresh", raw.free_thresh),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(bad(format!(
-                    "`{key}`: expected a value in [0, 1], found {v}"
-                )));
+                return Err(bad(key, format!("expected a value in [0, 1], found {v}")));
             }
         }
         if raw.free_thresh > raw.occupied_thresh {
-            return Err(bad(format!(
-                "`free_thresh` {} is above `occupied_thresh` {}",
-                raw.free_thresh, raw.occupied_thresh
-            )));
+            return Err(bad(
+                "free_thresh",
+                format!(
+                    "{} is above `occupied_thresh` {}",
+                    raw.free_thresh, raw.occupied_thresh
+                ),
+            ));
         }
-        let mode = match raw.mode.as_deref().map(str::to_ascii_lowercase).as_deref() {
-            None | Some("trinary") => MapMode::Trinary,
-            Some("scale") => MapMode::Scale,
-            Some("raw") => MapMode::Raw,
-            Some(other) => {
-                return Err(bad(format!(
-                    "`mode`: expected trinary, scale or raw, found {other:?}"
-                )));
-            }
+        let mode = match &raw.mode {
+            None => MapMode::Trinary,
+            Some(m) => m.parse().map_err(|e| bad("mode", e))?,
         };
         let dir = path.parent().unwrap_or(Path::new(""));
         Ok(Self {
@@ -183,10 +223,11 @@ pub fn quarter_turns(yaw_rad: f64, path: &Path) -> Result<usize> {
     let turns = yaw_rad / std::f64::consts::FRAC_PI_2;
     let k = turns.round();
     if (yaw_rad - k * std::f64::consts::FRAC_PI_2).abs() > 1e-6 {
-        return Err(Error::content(
+        return Err(Error::key(
             path,
+            "origin",
             format!(
-                "`origin` yaw {yaw_rad} rad: only multiples of 90 degrees are supported (the \
+                "yaw {yaw_rad} rad: only multiples of 90 degrees are supported (the \
                  toolkit's grids are axis-aligned and a rotated map would have to be resampled)"
             ),
         ));
@@ -229,11 +270,7 @@ pub fn rotate<T: Copy>(
 
 /// The YAML text `map_saver` would write for `image_name`.
 pub fn yaml_text(image_name: &str, resolution_m: f64, origin: (f64, f64), mode: MapMode) -> String {
-    let mode = match mode {
-        MapMode::Trinary => "trinary",
-        MapMode::Scale => "scale",
-        MapMode::Raw => "raw",
-    };
+    let mode = mode.name();
     format!(
         "image: {image_name}\nmode: {mode}\nresolution: {resolution_m}\norigin: [{}, {}, 0]\n\
          negate: 0\noccupied_thresh: {OCCUPIED_THRESH}\nfree_thresh: {FREE_THRESH}\n",
@@ -241,8 +278,9 @@ pub fn yaml_text(image_name: &str, resolution_m: f64, origin: (f64, f64), mode: 
     )
 }
 
-/// The thresholds `map_saver` writes.
+/// The `occupied_thresh` `map_saver` writes.
 pub const OCCUPIED_THRESH: f64 = 0.65;
+/// The `free_thresh` `map_saver` writes.
 pub const FREE_THRESH: f64 = 0.196;
 
 /// The gray level for a cell's occupancy percent (-1 unknown) in `mode`: `trinary` and

@@ -4,14 +4,14 @@
 //! from a recording's scans at known poses ([`build`]).
 
 pub mod build;
-pub mod occupancy;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
+use clap::builder::TypedValueParser;
 use clap::{Args, Subcommand};
-use robotlog2mcap::map_io::{PlacedMap, ros::MapMode, write_ros_map};
+use pf_maps::{MapMode, PlacedMap, write_ros_map};
 
 /// Map files in and out.
 #[derive(Debug, Args)]
@@ -39,7 +39,12 @@ pub struct ExportArgs {
     pub output: PathBuf,
     /// trinary (map_saver's 254 free / 0 occupied / 205 unknown, what AMCL expects), raw
     /// (the occupancy percent itself: loads back identical), or scale.
-    #[arg(long, value_enum, default_value = "trinary")]
+    #[arg(
+        long,
+        default_value = "trinary",
+        value_parser = clap::builder::PossibleValuesParser::new(MapMode::NAMES)
+            .try_map(|s: String| s.parse::<MapMode>())
+    )]
     pub mode: MapMode,
     /// Put the map's lower-left corner here (x,y in metres) instead of where it is.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]

@@ -92,8 +92,9 @@ pub struct RunArgs {
     /// exit status 0, without it the output is still written but the exit status is 2.
     #[arg(long)]
     pub allow_truncated: bool,
-    /// Use this map (wean.dat format) instead of the recording's `/map`; the output's `/map`
-    /// is then this map.
+    /// Use this map instead of the recording's `/map`: a `wean.dat`-format file (`.gz`
+    /// accepted) or a ROS map_server `.yaml` (+ its PGM/PNG image), any origin; the output's
+    /// `/map` is then this map.
     #[arg(long, value_name = "MAP")]
     pub map: Option<PathBuf>,
     /// Directory of the range-table cache (default: `$PF_CACHE_DIR`, else the user cache

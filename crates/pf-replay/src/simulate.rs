@@ -13,8 +13,9 @@ use pf_sim::{DEFAULT_DURATION_S, Scenario, SimJob, SimParams, stats};
 /// Arguments of `pf-replay simulate`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SimulateArgs {
-    /// The map (wean.dat format: header lines, `global_map[0]: W H`, W*H probabilities that
-    /// a cell is free, -1 unknown; `.gz` accepted).
+    /// The map: a `wean.dat`-format file (header lines, `global_map[0]: W H`, W*H
+    /// probabilities that a cell is free, -1 unknown; `.gz` accepted) or a ROS map_server
+    /// `.yaml` (+ PGM/PNG; simulated in the grid's own frame, its corner at 0, 0).
     /// Not used with `--from-recording`.
     #[arg(long, value_name = "MAP", required_unless_present = "from_recording")]
     pub map: Option<PathBuf>,

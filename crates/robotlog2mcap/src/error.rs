@@ -18,6 +18,9 @@ pub enum Error {
     /// The MCAP side failed.
     #[error(transparent)]
     Mcap(#[from] pf_msgs::Error),
+    /// A bad map file (the inner error names the file, and the key or line).
+    #[error(transparent)]
+    Map(#[from] pf_maps::Error),
     /// (The I/O error is part of the message, not a `source()`, so that `{:#}` chains do
     /// not print it twice.)
     #[error("{}: {error}", path.display())]

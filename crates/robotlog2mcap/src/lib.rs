@@ -48,7 +48,6 @@ mod convert;
 mod error;
 mod export;
 mod fast_json;
-pub mod map_io;
 pub mod map_meta;
 pub mod messages;
 mod output;

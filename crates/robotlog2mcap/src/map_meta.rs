@@ -12,7 +12,7 @@ use std::io::Read;
 use std::path::Path;
 
 /// Cell size assumed when the header does not state one (the Wean map's 10 cm).
-pub const DEFAULT_RESOLUTION_CM: f64 = 10.0;
+pub const DEFAULT_RESOLUTION_CM: f64 = pf_maps::DEFAULT_RESOLUTION_CM;
 
 const HEADER_LINES: &str = "header_lines";
 const HEADER_LINE_COUNT: &str = "header_line_count";
@@ -40,10 +40,10 @@ pub struct LoadedMap {
 }
 
 impl LoadedMap {
-    /// Reads a `wean.dat`-format map or a ROS map_server YAML map (see [`crate::map_io`]).
+    /// Reads a `wean.dat`-format map or a ROS map_server YAML map (see [`pf_maps`]).
     pub fn read(path: &Path) -> Result<Self> {
-        if crate::map_io::is_ros_yaml(path) {
-            let placed = crate::map_io::load_placed(path)?;
+        if pf_maps::is_ros_yaml(path) {
+            let placed = pf_maps::load_placed(path)?;
             let digest = FileDigest::of_file(path)?;
             let g = placed.grid;
             return Ok(Self {
@@ -85,12 +85,12 @@ impl LoadedMap {
 
     /// The `/map` message: the grid at its origin, frame `map`.
     pub fn grid_message(&self, time_ns: u64) -> Result<pf_msgs::foxglove::Grid> {
-        crate::map_io::PlacedMap {
+        Ok(pf_maps::PlacedMap {
             grid: self.grid(),
             origin_x_m: self.origin_m.0,
             origin_y_m: self.origin_m.1,
         }
-        .grid_message(time_ns)
+        .grid_message(time_ns)?)
     }
 
     /// Cell size in cm: from the header, else [`DEFAULT_RESOLUTION_CM`].

@@ -3,12 +3,12 @@
 //! `/reference_pose`, or a replay's `/pf/pose`), written as a ROS map (and `/map` in an
 //! MCAP with `--mcap`).
 
-use super::occupancy::{LaserPose, LogOddsGrid, MappingParams};
 use anyhow::{Context, bail};
 use clap::Args;
+use pf_maps::occupancy::{LaserPose, LogOddsGrid, MappingParams};
+use pf_maps::{MapMode, PlacedMap, write_ros_map};
 use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, ReadOrder, WriterOptions, topics};
-use robotlog2mcap::map_io::{PlacedMap, ros::MapMode, write_ros_map};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

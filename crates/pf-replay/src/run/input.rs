@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use pf_core::{Pose2, ScanGeometry};
 use pf_msgs::custom::{RawLaser, RawOdometry};
-use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
+use pf_msgs::foxglove::{LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, MessageReader, RawMessage, ReadOrder, topics};
 
 /// A `/scan` geometry whose every beam is within this of the Wean laser's is taken as
@@ -101,7 +101,7 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
     }
     let (map, map_origin_m, map_source) = match map_file {
         Some(path) => {
-            let placed = robotlog2mcap::map_io::load_placed(path)?;
+            let placed = pf_maps::load_placed(path)?;
             (
                 placed.grid,
                 (placed.origin_x_m, placed.origin_y_m),
@@ -117,7 +117,14 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
                     describe_topics(&topics)
                 );
             }
-            (read_map_channel(input)?, (0.0, 0.0), MapSource::Recording)
+            // The recording's `/map` and where its corner lies (a converted log with a ROS
+            // `--map` has a non-zero origin).
+            let placed = pf_maps::PlacedMap::from_mcap(input)?;
+            (
+                placed.grid,
+                (placed.origin_x_m, placed.origin_y_m),
+                MapSource::Recording,
+            )
         }
     };
     if source == OdometrySource::Topics && count(topics::ODOM) == 0 {
@@ -185,36 +192,6 @@ fn list_channels(input: &Path) -> anyhow::Result<Vec<TopicCount>> {
         Err(e) => Err(e).with_context(|| format!("reading {}", input.display())),
     }
 }
-
-/// The first `/map` message of the recording (read until it comes, normally the first).
-fn read_map_channel(input: &Path) -> anyhow::Result<MapGrid> {
-    for message in MessageReader::open(input)? {
-        let message = message.with_context(|| format!("looking for {}", topics::MAP))?;
-        if message.topic() == topics::MAP {
-            let grid: Grid = decode(&message, input)?;
-            let map = MapGrid::from_grid(&grid)
-                .with_context(|| format!("{}: the {} message", input.display(), topics::MAP))?;
-            return Ok(map);
-        }
-    }
-    bail!("{}: no {} message", input.display(), topics::MAP)
-}
-
-/// A `wean.dat`-format map file.
-pub fn read_map_file(path: &Path) -> anyhow::Result<MapGrid> {
-    let file =
-        robotlog::MapFile::open(path).with_context(|| format!("reading map {}", path.display()))?;
-    let resolution_cm = file.resolution_cm().unwrap_or(DEFAULT_MAP_RESOLUTION_CM);
-    Ok(MapGrid {
-        width: file.width(),
-        height: file.height(),
-        resolution_m: resolution_cm / 100.0,
-        free_probability: file.into_free_probability(),
-    })
-}
-
-/// Cell size of a map file whose header does not give one (the Wean map's).
-pub const DEFAULT_MAP_RESOLUTION_CM: f64 = 10.0;
 
 fn decode<M: pf_msgs::Message>(message: &RawMessage, input: &Path) -> anyhow::Result<M> {
     message

@@ -14,7 +14,7 @@ use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
-use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
+use pf_maps::{PlacedMap, is_ros_yaml};
 
 /// The time window of a run, in nanoseconds after the recording's first message.
 #[derive(Debug, Clone, Copy)]

@@ -22,7 +22,9 @@ pub struct Args {
     /// The log's format; detected from its first line when not given.
     #[arg(long, value_enum)]
     pub format: Option<LogFormat>,
-    /// The occupancy map (`wean.dat` format), written once to /map.
+    /// The occupancy map, written once to /map: a `wean.dat`-format file (`.gz` accepted) or
+    /// a ROS map_server `.yaml` (+ its PGM/PNG image; `mode` trinary/scale/raw, `negate`,
+    /// origin yaw in quarter turns), placed at its origin.
     #[arg(long)]
     pub map: Option<PathBuf>,
     /// The MCAP file to write (through a temporary file, renamed when complete).
