@@ -2,8 +2,9 @@
 //! scans at its reference poses, odometry drawn from the motion model, localized by
 //! `pf-replay run` and measured against the reference poses.
 //!
-//! The CI test is a 60 s slice of the Intel log, on a map built from that slice, with few
-//! particles. `semi_real_benchmark_on_the_four_logs` (ignored: minutes) is the issue's
+//! The CI test is a 60 s slice of the Freiburg 079 log (271 scans; the Intel log's first
+//! minute has 21, too few to localize from with few particles), on a map built from that
+//! slice, with 2000 particles. `semi_real_benchmark_on_the_four_logs` (ignored: minutes) is the issue's
 //! table: each log converted, its map built from all its corrected poses, three seeds,
 //! default parameters except the laser mount (`sensor.laser_offset_cm=0`: in these logs the
 //! laser pose is the robot pose); `cargo test -p pf-tests --test semireal -- --ignored
@@ -93,7 +94,7 @@ fn build_map(input: &Path, out: &Path, pose_topic: &str) {
 }
 
 #[test]
-fn a_semi_real_minute_of_the_intel_log_localizes() {
+fn a_semi_real_minute_of_the_freiburg_log_localizes() {
     let Some(data) = pf_tests::carmen_dir() else {
         return;
     };
@@ -135,8 +136,8 @@ fn a_semi_real_minute_of_the_intel_log_localizes() {
             .collect()
     };
     let sim_scans = ranges(&path("a.mcap"));
-    let real_scans = ranges(&path("intel.mcap"));
-    assert!(sim_scans.len() >= 15, "{} scans in 60 s", sim_scans.len());
+    let real_scans = ranges(&path("fr.mcap"));
+    assert!(sim_scans.len() >= 200, "{} scans in 60 s", sim_scans.len());
     assert_eq!(sim_scans[..], real_scans[..sim_scans.len()]);
 
     // A small map (only where the minute went), few particles.

@@ -135,6 +135,9 @@ fn scan_times(stamps: &[u64], period_s: f64) -> (Vec<u64>, Retiming) {
     (times, Retiming::Nudged(stuck))
 }
 
+/// A reference pose: x, m; y, m; heading, rad.
+type RefPose = (f64, f64, f64);
+
 struct Scan {
     time_ns: u64,
     message: LaserScan,
@@ -144,7 +147,7 @@ struct Scan {
 struct Recording {
     scans: Vec<Scan>,
     /// Per reference topic candidate: (log time, pose in m, rad).
-    references: BTreeMap<String, Vec<(u64, (f64, f64, f64))>>,
+    references: BTreeMap<String, Vec<(u64, RefPose)>>,
     /// `base_link -> laser` as the recording's first `/tf` with it states it.
     mount: Option<FrameTransform>,
 }
@@ -189,7 +192,7 @@ fn read_recording(path: &Path, reference_topics: &[&str]) -> Result<Recording> {
 
 /// The reference pose of each scan: by index if the counts agree, else nearest in time.
 /// `None` for a scan with no pose within [`MAX_PAIRING_DT_S`].
-fn pair(scans: &[Scan], poses: &[(u64, (f64, f64, f64))]) -> (Vec<Option<(f64, f64, f64)>>, bool) {
+fn pair(scans: &[Scan], poses: &[(u64, RefPose)]) -> (Vec<Option<RefPose>>, bool) {
     if scans.len() == poses.len() {
         return (poses.iter().map(|p| Some(p.1)).collect(), true);
     }
@@ -254,7 +257,7 @@ pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
         ));
     }
     let (paired, by_index) = pair(&rec.scans, poses);
-    let kept: Vec<(&Scan, (f64, f64, f64))> = rec
+    let kept: Vec<(&Scan, RefPose)> = rec
         .scans
         .iter()
         .zip(paired)
