@@ -100,19 +100,12 @@ fn a_semi_real_minute_of_the_freiburg_log_localizes() {
     };
     let dir = tempfile::tempdir().unwrap();
     let path = |name: &str| -> PathBuf { dir.path().join(name) };
-    convert(&data.join("intel-corrected.log.gz"), &path("intel.mcap"));
-    semi_real(
-        &path("intel.mcap"),
-        &path("a.mcap"),
-        3,
-        &["--duration", "60"],
+    convert(
+        &data.join("freiburg-079-corrected.log.gz"),
+        &path("fr.mcap"),
     );
-    semi_real(
-        &path("intel.mcap"),
-        &path("b.mcap"),
-        3,
-        &["--duration", "60"],
-    );
+    semi_real(&path("fr.mcap"), &path("a.mcap"), 3, &["--duration", "60"]);
+    semi_real(&path("fr.mcap"), &path("b.mcap"), 3, &["--duration", "60"]);
     assert!(
         std::fs::read(path("a.mcap")).unwrap() == std::fs::read(path("b.mcap")).unwrap(),
         "same seed, different bytes"
