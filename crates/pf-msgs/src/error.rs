@@ -75,6 +75,26 @@ pub enum Error {
         /// The output path.
         path: PathBuf,
     },
+    /// A ROS 2 (CDR) message could not be decoded as its type.
+    #[error("message {message_index} on {topic}: not a valid CDR {type_name}: {reason}")]
+    Ros2Decode {
+        /// The message's topic.
+        topic: String,
+        /// The message's index, as the caller counts (usually within its topic, from 0).
+        message_index: u64,
+        /// The ROS 2 type it was decoded as.
+        type_name: &'static str,
+        /// What was wrong.
+        reason: String,
+    },
+    /// A ROS 2 message could not be encoded as CDR.
+    #[error("encoding a {type_name} message as CDR: {reason}")]
+    Ros2Encode {
+        /// The ROS 2 type.
+        type_name: &'static str,
+        /// What the encoder said.
+        reason: String,
+    },
     /// Anything else that is wrong with the data, said in words.
     #[error("{what}")]
     Invalid {

@@ -2,7 +2,8 @@
 //!
 //! Every message written to MCAP is JSON (`message_encoding = "json"`) described by a
 //! self-contained JSON Schema (`schema_encoding = "jsonschema"`) from the workspace's
-//! `schemas/` folder, embedded at compile time. Viewer-facing messages use the Foxglove
+//! `schemas/` folder, embedded at compile time, except in the ROS 2 profile ([`ros2`]: CDR
+//! messages with `ros2msg` schemas, for ROS tools). Viewer-facing messages use the Foxglove
 //! well-known schemas ([`foxglove`]) in SI units; our own records and diagnostics live in
 //! [`custom`]. [`McapWriter`] writes with the project's conventions (zstd chunks, full summary,
 //! indexes, temp file renamed on success) and [`MessageReader`] streams messages back in
@@ -32,6 +33,7 @@ mod error;
 pub mod foxglove;
 mod map_grid;
 mod reader;
+pub mod ros2;
 pub mod schemas;
 mod time;
 pub mod topics;

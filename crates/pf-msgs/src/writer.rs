@@ -46,6 +46,9 @@ pub struct WriterOptions {
     pub library: String,
     /// Files the run reads: the output may not be any of them.
     pub inputs: Vec<PathBuf>,
+    /// The MCAP header's `profile`: empty for our JSON files, [`crate::ros2::PROFILE`] for
+    /// a file of ROS 2 messages only.
+    pub profile: String,
 }
 
 impl Default for WriterOptions {
@@ -54,6 +57,7 @@ impl Default for WriterOptions {
             compression: Compression::Zstd,
             library: format!("pf-msgs {}", env!("CARGO_PKG_VERSION")),
             inputs: Vec::new(),
+            profile: String::new(),
         }
     }
 }
@@ -110,6 +114,7 @@ impl McapWriter {
         let writer = mcap::WriteOptions::new()
             .compression(compression)
             .library(options.library.clone())
+            .profile(options.profile.clone())
             // One thread: identical bytes on every machine, and the cores stay with the filter.
             .compression_threads(0)
             // zstd level 1: a third less CPU than the default level 3 for files as small or
@@ -148,7 +153,7 @@ impl McapWriter {
         })
     }
 
-    fn channel(
+    pub(crate) fn channel(
         &mut self,
         topic: &str,
         schema_name: &str,
@@ -173,7 +178,7 @@ impl McapWriter {
         Ok(id)
     }
 
-    fn write_bytes(
+    pub(crate) fn write_bytes(
         &mut self,
         channel_id: u16,
         log_time_ns: u64,

@@ -167,3 +167,139 @@ fn every_message_type_passes_mcap_check_strict() {
     );
     assert!(output.status.success(), "{text}");
 }
+
+/// Runs `mcap-check --strict` (plus `args`) on `path`, failing with its report.
+fn run_checker(check: &PathBuf, path: &std::path::Path, args: &[&str]) -> String {
+    let output = Command::new("node")
+        .arg(check)
+        .arg("--strict")
+        .args(args)
+        .arg(path)
+        .output()
+        .expect("node runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(output.status.success(), "{text}");
+    text
+}
+
+#[test]
+fn every_ros2_type_passes_mcap_check_strict() {
+    use pf_msgs::ros2::{self, Durability, types::*};
+    let Some(check) = checker() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ros2.mcap");
+    let options = WriterOptions {
+        profile: ros2::PROFILE.to_owned(),
+        ..WriterOptions::default()
+    };
+    let mut out = McapWriter::create(&path, &options).unwrap();
+    let grid = OccupancyGrid {
+        header: Header::new(0, frames::MAP),
+        info: MapMetaData {
+            resolution: 0.1,
+            width: 4,
+            height: 3,
+            origin: Pose::planar(-0.2, -0.1, 0.0),
+            ..Default::default()
+        },
+        data: vec![0, 100, -1, 50, 25, 75, 0, 0, 100, 100, 100, -1],
+    };
+    out.write_ros2_with(topics::MAP, 0, &grid, Durability::TransientLocal)
+        .unwrap();
+    let mount = TfMessage {
+        transforms: vec![TransformStamped::planar(
+            0,
+            frames::BASE_LINK,
+            frames::LASER,
+            0.25,
+            0.0,
+            0.0,
+        )],
+    };
+    out.write_ros2_with(topics::TF_STATIC, 0, &mount, Durability::TransientLocal)
+        .unwrap();
+    for i in 0..10u64 {
+        let t = 1_000_000 + i * 100_000_000;
+        let scan = LaserScan {
+            header: Header::new(t, frames::LASER),
+            angle_min: -1.5,
+            angle_max: 1.5,
+            angle_increment: 3.0 / 359.0,
+            scan_time: 0.1,
+            range_min: 0.0,
+            range_max: 50.0,
+            ranges: vec![1.5; 360],
+            ..Default::default()
+        };
+        out.write_ros2(topics::SCAN, t, &scan).unwrap();
+        let odom = Odometry {
+            header: Header::new(t, frames::ODOM),
+            child_frame_id: frames::BASE_LINK.to_owned(),
+            pose: PoseWithCovariance {
+                pose: Pose::planar(0.1 * i as f64, 0.0, 0.2),
+                covariance: [0.0; 36],
+            },
+            twist: TwistWithCovariance::default(),
+        };
+        out.write_ros2(topics::ODOM, t, &odom).unwrap();
+        let tf = TfMessage {
+            transforms: vec![TransformStamped::planar(
+                t,
+                frames::ODOM,
+                frames::BASE_LINK,
+                0.1,
+                0.2,
+                0.3,
+            )],
+        };
+        out.write_ros2(topics::TF, t, &tf).unwrap();
+        let mut amcl = PoseWithCovarianceStamped {
+            header: Header::new(t, frames::MAP),
+            ..Default::default()
+        };
+        amcl.pose.pose = Pose::planar(1.0, 2.0, 0.5);
+        amcl.pose.covariance[0] = 0.1;
+        out.write_ros2("/amcl_pose", t, &amcl).unwrap();
+        let poses = PoseArray {
+            header: Header::new(t, frames::MAP),
+            poses: vec![Pose::planar(1.0, 2.0, 0.5); 5],
+        };
+        out.write_ros2("/particles", t, &poses).unwrap();
+        let cloud = ParticleCloud {
+            header: Header::new(t, frames::MAP),
+            particles: vec![
+                Particle {
+                    pose: Pose::planar(1.0, 2.0, 0.5),
+                    weight: 0.2,
+                };
+                5
+            ],
+        };
+        out.write_ros2("/particle_cloud", t, &cloud).unwrap();
+        let goal = PoseStamped {
+            header: Header::new(t, frames::MAP),
+            pose: Pose::planar(3.0, 1.0, -0.5),
+        };
+        out.write_ros2("/goal", t, &goal).unwrap();
+        let text = StringMsg {
+            data: format!("L {i} 1 2 3"),
+        };
+        out.write_ros2("/robotlog/lines", t, &text).unwrap();
+    }
+    out.finish().unwrap();
+    let text = run_checker(
+        &check,
+        &path,
+        &[
+            "--require-topic",
+            "/scan:sensor_msgs/msg/LaserScan",
+            "--require-topic",
+            "/particle_cloud:nav2_msgs/msg/ParticleCloud",
+        ],
+    );
+    assert!(!text.contains("WARN"), "{text}");
+}

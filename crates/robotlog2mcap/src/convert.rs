@@ -196,6 +196,8 @@ fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
         compression: options.compression,
         library: tool(),
         inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
+
+        ..WriterOptions::default()
     };
     let mut out = McapWriter::create(&options.output, &writer_options)?;
     let bar = bytes_bar(reader.file_bytes(), options.progress);

@@ -66,6 +66,8 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         compression: Compression::Zstd,
         library: provenance::tool(),
         inputs,
+
+        ..WriterOptions::default()
     };
     let mut out = McapWriter::create(&config.output, &options)?;
     out.metadata(

@@ -127,6 +127,8 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         compression: options.compression,
         library: tool(),
         inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
+
+        ..WriterOptions::default()
     };
     let mut out = McapWriter::create(&options.output, &writer_options)?;
     let bar = bytes_bar(reader.file().file_bytes(), options.progress);
