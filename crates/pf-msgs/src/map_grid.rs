@@ -125,7 +125,7 @@ impl MapGrid {
 }
 
 /// Occupancy in percent for a free probability; -1 for unknown.
-fn occupancy_percent(free: f32) -> i8 {
+pub(crate) fn occupancy_percent(free: f32) -> i8 {
     if free < 0.0 || free.is_nan() {
         -1
     } else {

@@ -17,6 +17,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod convert;
 pub mod defs;
 pub mod types;
 

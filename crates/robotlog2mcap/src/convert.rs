@@ -16,6 +16,7 @@ use crate::output::check_outputs;
 use crate::progress::bytes_bar;
 use crate::provenance::{FileDigest, file_name, keys, tool};
 use crate::summary::TopicCounts;
+use crate::wire::Profile;
 use pf_msgs::{Compression, McapWriter, WriterOptions, topics};
 use robotlog::{LenientSummary, LogReader, ReadOptions};
 use std::collections::BTreeMap;
@@ -65,9 +66,12 @@ impl LogFormat {
     }
 }
 
-/// How to read the log, beyond [`ConvertOptions`]: the format and the CARMEN-only settings.
+/// How to read the log, beyond [`ConvertOptions`]: the format and the CARMEN-only settings;
+/// and the wire profile to write.
 #[derive(Clone, Debug, PartialEq)]
 pub struct InputOptions {
+    /// JSON (the default) or ROS 2 messages ([`crate::wire`]).
+    pub profile: Profile,
     /// `None`: detect from the content ([`LogFormat::detect`]).
     pub format: Option<LogFormat>,
     /// Beam angles for `FLASER`/`RLASER` scans, replacing the inferred ones.
@@ -79,6 +83,7 @@ pub struct InputOptions {
 impl Default for InputOptions {
     fn default() -> Self {
         Self {
+            profile: Profile::Json,
             format: None,
             geometry: ::carmen::GeometryOverride::default(),
             max_backstep_secs: ::carmen::ReadOptions::default().max_backstep_secs,
@@ -117,7 +122,7 @@ pub fn convert_with(options: &ConvertOptions, input: &InputOptions) -> Result<Co
         None => LogFormat::detect(&options.log)?,
     };
     match format {
-        LogFormat::Robotlog => convert_robotlog(options),
+        LogFormat::Robotlog => convert_robotlog(options, input.profile),
         LogFormat::Carmen => carmen::convert(options, input),
     }
 }
@@ -184,7 +189,7 @@ pub(crate) fn record_map(
     Ok(())
 }
 
-fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
+fn convert_robotlog(options: &ConvertOptions, profile: Profile) -> Result<ConvertReport> {
     let started = Instant::now();
     let (inputs, map) = inputs_and_map(options)?;
     let read_options = ReadOptions {
@@ -196,8 +201,7 @@ fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
         compression: options.compression,
         library: tool(),
         inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
-
-        ..WriterOptions::default()
+        profile: profile.header_profile(),
     };
     let mut out = McapWriter::create(&options.output, &writer_options)?;
     let bar = bytes_bar(reader.file_bytes(), options.progress);
@@ -205,7 +209,7 @@ fn convert_robotlog(options: &ConvertOptions) -> Result<ConvertReport> {
 
     let (tx, rx) = sync_channel(QUEUE_BATCHES);
     let (written, produced) = std::thread::scope(|scope| {
-        let producer = scope.spawn(|| produce::produce(reader, map.as_ref(), tx));
+        let producer = scope.spawn(|| produce::produce(reader, map.as_ref(), profile, tx));
         let mut written = Ok(());
         for batch in rx.iter() {
             written = batch.and_then(|batch| {

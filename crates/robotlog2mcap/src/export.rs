@@ -9,6 +9,8 @@ use crate::progress::bytes_bar;
 use crate::provenance::{self, hex};
 use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::Grid;
+use pf_msgs::ros2::Ros2Message;
+use pf_msgs::ros2::types::{OccupancyGrid, StringMsg};
 use pf_msgs::{MapGrid, Message, MessageReader, RawMessage, ReadOrder, read_metadata, topics};
 use robotlog::{LogWriter, Record, parse_line};
 use sha2::{Digest, Sha256};
@@ -170,6 +172,21 @@ impl Records {
                     bad_message(message, input, what)
                 })?;
                 (record, raw.line)
+            }
+            (topics::RAW_ODOMETRY | topics::RAW_LASER | RAW_LINES, StringMsg::TYPE_NAME) => {
+                // A ROS 2 profile file keeps every line as it stood (std_msgs/String).
+                let text: StringMsg = message.decode_ros2(self.lines)?;
+                writer.write_line(&text.data)?;
+                self.lines += 1;
+                return Ok(());
+            }
+            (topics::MAP, OccupancyGrid::TYPE_NAME) if options.map_out.is_some() => {
+                return Err(Error::content(
+                    input,
+                    "--map-out: this is a ROS 2 profile file, whose /map OccupancyGrid holds \
+                     occupancy in whole percent, not the map file's values: convert the log \
+                     with the default --profile json to rebuild the map",
+                ));
             }
             (RAW_LINES, RawLine::SCHEMA_NAME) => {
                 // A CARMEN line is its own record: written as it stood.

@@ -55,6 +55,7 @@ mod output;
 mod progress;
 pub mod provenance;
 mod summary;
+pub mod wire;
 
 pub use convert::{
     CarmenReport, ConvertOptions, ConvertReport, InputOptions, LogFormat, convert, convert_with,

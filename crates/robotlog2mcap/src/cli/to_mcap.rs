@@ -1,5 +1,5 @@
 //! `robotlog2mcap LOG [--map MAP] -o OUT.mcap [--format robotlog|carmen] [--lenient]
-//! [--compression zstd|lz4|none] [--laser-fov-deg F] [--laser-step-deg S] [--quiet]`
+//! [--profile json|ros2] [--compression zstd|lz4|none] [--laser-fov-deg F] [--laser-step-deg S] [--quiet]`
 
 use crate::convert::{ConvertOptions, ConvertReport, InputOptions, LogFormat, convert_with};
 use crate::summary::human_bytes;
@@ -46,6 +46,10 @@ pub struct Args {
     /// order), s; further is an error.
     #[arg(long, default_value_t = 1.0)]
     pub max_backstep_secs: f64,
+    /// The wire profile: `json` (JSON with Foxglove schemas, the default) or `ros2` (ROS 2
+    /// CDR messages, for `ros2 bag play` and nav2; see the crate docs' `wire` module).
+    #[arg(long, value_enum, default_value = "json")]
+    pub profile: crate::wire::Profile,
     /// No progress bar and no summary (errors and skipped-line warnings still print).
     #[arg(short, long)]
     pub quiet: bool,
@@ -75,6 +79,7 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
         progress: !args.quiet,
     };
     let input = InputOptions {
+        profile: args.profile,
         format: args.format,
         geometry: carmen::GeometryOverride {
             fov_rad: args.laser_fov_deg.map(f64::to_radians),

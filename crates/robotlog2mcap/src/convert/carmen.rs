@@ -12,6 +12,8 @@
 //! | `/reference_pose` | `foxglove.PoseInFrame` | each scan's robot pose, frame `map` (scan-matched in a corrected log) |
 //! | `/ground_truth` | `foxglove.PoseInFrame` | each `TRUEPOS` true pose, frame `map` |
 //! | `/carmen/log` | `carmen.Line` | every line, exactly, in file order |
+//!
+//! With `--profile ros2` the same topics carry ROS 2 types ([`crate::wire`]).
 
 use super::{ConvertOptions, ConvertReport, InputOptions, source_metadata};
 use crate::carmen_msgs::{self, META_LASERS, RAW_LINES, REFERENCE_POSE, RawLine};
@@ -19,8 +21,10 @@ use crate::error::{Error, Result};
 use crate::progress::bytes_bar;
 use crate::provenance::{hex, keys, tool};
 use crate::summary::TopicCounts;
+use crate::wire::{self, Profile};
 use carmen::{Entry, LogReader, Message, ReadOptions, ScanGeometry};
 use pf_msgs::foxglove::FrameTransforms;
+use pf_msgs::ros2::{self, Ros2Message};
 use pf_msgs::{McapWriter, WriterOptions, frames, ns_from_secs, topics};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -39,6 +43,7 @@ pub struct CarmenReport {
 
 struct Stage<'a> {
     out: &'a mut McapWriter,
+    profile: Profile,
     counts: TopicCounts,
     params: carmen::LaserParams,
     geometry_override: carmen::GeometryOverride,
@@ -48,8 +53,21 @@ struct Stage<'a> {
 }
 
 impl Stage<'_> {
-    fn write<M: pf_msgs::Message>(&mut self, topic: &str, time_ns: u64, m: &M) -> Result<()> {
-        self.out.write(topic, time_ns, m)?;
+    /// Writes `m`, or in the ROS 2 profile its ROS 2 form `ros2(m)`.
+    fn write<M: pf_msgs::Message, R: Ros2Message>(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        m: &M,
+        ros2: impl FnOnce(&M) -> R,
+    ) -> Result<()> {
+        match self.profile {
+            Profile::Json => self.out.write(topic, time_ns, m)?,
+            Profile::Ros2 => {
+                self.out
+                    .write_ros2_with(topic, time_ns, &ros2(m), wire::durability(topic))?
+            }
+        }
         self.counts.add(topic);
         Ok(())
     }
@@ -66,19 +84,16 @@ impl Stage<'_> {
                 self.params.observe(name, value);
             }
             Message::Odom { pose, .. } => {
-                self.write(
-                    topics::ODOM,
-                    t,
-                    &carmen_msgs::pose_in(frames::ODOM, pose, t),
-                )?;
+                let odom = carmen_msgs::pose_in(frames::ODOM, pose, t);
+                self.write(topics::ODOM, t, &odom, ros2::convert::odometry)?;
                 let tf = FrameTransforms {
                     transforms: vec![carmen_msgs::odom_from_base(pose, t)],
                 };
-                self.write(topics::TF, t, &tf)?;
+                self.write(topics::TF, t, &tf, wire::tf)?;
             }
             Message::TruePos { truth, .. } => {
                 let p = carmen_msgs::pose_in(frames::MAP, truth, t);
-                self.write(topics::GROUND_TRUTH, t, &p)?;
+                self.write(topics::GROUND_TRUTH, t, &p, wire::pose_stamped)?;
             }
             Message::Laser(laser) => {
                 let geometry = self
@@ -87,7 +102,12 @@ impl Stage<'_> {
                     .map_err(|e| Error::content(path, format!("line {}: {e}", entry.line)))?;
                 let (topic, frame) = carmen_msgs::laser_topic_and_frame(laser.kind.laser_id());
                 let scan = carmen_msgs::scan(laser, &geometry, &frame, t);
-                self.write(&topic, t, &scan)?;
+                // ROS 2: readings at or past the maximum are "no return" (range_max).
+                let range_max_m = geometry
+                    .max_range_m
+                    .map_or(wire::SICK_RANGE_MAX_M, |m| m as f32);
+                let to_ros2 = |s: &_| ros2::convert::laser_scan(s, 0.0, range_max_m);
+                self.write(&topic, t, &scan, to_ros2)?;
                 let mut transforms = Vec::new();
                 if let Some(robot) = &laser.robot_pose {
                     transforms.push(carmen_msgs::odom_from_base(robot, t));
@@ -95,10 +115,10 @@ impl Stage<'_> {
                         transforms.push(carmen_msgs::base_from_laser(robot, laser_pose, &frame, t));
                     }
                     let reference = carmen_msgs::pose_in(frames::MAP, robot, t);
-                    self.write(REFERENCE_POSE, t, &reference)?;
+                    self.write(REFERENCE_POSE, t, &reference, wire::pose_stamped)?;
                 }
                 if !transforms.is_empty() {
-                    self.write(topics::TF, t, &FrameTransforms { transforms })?;
+                    self.write(topics::TF, t, &FrameTransforms { transforms }, wire::tf)?;
                 }
                 self.lasers.insert(laser.kind.laser_id(), (topic, geometry));
             }
@@ -109,7 +129,7 @@ impl Stage<'_> {
             line_number: entry.line,
             line: entry.text.clone(),
         };
-        self.write(RAW_LINES, t, &raw)
+        self.write(RAW_LINES, t, &raw, |raw| wire::line(&raw.line))
     }
 }
 
@@ -127,13 +147,13 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         compression: options.compression,
         library: tool(),
         inputs: inputs.iter().map(|p| p.to_path_buf()).collect(),
-
-        ..WriterOptions::default()
+        profile: input.profile.header_profile(),
     };
     let mut out = McapWriter::create(&options.output, &writer_options)?;
     let bar = bytes_bar(reader.file().file_bytes(), options.progress);
     let mut stage = Stage {
         out: &mut out,
+        profile: input.profile,
         counts: TopicCounts::default(),
         params: carmen::LaserParams::default(),
         geometry_override: input.geometry,
@@ -147,7 +167,9 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
             && let Some(map) = &map
         {
             let t = ns_from_secs(entry.time_secs);
-            stage.write(topics::MAP, t, &map.grid_message(t)?)?;
+            let (x_m, y_m) = map.origin_m;
+            let occupancy = |_: &_| ros2::convert::occupancy_grid(&map.grid(), x_m, y_m, t);
+            stage.write(topics::MAP, t, &map.grid_message(t)?, occupancy)?;
         }
         first_ts_secs.get_or_insert(entry.time_secs);
         last_ts_secs = entry.time_secs;

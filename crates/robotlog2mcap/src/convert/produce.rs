@@ -1,19 +1,20 @@
 //! The first stage of the conversion: read and parse the log and serialise every message to
-//! JSON, in a thread of its own, so that the writer thread spends its time compressing.
+//! JSON (or ROS 2 CDR, [`crate::wire`]), in a thread of its own, so that the writer thread
+//! spends its time compressing.
 
 use crate::error::Result;
 use crate::map_meta::LoadedMap;
 use crate::provenance::hex;
 use crate::summary::TopicCounts;
+use crate::wire::{self, Profile};
 use crate::{fast_json, messages};
 use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::{FrameTransforms, Grid, LaserScan, PoseInFrame};
-use pf_msgs::{
-    ChannelInfo, MESSAGE_ENCODING, Message, RawMessage, SCHEMA_ENCODING, ns_from_secs, topics,
-};
+use pf_msgs::ros2::types::{self as ros2_types, OccupancyGrid, Odometry, StringMsg, TfMessage};
+use pf_msgs::ros2::{self, Ros2Message};
+use pf_msgs::{ChannelInfo, Message, RawMessage, ns_from_secs, topics};
 use robotlog::{Entry, LogReader, Record};
 use sha2::{Digest, Sha256};
-use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::mpsc::SyncSender;
 
@@ -45,18 +46,6 @@ struct Channels {
     raw_laser: Arc<ChannelInfo>,
 }
 
-fn channel<M: Message>(topic: &str) -> Arc<ChannelInfo> {
-    Arc::new(ChannelInfo {
-        id: 0,
-        topic: topic.to_owned(),
-        message_encoding: MESSAGE_ENCODING.to_owned(),
-        metadata: BTreeMap::new(),
-        schema_name: M::SCHEMA_NAME.to_owned(),
-        schema_encoding: SCHEMA_ENCODING.to_owned(),
-        schema_data: M::schema_json().as_bytes().to_vec(),
-    })
-}
-
 const TOPICS: usize = 7;
 
 #[derive(Clone, Copy)]
@@ -83,15 +72,16 @@ impl Channels {
         }
     }
 
-    fn new() -> Self {
+    fn new(p: Profile) -> Self {
+        use wire::channel;
         Self {
-            map: channel::<Grid>(topics::MAP),
-            odom: channel::<PoseInFrame>(topics::ODOM),
-            scan: channel::<LaserScan>(topics::SCAN),
-            tf: channel::<FrameTransforms>(topics::TF),
-            tf_static: channel::<FrameTransforms>(topics::TF_STATIC),
-            raw_odometry: channel::<RawOdometry>(topics::RAW_ODOMETRY),
-            raw_laser: channel::<RawLaser>(topics::RAW_LASER),
+            map: channel::<Grid, OccupancyGrid>(p, topics::MAP),
+            odom: channel::<PoseInFrame, Odometry>(p, topics::ODOM),
+            scan: channel::<LaserScan, ros2_types::LaserScan>(p, topics::SCAN),
+            tf: channel::<FrameTransforms, TfMessage>(p, topics::TF),
+            tf_static: channel::<FrameTransforms, TfMessage>(p, topics::TF_STATIC),
+            raw_odometry: channel::<RawOdometry, StringMsg>(p, topics::RAW_ODOMETRY),
+            raw_laser: channel::<RawLaser, StringMsg>(p, topics::RAW_LASER),
         }
     }
 }
@@ -99,6 +89,7 @@ impl Channels {
 /// The reading stage's state between records.
 struct Stage<'a> {
     map: Option<&'a LoadedMap>,
+    profile: Profile,
     channels: Channels,
     counts: TopicCounts,
     text_sha: Sha256,
@@ -111,10 +102,24 @@ struct Stage<'a> {
 }
 
 impl Stage<'_> {
-    fn push<M: Message>(&mut self, topic: Topic, time_ns: u64, message: &M) -> Result<()> {
-        self.push_with(topic, time_ns, M::SCHEMA_NAME, |out| {
-            serde_json::to_writer(out, message)
-        })
+    /// Appends `message`, or in the ROS 2 profile its ROS 2 form `ros2(message)`.
+    fn push<M: Message, R: Ros2Message>(
+        &mut self,
+        topic: Topic,
+        time_ns: u64,
+        message: &M,
+        ros2: impl FnOnce(&M) -> R,
+    ) -> Result<()> {
+        match self.profile {
+            Profile::Json => self.push_with(topic, time_ns, M::SCHEMA_NAME, |out| {
+                serde_json::to_writer(out, message)
+            }),
+            Profile::Ros2 => {
+                let data = ros2::encode(&ros2(message))?;
+                self.push_data(topic, time_ns, data);
+                Ok(())
+            }
+        }
     }
 
     /// Appends one message whose JSON `write` produces, into a buffer sized from the last
@@ -130,6 +135,11 @@ impl Stage<'_> {
         let mut data = Vec::with_capacity(*hint + *hint / 8 + 64);
         write(&mut data).map_err(|source| pf_msgs::Error::Encode { schema, source })?;
         *hint = data.len();
+        self.push_data(topic, time_ns, data);
+        Ok(())
+    }
+
+    fn push_data(&mut self, topic: Topic, time_ns: u64, data: Vec<u8>) {
         let channel = Arc::clone(self.channels.get(topic));
         self.counts.add(&channel.topic);
         self.batch.push(RawMessage {
@@ -139,7 +149,6 @@ impl Stage<'_> {
             sequence: 0,
             data,
         });
-        Ok(())
     }
 
     /// The messages of one entry (after the map, for the first): the viewer-facing message,
@@ -149,7 +158,11 @@ impl Stage<'_> {
         let time_ns = ns_from_secs(ts);
         if self.first_ts_secs.is_none() {
             if let Some(map) = self.map {
-                self.push(Topic::Map, time_ns, &map.grid_message(time_ns)?)?;
+                let grid = map.grid_message(time_ns)?;
+                let (x_m, y_m) = map.origin_m;
+                let occupancy =
+                    |_: &Grid| ros2::convert::occupancy_grid(&map.grid(), x_m, y_m, time_ns);
+                self.push(Topic::Map, time_ns, &grid, occupancy)?;
             }
             self.first_ts_secs = Some(ts);
         } else {
@@ -165,23 +178,34 @@ impl Stage<'_> {
             entry.text.as_str()
         };
         if let Some(statics) = self.statics.update(record, time_ns) {
-            self.push(Topic::TfStatic, time_ns, &statics)?;
+            self.push(Topic::TfStatic, time_ns, &statics, wire::tf)?;
         }
         let tf = messages::transforms(record, time_ns);
+        // ROS 2 keeps every original line (std_msgs/String has no fields to rebuild it from).
+        let text = || wire::line(&entry.text);
         match record {
             Record::Odometry(o) => {
-                self.push(Topic::Odom, time_ns, &messages::odom_pose(o, time_ns))?;
-                self.push(Topic::Tf, time_ns, &tf)?;
-                self.push(
-                    Topic::RawOdometry,
-                    time_ns,
-                    &messages::raw_odometry(o, line),
-                )
+                let pose = messages::odom_pose(o, time_ns);
+                self.push(Topic::Odom, time_ns, &pose, ros2::convert::odometry)?;
+                self.push(Topic::Tf, time_ns, &tf, wire::tf)?;
+                let raw = messages::raw_odometry(o, line);
+                self.push(Topic::RawOdometry, time_ns, &raw, |_| text())
+            }
+            Record::Laser(l) if self.profile == Profile::Ros2 => {
+                let scan = ros2::convert::laser_scan(
+                    &messages::scan(l, time_ns),
+                    0.0,
+                    wire::WEAN_RANGE_MAX_M,
+                );
+                self.push_data(Topic::Scan, time_ns, ros2::encode(&scan)?);
+                self.push(Topic::Tf, time_ns, &tf, wire::tf)?;
+                self.push_data(Topic::RawLaser, time_ns, ros2::encode(&text())?);
+                Ok(())
             }
             Record::Laser(l) => {
                 let scan = |out: &mut Vec<u8>| fast_json::scan(l, time_ns, out);
                 self.push_with(Topic::Scan, time_ns, LaserScan::SCHEMA_NAME, scan)?;
-                self.push(Topic::Tf, time_ns, &tf)?;
+                self.push(Topic::Tf, time_ns, &tf, wire::tf)?;
                 let raw = |out: &mut Vec<u8>| fast_json::raw_laser(l, line, out);
                 self.push_with(Topic::RawLaser, time_ns, RawLaser::SCHEMA_NAME, raw)
             }
@@ -194,11 +218,13 @@ impl Stage<'_> {
 pub(super) fn produce(
     mut reader: LogReader,
     map: Option<&LoadedMap>,
+    profile: Profile,
     tx: SyncSender<Result<Batch>>,
 ) -> Produced {
     let mut stage = Stage {
         map,
-        channels: Channels::new(),
+        profile,
+        channels: Channels::new(profile),
         counts: TopicCounts::default(),
         text_sha: Sha256::new(),
         first_ts_secs: None,
