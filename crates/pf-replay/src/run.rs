@@ -37,6 +37,7 @@ use pf_core::{Params, Pose2};
 
 use crate::params_file::ParamSources;
 use crate::table_cache::CacheOutcome;
+use robotlog2mcap::wire::Profile;
 
 pub use pipeline::replay;
 
@@ -100,6 +101,10 @@ pub struct RunArgs {
     /// directory + `pf-toolkit`).
     #[arg(long, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
+    /// The outputs' wire profile: `json` (Foxglove schemas, `/pf/*`; the default) or `ros2`
+    /// (nav2's conventions, all CDR: `/amcl_pose`, `/particle_cloud`, `/tf`; see README).
+    #[arg(long, value_enum, default_value = "json")]
+    pub profile: Profile,
     /// No progress bar and no summary line (warnings and errors are still printed).
     #[arg(short, long)]
     pub quiet: bool,
@@ -122,6 +127,8 @@ pub struct RunConfig {
     pub map_file: Option<PathBuf>,
     pub cache_dir: Option<PathBuf>,
     pub quiet: bool,
+    /// The outputs' wire profile.
+    pub profile: Profile,
 }
 
 impl RunConfig {
@@ -161,6 +168,7 @@ impl RunConfig {
             map_file: args.map,
             cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
             quiet: args.quiet,
+            profile: args.profile,
         })
     }
 }

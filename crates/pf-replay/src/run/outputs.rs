@@ -1,13 +1,25 @@
 //! The messages written after each sensor update (SI units, frame `map`, log time = the
 //! scan's time). Everything here is a pure function of the filter state, so it is as
 //! reproducible as the filter; only `/pf/timing` carries wall-clock numbers.
+//!
+//! The pipeline hands what the filter did to an [`OutputProfile`]: [`JsonOutputs`] (the
+//! default: Foxglove schemas, `/pf/*` topics) or [`ros2::Ros2Outputs`] (`--profile ros2`:
+//! nav2's topics and types, all CDR). Both write the same numbers.
+
+mod ros2;
+
+pub use ros2::Ros2Outputs;
 
 use std::time::Duration;
 
 use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
-use pf_msgs::{McapWriter, frames, topics};
+use pf_msgs::{McapWriter, RawMessage, frames, topics};
+use robotlog2mcap::map_io::PlacedMap;
+use robotlog2mcap::wire::Profile;
+
+use super::snapshot;
 
 use super::odometry::map_from_odom;
 use pf_core::normalize_angle as wrap_angle;
@@ -131,20 +143,133 @@ impl UpdateOutput<'_> {
             heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
         }
     }
+}
+
+/// How a run's outputs go on the wire: one implementation per profile, so the pipeline
+/// never asks which profile it writes.
+pub trait OutputProfile: std::fmt::Debug {
+    /// `/tf_static`: the laser mount the filter used, once, at the recording's first time.
+    fn static_tf(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        laser_offset_cm: f64,
+    ) -> pf_msgs::Result<()>;
+    /// `/map`: the `--map` file, placed; `percent_only` for a ROS map (percents anyway).
+    fn map(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        map: &PlacedMap,
+        percent_only: bool,
+    ) -> anyhow::Result<()>;
+    /// The estimate, the transforms, the expected scan and the stats of one update.
+    fn update(&mut self, out: &mut McapWriter, update: &UpdateOutput) -> pf_msgs::Result<()>;
+    /// A particle snapshot of at most `max_points` (0: all).
+    fn particles(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        particles: snapshot::Particles<'_>,
+        max_points: usize,
+    ) -> pf_msgs::Result<()>;
+    /// `/pf/timing`: the wall-clock time of the steps before an update.
+    fn timing(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        times: &StepTimes,
+    ) -> pf_msgs::Result<()>;
+    /// Copies an input message into the output (passthrough), if this profile can carry it.
+    fn passthrough(&mut self, out: &mut McapWriter, message: &RawMessage) -> pf_msgs::Result<()>;
+    /// Whether `/map` is always written from the map the filter uses, never copied.
+    fn rewrites_map(&self) -> bool {
+        false
+    }
+    /// What the user should know after the run (e.g. input topics left out).
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
+}
+
+/// The writer of `profile`.
+pub fn for_profile(profile: Profile) -> Box<dyn OutputProfile> {
+    match profile {
+        Profile::Json => Box::new(JsonOutputs),
+        Profile::Ros2 => Box::new(Ros2Outputs::default()),
+    }
+}
+
+/// The JSON profile: Foxglove well-known schemas and our `pf.*` schemas.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct JsonOutputs;
+
+impl OutputProfile for JsonOutputs {
+    fn static_tf(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        laser_offset_cm: f64,
+    ) -> pf_msgs::Result<()> {
+        let statics = static_tf_message(time_ns, laser_offset_cm);
+        out.write(topics::TF_STATIC, time_ns, &statics)
+    }
+
+    fn map(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        map: &PlacedMap,
+        percent_only: bool,
+    ) -> anyhow::Result<()> {
+        // A ROS map holds percents anyway: its int8-only message is a fifth of the size
+        // (mcap-check's reader overflows its stack on a built CARMEN map with both fields).
+        let grid = if percent_only {
+            map.occupancy_grid_message(time_ns)?
+        } else {
+            map.grid_message(time_ns)?
+        };
+        out.write(topics::MAP, time_ns, &grid)?;
+        Ok(())
+    }
 
     /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
     /// `/pf/stats`.
-    pub fn write(&self, out: &mut McapWriter) -> pf_msgs::Result<()> {
-        out.write(topics::PF_POSE, self.time_ns, &self.pose_message())?;
-        if let Some(tf) = self.tf_message() {
-            out.write(topics::TF, self.time_ns, &tf)?;
+    fn update(&mut self, out: &mut McapWriter, u: &UpdateOutput) -> pf_msgs::Result<()> {
+        out.write(topics::PF_POSE, u.time_ns, &u.pose_message())?;
+        if let Some(tf) = u.tf_message() {
+            out.write(topics::TF, u.time_ns, &tf)?;
         }
         out.write(
             topics::PF_EXPECTED_SCAN,
-            self.time_ns,
-            &self.expected_scan_message(),
+            u.time_ns,
+            &u.expected_scan_message(),
         )?;
-        out.write(topics::PF_STATS, self.time_ns, &self.stats_message())
+        out.write(topics::PF_STATS, u.time_ns, &u.stats_message())
+    }
+
+    fn particles(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        particles: snapshot::Particles<'_>,
+        max_points: usize,
+    ) -> pf_msgs::Result<()> {
+        let cloud = snapshot::cloud(time_ns, particles, max_points)?;
+        out.write(topics::PF_PARTICLES, time_ns, &cloud)
+    }
+
+    fn timing(
+        &mut self,
+        out: &mut McapWriter,
+        time_ns: u64,
+        times: &StepTimes,
+    ) -> pf_msgs::Result<()> {
+        out.write(topics::PF_TIMING, time_ns, &times.message(time_ns))
+    }
+
+    fn passthrough(&mut self, out: &mut McapWriter, message: &RawMessage) -> pf_msgs::Result<()> {
+        out.write_raw(message)
     }
 }
 

@@ -11,7 +11,7 @@ use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_n
 use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
 use super::odometry::OdometryTracker;
-use super::outputs::{StepTimes, UpdateOutput};
+use super::outputs::{OutputProfile, StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
 use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
@@ -66,8 +66,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         compression: Compression::Zstd,
         library: provenance::tool(),
         inputs,
-
-        ..WriterOptions::default()
+        profile: config.profile.header_profile(),
     };
     let mut out = McapWriter::create(&config.output, &options)?;
     out.metadata(
@@ -86,6 +85,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         probe: &probe,
         filter,
         out,
+        outputs: super::outputs::for_profile(config.profile),
         odometry: OdometryTracker::default(),
         times: StepTimes::default(),
         filter_time: Duration::ZERO,
@@ -99,6 +99,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         static_tf_written: false,
     };
     let truncated = state.stream(&mut |m| warn(m), &mut || bar.inc(1))?;
+    state.outputs.notes().into_iter().for_each(warn);
     bar.finish_and_clear();
     let Loop {
         out,
@@ -151,6 +152,8 @@ struct Loop<'a> {
     probe: &'a Probe,
     filter: ParticleFilter,
     out: McapWriter,
+    /// The wire profile's writer of what the filter did.
+    outputs: Box<dyn OutputProfile>,
     odometry: OdometryTracker,
     /// Time spent since the last update's timing was written.
     times: StepTimes,
@@ -179,7 +182,10 @@ impl Loop<'_> {
         let reader = MessageReader::open(&input_path)?;
         let indexed = reader.is_indexed();
         let window = Window::of(self.config);
-        let override_map = matches!(self.probe.map_source, MapSource::File(_));
+        // The map the filter uses is written by the output profile rather than copied when
+        // it came from `--map`, or when the profile writes maps its own way (ROS 2).
+        let override_map =
+            matches!(self.probe.map_source, MapSource::File(_)) || self.outputs.rewrites_map();
         for message in reader {
             let message = match message {
                 Ok(m) => m,
@@ -197,8 +203,7 @@ impl Loop<'_> {
             }
             if !self.static_tf_written {
                 let mount_cm = self.config.params.sensor.laser_offset_cm;
-                let statics = super::outputs::static_tf_message(first_ns, mount_cm);
-                self.out.write(topics::TF_STATIC, first_ns, &statics)?;
+                self.outputs.static_tf(&mut self.out, first_ns, mount_cm)?;
                 self.static_tf_written = true;
             }
             let since_first = time_ns.saturating_sub(first_ns);
@@ -214,7 +219,7 @@ impl Loop<'_> {
                 // The output's own transforms replace the input's (see `static_tf_message`).
                 let is_tf = [topics::TF, topics::TF_STATIC].contains(&message.topic());
                 if (is_map && !override_map) || (!is_map && !is_tf && in_window) {
-                    self.out.write_raw(&message)?;
+                    self.outputs.passthrough(&mut self.out, &message)?;
                 }
             }
             if !in_window {
@@ -251,13 +256,10 @@ impl Loop<'_> {
             origin_x_m: self.probe.map_origin_m.0,
             origin_y_m: self.probe.map_origin_m.1,
         };
-        // A ROS map holds percents anyway: its int8-only message is a fifth of the size
-        // (mcap-check's reader overflows its stack on a built CARMEN map with both fields).
-        let grid = match &self.probe.map_source {
-            MapSource::File(path) if is_ros_yaml(path) => placed.occupancy_grid_message(time_ns)?,
-            _ => placed.grid_message(time_ns)?,
-        };
-        self.out.write(topics::MAP, time_ns, &grid)?;
+        let percent_only =
+            matches!(&self.probe.map_source, MapSource::File(path) if is_ros_yaml(path));
+        self.outputs
+            .map(&mut self.out, time_ns, &placed, percent_only)?;
         self.map_written = true;
         Ok(())
     }
@@ -316,7 +318,7 @@ impl Loop<'_> {
             beam_agreement,
             laser_offset_cm: params.sensor.laser_offset_cm,
         };
-        output.write(&mut self.out)?;
+        self.outputs.update(&mut self.out, &output)?;
         let every = self.config.snapshot_every;
         if every > 0 && self.updates.is_multiple_of(every) {
             let view = self.filter.particles();
@@ -334,12 +336,12 @@ impl Loop<'_> {
                 theta_rad: view.theta_rad,
                 weight: view.weight,
             };
-            let cloud = snapshot::cloud(time_ns, particles, self.config.snapshot_max)?;
-            self.out.write(topics::PF_PARTICLES, time_ns, &cloud)?;
+            let max = self.config.snapshot_max;
+            self.outputs
+                .particles(&mut self.out, time_ns, particles, max)?;
         }
         let times = std::mem::take(&mut self.times);
-        self.out
-            .write(topics::PF_TIMING, time_ns, &times.message(time_ns))?;
+        self.outputs.timing(&mut self.out, time_ns, &times)?;
         self.updates += 1;
         self.final_estimate = Some(estimate.mean);
         self.final_std_cm = (estimate.cov[0][0] + estimate.cov[1][1]).max(0.0).sqrt();
