@@ -55,11 +55,13 @@ pub fn amcl_pose(u: &UpdateOutput) -> PoseWithCovarianceStamped {
     };
     message.pose.pose = pose.pose.into();
     // Row-major 6x6 over (x, y, z, roll, pitch, yaw): x, y and yaw are rows/columns 0, 1, 5.
+    // The upper triangle is mirrored: the estimate's sums leave the two halves an ulp apart,
+    // and a ROS covariance is symmetric.
     let index = [0usize, 1, 5];
     let scale = [CM_PER_M, CM_PER_M, 1.0];
     for (i, (&row, &si)) in index.iter().zip(&scale).enumerate() {
         for (j, (&col, &sj)) in index.iter().zip(&scale).enumerate() {
-            let value = c[i][j] / (si * sj);
+            let value = c[i.min(j)][i.max(j)] / (si * sj);
             message.pose.covariance[row * 6 + col] = if value.is_finite() { value } else { 0.0 };
         }
     }
