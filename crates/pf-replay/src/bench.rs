@@ -83,6 +83,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         snapshot_max,
         passthrough: true,
         map_file: None,
+        topics: run::ros2::TopicChoice::default(),
         cache_dir: Some(work.path().join("cache")),
         quiet: true,
     };

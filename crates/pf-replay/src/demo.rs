@@ -139,6 +139,8 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         no_passthrough: false,
         allow_truncated: false,
         map: None,
+        scan_topic: None,
+        odom_topic: None,
         cache_dir: None,
         quiet: args.quiet,
     })?;

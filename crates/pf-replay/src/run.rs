@@ -13,7 +13,10 @@
 //!   every `O` line's pose, and the robot pose each `L` line carries (the odometry pose at the
 //!   scan time, as the original homework uses it), then the scan's ranges from the same record;
 //! - otherwise `/odom` (metres) for odometry and `/scan` (metres) for ranges, each scan
-//!   taking the latest odometry pose.
+//!   taking the latest odometry pose;
+//! - in a ROS 2 bag, a `LaserScan` topic, an `Odometry` topic or the `odom -> base_link`
+//!   transforms, and the laser mount from TF ([`ros2`]); every scan again takes the latest
+//!   odometry pose.
 //!
 //! The motion update runs whenever a new odometry pose arrives **and differs** from the last
 //! one: an unchanged pose means the robot did not move, and sampling the motion model for a
@@ -26,6 +29,7 @@ pub mod odometry;
 pub mod outputs;
 pub mod pipeline;
 pub mod provenance;
+pub mod ros2;
 pub mod snapshot;
 
 use std::path::PathBuf;
@@ -35,6 +39,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use pf_core::{Params, Pose2};
 
+use self::ros2::TopicChoice;
 use crate::params_file::ParamSources;
 use crate::table_cache::CacheOutcome;
 
@@ -96,6 +101,14 @@ pub struct RunArgs {
     /// is then this map.
     #[arg(long, value_name = "MAP")]
     pub map: Option<PathBuf>,
+    /// ROS 2 bags: the `sensor_msgs/msg/LaserScan` topic to localize with (needed when the bag
+    /// has several).
+    #[arg(long, value_name = "TOPIC")]
+    pub scan_topic: Option<String>,
+    /// ROS 2 bags: the `nav_msgs/msg/Odometry` topic (default: the only one, or `/odom`; with
+    /// none, the `odom -> base_link` transforms on `/tf`).
+    #[arg(long, value_name = "TOPIC")]
+    pub odom_topic: Option<String>,
     /// Directory of the range-table cache (default: `$PF_CACHE_DIR`, else the user cache
     /// directory + `pf-toolkit`).
     #[arg(long, value_name = "DIR")]
@@ -120,6 +133,8 @@ pub struct RunConfig {
     pub snapshot_max: usize,
     pub passthrough: bool,
     pub map_file: Option<PathBuf>,
+    /// `--scan-topic` and `--odom-topic` (ROS 2 bags).
+    pub topics: TopicChoice,
     pub cache_dir: Option<PathBuf>,
     pub quiet: bool,
 }
@@ -159,6 +174,10 @@ impl RunConfig {
             snapshot_max: args.snapshot_max,
             passthrough: !args.no_passthrough,
             map_file: args.map,
+            topics: TopicChoice {
+                scan_topic: args.scan_topic,
+                odom_topic: args.odom_topic,
+            },
             cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
             quiet: args.quiet,
         })
@@ -182,6 +201,10 @@ pub struct RunSummary {
     pub table_outcome: CacheOutcome,
     /// Wall time inside the filter (predict + update).
     pub filter_time: Duration,
+    /// Wall time reading the input: fetching each message (decompressing its chunk) and
+    /// decoding the ones the filter uses into events. The rest of `wall` is the range table,
+    /// the filter and writing the output.
+    pub read_time: Duration,
     /// The last estimate (robot pose in the map, cm), if any scan was filtered.
     pub final_estimate: Option<Pose2>,
     pub final_position_std_cm: f64,
@@ -216,14 +239,16 @@ impl RunSummary {
             None => "no estimate".to_owned(),
         };
         format!(
-            "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s); \
-             {estimate}; wrote {} ({:.1} MB)",
+            "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s; \
+             reading {:.2} s, filter {:.2} s); {estimate}; wrote {} ({:.1} MB)",
             self.scans,
             self.log_span_secs,
             self.wall.as_secs_f64(),
             self.times_real_time(),
             self.table_outcome.label(),
             self.table_time.as_secs_f64(),
+            self.read_time.as_secs_f64(),
+            self.filter_time.as_secs_f64(),
             output.display(),
             self.output_bytes as f64 / 1e6
         )

@@ -8,6 +8,8 @@ use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, MessageReader, RawMessage, ReadOrder, topics};
 
+use super::ros2::{self, Plan as Ros2Plan, Ros2Events, TopicChoice};
+
 /// A `/scan` geometry whose every beam is within this of the Wean laser's is taken as
 /// exactly [`ScanGeometry::wean`]: `foxglove.LaserScan` stores only the first and last angle,
 /// and the increment recomputed from them differs from `pi / 180` in the last bits, which would
@@ -29,6 +31,8 @@ pub enum OdometrySource {
     RawRecords,
     /// `/odom` and `/scan` (metres).
     Topics,
+    /// A ROS 2 bag: the topics and transforms of [`Probe::ros2`].
+    Ros2,
 }
 
 impl OdometrySource {
@@ -36,14 +40,7 @@ impl OdometrySource {
         match self {
             Self::RawRecords => "raw robotlog records (/robotlog/odometry, /robotlog/laser)",
             Self::Topics => "/odom and /scan",
-        }
-    }
-
-    /// The topic whose messages are the scans.
-    pub fn scan_topic(self) -> &'static str {
-        match self {
-            Self::RawRecords => topics::RAW_LASER,
-            Self::Topics => topics::SCAN,
+            Self::Ros2 => "a ROS 2 bag's LaserScan and Odometry topics or TF",
         }
     }
 }
@@ -68,6 +65,8 @@ pub struct Probe {
     pub map_origin_m: (f64, f64),
     pub map_source: MapSource,
     pub source: OdometrySource,
+    /// The topics, laser mount and odometry of a ROS 2 bag (`source == Ros2`).
+    pub ros2: Option<Ros2Plan>,
     /// Number of scans to filter (before any time window), for the progress bar.
     pub scan_count: u64,
     /// Problems worth a warning (not errors).
@@ -75,16 +74,28 @@ pub struct Probe {
 }
 
 /// Lists the channels, checks that there is something to localize with, and reads the map.
-pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
-    let mut warnings = Vec::new();
+/// `choice` (`--scan-topic`, `--odom-topic`) is for ROS 2 bags only.
+pub fn probe(input: &Path, map_file: Option<&Path>, choice: &TopicChoice) -> anyhow::Result<Probe> {
     let topics = list_channels(input)?;
-    let count = |topic: &str| {
-        topics
-            .iter()
-            .filter(|t| t.topic == topic)
-            .map(|t| t.count)
-            .sum::<u64>()
-    };
+    if ros2::is_ros2(&topics) {
+        return probe_ros2(input, map_file, choice, topics);
+    }
+    if let Some(option) = [
+        choice.scan_topic.as_ref().map(|_| "--scan-topic"),
+        choice.odom_topic.as_ref().map(|_| "--odom-topic"),
+    ]
+    .into_iter()
+    .flatten()
+    .next()
+    {
+        bail!(
+            "{}: {option} is for ROS 2 bags; this recording uses our JSON topics ({})",
+            input.display(),
+            describe_topics(&topics)
+        );
+    }
+    let mut warnings = Vec::new();
+    let count = |topic: &str| count_of(&topics, topic);
     let source = if count(topics::RAW_LASER) > 0 {
         OdometrySource::RawRecords
     } else {
@@ -100,14 +111,7 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
         );
     }
     let (map, map_origin_m, map_source) = match map_file {
-        Some(path) => {
-            let placed = robotlog2mcap::map_io::load_placed(path)?;
-            (
-                placed.grid,
-                (placed.origin_x_m, placed.origin_y_m),
-                MapSource::File(path.to_owned()),
-            )
-        }
+        Some(path) => map_from_file(path)?,
         None => {
             if count(topics::MAP) == 0 {
                 bail!(
@@ -127,14 +131,62 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
             topics::ODOM
         ));
     }
+    let scan_topic = match source {
+        OdometrySource::RawRecords => topics::RAW_LASER,
+        _ => topics::SCAN,
+    };
     Ok(Probe {
-        scan_count: count(source.scan_topic()),
+        scan_count: count(scan_topic),
         topics,
         map,
         map_origin_m,
         map_source,
         source,
+        ros2: None,
         warnings,
+    })
+}
+
+fn count_of(topics: &[TopicCount], topic: &str) -> u64 {
+    topics
+        .iter()
+        .filter(|t| t.topic == topic)
+        .map(|t| t.count)
+        .sum()
+}
+
+/// A `--map` file, its origin and source.
+fn map_from_file(path: &Path) -> anyhow::Result<(MapGrid, (f64, f64), MapSource)> {
+    let placed = robotlog2mcap::map_io::load_placed(path)?;
+    Ok((
+        placed.grid,
+        (placed.origin_x_m, placed.origin_y_m),
+        MapSource::File(path.to_owned()),
+    ))
+}
+
+/// [`probe`] of a ROS 2 bag (see [`ros2`]).
+fn probe_ros2(
+    input: &Path,
+    map_file: Option<&Path>,
+    choice: &TopicChoice,
+    topics: Vec<TopicCount>,
+) -> anyhow::Result<Probe> {
+    let found = ros2::probe(input, &topics, choice, map_file.is_none())?;
+    let (map, map_origin_m, map_source) = match (map_file, found.map) {
+        (Some(path), _) => map_from_file(path)?,
+        (None, Some((grid, origin_m))) => (grid, origin_m, MapSource::Recording),
+        (None, None) => bail!("{}: no map in the bag and no --map FILE", input.display()),
+    };
+    Ok(Probe {
+        scan_count: count_of(&topics, &found.plan.scan_topic),
+        topics,
+        map,
+        map_origin_m,
+        map_source,
+        source: OdometrySource::Ros2,
+        ros2: Some(found.plan),
+        warnings: found.warnings,
     })
 }
 
@@ -166,7 +218,15 @@ fn list_channels(input: &Path) -> anyhow::Result<Vec<TopicCount>> {
             let mut found: Vec<TopicCount> = Vec::new();
             let reader = MessageReader::open_with_order(input, ReadOrder::File)?;
             for message in reader {
-                let Ok(message) = message else { break };
+                let message = match message {
+                    Ok(m) => m,
+                    // A bag written as one chunk (rosbags, small recordings) and cut loses
+                    // every message: say so rather than "no scans".
+                    Err(e) if found.is_empty() => {
+                        return Err(e).context("no message could be read before the damage");
+                    }
+                    Err(_) => break,
+                };
                 match found
                     .iter_mut()
                     .find(|t| t.topic == message.topic() && t.schema == message.schema_name())
@@ -237,7 +297,42 @@ pub enum Event {
     },
 }
 
-/// The event a message stands for under `source`, if any.
+/// Turns messages into [`Event`]s, for either kind of recording: one event stream into one
+/// pipeline.
+#[derive(Debug)]
+pub enum Events {
+    /// Our JSON topics (stateless).
+    Json(OdometrySource),
+    /// A ROS 2 bag (counts messages per topic for error messages).
+    Ros2(Ros2Events),
+}
+
+impl Events {
+    /// The decoder for what `probe` found.
+    pub fn new(probe: &Probe) -> Self {
+        match &probe.ros2 {
+            Some(plan) => Self::Ros2(Ros2Events::new(plan.clone())),
+            None => Self::Json(probe.source),
+        }
+    }
+
+    /// Appends the events `message` stands for to `out` (none, one, or for a ROS 2 `/tf`
+    /// message one per odometry transform).
+    pub fn events_of(
+        &mut self,
+        message: &RawMessage,
+        input: &Path,
+        out: &mut Vec<Event>,
+    ) -> anyhow::Result<()> {
+        match self {
+            Self::Json(source) => out.extend(event_of(message, *source, input)?),
+            Self::Ros2(events) => events.events_of(message, input, out)?,
+        }
+        Ok(())
+    }
+}
+
+/// The event a message of our JSON topics stands for under `source`, if any.
 pub fn event_of(
     message: &RawMessage,
     source: OdometrySource,

@@ -38,8 +38,23 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
     let bar = crate::progress::bar(0, "scans", config.quiet);
     let warn = |message: String| bar.suspend(|| eprintln!("warning: {message}"));
 
-    let probe = input::probe(&config.input, config.map_file.as_deref())?;
+    let probe = input::probe(&config.input, config.map_file.as_deref(), &config.topics)?;
     probe.warnings.iter().cloned().for_each(warn);
+    // A ROS 2 bag says where its laser is: its TF mount replaces `sensor.laser_offset_cm`
+    // everywhere (filter, range table, outputs, the recorded parameters).
+    let mounted;
+    let config = match &probe.ros2 {
+        Some(plan) => {
+            let mut c = config.clone();
+            c.params.sensor.laser_offset_cm = plan.mount.forward_cm;
+            c.params
+                .validate()
+                .with_context(|| format!("the laser mount of {}", config.input.display()))?;
+            mounted = c;
+            &mounted
+        }
+        None => config,
+    };
     let map = &probe.map;
     let grid = OccupancyGrid::from_free_probability(
         map.width,
@@ -89,6 +104,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         odometry: OdometryTracker::default(),
         times: StepTimes::default(),
         filter_time: Duration::ZERO,
+        read_time: Duration::ZERO,
         updates: 0,
         beam_evaluations: 0,
         first_ns: None,
@@ -105,6 +121,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         updates,
         odometry,
         filter_time,
+        read_time,
         beam_evaluations,
         first_ns,
         last_ns,
@@ -137,6 +154,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         table_time,
         table_outcome,
         filter_time,
+        read_time,
         final_estimate,
         final_position_std_cm: final_std_cm,
         output_bytes,
@@ -155,6 +173,8 @@ struct Loop<'a> {
     /// Time spent since the last update's timing was written.
     times: StepTimes,
     filter_time: Duration,
+    /// Time fetching and decoding input messages (see [`RunSummary::read_time`]).
+    read_time: Duration,
     updates: u64,
     beam_evaluations: u64,
     /// Log time of the recording's first message, and of the last filtered event.
@@ -176,11 +196,16 @@ impl Loop<'_> {
         on_scan: &mut dyn FnMut(),
     ) -> anyhow::Result<Option<String>> {
         let input_path: PathBuf = self.config.input.clone();
-        let reader = MessageReader::open(&input_path)?;
+        let mut reader = MessageReader::open(&input_path)?;
         let indexed = reader.is_indexed();
         let window = Window::of(self.config);
         let override_map = matches!(self.probe.map_source, MapSource::File(_));
-        for message in reader {
+        let mut decoder = input::Events::new(self.probe);
+        let mut events = Vec::new();
+        loop {
+            let fetch = Instant::now();
+            let Some(message) = reader.next() else { break };
+            self.read_time += fetch.elapsed();
             let message = match message {
                 Ok(m) => m,
                 Err(e @ pf_msgs::Error::Truncated { .. }) => {
@@ -197,7 +222,10 @@ impl Loop<'_> {
             }
             if !self.static_tf_written {
                 let mount_cm = self.config.params.sensor.laser_offset_cm;
-                let statics = super::outputs::static_tf_message(first_ns, mount_cm);
+                let statics = match &self.probe.ros2 {
+                    Some(plan) => plan.static_tf_message(first_ns),
+                    None => super::outputs::static_tf_message(first_ns, mount_cm),
+                };
                 self.out.write(topics::TF_STATIC, first_ns, &statics)?;
                 self.static_tf_written = true;
             }
@@ -220,25 +248,29 @@ impl Loop<'_> {
             if !in_window {
                 continue;
             }
-            match input::event_of(&message, self.probe.source, &input_path)? {
-                Some(Event::Odometry { time_ns, pose }) => {
-                    self.odometry_step(pose);
-                    self.last_ns = Some(time_ns);
-                }
-                Some(Event::Scan {
-                    time_ns,
-                    odom,
-                    geometry,
-                    ranges_cm,
-                }) => {
-                    if let Some(pose) = odom {
+            let decode = Instant::now();
+            decoder.events_of(&message, &input_path, &mut events)?;
+            self.read_time += decode.elapsed();
+            for event in events.drain(..) {
+                match event {
+                    Event::Odometry { time_ns, pose } => {
                         self.odometry_step(pose);
+                        self.last_ns = Some(time_ns);
                     }
-                    self.sensor_step(time_ns, &geometry, &ranges_cm)?;
-                    self.last_ns = Some(time_ns);
-                    on_scan();
+                    Event::Scan {
+                        time_ns,
+                        odom,
+                        geometry,
+                        ranges_cm,
+                    } => {
+                        if let Some(pose) = odom {
+                            self.odometry_step(pose);
+                        }
+                        self.sensor_step(time_ns, &geometry, &ranges_cm)?;
+                        self.last_ns = Some(time_ns);
+                        on_scan();
+                    }
                 }
-                None => {}
             }
         }
         Ok(None)

@@ -80,10 +80,14 @@ pub fn params_record(
     put(
         "odometry_source",
         match probe.source {
-            OdometrySource::RawRecords => "raw",
-            OdometrySource::Topics => "topics",
-        }
-        .to_owned(),
+            OdometrySource::RawRecords => "raw".to_owned(),
+            OdometrySource::Topics => "topics".to_owned(),
+            OdometrySource::Ros2 => probe
+                .ros2
+                .as_ref()
+                .map(|plan| plan.describe())
+                .unwrap_or_default(),
+        },
     );
     let secs = |v: Option<f64>| v.map(|s| s.to_string()).unwrap_or_default();
     put("start_secs", secs(config.start_secs));
