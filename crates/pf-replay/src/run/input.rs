@@ -304,14 +304,14 @@ pub enum Events {
     /// Our JSON topics (stateless).
     Json(OdometrySource),
     /// A ROS 2 bag (counts messages per topic for error messages).
-    Ros2(Ros2Events),
+    Ros2(Box<Ros2Events>),
 }
 
 impl Events {
     /// The decoder for what `probe` found.
     pub fn new(probe: &Probe) -> Self {
         match &probe.ros2 {
-            Some(plan) => Self::Ros2(Ros2Events::new(plan.clone())),
+            Some(plan) => Self::Ros2(Box::new(Ros2Events::new(plan.clone()))),
             None => Self::Json(probe.source),
         }
     }
