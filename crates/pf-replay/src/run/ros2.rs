@@ -2,7 +2,7 @@
 //! the filter, the laser mount and map they imply, and the [`Event`]s their messages are.
 //!
 //! - Scans: any `sensor_msgs/msg/LaserScan` topic, the one `--scan-topic` names or the only
-//!   one there is.
+//!   one there is (several and none chosen is an error listing them).
 //! - Odometry: a `nav_msgs/msg/Odometry` topic (`--odom-topic`, or the only one, or `/odom`
 //!   among several), else the `odom -> base_link` transforms on `/tf`.
 //! - The laser mount: the chain `base_link -> <scan frame>` on `/tf_static` or `/tf` (the
@@ -130,15 +130,15 @@ fn topics_of_type<'a>(topics: &'a [TopicCount], type_name: &str) -> Vec<&'a str>
         .collect()
 }
 
-/// A topic of `type_name`: the one `chosen` names, else the only one, else `preferred` among
-/// several. `Ok(None)` when there is none and none was chosen.
+/// A topic of `type_name`: the one `chosen` names, else the only one, else `preferred` (if
+/// any) among several. `Ok(None)` when there is none and none was chosen.
 fn pick_topic(
     input: &Path,
     topics: &[TopicCount],
     type_name: &str,
     chosen: Option<&str>,
     option: &str,
-    preferred: &str,
+    preferred: Option<&str>,
 ) -> anyhow::Result<Option<String>> {
     let found = topics_of_type(topics, type_name);
     if let Some(chosen) = chosen {
@@ -160,7 +160,9 @@ fn pick_topic(
     match found.as_slice() {
         [] => Ok(None),
         [only] => Ok(Some((*only).to_owned())),
-        several if several.contains(&preferred) => Ok(Some(preferred.to_owned())),
+        several if preferred.is_some_and(|p| several.contains(&p)) => {
+            Ok(preferred.map(str::to_owned))
+        }
         several => bail!(
             "{}: {} {type_name} topics ({}): choose one with {option}",
             input.display(),
@@ -186,7 +188,7 @@ pub fn probe(
         scan_type,
         choice.scan_topic.as_deref(),
         "--scan-topic",
-        topics::SCAN,
+        None,
     )?
     else {
         bail!(
@@ -201,7 +203,7 @@ pub fn probe(
         Odometry::TYPE_NAME,
         choice.odom_topic.as_deref(),
         "--odom-topic",
-        topics::ODOM,
+        Some(topics::ODOM),
     )? {
         Some(topic) => OdometryFrom::Topic(topic),
         None => {
@@ -225,11 +227,9 @@ pub fn probe(
             topics,
             OccupancyGrid::TYPE_NAME,
             None,
-            "--map",
-            topics::MAP,
-        )
-        .ok()
-        .flatten();
+            "--map FILE (a map_server YAML) or a bag whose grid is on /map; or",
+            Some(topics::MAP),
+        )?;
         if topic.is_none() {
             bail!(
                 "{}: no {} topic (and no --map FILE given). The file has: {}",
