@@ -148,12 +148,13 @@ impl UpdateOutput<'_> {
 /// How a run's outputs go on the wire: one implementation per profile, so the pipeline
 /// never asks which profile it writes.
 pub trait OutputProfile: std::fmt::Debug {
-    /// `/tf_static`: the laser mount the filter used, once, at the recording's first time.
+    /// `/tf_static`: the laser mount the filter used (`statics`), once, at the recording's
+    /// first time.
     fn static_tf(
         &mut self,
         out: &mut McapWriter,
         time_ns: u64,
-        laser_offset_cm: f64,
+        statics: &FrameTransforms,
     ) -> pf_msgs::Result<()>;
     /// `/map`: the `--map` file, placed; `percent_only` for a ROS map (percents anyway).
     fn map(
@@ -209,10 +210,9 @@ impl OutputProfile for JsonOutputs {
         &mut self,
         out: &mut McapWriter,
         time_ns: u64,
-        laser_offset_cm: f64,
+        statics: &FrameTransforms,
     ) -> pf_msgs::Result<()> {
-        let statics = static_tf_message(time_ns, laser_offset_cm);
-        out.write(topics::TF_STATIC, time_ns, &statics)
+        out.write(topics::TF_STATIC, time_ns, statics)
     }
 
     fn map(

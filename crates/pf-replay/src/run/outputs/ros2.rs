@@ -23,6 +23,7 @@
 
 use std::collections::BTreeSet;
 
+use pf_msgs::foxglove::FrameTransforms;
 use pf_msgs::ros2::types::{
     Header, Particle, ParticleCloud, Pose, PoseWithCovarianceStamped, StringMsg, TfMessage,
 };
@@ -80,9 +81,9 @@ impl OutputProfile for Ros2Outputs {
         &mut self,
         out: &mut McapWriter,
         time_ns: u64,
-        laser_offset_cm: f64,
+        statics: &FrameTransforms,
     ) -> pf_msgs::Result<()> {
-        let statics = TfMessage::from(&super::static_tf_message(time_ns, laser_offset_cm));
+        let statics = TfMessage::from(statics);
         out.write_ros2_with(
             topics::TF_STATIC,
             time_ns,
