@@ -83,8 +83,10 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         snapshot_max,
         passthrough: true,
         map_file: None,
+        topics: run::ros2::TopicChoice::default(),
         cache_dir: Some(work.path().join("cache")),
         quiet: true,
+        profile: Default::default(),
     };
     let replay = |c: &RunConfig| run::with_threads(c.threads, || run::replay(c));
 

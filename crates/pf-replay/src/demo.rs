@@ -139,8 +139,11 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         no_passthrough: false,
         allow_truncated: false,
         map: None,
+        scan_topic: None,
+        odom_topic: None,
         cache_dir: None,
         quiet: args.quiet,
+        profile: Default::default(),
     })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;

@@ -11,7 +11,7 @@ use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_n
 use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
 use super::odometry::OdometryTracker;
-use super::outputs::{StepTimes, UpdateOutput};
+use super::outputs::{OutputProfile, StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
 use pf_maps::{PlacedMap, is_ros_yaml};
@@ -38,8 +38,23 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
     let bar = crate::progress::bar(0, "scans", config.quiet);
     let warn = |message: String| bar.suspend(|| eprintln!("warning: {message}"));
 
-    let probe = input::probe(&config.input, config.map_file.as_deref())?;
+    let probe = input::probe(&config.input, config.map_file.as_deref(), &config.topics)?;
     probe.warnings.iter().cloned().for_each(warn);
+    // A ROS 2 bag says where its laser is: its TF mount replaces `sensor.laser_offset_cm`
+    // everywhere (filter, range table, outputs, the recorded parameters).
+    let mounted;
+    let config = match &probe.ros2 {
+        Some(plan) => {
+            let mut c = config.clone();
+            c.params.sensor.laser_offset_cm = plan.mount.forward_cm;
+            c.params
+                .validate()
+                .with_context(|| format!("the laser mount of {}", config.input.display()))?;
+            mounted = c;
+            &mounted
+        }
+        None => config,
+    };
     let map = &probe.map;
     let grid = OccupancyGrid::from_free_probability(
         map.width,
@@ -66,6 +81,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         compression: Compression::Zstd,
         library: provenance::tool(),
         inputs,
+        profile: config.profile.header_profile(),
     };
     let mut out = McapWriter::create(&config.output, &options)?;
     out.metadata(
@@ -84,9 +100,11 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         probe: &probe,
         filter,
         out,
+        outputs: super::outputs::for_profile(config.profile),
         odometry: OdometryTracker::default(),
         times: StepTimes::default(),
         filter_time: Duration::ZERO,
+        read_time: Duration::ZERO,
         updates: 0,
         beam_evaluations: 0,
         first_ns: None,
@@ -97,12 +115,14 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         static_tf_written: false,
     };
     let truncated = state.stream(&mut |m| warn(m), &mut || bar.inc(1))?;
+    state.outputs.notes().into_iter().for_each(warn);
     bar.finish_and_clear();
     let Loop {
         out,
         updates,
         odometry,
         filter_time,
+        read_time,
         beam_evaluations,
         first_ns,
         last_ns,
@@ -135,6 +155,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         table_time,
         table_outcome,
         filter_time,
+        read_time,
         final_estimate,
         final_position_std_cm: final_std_cm,
         output_bytes,
@@ -149,10 +170,14 @@ struct Loop<'a> {
     probe: &'a Probe,
     filter: ParticleFilter,
     out: McapWriter,
+    /// The wire profile's writer of what the filter did.
+    outputs: Box<dyn OutputProfile>,
     odometry: OdometryTracker,
     /// Time spent since the last update's timing was written.
     times: StepTimes,
     filter_time: Duration,
+    /// Time fetching and decoding input messages (see [`RunSummary::read_time`]).
+    read_time: Duration,
     updates: u64,
     beam_evaluations: u64,
     /// Log time of the recording's first message, and of the last filtered event.
@@ -174,11 +199,19 @@ impl Loop<'_> {
         on_scan: &mut dyn FnMut(),
     ) -> anyhow::Result<Option<String>> {
         let input_path: PathBuf = self.config.input.clone();
-        let reader = MessageReader::open(&input_path)?;
+        let mut reader = MessageReader::open(&input_path)?;
         let indexed = reader.is_indexed();
         let window = Window::of(self.config);
-        let override_map = matches!(self.probe.map_source, MapSource::File(_));
-        for message in reader {
+        // The map the filter uses is written by the output profile rather than copied when
+        // it came from `--map`, or when the profile writes maps its own way (ROS 2).
+        let override_map =
+            matches!(self.probe.map_source, MapSource::File(_)) || self.outputs.rewrites_map();
+        let mut decoder = input::Events::new(self.probe);
+        let mut events = Vec::new();
+        loop {
+            let fetch = Instant::now();
+            let Some(message) = reader.next() else { break };
+            self.read_time += fetch.elapsed();
             let message = match message {
                 Ok(m) => m,
                 Err(e @ pf_msgs::Error::Truncated { .. }) => {
@@ -195,8 +228,11 @@ impl Loop<'_> {
             }
             if !self.static_tf_written {
                 let mount_cm = self.config.params.sensor.laser_offset_cm;
-                let statics = super::outputs::static_tf_message(first_ns, mount_cm);
-                self.out.write(topics::TF_STATIC, first_ns, &statics)?;
+                let statics = match &self.probe.ros2 {
+                    Some(plan) => plan.static_tf_message(first_ns),
+                    None => super::outputs::static_tf_message(first_ns, mount_cm),
+                };
+                self.outputs.static_tf(&mut self.out, first_ns, &statics)?;
                 self.static_tf_written = true;
             }
             let since_first = time_ns.saturating_sub(first_ns);
@@ -212,31 +248,35 @@ impl Loop<'_> {
                 // The output's own transforms replace the input's (see `static_tf_message`).
                 let is_tf = [topics::TF, topics::TF_STATIC].contains(&message.topic());
                 if (is_map && !override_map) || (!is_map && !is_tf && in_window) {
-                    self.out.write_raw(&message)?;
+                    self.outputs.passthrough(&mut self.out, &message)?;
                 }
             }
             if !in_window {
                 continue;
             }
-            match input::event_of(&message, self.probe.source, &input_path)? {
-                Some(Event::Odometry { time_ns, pose }) => {
-                    self.odometry_step(pose);
-                    self.last_ns = Some(time_ns);
-                }
-                Some(Event::Scan {
-                    time_ns,
-                    odom,
-                    geometry,
-                    ranges_cm,
-                }) => {
-                    if let Some(pose) = odom {
+            let decode = Instant::now();
+            decoder.events_of(&message, &input_path, &mut events)?;
+            self.read_time += decode.elapsed();
+            for event in events.drain(..) {
+                match event {
+                    Event::Odometry { time_ns, pose } => {
                         self.odometry_step(pose);
+                        self.last_ns = Some(time_ns);
                     }
-                    self.sensor_step(time_ns, &geometry, &ranges_cm)?;
-                    self.last_ns = Some(time_ns);
-                    on_scan();
+                    Event::Scan {
+                        time_ns,
+                        odom,
+                        geometry,
+                        ranges_cm,
+                    } => {
+                        if let Some(pose) = odom {
+                            self.odometry_step(pose);
+                        }
+                        self.sensor_step(time_ns, &geometry, &ranges_cm)?;
+                        self.last_ns = Some(time_ns);
+                        on_scan();
+                    }
                 }
-                None => {}
             }
         }
         Ok(None)
@@ -249,13 +289,10 @@ impl Loop<'_> {
             origin_x_m: self.probe.map_origin_m.0,
             origin_y_m: self.probe.map_origin_m.1,
         };
-        // A ROS map holds percents anyway: its int8-only message is a fifth of the size
-        // (mcap-check's reader overflows its stack on a built CARMEN map with both fields).
-        let grid = match &self.probe.map_source {
-            MapSource::File(path) if is_ros_yaml(path) => placed.occupancy_grid_message(time_ns)?,
-            _ => placed.grid_message(time_ns)?,
-        };
-        self.out.write(topics::MAP, time_ns, &grid)?;
+        let percent_only =
+            matches!(&self.probe.map_source, MapSource::File(path) if is_ros_yaml(path));
+        self.outputs
+            .map(&mut self.out, time_ns, &placed, percent_only)?;
         self.map_written = true;
         Ok(())
     }
@@ -314,7 +351,7 @@ impl Loop<'_> {
             beam_agreement,
             laser_offset_cm: params.sensor.laser_offset_cm,
         };
-        output.write(&mut self.out)?;
+        self.outputs.update(&mut self.out, &output)?;
         let every = self.config.snapshot_every;
         if every > 0 && self.updates.is_multiple_of(every) {
             let view = self.filter.particles();
@@ -332,12 +369,12 @@ impl Loop<'_> {
                 theta_rad: view.theta_rad,
                 weight: view.weight,
             };
-            let cloud = snapshot::cloud(time_ns, particles, self.config.snapshot_max)?;
-            self.out.write(topics::PF_PARTICLES, time_ns, &cloud)?;
+            let max = self.config.snapshot_max;
+            self.outputs
+                .particles(&mut self.out, time_ns, particles, max)?;
         }
         let times = std::mem::take(&mut self.times);
-        self.out
-            .write(topics::PF_TIMING, time_ns, &times.message(time_ns))?;
+        self.outputs.timing(&mut self.out, time_ns, &times)?;
         self.updates += 1;
         self.final_estimate = Some(estimate.mean);
         self.final_std_cm = (estimate.cov[0][0] + estimate.cov[1][1]).max(0.0).sqrt();
