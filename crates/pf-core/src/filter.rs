@@ -7,7 +7,7 @@
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
 //! | weight | `weigh` below, [`crate::sensor::ScanLikelihood`] | scan log-likelihood with the map prior |
-//! | recover | `recover` below, [`crate::recovery`] | augmented MCL's trigger, sensor-based resetting into a challenger that must out-explain the cloud over several scans (`filter.recovery`, off by default) |
+//! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
 //! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`] | weighted mean of the cloud or of the best hypothesis |
@@ -254,7 +254,6 @@ impl ParticleFilter {
         }
         self.moved.add(&step);
         step.move_particles(&mut self.cloud.particles, self.seed, s);
-        self.recovery.predict(&step, self.seed, s);
     }
 
     /// Sensor update with one scan: `ranges_cm[i]` is beam `i`, at
@@ -287,7 +286,7 @@ impl ParticleFilter {
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
         }
         self.weigh();
-        let injected = self.recover(s, geometry, ranges_cm);
+        let injected = self.recover(s);
         let (mut report, resample) = self.posterior();
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
@@ -303,19 +302,13 @@ impl ParticleFilter {
     /// [`crate::recovery`]): after the weight step and before the posterior,
     /// so that the injected particles are weighed too. Returns how many were
     /// injected.
-    fn recover(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) -> usize {
-        let tolerance_cm = self.params.filter.recovery.agreement_tolerance_cm;
-        let (grid, params) = (&*self.grid, &self.params);
-        let fit = |pose: Pose2| {
-            agreement::beam_agreement(grid, params, geometry, pose, ranges_cm, tolerance_cm)
-        };
+    fn recover(&mut self, step: u64) -> usize {
         let sc = Scorer {
             grid: &self.grid,
             table: &self.table,
             scan: &self.scan,
             blocked: &self.blocked,
             free_cells: &self.free_cells,
-            fit: &fit,
         };
         let beams = self.scan.beams();
         self.recovery.recover(

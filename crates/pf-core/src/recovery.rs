@@ -1,66 +1,48 @@
 //! The recover step: augmented MCL (Thrun et al., Table 8.3) with
 //! sensor-based resetting, so that a filter that holds a wrong place (a
-//! kidnapped robot, a wrong look-alike) finds the right one again, and a
-//! **challenger** that must out-explain the filter over several scans before
-//! it may move it, so that a filter that is where it thinks is left alone.
+//! kidnapped robot, a wrong look-alike) finds the right one again.
 //!
-//! **When to look.** After each weight step the filter's marginal scan
+//! **When, and how many.** After each weight step the filter's marginal scan
 //! likelihood `w_avg = sum_i w_i p(z | x_i)` (its previous normalised weights
 //! times the new likelihoods; after resampling the mean likelihood of Table
 //! 8.3) updates a long- and a short-term average,
 //! `w_slow += alpha_slow (w_avg - w_slow)`, `w_fast += alpha_fast (w_avg -
-//! w_fast)`. The averages are kept in the log domain (`ln w =
-//! logaddexp(ln(1 - a) + ln w, ln a + ln w_avg)`) and `ln w_avg` is divided by
-//! the number of used beams (our log-likelihoods are sums over ~90 beams, and
-//! without that `w_fast / w_slow` is `exp(+-tens)`). Table 8.3 replaces a share
-//! `max(0, 1 - w_fast / w_slow)` of the set with random poses at once; here
-//! `w_fast < w_slow` only starts a challenger.
+//! w_fast)`, and a share `max(0, 1 - w_fast / w_slow)` of the set (at most
+//! `recovery.max_share`) is replaced.
 //!
-//! **Why not inject at once.** On real logs `w_fast` sits below `w_slow` for
-//! long stretches of a localized run (the map fits some places better than
-//! others), and a pose refined onto a look-alike peak explains a single scan
-//! better than the true cloud often enough: injected into the set, such
-//! poses took it over. Measured with the Wean calibration (one cloud, seeds
-//! 0-2): robotdata1 ended 33.8 m away (0.06 m without recovery), and a gate on
-//! the estimate's beam agreement does not separate the cases either, because
-//! localized real runs stay below 0.17-0.4 agreement for 5 scans in a row
-//! (robotdata2: 0.17) and with such a gate (0.4, 3 scans) all three robotdata2
-//! runs ended 18-70 m from where they end without recovery.
+//! Two deviations from Table 8.3, both because our log-likelihoods are sums
+//! over ~90 beams (a well-localized robot's scan log-likelihood moves by tens
+//! of nats from one scan to the next):
+//! - the averages are kept in the log domain (`ln w = logaddexp(ln(1 - a) +
+//!   ln w, ln a + ln w_avg)`), and `ln w_avg` is divided by the number of used
+//!   beams: the averages are of the *per-beam* geometric-mean likelihood.
+//!   Without that, `w_fast / w_slow` is `exp(+-tens)` and the share jumps
+//!   between 0 and 1 on a robot that is where it thinks;
+//! - the replaced particles are not uniform in free space but **sensor-based
+//!   resetting** (Lenser & Veloso 2000): `recovery.candidates` poses uniform
+//!   over free space are scored with the current scan (the beam model with
+//!   the map prior, the score of the hypotheses' global initialisation,
+//!   [`crate::hypotheses`]), refined by `recovery.moves` Metropolis-Hastings
+//!   moves onto the likelihood's peaks (the global initialisation's moves),
+//!   and the injected poses are drawn from them by the global
+//!   initialisation's tempered low-variance selection (keeping the effective
+//!   sample size at half the injected count). They are injected
+//!   *before* the posterior, with their scores as their likelihoods, so they
+//!   are weighed like every other particle: on a robot that is where it
+//!   thinks, an injected pose that explains the scan worse than the cloud gets
+//!   no weight and is gone after resampling (the estimate does not move),
+//!   while after a kidnap the first candidate that fits the scan takes the set.
 //!
-//! **The challenger.** `recovery.candidates` poses uniform over free space are
-//! scored with the current scan (the beam model with the map prior, the
-//! score of the hypotheses' global initialisation, [`crate::hypotheses`]),
-//! refined by `recovery.moves` Metropolis-Hastings moves onto the
-//! likelihood's peaks (sensor-based resetting, Lenser & Veloso 2000), and
-//! `recovery.challenger_particles` of them are drawn by the global
-//! initialisation's tempered low-variance selection. That set is a second,
-//! small particle filter: moved by the motion model with the cloud, weighed
-//! with every used scan, resampled every scan. Its evidence against the
-//! cloud is the running sum of `ln p(z | challenger) - ln p(z | cloud)` (both
-//! marginal scan likelihoods: the log Bayes factor of the two since the
-//! challenger was drawn; the scan it was drawn from does not count). Once it
-//! is `recovery.win_nats` ahead after at least `recovery.min_scans` scans, the
-//! cloud is replaced by a resample of it (that is "injected"); if it falls
-//! `recovery.drop_nats` behind, or has not won after `recovery.max_scans`
-//! scans, it is dropped, and the next `w_fast < w_slow` draws a new one. A
-//! look-alike wins single scans but not a sum over many while the robot
-//! moves; after a kidnap the cloud explains nothing and the challenger that
-//! holds the true place wins in `min_scans` scans.
-//!
-//! Costs `recovery.candidates * (1 + recovery.moves)` scored poses when a
-//! challenger is drawn and `recovery.challenger_particles` per used scan while
-//! one lives; all buffers are sized at construction. Every draw comes from a
-//! per-index stream and every sum is sequential, so the result is the same
-//! for any thread count.
+//! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
+//! per update, and only when something is injected; all buffers are sized at construction. Every draw
+//! comes from a per-index stream and every sum is sequential, so the result
+//! is the same for any thread count.
 
 use crate::error::ParamError;
 use crate::hypotheses::global::{Moves, largest_exponent, metropolis_moves, tempered_weights_into};
 use crate::init;
 use crate::map::OccupancyGrid;
-use crate::estimate::estimate;
-use crate::motion::OdometryStep;
 use crate::particles::{Cloud, Particles};
-use crate::pose::Pose2;
 use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
@@ -73,14 +55,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecoveryParams {
-    /// Recover from a wrong place: augmented MCL's trigger (Thrun et al.
-    /// Table 8.3) draws a challenger that takes over the set only once it
-    /// explains the scans better (see the module docs). Default false: on
-    /// the Wean logs (the Wean calibration, one cloud) it still moved a
-    /// localized robotdata2 run (seed 0) 20 m away; see the README's
-    /// "Recovery" for the figures. Not
-    /// available with `hypotheses.enabled` (rejected). The averages are
-    /// tracked and reported (`/pf/stats` `w_slow`, `w_fast`) either way.
+    /// Inject particles when the short-term average likelihood falls below
+    /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
+    /// false. Not available with `hypotheses.enabled` (rejected). The
+    /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
+    /// either way.
     pub enabled: bool,
     /// Decay rate of the long-term average, `alpha_slow` (Table 8.3). Range
     /// `(0, 1)`, below `alpha_fast`. Default 0.001 (nav2 AMCL's suggested
@@ -89,16 +68,18 @@ pub struct RecoveryParams {
     /// Decay rate of the short-term average, `alpha_fast` (Table 8.3). Range
     /// `(0, 1)`. Default 0.1 (nav2 AMCL's suggested `recovery_alpha_fast`).
     pub alpha_fast: f64,
-    /// Free-space poses scored with the scan when a challenger is drawn
-    /// (sensor-based resetting). Default 4000 (2000 left 2 of 4 hard
-    /// simulated demo-map kidnaps lost for more than 20 s: fewer draws find
-    /// the true place later).
+    /// Free-space poses scored with the scan at each update that injects
+    /// (sensor-based resetting). Default 2000.
     pub candidates: usize,
+    /// Largest share of the set replaced at one update. Range `(0, 1]`.
+    /// Default 0.5.
+    pub max_share: f64,
     /// Metropolis-Hastings moves refining every candidate onto the scan's
-    /// likelihood peak before the challenger is drawn from them (the moves of
-    /// the hypotheses' global initialisation; 0: none). A uniform candidate
-    /// is rarely within the beam model's reach of the truth (tens of nats
-    /// below the peak at 30 cm / 5 deg off). Default 4.
+    /// likelihood peak before the injected ones are drawn from them (the moves of the hypotheses'
+    /// global initialisation; 0: none). A uniform candidate is rarely within
+    /// the beam model's reach of the truth (tens of nats below the peak at
+    /// 30 cm / 5 deg off), so unrefined it loses against a cloud that has
+    /// settled on a look-alike place. Default 4.
     pub moves: usize,
     /// Proposal standard deviation of the first move, cm; move `m` uses
     /// `jitter_cm / (1 + 0.5 m)`. Default 20 (`hypotheses.init_jitter_cm`).
@@ -106,38 +87,19 @@ pub struct RecoveryParams {
     /// Proposal standard deviation of the first move's heading, rad.
     /// Default 0.087 (5 deg, `hypotheses.init_jitter_rad`).
     pub jitter_rad: f64,
-    /// Particles of the challenger. At least 1. Default 1000.
-    pub challenger_particles: usize,
-    /// Used scans a challenger is weighed before it may take over. At least
-    /// 1. Default 5 (at 3, robotdata1 seed 1 with the Wean calibration was
-    /// moved up to 12.6 m from its run without recovery; at 5 it is not).
-    pub min_scans: usize,
-    /// Evidence, nats (summed log marginal scan likelihood, challenger minus
-    /// cloud), a challenger needs to take over, besides `win_agreement`.
-    /// Finite, >= 0. Default 0 (it must explain the scans better at all).
-    pub win_nats: f64,
-    /// Scan fit a challenger must gain to take over: the mean, over the scans
-    /// it was weighed with, of the beam agreement of its best particle minus
-    /// that of the cloud's estimate (the `/pf/stats` `beam_agreement`, at
-    /// `agreement_tolerance_cm`, [`crate::agreement::beam_agreement`]). The
-    /// likelihood alone does not separate a kidnap from a look-alike: its
-    /// nats scale with `1 / sigma_hit^2`, and on the Wean logs (sigma 20 cm) a
-    /// look-alike challenger out-scored the true cloud by more than 300 nats
-    /// over 10 scans, while after a simulated kidnap (sigma 100 cm) the true
-    /// place led by less. The fraction of beams the map explains is the same
-    /// measure for any sensor model. Range `[0, 1]`. Default 0.2.
-    pub win_agreement: f64,
-    /// Tolerance of the beam agreement, cm. Finite, > 0. Default 30.
-    pub agreement_tolerance_cm: f64,
-    /// A challenger that has not won after this many used scans is dropped
-    /// (and the next `w_fast < w_slow` draws a fresh one). At least
-    /// `min_scans`. Default 5: a fresh draw every 5 scans finds a kidnapped
-    /// robot sooner than a challenger kept for 30 (simulated demo-map kidnaps
-    /// seeds 2, 4, 7: 2 of 3 within 20 s, against 0 of 3).
-    pub max_scans: usize,
-    /// A challenger this many nats behind the cloud is dropped at once.
-    /// Finite, > 0. Default 200.
-    pub drop_nats: f64,
+    /// An injected particle is weighed with its scan log-likelihood minus
+    /// this, nats: the log prior odds against the robot being somewhere the
+    /// motion model did not take it. Without it, on real logs (where
+    /// `w_fast < w_slow` for much of a localized run, because the map fits
+    /// some places better than others) a candidate refined onto a look-alike
+    /// peak out-scored the true cloud for single scans and the estimate
+    /// jumped 6-24 m away for seconds at a time (robotdata3, seed 1, with the
+    /// Wean calibration: at 30 it still did, at 60 it agrees with the run
+    /// without recovery). But on simulated kidnaps (default sensor model, its
+    /// broad `sigma_hit_cm`) the kidnapped cloud scores less than 60 nats
+    /// below the truth, and at 60 only 1 of the first 6 runs re-converged
+    /// (at 0: all of them). Default 0 (the figures in the README).
+    pub penalty_nats: f64,
 }
 
 impl Default for RecoveryParams {
@@ -146,24 +108,19 @@ impl Default for RecoveryParams {
             enabled: false,
             alpha_slow: 0.001,
             alpha_fast: 0.1,
-            candidates: 4000,
+            candidates: 2000,
+            max_share: 0.5,
             moves: 4,
             jitter_cm: 20.0,
             jitter_rad: 0.087,
-            challenger_particles: 1000,
-            min_scans: 5,
-            win_nats: 0.0,
-            win_agreement: 0.2,
-            agreement_tolerance_cm: 30.0,
-            max_scans: 5,
-            drop_nats: 200.0,
+            penalty_nats: 0.0,
         }
     }
 }
 
 impl RecoveryParams {
-    /// Rejects rates outside `(0, 1)` or not ordered, no candidates, an empty
-    /// challenger, scan counts out of order, negative or non-finite margins.
+    /// Rejects rates outside `(0, 1)` or not ordered, no candidates, a share
+    /// outside `(0, 1]`.
     pub fn validate(&self) -> Result<(), ParamError> {
         for (key, a) in [
             ("filter.recovery.alpha_slow", self.alpha_slow),
@@ -182,13 +139,11 @@ impl RecoveryParams {
                 ),
             ));
         }
-        for (key, v) in [
-            ("filter.recovery.candidates", self.candidates),
-            ("filter.recovery.challenger_particles", self.challenger_particles),
-        ] {
-            if !(1..=1_000_000).contains(&v) {
-                return Err(ParamError::new(key, format!("{v}: must be in 1..=1000000")));
-            }
+        if !(1..=1_000_000).contains(&self.candidates) {
+            return Err(ParamError::new(
+                "filter.recovery.candidates",
+                format!("{}: must be in 1..=1000000", self.candidates),
+            ));
         }
         if self.moves > 100 {
             return Err(ParamError::new(
@@ -196,19 +151,10 @@ impl RecoveryParams {
                 format!("{}: must be at most 100", self.moves),
             ));
         }
-        if self.min_scans == 0 || self.max_scans < self.min_scans {
-            return Err(ParamError::new(
-                "filter.recovery.min_scans",
-                format!(
-                    "{}: must be at least 1 and at most filter.recovery.max_scans = {}",
-                    self.min_scans, self.max_scans
-                ),
-            ));
-        }
         for (key, v) in [
             ("filter.recovery.jitter_cm", self.jitter_cm),
             ("filter.recovery.jitter_rad", self.jitter_rad),
-            ("filter.recovery.win_nats", self.win_nats),
+            ("filter.recovery.penalty_nats", self.penalty_nats),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ParamError::new(
@@ -217,22 +163,10 @@ impl RecoveryParams {
                 ));
             }
         }
-        if !(0.0..=1.0).contains(&self.win_agreement) {
+        if !(self.max_share > 0.0 && self.max_share <= 1.0) {
             return Err(ParamError::new(
-                "filter.recovery.win_agreement",
-                format!("{}: must be in [0, 1]", self.win_agreement),
-            ));
-        }
-        if !(self.agreement_tolerance_cm.is_finite() && self.agreement_tolerance_cm > 0.0) {
-            return Err(ParamError::new(
-                "filter.recovery.agreement_tolerance_cm",
-                format!("{}: must be finite and > 0", self.agreement_tolerance_cm),
-            ));
-        }
-        if !(self.drop_nats.is_finite() && self.drop_nats > 0.0) {
-            return Err(ParamError::new(
-                "filter.recovery.drop_nats",
-                format!("{}: must be finite and > 0", self.drop_nats),
+                "filter.recovery.max_share",
+                format!("{}: must be in (0, 1]", self.max_share),
             ));
         }
         Ok(())
@@ -334,8 +268,6 @@ pub(crate) struct Scorer<'a> {
     pub scan: &'a ScanLikelihood,
     pub blocked: &'a BlockMask,
     pub free_cells: &'a [u32],
-    /// The beam agreement of the current scan at a robot pose.
-    pub fit: &'a dyn Fn(Pose2) -> f64,
 }
 
 /// The recover step's state and buffers.
@@ -345,40 +277,21 @@ pub(crate) struct Recovery {
     candidates: Particles,
     candidate_ll: Vec<f64>,
     candidate_w: Vec<f64>,
-    /// Low-variance picks: the challenger's draw, its resampling, a takeover.
     picks: Vec<usize>,
     /// The moves' scratch.
     proposal: Particles,
     proposal_ll: Vec<f64>,
-    /// The challenger's particles (weights normalised) and its scan
-    /// log-likelihoods, and the resampling scratch.
-    challenger: Particles,
-    challenger_ll: Vec<f64>,
-    challenger_scratch: Particles,
-    /// A challenger is being weighed.
-    active: bool,
-    /// Its evidence against the cloud so far, nats.
-    evidence_nats: f64,
-    /// Used scans it has been weighed with.
-    scans: usize,
-    /// Sum over those scans of its best particle's beam agreement minus the
-    /// cloud estimate's.
-    agreement_gain: f64,
 }
 
-/// The challenger's motion noise comes from its own streams: `seed` mixed
-/// with this (the cloud's streams are keyed by particle index too).
-const CHALLENGER_SEED: u64 = 0x9E37_79B9_7F4A_7C15;
-
 impl Recovery {
-    /// Buffers for `p.candidates` candidates, the challenger and a takeover
-    /// of up to `max_particles` particles (none when disabled).
+    /// Buffers for `p.candidates` candidates and (when enabled) up to
+    /// `max_share * max_particles` injected particles.
     pub fn new(p: &RecoveryParams, max_particles: usize) -> Self {
-        let (m, c, k) = if p.enabled {
-            let c = p.challenger_particles;
-            (p.candidates, c, max_particles.max(c))
+        let (m, k) = if p.enabled {
+            let k = (p.max_share * max_particles as f64).ceil() as usize;
+            (p.candidates, k.min(max_particles))
         } else {
-            (0, 0, 0)
+            (0, 0)
         };
         Self {
             averages: Averages::unset(),
@@ -388,21 +301,12 @@ impl Recovery {
             picks: vec![0; k],
             proposal: Particles::with_len(m),
             proposal_ll: vec![0.0; m],
-            challenger: Particles::with_len(c),
-            challenger_ll: vec![0.0; c],
-            challenger_scratch: Particles::with_len(c),
-            active: false,
-            evidence_nats: 0.0,
-            scans: 0,
-            agreement_gain: 0.0,
         }
     }
 
-    /// Forgets the averages and any challenger (a re-initialised filter
-    /// starts them again).
+    /// Forgets the averages (a re-initialised filter starts them again).
     pub fn reset(&mut self) {
         self.averages = Averages::unset();
-        self.active = false;
     }
 
     /// The averages after the last used scan.
@@ -410,17 +314,9 @@ impl Recovery {
         self.averages
     }
 
-    /// Motion update of the challenger, if one lives: the cloud's step.
-    pub fn predict(&mut self, step: &OdometryStep, seed: u64, s: u64) {
-        if self.active {
-            step.move_particles(&mut self.challenger, seed ^ CHALLENGER_SEED, s);
-        }
-    }
-
     /// Updates the averages with the weighed cloud (`cloud.log_likelihood`
-    /// filled, weights those before this scan) and, when enabled, weighs the
-    /// challenger (which may take the cloud over) or draws one; returns how
-    /// many particles of the cloud were replaced (all of them, or 0).
+    /// filled, weights those before this scan) and, when enabled, injects;
+    /// returns how many particles were replaced.
     pub fn recover(
         &mut self,
         cloud: &mut Cloud,
@@ -432,122 +328,36 @@ impl Recovery {
     ) -> usize {
         let lm = log_marginal(&cloud.particles.weight, &cloud.log_likelihood);
         self.averages.observe(lm / beams.max(1) as f64, p);
-        if !p.enabled || cloud.particles.len() == 0 {
+        if !p.enabled {
             return 0;
         }
-        if self.active {
-            return self.challenge(cloud, lm, sc, p, seed, step);
-        }
-        if self.averages.reset_share() > 0.0 {
-            self.draw_challenger(sc, p, seed, step);
-        }
-        0
-    }
-
-    /// Weighs the challenger with the scan and adds its evidence; it takes
-    /// over (returns the cloud's size), is dropped, or is resampled.
-    fn challenge(
-        &mut self,
-        cloud: &mut Cloud,
-        cloud_marginal: f64,
-        sc: &Scorer<'_>,
-        p: &RecoveryParams,
-        seed: u64,
-        step: u64,
-    ) -> usize {
-        let ch = &mut self.challenger;
-        sc.scan.evaluate_with_prior(
-            sc.table,
-            sc.blocked,
-            &ch.x_cm,
-            &ch.y_cm,
-            &ch.theta_rad,
-            &mut self.challenger_ll,
-        );
-        let lc = log_marginal(&ch.weight, &self.challenger_ll);
-        self.scans += 1;
-        self.evidence_nats += lc - cloud_marginal;
-        if !lc.is_finite() || self.evidence_nats <= -p.drop_nats {
-            self.active = false;
+        let n = cloud.particles.len();
+        let share = self.averages.reset_share().min(p.max_share);
+        let k = ((share * n as f64).round() as usize).min(self.picks.len());
+        if k == 0 {
             return 0;
         }
-        // The challenger's posterior weights (ln w + ll - lc is normalised).
-        for ((w, lw), ll) in ch.weight.iter_mut().zip(&mut ch.log_weight).zip(&self.challenger_ll) {
-            *lw += ll - lc;
-            *w = lw.exp();
-        }
-        let best = (0..ch.len()).fold(0, |b, i| if ch.weight[i] > ch.weight[b] { i } else { b });
-        let cloud_pose = estimate(&cloud.particles.view()).mean;
-        let best_pose = Pose2::new(ch.x_cm[best], ch.y_cm[best], ch.theta_rad[best]);
-        self.agreement_gain += (sc.fit)(best_pose) - (sc.fit)(cloud_pose);
-        let r01: f64 = StreamRng::new(seed, Purpose::Recovery, step, u64::MAX - 1).random();
-        if self.scans >= p.min_scans
-            && self.evidence_nats >= p.win_nats
-            && self.agreement_gain >= p.win_agreement * self.scans as f64
-        {
-            // Takeover: the cloud becomes a resample of the challenger, its
-            // particles with their likelihoods of this scan and uniform prior
-            // weights (the posterior step then weighs them as the challenger's).
-            let n = cloud.particles.len().min(self.picks.len());
-            let picks = &mut self.picks[..n];
-            low_variance_indices(&ch.weight, r01, picks);
-            let lw = -(n as f64).ln();
-            let ps = &mut cloud.particles;
-            for (slot, &i) in picks.iter().enumerate() {
-                ps.x_cm[slot] = ch.x_cm[i];
-                ps.y_cm[slot] = ch.y_cm[i];
-                ps.theta_rad[slot] = ch.theta_rad[i];
-                ps.log_weight[slot] = lw;
-                ps.weight[slot] = 1.0 / n as f64;
-                cloud.log_likelihood[slot] = self.challenger_ll[i];
-            }
-            self.active = false;
-            // Table 8.3's averages describe the cloud that is gone.
-            self.averages = Averages::unset();
-            return n;
-        }
-        if self.scans >= p.max_scans {
-            // Not won in time: the next `w_fast < w_slow` draws a fresh one.
-            self.active = false;
-            return 0;
-        }
-        let k = ch.len();
-        let picks = &mut self.picks[..k];
-        low_variance_indices(&ch.weight, r01, picks);
-        let dst = &mut self.challenger_scratch;
-        for (m, &i) in picks.iter().enumerate() {
-            dst.x_cm[m] = ch.x_cm[i];
-            dst.y_cm[m] = ch.y_cm[i];
-            dst.theta_rad[m] = ch.theta_rad[i];
-        }
-        std::mem::swap(ch, dst);
-        ch.set_uniform_weights();
-        0
-    }
-
-    /// Sensor-based resetting: candidates scored with the scan, refined, and
-    /// the challenger drawn from them (uniform weights, no evidence yet).
-    fn draw_challenger(&mut self, sc: &Scorer<'_>, p: &RecoveryParams, seed: u64, step: u64) {
         self.score_candidates(sc, seed, step);
         self.refine(sc, p, seed, step);
-        let k = self.challenger.len();
+        let picks = &mut self.picks[..k];
         let target = 0.5 * k.min(self.candidate_ll.len()) as f64;
         let beta = largest_exponent(&self.candidate_ll, target, 1.0);
         tempered_weights_into(&self.candidate_ll, beta, &mut self.candidate_w);
         let r01: f64 = StreamRng::new(seed, Purpose::Recovery, step, u64::MAX).random();
-        let picks = &mut self.picks[..k];
         low_variance_indices(&self.candidate_w, r01, picks);
-        let (c, ch) = (&self.candidates, &mut self.challenger);
-        for (m, &i) in picks.iter().enumerate() {
-            ch.x_cm[m] = c.x_cm[i];
-            ch.y_cm[m] = c.y_cm[i];
-            ch.theta_rad[m] = c.theta_rad[i];
+        // Evenly spread slots, so every part of the set loses its share.
+        let lw = -(n as f64).ln();
+        let (c, ps) = (&self.candidates, &mut cloud.particles);
+        for (j, &i) in picks.iter().enumerate() {
+            let slot = j * n / k;
+            ps.x_cm[slot] = c.x_cm[i];
+            ps.y_cm[slot] = c.y_cm[i];
+            ps.theta_rad[slot] = c.theta_rad[i];
+            ps.log_weight[slot] = lw;
+            ps.weight[slot] = 1.0 / n as f64;
+            cloud.log_likelihood[slot] = self.candidate_ll[i] - p.penalty_nats;
         }
-        ch.set_uniform_weights();
-        self.active = true;
-        self.evidence_nats = 0.0;
-        self.scans = 0;
-        self.agreement_gain = 0.0;
+        k
     }
 
     /// `p.moves` Metropolis-Hastings moves (target `p(z | x)`, shrinking
@@ -647,17 +457,9 @@ mod tests {
         p.alpha_slow = 0.2;
         assert_eq!(p.validate().unwrap_err().key, "filter.recovery.alpha_slow");
         let p = RecoveryParams {
-            challenger_particles: 0,
+            max_share: 0.0,
             ..RecoveryParams::default()
         };
-        assert_eq!(
-            p.validate().unwrap_err().key,
-            "filter.recovery.challenger_particles"
-        );
-        let p = RecoveryParams {
-            max_scans: 4,
-            ..RecoveryParams::default()
-        };
-        assert_eq!(p.validate().unwrap_err().key, "filter.recovery.min_scans");
+        assert_eq!(p.validate().unwrap_err().key, "filter.recovery.max_share");
     }
 }
