@@ -40,7 +40,7 @@ use std::hash::{BuildHasherDefault, DefaultHasher};
 #[serde(default, deny_unknown_fields)]
 pub struct KldParams {
     /// Adapt the particle count by KLD-sampling at every resampling. Default
-    /// false: a fixed `filter.particles` (the report's filter). A fresh set
+    /// true (false: a fixed `filter.particles`, the report's filter). A fresh set
     /// still has `filter.particles` (or `filter.initial_particles`)
     /// particles; every resampling after that, including the large initial
     /// set's reduction, draws the KLD count. Not available with
@@ -58,7 +58,9 @@ pub struct KldParams {
     pub bin_y_cm: f64,
     /// Bin size in heading, rad. Default 0.1745 (10 deg).
     pub bin_theta_rad: f64,
-    /// Fewest particles after resampling (`M_x_min`). Default 500.
+    /// Fewest particles after resampling (`M_x_min`). Default 2000: on
+    /// robotdata1 (issue 11's closing note) seeds agreed to 5.5 cm, as with
+    /// the fixed 10,000, where 500 left them 14.4 cm apart.
     pub min_particles: usize,
     /// Most particles after resampling. Default 10,000 (`filter.particles`'s
     /// default: never more than the fixed filter uses).
@@ -68,13 +70,13 @@ pub struct KldParams {
 impl Default for KldParams {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             epsilon: 0.05,
             quantile_z: 2.326,
             bin_x_cm: 50.0,
             bin_y_cm: 50.0,
             bin_theta_rad: 0.1745,
-            min_particles: 500,
+            min_particles: 2000,
             max_particles: 10_000,
         }
     }

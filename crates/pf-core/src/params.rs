@@ -258,7 +258,7 @@ pub struct FilterParams {
     /// See `update_min_translation_cm`; rad. ROS amcl's `update_min_a`. Default 0.
     pub update_min_rotation_rad: f64,
     /// KLD-sampling: an adaptive particle count at every resampling, in
-    /// place of `particles` (see [`crate::kld`]). Off by default.
+    /// place of `particles` (see [`crate::kld`]). On by default.
     pub kld: crate::kld::KldParams,
     /// Recovery from a wrong or lost estimate: augmented MCL with
     /// sensor-based resetting (see [`crate::recovery`]). Off by default.
@@ -402,8 +402,9 @@ impl Params {
         if f.kld.enabled && self.hypotheses.enabled {
             return Err(ParamError::new(
                 "filter.kld.enabled",
-                "KLD-sampling does not work with hypotheses.enabled yet (each hypothesis \
-                 gets an equal share of filter.particles)",
+                "KLD-sampling (on by default) does not work with hypotheses.enabled yet \
+                 (each hypothesis gets an equal share of filter.particles): set \
+                 filter.kld.enabled=false with it, as data/params.wean.json does",
             ));
         }
         f.recovery.validate()?;

@@ -166,6 +166,8 @@ fn multi_hypothesis_tracking() {
     let grid = room();
     let mut params = Params::default();
     params.hypotheses.enabled = true;
+    params.filter.kld.enabled = false;
+    params.filter.recovery.enabled = false;
     params.filter.particles = 3000;
     params.hypotheses.init_candidates = 30_000;
     params.sensor.sigma_hit_cm = 20.0;

@@ -45,12 +45,17 @@ fn world() -> (Arc<OccupancyGrid>, Arc<RangeTable>) {
     .clone()
 }
 
+/// One feature at a time: a fixed count and no recovery (the tests of KLD
+/// and recovery switch them on).
 fn params(particles: usize) -> Params {
+    let mut filter = FilterParams {
+        particles,
+        ..Default::default()
+    };
+    filter.kld.enabled = false;
+    filter.recovery.enabled = false;
     Params {
-        filter: FilterParams {
-            particles,
-            ..Default::default()
-        },
+        filter,
         // Exact synthetic scans: the report's sensor model, no Wean range bias.
         sensor: crate::params::SensorParams::report(),
         ..Default::default()
@@ -513,6 +518,7 @@ fn the_single_cloud_and_the_hypotheses_model_the_eroded_map() {
     let east = pf.expected_scan(&laser(), pose)[90];
     assert!((east - 110.0).abs() < 1.0, "{east}");
     p.hypotheses.enabled = true;
+    p.filter.kld.enabled = false; // on by default, refused with hypotheses
     let hf = ParticleFilter::new(&p, grid.clone(), table, 1).unwrap();
     assert_eq!(**hf.grid(), thin);
     assert_eq!(

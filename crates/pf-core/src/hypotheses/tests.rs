@@ -30,6 +30,8 @@ fn room() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
     let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
     let mut p = Params::default();
     p.hypotheses.enabled = true;
+    p.filter.kld.enabled = false;
+    p.filter.recovery.enabled = false;
     p.filter.particles = 2000;
     p.hypotheses.init_candidates = 50_000;
     p.sensor.sigma_hit_cm = 20.0;
