@@ -1,0 +1,324 @@
+//! The recover step on real Wean logs (`filter.recovery`, `crates/pf-core/src/recovery.rs`):
+//! the measurements behind the README's "Recovery" section, all ignored: each log with and
+//! without recovery, real kidnaps spliced from two logs, and the guard a safe recovery must
+//! pass (a localized run is not moved), which today's recovery fails.
+
+// Test helpers outside #[test] functions unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
+#[path = "support/replay_support.rs"]
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use pf_msgs::custom::FilterStats;
+use pf_msgs::topics;
+use support::*;
+
+/// `data/params.wean.json`.
+fn wean_calibration() -> String {
+    pf_tests::workspace_root()
+        .join("data/params.wean.json")
+        .display()
+        .to_string()
+}
+
+/// Position distance (m) between two tracks of the same input, update by update, from `from`.
+fn distances(a: &Track, b: &Track, from: usize) -> Vec<f64> {
+    a.xy_m
+        .iter()
+        .zip(&b.xy_m)
+        .skip(from)
+        .map(|(p, q)| (p.0 - q.0).hypot(p.1 - q.1))
+        .collect()
+}
+
+/// Particles injected per update (`/pf/stats` `injected`).
+fn injected(path: &Path) -> Vec<u64> {
+    pf_msgs::MessageReader::open(path)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.topic() == topics::PF_STATS)
+        .map(|m| m.decode::<FilterStats>().unwrap().injected)
+        .collect()
+}
+
+/// The lowest beam agreement that held for `k` used scans in a row: the highest gate
+/// (`filter.recovery.fit_agreement`) at which this run would have opened it (with
+/// `fit_scans = k`) is just above this.
+fn lowest_sustained(agreement: &[f64], k: usize) -> f64 {
+    agreement
+        .windows(k.max(1))
+        .map(|w| w.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The guard for issue 11 item 5, to hold in CI once recovery is safe (about 20 s): the first
+/// 60 s of robotdata1 with recovery on (the Wean calibration, one cloud, seed 1) stay where
+/// the run without recovery is. Today's recover step moves the estimate up to 23.1 m away in
+/// that minute (it replaces 10-30 % of the set at many updates of this localized run).
+#[test]
+#[ignore = "known failure: recovery moves this localized run up to 23 m (issue 11 item 5)"]
+fn recovery_leaves_a_localized_real_run_where_it_is() {
+    let out = pf_tests::output_dir("recovery-robotdata1");
+    let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
+        return;
+    };
+    let preset = wean_calibration();
+    let run = |on: bool, name: &str| {
+        let output = out.join(name);
+        let set = format!("filter.recovery.enabled={on}");
+        let args = [
+            "--params",
+            preset.as_str(),
+            "--set",
+            "hypotheses.enabled=false",
+            "--set",
+            set.as_str(),
+            "--seed",
+            "1",
+            "--end",
+            "60",
+            "--snapshot-every",
+            "0",
+            "--no-passthrough",
+        ];
+        assert_eq!(
+            run_replay(&input, &output, &args).unwrap(),
+            ExitCode::SUCCESS
+        );
+        output
+    };
+    let (on, off) = (run(true, "on.mcap"), run(false, "off.mcap"));
+    let (a, b) = (read_track(&on), read_track(&off));
+    assert_eq!(a.len(), b.len());
+    let from = a.index_after(20.0);
+    let worst = distances(&a, &b, from).into_iter().fold(0.0, f64::max);
+    println!(
+        "robotdata1 0-60 s: worst distance with/without recovery after 20 s {worst:.3} m, \
+         {} particles injected",
+        injected(&on).iter().sum::<u64>()
+    );
+    assert!(worst < 0.05, "recovery moved the estimate {worst:.3} m");
+}
+
+fn env(k: &str, d: &str) -> String {
+    std::env::var(k).unwrap_or_else(|_| d.to_owned())
+}
+
+/// Extra `run` arguments of the measurements: `PF_REC_ARGS` (whitespace-separated), default
+/// the Wean calibration with one cloud.
+fn survey_args() -> Vec<String> {
+    let default = format!(
+        "--params {} --set hypotheses.enabled=false",
+        wean_calibration()
+    );
+    env("PF_REC_ARGS", &default)
+        .split_whitespace()
+        .map(str::to_owned)
+        .collect()
+}
+
+/// Not a CI test: each log alone, recovery on and off, seeds `PF_REC_SEEDS`: seed agreement
+/// (worst pair over the second half), free space, the distance on/off, particles injected and
+/// how low the beam agreement of the run without recovery went for 1, 3 and 5 scans in a row.
+/// `PF_REC_LOGS=1,2,3,4,5 PF_REC_SEEDS=0,1,2 cargo test -p pf-tests --test recovery --
+/// --ignored recovery_survey --nocapture`
+#[test]
+#[ignore]
+fn recovery_survey() {
+    let out = PathBuf::from(env("PF_REC_OUT", "/tmp/pf-recovery-survey"));
+    std::fs::create_dir_all(&out).unwrap();
+    let extra = survey_args();
+    let seeds: Vec<String> = env("PF_REC_SEEDS", "0,1,2")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    for n in env("PF_REC_LOGS", "1,2,3,4,5").split(',') {
+        let log = format!("robotdata{n}.log");
+        let Some(input) = convert_wean_log(&log, &out) else {
+            return;
+        };
+        let map = read_map(&input);
+        let mut by_mode = Vec::new();
+        for on in [false, true] {
+            let mut tracks = Vec::new();
+            let mut inj = 0;
+            for seed in &seeds {
+                let output = out.join(format!("robotdata{n}-{on}-seed{seed}.mcap"));
+                let mut args: Vec<String> = extra.clone();
+                args.extend(
+                    [
+                        "--seed",
+                        seed,
+                        "--set",
+                        &format!("filter.recovery.enabled={on}"),
+                        "--snapshot-every",
+                        "0",
+                        "--no-passthrough",
+                    ]
+                    .map(str::to_owned),
+                );
+                let args: Vec<&str> = args.iter().map(String::as_str).collect();
+                run_replay(&input, &output, &args).unwrap();
+                inj += injected(&output).iter().sum::<u64>();
+                tracks.push(read_track(&output));
+            }
+            let v = verdict(&log, &map, &tracks);
+            println!(
+                "{log} recovery {on}: free {:.3}, seed distance max {:.3} m, injected {inj}, \
+                 final {:?}",
+                v.free_fraction_min,
+                v.seed_distance_max_m,
+                tracks
+                    .iter()
+                    .map(|t| t.xy_m.last().map(|p| format!("({:.2}, {:.2})", p.0, p.1)))
+                    .collect::<Vec<_>>()
+            );
+            if !on {
+                for (seed, t) in seeds.iter().zip(&tracks) {
+                    let from = t.index_after(10.0);
+                    let a = &t.beam_agreement[from..];
+                    println!(
+                        "{log} seed {seed} without recovery, after 10 s: beam agreement lowest \
+                         {:.3}, sustained 3 scans {:.3}, 5 scans {:.3}",
+                        lowest_sustained(a, 1),
+                        lowest_sustained(a, 3),
+                        lowest_sustained(a, 5)
+                    );
+                }
+            }
+            by_mode.push(tracks);
+        }
+        for (i, seed) in seeds.iter().enumerate() {
+            let (off, on) = (&by_mode[0][i], &by_mode[1][i]);
+            let from = off.len() / 2;
+            let d = distances(on, off, from);
+            println!(
+                "{log} seed {seed}: on vs off over the second half: max {:.3} m, mean {:.3} m",
+                d.iter().copied().fold(0.0, f64::max),
+                d.iter().sum::<f64>() / d.len().max(1) as f64
+            );
+        }
+    }
+}
+
+/// Time (s, the log's own clock) of the first `O`/`L` record of a robotlog.
+fn first_record_secs(log: &Path) -> f64 {
+    let text = std::fs::read_to_string(log).unwrap();
+    text.lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .find(|t| matches!(t.first(), Some(&"O") | Some(&"L")))
+        .and_then(|t| t.last().and_then(|s| s.parse().ok()))
+        .unwrap()
+}
+
+/// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
+/// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
+/// seam against a run of SECOND alone with the same arguments: when the estimate comes within
+/// 0.5 m of it and stays there.
+/// `PF_REC_SPLICES=3-1,1-3 PF_REC_SEEDS=1 cargo test -p pf-tests --test recovery -- --ignored
+/// splice_survey --nocapture`
+#[test]
+#[ignore]
+fn splice_survey() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = PathBuf::from(env("PF_REC_OUT", "/tmp/pf-recovery-survey"));
+    std::fs::create_dir_all(&out).unwrap();
+    let extra = survey_args();
+    let seeds: Vec<String> = env("PF_REC_SEEDS", "1")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let script = pf_tests::workspace_root().join("tests/scripts/splice_robotlogs.py");
+    for pair in env("PF_REC_SPLICES", "3-1,1-3,2-4,4-2,5-1,1-5").split(',') {
+        let (a, b) = pair.split_once('-').unwrap();
+        let (first, second) = (
+            wean.join(format!("robotdata{a}.log")),
+            wean.join(format!("robotdata{b}.log")),
+        );
+        let spliced = out.join(format!("splice{a}-{b}.log"));
+        let seam = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&first)
+            .arg(&second)
+            .arg(&spliced)
+            .output()
+            .unwrap();
+        assert!(seam.status.success());
+        let seam_s: f64 = String::from_utf8(seam.stdout)
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        let shift_ns = ((seam_s - first_record_secs(&second)) * 1e9) as i64;
+        let convert = |log: &Path, name: &str| {
+            let output = out.join(name);
+            robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+                log: log.to_path_buf(),
+                map: Some(wean.join("wean.dat")),
+                output: output.clone(),
+                lenient: false,
+                compression: pf_msgs::Compression::Zstd,
+                progress: false,
+            })
+            .unwrap();
+            output
+        };
+        let spliced_mcap = convert(&spliced, &format!("splice{a}-{b}.mcap"));
+        let second_mcap = convert(&second, &format!("second{b}.mcap"));
+        for seed in &seeds {
+            let run = |input: &Path, name: &str| {
+                let output = out.join(name);
+                let mut args: Vec<String> = extra.clone();
+                args.extend(
+                    ["--seed", seed, "--snapshot-every", "0", "--no-passthrough"]
+                        .map(str::to_owned),
+                );
+                let args: Vec<&str> = args.iter().map(String::as_str).collect();
+                run_replay(input, &output, &args).unwrap();
+                read_track(&output)
+            };
+            let s = run(&spliced_mcap, &format!("splice{a}-{b}-seed{seed}.mcap"));
+            let r = run(&second_mcap, &format!("second{b}-seed{seed}.mcap"));
+            // Pair each spliced update after the seam with the reference update nearest in time.
+            let seam_ns = (seam_s * 1e9) as i64;
+            let mut errors = Vec::new();
+            let mut j = 0;
+            for (k, &t) in s.time_ns.iter().enumerate() {
+                if (t as i64) < seam_ns {
+                    continue;
+                }
+                let tr = t as i64 - shift_ns;
+                while j + 1 < r.len() && (r.time_ns[j + 1] as i64) <= tr {
+                    j += 1;
+                }
+                let (p, q) = (s.xy_m[k], r.xy_m[j]);
+                errors.push((
+                    (t as i64 - seam_ns) as f64 * 1e-9,
+                    (p.0 - q.0).hypot(p.1 - q.1),
+                ));
+            }
+            // From when on the error stays below 0.5 m.
+            let settled = errors
+                .iter()
+                .rposition(|&(_, e)| e >= 0.5)
+                .map_or(Some(0.0), |i| errors.get(i + 1).map(|&(t, _)| t));
+            let end = errors.last().map_or(f64::NAN, |&(_, e)| e);
+            let before: Vec<f64> = errors.iter().map(|&(_, e)| e).collect();
+            println!(
+                "splice {a}-{b} seed {seed}: {} updates after the seam; within 0.5 m for good \
+                 from {} s after it; error at the end {end:.3} m, max over the last half {:.3} m",
+                errors.len(),
+                settled.map_or("never".to_owned(), |t| format!("{t:.1}")),
+                before[before.len() / 2..]
+                    .iter()
+                    .copied()
+                    .fold(0.0, f64::max)
+            );
+        }
+    }
+}
