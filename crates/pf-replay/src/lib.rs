@@ -20,4 +20,5 @@ pub mod render;
 pub mod render_cmd;
 pub mod run;
 pub mod simulate;
+pub mod sweep;
 pub mod table_cache;

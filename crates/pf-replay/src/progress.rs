@@ -25,3 +25,23 @@ pub fn bar(len: u64, unit: &str, quiet: bool) -> ProgressBar {
     }
     bar
 }
+
+/// A multi-bar display (`sweep`), hidden when stderr is not a terminal or `quiet` is set;
+/// bars added to it take its visibility.
+pub fn multi(quiet: bool) -> indicatif::MultiProgress {
+    if quiet || !std::io::stderr().is_terminal() {
+        indicatif::MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
+    } else {
+        indicatif::MultiProgress::new()
+    }
+}
+
+/// [`bar`] with `label` in front (one of several bars of a [`multi`] display).
+pub fn labelled_bar(unit: &str, label: &str, quiet: bool) -> ProgressBar {
+    let bar = bar(0, unit, quiet).with_prefix(label.to_owned());
+    let template = format!("{{prefix:40!}} {{wide_bar}} {{pos}}/{{len}} {unit} (ETA {{eta}})");
+    if let Ok(style) = ProgressStyle::with_template(&template) {
+        bar.set_style(style);
+    }
+    bar
+}

@@ -38,7 +38,7 @@ use pf_core::{Params, Pose2};
 use crate::params_file::ParamSources;
 use crate::table_cache::CacheOutcome;
 
-pub use pipeline::replay;
+pub use pipeline::{replay, replay_with_bar};
 
 /// Default of `--snapshot-every`.
 pub const DEFAULT_SNAPSHOT_EVERY: u64 = 1;

@@ -34,8 +34,16 @@ impl Window {
 
 /// Replays `config.input` and writes `config.output`; see the `run` module docs.
 pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
+    replay_with_bar(config, crate::progress::bar(0, "scans", config.quiet))
+}
+
+/// [`replay`] counting scans on `bar` (its length is set to the recording's scan count), so a
+/// caller running several replays (`sweep`) can show one bar per run.
+pub fn replay_with_bar(
+    config: &RunConfig,
+    bar: indicatif::ProgressBar,
+) -> anyhow::Result<RunSummary> {
     let wall = Instant::now();
-    let bar = crate::progress::bar(0, "scans", config.quiet);
     let warn = |message: String| bar.suspend(|| eprintln!("warning: {message}"));
 
     let probe = input::probe(&config.input, config.map_file.as_deref())?;
