@@ -3,7 +3,8 @@
 //! tuned sensor values; the defaults are the report's Table 1), that three seeds agree on
 //! robotdata2, 3 and 5, that the `/odom` path and `--map` give the same answer as the raw
 //! records and `/map`, output options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
-//! error and seed-agreement tests.) The `survey` test (ignored) is the multi-log, multi-seed study.
+//! error and seed-agreement tests.) The multi-log, multi-seed survey is a
+//! `pf-replay sweep` (README, "Sweeps").
 
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -378,62 +379,5 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
             stats.get(field).is_some(),
             "the layout plots a field {field} that /pf/stats lacks"
         );
-    }
-}
-
-/// Not a CI test: replays logs x seeds with the default parameters (or `PF_SURVEY_ARGS`),
-/// prints the figures of each log and writes one PNG per log with every seed's track.
-/// `PF_SURVEY_LOGS=1,2,3,4,5 PF_SURVEY_SEEDS=0,1,2,3,4 PF_SURVEY_OUT=/tmp/pf-survey
-/// cargo test --release -p pf-tests --test replay -- --ignored survey --nocapture`
-#[test]
-#[ignore]
-fn survey() {
-    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_owned());
-    let out = std::path::PathBuf::from(env("PF_SURVEY_OUT", "/tmp/pf-survey"));
-    std::fs::create_dir_all(&out).unwrap();
-    let extra_args = env("PF_SURVEY_ARGS", "");
-    let extra: Vec<&str> = extra_args.split_whitespace().collect();
-    let seeds: Vec<String> = env("PF_SURVEY_SEEDS", "0,1,2,3,4")
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    for n in env("PF_SURVEY_LOGS", "1,2,3,4,5").split(',') {
-        let log = format!("robotdata{n}.log");
-        let Some(input) = convert_wean_log(&log, &out) else {
-            return;
-        };
-        let map = read_map(&input);
-        let mut tracks = Vec::new();
-        for seed in &seeds {
-            let output = out.join(format!("robotdata{n}-seed{seed}.mcap"));
-            let mut args = vec!["--seed", seed.as_str()];
-            args.extend(&extra);
-            run_replay(&input, &output, &args).unwrap();
-            tracks.push(read_track(&output));
-        }
-        render(&map, &tracks, &out.join(format!("robotdata{n}.png")));
-        let v = verdict(&log, &map, &tracks);
-        println!(
-            "{log}: {} updates, judged from {}: free {:.3}, beam agreement {:.3}, position std \
-             {:.3} m, seed distance max {:.3} m (pairs: {})",
-            tracks[0].len(),
-            v.judged_from,
-            v.free_fraction_min,
-            v.beam_agreement_min,
-            v.position_std_max_m,
-            v.seed_distance_max_m,
-            v.seed_distances_m
-                .iter()
-                .map(|d| format!("{d:.3}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
-        // Seeds that agree can share a wrong answer: where the runs end is the other check.
-        let ends: Vec<String> = tracks
-            .iter()
-            .filter_map(|t| t.xy_m.last())
-            .map(|(x, y)| format!("({x:.2}, {y:.2})"))
-            .collect();
-        println!("{log}: final estimates (m) {}", ends.join(" "));
     }
 }

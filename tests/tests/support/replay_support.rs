@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use pf_msgs::custom::FilterStats;
 use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
-use pf_replay::render::{MapTrack, PALETTE, View};
+use pf_replay::sweep::measure;
 
 /// The channels `pf-replay run` writes, as `--require-topic` arguments.
 pub const OUTPUT_TOPICS: [&str; 6] = [
@@ -144,92 +144,28 @@ pub fn read_map(path: &Path) -> MapGrid {
 
 /// Fraction of the positions from index `from` on that lie in a free cell: known, with a
 /// probability of being free of at least `min_free` (0.8 = pf-core's default free threshold
-/// of 0.2 occupancy).
+/// of 0.2 occupancy). The sweep report's definition ([`measure::free_fraction`]).
 pub fn free_fraction(track: &Track, map: &MapGrid, from: usize, min_free: f32) -> f64 {
     let points = &track.xy_m[from.min(track.len())..];
-    if points.is_empty() {
-        return 0.0;
-    }
-    let free = points
-        .iter()
-        .filter(|&&(x, y)| {
-            let (cx, cy) = (x / map.resolution_m, y / map.resolution_m);
-            cx >= 0.0
-                && cy >= 0.0
-                && (cx as usize) < map.width
-                && (cy as usize) < map.height
-                && map.free_probability[cy as usize * map.width + cx as usize] >= min_free
-        })
-        .count();
-    free as f64 / points.len() as f64
+    measure::free_fraction(points, map, (0.0, 0.0), min_free)
 }
 
-/// Mean over `[from, ..)` of `values`.
+/// Mean over `[from, ..)` of `values` ([`measure::mean_from`]).
 pub fn mean_from(values: &[f64], from: usize) -> f64 {
-    let v = &values[from.min(values.len())..];
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.iter().sum::<f64>() / v.len() as f64
+    measure::mean_from(values, from)
 }
 
 /// Mean distance (m) between two tracks' positions from index `from` on (same updates).
 pub fn mean_distance(a: &Track, b: &Track, from: usize) -> f64 {
     assert_eq!(a.time_ns, b.time_ns, "the runs filtered different scans");
-    let n = a.len();
-    let d: Vec<f64> = (from..n)
-        .map(|i| {
-            let (p, q) = (a.xy_m[i], b.xy_m[i]);
-            ((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2)).sqrt()
-        })
-        .collect();
-    mean_from(&d, 0)
+    measure::mean_distance(&a.xy_m, &b.xy_m, from).unwrap()
 }
 
-/// The largest mean pairwise distance over all pairs of tracks, and all pairs' values.
+/// The largest mean pairwise distance over all pairs of tracks, and all pairs' values (the
+/// sweep report's seed agreement, [`measure::worst_pair`]).
 pub fn pairwise(tracks: &[Track], from: usize) -> (f64, Vec<f64>) {
-    let mut all = Vec::new();
-    for i in 0..tracks.len() {
-        for j in i + 1..tracks.len() {
-            all.push(mean_distance(&tracks[i], &tracks[j], from));
-        }
-    }
-    (all.iter().copied().fold(0.0, f64::max), all)
-}
-
-/// Draws the tracks over the map (cropped to the map's known part) and saves a PNG.
-pub fn render(map: &MapGrid, tracks: &[Track], png: &Path) {
-    let tracks: Vec<MapTrack> = tracks
-        .iter()
-        .enumerate()
-        .map(|(k, track)| {
-            // Break the line where the estimate jumps (global localisation settling).
-            let points: Vec<(f64, f64, f64)> = track
-                .time_ns
-                .iter()
-                .zip(&track.xy_m)
-                .map(|(&t, &(x, y))| (t as f64 * 1e-9, x, y))
-                .collect();
-            MapTrack {
-                name: format!("run {}", k + 1),
-                colour: PALETTE[k % PALETTE.len()],
-                width_px: 1,
-                pieces: pf_replay::render::segments(&points)
-                    .into_iter()
-                    .map(|r| track.xy_m[r].to_vec())
-                    .collect(),
-                mark_end: true,
-            }
-        })
-        .collect();
-    let view = View {
-        x0_m: 28.0,
-        x1_m: 74.0,
-        y0_m: 2.0,
-        y1_m: 78.0,
-    };
-    let title = format!("{} over the map", png.display());
-    pf_replay::render::map_png(png, map, view, &title, &tracks, 700).unwrap();
+    let xy: Vec<Vec<(f64, f64)>> = tracks.iter().map(|t| t.xy_m.clone()).collect();
+    measure::worst_pair(&xy, from).unwrap()
 }
 
 /// Summary figures of one log: used by the CI assertion and the survey.

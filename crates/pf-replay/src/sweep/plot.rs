@@ -104,6 +104,8 @@ fn chart(
     caption: &str,
 ) -> anyhow::Result<()> {
     let (x0, x1) = range(at.iter().map(|a| a.1));
+    // Room on the right for the legend, so it covers no point.
+    let x1 = x1 + 0.3 * (x1 - x0);
     let (y0, y1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.1)));
     let better = if metric.higher_is_better() {
         "higher is better"
