@@ -34,6 +34,7 @@
 #![warn(missing_docs)]
 
 pub mod accuracy;
+pub mod agreement;
 pub mod align;
 pub mod ape;
 pub mod associate;

@@ -106,6 +106,10 @@ pub struct SweepRunArgs {
     /// input, in the inputs' order. Inputs with `/ground_truth` or `/reference_pose` need none.
     #[arg(long, value_name = "REF.mcap")]
     pub reference: Vec<PathBuf>,
+    /// Use this map (wean.dat or ROS YAML) for every input instead of its `/map` (as for
+    /// `pf-replay run --map`; part of the run key).
+    #[arg(long, value_name = "MAP")]
+    pub map: Option<PathBuf>,
     /// Start filtering this many seconds after each recording's first message.
     #[arg(long, value_name = "SECS")]
     pub start: Option<f64>,

@@ -47,6 +47,8 @@ struct Plan {
     sets: Vec<ParamSet>,
     seeds: Vec<u64>,
     tool: String,
+    /// SHA-256 of `--map`.
+    map_sha256: Option<String>,
     args: SweepRunArgs,
 }
 
@@ -134,7 +136,7 @@ impl Plan {
         }
         let mut inputs = Vec::new();
         for (i, path) in input_paths.iter().enumerate() {
-            let probe = crate::run::input::probe(path, None)?;
+            let probe = crate::run::input::probe(path, args.map.as_deref())?;
             let reference = reference_of(path, &probe, args.reference.get(i))?;
             inputs.push(InputInfo {
                 path: path.clone(),
@@ -147,12 +149,18 @@ impl Plan {
                 reference,
             });
         }
+        let map_sha256 = args
+            .map
+            .as_deref()
+            .map(provenance::sha256_file)
+            .transpose()?;
         Ok(Self {
             out,
             inputs,
             sets,
             seeds,
             tool: tool_identity(),
+            map_sha256,
             args,
         })
     }
@@ -167,6 +175,7 @@ impl Plan {
                         tool: &self.tool,
                         input_sha256: &input.sha256,
                         reference_sha256: input.reference.as_ref().and_then(|r| r.1.as_deref()),
+                        map_sha256: self.map_sha256.as_deref(),
                         params: &set.canonical_json,
                         seed,
                         start_secs: self.args.start,
@@ -229,7 +238,7 @@ fn run_job(
         snapshot_every: plan.args.snapshot_every,
         snapshot_max: crate::run::DEFAULT_SNAPSHOT_MAX,
         passthrough: true,
-        map_file: None,
+        map_file: plan.args.map.clone(),
         cache_dir: crate::table_cache::resolve_dir(plan.args.cache_dir.as_deref()),
         quiet: true,
     };
@@ -268,6 +277,7 @@ fn run_job(
         input_sha256: job.input.sha256.clone(),
         reference: job.input.reference.as_ref().map(|r| r.0.clone()),
         reference_sha256: job.input.reference.as_ref().and_then(|r| r.1.clone()),
+        map_sha256: plan.map_sha256.clone(),
         point: job.set.point.clone(),
         label: job.set.point.label(),
         params_sha256: plan::hex(&Sha256::digest(job.set.canonical_json.as_bytes())),

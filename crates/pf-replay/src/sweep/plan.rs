@@ -290,6 +290,8 @@ pub struct KeyParts<'a> {
     pub tool: &'a str,
     pub input_sha256: &'a str,
     pub reference_sha256: Option<&'a str>,
+    /// The `--map` file's SHA-256, if one is given.
+    pub map_sha256: Option<&'a str>,
     /// Canonical parameter JSON.
     pub params: &'a str,
     pub seed: u64,
@@ -347,6 +349,45 @@ mod tests {
             seeds_of_value(&serde_json::json!([1, 2])).unwrap(),
             vec![1, 2]
         );
+    }
+
+    #[test]
+    fn a_sweep_file_with_presets_lists_and_relative_paths() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.json");
+        std::fs::write(
+            &path,
+            r#"{"inputs": ["a.mcap"], "params": "p.json", "seeds": "0..3",
+                "set": {"filter.particles": 500},
+                "grid": {"sensor.sigma_hit_cm": [10, 20]},
+                "presets": {"thin": {"map.erode_cm": 10}, "plain": {}}}"#,
+        )
+        .unwrap();
+        let file = SweepFile::read(&path).unwrap();
+        assert_eq!(file.inputs, vec![dir.path().join("a.mcap")]);
+        assert_eq!(file.params, Some(dir.path().join("p.json")));
+        assert_eq!(
+            seeds_of_value(file.seeds.as_ref().unwrap()).unwrap(),
+            vec![0, 1, 2]
+        );
+        let labels: Vec<String> = Space::new(&[], &file)
+            .unwrap()
+            .points()
+            .iter()
+            .map(|(p, _)| p.label())
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                "preset=plain sensor.sigma_hit_cm=10",
+                "preset=plain sensor.sigma_hit_cm=20",
+                "preset=thin sensor.sigma_hit_cm=10",
+                "preset=thin sensor.sigma_hit_cm=20"
+            ]
+        );
+        std::fs::write(&path, r#"{"grids": {}}"#).unwrap();
+        let e = SweepFile::read(&path).unwrap_err();
+        assert!(format!("{e:#}").contains("s.json:1:"), "{e:#}");
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! (shards) and summarise each input and parameter set over its seeds, as CSV, JSON and
 //! Markdown, with a PNG per swept parameter and a ranking of the parameter sets.
 //!
-//! Rows are grouped by input SHA-256, full parameter set, time window, reference and binary,
+//! Rows are grouped by input SHA-256, full parameter set, time window, reference, `--map` and
+//! binary,
 //! so rows of another binary or another parameter set are never averaged together (they make
 //! a group of their own, and the report says that several binaries are present).
 
@@ -314,7 +315,10 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
             row.input_sha256.clone(),
             row.params_sha256.clone(),
             format!("{:?} {:?}", row.start_secs, row.end_secs),
-            format!("{:?} {:?}", row.reference, row.reference_sha256),
+            format!(
+                "{:?} {:?} {:?}",
+                row.reference, row.reference_sha256, row.map_sha256
+            ),
             row.tool.clone(),
         );
         groups.entry(key).or_default().push(row);

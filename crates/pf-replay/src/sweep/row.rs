@@ -42,6 +42,8 @@ pub struct RunRow {
     /// input, or `REF.mcap /pf/pose` of a `--reference` run), if any.
     pub reference: Option<String>,
     pub reference_sha256: Option<String>,
+    /// SHA-256 of the `--map` file the run used instead of the input's `/map`, if any.
+    pub map_sha256: Option<String>,
     /// The parameter set as swept, its label, and the full effective parameters.
     pub point: Point,
     pub label: String,
