@@ -44,7 +44,7 @@ use crate::params_file::ParamSources;
 use crate::table_cache::CacheOutcome;
 use robotlog2mcap::wire::Profile;
 
-pub use pipeline::replay;
+pub use pipeline::{replay, replay_with_bar};
 
 /// Default of `--snapshot-every`.
 pub const DEFAULT_SNAPSHOT_EVERY: u64 = 1;
