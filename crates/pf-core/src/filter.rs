@@ -6,7 +6,7 @@
 //! |---|---|---|
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
-//! | weight | `weigh` below, [`crate::sensor::ScanLikelihood`] | scan log-likelihood with the map prior |
+//! | weight | `weigh` below, [`crate::sensor::Sensor::score_with_prior`] | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior |
 //! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
@@ -26,11 +26,14 @@
 //! Each call of `init_*`, `predict`, `update` and `resample_now` advances the
 //! step counter (`new` makes step 0).
 //!
-//! The weight step is the beam model ([`crate::sensor::ScanLikelihood`]) times
-//! a map prior: a particle whose robot centre is in a blocking cell (obstacle,
-//! unknown, off the map) is impossible and scores as low as one whose laser is
-//! outside the range table (1000x less likely per beam than a reading the map
-//! does not explain). The single cloud's weights are normalised in the log
+//! The weight step is the sensor model `sensor.model` selects
+//! ([`crate::sensor::Sensor`]: the beam model over the range table, or the
+//! likelihood field, which needs no table) times a map prior: a particle whose
+//! robot centre is in a blocking cell (obstacle, unknown, off the map) is
+//! impossible and scores as low as one whose laser is outside the range table
+//! (1000x less likely per beam than a reading the map does not explain). The
+//! hypotheses' global initialisation and the recover step score poses through
+//! the same call ([`crate::sensor::Sensor::score_with_prior`]). The single cloud's weights are normalised in the log
 //! domain (log-sum-exp) and low-variance resampling runs if `ESS <
 //! resample_ess_fraction * N`.
 //!
@@ -67,7 +70,7 @@ use crate::raycast::BlockMask;
 use crate::recovery::{Recovery, Scorer};
 use crate::resample::effective_sample_size;
 use crate::scan::ScanGeometry;
-use crate::sensor::ScanLikelihood;
+use crate::sensor::{BeamSensor, Sensor, SensorModel, SensorModelKind};
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -126,15 +129,14 @@ impl UpdateReport {
 pub struct ParticleFilter {
     params: Params,
     grid: Arc<OccupancyGrid>,
-    table: Arc<RangeTable>,
     seed: u64,
     step: u64,
     /// The particles and their per-particle buffers.
     cloud: Cloud,
     /// Free cells of the model's map (uniform initialisation).
     free_cells: Vec<u32>,
-    /// The sensor model, prepared for the current scan.
-    scan: ScanLikelihood,
+    /// The sensor model (`sensor.model`), prepared for the current scan.
+    sensor: Sensor,
     /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
     blocked: BlockMask,
     /// Multi-hypothesis tracking (`hypotheses.enabled`); `None`: one cloud.
@@ -155,17 +157,31 @@ pub struct ParticleFilter {
     last_resample_time: Duration,
 }
 
-/// What the filter checks before it starts: the parameters are valid, `table`
-/// was built for `grid` with them, and some cell is free. Returns the map the
-/// model uses (`grid` thinned by `map.erode_cm`, see [`OccupancyGrid::eroded`])
-/// and its free cells (for uniform initialisation).
-fn checked_model_map(
+/// What the filter checks before it starts: the parameters are valid, the
+/// beam model has a `table` built for `grid` with them (the likelihood field
+/// needs none and ignores one), and some cell is free. Returns the map the
+/// model uses (`grid` thinned by `map.erode_cm`, see [`OccupancyGrid::eroded`]),
+/// its free cells (for uniform initialisation) and the sensor model.
+fn checked_model(
     params: &Params,
     grid: Arc<OccupancyGrid>,
-    table: &RangeTable,
-) -> Result<(Arc<OccupancyGrid>, Vec<u32>), ParamError> {
+    table: Option<Arc<RangeTable>>,
+) -> Result<(Arc<OccupancyGrid>, Vec<u32>, Sensor), ParamError> {
     params.validate()?;
-    if table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params)) {
+    let table = match (params.sensor.model, table) {
+        (SensorModelKind::LikelihoodField, _) => None,
+        (SensorModelKind::Beam, None) => {
+            return Err(ParamError::new(
+                "range_table",
+                "sensor.model = beam reads the range table; build it with \
+                 RangeTable::build(&grid, &RangeTableConfig::from_params(&params))",
+            ));
+        }
+        (SensorModelKind::Beam, Some(t)) => Some(t),
+    };
+    if let Some(table) = &table
+        && table.key() != RangeTable::cache_key(&grid, &RangeTableConfig::from_params(params))
+    {
         return Err(ParamError::new(
             "range_table",
             "the table was built for another map or table configuration; rebuild it with \
@@ -185,7 +201,12 @@ fn checked_model_map(
             format!("no map cell has occupancy below {}", m.free_threshold),
         ));
     }
-    Ok((grid, free_cells))
+    // The field is built over the model's map (after `map.erode_cm`).
+    let sensor = match table {
+        Some(t) => Sensor::Beam(BeamSensor::new(&params.sensor, t)),
+        None => Sensor::likelihood_field(params, &grid),
+    };
+    Ok((grid, free_cells, sensor))
 }
 
 impl ParticleFilter {
@@ -202,7 +223,20 @@ impl ParticleFilter {
         table: Arc<RangeTable>,
         seed: u64,
     ) -> Result<Self, ParamError> {
-        let (grid, free_cells) = checked_model_map(params, grid, &table)?;
+        Self::with_table(params, grid, Some(table), seed)
+    }
+
+    /// [`ParticleFilter::new`] with the range table optional: the beam model
+    /// (`sensor.model = beam`) needs it (`range_table` error without), the
+    /// likelihood field does not read one (a given table is ignored), so a
+    /// likelihood-field filter never builds or loads the table.
+    pub fn with_table(
+        params: &Params,
+        grid: Arc<OccupancyGrid>,
+        table: Option<Arc<RangeTable>>,
+        seed: u64,
+    ) -> Result<Self, ParamError> {
+        let (grid, free_cells, sensor) = checked_model(params, grid, table)?;
         let tracking = params.hypotheses.enabled.then(Tracking::default);
         // Allocated once at the largest size the set can have (the
         // hypotheses' global initialisation brings its own set).
@@ -220,13 +254,12 @@ impl ParticleFilter {
         let mut pf = Self {
             params: params.clone(),
             grid,
-            table,
             seed,
             step: 0,
             cloud: Cloud::with_len(n),
             initial_left: 0,
             free_cells,
-            scan: ScanLikelihood::new(&params.sensor),
+            sensor,
             tracking,
             kld: f
                 .kld
@@ -273,8 +306,8 @@ impl ParticleFilter {
         if !(self.fresh || self.moved.enough(&self.params.filter)) {
             return self.skipped_report();
         }
-        self.scan.prepare(&self.table, geometry, ranges_cm);
-        if self.scan.beams() == 0 {
+        self.sensor.prepare(ranges_cm, geometry);
+        if self.sensor.beams() == 0 {
             return self.skipped_report();
         }
         self.fresh = false;
@@ -305,12 +338,11 @@ impl ParticleFilter {
     fn recover(&mut self, step: u64) -> usize {
         let sc = Scorer {
             grid: &self.grid,
-            table: &self.table,
-            scan: &self.scan,
+            sensor: &self.sensor,
             blocked: &self.blocked,
             free_cells: &self.free_cells,
         };
-        let beams = self.scan.beams();
+        let beams = self.sensor.beams();
         self.recovery.recover(
             &mut self.cloud,
             beams,
@@ -327,8 +359,7 @@ impl ParticleFilter {
         let c = &mut self.cloud;
         let p = &c.particles;
         c.log_likelihood.resize(p.len(), 0.0);
-        self.scan.evaluate_with_prior(
-            &self.table,
+        self.sensor.score_with_prior(
             &self.blocked,
             &p.x_cm,
             &p.y_cm,
@@ -368,8 +399,7 @@ impl ParticleFilter {
         if let Some(t) = &mut self.tracking {
             let cx = GlobalContext {
                 grid: &self.grid,
-                table: &self.table,
-                scan: &self.scan,
+                sensor: &self.sensor,
                 free_cells: &self.free_cells,
                 blocked: &self.blocked,
                 params: &self.params.hypotheses,
@@ -435,10 +465,16 @@ impl ParticleFilter {
         self.tracking.as_ref().and_then(Tracking::best)
     }
 
-    /// Name of the sensor model that weighs the particles: `beam` (the beam
-    /// range finder model, [`crate::sensor`]), the only one so far.
+    /// Name of the sensor model that weighs the particles (`sensor.model`):
+    /// `beam` (the beam range finder model over the range table) or
+    /// `likelihood_field` ([`crate::sensor`]).
     pub fn sensor_model(&self) -> &'static str {
-        "beam"
+        self.sensor.name()
+    }
+
+    /// The sensor model, prepared for the last used scan.
+    pub fn sensor(&self) -> &Sensor {
+        &self.sensor
     }
 
     /// Wall-clock time the last [`update`](Self::update) spent resampling
@@ -457,9 +493,10 @@ impl ParticleFilter {
         &self.params
     }
 
-    /// The range table in use.
-    pub fn range_table(&self) -> &Arc<RangeTable> {
-        &self.table
+    /// The range table the beam model reads; `None` with the likelihood
+    /// field (which has none).
+    pub fn range_table(&self) -> Option<&Arc<RangeTable>> {
+        self.sensor.range_table()
     }
 
     /// The map the model uses: the one given to [`ParticleFilter::new`],

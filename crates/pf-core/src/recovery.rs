@@ -43,11 +43,10 @@ use crate::hypotheses::global::{Moves, largest_exponent, metropolis_moves, tempe
 use crate::init;
 use crate::map::OccupancyGrid;
 use crate::particles::{Cloud, Particles};
-use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
-use crate::sensor::ScanLikelihood;
+use crate::sensor::Sensor;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -264,8 +263,8 @@ pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64]) -> f64 {
 /// What the sensor-based resetting reads from the filter.
 pub(crate) struct Scorer<'a> {
     pub grid: &'a OccupancyGrid,
-    pub table: &'a RangeTable,
-    pub scan: &'a ScanLikelihood,
+    /// The sensor model, prepared for the scan.
+    pub sensor: &'a Sensor,
     pub blocked: &'a BlockMask,
     pub free_cells: &'a [u32],
 }
@@ -366,8 +365,7 @@ impl Recovery {
         for mv in 0..p.moves {
             let scale = 1.0 / (1.0 + 0.5 * mv as f64);
             let moves = Moves {
-                scan: sc.scan,
-                table: sc.table,
+                sensor: sc.sensor,
                 blocked: sc.blocked,
                 seed,
                 purpose: Purpose::Recovery,
@@ -397,8 +395,7 @@ impl Recovery {
             let mut rng = StreamRng::new(seed, Purpose::Recovery, step, i as u64);
             init::draw_free_pose(&mut rng, cells, w, res, x, y, t);
         });
-        sc.scan.evaluate_with_prior(
-            sc.table,
+        sc.sensor.score_with_prior(
             sc.blocked,
             &c.x_cm,
             &c.y_cm,

@@ -65,6 +65,7 @@ use crate::map::OccupancyGrid;
 use crate::params::{Params, SensorParams};
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
+use crate::raycast::BlockMask;
 use crate::scan::ScanGeometry;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -248,12 +249,15 @@ impl Sensor {
         params.validate()?;
         Ok(match params.sensor.model {
             SensorModelKind::Beam => Self::Beam(BeamSensor::new(&params.sensor, table())),
-            SensorModelKind::LikelihoodField => {
-                let field =
-                    LikelihoodField::build(grid, params.map.obstacle_threshold, &params.sensor);
-                Self::LikelihoodField(FieldScanLikelihood::new(Arc::new(field), &params.sensor))
-            }
+            SensorModelKind::LikelihoodField => Self::likelihood_field(params, grid),
         })
+    }
+
+    /// The likelihood field of `grid` (the model map) for `params`
+    /// (validated), whatever `sensor.model` says.
+    pub fn likelihood_field(params: &Params, grid: &OccupancyGrid) -> Self {
+        let field = LikelihoodField::build(grid, params.map.obstacle_threshold, &params.sensor);
+        Self::LikelihoodField(FieldScanLikelihood::new(Arc::new(field), &params.sensor))
     }
 
     /// Which model this is.
@@ -261,6 +265,45 @@ impl Sensor {
         match self {
             Self::Beam(_) => SensorModelKind::Beam,
             Self::LikelihoodField(_) => SensorModelKind::LikelihoodField,
+        }
+    }
+
+    /// The range table, for the beam model; `None` for the likelihood field.
+    pub fn range_table(&self) -> Option<&Arc<RangeTable>> {
+        match self {
+            Self::Beam(b) => Some(&b.table),
+            Self::LikelihoodField(_) => None,
+        }
+    }
+
+    /// The one call every step that scores poses makes (the filter's weight
+    /// step, the hypotheses' global initialisation and its Metropolis moves,
+    /// the recover step's candidates): the log-likelihood of the prepared scan
+    /// for every pose, with the map prior `blocked` (a robot centre in a
+    /// blocking cell scores [`SensorModel::outside_log_likelihood`]).
+    ///
+    /// The beam model runs [`ScanLikelihood::evaluate_with_prior`], the code
+    /// path the filter had before the models were interchangeable, so its
+    /// results are bit for bit those of before.
+    pub(crate) fn score_with_prior(
+        &self,
+        blocked: &BlockMask,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        match self {
+            Self::Beam(b) => b
+                .scan
+                .evaluate_with_prior(&b.table, blocked, x_cm, y_cm, theta_rad, out),
+            Self::LikelihoodField(f) => f.evaluate_with_prior(
+                |x, y| blocked.blocks_point(x, y),
+                x_cm,
+                y_cm,
+                theta_rad,
+                out,
+            ),
         }
     }
 }

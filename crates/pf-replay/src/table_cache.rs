@@ -62,6 +62,8 @@ pub enum CacheOutcome {
     Rebuilt { reason: String, stored: bool },
     /// No cache directory: built, not stored.
     NoCache,
+    /// No table: the sensor model (the likelihood field) does not read one.
+    NotNeeded,
 }
 
 impl CacheOutcome {
@@ -72,6 +74,7 @@ impl CacheOutcome {
             Self::Built { .. } => "built",
             Self::Rebuilt { .. } => "rebuilt",
             Self::NoCache => "built (no cache)",
+            Self::NotNeeded => "not needed",
         }
     }
 }

@@ -3,6 +3,7 @@
 use super::*;
 use crate::params::FilterParams;
 use crate::pose::angle_diff;
+use crate::sensor::ScanLikelihood;
 use std::f64::consts::PI;
 use std::sync::OnceLock;
 
@@ -158,9 +159,10 @@ fn better_pose_scores_higher() {
     let pf = filter(10, 1);
     let truth = Pose2::new(1000.0, 400.0, 0.3);
     let z = scan(&pf, truth, 0);
+    let table = pf.range_table().expect("the beam model's table");
     let mut s = ScanLikelihood::new(&pf.params().sensor);
-    s.prepare(pf.range_table(), &laser(), &z);
-    let score = |p: Pose2| s.log_likelihood(pf.range_table(), p.x_cm, p.y_cm, p.theta_rad);
+    s.prepare(table, &laser(), &z);
+    let score = |p: Pose2| s.log_likelihood(table, p.x_cm, p.y_cm, p.theta_rad);
     let best = score(truth);
     for off in [
         Pose2::new(1030.0, 400.0, 0.3),
@@ -700,4 +702,72 @@ fn recovery_with_hypotheses_is_refused() {
         ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
         "filter.recovery.enabled"
     );
+}
+
+fn lf_params(particles: usize) -> Params {
+    let mut p = params(particles);
+    p.sensor.model = crate::sensor::SensorModelKind::LikelihoodField;
+    p
+}
+
+/// A likelihood-field filter: no range table at all.
+fn lf_filter(particles: usize, seed: u64) -> ParticleFilter {
+    let (g, _) = world();
+    ParticleFilter::with_table(&lf_params(particles), g, None, seed).unwrap()
+}
+
+#[test]
+fn the_likelihood_field_weighs_without_a_range_table() {
+    let pf = lf_filter(100, 1);
+    assert_eq!(pf.sensor_model(), "likelihood_field");
+    assert!(pf.range_table().is_none());
+    assert_eq!(filter(100, 1).sensor_model(), "beam");
+    // A given table is not read (nor checked) by the likelihood field.
+    let (g, t) = world();
+    let mut other = lf_params(100);
+    other.map.heading_bins = 8;
+    assert!(ParticleFilter::new(&other, g.clone(), t, 1).is_ok());
+    let e = ParticleFilter::with_table(&params(100), g, None, 1).unwrap_err();
+    assert_eq!(e.key, "range_table");
+}
+
+#[test]
+fn the_likelihood_field_tracks_and_localizes_globally_in_the_filter() {
+    let truth = trajectory(40);
+    let mut tracked = lf_filter(2000, 5);
+    tracked.init_gaussian(
+        truth[0],
+        [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]],
+    );
+    let mut global = lf_filter(20_000, 2);
+    for k in 1..truth.len() {
+        for pf in [&mut tracked, &mut global] {
+            pf.predict(truth[k - 1], truth[k]);
+            let s = scan(pf, truth[k], k);
+            pf.update(&laser(), &s);
+        }
+    }
+    let last = truth[truth.len() - 1];
+    for (pf, what) in [(&tracked, "tracked"), (&global, "global")] {
+        let e = pf.estimate();
+        let err = (e.mean.x_cm - last.x_cm).hypot(e.mean.y_cm - last.y_cm);
+        assert!(err < 30.0, "{what}: error {err} cm, estimate {e:?}");
+    }
+}
+
+#[test]
+fn the_likelihood_field_filter_is_bit_identical_for_1_and_2_threads() {
+    let truth = trajectory(8);
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let mut pf = lf_filter(3000, 9);
+            for k in 1..truth.len() {
+                pf.predict(truth[k - 1], truth[k]);
+                let s = scan(&pf, truth[k], k);
+                pf.update(&laser(), &s);
+            }
+            bits(&pf)
+        })
+    };
+    assert_eq!(run(1), run(2));
 }

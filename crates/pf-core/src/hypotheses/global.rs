@@ -28,11 +28,10 @@ use crate::init;
 use crate::map::OccupancyGrid;
 use crate::particles::Particles;
 use crate::pose::{angle_diff, normalize_angle};
-use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
-use crate::sensor::ScanLikelihood;
+use crate::sensor::Sensor;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
@@ -98,8 +97,8 @@ pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
 /// Everything the initialisation reads.
 pub(crate) struct Context<'a> {
     pub grid: &'a OccupancyGrid,
-    pub table: &'a RangeTable,
-    pub scan: &'a ScanLikelihood,
+    /// The sensor model, prepared for the scan.
+    pub sensor: &'a Sensor,
     pub free_cells: &'a [u32],
     /// The map prior (see [`score`]).
     pub blocked: &'a BlockMask,
@@ -119,8 +118,7 @@ pub(crate) struct Context<'a> {
 /// of the 10,000 particles (seed 0) or all of them (seed 2, which then tracked
 /// a copy of the trajectory 18 m away).
 pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut [f64]) {
-    cx.scan
-        .evaluate_with_prior(cx.table, cx.blocked, x, y, t, out);
+    cx.sensor.score_with_prior(cx.blocked, x, y, t, out);
 }
 
 /// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
@@ -193,8 +191,7 @@ fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
         let scale = 1.0 / (1.0 + 0.3 * stage as f64);
         let (sd_xy, sd_th) = (hp.init_jitter_cm * scale, hp.init_jitter_rad * scale);
         let moves = Moves {
-            scan: cx.scan,
-            table: cx.table,
+            sensor: cx.sensor,
             blocked: cx.blocked,
             seed: cx.seed,
             purpose: Purpose::GlobalInit,
@@ -213,8 +210,7 @@ fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
 /// recover step ([`crate::recovery`]) to refine poses onto the likelihood's
 /// peaks.
 pub(crate) struct Moves<'a> {
-    pub scan: &'a ScanLikelihood,
-    pub table: &'a RangeTable,
+    pub sensor: &'a Sensor,
     pub blocked: &'a BlockMask,
     pub seed: u64,
     /// Stream purpose of the proposals (acceptances use [`Purpose::Accept`]).
@@ -258,8 +254,7 @@ pub(crate) fn metropolis_moves(
                 *pt = normalize_angle(t[i] + m.sd_rad * d[2]);
             },
         );
-        m.scan.evaluate_with_prior(
-            m.table,
+        m.sensor.score_with_prior(
             m.blocked,
             &prop.x_cm[..n],
             &prop.y_cm[..n],

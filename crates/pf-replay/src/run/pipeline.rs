@@ -5,6 +5,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use pf_core::sensor::SensorModelKind;
 use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
@@ -13,7 +14,7 @@ use super::input::{self, Event, MapSource, Probe};
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
 use super::{RunConfig, RunSummary, provenance, snapshot};
-use crate::table_cache;
+use crate::table_cache::{self, CacheOutcome};
 use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
 
 /// The time window of a run, in nanoseconds after the recording's first message.
@@ -50,15 +51,21 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
     .with_context(|| format!("the map of {}", config.input.display()))?;
     let grid = Arc::new(grid);
 
-    let table_config = RangeTableConfig::from_params(&config.params);
-    let loaded = table_cache::load_or_build(
-        &grid,
-        &table_config,
-        config.cache_dir.as_deref(),
-        &mut |m| warn(m),
-    )?;
-    let (table_time, table_outcome) = (loaded.elapsed, loaded.outcome.clone());
-    let filter = ParticleFilter::new(&config.params, grid, Arc::new(loaded.table), config.seed)?;
+    // Only the beam model reads the range table: the likelihood field neither
+    // builds nor loads it.
+    let (table, table_time, table_outcome) = match config.params.sensor.model {
+        SensorModelKind::Beam => {
+            let loaded = table_cache::load_or_build(
+                &grid,
+                &RangeTableConfig::from_params(&config.params),
+                config.cache_dir.as_deref(),
+                &mut |m| warn(m),
+            )?;
+            (Some(Arc::new(loaded.table)), loaded.elapsed, loaded.outcome)
+        }
+        SensorModelKind::LikelihoodField => (None, Duration::ZERO, CacheOutcome::NotNeeded),
+    };
+    let filter = ParticleFilter::with_table(&config.params, grid, table, config.seed)?;
 
     let mut inputs = vec![config.input.clone()];
     inputs.extend(config.map_file.iter().cloned());
