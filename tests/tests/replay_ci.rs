@@ -145,6 +145,29 @@ fn the_multi_hypothesis_preset_is_independent_of_the_thread_count() {
 }
 
 #[test]
+fn the_likelihood_field_replays_thread_independently_and_says_so_in_its_stats() {
+    let out = pf_tests::output_dir("replay-likelihood-field");
+    let input = simulated(&out.path, 15);
+    let (file, a) = thread_independent(
+        &input,
+        &out,
+        "lf",
+        &[
+            "--set",
+            "sensor.model=likelihood_field",
+            "--particles",
+            "2000",
+            "--set",
+            "filter.initial_particles=20000",
+        ],
+    );
+    let stats = stats_with_their_timing(&a);
+    assert!(stats.len() > 50, "{} updates", stats.len());
+    assert!(stats.iter().all(|s| s.sensor_model == "likelihood_field"));
+    pf_tests::assert_mcap_check(&file, &run_topics());
+}
+
+#[test]
 fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
     let out = pf_tests::output_dir("replay");
     let input = simulated(&out.path, 30);
