@@ -99,7 +99,7 @@ fn the_report_equals_single_runs_and_new_values_leave_old_rows_alone() {
     assert_eq!(swept.len(), 4);
 
     // The same settings as single `pf-replay run`s, measured from their outputs.
-    let probe = pf_replay::run::input::probe(&input, None).unwrap();
+    let probe = pf_replay::run::input::probe(&input, None, &Default::default()).unwrap();
     let map = JudgeMap {
         map: probe.map,
         origin_m: probe.map_origin_m,

@@ -13,10 +13,10 @@ pub use ros2::Ros2Outputs;
 use std::time::Duration;
 
 use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
+use pf_maps::PlacedMap;
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
 use pf_msgs::{McapWriter, RawMessage, frames, topics};
-use pf_maps::PlacedMap;
 use robotlog2mcap::wire::Profile;
 
 use super::snapshot;

@@ -1,6 +1,8 @@
 //! Running a sweep: plan, skip what is done, run the rest on `--jobs` workers (each run on
 //! its own rayon pool of `--threads`), write each result file atomically.
 
+use crate::run::ros2::TopicChoice;
+use robotlog2mcap::wire::Profile;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
@@ -136,7 +138,8 @@ impl Plan {
         }
         let mut inputs = Vec::new();
         for (i, path) in input_paths.iter().enumerate() {
-            let probe = crate::run::input::probe(path, args.map.as_deref())?;
+            let probe =
+                crate::run::input::probe(path, args.map.as_deref(), &TopicChoice::default())?;
             let reference = reference_of(path, &probe, args.reference.get(i))?;
             inputs.push(InputInfo {
                 path: path.clone(),
@@ -241,6 +244,10 @@ fn run_job(
         map_file: plan.args.map.clone(),
         cache_dir: crate::table_cache::resolve_dir(plan.args.cache_dir.as_deref()),
         quiet: true,
+        // A sweep's inputs are our JSON recordings or bags with one scan topic; its runs write
+        // the JSON profile, which its measures read back.
+        topics: TopicChoice::default(),
+        profile: Profile::Json,
     };
     let start = Instant::now();
     let result =

@@ -23,13 +23,13 @@
 
 use std::collections::BTreeSet;
 
+use pf_maps::PlacedMap;
 use pf_msgs::foxglove::FrameTransforms;
 use pf_msgs::ros2::types::{
     Header, Particle, ParticleCloud, Pose, PoseWithCovarianceStamped, StringMsg, TfMessage,
 };
 use pf_msgs::ros2::{self, Durability};
 use pf_msgs::{McapWriter, RawMessage, frames, topics};
-use pf_maps::PlacedMap;
 
 use super::{OutputProfile, StepTimes, UpdateOutput, snapshot};
 
