@@ -35,6 +35,8 @@ pub enum Command {
     Cache(crate::cache_cmd::CacheArgs),
     /// Draw a replay output as a movie (GIF or PNG frames): map, particles, scans, path, stats.
     Render(crate::render_cmd::RenderArgs),
+    /// Estimate range bias, scale, the map's wall offset and the laser mount from a run.
+    Calibrate(crate::calibrate::CalibrateArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -76,6 +78,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Map(args) => crate::map_cmd::execute(args),
         Command::Cache(args) => crate::cache_cmd::execute(args),
         Command::Render(args) => crate::render_cmd::execute(args),
+        Command::Calibrate(args) => crate::calibrate::execute(args),
     }
 }
 

@@ -8,6 +8,7 @@
 
 pub mod bench;
 pub mod cache_cmd;
+pub mod calibrate;
 pub mod cli;
 pub mod demo;
 pub mod diff;

@@ -4,6 +4,10 @@
 //! reading is a hit with Gaussian noise, an unexpectedly short reading, a max-range failure
 //! or a uniformly random reading, with the mixture probabilities of [`LaserParams`].
 //! Readings are whole centimetres, as in the Wean logs.
+//!
+//! For calibration tests the laser can be mounted with a yaw (`yaw_rad`) and read ranges with
+//! a scale and a bias: a hit on a surface at true range `z*` reads
+//! `range_scale * z* + range_bias_cm` plus the noise; max-range readings stay max-range.
 
 use pf_core::{OccupancyGrid, Pose2, ScanGeometry, cast_ray};
 use rand::Rng;
@@ -43,9 +47,13 @@ impl<'a> LaserSim<'a> {
         }
     }
 
-    /// The noise-free ranges (cm) from a robot pose (the laser sits `offset_cm` ahead).
+    /// The noise-free true ranges (cm) from a robot pose (the laser sits `offset_cm` ahead,
+    /// turned by `yaw_rad`), before the range scale and bias.
     pub fn expected_ranges(&self, robot: Pose2) -> [f64; LASER.beams] {
-        let laser = robot.laser_pose(self.params.offset_cm);
+        let mut laser = robot.laser_pose(self.params.offset_cm);
+        if self.params.yaw_rad != 0.0 {
+            laser.theta_rad += self.params.yaw_rad;
+        }
         std::array::from_fn(|i| {
             cast_ray(
                 self.grid,
@@ -61,7 +69,17 @@ impl<'a> LaserSim<'a> {
     /// One noisy scan (whole cm) from the true robot pose.
     pub fn scan(&self, robot: Pose2, rng: &mut impl Rng) -> [f64; LASER.beams] {
         let expected = self.expected_ranges(robot);
-        std::array::from_fn(|i| self.corrupt(expected[i], rng).0)
+        std::array::from_fn(|i| self.corrupt(self.distorted(expected[i]), rng).0)
+    }
+
+    /// A true range as the laser's scale and bias distort it (max range stays max range;
+    /// unchanged, bit for bit, at the defaults).
+    pub fn distorted(&self, z_star_cm: f64) -> f64 {
+        let p = &self.params;
+        if (p.range_scale == 1.0 && p.range_bias_cm == 0.0) || z_star_cm >= p.max_range_cm {
+            return z_star_cm;
+        }
+        (p.range_scale * z_star_cm + p.range_bias_cm).clamp(0.0, p.max_range_cm - 1.0)
     }
 
     /// Draws one reading for a true range `z_star_cm`: `(reading in whole cm, component)`.
@@ -151,6 +169,33 @@ mod tests {
             "diagonal {}",
             r[45]
         );
+    }
+
+    #[test]
+    fn mount_yaw_scale_and_bias_move_the_readings() {
+        let g = box_map();
+        let params = LaserParams {
+            yaw_rad: 0.1,
+            range_scale: 1.02,
+            range_bias_cm: 3.0,
+            p_hit: 1.0,
+            p_short: 0.0,
+            p_max: 0.0,
+            p_rand: 0.0,
+            sigma_hit_cm: 1e-9,
+            ..LaserParams::default()
+        };
+        let sim = LaserSim::new(&g, &params);
+        let robot = Pose2::new(475.0, 500.0, 0.0);
+        // Beam 90 now points 0.1 rad left of the heading, at the wall x = 990.
+        let r = sim.expected_ranges(robot);
+        assert!((r[90] - 490.0 / 0.1f64.cos()).abs() < 1e-6, "{}", r[90]);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let z = sim.scan(robot, &mut rng);
+        assert_eq!(z[90], (1.02 * r[90] + 3.0).round());
+        assert_eq!(sim.distorted(8183.0), 8183.0);
+        let plain = LaserSim::new(&g, &LaserParams::default());
+        assert_eq!(plain.distorted(123.456).to_bits(), 123.456f64.to_bits());
     }
 
     #[test]

@@ -162,6 +162,17 @@ pub struct LaserParams {
     pub max_range_cm: f64,
     /// The laser sits this far ahead of the robot's centre, cm. Default 25.
     pub offset_cm: f64,
+    /// Mounting yaw: the laser's zero beam points this far counter-clockwise of the robot's
+    /// heading, rad. Default 0. For calibration tests (`pf-replay calibrate`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub yaw_rad: f64,
+    /// Range scale error: a hit reads `range_scale * true + range_bias_cm` before the noise.
+    /// Default 1.
+    #[serde(skip_serializing_if = "is_one")]
+    pub range_scale: f64,
+    /// Range bias, cm: added to every hit before the noise (see `range_scale`). Default 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub range_bias_cm: f64,
     /// Cells with occupancy (1 - free probability) at or above this stop a beam; unknown
     /// cells do too (pf-core `cast_ray`). Default 0.5, the filter's.
     pub obstacle_threshold: f64,
@@ -178,9 +189,23 @@ impl Default for LaserParams {
             lambda_short_per_m: 0.3,
             max_range_cm: 8183.0,
             offset_cm: 25.0,
+            yaw_rad: 0.0,
+            range_scale: 1.0,
+            range_bias_cm: 0.0,
             obstacle_threshold: 0.5,
         }
     }
+}
+
+// The calibration errors are left out of the serialised parameters (and so of the
+// `pf.simulation` record) at their defaults, so simulations made before they existed keep
+// their bytes.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
 }
 
 /// When readings happen. Timestamps are whole microseconds (the logs print six decimals).
@@ -315,6 +340,15 @@ impl SimParams {
                 d.min_clearance_cm,
                 l.offset_cm
             );
+        }
+        for (key, v, limit) in [
+            ("laser.yaw_rad", l.yaw_rad, 0.5),
+            ("laser.range_scale", l.range_scale - 1.0, 0.5),
+            ("laser.range_bias_cm", l.range_bias_cm, 100.0),
+        ] {
+            if !(v.is_finite() && v.abs() < limit) {
+                bail!("{key}: must be within {limit} of its default (got {v} from it)");
+            }
         }
         let total = l.p_hit + l.p_short + l.p_max + l.p_rand;
         if (total - 1.0).abs() > 1e-6 {
