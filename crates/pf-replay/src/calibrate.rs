@@ -22,6 +22,7 @@
 pub mod beams;
 pub mod fit;
 pub mod mount;
+pub mod refine;
 
 /// A small seeded generator for the estimators' tests (pf-replay has no rand dependency).
 #[cfg(test)]
@@ -96,7 +97,14 @@ pub struct CalibrateArgs {
     /// turning, whichever comes first).
     #[arg(long, value_name = "CM", default_value_t = 150.0)]
     pub pair_cm: f64,
+    /// Use the run's estimates as they are, without matching each scan to the map first
+    /// (see `calibrate::refine`; for comparison).
+    #[arg(long)]
+    pub no_refine: bool,
 }
+
+/// Rounds of scan matching and range fitting after the first fit at the run's estimates.
+pub const REFINE_ROUNDS: usize = 2;
 
 /// A filtered scan with the run's estimate at its time.
 #[derive(Debug, Clone)]
@@ -225,46 +233,67 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
         obstacle_threshold: m.obstacle_threshold,
     };
     let offset_cm = run_params.sensor.laser_offset_cm;
-    let per_scan: Vec<beams::ScanBeams> = scans
+    let scan_beams = |laser: &Pose2, s: &Scan| caster.scan(*laser, &s.geometry, &s.ranges_cm, &rules);
+    let mut lasers: Vec<Pose2> = scans.iter().map(|s| s.estimate.laser_pose(offset_cm)).collect();
+    let mut per_scan: Vec<beams::ScanBeams> = lasers
         .par_iter()
-        .map(|s| {
-            caster.scan(
-                s.estimate.laser_pose(offset_cm),
-                &s.geometry,
-                &s.ranges_cm,
-                &rules,
-            )
-        })
+        .zip(&scans)
+        .map(|(l, s)| scan_beams(l, s))
         .collect();
-    let used: Vec<&beams::Beam> = per_scan
-        .iter()
-        .filter(|s| s.well_localized)
-        .flat_map(|s| &s.beams)
-        .collect();
-    let samples: Vec<RangeSample> = used
-        .iter()
-        .map(|b| RangeSample {
-            expected_cm: b.expected_cm,
-            inv_cos: 1.0 / b.incidence_rad.cos(),
-            measured_cm: b.measured_cm,
-        })
-        .collect();
-    let range = fit::fit_range(&samples);
+    // Scans badly localized by the run stay out, whatever the matching makes of them.
+    let localized_by_run: Vec<bool> = per_scan.iter().map(|b| b.well_localized).collect();
+    let samples_of = |per_scan: &[beams::ScanBeams]| -> Vec<beams::Beam> {
+        per_scan
+            .iter()
+            .zip(&localized_by_run)
+            .filter(|(b, run_ok)| **run_ok && b.well_localized)
+            .flat_map(|(b, _)| b.beams.iter().copied())
+            .collect()
+    };
+    let mut used = samples_of(&per_scan);
+    let mut range = fit::fit_range(&range_samples(&used));
+    let rounds = if args.no_refine { 0 } else { REFINE_ROUNDS };
+    for _ in 0..rounds {
+        let model = range.map_or(refine::Model::IDENTITY, |r| refine::Model {
+            scale: r.scale,
+            wall_offset_cm: r.wall_offset_cm,
+            bias_cm: r.bias_cm,
+            sigma_cm: r.sigma_cm,
+        });
+        (lasers, per_scan) = lasers
+            .par_iter()
+            .zip(&scans)
+            .zip(&per_scan)
+            .zip(&localized_by_run)
+            .map(|(((laser, s), b), run_ok)| {
+                if !(*run_ok && b.well_localized) {
+                    return (*laser, b.clone());
+                }
+                let refined = refine::refine(&caster, *laser, &b.beams, &model);
+                (refined, scan_beams(&refined, s))
+            })
+            .unzip();
+        used = samples_of(&per_scan);
+        range = fit::fit_range(&range_samples(&used));
+    }
+    let used: Vec<&beams::Beam> = used.iter().collect();
+    let samples_len = used.len();
 
-    let localized: Vec<&Scan> = scans
+    let localized: Vec<(Pose2, Option<Pose2>)> = scans
         .iter()
-        .zip(&per_scan)
-        .filter(|(_, b)| b.well_localized)
-        .map(|(s, _)| s)
+        .zip(&lasers)
+        .zip(per_scan.iter().zip(&localized_by_run))
+        .filter(|(_, (b, run_ok))| **run_ok && b.well_localized)
+        .map(|((s, l), _)| (*l, s.odom))
         .collect();
-    let pairs = motion_pairs(&localized, offset_cm, args.pair_cm);
+    let pairs = motion_pairs(&localized, args.pair_cm);
     let mount = mount::fit_mount(&pairs, offset_cm);
 
     let (recommended, notes) = recommend(&run_params, map.resolution_m * 100.0, range, mount);
     Ok(Calibration {
         scans: scans.len(),
         scans_used: localized.len(),
-        beams_used: samples.len(),
+        beams_used: samples_len,
         by_range: bands(&used, RANGE_BANDS_M.len() - 1, |b| {
             let r = b.expected_cm / 100.0;
             RANGE_BANDS_M.windows(2).position(|w| r >= w[0] && r < w[1])
@@ -465,23 +494,35 @@ fn read_scans(
     Ok(scans)
 }
 
-/// Pairs of consecutive well-localized scans `pair_cm` of odometry travel (or half a radian
-/// of turning) apart.
-fn motion_pairs(scans: &[&Scan], offset_cm: f64, pair_cm: f64) -> Vec<MotionPair> {
+/// The fit's samples of the used beams.
+fn range_samples(beams: &[beams::Beam]) -> Vec<RangeSample> {
+    beams
+        .iter()
+        .map(|b| RangeSample {
+            expected_cm: b.expected_cm,
+            inv_cos: 1.0 / b.incidence_rad.cos(),
+            measured_cm: b.measured_cm,
+        })
+        .collect()
+}
+
+/// Pairs of well-localized scans (laser pose, odometry pose) `pair_cm` of odometry travel
+/// (or half a radian of turning) apart.
+fn motion_pairs(scans: &[(Pose2, Option<Pose2>)], pair_cm: f64) -> Vec<MotionPair> {
     let mut pairs = Vec::new();
-    for (i, a) in scans.iter().enumerate() {
-        let Some(odom_a) = a.odom else { continue };
+    for (i, &(laser_a, odom_a)) in scans.iter().enumerate() {
+        let Some(odom_a) = odom_a else { continue };
         let mut travelled = 0.0;
         let mut previous = odom_a;
-        for b in &scans[i + 1..] {
-            let Some(odom_b) = b.odom else { break };
+        for &(laser_b, odom_b) in &scans[i + 1..] {
+            let Some(odom_b) = odom_b else { break };
             travelled += (odom_b.x_cm - previous.x_cm).hypot(odom_b.y_cm - previous.y_cm);
             previous = odom_b;
             let turned = pf_core::angle_diff(odom_b.theta_rad, odom_a.theta_rad).abs();
             if travelled >= pair_cm || turned >= 0.5 {
                 pairs.push(MotionPair {
-                    laser_a: a.estimate.laser_pose(offset_cm),
-                    laser_b: b.estimate.laser_pose(offset_cm),
+                    laser_a,
+                    laser_b,
                     odom_a,
                     odom_b,
                 });

@@ -93,7 +93,8 @@ pub struct Caster<'a> {
 }
 
 impl Caster<'_> {
-    fn cast(&self, from: Pose2, angle_rad: f64) -> f64 {
+    /// The map's range along the beam at `angle_rad` (laser frame) from `from`, cm.
+    pub fn range(&self, from: Pose2, angle_rad: f64) -> f64 {
         cast_ray(
             self.grid,
             from.x_cm,
@@ -107,7 +108,7 @@ impl Caster<'_> {
     /// The expected range and incidence of the beam at `angle_rad` from `laser`, if the beam
     /// hits one flat piece of wall (see the module docs).
     pub fn flat_hit(&self, laser: Pose2, angle_rad: f64, rules: &BeamRules) -> Option<(f64, f64)> {
-        let r0 = self.cast(laser, angle_rad);
+        let r0 = self.range(laser, angle_rad);
         if !(r0 >= rules.min_range_cm && r0 < self.max_range_cm) {
             return None;
         }
@@ -117,8 +118,8 @@ impl Caster<'_> {
             (laser.x_cm + r * c, laser.y_cm + r * s)
         };
         let (rm, rp) = (
-            self.cast(laser, angle_rad - delta),
-            self.cast(laser, angle_rad + delta),
+            self.range(laser, angle_rad - delta),
+            self.range(laser, angle_rad + delta),
         );
         if rm >= self.max_range_cm || rp >= self.max_range_cm {
             return None;
@@ -255,7 +256,7 @@ mod tests {
         let geometry = ScanGeometry::wean();
         let laser = Pose2::new(500.0, 700.0, 0.3);
         let expected: Vec<f32> = (0..geometry.beams)
-            .map(|i| c.cast(laser, geometry.beam_angle_rad(i)) as f32)
+            .map(|i| c.range(laser, geometry.beam_angle_rad(i)) as f32)
             .collect();
         let good = c.scan(laser, &geometry, &expected, &rules);
         assert!(good.well_localized && good.agreement == 1.0, "{good:?}");

@@ -218,7 +218,7 @@ fn weighted_solve(
 /// The inverse of a symmetric positive semi-definite 3x3 matrix; `None` when (nearly)
 /// singular. The matrix is first scaled to a unit diagonal (`D A D`), so the test for
 /// singularity does not depend on the units of the columns (cm^2 against 1).
-fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+pub(crate) fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     if m.iter()
         .enumerate()
         .any(|(i, row)| !(row[i].is_finite() && row[i] > 0.0))
