@@ -233,8 +233,12 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
         obstacle_threshold: m.obstacle_threshold,
     };
     let offset_cm = run_params.sensor.laser_offset_cm;
-    let scan_beams = |laser: &Pose2, s: &Scan| caster.scan(*laser, &s.geometry, &s.ranges_cm, &rules);
-    let mut lasers: Vec<Pose2> = scans.iter().map(|s| s.estimate.laser_pose(offset_cm)).collect();
+    let scan_beams =
+        |laser: &Pose2, s: &Scan| caster.scan(*laser, &s.geometry, &s.ranges_cm, &rules);
+    let mut lasers: Vec<Pose2> = scans
+        .iter()
+        .map(|s| s.estimate.laser_pose(offset_cm))
+        .collect();
     let mut per_scan: Vec<beams::ScanBeams> = lasers
         .par_iter()
         .zip(&scans)

@@ -40,7 +40,8 @@ impl Model {
 
     /// The expected range a reading stands for under this model.
     pub fn predicted_cm(&self, beam: &Beam) -> f64 {
-        (beam.measured_cm - self.bias_cm) / self.scale - self.wall_offset_cm / beam.incidence_rad.cos()
+        (beam.measured_cm - self.bias_cm) / self.scale
+            - self.wall_offset_cm / beam.incidence_rad.cos()
     }
 }
 
@@ -147,7 +148,9 @@ mod tests {
             .map(|i| (caster.range(truth, geometry.beam_angle_rad(i)) + 3.0) as f32)
             .collect();
         let start = Pose2::new(404.0, 417.0, 0.26);
-        let beams = caster.scan(start, &geometry, &ranges, &BeamRules::default()).beams;
+        let beams = caster
+            .scan(start, &geometry, &ranges, &BeamRules::default())
+            .beams;
         let model = Model {
             bias_cm: 3.0,
             ..Model::IDENTITY
@@ -155,6 +158,9 @@ mod tests {
         let refined = refine(&caster, start, &beams, &model);
         assert!((refined.x_cm - truth.x_cm).abs() < 0.3, "{refined:?}");
         assert!((refined.y_cm - truth.y_cm).abs() < 0.3, "{refined:?}");
-        assert!((refined.theta_rad - truth.theta_rad).abs() < 5e-4, "{refined:?}");
+        assert!(
+            (refined.theta_rad - truth.theta_rad).abs() < 5e-4,
+            "{refined:?}"
+        );
     }
 }
