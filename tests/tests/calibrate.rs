@@ -123,7 +123,9 @@ fn recovers_an_injected_range_bias_scale_and_mount_yaw() {
     .load()
     .unwrap();
     assert_eq!(params, c.recommended);
-    let want_bias = range.bias_cm + range.wall_offset_cm;
+    // The recommendations hold the scale at 1 (the filter has no scale parameter).
+    let unit = c.range_unit_scale.expect("a fit at scale 1");
+    let want_bias = unit.bias_cm + unit.wall_offset_cm;
     assert!(
         (params.sensor.range_bias_cm - want_bias).abs() <= 0.051,
         "{} vs {want_bias}",

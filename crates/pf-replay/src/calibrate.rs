@@ -151,6 +151,9 @@ pub struct Calibration {
     pub by_incidence: Vec<Band>,
     /// The range model, if the data allowed a fit.
     pub range: Option<RangeFit>,
+    /// The same with the scale held at 1 (bias and wall offset only): what the parameters
+    /// can express, and the better estimate when scale and wall offset are confounded.
+    pub range_unit_scale: Option<RangeFit>,
     /// The mount, if the data allowed a fit.
     pub mount: Option<MountFit>,
     /// The run's parameters with the recommended values.
@@ -255,7 +258,7 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
             .collect()
     };
     let mut used = samples_of(&per_scan);
-    let mut range = fit::fit_range(&range_samples(&used));
+    let mut range = fit::fit_range(&range_samples(&used), None);
     let rounds = if args.no_refine { 0 } else { REFINE_ROUNDS };
     for _ in 0..rounds {
         let model = range.map_or(refine::Model::IDENTITY, |r| refine::Model {
@@ -278,8 +281,9 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
             })
             .unzip();
         used = samples_of(&per_scan);
-        range = fit::fit_range(&range_samples(&used));
+        range = fit::fit_range(&range_samples(&used), None);
     }
+    let range_unit_scale = fit::fit_range(&range_samples(&used), Some(1.0));
     let used: Vec<&beams::Beam> = used.iter().collect();
     let samples_len = used.len();
 
@@ -293,7 +297,13 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
     let pairs = motion_pairs(&localized, args.pair_cm);
     let mount = mount::fit_mount(&pairs, offset_cm);
 
-    let (recommended, notes) = recommend(&run_params, map.resolution_m * 100.0, range, mount);
+    let (recommended, notes) = recommend(
+        &run_params,
+        map.resolution_m * 100.0,
+        range,
+        range_unit_scale,
+        mount,
+    );
     Ok(Calibration {
         scans: scans.len(),
         scans_used: localized.len(),
@@ -327,6 +337,7 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
         .collect(),
         run_params,
         range,
+        range_unit_scale,
         mount,
         recommended,
         notes,
@@ -537,15 +548,43 @@ fn motion_pairs(scans: &[(Pose2, Option<Pose2>)], pair_cm: f64) -> Vec<MotionPai
     pairs
 }
 
+/// A mount fit leaving more than this rms mismatch per pair is reported, not recommended, cm.
+pub const MOUNT_RMS_LIMIT_CM: f64 = 5.0;
+
+/// Above this |correlation| of scale and wall offset the report says they are confounded.
+pub const CONFOUNDED: f64 = 0.9;
+
 /// The run's parameters with what the fits recommend, and what they could not say.
 fn recommend(
     run: &Params,
     cell_cm: f64,
-    range: Option<RangeFit>,
+    free: Option<RangeFit>,
+    unit_scale: Option<RangeFit>,
     mount: Option<MountFit>,
 ) -> (Params, Vec<String>) {
     let mut p = run.clone();
     let mut notes = Vec::new();
+    // The filter has no range-scale parameter and reads ranges at scale 1, so its bias and
+    // thinning come from the fit with the scale held at 1. The free fit's scale is reported;
+    // on a map whose walls are not where the laser sees them by one fixed offset (the Wean
+    // map) it also takes up some of the map's errors, see the README.
+    let range = unit_scale;
+    if let Some(r) = free {
+        if r.scale_wall_correlation.abs() > CONFOUNDED {
+            notes.push(format!(
+                "range scale and wall offset are hard to separate here (correlation {:.2}: the \
+                 beams that meet walls obliquely are also the long ones, as in a corridor)",
+                r.scale_wall_correlation
+            ));
+        } else if (r.scale - 1.0).abs() > 2.0 * r.std_error[0] && (r.scale - 1.0).abs() > 0.001 {
+            notes.push(format!(
+                "range scale {:.4}: the filter has no range-scale parameter (a reading at \
+                 10 m is {:+.1} cm off); the recommendations hold the scale at 1",
+                r.scale,
+                (r.scale - 1.0) * 1000.0
+            ));
+        }
+    }
     match range {
         Some(r) => {
             // The map's walls as the laser sees them, relative to the unthinned map.
@@ -564,14 +603,6 @@ fn recommend(
                     -bias_cm
                 ));
             }
-            if (r.scale - 1.0).abs() > 2.0 * r.std_error[0] && (r.scale - 1.0).abs() > 0.001 {
-                notes.push(format!(
-                    "range scale {:.4}: the filter has no range-scale parameter (a reading at \
-                     10 m is {:+.1} cm off)",
-                    r.scale,
-                    (r.scale - 1.0) * 1000.0
-                ));
-            }
             if r.bias_wall_correlation.abs() > 0.95 {
                 notes.push(format!(
                     "bias and wall offset are hard to separate here (correlation {:.2}): the \
@@ -586,6 +617,12 @@ fn recommend(
         }
     }
     match mount {
+        Some(m) if m.rms_cm > MOUNT_RMS_LIMIT_CM => notes.push(format!(
+            "the mount fit leaves {:.1} cm rms between the laser's motion and odometry's (over \
+             {MOUNT_RMS_LIMIT_CM} cm): odometry too poor to fix the mount, sensor.laser_offset_cm \
+             is left as the run had it",
+            m.rms_cm
+        )),
         Some(m) => {
             p.sensor.laser_offset_cm = (m.offset_cm * 10.0).round() / 10.0;
             if m.yaw_rad.abs() > 0.002 {
@@ -636,13 +673,17 @@ pub fn report(c: &Calibration) -> String {
     }
     let run = &c.run_params;
     let _ = writeln!(s);
-    if let Some(r) = c.range {
+    for (title, fit) in [
+        ("range model", c.range),
+        ("range model, scale held at 1", c.range_unit_scale),
+    ] {
+        let Some(r) = fit else { continue };
         let _ = writeln!(
             s,
-            "range model (robust fit, {} beams, spread {:.1} cm):\n  range scale {:.5} +- {:.5}\n  \
+            "{title} (robust fit, {} beams, spread {:.1} cm):\n  range scale {:.5} +- {:.5}\n  \
              range bias {:+.2} +- {:.2} cm (the laser's, at every angle)\n  wall offset {:+.2} +- \
              {:.2} cm beyond the run's map.erode_cm {} (walls drawn {:.1} cm into the free space \
-             in the unthinned map)\n  bias-wall correlation {:.2}",
+             in the unthinned map)\n  correlations: bias-wall {:.2}, scale-wall {:.2}",
             r.samples,
             r.sigma_cm,
             r.scale,
@@ -653,7 +694,8 @@ pub fn report(c: &Calibration) -> String {
             r.std_error[2],
             run.map.erode_cm,
             run.map.erode_cm + r.wall_offset_cm,
-            r.bias_wall_correlation
+            r.bias_wall_correlation,
+            r.scale_wall_correlation
         );
     }
     if let Some(m) = c.mount {

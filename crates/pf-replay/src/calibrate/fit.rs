@@ -45,6 +45,9 @@ pub struct RangeFit {
     pub std_error: [f64; 3],
     /// Correlation of the bias and wall-offset estimates (near +-1: not separable).
     pub bias_wall_correlation: f64,
+    /// Correlation of the scale and wall-offset estimates: in a corridor a beam's range and
+    /// its `1 / cos(incidence)` grow together, so these two can be hard to tell apart.
+    pub scale_wall_correlation: f64,
     /// Samples used.
     pub samples: usize,
 }
@@ -62,14 +65,16 @@ const IRLS_ITERATIONS: usize = 50;
 /// residuals (MAD) after each round, then least squares on the residuals within
 /// [`CLIP_SIGMAS`] spreads. `None` for fewer than 10 samples or a singular design
 /// (for example every beam at one incidence: bias and wall offset are then one number).
-pub fn fit_range(samples: &[RangeSample]) -> Option<RangeFit> {
+/// With `fixed_scale` the scale is not fitted but held at that value (its standard error
+/// and correlations are then 0).
+pub fn fit_range(samples: &[RangeSample], fixed_scale: Option<f64>) -> Option<RangeFit> {
     if samples.len() < 10 {
         return None;
     }
-    let mut coef = weighted_solve(samples, None)?.0;
+    let mut coef = weighted_solve(samples, None, fixed_scale)?.0;
     let mut sigma = mad_sigma(samples, coef);
     for _ in 0..5 {
-        coef = irls(samples, sigma, coef)?;
+        coef = irls(samples, sigma, coef, fixed_scale)?;
         sigma = mad_sigma(samples, coef);
     }
     // Huber still leans towards one-sided outliers (short readings: people, clutter), so
@@ -81,7 +86,7 @@ pub fn fit_range(samples: &[RangeSample]) -> Option<RangeFit> {
             .iter()
             .map(|s| f64::from(u8::from(residual(s, coef).abs() <= clip)))
             .collect();
-        let (next, inv) = weighted_solve(samples, Some(&weights))?;
+        let (next, inv) = weighted_solve(samples, Some(&weights), fixed_scale)?;
         let converged = next == coef;
         (coef, inverse) = (next, inv);
         sigma = mad_sigma(samples, coef);
@@ -90,10 +95,25 @@ pub fn fit_range(samples: &[RangeSample]) -> Option<RangeFit> {
         }
     }
     let [scale, c, bias_cm] = coef;
-    let var = |i: usize| (inverse[i][i] * sigma * sigma).max(0.0);
+    let fitted = |i: usize| i > 0 || fixed_scale.is_none();
+    let var = |i: usize| {
+        if fitted(i) {
+            (inverse[i][i] * sigma * sigma).max(0.0)
+        } else {
+            0.0
+        }
+    };
+    let correlation = |i: usize, j: usize| {
+        if fitted(i) && fitted(j) {
+            inverse[i][j] / (inverse[i][i] * inverse[j][j]).sqrt()
+        } else {
+            0.0
+        }
+    };
     // wall = c / scale; to first order its error is c's (scale is 1 within a few %).
     let std_error = [var(0).sqrt(), var(2).sqrt(), var(1).sqrt() / scale.abs()];
-    let bias_wall_correlation = inverse[1][2] / (inverse[1][1] * inverse[2][2]).sqrt();
+    let bias_wall_correlation = correlation(1, 2);
+    let scale_wall_correlation = correlation(0, 1);
     Some(RangeFit {
         scale,
         bias_cm,
@@ -101,16 +121,23 @@ pub fn fit_range(samples: &[RangeSample]) -> Option<RangeFit> {
         sigma_cm: sigma,
         std_error,
         bias_wall_correlation,
+        scale_wall_correlation,
         samples: samples.len(),
     })
 }
 
 /// Huber IRLS with a fixed spread `sigma` from `start`: the coefficients `[scale, c, bias]`
 /// minimising `sum huber(residual, HUBER_K * sigma)`.
-pub fn irls(samples: &[RangeSample], sigma: f64, start: [f64; 3]) -> Option<[f64; 3]> {
+pub fn irls(
+    samples: &[RangeSample],
+    sigma: f64,
+    start: [f64; 3],
+    fixed_scale: Option<f64>,
+) -> Option<[f64; 3]> {
     let mut coef = start;
     for _ in 0..IRLS_ITERATIONS {
-        let (next, _) = weighted_solve(samples, Some(&huber_weights(samples, coef, sigma)))?;
+        let weights = huber_weights(samples, coef, sigma);
+        let (next, _) = weighted_solve(samples, Some(&weights), fixed_scale)?;
         let change = (next[0] - coef[0]).abs() * 1000.0
             + (next[1] - coef[1]).abs()
             + (next[2] - coef[2]).abs();
@@ -193,25 +220,37 @@ fn mad_sigma(samples: &[RangeSample], coef: [f64; 3]) -> f64 {
 }
 
 /// Weighted least squares of `measured` on `[expected, inv_cos, 1]` (`None` weights: all 1).
-/// Returns the coefficients and `(X^T W X)^-1`.
+/// Returns the coefficients and `(X^T W X)^-1`. With `fixed_scale`, `measured - scale *
+/// expected` on `[inv_cos, 1]`: the first column is then zero and its diagonal one, which
+/// leaves the other two untouched and makes the first coefficient 0 (replaced by the scale).
 fn weighted_solve(
     samples: &[RangeSample],
     weights: Option<&[f64]>,
+    fixed_scale: Option<f64>,
 ) -> Option<([f64; 3], [[f64; 3]; 3])> {
     let mut a = [[0.0f64; 3]; 3];
     let mut b = [0.0f64; 3];
     for (n, s) in samples.iter().enumerate() {
         let w = weights.map_or(1.0, |w| w[n]);
-        let x = [s.expected_cm, s.inv_cos, 1.0];
+        let (x, y) = match fixed_scale {
+            None => ([s.expected_cm, s.inv_cos, 1.0], s.measured_cm),
+            Some(k) => ([0.0, s.inv_cos, 1.0], s.measured_cm - k * s.expected_cm),
+        };
         for i in 0..3 {
             for j in 0..3 {
                 a[i][j] += w * x[i] * x[j];
             }
-            b[i] += w * x[i] * s.measured_cm;
+            b[i] += w * x[i] * y;
         }
     }
+    if fixed_scale.is_some() {
+        a[0][0] = 1.0;
+    }
     let inverse = invert3(a)?;
-    let coef = std::array::from_fn(|i| (0..3).map(|j| inverse[i][j] * b[j]).sum());
+    let mut coef: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| inverse[i][j] * b[j]).sum());
+    if let Some(k) = fixed_scale {
+        coef[0] = k;
+    }
     Some((coef, inverse))
 }
 
@@ -283,7 +322,7 @@ mod tests {
     #[test]
     fn exact_data_give_the_model_exactly() {
         let samples = synthetic(200, 1.013, -4.0, 12.5, 0.0, 0.0, 1);
-        let fit = fit_range(&samples).unwrap();
+        let fit = fit_range(&samples, None).unwrap();
         assert!((fit.scale - 1.013).abs() < 1e-9, "{fit:?}");
         assert!((fit.bias_cm + 4.0).abs() < 1e-6, "{fit:?}");
         assert!((fit.wall_offset_cm - 12.5).abs() < 1e-6, "{fit:?}");
@@ -292,7 +331,7 @@ mod tests {
     #[test]
     fn noisy_data_with_outliers_give_the_model_within_its_errors() {
         let samples = synthetic(20_000, 0.995, 6.0, 16.0, 5.0, 0.1, 2);
-        let fit = fit_range(&samples).unwrap();
+        let fit = fit_range(&samples, None).unwrap();
         for (got, want, se) in [
             (fit.scale, 0.995, fit.std_error[0]),
             (fit.bias_cm, 6.0, fit.std_error[1]),
@@ -313,8 +352,8 @@ mod tests {
         for seed in 0..3 {
             let samples = synthetic(300, 1.02, 3.0, -5.0, 4.0, 0.15, 10 + seed);
             let sigma = 4.0;
-            let start = weighted_solve(&samples, None).unwrap().0;
-            let fast = irls(&samples, sigma, start).unwrap();
+            let start = weighted_solve(&samples, None, None).unwrap().0;
+            let fast = irls(&samples, sigma, start, None).unwrap();
             let slow = huber_reference(&samples, sigma);
             let t = HUBER_K * sigma;
             let (f, s) = (
@@ -332,6 +371,19 @@ mod tests {
     }
 
     #[test]
+    fn a_fixed_scale_fits_bias_and_wall_offset_alone() {
+        let samples = synthetic(500, 1.0, 2.0, 9.0, 0.0, 0.0, 4);
+        let fit = fit_range(&samples, Some(1.0)).unwrap();
+        assert_eq!(fit.scale, 1.0);
+        assert_eq!(fit.std_error[0], 0.0);
+        assert!((fit.bias_cm - 2.0).abs() < 1e-6, "{fit:?}");
+        assert!((fit.wall_offset_cm - 9.0).abs() < 1e-6, "{fit:?}");
+        // A wrong fixed scale moves the other two, as it must.
+        let off = fit_range(&samples, Some(1.01)).unwrap();
+        assert!((off.bias_cm - 2.0).abs() > 1.0, "{off:?}");
+    }
+
+    #[test]
     fn one_incidence_cannot_separate_bias_from_wall_offset() {
         let samples: Vec<RangeSample> = (0..100)
             .map(|i| RangeSample {
@@ -340,6 +392,6 @@ mod tests {
                 measured_cm: 110.0 + 10.0 * f64::from(i),
             })
             .collect();
-        assert_eq!(fit_range(&samples), None);
+        assert_eq!(fit_range(&samples, None), None);
     }
 }
