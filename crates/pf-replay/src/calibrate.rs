@@ -494,7 +494,7 @@ fn read_scans(
                     continue;
                 };
                 seen += 1;
-                if (seen - 1) % every == 0 {
+                if (seen - 1).is_multiple_of(every) {
                     scans.push(Scan {
                         estimate,
                         odom: odom.or(latest_odom),
