@@ -62,7 +62,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use pf_core::{OccupancyGrid, Params, Pose2, ScanGeometry};
+use pf_core::{Params, Pose2, ScanGeometry};
 use pf_msgs::foxglove::PoseInFrame;
 use pf_msgs::{MessageReader, topics};
 use rayon::prelude::*;
@@ -204,13 +204,7 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
     }
     let probe = input::probe(&input_path, args.map.as_deref())?;
     let map = &probe.map;
-    let grid = OccupancyGrid::from_free_probability(
-        map.width,
-        map.height,
-        map.resolution_m * 100.0,
-        &map.free_probability,
-    )
-    .with_context(|| format!("the map of {}", input_path.display()))?;
+    let grid = probe.grid(&input_path)?;
     let m = &run_params.map;
     let grid = if m.erode_cm > 0.0 {
         grid.eroded(m.erode_cm, m.obstacle_threshold, m.free_threshold)

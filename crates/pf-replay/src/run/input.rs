@@ -138,6 +138,20 @@ pub fn probe(input: &Path, map_file: Option<&Path>) -> anyhow::Result<Probe> {
     })
 }
 
+impl Probe {
+    /// The map as pf-core's occupancy grid (`input` names the recording in the error).
+    pub fn grid(&self, input: &Path) -> anyhow::Result<pf_core::OccupancyGrid> {
+        let map = &self.map;
+        pf_core::OccupancyGrid::from_free_probability(
+            map.width,
+            map.height,
+            map.resolution_m * 100.0,
+            &map.free_probability,
+        )
+        .with_context(|| format!("the map of {}", input.display()))
+    }
+}
+
 /// `topic (schema, N)` for each channel, for error messages.
 pub fn describe_topics(topics: &[TopicCount]) -> String {
     if topics.is_empty() {

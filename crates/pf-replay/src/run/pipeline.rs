@@ -4,8 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
-use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
+use pf_core::{ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
 use super::frame::MapShift;
@@ -40,15 +39,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
 
     let probe = input::probe(&config.input, config.map_file.as_deref())?;
     probe.warnings.iter().cloned().for_each(warn);
-    let map = &probe.map;
-    let grid = OccupancyGrid::from_free_probability(
-        map.width,
-        map.height,
-        map.resolution_m * 100.0,
-        &map.free_probability,
-    )
-    .with_context(|| format!("the map of {}", config.input.display()))?;
-    let grid = Arc::new(grid);
+    let grid = Arc::new(probe.grid(&config.input)?);
 
     let table_config = RangeTableConfig::from_params(&config.params);
     let loaded = table_cache::load_or_build(
