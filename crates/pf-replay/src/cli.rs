@@ -37,6 +37,8 @@ pub enum Command {
     Render(crate::render_cmd::RenderArgs),
     /// Replay inputs x parameter sets x seeds, resumably (`sweep report DIR...` summarises).
     Sweep(crate::sweep::SweepArgs),
+    /// Estimate range bias, scale, the map's wall offset and the laser mount from a run.
+    Calibrate(crate::calibrate::CalibrateArgs),
 }
 
 /// Parses `args` (the first one is the program name) and runs the command.
@@ -79,6 +81,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Cache(args) => crate::cache_cmd::execute(args),
         Command::Render(args) => crate::render_cmd::execute(args),
         Command::Sweep(args) => crate::sweep::execute(args),
+        Command::Calibrate(args) => crate::calibrate::execute(args),
     }
 }
 

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use pf_core::sensor::SensorModelKind;
-use pf_core::{OccupancyGrid, ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
+use pf_core::{ParticleFilter, Pose2, RangeTableConfig, ScanGeometry};
 use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_ns, topics};
 
 use super::frame::MapShift;
@@ -64,15 +64,7 @@ pub fn replay_with_bar(
         }
         None => config,
     };
-    let map = &probe.map;
-    let grid = OccupancyGrid::from_free_probability(
-        map.width,
-        map.height,
-        map.resolution_m * 100.0,
-        &map.free_probability,
-    )
-    .with_context(|| format!("the map of {}", config.input.display()))?;
-    let grid = Arc::new(grid);
+    let grid = Arc::new(probe.grid(&config.input)?);
 
     // Only the beam model reads the range table: the likelihood field neither
     // builds nor loads it.
