@@ -85,6 +85,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         map_file: None,
         cache_dir: Some(work.path().join("cache")),
         quiet: true,
+        live: None,
     };
     let replay = |c: &RunConfig| run::with_threads(c.threads, || run::replay(c));
 

@@ -141,6 +141,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         map: None,
         cache_dir: None,
         quiet: args.quiet,
+        live: Default::default(),
     })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;

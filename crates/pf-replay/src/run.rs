@@ -6,7 +6,8 @@
 //! submodules: [`input`] (what the recording holds, the map, turning messages into odometry
 //! and scan events), [`odometry`] (odometry bookkeeping and the REP-105 `map -> odom`
 //! transform), [`outputs`] (the messages written per update), [`snapshot`] (particle clouds),
-//! [`provenance`] (the `pf.params` metadata) and [`pipeline`] (the loop itself).
+//! [`provenance`] (the `pf.params` metadata), [`sinks`] (the file and, with `--live`, the
+//! [`live`] view, fed the same messages) and [`pipeline`] (the loop itself).
 //!
 //! The filter reads odometry in one of two ways, chosen by what the recording holds:
 //! - the raw robotlog records (`/robotlog/odometry`, `/robotlog/laser`, cm) when present:
@@ -22,10 +23,12 @@
 
 pub mod frame;
 pub mod input;
+pub mod live;
 pub mod odometry;
 pub mod outputs;
 pub mod pipeline;
 pub mod provenance;
+pub mod sinks;
 pub mod snapshot;
 
 use std::path::PathBuf;
@@ -103,6 +106,8 @@ pub struct RunArgs {
     /// No progress bar and no summary line (warnings and errors are still printed).
     #[arg(short, long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub live: live::LiveArgs,
 }
 
 /// A checked run configuration (parameters loaded and validated, options consistent).
@@ -122,6 +127,8 @@ pub struct RunConfig {
     pub map_file: Option<PathBuf>,
     pub cache_dir: Option<PathBuf>,
     pub quiet: bool,
+    /// Serve the replay live too (`--live`).
+    pub live: Option<live::LiveConfig>,
 }
 
 impl RunConfig {
@@ -161,6 +168,7 @@ impl RunConfig {
             map_file: args.map,
             cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
             quiet: args.quiet,
+            live: args.live.config()?,
         })
     }
 }

@@ -7,7 +7,9 @@ use std::time::Duration;
 use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
-use pf_msgs::{McapWriter, frames, topics};
+use pf_msgs::{frames, topics};
+
+use super::sinks::Sinks;
 
 use super::odometry::map_from_odom;
 use pf_core::normalize_angle as wrap_angle;
@@ -134,7 +136,7 @@ impl UpdateOutput<'_> {
 
     /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
     /// `/pf/stats`.
-    pub fn write(&self, out: &mut McapWriter) -> pf_msgs::Result<()> {
+    pub fn write(&self, out: &mut Sinks) -> anyhow::Result<()> {
         out.write(topics::PF_POSE, self.time_ns, &self.pose_message())?;
         if let Some(tf) = self.tf_message() {
             out.write(topics::TF, self.time_ns, &tf)?;

@@ -10,8 +10,10 @@ use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_n
 
 use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
+use super::live::LiveSink;
 use super::odometry::OdometryTracker;
 use super::outputs::{StepTimes, UpdateOutput};
+use super::sinks::Sinks;
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache;
 use robotlog2mcap::map_io::{PlacedMap, is_ros_yaml};
@@ -67,7 +69,13 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
         library: provenance::tool(),
         inputs,
     };
-    let mut out = McapWriter::create(&config.output, &options)?;
+    let file = McapWriter::create(&config.output, &options)?;
+    let mut say = |message: String| bar.suspend(|| eprintln!("pf-replay run: {message}"));
+    let live = match config.live {
+        Some(live) => Some(LiveSink::start(live, &mut say)?),
+        None => None,
+    };
+    let mut out = Sinks::new(file, live);
     out.metadata(
         topics::META_PARAMS,
         provenance::params_record(config, &probe)?,
@@ -122,7 +130,7 @@ pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
             input::describe_topics(&probe.topics)
         );
     }
-    let output_bytes = out.finish()?;
+    let output_bytes = out.finish(&mut say)?;
     Ok(RunSummary {
         scans: updates,
         odometry_poses: odometry.poses(),
@@ -148,7 +156,7 @@ struct Loop<'a> {
     config: &'a RunConfig,
     probe: &'a Probe,
     filter: ParticleFilter,
-    out: McapWriter,
+    out: Sinks,
     odometry: OdometryTracker,
     /// Time spent since the last update's timing was written.
     times: StepTimes,

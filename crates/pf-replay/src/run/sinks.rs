@@ -1,0 +1,60 @@
+//! Where a run's messages go: the output file and, with `--live`, the live view. The pipeline
+//! writes to [`Sinks`] and does not know how many there are.
+
+use std::collections::BTreeMap;
+
+use pf_msgs::{McapWriter, Message, RawMessage};
+
+use super::live::LiveSink;
+
+/// The output file and the optional live view, fed the same messages in the same order.
+#[derive(Debug)]
+pub struct Sinks {
+    file: McapWriter,
+    live: Option<LiveSink>,
+}
+
+impl Sinks {
+    /// The file, and the live view if one was started.
+    pub fn new(file: McapWriter, live: Option<LiveSink>) -> Self {
+        Self { file, live }
+    }
+
+    /// Writes one message (log and publish time `time_ns`) to every sink.
+    pub fn write<M: Message>(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        message: &M,
+    ) -> anyhow::Result<()> {
+        self.file.write(topic, time_ns, message)?;
+        if let Some(live) = &mut self.live {
+            live.write(topic, time_ns, message)?;
+        }
+        Ok(())
+    }
+
+    /// Copies a message of the input, unchanged, to every sink.
+    pub fn write_raw(&mut self, message: &RawMessage) -> anyhow::Result<()> {
+        self.file.write_raw(message)?;
+        if let Some(live) = &mut self.live {
+            live.write_raw(message)?;
+        }
+        Ok(())
+    }
+
+    /// A metadata record (the file only: the live protocol has none).
+    pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> anyhow::Result<()> {
+        Ok(self.file.metadata(name, values)?)
+    }
+
+    /// Finishes the file (returns its size in bytes), then lets the live view linger until its
+    /// viewers leave.
+    pub fn finish(self, say: &mut dyn FnMut(String)) -> anyhow::Result<u64> {
+        let bytes = self.file.finish()?;
+        if let Some(live) = self.live {
+            live.finish(say);
+        }
+        Ok(bytes)
+    }
+}
