@@ -52,6 +52,10 @@ fn text_of(path: &Path) -> Vec<u8> {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_carmen_data),
+    ignore = "needs ../shared/data/carmen or CARMEN_DATA_DIR"
+)]
 fn the_four_radish_logs_round_trip_byte_for_byte_and_pass_mcap_check() {
     let Some(dir) = pf_tests::carmen_dir() else {
         return;
@@ -87,6 +91,10 @@ fn the_four_radish_logs_round_trip_byte_for_byte_and_pass_mcap_check() {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_carmen_data),
+    ignore = "needs ../shared/data/carmen or CARMEN_DATA_DIR"
+)]
 fn scans_carry_their_real_angles_and_reference_poses_follow_the_scans() {
     let Some(dir) = pf_tests::carmen_dir() else {
         return;

@@ -43,6 +43,10 @@ fn map_export(input: &std::path::Path, output: &std::path::Path, mode: &str) {
 }
 
 #[test]
+#[cfg_attr(
+    not(has_wean_data),
+    ignore = "needs ../shared/data/wean or WEAN_DATA_DIR"
+)]
 fn the_wean_map_as_a_ros_map_loads_back_to_the_same_grid() {
     let Some(dir) = pf_tests::wean_dir() else {
         return;
@@ -126,6 +130,10 @@ fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
 /// Builds the ACES map from the log's corrected poses and checks it against the log's own
 /// scans: the end points of the hits land on (or next to) occupied cells.
 #[test]
+#[cfg_attr(
+    not(has_carmen_data),
+    ignore = "needs ../shared/data/carmen or CARMEN_DATA_DIR"
+)]
 fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
     let Some(dir) = pf_tests::carmen_dir() else {
         return;
