@@ -75,6 +75,28 @@ impl View {
         }
     }
 
+    /// The smallest box holding `points` (no margin), if there are any.
+    pub fn bounding(points: &[(f64, f64)]) -> Option<Self> {
+        let (&(x, y), rest) = points.split_first()?;
+        let start = Self {
+            x0_m: x,
+            x1_m: x,
+            y0_m: y,
+            y1_m: y,
+        };
+        Some(rest.iter().fold(start, |b, &(x, y)| Self {
+            x0_m: b.x0_m.min(x),
+            x1_m: b.x1_m.max(x),
+            y0_m: b.y0_m.min(y),
+            y1_m: b.y1_m.max(y),
+        }))
+    }
+
+    /// Whether `(x, y)` lies in the box (edges included).
+    pub fn contains(&self, (x_m, y_m): (f64, f64)) -> bool {
+        (self.x0_m..=self.x1_m).contains(&x_m) && (self.y0_m..=self.y1_m).contains(&y_m)
+    }
+
     /// Width, m.
     pub fn width_m(&self) -> f64 {
         self.x1_m - self.x0_m

@@ -261,9 +261,18 @@ const SCAN: RGBColor = PALETTE[0];
 const EXPECTED: RGBColor = PALETTE[4];
 const PATH: RGBColor = PALETTE[1];
 
-/// Draws `points` as dots of `radius_px` in `colour`, labelled `name` in the legend.
+/// A cloud that spans fewer pixels than this (either way) gets a ring around it: a converged
+/// cloud is a few pixels wide and would vanish under the pose marker.
+const RING_BELOW_PX: i32 = 16;
+/// The ring's gap around the cloud, px.
+const RING_GAP_PX: i32 = 6;
+
+/// Draws the points of `points` inside `view` as dots of `radius_px` in `colour`, labelled
+/// `name` in the legend. Points outside the view are left out: plotters would pile them up
+/// on the frame's edge.
 fn dots<'a, 'b: 'a>(
     chart: &mut render::MapChart<'a, 'b>,
+    view: View,
     points: &[(f64, f64)],
     radius_px: i32,
     colour: RGBColor,
@@ -273,11 +282,49 @@ fn dots<'a, 'b: 'a>(
         .draw_series(
             points
                 .iter()
+                .filter(|&&p| view.contains(p))
                 .map(|&p| Circle::new(p, radius_px, colour.filled())),
         )
         .with_context(|| format!("drawing the {name}"))?
         .label(name)
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, colour.filled()));
+    Ok(())
+}
+
+/// Draws the particle cloud over everything else; a cloud smaller than [`RING_BELOW_PX`]
+/// is drawn with larger dots and a ring around it, so a converged filter stays visible.
+fn draw_particles<'a, 'b: 'a>(
+    chart: &mut render::MapChart<'a, 'b>,
+    view: View,
+    particles: &[(f64, f64)],
+) -> anyhow::Result<()> {
+    let inside: Vec<(f64, f64)> = particles
+        .iter()
+        .copied()
+        .filter(|&p| view.contains(p))
+        .collect();
+    let cloud = View::bounding(&inside);
+    let small = cloud.map(|c| {
+        let (left, top) = chart.backend_coord(&(c.x0_m, c.y1_m));
+        let (right, bottom) = chart.backend_coord(&(c.x1_m, c.y0_m));
+        (right - left).max(bottom - top)
+    });
+    let ring_px = small.filter(|&size_px| size_px < RING_BELOW_PX);
+    dots(
+        chart,
+        view,
+        &inside,
+        if ring_px.is_some() { 2 } else { 1 },
+        PARTICLE,
+        "particles",
+    )?;
+    if let (Some(size_px), Some(c)) = (ring_px, cloud) {
+        let centre = ((c.x0_m + c.x1_m) / 2.0, (c.y0_m + c.y1_m) / 2.0);
+        let ring = Circle::new(centre, size_px / 2 + RING_GAP_PX, PARTICLE.stroke_width(2));
+        chart
+            .draw_series(std::iter::once(ring))
+            .context("drawing the ring around the particles")?;
+    }
     Ok(())
 }
 
@@ -294,20 +341,14 @@ fn draw_frame(
     root.fill(&WHITE).context("clearing the frame")?;
     let title = format!("t = {t_s:.1} s");
     let mut chart = render::map_chart(&root, map, view, &title)?;
-    dots(&mut chart, &latest.particles, 1, PARTICLE, "particles")?;
     if let Some(expected) = &latest.expected {
         let ends = beam_ends(expected, Planar::default());
-        dots(&mut chart, &ends, 2, EXPECTED, "expected scan")?;
+        dots(&mut chart, view, &ends, 2, EXPECTED, "expected scan")?;
     }
     if let (Some(scan), Some(pose)) = (&latest.scan, latest.pose) {
         let laser = pose.compose(latest.mount.unwrap_or_default());
-        dots(
-            &mut chart,
-            &beam_ends(scan, laser),
-            1,
-            SCAN,
-            "scan from the estimate",
-        )?;
+        let ends = beam_ends(scan, laser);
+        dots(&mut chart, view, &ends, 1, SCAN, "scan from the estimate")?;
     }
     let pieces = render::segments(&latest.path)
         .into_iter()
@@ -334,6 +375,8 @@ fn draw_frame(
             )))
             .context("drawing the heading")?;
     }
+    // Last, so the pose marker cannot hide a converged cloud.
+    draw_particles(&mut chart, view, &latest.particles)?;
     render::draw_legend(&mut chart)?;
     let stats = match &latest.stats {
         Some(s) => format!(
@@ -570,6 +613,150 @@ mod tests {
         assert!(
             (ends[1].0 + 1.0).abs() < 1e-12 && (ends[1].1 - 2.5).abs() < 1e-12,
             "{ends:?}"
+        );
+    }
+
+    /// A 10 m free map, five poses 0.5 s apart moving along y = 5 m, each with a converged
+    /// cloud (2 cm) and a scan of one beam pointing 100 m behind the robot, far outside the
+    /// view.
+    fn tiny_run(path: &Path) -> (MapGrid, Vec<(f64, f64)>) {
+        use pf_msgs::{McapWriter, WriterOptions};
+        let map = MapGrid {
+            width: 100,
+            height: 100,
+            resolution_m: 0.1,
+            free_probability: vec![1.0; 100 * 100],
+        };
+        let mut out = McapWriter::create(path, &WriterOptions::default()).unwrap();
+        out.write(topics::MAP, 0, &map.to_grid(0).unwrap()).unwrap();
+        let mut poses = Vec::new();
+        for k in 0..5u32 {
+            let t_ns = u64::from(k) * 500_000_000;
+            let (x_m, y_m) = (3.0 + 0.5 * f64::from(k), 5.0);
+            poses.push((x_m, y_m));
+            let pose = PoseInFrame::planar(t_ns, frames::MAP, x_m, y_m, 0.0);
+            out.write(topics::PF_POSE, t_ns, &pose).unwrap();
+            let xs: Vec<f64> = (0..50)
+                .map(|i| 100.0 * x_m + f64::from(i % 5) * 0.5)
+                .collect();
+            let ys: Vec<f64> = (0..50)
+                .map(|i| 100.0 * y_m + f64::from(i / 10) * 0.5)
+                .collect();
+            let particles = crate::run::snapshot::Particles {
+                x_cm: &xs,
+                y_cm: &ys,
+                theta_rad: &[0.0; 50],
+                weight: &[0.02; 50],
+            };
+            let cloud = crate::run::snapshot::cloud(t_ns, particles, 0).unwrap();
+            out.write(topics::PF_PARTICLES, t_ns, &cloud).unwrap();
+            let scan = LaserScan {
+                timestamp: pf_msgs::foxglove::Timestamp::from_ns(t_ns),
+                frame_id: frames::LASER.into(),
+                pose: Pose::planar(0.0, 0.0, 0.0),
+                start_angle: std::f64::consts::PI,
+                end_angle: std::f64::consts::PI,
+                ranges: vec![100.0],
+                intensities: vec![],
+            };
+            out.write(topics::SCAN, t_ns, &scan).unwrap();
+        }
+        out.finish().unwrap();
+        (map, poses)
+    }
+
+    /// The GIF's palette is quantised (NeuQuant), so colours come back close, not equal.
+    fn near(pixel: &[u8], colour: RGBColor) -> bool {
+        let d = |a: u8, b: u8| i32::from(a).abs_diff(i32::from(b));
+        d(pixel[0], colour.0) + d(pixel[1], colour.1) + d(pixel[2], colour.2) < 60
+    }
+
+    /// The colours within `radius` of `at` in an RGBA frame.
+    fn colours_near(rgba: &[u8], width: i32, at: (i32, i32), radius: i32) -> Vec<[u8; 3]> {
+        let height = rgba.len() as i32 / 4 / width;
+        let mut found: Vec<[u8; 3]> = (at.1 - radius..=at.1 + radius)
+            .filter(|y| (0..height).contains(y))
+            .flat_map(|y| (at.0 - radius..=at.0 + radius).map(move |x| (x, y)))
+            .filter(|(x, _)| (0..width).contains(x))
+            .map(|(x, y)| {
+                let i = 4 * (y * width + x) as usize;
+                [rgba[i], rgba[i + 1], rgba[i + 2]]
+            })
+            .collect();
+        found.sort_unstable();
+        found.dedup();
+        found
+    }
+
+    fn colour_near(rgba: &[u8], width: i32, at: (i32, i32), radius: i32, colour: RGBColor) -> bool {
+        colours_near(rgba, width, at, radius)
+            .iter()
+            .any(|p| near(p, colour))
+    }
+
+    #[test]
+    fn a_small_gif_has_its_frames_shows_the_converged_cloud_and_no_beam_on_the_edge() {
+        let dir = tempfile::tempdir().unwrap();
+        let (run, gif_path) = (dir.path().join("run.pf.mcap"), dir.path().join("run.gif"));
+        let (map, poses) = tiny_run(&run);
+        let (width, height) = (480u32, 360u32);
+        let args = RenderArgs {
+            input: run,
+            output: Some(gif_path.clone()),
+            png_frames: std::env::var_os("PF_DEBUG_FRAMES").map(PathBuf::from),
+            start: 0.0,
+            end: None,
+            speed: 1.0,
+            fps: 2.0,
+            width,
+            height,
+            camera: Camera::Fit,
+            follow_width_m: 15.0,
+            quiet: true,
+        };
+        assert_eq!(
+            render_movie(&args).unwrap(),
+            5,
+            "2 s at 2 fps, both ends included"
+        );
+
+        // Where the last pose and the view's left edge land in a frame, by the same layout.
+        let fit = View::around(poses.iter().copied()).at_least(10.0, 10.0);
+        let view = render::map_panel_size(fit, width, height).1;
+        let mut scratch = vec![0u8; (width * height * 3) as usize];
+        let root = BitMapBackend::with_buffer(&mut scratch, (width, height)).into_drawing_area();
+        let chart = render::map_chart(&root, Some(&map), view, "t").unwrap();
+        let (x, y) = poses[4];
+        let cloud_px = chart.backend_coord(&(x + 0.01, y + 0.01));
+        let edge_px = chart.backend_coord(&(view.x0_m, y));
+        drop(chart);
+        drop(root);
+
+        let mut options = gif::DecodeOptions::new();
+        options.set_color_output(gif::ColorOutput::RGBA);
+        let mut decoder = options
+            .read_info(std::fs::File::open(&gif_path).unwrap())
+            .unwrap();
+        assert_eq!(
+            (decoder.width(), decoder.height()),
+            (width as u16, height as u16)
+        );
+        let mut frames = 0;
+        let mut last = Vec::new();
+        while let Some(frame) = decoder.read_next_frame().unwrap() {
+            assert_eq!((frame.width, frame.height), (width as u16, height as u16));
+            last = frame.buffer.to_vec();
+            frames += 1;
+        }
+        assert_eq!(frames, 5);
+        assert!(
+            colour_near(&last, width as i32, cloud_px, 3, PARTICLE),
+            "no particle colour at the converged cloud ({cloud_px:?}): {:?}",
+            colours_near(&last, width as i32, cloud_px, 3)
+        );
+        assert!(
+            !colour_near(&last, width as i32, edge_px, 4, SCAN),
+            "a beam outside the view is drawn on the frame's edge ({edge_px:?})"
         );
     }
 
