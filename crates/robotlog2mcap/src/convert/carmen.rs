@@ -9,6 +9,7 @@
 //! | `/scan` (`/scan/laserN`) | `foxglove.LaserScan` | each scan of laser 1 (N), metres, frame `laser` (`laserN`), the beams' angles from the message or inferred ([`carmen::geometry`]) |
 //! | `/odom` | `foxglove.PoseInFrame` | each `ODOM`, frame `odom` |
 //! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for each `ODOM` and scan robot pose, plus `base_link -> laser` for scans with both poses |
+//! | `/tf_static` | `foxglove.FrameTransforms` | `map -> odom` as the identity (not localized), once, at the first entry |
 //! | `/reference_pose` | `foxglove.PoseInFrame` | each scan's robot pose, frame `map` (scan-matched in a corrected log) |
 //! | `/ground_truth` | `foxglove.PoseInFrame` | each `TRUEPOS` true pose, frame `map` |
 //! | `/carmen/log` | `carmen.Line` | every line, exactly, in file order |
@@ -55,12 +56,20 @@ impl Stage<'_> {
     }
 
     fn entry(&mut self, entry: &Entry, path: &std::path::Path) -> Result<()> {
-        if !self.first {
+        let t = ns_from_secs(entry.time_secs);
+        if self.first {
+            // Not localized: `map -> odom` is the identity, as in a converted robotlog, so a
+            // viewer with fixed frame `map` draws the scans over the map instead of "missing
+            // transform from frame odom to frame map" (seen in Lichtblick on Intel).
+            let statics = FrameTransforms {
+                transforms: vec![crate::messages::map_from_odom_unlocalized(t)],
+            };
+            self.write(topics::TF_STATIC, t, &statics)?;
+        } else {
             self.text_sha.update(b"\n");
         }
         self.first = false;
         self.text_sha.update(entry.text.as_bytes());
-        let t = ns_from_secs(entry.time_secs);
         match &entry.record.message {
             Message::Param { name, value } => {
                 self.params.observe(name, value);
