@@ -159,10 +159,17 @@ fn check_scene(
         .map(|v| v.as_f64().unwrap())
         .collect();
     assert_eq!(offset.len(), 3, "{name} {id}: targetOffset");
-    assert!(
-        (x_min..=x_max).contains(&offset[0]) && (y_min..=y_max).contains(&offset[1]),
-        "{name} {id}: targetOffset {offset:?} is not on the map's known part"
-    );
+    let follows = config["followMode"].as_str().unwrap_or("follow-none") != "follow-none";
+    if follows {
+        // The camera follows the display frame (a converted recording's robot, wherever its
+        // map lies); the offset is from that frame, so the robot sits in the middle.
+        assert_eq!(offset, [0.0; 3], "{name} {id}: targetOffset off the followed frame");
+    } else {
+        assert!(
+            (x_min..=x_max).contains(&offset[0]) && (y_min..=y_max).contains(&offset[1]),
+            "{name} {id}: targetOffset {offset:?} is not on the map's known part"
+        );
+    }
     assert_eq!(
         config["scene"]["transforms"]["enablePreloading"],
         Value::Bool(true),
