@@ -44,6 +44,8 @@ fi
 
 cargo build --locked -q -p pf-replay
 replay="$root/target/debug/pf-replay"
+# A previous run's log would hand the loop below its address before this run's starts.
+rm -f "$out/replay.log" "$out/live.jsonl" "$out/file.jsonl"
 "$replay" run "$input" -o "$out/live.pf.mcap" --end 30 --live=127.0.0.1:0 --rate 10 \
   --cache-dir "$out/cache" --quiet 2>"$out/replay.log" &
 pid=$!
