@@ -87,6 +87,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         cache_dir: Some(work.path().join("cache")),
         quiet: true,
         profile: Default::default(),
+        live: None,
     };
     let replay = |c: &RunConfig| run::with_threads(c.threads, || run::replay(c));
 

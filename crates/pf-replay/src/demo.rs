@@ -144,6 +144,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         cache_dir: None,
         quiet: args.quiet,
         profile: Default::default(),
+        live: Default::default(),
     })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;

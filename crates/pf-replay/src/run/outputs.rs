@@ -16,9 +16,10 @@ use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
 use pf_maps::PlacedMap;
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
-use pf_msgs::{McapWriter, RawMessage, frames, topics};
+use pf_msgs::{RawMessage, frames, topics};
 use robotlog2mcap::wire::Profile;
 
+use super::sinks::Sinks;
 use super::snapshot;
 
 use super::odometry::map_from_odom;
@@ -152,37 +153,32 @@ pub trait OutputProfile: std::fmt::Debug {
     /// first time.
     fn static_tf(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         statics: &FrameTransforms,
-    ) -> pf_msgs::Result<()>;
+    ) -> anyhow::Result<()>;
     /// `/map`: the `--map` file, placed; `percent_only` for a ROS map (percents anyway).
     fn map(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         map: &PlacedMap,
         percent_only: bool,
     ) -> anyhow::Result<()>;
     /// The estimate, the transforms, the expected scan and the stats of one update.
-    fn update(&mut self, out: &mut McapWriter, update: &UpdateOutput) -> pf_msgs::Result<()>;
+    fn update(&mut self, out: &mut Sinks, update: &UpdateOutput) -> anyhow::Result<()>;
     /// A particle snapshot of at most `max_points` (0: all).
     fn particles(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         particles: snapshot::Particles<'_>,
         max_points: usize,
-    ) -> pf_msgs::Result<()>;
+    ) -> anyhow::Result<()>;
     /// `/pf/timing`: the wall-clock time of the steps before an update.
-    fn timing(
-        &mut self,
-        out: &mut McapWriter,
-        time_ns: u64,
-        times: &StepTimes,
-    ) -> pf_msgs::Result<()>;
+    fn timing(&mut self, out: &mut Sinks, time_ns: u64, times: &StepTimes) -> anyhow::Result<()>;
     /// Copies an input message into the output (passthrough), if this profile can carry it.
-    fn passthrough(&mut self, out: &mut McapWriter, message: &RawMessage) -> pf_msgs::Result<()>;
+    fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()>;
     /// Whether `/map` is always written from the map the filter uses, never copied.
     fn rewrites_map(&self) -> bool {
         false
@@ -208,16 +204,16 @@ pub struct JsonOutputs;
 impl OutputProfile for JsonOutputs {
     fn static_tf(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         statics: &FrameTransforms,
-    ) -> pf_msgs::Result<()> {
+    ) -> anyhow::Result<()> {
         out.write(topics::TF_STATIC, time_ns, statics)
     }
 
     fn map(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         map: &PlacedMap,
         percent_only: bool,
@@ -235,7 +231,7 @@ impl OutputProfile for JsonOutputs {
 
     /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
     /// `/pf/stats`.
-    fn update(&mut self, out: &mut McapWriter, u: &UpdateOutput) -> pf_msgs::Result<()> {
+    fn update(&mut self, out: &mut Sinks, u: &UpdateOutput) -> anyhow::Result<()> {
         out.write(topics::PF_POSE, u.time_ns, &u.pose_message())?;
         if let Some(tf) = u.tf_message() {
             out.write(topics::TF, u.time_ns, &tf)?;
@@ -250,25 +246,20 @@ impl OutputProfile for JsonOutputs {
 
     fn particles(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         particles: snapshot::Particles<'_>,
         max_points: usize,
-    ) -> pf_msgs::Result<()> {
+    ) -> anyhow::Result<()> {
         let cloud = snapshot::cloud(time_ns, particles, max_points)?;
         out.write(topics::PF_PARTICLES, time_ns, &cloud)
     }
 
-    fn timing(
-        &mut self,
-        out: &mut McapWriter,
-        time_ns: u64,
-        times: &StepTimes,
-    ) -> pf_msgs::Result<()> {
+    fn timing(&mut self, out: &mut Sinks, time_ns: u64, times: &StepTimes) -> anyhow::Result<()> {
         out.write(topics::PF_TIMING, time_ns, &times.message(time_ns))
     }
 
-    fn passthrough(&mut self, out: &mut McapWriter, message: &RawMessage) -> pf_msgs::Result<()> {
+    fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()> {
         out.write_raw(message)
     }
 }

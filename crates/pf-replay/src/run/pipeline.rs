@@ -11,8 +11,10 @@ use pf_msgs::{Compression, McapWriter, MessageReader, WriterOptions, secs_from_n
 
 use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
+use super::live::LiveSink;
 use super::odometry::OdometryTracker;
 use super::outputs::{OutputProfile, StepTimes, UpdateOutput};
+use super::sinks::Sinks;
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache::{self, CacheOutcome};
 use pf_maps::{PlacedMap, is_ros_yaml};
@@ -90,7 +92,13 @@ pub fn replay_with_bar(
         inputs,
         profile: config.profile.header_profile(),
     };
-    let mut out = McapWriter::create(&config.output, &options)?;
+    let file = McapWriter::create(&config.output, &options)?;
+    let mut say = |message: String| bar.suspend(|| eprintln!("pf-replay run: {message}"));
+    let live = match config.live {
+        Some(live) => Some(LiveSink::start(live, &mut say)?),
+        None => None,
+    };
+    let mut out = Sinks::new(file, live);
     out.metadata(
         topics::META_PARAMS,
         provenance::params_record(config, &probe)?,
@@ -149,7 +157,7 @@ pub fn replay_with_bar(
             input::describe_topics(&probe.topics)
         );
     }
-    let output_bytes = out.finish()?;
+    let output_bytes = out.finish(&mut say)?;
     Ok(RunSummary {
         scans: updates,
         odometry_poses: odometry.poses(),
@@ -176,7 +184,7 @@ struct Loop<'a> {
     config: &'a RunConfig,
     probe: &'a Probe,
     filter: ParticleFilter,
-    out: McapWriter,
+    out: Sinks,
     /// The wire profile's writer of what the filter did.
     outputs: Box<dyn OutputProfile>,
     odometry: OdometryTracker,

@@ -248,6 +248,7 @@ fn run_job(
         // the JSON profile, which its measures read back.
         topics: TopicChoice::default(),
         profile: Profile::Json,
+        live: None,
     };
     let start = Instant::now();
     let result =

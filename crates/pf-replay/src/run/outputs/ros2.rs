@@ -29,7 +29,9 @@ use pf_msgs::ros2::types::{
     Header, Particle, ParticleCloud, Pose, PoseWithCovarianceStamped, StringMsg, TfMessage,
 };
 use pf_msgs::ros2::{self, Durability};
-use pf_msgs::{McapWriter, RawMessage, frames, topics};
+use pf_msgs::{RawMessage, frames, topics};
+
+use super::Sinks;
 
 use super::{OutputProfile, StepTimes, UpdateOutput, snapshot};
 
@@ -79,10 +81,10 @@ fn json_string<T: serde::Serialize>(value: &T) -> pf_msgs::Result<StringMsg> {
 impl OutputProfile for Ros2Outputs {
     fn static_tf(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         statics: &FrameTransforms,
-    ) -> pf_msgs::Result<()> {
+    ) -> anyhow::Result<()> {
         let statics = TfMessage::from(statics);
         out.write_ros2_with(
             topics::TF_STATIC,
@@ -94,7 +96,7 @@ impl OutputProfile for Ros2Outputs {
 
     fn map(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         map: &PlacedMap,
         _percent_only: bool,
@@ -105,7 +107,7 @@ impl OutputProfile for Ros2Outputs {
         Ok(())
     }
 
-    fn update(&mut self, out: &mut McapWriter, u: &UpdateOutput) -> pf_msgs::Result<()> {
+    fn update(&mut self, out: &mut Sinks, u: &UpdateOutput) -> anyhow::Result<()> {
         out.write_ros2(AMCL_POSE, u.time_ns, &amcl_pose(u))?;
         if let Some(tf) = u.tf_message() {
             out.write_ros2(topics::TF, u.time_ns, &TfMessage::from(&tf))?;
@@ -124,11 +126,11 @@ impl OutputProfile for Ros2Outputs {
 
     fn particles(
         &mut self,
-        out: &mut McapWriter,
+        out: &mut Sinks,
         time_ns: u64,
         p: snapshot::Particles<'_>,
         max_points: usize,
-    ) -> pf_msgs::Result<()> {
+    ) -> anyhow::Result<()> {
         let particles = snapshot::select(p.weight, max_points)
             .into_iter()
             .map(|(i, weight)| Particle {
@@ -147,17 +149,12 @@ impl OutputProfile for Ros2Outputs {
         out.write_ros2(PARTICLE_CLOUD, time_ns, &cloud)
     }
 
-    fn timing(
-        &mut self,
-        out: &mut McapWriter,
-        time_ns: u64,
-        times: &StepTimes,
-    ) -> pf_msgs::Result<()> {
+    fn timing(&mut self, out: &mut Sinks, time_ns: u64, times: &StepTimes) -> anyhow::Result<()> {
         let text = json_string(&times.message(time_ns))?;
         out.write_ros2(topics::PF_TIMING, time_ns, &text)
     }
 
-    fn passthrough(&mut self, out: &mut McapWriter, message: &RawMessage) -> pf_msgs::Result<()> {
+    fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()> {
         if message.channel.message_encoding == ros2::MESSAGE_ENCODING {
             out.write_raw(message)
         } else {
