@@ -86,6 +86,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         topics: run::ros2::TopicChoice::default(),
         cache_dir: Some(work.path().join("cache")),
         quiet: true,
+        profile: Default::default(),
     };
     let replay = |c: &RunConfig| run::with_threads(c.threads, || run::replay(c));
 

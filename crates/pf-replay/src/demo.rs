@@ -143,6 +143,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         odom_topic: None,
         cache_dir: None,
         quiet: args.quiet,
+        profile: Default::default(),
     })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;
