@@ -618,6 +618,7 @@ fn the_cli_prints_errors_with_their_cause_and_exits_2() {
         laser_fov_deg: None,
         laser_step_deg: None,
         max_backstep_secs: 1.0,
+        profile: Default::default(),
         quiet: true,
     };
     let err = robotlog2mcap::cli::to_mcap::run(&args).unwrap_err();
