@@ -6,7 +6,7 @@
 //! |---|---|---|
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
-//! | weight | `weigh` below, [`crate::sensor::Sensor::score_with_prior`] | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior |
+//! | weight | `weigh` below, `Sensor::score_with_prior` | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior |
 //! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
@@ -33,7 +33,7 @@
 //! impossible and scores as low as one whose laser is outside the range table
 //! (1000x less likely per beam than a reading the map does not explain). The
 //! hypotheses' global initialisation and the recover step score poses through
-//! the same call ([`crate::sensor::Sensor::score_with_prior`]). The single cloud's weights are normalised in the log
+//! the same call (`Sensor::score_with_prior`). The single cloud's weights are normalised in the log
 //! domain (log-sum-exp) and low-variance resampling runs if `ESS <
 //! resample_ess_fraction * N`.
 //!
