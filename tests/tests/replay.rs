@@ -272,6 +272,9 @@ fn snapshot_and_window_options_shape_the_output() {
         "12",
         "--particles",
         "1500",
+        // A fixed count: KLD (on by default) would resize the cloud.
+        "--set",
+        "filter.kld.enabled=false",
         "--snapshot-every",
         "3",
         "--snapshot-max",

@@ -20,7 +20,15 @@ use pf_replay::sweep::row::{JudgeMap, Measures, RunRow};
 use support::{convert_wean_log, table_cache_dir};
 
 /// The slice and the filter size of every run here.
-const COMMON: [&str; 4] = ["--end", "15", "--set", "filter.particles=100"];
+// A fixed 100 particles (KLD off) keeps the runs cheap and their counts known.
+const COMMON: [&str; 6] = [
+    "--end",
+    "15",
+    "--set",
+    "filter.particles=100",
+    "--set",
+    "filter.kld.enabled=false",
+];
 
 fn sweep(input: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut args: Vec<String> = ["pf-replay", "sweep"].map(String::from).to_vec();

@@ -71,7 +71,9 @@ pub struct RunArgs {
     /// output, whatever `--threads` is.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Number of particles (shorthand for `--set filter.particles=N`, applied last).
+    /// Number of particles (shorthand for `--set filter.particles=N`, applied last). With KLD
+    /// on (the default) this is the starting count; KLD then keeps the cloud between
+    /// `filter.kld.min_particles` and `filter.kld.max_particles`.
     #[arg(long, value_name = "N")]
     pub particles: Option<usize>,
     /// Worker threads for the filter (default: one per core). Changes speed, never results.
