@@ -126,7 +126,9 @@ fn rewrite(input: &Path, output: &Path, mut edit: impl FnMut(RawMessage) -> Opti
 
 #[test]
 fn a_bag_without_the_laser_mount_names_the_frames() {
-    let dir = pf_tests::output_dir("ros2_bags_no_mount");
+    // A damaged input, not one of our outputs: kept out of PF_TEST_OUT, which CI checks.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = temp.path();
     let bag = dir.join("no_mount.mcap");
     rewrite(&fixture("room_tf_odom.mcap"), &bag, |m| {
         (m.topic() != "/tf_static").then_some(m)
@@ -140,7 +142,9 @@ fn a_bag_without_the_laser_mount_names_the_frames() {
 
 #[test]
 fn a_bag_without_a_scan_topic_lists_what_it_has() {
-    let dir = pf_tests::output_dir("ros2_bags_no_scan");
+    // A damaged input, not one of our outputs: kept out of PF_TEST_OUT, which CI checks.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = temp.path();
     let bag = dir.join("no_scan.mcap");
     rewrite(&fixture("room_tf_odom.mcap"), &bag, |m| {
         (m.topic() != "/scan").then_some(m)
@@ -155,7 +159,9 @@ fn a_bag_without_a_scan_topic_lists_what_it_has() {
 
 #[test]
 fn an_undecodable_scan_names_topic_and_message() {
-    let dir = pf_tests::output_dir("ros2_bags_bad_scan");
+    // A damaged input, not one of our outputs: kept out of PF_TEST_OUT, which CI checks.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = temp.path();
     let bag = dir.join("bad_scan.mcap");
     let mut scans = 0;
     rewrite(&fixture("room_tf_odom.mcap"), &bag, |mut m| {
@@ -176,7 +182,9 @@ fn an_undecodable_scan_names_topic_and_message() {
 
 #[test]
 fn stamps_far_from_the_log_time_are_an_error_naming_the_topic() {
-    let dir = pf_tests::output_dir("ros2_bags_skewed");
+    // A damaged input, not one of our outputs: kept out of PF_TEST_OUT, which CI checks.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = temp.path();
     let bag = dir.join("skewed.mcap");
     rewrite(&fixture("room_tf_odom.mcap"), &bag, |mut m| {
         if m.topic() == "/scan" {
@@ -196,7 +204,9 @@ fn stamps_far_from_the_log_time_are_an_error_naming_the_topic() {
 /// `replay_ci.rs`).
 #[test]
 fn a_cut_bag_says_it_is_damaged() {
-    let dir = pf_tests::output_dir("ros2_bags_cut");
+    // A damaged input, not one of our outputs: kept out of PF_TEST_OUT, which CI checks.
+    let temp = tempfile::tempdir().unwrap();
+    let dir = temp.path();
     let bytes = std::fs::read(fixture("room_541.mcap")).unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 3 / 5]).unwrap();
