@@ -153,6 +153,12 @@ pub fn offered_qos_yaml(durability: Durability) -> String {
     )
 }
 
+/// The channel metadata of a ROS 2 topic with `durability`, as rosbag2 records it (the
+/// [`QOS_METADATA_KEY`] entry), for every writer of ROS 2 channels (the file, the live view).
+pub fn channel_metadata(durability: Durability) -> BTreeMap<String, String> {
+    BTreeMap::from([(QOS_METADATA_KEY.to_owned(), offered_qos_yaml(durability))])
+}
+
 impl McapWriter {
     /// Writes one ROS 2 message on `topic` (log and publish time `time_ns`) with a volatile
     /// QoS profile in the channel metadata.
@@ -175,8 +181,7 @@ impl McapWriter {
         durability: Durability,
     ) -> Result<()> {
         let data = encode(message)?;
-        let metadata =
-            BTreeMap::from([(QOS_METADATA_KEY.to_owned(), offered_qos_yaml(durability))]);
+        let metadata = channel_metadata(durability);
         let id = self.channel(
             topic,
             M::TYPE_NAME,

@@ -68,10 +68,7 @@ pub fn channel<M: Message, R: Ros2Message>(profile: Profile, topic: &str) -> Arc
             id: 0,
             topic: topic.to_owned(),
             message_encoding: ros2::MESSAGE_ENCODING.to_owned(),
-            metadata: BTreeMap::from([(
-                ros2::QOS_METADATA_KEY.to_owned(),
-                ros2::offered_qos_yaml(durability(topic)),
-            )]),
+            metadata: ros2::channel_metadata(durability(topic)),
             schema_name: R::TYPE_NAME.to_owned(),
             schema_encoding: ros2::SCHEMA_ENCODING.to_owned(),
             schema_data: R::schema_text().into_bytes(),

@@ -218,10 +218,7 @@ impl LiveSink {
             ros2::SCHEMA_ENCODING,
             M::schema_text().as_bytes().to_vec(),
         );
-        let metadata = BTreeMap::from([(
-            ros2::QOS_METADATA_KEY.to_owned(),
-            ros2::offered_qos_yaml(durability),
-        )]);
+        let metadata = ros2::channel_metadata(durability);
         let channel = self.channel(topic, schema, ros2::MESSAGE_ENCODING, &metadata)?;
         self.publish(&channel, topic, time_ns, &data);
         Ok(())
