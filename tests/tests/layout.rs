@@ -14,8 +14,7 @@ use pf_msgs::foxglove::FrameTransforms;
 use pf_msgs::{MessageReader, frames, topics};
 use serde_json::Value;
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 
 /// This checkout's root (from this file's own build, so never another checkout's).
 fn root() -> PathBuf {

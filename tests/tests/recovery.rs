@@ -6,8 +6,7 @@
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::unwrap_used)]
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -123,7 +122,7 @@ fn survey_args() -> Vec<String> {
 /// Not a CI test: each log alone, recovery on and off, seeds `PF_REC_SEEDS`: seed agreement
 /// (worst pair over the second half), free space, the distance on/off, particles injected and
 /// how low the beam agreement of the run without recovery went for 1, 3 and 5 scans in a row.
-/// `PF_REC_LOGS=1,2,3,4,5 PF_REC_SEEDS=0,1,2 cargo test -p pf-tests --test recovery --
+/// `PF_REC_LOGS=1,2,3,4,5 PF_REC_SEEDS=0,1,2 cargo test -p pf-tests --test e2e recovery:: --
 /// --ignored recovery_survey --nocapture`
 #[test]
 #[ignore]
@@ -218,7 +217,7 @@ fn first_record_secs(log: &Path) -> f64 {
 /// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
 /// seam against a run of SECOND alone with the same arguments: when the estimate comes within
 /// 0.5 m of it and stays there.
-/// `PF_REC_SPLICES=3-1,1-3 PF_REC_SEEDS=1 cargo test -p pf-tests --test recovery -- --ignored
+/// `PF_REC_SPLICES=3-1,1-3 PF_REC_SEEDS=1 cargo test -p pf-tests --test e2e recovery:: -- --ignored
 /// splice_survey --nocapture`
 #[test]
 #[ignore]

@@ -9,8 +9,7 @@
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::unwrap_used)]
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 
 use std::process::ExitCode;
 

@@ -8,8 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 
 use pf_msgs::foxglove::{LaserScan, PoseInFrame};
 use pf_msgs::ros2::types::{self as ros2, PoseWithCovarianceStamped, StringMsg};

@@ -9,8 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 use support::*;
 
 use pf_msgs::ros2::types::PoseStamped;

@@ -7,7 +7,7 @@
 //! slice, with 2000 particles. `semi_real_benchmark_on_the_four_logs` (ignored: minutes) is the issue's
 //! table: each log converted, its map built from all its corrected poses, three seeds,
 //! default parameters except the laser mount (`sensor.laser_offset_cm=0`: in these logs the
-//! laser pose is the robot pose); `cargo test -p pf-tests --test semireal -- --ignored
+//! laser pose is the robot pose); `cargo test -p pf-tests --test e2e semireal:: -- --ignored
 //! --nocapture` prints it.
 
 #![allow(clippy::unwrap_used)]

@@ -6,8 +6,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-#[path = "support/replay_support.rs"]
-mod support;
+use crate::support;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -247,7 +246,7 @@ fn a_killed_sweep_resumes_and_two_shards_merge_to_the_same_rows() {
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "sweep_child",
+            "sweep::sweep_child",
             "--ignored",
             "--quiet",
             "--test-threads",
