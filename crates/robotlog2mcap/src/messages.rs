@@ -97,11 +97,13 @@ pub fn map_from_odom_unlocalized(time_ns: u64) -> FrameTransform {
 
 /// The `/tf_static` messages of a converted recording. Each message holds the whole static
 /// set (a viewer replays only the latest after a seek): the unlocalized `map -> odom` from
-/// the first record, and `base_link -> laser` from the first scan; a new message only when
-/// the mount changes.
+/// the first record, and `base_link -> <laser frame>` of each laser from its first scan; a
+/// new message only when a mount changes. The robotlog and CARMEN conversions both write
+/// through it, so `pf-replay run` finds every converted log's mount in one place.
 #[derive(Debug, Default, Clone)]
 pub struct StaticTransforms {
-    mount: Option<FrameTransform>,
+    /// One per laser frame, in the order the lasers first appeared.
+    mounts: Vec<FrameTransform>,
     started: bool,
 }
 
@@ -112,22 +114,47 @@ impl StaticTransforms {
             Record::Laser(l) => Some(base_from_laser(l, time_ns)),
             Record::Odometry(_) => None,
         };
-        let changed = match (&mount, &self.mount) {
-            (Some(new), Some(old)) => {
-                (new.translation, new.rotation) != (old.translation, old.rotation)
+        self.update_mount(mount, time_ns)
+    }
+
+    /// The `/tf_static` message to write before an entry whose laser mount is `mount`
+    /// (`None`: the entry states none), if the static set changes with it.
+    pub fn update_mount(
+        &mut self,
+        mount: Option<FrameTransform>,
+        time_ns: u64,
+    ) -> Option<FrameTransforms> {
+        let changed = match mount {
+            Some(new) => {
+                match self
+                    .mounts
+                    .iter_mut()
+                    .find(|m| m.child_frame_id == new.child_frame_id)
+                {
+                    Some(old)
+                        if (&new.translation, &new.rotation)
+                            == (&old.translation, &old.rotation) =>
+                    {
+                        false
+                    }
+                    Some(old) => {
+                        *old = new;
+                        true
+                    }
+                    None => {
+                        self.mounts.push(new);
+                        true
+                    }
+                }
             }
-            (Some(_), None) => true,
-            (None, _) => false,
+            None => false,
         };
         if !changed && self.started {
             return None;
         }
         self.started = true;
-        if changed {
-            self.mount = mount;
-        }
         let mut transforms = vec![map_from_odom_unlocalized(time_ns)];
-        transforms.extend(self.mount.iter().map(|m| FrameTransform {
+        transforms.extend(self.mounts.iter().map(|m| FrameTransform {
             timestamp: Timestamp::from_ns(time_ns),
             ..m.clone()
         }));

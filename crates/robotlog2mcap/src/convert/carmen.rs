@@ -8,8 +8,8 @@
 //! |---|---|---|
 //! | `/scan` (`/scan/laserN`) | `foxglove.LaserScan` | each scan of laser 1 (N), metres, frame `laser` (`laserN`), the beams' angles from the message or inferred ([`carmen::geometry`]) |
 //! | `/odom` | `foxglove.PoseInFrame` | each `ODOM`, frame `odom` |
-//! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for each `ODOM` and scan robot pose, plus `base_link -> laser` for scans with both poses |
-//! | `/tf_static` | `foxglove.FrameTransforms` | `map -> odom` as the identity (not localized), once, at the first entry |
+//! | `/tf` | `foxglove.FrameTransforms` | `odom -> base_link` for each `ODOM` and scan robot pose |
+//! | `/tf_static` | `foxglove.FrameTransforms` | the whole static set, as a converted robotlog has it ([`crate::messages::StaticTransforms`]): `map -> odom` as the identity (not localized) from the first entry, and `base_link -> laser` (`laserN`) from each laser's first scan with both a laser and a robot pose; again only when a mount changes |
 //! | `/reference_pose` | `foxglove.PoseInFrame` | each scan's robot pose, frame `map` (scan-matched in a corrected log) |
 //! | `/ground_truth` | `foxglove.PoseInFrame` | each `TRUEPOS` true pose, frame `map` |
 //! | `/carmen/log` | `carmen.Line` | every line, exactly, in file order |
@@ -50,6 +50,7 @@ struct Stage<'a> {
     geometry_override: carmen::GeometryOverride,
     lasers: BTreeMap<u8, (String, ScanGeometry)>,
     text_sha: Sha256,
+    statics: crate::messages::StaticTransforms,
     first: bool,
 }
 
@@ -75,15 +76,24 @@ impl Stage<'_> {
 
     fn entry(&mut self, entry: &Entry, path: &std::path::Path) -> Result<()> {
         let t = ns_from_secs(entry.time_secs);
-        if self.first {
-            // Not localized: `map -> odom` is the identity, as in a converted robotlog, so a
-            // viewer with fixed frame `map` draws the scans over the map instead of "missing
-            // transform from frame odom to frame map" (seen in Lichtblick on Intel).
-            let statics = FrameTransforms {
-                transforms: vec![crate::messages::map_from_odom_unlocalized(t)],
-            };
+        // Not localized: `map -> odom` is the identity, as in a converted robotlog, so a
+        // viewer with fixed frame `map` draws the scans over the map instead of "missing
+        // transform from frame odom to frame map" (seen in Lichtblick on Intel). The laser
+        // mount goes there too, where `pf-replay run` takes it from.
+        let mount = match &entry.record.message {
+            Message::Laser(laser) => match (&laser.robot_pose, &laser.laser_pose) {
+                (Some(robot), Some(laser_pose)) => {
+                    let (_, frame) = carmen_msgs::laser_topic_and_frame(laser.kind.laser_id());
+                    Some(carmen_msgs::base_from_laser(robot, laser_pose, &frame, t))
+                }
+                _ => None,
+            },
+            _ => None,
+        };
+        if let Some(statics) = self.statics.update_mount(mount, t) {
             self.write(topics::TF_STATIC, t, &statics, wire::tf)?;
-        } else {
+        }
+        if !self.first {
             self.text_sha.update(b"\n");
         }
         self.first = false;
@@ -117,17 +127,11 @@ impl Stage<'_> {
                     .map_or(wire::SICK_RANGE_MAX_M, |m| m as f32);
                 let to_ros2 = |s: &_| ros2::convert::laser_scan(s, 0.0, range_max_m);
                 self.write(&topic, t, &scan, to_ros2)?;
-                let mut transforms = Vec::new();
                 if let Some(robot) = &laser.robot_pose {
-                    transforms.push(carmen_msgs::odom_from_base(robot, t));
-                    if let Some(laser_pose) = &laser.laser_pose {
-                        transforms.push(carmen_msgs::base_from_laser(robot, laser_pose, &frame, t));
-                    }
+                    let transforms = vec![carmen_msgs::odom_from_base(robot, t)];
+                    self.write(topics::TF, t, &FrameTransforms { transforms }, wire::tf)?;
                     let reference = carmen_msgs::pose_in(frames::MAP, robot, t);
                     self.write(REFERENCE_POSE, t, &reference, wire::pose_stamped)?;
-                }
-                if !transforms.is_empty() {
-                    self.write(topics::TF, t, &FrameTransforms { transforms }, wire::tf)?;
                 }
                 self.lasers.insert(laser.kind.laser_id(), (topic, geometry));
             }
@@ -168,6 +172,7 @@ pub(super) fn convert(options: &ConvertOptions, input: &InputOptions) -> Result<
         geometry_override: input.geometry,
         lasers: BTreeMap::new(),
         text_sha: Sha256::new(),
+        statics: crate::messages::StaticTransforms::default(),
         first: true,
     };
     let (mut first_ts_secs, mut last_ts_secs) = (None, 0.0);
