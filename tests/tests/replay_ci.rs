@@ -190,6 +190,43 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
     assert_eq!(params.1.get("seed").map(String::as_str), Some("5"));
 }
 
+/// The `sensor.laser_offset_cm` a run recorded in its `pf.params`.
+fn laser_offset_cm_of(run: &Path) -> f64 {
+    let (_, params) = pf_msgs::read_metadata(run)
+        .unwrap()
+        .into_iter()
+        .find(|(n, _)| n == topics::META_PARAMS)
+        .unwrap();
+    let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
+    used["sensor"]["laser_offset_cm"].as_f64().unwrap()
+}
+
+#[test]
+fn the_laser_mount_comes_from_the_recording_unless_set() {
+    let dir = tempfile::tempdir().unwrap();
+    // The simulator writes its robot's mount, 25 cm, on `/tf_static`, as the converters do.
+    let input = simulated(dir.path(), 3);
+    let file = dir.path().join("p.json");
+    std::fs::write(&file, r#"{"sensor": {"laser_offset_cm": 5.0}}"#).unwrap();
+    let output = dir.path().join("out.mcap");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            path_str(&input),
+            "-o",
+            path_str(&output),
+            "--particles",
+            "200",
+        ];
+        args.extend_from_slice(extra);
+        assert_eq!(replay(&args).unwrap(), ExitCode::SUCCESS);
+        laser_offset_cm_of(&output)
+    };
+    // The recording beats a parameter file (whose every key would otherwise hide it) ...
+    assert_eq!(run(&["--params", path_str(&file)]), 25.0);
+    // ... and `--set` beats the recording.
+    assert_eq!(run(&["--set", "sensor.laser_offset_cm=10"]), 10.0);
+}
+
 #[test]
 fn a_recording_without_scans_is_an_error_listing_its_topics() {
     let dir = tempfile::tempdir().unwrap();

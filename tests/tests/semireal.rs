@@ -6,9 +6,8 @@
 //! minute has 21, too few to localize from with few particles), on a map built from that
 //! slice, with 2000 particles. `semi_real_benchmark_on_the_four_logs` (ignored: minutes) is the issue's
 //! table: each log converted, its map built from all its corrected poses, three seeds,
-//! default parameters except the laser mount (`sensor.laser_offset_cm=0`: in these logs the
-//! laser pose is the robot pose); `cargo test -p pf-tests --test semireal -- --ignored
-//! --nocapture` prints it.
+//! default parameters (the laser mount, 0 cm in these logs, comes from the recording's
+//! `/tf_static`); `cargo test -p pf-tests --test semireal -- --ignored --nocapture` prints it.
 
 #![allow(clippy::unwrap_used)]
 
@@ -71,14 +70,23 @@ fn replay(input: &Path, map: &Path, out: &Path, seed: u64, cache: &Path, extra: 
         out.as_os_str(),
         "--seed".as_ref(),
         seed.as_ref(),
-        "--set".as_ref(),
-        "sensor.laser_offset_cm=0".as_ref(),
         "--cache-dir".as_ref(),
         cache.as_os_str(),
         "-q".as_ref(),
     ];
     args.extend(extra.iter().map(OsStr::new));
     cli(&args);
+}
+
+/// The `sensor.laser_offset_cm` a run recorded in its `pf.params`.
+fn laser_offset_cm_of(run: &Path) -> f64 {
+    let (_, params) = pf_msgs::read_metadata(run)
+        .unwrap()
+        .into_iter()
+        .find(|(name, _)| name == topics::META_PARAMS)
+        .unwrap();
+    let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
+    used["sensor"]["laser_offset_cm"].as_f64().unwrap()
 }
 
 fn build_map(input: &Path, out: &Path, pose_topic: &str) {
@@ -143,6 +151,9 @@ fn a_semi_real_minute_of_the_freiburg_log_localizes() {
         dir.path(),
         &["--particles", "2000"],
     );
+    // The laser mount came from the recording's `/tf_static` (the log's laser pose is its
+    // robot pose), not from the default parameters' 25 cm.
+    assert_eq!(laser_offset_cm_of(&path("run.mcap")), 0.0);
     let acc = accuracy_of(&path("a.mcap"), &path("run.mcap"));
     eprintln!(
         "Intel, first 60 s, seed 3, 2000 particles: {}",

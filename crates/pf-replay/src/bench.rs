@@ -76,6 +76,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         output: work.path().join(name),
         params: params.clone(),
         seed: args.seed,
+        laser_offset_set: sources.sets_key(run::mount::OFFSET_KEY),
         threads: args.threads,
         start_secs: None,
         end_secs: None,

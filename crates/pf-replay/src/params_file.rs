@@ -40,6 +40,13 @@ impl ParamSources {
         params.validate()?;
         Ok(params)
     }
+
+    /// Whether a `--set` assigns the dotted `key` (e.g. `sensor.laser_offset_cm`).
+    pub fn sets_key(&self, key: &str) -> bool {
+        self.set
+            .iter()
+            .any(|a| a.split_once('=').is_some_and(|(k, _)| k.trim() == key))
+    }
 }
 
 /// The defaults as a JSON tree: the reference for which keys exist and what type each has.

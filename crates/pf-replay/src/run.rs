@@ -7,7 +7,8 @@
 //! and scan events), [`odometry`] (odometry bookkeeping and the REP-105 `map -> odom`
 //! transform), [`outputs`] (the messages written per update), [`snapshot`] (particle clouds),
 //! [`provenance`] (the `pf.params` metadata), [`sinks`] (the file and, with `--live`, the
-//! [`live`] view, fed the same messages) and [`pipeline`] (the loop itself).
+//! [`live`] view, fed the same messages), [`mount`] (which laser mount the run uses: `--set`,
+//! else the recording's, else the parameters') and [`pipeline`] (the loop itself).
 //!
 //! The filter reads odometry in one of two ways, chosen by what the recording holds:
 //! - the raw robotlog records (`/robotlog/odometry`, `/robotlog/laser`, cm) when present:
@@ -27,6 +28,7 @@
 pub mod frame;
 pub mod input;
 pub mod live;
+pub mod mount;
 pub mod odometry;
 pub mod outputs;
 pub mod pipeline;
@@ -138,6 +140,9 @@ pub struct RunConfig {
     pub output: PathBuf,
     pub params: Params,
     pub seed: u64,
+    /// `sensor.laser_offset_cm` was given with `--set` (or a sweep's grid): it then wins over
+    /// the recording's own mount ([`mount`]).
+    pub laser_offset_set: bool,
     pub threads: Option<usize>,
     pub start_secs: Option<f64>,
     pub end_secs: Option<f64>,
@@ -184,6 +189,7 @@ impl RunConfig {
             output: args.output,
             params,
             seed: args.seed,
+            laser_offset_set: sources.sets_key(mount::OFFSET_KEY),
             threads: args.threads,
             start_secs: args.start,
             end_secs: args.end,
@@ -232,6 +238,8 @@ pub struct RunSummary {
     pub beam_evaluations: u64,
     /// The damage that ended reading early, if any.
     pub truncated: Option<String>,
+    /// The laser mount used and which source won ([`mount::MountChoice::describe`]).
+    pub laser_mount: String,
 }
 
 impl RunSummary {
@@ -259,7 +267,7 @@ impl RunSummary {
         };
         format!(
             "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s; \
-             reading {:.2} s, filter {:.2} s); {estimate}; wrote {} ({:.1} MB)",
+             reading {:.2} s, filter {:.2} s); {}; {estimate}; wrote {} ({:.1} MB)",
             self.scans,
             self.log_span_secs,
             self.wall.as_secs_f64(),
@@ -268,6 +276,7 @@ impl RunSummary {
             self.table_time.as_secs_f64(),
             self.read_time.as_secs_f64(),
             self.filter_time.as_secs_f64(),
+            self.laser_mount,
             output.display(),
             self.output_bytes as f64 / 1e6
         )

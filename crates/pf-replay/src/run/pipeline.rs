@@ -51,20 +51,27 @@ pub fn replay_with_bar(
 
     let probe = input::probe(&config.input, config.map_file.as_deref(), &config.topics)?;
     probe.warnings.iter().cloned().for_each(warn);
-    // A ROS 2 bag says where its laser is: its TF mount replaces `sensor.laser_offset_cm`
-    // everywhere (filter, range table, outputs, the recorded parameters).
+    // Which laser mount the run uses (`--set`, else the recording's, else the parameters'),
+    // everywhere: filter, range table, outputs, the recorded parameters.
+    let mut mount_warnings = Vec::new();
+    let recorded = super::mount::recorded(&config.input, &probe, &mut mount_warnings)?;
+    mount_warnings.into_iter().for_each(warn);
+    let mount = super::mount::MountChoice::decide(
+        config.params.sensor.laser_offset_cm,
+        config.laser_offset_set,
+        recorded,
+    );
     let mounted;
-    let config = match &probe.ros2 {
-        Some(plan) => {
-            let mut c = config.clone();
-            c.params.sensor.laser_offset_cm = plan.mount.forward_cm;
-            c.params
-                .validate()
-                .with_context(|| format!("the laser mount of {}", config.input.display()))?;
-            mounted = c;
-            &mounted
-        }
-        None => config,
+    let config = if mount.offset_cm == config.params.sensor.laser_offset_cm {
+        config
+    } else {
+        let mut c = config.clone();
+        c.params.sensor.laser_offset_cm = mount.offset_cm;
+        c.params
+            .validate()
+            .with_context(|| format!("the laser mount of {}", config.input.display()))?;
+        mounted = c;
+        &mounted
     };
     let grid = Arc::new(probe.grid(&config.input)?);
 
@@ -176,6 +183,7 @@ pub fn replay_with_bar(
         output_bytes,
         beam_evaluations,
         truncated,
+        laser_mount: mount.describe(),
     })
 }
 

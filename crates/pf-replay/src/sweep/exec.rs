@@ -235,6 +235,7 @@ fn run_job(
         output: output.clone(),
         params: job.set.params.clone(),
         seed: job.seed,
+        laser_offset_set: job.set.laser_offset_set,
         threads: Some(threads),
         start_secs: plan.args.start,
         end_secs: plan.args.end,

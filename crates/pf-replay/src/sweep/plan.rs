@@ -257,6 +257,9 @@ pub struct ParamSet {
     /// The parameters as canonical JSON (serde order of `Params`, no spaces): what the key
     /// hashes, so two spellings of the same set share rows.
     pub canonical_json: String,
+    /// A `--set` or grid value gives `sensor.laser_offset_cm` (it then wins over each
+    /// recording's mount, see [`crate::run::mount`]).
+    pub laser_offset_set: bool,
 }
 
 /// Loads every point on top of `base` (defaults <- `--params` <- `--set`), validated.
@@ -273,6 +276,7 @@ pub fn load_sets(base: &ParamSources, space: &Space) -> anyhow::Result<Vec<Param
             let canonical_json =
                 serde_json::to_string(&params).context("serialising a parameter set")?;
             Ok(ParamSet {
+                laser_offset_set: sources.sets_key(crate::run::mount::OFFSET_KEY),
                 point,
                 params,
                 canonical_json,
