@@ -35,6 +35,13 @@ pub struct SimulateArgs {
     /// times. A few stamps that do not increase are moved to 1 ms after the one before.
     #[arg(long, value_name = "SECS", default_value_t = pf_sim::recorded::DEFAULT_SCAN_PERIOD_S, requires = "from_recording")]
     pub scan_period: f64,
+    /// With `--from-recording`: the longest true motion between two odometry readings, cm
+    /// (the scans can be a metre apart; odometry comes every few cm, as a robot's does).
+    #[arg(long, value_name = "CM", default_value_t = pf_sim::recorded::DEFAULT_ODOMETRY_STEP_CM, requires = "from_recording")]
+    pub odometry_step_cm: f64,
+    /// With `--from-recording`: the largest turn between two odometry readings, rad.
+    #[arg(long, value_name = "RAD", default_value_t = pf_sim::recorded::DEFAULT_ODOMETRY_STEP_RAD, requires = "from_recording")]
+    pub odometry_step_rad: f64,
     /// The MCAP to write: the converter's channels plus `/ground_truth`.
     #[arg(short, long, value_name = "SIM.mcap")]
     pub output: PathBuf,
@@ -111,6 +118,10 @@ impl SimulateArgs {
             odometry: self.params()?.odometry,
             scan_period_s: self.scan_period,
             duration_s: self.duration,
+            odometry_step: pf_sim::recorded::OdometryStep {
+                max_cm: self.odometry_step_cm,
+                max_rad: self.odometry_step_rad,
+            },
         })
     }
 }

@@ -5,12 +5,22 @@
 //! `ODOM` lines follow the corrected trajectory too), so the filter has nothing to correct.
 //! This mode keeps every `/scan` exactly, takes each scan's reference pose (the converter's
 //! `/reference_pose`, or `/ground_truth`) as the truth, and makes the odometry the
-//! simulator makes ([`crate::odometry::OdometrySim`]: the true motion between consecutive
-//! scans with a scale error, a heading drift and pf-core's odometry motion noise, in a frame
-//! offset and rotated from the map). The output is written like [`crate::run`]'s: `/odom`
-//! and `/tf` (`odom -> base_link`) at every scan, the scan, and `/ground_truth` (frame
-//! `map`), so `pf-replay run --map MAP.yaml` localizes it and `pf-replay diff --ref-topic
+//! simulator makes ([`crate::odometry::OdometrySim`]: the true motion with a scale error, a
+//! heading drift and pf-core's odometry motion noise, in a frame offset and rotated from the
+//! map). The output is written like [`crate::run`]'s: `/odom` and `/tf` (`odom -> base_link`),
+//! the scan, and `/ground_truth` (frame `map`) at every scan, so `pf-replay run --map MAP.yaml` localizes it and `pf-replay diff --ref-topic
 //! /ground_truth` (or the tests' accuracy) measures it against the reference poses.
+//!
+//! Odometry comes at the rate a robot's does, not once per scan: the Radish logs' scans are
+//! up to 1.8 m and 78 degrees apart (ACES, CSAIL; their `ODOM` lines come every 4-16 cm), and
+//! both the simulator's odometry noise and the filter's motion model are variances per
+//! reading that grow with the square of the step (Thrun et al. Table 5.6), tuned for steps
+//! of a few cm (the Wean logs' 2.7 cm). One reading per metre-long gap would make the
+//! filter spread its cloud by about 1 rad of heading per scan (`alpha2` 1e-4 rad^2/cm^2 at
+//! 100 cm), where the same metre in 5 cm readings spreads it by 0.22 rad. So between two
+//! scans the true motion is cut into steps of at most [`OdometryStep`] along the straight
+//! line between their reference poses (heading turned evenly), each an odometry reading at
+//! a time in between; the true pose is still known only at the scans.
 //!
 //! Pairing scans with reference poses: by index when the channels have as many messages (the
 //! converter writes one reference pose per scan; the CSAIL log's stamps are printed to 10,000
@@ -18,8 +28,9 @@
 //! [`MAX_PAIRING_DT_S`]. Times: the scans' own, unless they do not increase strictly
 //! ([`Retiming`]: a few are nudged, as in the Intel log; most, as in the CSAIL log, and every
 //! scan `i` is given `t0 + i * scan_period_s`); the output's metadata says which.
-//! The laser mount is the recording's (`base_link -> laser` on `/tf`, zero if absent), kept
-//! on `/tf_static`; the filter's `sensor.laser_offset_cm` should match it.
+//! The laser mount is the recording's (`base_link -> laser` on `/tf_static`, or on `/tf` in
+//! conversions made before the mount moved there; zero if absent), kept on `/tf_static`,
+//! where `pf-replay run` takes it from.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -40,6 +51,61 @@ pub const MAX_PAIRING_DT_S: f64 = 0.1;
 /// Default interval given to scans whose recorded stamps do not increase, s.
 pub const DEFAULT_SCAN_PERIOD_S: f64 = 1.0;
 
+/// The longest true motion between two odometry readings (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryStep {
+    /// At most this far, cm. Default [`DEFAULT_ODOMETRY_STEP_CM`].
+    pub max_cm: f64,
+    /// At most this much turn, rad. Default [`DEFAULT_ODOMETRY_STEP_RAD`].
+    pub max_rad: f64,
+}
+
+/// Default [`OdometryStep::max_cm`]: the Radish logs' `ODOM` lines come every 3.4-4.3 cm
+/// (CSAIL 16 cm), the Wean logs' every 2.7 cm.
+pub const DEFAULT_ODOMETRY_STEP_CM: f64 = 5.0;
+/// Default [`OdometryStep::max_rad`] (about 3 degrees).
+pub const DEFAULT_ODOMETRY_STEP_RAD: f64 = 0.05;
+
+impl Default for OdometryStep {
+    fn default() -> Self {
+        Self {
+            max_cm: DEFAULT_ODOMETRY_STEP_CM,
+            max_rad: DEFAULT_ODOMETRY_STEP_RAD,
+        }
+    }
+}
+
+impl OdometryStep {
+    /// How many readings the motion `from -> to` takes (at least 1).
+    pub fn count(&self, from: Pose2, to: Pose2) -> u64 {
+        let trans_cm = (to.x_cm - from.x_cm).hypot(to.y_cm - from.y_cm);
+        let turn_rad = pf_core::angle_diff(to.theta_rad, from.theta_rad).abs();
+        let n = (trans_cm / self.max_cm)
+            .ceil()
+            .max((turn_rad / self.max_rad).ceil());
+        // A NaN pose (rejected upstream) or a zero motion: one reading.
+        if n.is_finite() && n >= 1.0 {
+            n as u64
+        } else {
+            1
+        }
+    }
+}
+
+/// The pose `k / n` of the way from `from` to `to`: position on the straight line, heading
+/// turned the shorter way; exactly `to` at `k == n`.
+fn between(from: Pose2, to: Pose2, k: u64, n: u64) -> Pose2 {
+    if k >= n {
+        return to;
+    }
+    let f = k as f64 / n as f64;
+    Pose2::new(
+        from.x_cm + f * (to.x_cm - from.x_cm),
+        from.y_cm + f * (to.y_cm - from.y_cm),
+        from.theta_rad + f * pf_core::angle_diff(to.theta_rad, from.theta_rad),
+    )
+}
+
 /// One semi-real run and where it goes.
 #[derive(Debug, Clone)]
 pub struct RecordedJob {
@@ -58,6 +124,8 @@ pub struct RecordedJob {
     pub scan_period_s: f64,
     /// Keep only the scans of the recording's first this many seconds (after retiming).
     pub duration_s: Option<f64>,
+    /// The longest motion between two odometry readings.
+    pub odometry_step: OdometryStep,
 }
 
 /// What [`run_recorded`] made.
@@ -148,7 +216,7 @@ struct Recording {
     scans: Vec<Scan>,
     /// Per reference topic candidate: (log time, pose in m, rad).
     references: BTreeMap<String, Vec<(u64, RefPose)>>,
-    /// `base_link -> laser` as the recording's first `/tf` with it states it.
+    /// `base_link -> laser` as the recording's first `/tf_static` or `/tf` with it states it.
     mount: Option<FrameTransform>,
 }
 
@@ -180,7 +248,7 @@ fn read_recording(path: &Path, reference_topics: &[&str]) -> Result<Recording> {
                 .entry(topic.to_owned())
                 .or_default()
                 .push((message.log_time_ns, pose));
-        } else if topic == topics::TF && rec.mount.is_none() {
+        } else if (topic == topics::TF_STATIC || topic == topics::TF) && rec.mount.is_none() {
             let tf: FrameTransforms = message.decode()?;
             rec.mount = tf.transforms.into_iter().find(|t| {
                 t.parent_frame_id == frames::BASE_LINK && t.child_frame_id == frames::LASER
@@ -216,6 +284,26 @@ fn pair(scans: &[Scan], poses: &[(u64, RefPose)]) -> (Vec<Option<RefPose>>, bool
     (paired, false)
 }
 
+/// `/odom` and `/tf` (`odom -> base_link`) of one odometry reading.
+fn write_odometry(out: &mut McapWriter, odom: Pose2, time_ns: u64) -> Result<()> {
+    let theta = pf_core::normalize_angle(odom.theta_rad);
+    let (ox, oy) = (odom.x_cm / 100.0, odom.y_cm / 100.0);
+    out.write(
+        topics::ODOM,
+        time_ns,
+        &PoseInFrame::planar(time_ns, frames::ODOM, ox, oy, theta),
+    )?;
+    let tf = FrameTransform::planar(time_ns, frames::ODOM, frames::BASE_LINK, ox, oy, theta);
+    out.write(
+        topics::TF,
+        time_ns,
+        &FrameTransforms {
+            transforms: vec![tf],
+        },
+    )?;
+    Ok(())
+}
+
 /// Makes the semi-real run of `job` and writes it (atomically). The same job gives the same
 /// bytes.
 pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
@@ -228,6 +316,17 @@ pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
     if let Some(d) = job.duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(Error::job(format!(
             "--duration {d}: expected a positive number of seconds"
+        )));
+    }
+    let step = job.odometry_step;
+    if !(step.max_cm.is_finite()
+        && step.max_cm > 0.0
+        && step.max_rad.is_finite()
+        && step.max_rad > 0.0)
+    {
+        return Err(Error::job(format!(
+            "odometry step {} cm, {} rad: expected positive numbers",
+            step.max_cm, step.max_rad
         )));
     }
     pf_msgs::ensure_not_an_input(&job.output, std::slice::from_ref(&job.input))?;
@@ -299,7 +398,8 @@ pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
 
     let odometry = OdometrySim::new(&job.odometry);
     let mut rng = crate::engine::odometry_stream(job.seed);
-    let mut previous: Option<(Pose2, Pose2)> = None;
+    // (odometry pose, true pose, time) at the last reading.
+    let mut previous: Option<(Pose2, Pose2, u64)> = None;
     let mut written = 0usize;
     let mut last_ns = t0;
     for (i, (scan, (x_m, y_m, yaw_rad))) in kept.iter().enumerate() {
@@ -309,25 +409,26 @@ pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
         }
         let truth = Pose2::new(x_m * 100.0, y_m * 100.0, *yaw_rad);
         let odom = match previous {
-            None => odometry.first(&mut rng),
-            Some((odom_prev, truth_prev)) => odometry.step(odom_prev, truth_prev, truth, &mut rng),
+            None => {
+                let odom = odometry.first(&mut rng);
+                write_odometry(&mut out, odom, time_ns)?;
+                odom
+            }
+            Some((mut odom, truth_prev, prev_ns)) => {
+                // The readings between the scans, then the one at the scan.
+                let n = step.count(truth_prev, truth);
+                let mut at = truth_prev;
+                for k in 1..=n {
+                    let next = between(truth_prev, truth, k, n);
+                    odom = odometry.step(odom, at, next, &mut rng);
+                    at = next;
+                    let t = prev_ns + ((time_ns - prev_ns) as u128 * k as u128 / n as u128) as u64;
+                    write_odometry(&mut out, odom, t)?;
+                }
+                odom
+            }
         };
-        previous = Some((odom, truth));
-        let theta = pf_core::normalize_angle(odom.theta_rad);
-        let (ox, oy) = (odom.x_cm / 100.0, odom.y_cm / 100.0);
-        out.write(
-            topics::ODOM,
-            time_ns,
-            &PoseInFrame::planar(time_ns, frames::ODOM, ox, oy, theta),
-        )?;
-        let tf = FrameTransform::planar(time_ns, frames::ODOM, frames::BASE_LINK, ox, oy, theta);
-        out.write(
-            topics::TF,
-            time_ns,
-            &FrameTransforms {
-                transforms: vec![tf],
-            },
-        )?;
+        previous = Some((odom, truth, time_ns));
         let mut message = scan.message.clone();
         message.timestamp = Timestamp::from_ns(time_ns);
         out.write(topics::SCAN, time_ns, &message)?;
@@ -347,6 +448,10 @@ pub fn run_recorded(job: &RecordedJob) -> Result<RecordedOutcome> {
             if by_index { "by index" } else { "by time" }.to_owned(),
         ),
         ("scan_times".to_owned(), retiming.describe()),
+        (
+            "odometry_step".to_owned(),
+            format!("at most {} cm, {} rad", step.max_cm, step.max_rad),
+        ),
         (
             "odometry_params".to_owned(),
             serde_json::to_string(&job.odometry)?,
@@ -422,5 +527,29 @@ mod tests {
         assert_eq!(paired[0].map(|p| p.0), Some(1.0));
         assert_eq!(paired[1].map(|p| p.0), Some(2.0));
         assert_eq!(paired[2], None);
+    }
+
+    #[test]
+    fn a_long_gap_between_scans_is_cut_into_odometry_steps() {
+        let step = OdometryStep::default();
+        let from = Pose2::new(0.0, 0.0, 3.0);
+        // 150 cm: 30 steps of 5 cm; a turn of 1.0 rad across +-pi: 20 steps of 0.05 rad.
+        assert_eq!(step.count(from, Pose2::new(150.0, 0.0, 3.0)), 30);
+        let turned = Pose2::new(0.0, 0.0, 3.0 + 1.0 - std::f64::consts::TAU);
+        assert_eq!(step.count(from, turned), 20);
+        assert_eq!(step.count(from, from), 1);
+        let to = Pose2::new(150.0, -20.0, 3.0 + 1.0 - std::f64::consts::TAU);
+        assert_eq!(
+            between(from, to, 30, 30),
+            to,
+            "exactly the scan's pose at the end"
+        );
+        let mid = between(from, to, 15, 30);
+        assert_eq!((mid.x_cm, mid.y_cm), (75.0, -10.0));
+        assert!(
+            (mid.theta_rad - 3.5).abs() < 1e-12,
+            "the shorter way: {}",
+            mid.theta_rad
+        );
     }
 }
