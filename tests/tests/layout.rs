@@ -229,7 +229,35 @@ fn the_layouts_use_the_keys_the_viewer_reads_and_the_channels_we_write() {
     let (converted, replayed) = (read(&converted), read(&replayed));
     check_layout("layout.json", &replayed);
     check_layout("layout.demo.json", &replayed);
+    check_layout("layout.follow.json", &replayed);
     check_layout("layout.converted.json", &converted);
+}
+
+/// The follow layout (for replays on maps anywhere: CARMEN logs, ROS maps) is the shipped
+/// one with the camera on the estimated robot and the map coloured by its `occupancy`
+/// field, which every `/map` we write has (a run on a ROS map writes only that one).
+#[test]
+fn the_follow_layout_differs_from_the_shipped_one_in_the_camera_and_map_colour_only() {
+    let (mut shipped, mut follow) = (layout("layout.json"), layout("layout.follow.json"));
+    assert_eq!(
+        follow["configById"]["3D!pfscene"]["topics"]["/map"]["colorField"],
+        "occupancy"
+    );
+    for l in [&mut shipped, &mut follow] {
+        let scene = &mut l["configById"]["3D!pfscene"];
+        assert!(scene.is_object(), "no 3D!pfscene");
+        for key in [
+            "followTf",
+            "followMode",
+            "lichtblickPanelTitle",
+            "foxglovePanelTitle",
+        ] {
+            scene[key] = Value::Null;
+        }
+        scene["cameraState"]["targetOffset"] = Value::Null;
+        scene["topics"]["/map"] = Value::Null;
+    }
+    assert_eq!(shipped, follow);
 }
 
 /// The demo's layout is the shipped one with the camera on the demo map.

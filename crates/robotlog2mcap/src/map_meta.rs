@@ -37,6 +37,8 @@ pub struct LoadedMap {
     /// Where the lower-left corner of cell (0, 0) is in the `map` frame, m ((0, 0) for a
     /// `wean.dat`-format map; a ROS map's `origin`).
     pub origin_m: (f64, f64),
+    /// Read from a ROS map_server YAML (see [`LoadedMap::grid_message`]).
+    pub ros: bool,
 }
 
 impl LoadedMap {
@@ -57,6 +59,7 @@ impl LoadedMap {
                 digest,
                 canonical: false,
                 origin_m: (placed.origin_x_m, placed.origin_y_m),
+                ros: true,
             });
         }
         let digest = FileDigest::of_file(path)?;
@@ -80,17 +83,29 @@ impl LoadedMap {
             text_sha256,
             canonical,
             origin_m: (0.0, 0.0),
+            ros: false,
         })
     }
 
-    /// The `/map` message: the grid at its origin, frame `map`.
+    /// The `/map` message: the grid at its origin, frame `map`. A ROS map whose values are
+    /// whole percents (a trinary map, a map from `pf-replay map build`) goes out with the
+    /// int8 `occupancy` field only, as `pf-replay run` writes it: it reads back to the same
+    /// grid at a fifth of the size, and mcap-check's reader overflows its stack on the ACES
+    /// or CSAIL map with both fields (6.5 and 9.6 MB). Any other map keeps the float field.
     pub fn grid_message(&self, time_ns: u64) -> Result<pf_msgs::foxglove::Grid> {
-        Ok(pf_maps::PlacedMap {
+        let placed = pf_maps::PlacedMap {
             grid: self.grid(),
             origin_x_m: self.origin_m.0,
             origin_y_m: self.origin_m.1,
+        };
+        if self.ros {
+            let occupancy = placed.occupancy_grid_message(time_ns)?;
+            let back = MapGrid::from_grid(&occupancy)?;
+            if back.free_probability == placed.grid.free_probability {
+                return Ok(occupancy);
+            }
         }
-        .grid_message(time_ns)?)
+        Ok(placed.grid_message(time_ns)?)
     }
 
     /// Cell size in cm: from the header, else [`DEFAULT_RESOLUTION_CM`].
