@@ -190,17 +190,6 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
     assert_eq!(params.1.get("seed").map(String::as_str), Some("5"));
 }
 
-/// The `sensor.laser_offset_cm` a run recorded in its `pf.params`.
-fn laser_offset_cm_of(run: &Path) -> f64 {
-    let (_, params) = pf_msgs::read_metadata(run)
-        .unwrap()
-        .into_iter()
-        .find(|(n, _)| n == topics::META_PARAMS)
-        .unwrap();
-    let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
-    used["sensor"]["laser_offset_cm"].as_f64().unwrap()
-}
-
 #[test]
 fn the_laser_mount_comes_from_the_recording_unless_set() {
     let dir = tempfile::tempdir().unwrap();

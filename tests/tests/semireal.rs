@@ -14,6 +14,10 @@
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
+#[path = "support/replay_support.rs"]
+mod support;
+use support::laser_offset_cm_of;
+
 use pf_eval::accuracy::{self, Accuracy};
 use pf_msgs::{MessageReader, topics};
 
@@ -76,17 +80,6 @@ fn replay(input: &Path, map: &Path, out: &Path, seed: u64, cache: &Path, extra: 
     ];
     args.extend(extra.iter().map(OsStr::new));
     cli(&args);
-}
-
-/// The `sensor.laser_offset_cm` a run recorded in its `pf.params`.
-fn laser_offset_cm_of(run: &Path) -> f64 {
-    let (_, params) = pf_msgs::read_metadata(run)
-        .unwrap()
-        .into_iter()
-        .find(|(name, _)| name == topics::META_PARAMS)
-        .unwrap();
-    let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
-    used["sensor"]["laser_offset_cm"].as_f64().unwrap()
 }
 
 fn build_map(input: &Path, out: &Path, pose_topic: &str) {

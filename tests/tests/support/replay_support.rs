@@ -11,6 +11,17 @@ use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 use pf_replay::sweep::measure;
 
+/// The `sensor.laser_offset_cm` a run recorded in its `pf.params` (the mount it used).
+pub fn laser_offset_cm_of(run: &Path) -> f64 {
+    let (_, params) = pf_msgs::read_metadata(run)
+        .unwrap()
+        .into_iter()
+        .find(|(n, _)| n == topics::META_PARAMS)
+        .unwrap();
+    let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
+    used["sensor"]["laser_offset_cm"].as_f64().unwrap()
+}
+
 /// The channels `pf-replay run` writes, as `--require-topic` arguments.
 pub const OUTPUT_TOPICS: [&str; 6] = [
     "/pf/pose:foxglove.PoseInFrame",
