@@ -6,14 +6,15 @@
 //! minute has 21, too few to localize from with few particles), on a map built from that
 //! slice, with 2000 particles. `semi_real_benchmark_on_the_four_logs` (ignored: minutes) is the issue's
 //! table: each log converted, its map built from all its corrected poses, three seeds,
-//! default parameters except the laser mount (`sensor.laser_offset_cm=0`: in these logs the
-//! laser pose is the robot pose); `cargo test -p pf-tests --test e2e semireal:: -- --ignored
-//! --nocapture` prints it.
+//! default parameters (the laser mount, 0 cm in these logs, comes from the recording's
+//! `/tf_static`); `cargo test -p pf-tests --test e2e semireal:: -- --ignored --nocapture` prints it.
 
 #![allow(clippy::unwrap_used)]
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
+
+use crate::support::laser_offset_cm_of;
 
 use pf_eval::accuracy::{self, Accuracy};
 use pf_msgs::{MessageReader, topics};
@@ -71,8 +72,6 @@ fn replay(input: &Path, map: &Path, out: &Path, seed: u64, cache: &Path, extra: 
         out.as_os_str(),
         "--seed".as_ref(),
         seed.as_ref(),
-        "--set".as_ref(),
-        "sensor.laser_offset_cm=0".as_ref(),
         "--cache-dir".as_ref(),
         cache.as_os_str(),
         "-q".as_ref(),
@@ -143,6 +142,9 @@ fn a_semi_real_minute_of_the_freiburg_log_localizes() {
         dir.path(),
         &["--particles", "2000"],
     );
+    // The laser mount came from the recording's `/tf_static` (the log's laser pose is its
+    // robot pose), not from the default parameters' 25 cm.
+    assert_eq!(laser_offset_cm_of(&path("run.mcap")), 0.0);
     let acc = accuracy_of(&path("a.mcap"), &path("run.mcap"));
     eprintln!(
         "Intel, first 60 s, seed 3, 2000 particles: {}",
