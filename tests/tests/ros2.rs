@@ -218,3 +218,104 @@ fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
         assert_eq!(r.data.as_bytes(), &j.data[..], "stats {i}");
     }
 }
+
+/// The `/pf/pose` estimates of a run.
+fn estimates(run: &Path) -> Vec<PoseInFrame> {
+    on_topic(run, topics::PF_POSE)
+        .iter()
+        .map(|m| m.decode().unwrap())
+        .collect()
+}
+
+/// `pf-replay run` with few particles, a fixed count and a fixed seed (plus `extra`).
+fn replay_fixed(input: &Path, output: &Path, extra: &[&str]) -> Vec<PoseInFrame> {
+    let mut args = vec![
+        "--seed",
+        "7",
+        "--particles",
+        "300",
+        // A fixed count: KLD would resize the cloud.
+        "--set",
+        "filter.kld.enabled=false",
+        "--no-passthrough",
+    ];
+    args.extend_from_slice(extra);
+    let code = support::run_replay(input, output, &args).unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
+    estimates(output)
+}
+
+/// Largest distance between the positions of two estimate tracks, m.
+fn largest_gap_m(a: &[PoseInFrame], b: &[PoseInFrame]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            let (p, q) = (&p.pose.position, &q.pose.position);
+            (p.x - q.x).hypot(p.y - q.y)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Issue 14 item 4, "same answer both ways": a Wean log converted to JSON MCAP and to a ROS 2
+/// bag replays to the same `/pf/pose`, bit for bit, with the same map. The bag's scans take
+/// the odometry of `/tf` at their own stamps (the default when `/tf` carries `odom ->
+/// base_link`), which the converter writes for every record, and its metres, float32 ranges
+/// and quaternions read back as the log's decimals. Its own `/map` holds whole percents: a
+/// replay on it equals the JSON replay on the same map rounded to whole percents (a raw
+/// map_server map), and the gap to the unrounded map is printed, not hidden.
+#[test]
+fn a_wean_log_replays_to_the_same_estimates_as_json_and_as_a_ros2_bag() {
+    let out = pf_tests::output_dir("ros2-identity");
+    let Some(log) = wean_slice(&out.path, 900) else {
+        return;
+    };
+    let wean_map = pf_tests::wean_dir().unwrap().join("wean.dat");
+    let (json, ros) = (out.join("slice.json.mcap"), out.join("slice.ros2.mcap"));
+    convert(&log, Some(&wean_map), &json, Profile::Json);
+    convert(&log, Some(&wean_map), &ros, Profile::Ros2);
+    let map_arg = ["--map", wean_map.to_str().unwrap()];
+    let from_json = replay_fixed(&json, &out.join("json.pf.mcap"), &map_arg);
+    let from_ros = replay_fixed(&ros, &out.join("ros2.pf.mcap"), &map_arg);
+    assert!(from_json.len() > 250, "{} estimates", from_json.len());
+    assert_eq!(from_json.len(), from_ros.len());
+    for (i, (j, r)) in from_json.iter().zip(&from_ros).enumerate() {
+        assert_eq!(j, r, "estimate {i} of {}", from_json.len());
+    }
+    // Choosing the Odometry topic instead gives each scan the interpolation between the `O`
+    // records around it, not the `L` record's own pose: a different input, so (in general)
+    // different estimates.
+    let from_topic = replay_fixed(
+        &ros,
+        &out.join("ros2-topic.pf.mcap"),
+        &[map_arg[0], map_arg[1], "--odom-from", "topic"],
+    );
+    assert_eq!(from_topic.len(), from_json.len());
+
+    // The bag's own /map: wean.dat's values as whole occupancy percents, nothing else.
+    let raw = out.join("wean-percent.yaml");
+    let placed = pf_maps::load_placed(&wean_map).unwrap();
+    pf_maps::write_ros_map(&raw, &placed, pf_maps::MapMode::Raw).unwrap();
+    let own_map = replay_fixed(&ros, &out.join("ros2-own-map.pf.mcap"), &[]);
+    let percent = replay_fixed(
+        &json,
+        &out.join("json-percent.pf.mcap"),
+        &["--map", raw.to_str().unwrap()],
+    );
+    assert_eq!(
+        own_map, percent,
+        "the bag's /map is wean.dat in whole percents"
+    );
+    let first_apart = own_map.iter().zip(&from_json).position(|(a, b)| a != b);
+    eprintln!(
+        "bag's own /map (whole percents) vs --map wean.dat: {} estimates, first different at \
+         {first_apart:?}, largest gap {:.3} m, final gap {:.3} m, topic odometry vs TF: largest \
+         gap {:.3} m",
+        own_map.len(),
+        largest_gap_m(&own_map, &from_json),
+        largest_gap_m(
+            &own_map[own_map.len() - 1..],
+            &from_json[from_json.len() - 1..]
+        ),
+        largest_gap_m(&from_topic, &from_json),
+    );
+}

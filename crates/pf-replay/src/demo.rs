@@ -141,6 +141,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         map: None,
         scan_topic: None,
         odom_topic: None,
+        odom_from: None,
         cache_dir: None,
         quiet: args.quiet,
         profile: Default::default(),

@@ -15,9 +15,9 @@
 //!   scan time, as the original homework uses it), then the scan's ranges from the same record;
 //! - otherwise `/odom` (metres) for odometry and `/scan` (metres) for ranges, each scan
 //!   taking the latest odometry pose;
-//! - in a ROS 2 bag, a `LaserScan` topic, an `Odometry` topic or the `odom -> base_link`
-//!   transforms, and the laser mount from TF ([`ros2`]); every scan again takes the latest
-//!   odometry pose.
+//! - in a ROS 2 bag, a `LaserScan` topic, the `odom -> base_link` transforms or an
+//!   `Odometry` topic, and the laser mount from TF ([`ros2`]); every scan takes the odometry
+//!   at its own stamp (the sample of that stamp or the interpolation around it).
 //!
 //! The motion update runs whenever a new odometry pose arrives **and differs** from the last
 //! one: an unchanged pose means the robot did not move, and sampling the motion model for a
@@ -112,10 +112,15 @@ pub struct RunArgs {
     /// has several).
     #[arg(long, value_name = "TOPIC")]
     pub scan_topic: Option<String>,
-    /// ROS 2 bags: the `nav_msgs/msg/Odometry` topic (default: the only one, or `/odom`; with
-    /// none, the `odom -> base_link` transforms on `/tf`).
+    /// ROS 2 bags: the `nav_msgs/msg/Odometry` topic (default: the only one, or `/odom`; used
+    /// when `/tf` has no `odom -> base_link`, or with `--odom-from topic`).
     #[arg(long, value_name = "TOPIC")]
     pub odom_topic: Option<String>,
+    /// ROS 2 bags: odometry from `tf` (`odom -> base_link` on `/tf`, as AMCL looks it up) or
+    /// from an Odometry `topic`. Default: `tf` when `/tf` carries `odom -> base_link`, else
+    /// the topic. Either way each scan takes the odometry at its own stamp (README).
+    #[arg(long, value_enum, value_name = "SOURCE")]
+    pub odom_from: Option<ros2::OdomFrom>,
     /// Directory of the range-table cache (default: `$PF_CACHE_DIR`, else the user cache
     /// directory + `pf-toolkit`).
     #[arg(long, value_name = "DIR")]
@@ -194,6 +199,7 @@ impl RunConfig {
             topics: TopicChoice {
                 scan_topic: args.scan_topic,
                 odom_topic: args.odom_topic,
+                odom_from: args.odom_from,
             },
             cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
             quiet: args.quiet,

@@ -307,8 +307,16 @@ impl Events {
         }
     }
 
-    /// Appends the events `message` stands for to `out` (none, one, or for a ROS 2 `/tf`
-    /// message one per odometry transform).
+    /// Appends the events still held back at the end of the input to `out` (a ROS 2 bag's
+    /// scans waiting for later odometry).
+    pub fn finish(&mut self, out: &mut Vec<Event>) {
+        if let Self::Ros2(events) = self {
+            events.finish(out);
+        }
+    }
+
+    /// Appends the events `message` stands for to `out` (none, one, or for a ROS 2 bag
+    /// those it releases: see [`ros2::at_stamp`]).
     pub fn events_of(
         &mut self,
         message: &RawMessage,

@@ -232,6 +232,8 @@ impl Loop<'_> {
                 Err(e @ pf_msgs::Error::Truncated { .. }) => {
                     let damage = e.to_string();
                     warn(format!("{damage}; localized up to the damage"));
+                    decoder.finish(&mut events);
+                    self.apply(&mut events, on_scan)?;
                     return Ok(Some(damage));
                 }
                 Err(e) => return Err(e.into()),
@@ -272,29 +274,37 @@ impl Loop<'_> {
             let decode = Instant::now();
             decoder.events_of(&message, &input_path, &mut events)?;
             self.read_time += decode.elapsed();
-            for event in events.drain(..) {
-                match event {
-                    Event::Odometry { time_ns, pose } => {
+            self.apply(&mut events, on_scan)?;
+        }
+        decoder.finish(&mut events);
+        self.apply(&mut events, on_scan)?;
+        Ok(None)
+    }
+
+    /// Runs the filter on `events` (emptying it).
+    fn apply(&mut self, events: &mut Vec<Event>, on_scan: &mut dyn FnMut()) -> anyhow::Result<()> {
+        for event in events.drain(..) {
+            match event {
+                Event::Odometry { time_ns, pose } => {
+                    self.odometry_step(pose);
+                    self.last_ns = Some(time_ns);
+                }
+                Event::Scan {
+                    time_ns,
+                    odom,
+                    geometry,
+                    ranges_cm,
+                } => {
+                    if let Some(pose) = odom {
                         self.odometry_step(pose);
-                        self.last_ns = Some(time_ns);
                     }
-                    Event::Scan {
-                        time_ns,
-                        odom,
-                        geometry,
-                        ranges_cm,
-                    } => {
-                        if let Some(pose) = odom {
-                            self.odometry_step(pose);
-                        }
-                        self.sensor_step(time_ns, &geometry, &ranges_cm)?;
-                        self.last_ns = Some(time_ns);
-                        on_scan();
-                    }
+                    self.sensor_step(time_ns, &geometry, &ranges_cm)?;
+                    self.last_ns = Some(time_ns);
+                    on_scan();
                 }
             }
         }
-        Ok(None)
+        Ok(())
     }
 
     /// The `--map` file as `/map`, at the recording's first time, before anything else.

@@ -3,8 +3,15 @@
 //!
 //! - Scans: any `sensor_msgs/msg/LaserScan` topic, the one `--scan-topic` names or the only
 //!   one there is (several and none chosen is an error listing them).
-//! - Odometry: a `nav_msgs/msg/Odometry` topic (`--odom-topic`, or the only one, or `/odom`
-//!   among several), else the `odom -> base_link` transforms on `/tf`.
+//! - Odometry: the `odom -> base_link` transforms on `/tf` when the bag has them (AMCL's way:
+//!   it looks that transform up at each scan's stamp), else a `nav_msgs/msg/Odometry` topic
+//!   (the only one, or `/odom` among several); `--odom-from tf|topic` and `--odom-topic`
+//!   choose. Either way each scan takes the odometry **at its own stamp** ([`at_stamp`]): the
+//!   sample of that stamp, or the interpolation of the two around it; a converted Wean log
+//!   thereby replays with every `L` record's own pose, as its JSON recording does.
+//! - Numbers: metres, float32 ranges and quaternions are read back as the short decimals the
+//!   recording was written from where one converts to exactly the bag's value ([`decimal`]),
+//!   so a converted log gives the filter the very numbers of its JSON replay.
 //! - The laser mount: the chain `base_link -> <scan frame>` on `/tf_static` or `/tf` (the
 //!   latest transforms when the first scan comes, or the first after it), see [`mount`]; its
 //!   forward offset replaces `sensor.laser_offset_cm`.
@@ -18,6 +25,8 @@
 //! The probe reads only the start of the bag (up to the first scan, its mount and the map);
 //! the replay then reads every message once, in log-time order, like a JSON recording.
 
+pub mod at_stamp;
+pub mod decimal;
 pub mod mount;
 pub mod tf;
 
@@ -28,9 +37,12 @@ use anyhow::{Context, bail};
 use pf_core::Pose2;
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
 use pf_msgs::ros2::Ros2Message;
-use pf_msgs::ros2::types::{LaserScan, OccupancyGrid, Odometry, TfMessage, Time};
+use pf_msgs::ros2::types::{
+    LaserScan, OccupancyGrid, Odometry, Quaternion as RosQuaternion, TfMessage, Time,
+};
 use pf_msgs::{MapGrid, MessageReader, RawMessage, frames, topics};
 
+use self::at_stamp::AtScanStamp;
 use self::mount::LaserMount;
 use self::tf::{Rigid, TfTree};
 use super::input::{Event, TopicCount, describe_topics};
@@ -50,11 +62,22 @@ pub fn is_ros2(topics: &[TopicCount]) -> bool {
     !json_scans.contains(&true) && topics.iter().any(|c| c.schema.contains("/msg/"))
 }
 
-/// Which topics the user chose (`--scan-topic`, `--odom-topic`).
+/// Which topics the user chose (`--scan-topic`, `--odom-topic`, `--odom-from`).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TopicChoice {
     pub scan_topic: Option<String>,
     pub odom_topic: Option<String>,
+    /// `None`: TF when it carries `odom -> base_link`, else the Odometry topic.
+    pub odom_from: Option<OdomFrom>,
+}
+
+/// `--odom-from`: which kind of odometry a ROS 2 replay reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OdomFrom {
+    /// The `odom -> base_link` transforms on `/tf` (what AMCL looks up).
+    Tf,
+    /// A `nav_msgs/msg/Odometry` topic (`--odom-topic`, the only one, or `/odom`).
+    Topic,
 }
 
 /// Where a ROS 2 replay's odometry comes from.
@@ -64,6 +87,8 @@ pub enum OdometryFrom {
     Topic(String),
     /// `odom -> base_link` on the `tf2_msgs/msg/TFMessage` topics other than `/tf_static`.
     Tf,
+    /// Neither: the filter runs on scans alone.
+    Nothing,
 }
 
 /// What a ROS 2 replay reads, decided by [`probe`].
@@ -105,6 +130,7 @@ impl Plan {
         let odometry = match &self.odometry {
             OdometryFrom::Topic(t) => t.clone(),
             OdometryFrom::Tf => format!("{} {} -> {}", topics::TF, frames::ODOM, frames::BASE_LINK),
+            OdometryFrom::Nothing => "none".to_owned(),
         };
         format!(
             "ros2: scans {} (frame {}), odometry {odometry}",
@@ -197,28 +223,43 @@ pub fn probe(
             describe_topics(topics)
         );
     };
-    let odometry = match pick_topic(
+    if choice.odom_topic.is_some() && choice.odom_from == Some(OdomFrom::Tf) {
+        bail!("--odom-topic and --odom-from tf contradict each other: choose one");
+    }
+    let odom_topic = pick_topic(
         input,
         topics,
         Odometry::TYPE_NAME,
         choice.odom_topic.as_deref(),
         "--odom-topic",
         Some(topics::ODOM),
-    )? {
-        Some(topic) => OdometryFrom::Topic(topic),
-        None => {
-            let dynamic_tf = topics
-                .iter()
-                .any(|t| t.schema == TfMessage::TYPE_NAME && t.topic != topics::TF_STATIC);
-            if !dynamic_tf {
-                warnings.push(format!(
-                    "{}: no {} topic and no {}: the filter runs without motion updates",
-                    input.display(),
-                    Odometry::TYPE_NAME,
-                    topics::TF
-                ));
-            }
-            OdometryFrom::Tf
+    )?;
+    let dynamic_tf = topics
+        .iter()
+        .any(|t| t.schema == TfMessage::TYPE_NAME && t.topic != topics::TF_STATIC);
+    // `None`: decided by the bag's start (TF if it shows `odom -> base_link`).
+    let odometry = match (choice.odom_from, &odom_topic) {
+        (Some(OdomFrom::Tf), _) => Some(OdometryFrom::Tf),
+        (Some(OdomFrom::Topic), None) => bail!(
+            "{}: --odom-from topic: no {} topic. The file has: {}",
+            input.display(),
+            Odometry::TYPE_NAME,
+            describe_topics(topics)
+        ),
+        (Some(OdomFrom::Topic), Some(topic)) => Some(OdometryFrom::Topic(topic.clone())),
+        (None, Some(topic)) if choice.odom_topic.is_some() => {
+            Some(OdometryFrom::Topic(topic.clone()))
+        }
+        (None, _) if dynamic_tf => None,
+        (None, Some(topic)) => Some(OdometryFrom::Topic(topic.clone())),
+        (None, None) => {
+            warnings.push(format!(
+                "{}: no {} topic and no {}: the filter runs without motion updates",
+                input.display(),
+                Odometry::TYPE_NAME,
+                topics::TF
+            ));
+            Some(OdometryFrom::Nothing)
         }
     };
     let map_topic = if need_map {
@@ -248,6 +289,9 @@ pub fn probe(
     let mut base_from_laser: Option<Rigid> = None;
     let mut map = None;
     let mut counts: HashMap<String, u64> = HashMap::new();
+    // Whether a dynamic `odom -> base_link` was seen, and the log time of the first scan.
+    let mut odom_tf_seen = false;
+    let mut first_scan_ns: Option<u64> = None;
     for message in MessageReader::open(input)? {
         let message = match message {
             Ok(m) => m,
@@ -274,10 +318,14 @@ pub fn probe(
                     );
                 };
                 tree.insert(&t.header.frame_id, &t.child_frame_id, rigid);
+                odom_tf_seen |= topic != topics::TF_STATIC
+                    && t.header.frame_id == frames::ODOM
+                    && t.child_frame_id == frames::BASE_LINK;
             }
         } else if topic == scan_topic && scan_frame.is_none() {
             let scan: LaserScan = decode(&message, index, input)?;
             scan_frame = Some(scan.header.frame_id);
+            first_scan_ns = Some(message.log_time_ns);
         } else if map_topic.as_deref() == Some(topic) && map.is_none() {
             let grid: OccupancyGrid = decode(&message, index, input)?;
             map = Some(
@@ -290,7 +338,11 @@ pub fn probe(
                 base_from_laser = tree.lookup(frames::BASE_LINK, frame);
             }
         }
-        if base_from_laser.is_some() && (map.is_some() || map_topic.is_none()) {
+        // TF odometry shows within a few seconds of the first scan if the bag has it.
+        let odometry_known = odometry.is_some()
+            || odom_tf_seen
+            || first_scan_ns.is_some_and(|t| message.log_time_ns > t + MAX_STAMP_SKEW_NS);
+        if base_from_laser.is_some() && (map.is_some() || map_topic.is_none()) && odometry_known {
             break;
         }
     }
@@ -337,6 +389,11 @@ pub fn probe(
             map_topic.unwrap_or_default()
         );
     }
+    let odometry = match (odometry, odom_topic) {
+        (Some(decided), _) => decided,
+        (None, Some(topic)) if !odom_tf_seen => OdometryFrom::Topic(topic),
+        (None, _) => OdometryFrom::Tf,
+    };
     Ok(Ros2Probe {
         plan: Plan {
             scan_topic,
@@ -414,18 +471,41 @@ fn map_of(grid: &OccupancyGrid) -> anyhow::Result<(MapGrid, (f64, f64))> {
 pub struct Ros2Events {
     plan: Plan,
     counts: HashMap<String, u64>,
+    /// Pairs each scan with the odometry at its stamp (`None` without odometry).
+    at_stamp: Option<AtScanStamp>,
+}
+
+/// A planar pose the bag states in metres, in cm ([`decimal`]).
+fn pose_cm(x_m: f64, y_m: f64, rotation: &RosQuaternion) -> Pose2 {
+    Pose2::new(
+        decimal::cm_from_m(x_m),
+        decimal::cm_from_m(y_m),
+        decimal::yaw_rad_of(rotation),
+    )
 }
 
 impl Ros2Events {
     pub fn new(plan: Plan) -> Self {
+        let at_stamp = (plan.odometry != OdometryFrom::Nothing).then(AtScanStamp::default);
         Self {
             plan,
             counts: HashMap::new(),
+            at_stamp,
         }
     }
 
-    /// The events a message stands for: at most one scan or odometry pose, or one odometry
-    /// pose per `odom -> base_link` transform of a `/tf` message.
+    /// The end of the bag (or of the replayed window): the scans still waiting for a later
+    /// odometry pose go out with the last one.
+    pub fn finish(&mut self, out: &mut Vec<Event>) {
+        if let Some(at_stamp) = &mut self.at_stamp {
+            at_stamp.finish(out);
+        }
+    }
+
+    /// The events a message releases: a scan waits for the odometry at its stamp
+    /// ([`at_stamp`]), and an odometry pose (an Odometry message or an `odom -> base_link`
+    /// transform of a `/tf` message) releases the scans it completes and the odometry before
+    /// them.
     pub fn events_of(
         &mut self,
         message: &RawMessage,
@@ -444,28 +524,30 @@ impl Ros2Events {
         let index = next_index(&mut self.counts, topic);
         if is_scan {
             let scan: LaserScan = decode(message, index, input)?;
-            out.push(self.scan_event(scan, message, index, input)?);
-        } else if is_odom {
+            let scan = self.scan_event(scan, message, index, input)?;
+            match &mut self.at_stamp {
+                Some(at_stamp) => at_stamp.scan(scan, out),
+                None => out.push(scan),
+            }
+            return Ok(());
+        }
+        let Some(at_stamp) = &mut self.at_stamp else {
+            return Ok(());
+        };
+        if is_odom {
             let odom: Odometry = decode(message, index, input)?;
             let p = &odom.pose.pose;
-            out.push(Event::Odometry {
-                time_ns: stamp_ns(&odom.header.stamp, message, index, input)?,
-                pose: Pose2::new(
-                    p.position.x * 100.0,
-                    p.position.y * 100.0,
-                    p.orientation.yaw_rad(),
-                ),
-            });
+            let time_ns = stamp_ns(&odom.header.stamp, message, index, input)?;
+            let pose = pose_cm(p.position.x, p.position.y, &p.orientation);
+            at_stamp.sample(time_ns, pose, out);
         } else {
             let tf: TfMessage = decode(message, index, input)?;
             for t in tf.transforms.iter().filter(|t| {
                 t.header.frame_id == frames::ODOM && t.child_frame_id == frames::BASE_LINK
             }) {
                 let p = &t.transform.translation;
-                out.push(Event::Odometry {
-                    time_ns: stamp_ns(&t.header.stamp, message, index, input)?,
-                    pose: Pose2::new(p.x * 100.0, p.y * 100.0, t.transform.rotation.yaw_rad()),
-                });
+                let time_ns = stamp_ns(&t.header.stamp, message, index, input)?;
+                at_stamp.sample(time_ns, pose_cm(p.x, p.y, &t.transform.rotation), out);
             }
         }
         Ok(())
@@ -513,7 +595,7 @@ impl Ros2Events {
             scan.angle_max,
             scan.angle_increment,
         );
-        let to_cm = |&r: &f32| (f64::from(r) * 100.0) as f32;
+        let to_cm = |&r: &f32| decimal::range_cm_from_m(r);
         let ranges_cm = if reversed {
             scan.ranges.iter().rev().map(to_cm).collect()
         } else {
