@@ -234,9 +234,14 @@ fn replay_fixed(input: &Path, output: &Path, extra: &[&str]) -> Vec<PoseInFrame>
         "7",
         "--particles",
         "300",
-        // A fixed count: KLD would resize the cloud.
+        // A fixed count (KLD would resize the cloud), from the first scan on.
         "--set",
         "filter.kld.enabled=false",
+        "--set",
+        "filter.initial_particles=300",
+        // No range table to build for each map.
+        "--set",
+        "sensor.model=likelihood_field",
         "--no-passthrough",
     ];
     args.extend_from_slice(extra);

@@ -257,6 +257,10 @@ fn the_wean_slice_replays_with_the_mount_from_tf() {
         .1;
     let used: serde_json::Value = serde_json::from_str(&params["params"]).unwrap();
     assert_eq!(used["sensor"]["laser_offset_cm"], 25.0, "from /tf_static");
-    assert!(params["odometry_source"].contains("/odom"), "{params:?}");
+    // The bag has both /odom and `odom -> base_link` on /tf: TF is the default, as for AMCL.
+    assert!(
+        params["odometry_source"].contains("/tf odom -> base_link"),
+        "{params:?}"
+    );
     pf_tests::assert_mcap_check(&output, &["/scan:sensor_msgs/msg/LaserScan"]);
 }
