@@ -12,7 +12,17 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    /// The file is not MCAP, or the mcap crate could not read or write it.
+    /// Writing an output file failed (no such directory, no permission, a full disk). The
+    /// partial file is removed; a file already under that name is left as it was.
+    #[error("writing {path} failed (nothing was written under that name)")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not MCAP, or the mcap crate could not read it.
     #[error("{path}: not a readable MCAP file")]
     Mcap {
         /// The file.

@@ -2,7 +2,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, ErrorKind};
 #[cfg(unix)]
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
@@ -86,14 +86,14 @@ impl McapWriter {
     /// Starts writing `path` (through a temporary file beside it).
     pub fn create(path: &Path, options: &WriterOptions) -> Result<Self> {
         ensure_not_an_input(path, &options.inputs)?;
-        let io = |source| Error::Io {
-            path: path.to_owned(),
-            source,
-        };
         let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
+        if !dir.is_dir() {
+            let what = format!("{} is not an existing directory", dir.display());
+            return Err(write_failed(path, std::io::Error::new(ErrorKind::NotFound, what)));
+        }
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -104,7 +104,11 @@ impl McapWriter {
         // The usual mode for a new file (0666 less the umask), not the temp file's 0600.
         #[cfg(unix)]
         builder.permissions(std::fs::Permissions::from_mode(0o666));
-        let temp = builder.tempfile_in(dir).map_err(io)?;
+        // tempfile's error names the temporary file, which the user never gave; its kind
+        // ("permission denied", "read-only filesystem") is what matters.
+        let temp = builder
+            .tempfile_in(dir)
+            .map_err(|e| write_failed(path, std::io::Error::from(e.kind())))?;
         let (file, temp) = temp.into_parts();
         let compression = match options.compression {
             Compression::Zstd => Some(mcap::Compression::Zstd),
@@ -121,10 +125,7 @@ impl McapWriter {
             // smaller (measured on the Wean logs, crates/robotlog2mcap/benches/RESULTS.md).
             .compression_level(1)
             .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(|source| Error::Mcap {
-                path: path.to_owned(),
-                source,
-            })?;
+            .map_err(|source| mcap_write_failed(path, source))?;
         Ok(Self {
             path: path.to_owned(),
             writer: Some(writer),
@@ -141,10 +142,7 @@ impl McapWriter {
     }
 
     fn mcap_err(&self, source: mcap::McapError) -> Error {
-        Error::Mcap {
-            path: self.path.clone(),
-            source,
-        }
+        mcap_write_failed(&self.path, source)
     }
 
     fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>> {
@@ -248,10 +246,7 @@ impl McapWriter {
     /// Writes the summary and moves the file into place. Returns the file size in bytes.
     pub fn finish(mut self) -> Result<u64> {
         let path = self.path.clone();
-        let io = |source| Error::Io {
-            path: path.clone(),
-            source,
-        };
+        let io = |source| write_failed(&path, source);
         let mut writer = self.writer.take().ok_or_else(|| Error::Invalid {
             what: "writer already finished".into(),
         })?;
@@ -266,7 +261,26 @@ impl McapWriter {
             what: "writer already finished".into(),
         })?;
         temp.persist(&path).map_err(|e| io(e.error))?;
-        std::fs::metadata(&path).map(|m| m.len()).map_err(io)
+        std::fs::metadata(&path)
+            .map(|m| m.len())
+            .map_err(|source| Error::Io { path, source })
+    }
+}
+
+/// A failed write of `path`, in the system's words.
+fn write_failed(path: &Path, source: std::io::Error) -> Error {
+    Error::Write {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+/// A failed write of `path` reported by the mcap crate: its I/O errors (a full disk) are the
+/// system's, not a sign of a bad MCAP file.
+fn mcap_write_failed(path: &Path, source: mcap::McapError) -> Error {
+    match source {
+        mcap::McapError::Io(e) => write_failed(path, e),
+        other => write_failed(path, std::io::Error::other(other)),
     }
 }
 
@@ -296,4 +310,83 @@ fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
 #[cfg(not(unix))]
 fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
     a.len() == b.len() && a.modified().ok() == b.modified().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)] // a failure is a test failure
+
+    use super::*;
+
+    /// The error as `pf-replay` prints it (`{:#}` of anyhow: every source, joined by ": ").
+    fn chain(e: &Error) -> String {
+        let mut text = e.to_string();
+        let mut source = std::error::Error::source(e);
+        while let Some(s) = source {
+            text.push_str(&format!(": {s}"));
+            source = s.source();
+        }
+        text
+    }
+
+    fn names_in(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    #[test]
+    fn an_output_in_a_missing_directory_is_a_write_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("no-such-dir").join("run.mcap");
+        let e = McapWriter::create(&out, &WriterOptions::default()).expect_err("no directory");
+        let text = chain(&e);
+        assert!(matches!(e, Error::Write { .. }), "{text}");
+        assert!(text.contains(&out.display().to_string()), "{text}");
+        assert!(text.contains("is not an existing directory"), "{text}");
+        assert!(!text.contains("not a readable MCAP"), "{text}");
+        assert!(names_in(dir.path()).is_empty());
+    }
+
+    /// Regression: a full disk during a replay was reported as "not a readable MCAP file".
+    #[test]
+    fn a_full_disk_is_reported_as_a_write_error_with_the_systems_words() {
+        let out = Path::new("/data/run.mcap");
+        let full = std::io::Error::from_raw_os_error(28); // ENOSPC on Linux and macOS
+        let text = chain(&mcap_write_failed(out, mcap::McapError::Io(full)));
+        assert!(text.starts_with("writing /data/run.mcap failed"), "{text}");
+        assert!(text.contains("os error 28"), "{text}");
+        assert!(!text.contains("readable"), "{text}");
+    }
+
+    #[test]
+    fn a_writer_dropped_before_finishing_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run.mcap");
+        let mut writer = McapWriter::create(&out, &WriterOptions::default()).unwrap();
+        let tf = crate::foxglove::FrameTransforms { transforms: vec![] };
+        writer.write("/tf", 1, &tf).unwrap();
+        assert_eq!(names_in(dir.path()).len(), 1, "the temporary file");
+        drop(writer); // what an error part-way through a run does
+        assert!(names_in(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("in.mcap");
+        std::fs::write(&input, b"the input").unwrap();
+        let options = WriterOptions {
+            inputs: vec![input.clone()],
+            ..WriterOptions::default()
+        };
+        let same = dir.path().join(".").join("in.mcap");
+        let e = McapWriter::create(&same, &options).expect_err("the input");
+        assert!(matches!(e, Error::WouldOverwriteInput { .. }), "{e}");
+        assert_eq!(std::fs::read(&input).unwrap(), b"the input");
+        assert_eq!(names_in(dir.path()), ["in.mcap"]);
+    }
 }
