@@ -242,9 +242,14 @@ pub fn map_chart<'a, 'b: 'a>(
         .y_label_area_size(MAP_LEFT_PX)
         .build_cartesian_2d(view.x0_m..view.x1_m, view.y0_m..view.y1_m)
         .context("laying out the map panel")?;
+    // At most 10 ticks (plotters' default), fewer on a small plot, so the labels never run
+    // into each other.
+    let (plot_w, plot_h) = chart.plotting_area().dim_in_pixel();
     chart
         .configure_mesh()
         .disable_mesh()
+        .x_labels((plot_w / 70).clamp(2, 10) as usize)
+        .y_labels((plot_h / 30).clamp(2, 10) as usize)
         .x_desc("x (m)")
         .y_desc("y (m)")
         .label_style((FONT, 14))
@@ -302,12 +307,59 @@ pub fn draw_legend<'a, 'b: 'a, CT>(
 where
     CT: plotters::coord::CoordTranslate,
 {
+    styled_legend(chart, SeriesLabelPosition::UpperRight)
+}
+
+/// The legend's font size, px.
+const LEGEND_FONT_PX: u32 = 14;
+/// The space inside the legend's border around its rows, px (plotters' `margin`).
+const LEGEND_MARGIN_PX: u32 = 10;
+/// The width of a legend row's key (the dot or line before its label), px.
+const LEGEND_KEY_PX: u32 = 30;
+
+/// The size (width, height) in pixels of the legend [`draw_legend_at`] draws for `labels`,
+/// measured the way plotters lays it out.
+pub fn legend_size(labels: &[&str]) -> anyhow::Result<(i32, i32)> {
+    register_font();
+    let style: TextStyle = (FONT, LEGEND_FONT_PX).into_font().into();
+    let mut text = plotters::element::MultiLineText::<(i32, i32), &str>::new((0, 0), &style);
+    for label in labels {
+        text.push_line(*label);
+    }
+    let (w, h) = text
+        .estimate_dimension()
+        .map_err(|e| anyhow::anyhow!("measuring the legend: {e:?}"))?;
+    let margin = LEGEND_MARGIN_PX as i32;
+    Ok((w + LEGEND_KEY_PX as i32 + 2 * margin, h + 2 * margin))
+}
+
+/// [`draw_legend`] with the legend's top-left corner at `at`, pixels from the plot's
+/// top-left corner (placed by the caller, e.g. clear of other text).
+pub fn draw_legend_at<'a, 'b: 'a, CT>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    at: (i32, i32),
+) -> anyhow::Result<()>
+where
+    CT: plotters::coord::CoordTranslate,
+{
+    styled_legend(chart, SeriesLabelPosition::Coordinate(at.0, at.1))
+}
+
+fn styled_legend<'a, 'b: 'a, CT>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()>
+where
+    CT: plotters::coord::CoordTranslate,
+{
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
+        .margin(LEGEND_MARGIN_PX)
+        .legend_area_size(LEGEND_KEY_PX)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font((FONT, 14))
+        .label_font((FONT, LEGEND_FONT_PX))
         .draw()?;
     Ok(())
 }

@@ -328,7 +328,78 @@ fn draw_particles<'a, 'b: 'a>(
     Ok(())
 }
 
-/// Draws one frame of `latest` at `t_s` (s after the first estimate) into `rgb`.
+/// A box of frame pixels: left, top, right, bottom (right and bottom exclusive).
+type PxBox = (i32, i32, i32, i32);
+
+/// Space between the plot's edge, the stats box and the legend, px.
+const CHROME_GAP_PX: i32 = 4;
+/// Space between the stats text and its box, px.
+const STATS_PAD_PX: i32 = 5;
+
+/// Where a frame's stats line and legend go, each left out when it does not fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Chrome {
+    /// Which of the stats texts (longest first) and its box.
+    stats: Option<(usize, PxBox)>,
+    /// The legend's box.
+    legend: Option<PxBox>,
+}
+
+fn overlaps(a: PxBox, b: PxBox) -> bool {
+    a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3
+}
+
+/// Lays out the stats line and the legend inside `plot` so that neither overlaps the other or
+/// leaves the plot: the stats box at the top left, in the longest of `stats_px` (text sizes)
+/// that fits the plot's width; the legend (`legend_px`) at the top right, or under the stats
+/// box when the two would meet. Each may take at most half the plot's height, so a small
+/// frame keeps its map visible; what does not fit is left out.
+fn layout_chrome(plot: PxBox, stats_px: &[(i32, i32)], legend_px: (i32, i32)) -> Chrome {
+    let (left, top, right, bottom) = plot;
+    let room_h = (bottom - top) / 2;
+    let stats = stats_px.iter().enumerate().find_map(|(k, &(w, h))| {
+        let b = (
+            left + CHROME_GAP_PX,
+            top + CHROME_GAP_PX,
+            left + CHROME_GAP_PX + w + 2 * STATS_PAD_PX,
+            top + CHROME_GAP_PX + h + 2 * STATS_PAD_PX,
+        );
+        (b.2 <= right - CHROME_GAP_PX && b.3 - top <= room_h).then_some((k, b))
+    });
+    let (w, h) = legend_px;
+    let at = |y: i32| (right - CHROME_GAP_PX - w, y, right - CHROME_GAP_PX, y + h);
+    let mut legend = at(top + CHROME_GAP_PX);
+    if let Some((_, s)) = stats {
+        if overlaps(legend, s) {
+            legend = at(s.3 + CHROME_GAP_PX);
+        }
+    }
+    let fits = legend.0 >= left + CHROME_GAP_PX && legend.3 - top <= room_h;
+    Chrome {
+        stats,
+        legend: fits.then_some(legend),
+    }
+}
+
+/// The stats line of a frame, longest first (the layout takes the first that fits).
+fn stats_texts(stats: Option<&FilterStats>) -> Vec<String> {
+    match stats {
+        Some(s) => vec![
+            format!(
+                "ESS {:.0} of {} particles   beam agreement {:.2}",
+                s.ess, s.particle_count, s.beam_agreement
+            ),
+            format!(
+                "ESS {:.0}/{}  agree {:.2}",
+                s.ess, s.particle_count, s.beam_agreement
+            ),
+        ],
+        None => vec!["no stats yet".to_owned()],
+    }
+}
+
+/// Draws one frame of `latest` at `t_s` (s after the first estimate) into `rgb`; returns
+/// where the stats line and the legend went.
 fn draw_frame(
     rgb: &mut [u8],
     (width_px, height_px): (u32, u32),
@@ -336,24 +407,31 @@ fn draw_frame(
     view: View,
     t_s: f64,
     latest: &Latest,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Chrome> {
     let root = BitMapBackend::with_buffer(rgb, (width_px, height_px)).into_drawing_area();
     root.fill(&WHITE).context("clearing the frame")?;
     let title = format!("t = {t_s:.1} s");
     let mut chart = render::map_chart(&root, map, view, &title)?;
+    // The legend's rows, as the series below label themselves.
+    let mut labels = Vec::new();
     if let Some(expected) = &latest.expected {
         let ends = beam_ends(expected, Planar::default());
         dots(&mut chart, view, &ends, 2, EXPECTED, "expected scan")?;
+        labels.push("expected scan");
     }
     if let (Some(scan), Some(pose)) = (&latest.scan, latest.pose) {
         let laser = pose.compose(latest.mount.unwrap_or_default());
         let ends = beam_ends(scan, laser);
         dots(&mut chart, view, &ends, 1, SCAN, "scan from the estimate")?;
+        labels.push("scan from the estimate");
     }
-    let pieces = render::segments(&latest.path)
+    let pieces: Vec<Vec<(f64, f64)>> = render::segments(&latest.path)
         .into_iter()
         .map(|r| latest.path[r].iter().map(|&(_, x, y)| (x, y)).collect())
         .collect();
+    if !pieces.is_empty() {
+        labels.push("estimate");
+    }
     let track = MapTrack {
         name: "estimate".into(),
         colour: PATH,
@@ -377,27 +455,40 @@ fn draw_frame(
     }
     // Last, so the pose marker cannot hide a converged cloud.
     draw_particles(&mut chart, view, &latest.particles)?;
-    render::draw_legend(&mut chart)?;
-    let stats = match &latest.stats {
-        Some(s) => format!(
-            "ESS {:.0} of {} particles   beam agreement {:.2}",
-            s.ess, s.particle_count, s.beam_agreement
-        ),
-        None => "no stats yet".to_owned(),
-    };
-    root.draw(&Rectangle::new(
-        [(65, 40), (470, 62)],
-        WHITE.mix(0.85).filled(),
-    ))
-    .context("drawing the stats")?;
-    root.draw(&Text::new(
-        stats,
-        (70, 45),
-        (render::FONT, 15).into_font().color(&BLACK),
-    ))
-    .context("drawing the stats")?;
+    labels.push("particles");
+
+    let (xs, ys) = chart.plotting_area().get_pixel_range();
+    let plot = (xs.start, ys.start, xs.end, ys.end);
+    let font = (render::FONT, 15).into_font().color(&BLACK);
+    let texts = stats_texts(latest.stats.as_ref());
+    let sizes = texts
+        .iter()
+        .map(|t| {
+            let (w, h) = root
+                .estimate_text_size(t, &font)
+                .context("measuring the stats")?;
+            Ok((w as i32, h as i32))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let chrome = layout_chrome(plot, &sizes, render::legend_size(&labels)?);
+    if let Some(b) = chrome.legend {
+        render::draw_legend_at(&mut chart, (b.0 - plot.0, b.1 - plot.1))?;
+    }
+    if let Some((k, b)) = chrome.stats {
+        root.draw(&Rectangle::new(
+            [(b.0, b.1), (b.2, b.3)],
+            WHITE.mix(0.85).filled(),
+        ))
+        .context("drawing the stats")?;
+        root.draw(&Text::new(
+            texts[k].as_str(),
+            (b.0 + STATS_PAD_PX, b.1 + STATS_PAD_PX),
+            font.clone(),
+        ))
+        .context("drawing the stats")?;
+    }
     root.present().context("finishing the frame")?;
-    Ok(())
+    Ok(chrome)
 }
 
 /// Where frames go.
@@ -758,6 +849,97 @@ mod tests {
             !colour_near(&last, width as i32, edge_px, 4, SCAN),
             "a beam outside the view is drawn on the frame's edge ({edge_px:?})"
         );
+    }
+
+    fn inside(b: PxBox, plot: PxBox) -> bool {
+        b.0 >= plot.0 && b.1 >= plot.1 && b.2 <= plot.2 && b.3 <= plot.3
+    }
+
+    #[test]
+    fn the_stats_and_the_legend_never_overlap_or_leave_the_plot() {
+        let legend = (190, 100);
+        let stats = [(380, 18), (180, 18)];
+        for w in (40..=900).step_by(20) {
+            for h in (30..=700).step_by(20) {
+                let plot = (60, 30, 60 + w, 30 + h);
+                let chrome = layout_chrome(plot, &stats, legend);
+                let boxes: Vec<PxBox> = chrome
+                    .stats
+                    .map(|(_, b)| b)
+                    .into_iter()
+                    .chain(chrome.legend)
+                    .collect();
+                for &b in &boxes {
+                    assert!(inside(b, plot), "{w}x{h}: {b:?} leaves the plot {plot:?}");
+                    assert!(
+                        b.3 - b.1 <= h / 2,
+                        "{w}x{h}: {b:?} takes over half the plot"
+                    );
+                }
+                if let [a, b] = boxes[..] {
+                    assert!(!overlaps(a, b), "{w}x{h}: {a:?} overlaps {b:?}");
+                }
+            }
+        }
+        // The 800 x 600 default frame's plot: both, side by side in the top row.
+        let chrome = layout_chrome((60, 30, 790, 555), &stats, legend);
+        let (k, s) = chrome.stats.expect("stats");
+        let l = chrome.legend.expect("legend");
+        assert_eq!((k, s.1, l.1), (0, 34, 34));
+        // Narrower: the short stats text, the legend under it.
+        let chrome = layout_chrome((60, 30, 400, 330), &stats, legend);
+        let ((k, s), l) = (chrome.stats.expect("stats"), chrome.legend.expect("legend"));
+        assert_eq!((k, l.1), (1, s.3 + CHROME_GAP_PX));
+        // Too small for a legend.
+        assert_eq!(
+            layout_chrome((60, 30, 200, 110), &stats, legend).legend,
+            None
+        );
+    }
+
+    /// Regression: at 200 x 150 and 320 x 240 the legend covered the stats line and ran out
+    /// of the frame (the stats box had a fixed 400 px place).
+    #[test]
+    fn small_frames_keep_their_legend_and_stats_apart() {
+        let stats: FilterStats = serde_json::from_value(serde_json::json!({
+            "timestamp": {"sec": 30, "nsec": 0}, "update_index": 300, "particle_count": 2000,
+            "ess": 155.0, "ess_fraction": 0.08, "max_weight": 0.01,
+            "mean_log_likelihood": -150.0, "beam_agreement": 0.9, "resampled": true,
+            "skipped": false, "hypotheses": 1, "sensor_model": "beam", "w_slow": 0.0,
+            "w_fast": 0.0, "injected": 0, "position_std_m": 0.04, "heading_std_rad": 0.01
+        }))
+        .unwrap();
+        let pose = Planar {
+            x_m: 5.0,
+            y_m: 5.0,
+            yaw_rad: 0.0,
+        };
+        let latest = Latest {
+            pose: Some(pose),
+            particles: vec![(5.0, 5.0), (5.02, 5.01)],
+            stats: Some(stats),
+            path: vec![(0.0, 3.0, 5.0), (1.0, 5.0, 5.0)],
+            ..Latest::default()
+        };
+        let view = View::around([(3.0, 5.0), (5.0, 5.0)]).at_least(10.0, 10.0);
+        let mut legends = 0;
+        for (w, h) in [(200u32, 150u32), (320, 240), (480, 360), (800, 600)] {
+            let mut rgb = vec![0u8; (w * h * 3) as usize];
+            let view = render::map_panel_size(view, w, h).1;
+            let chrome = draw_frame(&mut rgb, (w, h), None, view, 30.0, &latest).unwrap();
+            let frame = (0, 0, w as i32, h as i32);
+            if let Some((_, s)) = chrome.stats {
+                assert!(inside(s, frame), "{w}x{h}: stats {s:?}");
+            }
+            if let Some(l) = chrome.legend {
+                legends += 1;
+                assert!(inside(l, frame), "{w}x{h}: legend {l:?}");
+                if let Some((_, s)) = chrome.stats {
+                    assert!(!overlaps(s, l), "{w}x{h}: stats {s:?} and legend {l:?}");
+                }
+            }
+        }
+        assert!(legends >= 2, "the larger frames have a legend");
     }
 
     #[test]
