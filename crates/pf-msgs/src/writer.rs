@@ -92,7 +92,10 @@ impl McapWriter {
         };
         if !dir.is_dir() {
             let what = format!("{} is not an existing directory", dir.display());
-            return Err(write_failed(path, std::io::Error::new(ErrorKind::NotFound, what)));
+            return Err(write_failed(
+                path,
+                std::io::Error::new(ErrorKind::NotFound, what),
+            ));
         }
         let name = path
             .file_name()
