@@ -73,7 +73,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
     let work = tempfile::tempdir().context("creating a scratch directory")?;
     let config = |name: &str, snapshot_max: usize| RunConfig {
         input: args.input.clone(),
-        output: work.path().join(name),
+        output: Some(work.path().join(name)),
         params: params.clone(),
         seed: args.seed,
         threads: args.threads,

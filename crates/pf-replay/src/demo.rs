@@ -127,7 +127,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     let run_output = args.out.join("demo.pf.mcap");
     let config = crate::run::RunConfig::from_args(RunArgs {
         input: recording.clone(),
-        output: run_output.clone(),
+        output: Some(run_output.clone()),
         params: ParamSources::default(),
         seed: args.seed,
         particles: None,

@@ -62,9 +62,10 @@ pub struct RunArgs {
     #[arg(value_name = "IN.mcap")]
     pub input: PathBuf,
     /// Where to write the result. Written to a temporary file beside it and renamed at the
-    /// end; may not be the input.
-    #[arg(short, long, value_name = "OUT.mcap")]
-    pub output: PathBuf,
+    /// end; may not be the input. Needed unless `--live` is given: `--live` without `-o` only
+    /// serves the replay and writes no file.
+    #[arg(short, long, value_name = "OUT.mcap", required_unless_present = "live")]
+    pub output: Option<PathBuf>,
     #[command(flatten)]
     pub params: ParamSources,
     /// Seed of the filter's random streams. The same input, parameters and seed give the same
@@ -135,7 +136,8 @@ pub struct RunArgs {
 #[derive(Debug, Clone)]
 pub struct RunConfig {
     pub input: PathBuf,
-    pub output: PathBuf,
+    /// The output file; `None` only with `live` (served, not written).
+    pub output: Option<PathBuf>,
     pub params: Params,
     pub seed: u64,
     pub threads: Option<usize>,
@@ -164,6 +166,9 @@ impl RunConfig {
             sources.set.push(format!("filter.particles={n}"));
         }
         let params = sources.load()?;
+        if args.output.is_none() && args.live.live.is_none() {
+            bail!("give the output file with -o OUT.mcap (or --live to only watch the replay)");
+        }
         if args.threads == Some(0) {
             bail!("--threads 0: give at least 1 (or leave it out for one per core)");
         }
@@ -246,7 +251,7 @@ impl RunSummary {
     }
 
     /// The one-line summary printed at the end of a run.
-    pub fn line(&self, output: &std::path::Path) -> String {
+    pub fn line(&self, output: Option<&std::path::Path>) -> String {
         let estimate = match self.final_estimate {
             Some(p) => format!(
                 "final estimate x {:.2} m, y {:.2} m, yaw {:.1} deg (position std {:.2} m)",
@@ -257,9 +262,17 @@ impl RunSummary {
             ),
             None => "no estimate".to_owned(),
         };
+        let wrote = match output {
+            Some(path) => format!(
+                "wrote {} ({:.1} MB)",
+                path.display(),
+                self.output_bytes as f64 / 1e6
+            ),
+            None => "no file written (--live without -o)".to_owned(),
+        };
         format!(
             "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s; \
-             reading {:.2} s, filter {:.2} s); {estimate}; wrote {} ({:.1} MB)",
+             reading {:.2} s, filter {:.2} s); {estimate}; {wrote}",
             self.scans,
             self.log_span_secs,
             self.wall.as_secs_f64(),
@@ -268,8 +281,6 @@ impl RunSummary {
             self.table_time.as_secs_f64(),
             self.read_time.as_secs_f64(),
             self.filter_time.as_secs_f64(),
-            output.display(),
-            self.output_bytes as f64 / 1e6
         )
     }
 }
@@ -279,15 +290,15 @@ pub fn execute(args: RunArgs) -> anyhow::Result<ExitCode> {
     let config = RunConfig::from_args(args)?;
     let summary = with_threads(config.threads, || replay(&config))?;
     if !config.quiet {
-        eprintln!("pf-replay run: {}", summary.line(&config.output));
+        eprintln!("pf-replay run: {}", summary.line(config.output.as_deref()));
     }
     if let Some(damage) = &summary.truncated {
         if !allow_truncated {
-            bail!(
-                "the input is damaged ({damage}); {} holds the run up to the damage. Pass \
-                 --allow-truncated to accept that",
-                config.output.display()
-            );
+            let held = match &config.output {
+                Some(path) => format!("{} holds the run up to the damage", path.display()),
+                None => "the run went up to the damage".to_owned(),
+            };
+            bail!("the input is damaged ({damage}); {held}. Pass --allow-truncated to accept that");
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -3,7 +3,8 @@
 //! the same schemas and log times as the file it writes.
 //!
 //! The server is one sink beside the file writer ([`super::sinks::Sinks`]): every message the
-//! run writes is also published here, paced to the recording's clock at `--rate`. The server
+//! run writes is also published here, paced to the recording's clock at `--rate`. Without `-o`
+//! it is the only sink: the replay is watched, not kept. The server
 //! listens on loopback only unless `--live-allow-remote` is given (the protocol has no
 //! authentication). The replay starts when the first viewer connects, and after the last
 //! message the server keeps serving until every viewer has disconnected, so the last state
@@ -64,7 +65,8 @@ pub struct LiveArgs {
     /// Also serve the replay live over the Foxglove WebSocket protocol at this address
     /// (default 127.0.0.1:8765; give another as `--live=HOST:PORT`, port 0 picks a free one).
     /// Open it in Foxglove or Lichtblick with "Open connection" > "Foxglove WebSocket". The
-    /// replay waits for the first viewer; the output file is written as without `--live`.
+    /// replay waits for the first viewer. With `-o` the file is written as without `--live`;
+    /// without `-o` the replay is only served and nothing is written.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
           default_missing_value = DEFAULT_ADDR)]
     pub live: Option<SocketAddr>,
@@ -327,6 +329,36 @@ mod tests {
         );
         assert!(args("0.0.0.0:8765", true).config().is_ok());
         assert!(LiveArgs::default().config().expect("no --live").is_none());
+    }
+
+    /// `--live` alone watches a replay without keeping it; a plain run needs `-o`.
+    #[test]
+    fn live_needs_no_output_file_but_a_plain_run_does() {
+        use clap::Parser as _;
+        let parse = |extra: &[&str]| {
+            let argv = ["pf-replay", "run", "in.mcap"]
+                .into_iter()
+                .chain(extra.iter().copied());
+            crate::cli::Cli::try_parse_from(argv)
+        };
+        let refused = parse(&[]).expect_err("a plain run needs -o");
+        assert!(refused.to_string().contains("--output"), "{refused}");
+        let crate::cli::Command::Run(run) = parse(&["--live"]).expect("--live alone").command
+        else {
+            panic!("not a run");
+        };
+        assert_eq!(run.output, None);
+        assert_eq!(
+            run.live.live,
+            Some(DEFAULT_ADDR.parse().expect("an address"))
+        );
+        let crate::cli::Command::Run(run) = parse(&["--live=127.0.0.1:0", "-o", "x.mcap"])
+            .expect("--live with -o")
+            .command
+        else {
+            panic!("not a run");
+        };
+        assert_eq!(run.output.as_deref(), Some(std::path::Path::new("x.mcap")));
     }
 
     #[test]

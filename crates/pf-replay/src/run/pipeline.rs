@@ -35,7 +35,8 @@ impl Window {
     }
 }
 
-/// Replays `config.input` and writes `config.output`; see the `run` module docs.
+/// Replays `config.input` and writes `config.output` (and serves `config.live`); see the `run`
+/// module docs.
 pub fn replay(config: &RunConfig) -> anyhow::Result<RunSummary> {
     replay_with_bar(config, crate::progress::bar(0, "scans", config.quiet))
 }
@@ -92,7 +93,10 @@ pub fn replay_with_bar(
         inputs,
         profile: config.profile.header_profile(),
     };
-    let file = McapWriter::create(&config.output, &options)?;
+    let file = match &config.output {
+        Some(path) => Some(McapWriter::create(path, &options)?),
+        None => None,
+    };
     let mut say = |message: String| bar.suspend(|| eprintln!("pf-replay run: {message}"));
     let live = match config.live {
         Some(live) => Some(LiveSink::start(live, &mut say)?),

@@ -1,5 +1,6 @@
-//! Where a run's messages go: the output file and, with `--live`, the live view. The pipeline
-//! writes to [`Sinks`] and does not know how many there are.
+//! Where a run's messages go: the output file and, with `--live`, the live view (then the file
+//! is optional: `--live` without `-o` only serves). The pipeline writes to [`Sinks`] and does
+//! not know how many there are.
 
 use std::collections::BTreeMap;
 
@@ -8,16 +9,16 @@ use pf_msgs::{McapWriter, Message, RawMessage};
 
 use super::live::LiveSink;
 
-/// The output file and the optional live view, fed the same messages in the same order.
+/// The output file and the live view, each optional, fed the same messages in the same order.
 #[derive(Debug)]
 pub struct Sinks {
-    file: McapWriter,
+    file: Option<McapWriter>,
     live: Option<LiveSink>,
 }
 
 impl Sinks {
     /// The file, and the live view if one was started.
-    pub fn new(file: McapWriter, live: Option<LiveSink>) -> Self {
+    pub fn new(file: Option<McapWriter>, live: Option<LiveSink>) -> Self {
         Self { file, live }
     }
 
@@ -28,7 +29,9 @@ impl Sinks {
         time_ns: u64,
         message: &M,
     ) -> anyhow::Result<()> {
-        self.file.write(topic, time_ns, message)?;
+        if let Some(file) = &mut self.file {
+            file.write(topic, time_ns, message)?;
+        }
         if let Some(live) = &mut self.live {
             live.write(topic, time_ns, message)?;
         }
@@ -53,8 +56,9 @@ impl Sinks {
         message: &M,
         durability: Durability,
     ) -> anyhow::Result<()> {
-        self.file
-            .write_ros2_with(topic, time_ns, message, durability)?;
+        if let Some(file) = &mut self.file {
+            file.write_ros2_with(topic, time_ns, message, durability)?;
+        }
         if let Some(live) = &mut self.live {
             live.write_ros2_with(topic, time_ns, message, durability)?;
         }
@@ -63,7 +67,9 @@ impl Sinks {
 
     /// Copies a message of the input, unchanged, to every sink.
     pub fn write_raw(&mut self, message: &RawMessage) -> anyhow::Result<()> {
-        self.file.write_raw(message)?;
+        if let Some(file) = &mut self.file {
+            file.write_raw(message)?;
+        }
         if let Some(live) = &mut self.live {
             live.write_raw(message)?;
         }
@@ -72,13 +78,19 @@ impl Sinks {
 
     /// A metadata record (the file only: the live protocol has none).
     pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> anyhow::Result<()> {
-        Ok(self.file.metadata(name, values)?)
+        if let Some(file) = &mut self.file {
+            file.metadata(name, values)?;
+        }
+        Ok(())
     }
 
-    /// Finishes the file (returns its size in bytes), then lets the live view linger until its
-    /// viewers leave.
+    /// Finishes the file (returns its size in bytes, 0 without a file), then lets the live
+    /// view linger until its viewers leave.
     pub fn finish(self, say: &mut dyn FnMut(String)) -> anyhow::Result<u64> {
-        let bytes = self.file.finish()?;
+        let bytes = match self.file {
+            Some(file) => file.finish()?,
+            None => 0,
+        };
         if let Some(live) = self.live {
             live.finish(say);
         }

@@ -232,7 +232,7 @@ fn run_job(
     let output = mcap_dir.join(output_name(job));
     let config = RunConfig {
         input: job.input.path.clone(),
-        output: output.clone(),
+        output: Some(output.clone()),
         params: job.set.params.clone(),
         seed: job.seed,
         threads: Some(threads),
