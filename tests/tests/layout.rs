@@ -178,6 +178,14 @@ fn check_scene(
         Value::Bool(true),
         "{name} {id}: transform preloading off (the viewer raises an alert)"
     );
+    // Regression: the viewer draws a line from every frame to its parent (yellow by
+    // default). base_link -> odom then ran from the robot to the odometry's origin, in a
+    // converted recording the map's corner: a long straight line across the view.
+    assert_eq!(
+        config["scene"]["transforms"]["lineWidth"].as_f64(),
+        Some(0.0),
+        "{name} {id}: frame-to-parent lines on"
+    );
     let display_frame = config["followTf"].as_str().expect("followTf");
     let reachable = connected(rec, display_frame);
     for frame in [frames::MAP, frames::ODOM, frames::BASE_LINK, frames::LASER] {
