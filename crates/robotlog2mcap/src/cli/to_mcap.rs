@@ -69,7 +69,8 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
         // Printed even with --quiet: the output cannot be replayed without a map.
         eprintln!(
             "warning: no --map: the output has no /map, so a viewer shows the scans without \
-             walls and `pf-replay run` needs `--map wean.dat`"
+             walls and `pf-replay run` needs `--map MAP` (the log's map file, e.g. wean.dat, \
+             or one made from the log with `pf-replay map build`)"
         );
     }
     let options = ConvertOptions {
@@ -141,12 +142,21 @@ fn print_carmen(args: &Args, c: &crate::CarmenReport) {
     }
     for (id, (topic, g)) in &c.lasers {
         eprintln!(
-            "laser {id} -> {topic}: {} beams from {:.2} to {:.2} deg, {:.3} deg apart ({:?})",
+            "laser {id} -> {topic}: {} beams from {:.2} to {:.2} deg, {:.3} deg apart ({})",
             g.beams,
             g.start_angle_rad.to_degrees(),
             g.end_angle_rad().to_degrees(),
             g.angle_step_rad.to_degrees(),
-            g.source
+            match g.source {
+                carmen::GeometrySource::Message => "as the log's laser messages state",
+                carmen::GeometrySource::Inferred { from_params: true } => {
+                    "from the beam count and the log's PARAM lines"
+                }
+                carmen::GeometrySource::Inferred { from_params: false } => {
+                    "guessed from the beam count: a 180 degree field of view"
+                }
+                carmen::GeometrySource::Override => "from --laser-fov-deg / --laser-step-deg",
+            }
         );
     }
     let t = &c.timing;
