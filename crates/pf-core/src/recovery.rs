@@ -99,6 +99,14 @@ pub struct RecoveryParams {
     /// below the truth, and at 60 only 1 of the first 6 runs re-converged
     /// (at 0: all of them). Default 0 (the figures in the README).
     pub penalty_nats: f64,
+    /// Inject only when the short-term average has fallen at least this far
+    /// below the long-term one, nats per used beam (`ln w_slow - ln
+    /// w_fast`); then the share is Table 8.3's. A localized real Wean run
+    /// dips to 0.33-0.60 (the map fits some places better than others), so
+    /// with 0 it injects there at many updates; a cloud lost in a wall with
+    /// the likelihood field drops by several nats per beam. Default 0
+    /// (Table 8.3).
+    pub trigger_nats: f64,
 }
 
 impl Default for RecoveryParams {
@@ -113,6 +121,7 @@ impl Default for RecoveryParams {
             jitter_cm: 20.0,
             jitter_rad: 0.087,
             penalty_nats: 0.0,
+            trigger_nats: 0.0,
         }
     }
 }
@@ -154,6 +163,7 @@ impl RecoveryParams {
             ("filter.recovery.jitter_cm", self.jitter_cm),
             ("filter.recovery.jitter_rad", self.jitter_rad),
             ("filter.recovery.penalty_nats", self.penalty_nats),
+            ("filter.recovery.trigger_nats", self.trigger_nats),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ParamError::new(
@@ -331,7 +341,11 @@ impl Recovery {
             return 0;
         }
         let n = cloud.particles.len();
-        let share = self.averages.reset_share().min(p.max_share);
+        let a = self.averages;
+        if a.log_w_slow - a.log_w_fast < p.trigger_nats {
+            return 0;
+        }
+        let share = a.reset_share().min(p.max_share);
         let k = ((share * n as f64).round() as usize).min(self.picks.len());
         if k == 0 {
             return 0;
