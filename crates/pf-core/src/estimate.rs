@@ -21,17 +21,24 @@ pub struct Estimate {
 
 /// Computes the estimate (sequential sums: the same result for any thread count).
 pub fn estimate(p: &ParticlesView<'_>) -> Estimate {
+    estimate_where(p, |_| true)
+}
+
+/// [`estimate`] of the particles `keep` accepts (by index): mean, best and
+/// covariance of those, renormalised; `ess` is the whole set's.
+pub(crate) fn estimate_where(p: &ParticlesView<'_>, keep: impl Fn(usize) -> bool) -> Estimate {
     let (mut sx, mut sy, mut ss, mut sc, mut sw) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut best = 0;
+    let weight = |i: usize| if keep(i) { p.weight[i] } else { 0.0 };
     for i in 0..p.len() {
-        let w = p.weight[i];
+        let w = weight(i);
         sx += w * p.x_cm[i];
         sy += w * p.y_cm[i];
         let (s, c) = p.theta_rad[i].sin_cos();
         ss += w * s;
         sc += w * c;
         sw += w;
-        if w > p.weight[best] {
+        if w > weight(best) {
             best = i;
         }
     }
@@ -48,7 +55,7 @@ pub fn estimate(p: &ParticlesView<'_>) -> Estimate {
     let mean = Pose2::new(sx / sw, sy / sw, ss.atan2(sc));
     let mut cov = [[0.0; 3]; 3];
     for i in 0..p.len() {
-        let w = p.weight[i] / sw;
+        let w = weight(i) / sw;
         let d = [
             p.x_cm[i] - mean.x_cm,
             p.y_cm[i] - mean.y_cm,

@@ -6,11 +6,11 @@
 //! |---|---|---|
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
-//! | weight | `weigh` below, `Sensor::score_with_prior` | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior |
+//! | weight | `weigh` below, `Sensor::score_with_prior` | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior (`filter.free_space_prior`), tempered by `filter.evidence_exponent` in the posterior |
 //! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
-//! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`] | weighted mean of the cloud or of the best hypothesis |
+//! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`], `filter/mode.rs` | weighted mean of the cloud, of its heaviest cluster (`filter.estimate_radius_cm`) or of the best hypothesis |
 //!
 //! **Multi-hypothesis tracking** (`hypotheses.enabled`, on in
 //! `data/params.wean.json`) is a component of this filter, not a second
@@ -52,11 +52,12 @@
 //! with both (2/5 without).
 
 mod init;
+mod mode;
 mod resampling;
 
 use crate::agreement;
 use crate::error::ParamError;
-use crate::estimate::{Estimate, estimate};
+use crate::estimate::Estimate;
 use crate::hypotheses::{GlobalContext, Tracking};
 use crate::init as sampling;
 use crate::kld::KldSampler;
@@ -145,6 +146,8 @@ pub struct ParticleFilter {
     kld: Option<KldSampler>,
     /// The recover step's averages and buffers (`filter.recovery`).
     recovery: Recovery,
+    /// The estimate step's cluster (`filter.estimate_radius_cm`).
+    mode: mode::ModeFinder,
     /// Odometry travel since the last applied update.
     moved: Travel,
     /// No scan applied since the last initialisation.
@@ -250,7 +253,14 @@ impl ParticleFilter {
         } else {
             f.particles.max(f.initial_particles)
         };
-        let blocked = BlockMask::new(&grid, params.map.obstacle_threshold);
+        let m = &params.map;
+        let prior_threshold = if f.free_space_prior {
+            m.free_threshold
+        } else {
+            m.obstacle_threshold
+        };
+        let blocked = BlockMask::new(&grid, prior_threshold);
+        let mode = mode::ModeFinder::new(&grid, f.estimate_radius_cm);
         let mut pf = Self {
             params: params.clone(),
             grid,
@@ -266,6 +276,7 @@ impl ParticleFilter {
                 .enabled
                 .then(|| KldSampler::new(n, f.kld.max_particles)),
             recovery: Recovery::new(&f.recovery, n),
+            mode,
             moved: Travel::default(),
             fresh: true,
             blocked,
@@ -324,6 +335,9 @@ impl ParticleFilter {
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
         }
+        if self.tracking.is_none() {
+            self.mode.observe(&self.cloud.particles);
+        }
         let a = self.recovery.averages();
         report.injected = injected;
         report.log_w_slow = a.log_w_slow;
@@ -380,7 +394,7 @@ impl ParticleFilter {
             // Mixture tracking resamples within every hypothesis at every update.
             return (report, true);
         }
-        normalise_log_weights(c);
+        normalise_log_weights(c, self.params.filter.evidence_exponent);
         let mut report = UpdateReport::of_weights(&c.particles.weight, mean_ll, false, false);
         let frac = self.params.filter.resample_ess_fraction;
         let mut resample = frac >= 1.0 || report.ess < frac * n as f64;
@@ -429,7 +443,7 @@ impl ParticleFilter {
     pub fn estimate(&self) -> Estimate {
         match &self.tracking {
             Some(t) => t.estimate(&self.cloud.particles),
-            None => estimate(&self.cloud.particles.view()),
+            None => self.mode.estimate(&self.cloud.particles.view()),
         }
     }
 
@@ -539,13 +553,14 @@ impl ParticleFilter {
     }
 }
 
-/// The single cloud's posterior: `lw_i += ll_i`, then normalised in the log
-/// domain: `w_i = exp(lw_i - max) / sum`.
-fn normalise_log_weights(c: &mut Cloud) {
+/// The single cloud's posterior: `lw_i += e * ll_i` (`e`:
+/// `filter.evidence_exponent`), then normalised in the log domain: `w_i =
+/// exp(lw_i - max) / sum`.
+fn normalise_log_weights(c: &mut Cloud, e: f64) {
     let p = &mut c.particles;
     let mut max = f64::NEG_INFINITY;
     for (lw, ll) in p.log_weight.iter_mut().zip(&c.log_likelihood) {
-        *lw += ll;
+        *lw += e * ll;
         max = max.max(*lw);
     }
     p.weight

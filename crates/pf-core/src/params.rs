@@ -257,6 +257,31 @@ pub struct FilterParams {
     pub update_min_translation_cm: f64,
     /// See `update_min_translation_cm`; rad. ROS amcl's `update_min_a`. Default 0.
     pub update_min_rotation_rad: f64,
+    /// Tempering of the single cloud's weight step: each particle's weight is
+    /// multiplied by `p(z | x)^evidence_exponent` (the scan log-likelihood
+    /// times this). The beams of one scan are not independent (neighbouring
+    /// beams see the same wall), so the product over ~90 beams overstates
+    /// the evidence of one scan; AMCL's `max_beams` and the hypotheses'
+    /// `hypotheses.evidence_exponent` discount it the same way. 1 is Table
+    /// 8.2 (the report's filter). Range `(0, 1]`. Default 1.
+    pub evidence_exponent: f64,
+    /// The single cloud's estimate: 0 is the weighted mean of the whole set
+    /// (the report's); above 0 the weighted mean of its heaviest cluster, the
+    /// particles within this distance (cm) of a mode found by mean shift
+    /// (see `filter/mode.rs`), so that a cloud still holding two look-alike
+    /// places reports one of them, not a pose between them. Default 0.
+    pub estimate_radius_cm: f64,
+    /// The map prior of the weight step: false (the report's) makes a
+    /// particle impossible only where its robot centre is in a blocking cell
+    /// (`map.obstacle_threshold`, unknown, off the map); true also where the
+    /// cell is not free (`P(occupied) >= map.free_threshold`). Wean's map
+    /// surrounds its corridors with large grey areas (P(occupied) 0.2-0.5)
+    /// that are neither: the beam model's ray casts pass through them and
+    /// rule them out, but the likelihood field sees only the few obstacle
+    /// cells inside them, and on robotdata1 its estimate settled there
+    /// (15-30 m from the truth, 20-60 % of the estimates outside free
+    /// space). Default false.
+    pub free_space_prior: bool,
     /// KLD-sampling: an adaptive particle count at every resampling, in
     /// place of `particles` (see [`crate::kld`]). On by default.
     pub kld: crate::kld::KldParams,
@@ -276,6 +301,9 @@ impl Default for FilterParams {
             resample_ess_fraction: 1.0,
             update_min_translation_cm: 0.0,
             update_min_rotation_rad: 0.0,
+            evidence_exponent: 1.0,
+            estimate_radius_cm: 0.0,
+            free_space_prior: false,
             kld: crate::kld::KldParams::default(),
             recovery: crate::recovery::RecoveryParams::default(),
         }
@@ -415,6 +443,13 @@ impl Params {
                  would belong to no hypothesis)",
             ));
         }
+        if !(f.evidence_exponent > 0.0 && f.evidence_exponent <= 1.0) {
+            return Err(ParamError::new(
+                "filter.evidence_exponent",
+                format!("{}: must be in (0, 1]", f.evidence_exponent),
+            ));
+        }
+        non_negative("filter.estimate_radius_cm", f.estimate_radius_cm)?;
         non_negative("filter.roughen_xy_cm", f.roughen_xy_cm)?;
         non_negative("filter.roughen_theta_rad", f.roughen_theta_rad)?;
         unit_interval(
@@ -588,6 +623,14 @@ mod tests {
         assert_eq!(
             key_of(|p| p.filter.resample_ess_fraction = 1.5),
             "filter.resample_ess_fraction"
+        );
+        assert_eq!(
+            key_of(|p| p.filter.evidence_exponent = 0.0),
+            "filter.evidence_exponent"
+        );
+        assert_eq!(
+            key_of(|p| p.filter.estimate_radius_cm = -1.0),
+            "filter.estimate_radius_cm"
         );
         assert_eq!(key_of(|p| p.map.heading_bins = 0), "map.heading_bins");
         assert_eq!(key_of(|p| p.map.erode_cm = -1.0), "map.erode_cm");

@@ -20,6 +20,7 @@ impl ParticleFilter {
         let s = self.next_step();
         self.fresh = true;
         self.recovery.reset();
+        self.mode.reset();
         if let Some(t) = &mut self.tracking {
             t.reset();
             self.cloud.set_len(0);
@@ -67,6 +68,7 @@ impl ParticleFilter {
         }
         let s = self.next_step();
         self.recovery.reset();
+        self.mode.reset();
         self.set_known_len(self.params.filter.particles);
         let p = &mut self.cloud.particles;
         init::gaussian(
@@ -119,6 +121,7 @@ impl ParticleFilter {
         p.set_uniform_weights();
         self.fresh = true;
         self.recovery.reset();
+        self.mode.reset();
         Ok(())
     }
 

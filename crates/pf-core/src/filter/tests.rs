@@ -1,6 +1,7 @@
 //! Tests of the composed filter on a hand-made 20 m x 12 m world.
 
 use super::*;
+use crate::estimate::estimate;
 use crate::params::FilterParams;
 use crate::pose::angle_diff;
 use crate::sensor::ScanLikelihood;
@@ -776,4 +777,80 @@ fn the_likelihood_field_filter_is_bit_identical_for_1_and_2_threads() {
         })
     };
     assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn a_kidnap_drop_below_the_trigger_injects_nothing() {
+    let mut p = recovery_params(2000, true);
+    p.filter.recovery.trigger_nats = 1000.0;
+    let (run, _) = kidnapped_run(&p, 3);
+    assert!(run.iter().all(|&(_, n)| n == 0), "{run:?}");
+}
+
+/// The log weights a free particle and one `(dx, dy)` cm away get from one
+/// scan taken at the free one's pose, with `edit` applied to the parameters.
+fn two_particle_log_weights(edit: impl Fn(&mut Params), far: (f64, f64)) -> [f64; 2] {
+    let (g, t) = world();
+    let mut p = params(2);
+    p.filter.resample_ess_fraction = 0.0;
+    edit(&mut p);
+    let mut pf = ParticleFilter::new(&p, g, t, 1).unwrap();
+    let z = scan(&pf, Pose2::new(400.0, 500.0, 0.0), 0);
+    pf.set_poses(&[400.0, far.0], &[500.0, far.1], &[0.0, 0.0])
+        .unwrap();
+    pf.update(&laser(), &z);
+    let v = pf.particles();
+    [v.log_weight[0], v.log_weight[1]]
+}
+
+#[test]
+fn the_evidence_exponent_scales_the_scan_log_likelihood() {
+    let full = two_particle_log_weights(|_| {}, (450.0, 540.0));
+    let quarter = two_particle_log_weights(|p| p.filter.evidence_exponent = 0.25, (450.0, 540.0));
+    let (d1, d4) = (full[0] - full[1], quarter[0] - quarter[1]);
+    assert!(d1 > 4.0, "{full:?}");
+    assert!((d4 - 0.25 * d1).abs() < 1e-9 * d1, "{d1} {d4}");
+}
+
+#[test]
+fn the_free_space_prior_rules_out_grey_cells() {
+    // (1050, 220) cm is in the grey patch: P(occupied) 0.3.
+    let off = two_particle_log_weights(|_| {}, (1050.0, 220.0));
+    let on = two_particle_log_weights(|p| p.filter.free_space_prior = true, (1050.0, 220.0));
+    assert!(on[1] < off[1] - 100.0, "{off:?} {on:?}");
+}
+
+#[test]
+fn the_cluster_estimate_reports_the_heavier_place_and_a_converged_cloud_as_before() {
+    let (g, t) = world();
+    let mut p = params(5);
+    p.filter.estimate_radius_cm = 100.0;
+    p.filter.resample_ess_fraction = 0.0;
+    let mut pf = ParticleFilter::new(&p, g, t, 1).unwrap();
+    // Three particles at one place, two at another; one scan fits both.
+    let (x, y) = (
+        [450.0, 460.0, 440.0, 1500.0, 1510.0],
+        [550.0, 555.0, 545.0, 900.0, 905.0],
+    );
+    pf.set_poses(&x, &y, &[0.0; 5]).unwrap();
+    let plain = estimate(&pf.particles());
+    assert!(
+        (pf.estimate().mean.x_cm - plain.mean.x_cm).abs() < 1e-9,
+        "no scan yet"
+    );
+    pf.mode.observe(&pf.cloud.particles);
+    let e = pf.estimate();
+    assert!(
+        (e.mean.x_cm - 450.0).abs() < 1e-9 && (e.mean.y_cm - 550.0).abs() < 1e-9,
+        "{e:?}"
+    );
+    assert!((plain.mean.x_cm - 872.0).abs() < 1e-9, "{plain:?}");
+    // A converged cloud: the same as the whole set's mean.
+    let (x, y) = (
+        [400.0, 410.0, 390.0, 420.0, 380.0],
+        [500.0, 505.0, 495.0, 490.0, 510.0],
+    );
+    pf.set_poses(&x, &y, &[0.0; 5]).unwrap();
+    pf.mode.observe(&pf.cloud.particles);
+    assert_eq!(pf.estimate(), estimate(&pf.particles()));
 }
