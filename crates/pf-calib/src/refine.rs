@@ -116,7 +116,7 @@ pub fn refine(caster: &Caster<'_>, start: Pose2, beams: &[Beam], model: &Model) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::beams::BeamRules;
+    use crate::beams::BeamRules;
     use pf_core::{OccupancyGrid, ScanGeometry};
 
     /// A 12 m x 8 m room (10 cm cells) with a box in it, so every coordinate is fixed.

@@ -148,7 +148,7 @@ pub fn fit_mount(pairs: &[MotionPair], offset_guess_cm: f64) -> Option<MountFit>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::TestRng;
+    use crate::TestRng;
 
     /// A robot driving legs and turns; the laser poses under `mount`, the odometry scaled by
     /// `odometry_scale` in a frame turned and moved away, every 15th pose.

@@ -286,7 +286,7 @@ pub(crate) fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::TestRng;
+    use crate::TestRng;
 
     /// Residuals of a laser with `scale`, `bias` on a map with `wall` offset: expected ranges
     /// 50 cm - 30 m, incidences 0 - 70 degrees, Gaussian noise `sigma` and a share `outliers`
