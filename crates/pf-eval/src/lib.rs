@@ -43,6 +43,7 @@ mod error;
 pub mod planar;
 pub mod rpe;
 pub mod stats;
+pub mod summary;
 pub mod trajectory;
 
 pub use error::{Error, Result};

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
+use pf_eval::summary::{self, mean, mean_some};
 use serde::Serialize;
 
 use super::exec::RUNS_DIR;
@@ -222,19 +223,6 @@ pub fn read_rows(dirs: &[PathBuf], notes: &mut Vec<String>) -> anyhow::Result<Ve
     Ok(by_key.into_values().collect())
 }
 
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
-    let v: Vec<f64> = values.collect();
-    measure::mean_from(&v, 0)
-}
-
-fn mean_some(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    let v: Vec<Option<f64>> = values.collect();
-    if v.is_empty() || v.iter().any(Option::is_none) {
-        return None;
-    }
-    Some(mean(v.into_iter().flatten()))
-}
-
 fn run_line(row: &RunRow) -> RunLine {
     let m = row.measures.as_ref();
     RunLine {
@@ -331,32 +319,15 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
 pub fn rank(groups: &[Group], metric: Metric) -> Vec<(String, f64)> {
     let inputs: std::collections::BTreeSet<&str> =
         groups.iter().map(|g| g.input_sha256.as_str()).collect();
-    let mut by_set: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
-    let mut missing = std::collections::BTreeSet::new();
-    for g in groups {
-        let key = (g.label.clone(), format!("{} {}", g.params_sha256, g.tool));
-        match metric.of(g) {
-            Some(v) => by_set.entry(key).or_default().push(v),
-            None => {
-                missing.insert(key);
-            }
-        }
-    }
-    let mut ranking: Vec<(String, f64)> = by_set
-        .into_iter()
-        .filter(|(k, v)| !missing.contains(k) && v.len() == inputs.len())
-        .map(|((label, _), v)| (label, mean(v.into_iter())))
+    let entries = groups
+        .iter()
+        .map(|g| summary::Entry {
+            label: g.label.clone(),
+            set_key: format!("{} {}", g.params_sha256, g.tool),
+            value: metric.of(g),
+        })
         .collect();
-    ranking.sort_by(|a, b| {
-        let order = a.1.total_cmp(&b.1);
-        let order = if metric.higher_is_better() {
-            order.reverse()
-        } else {
-            order
-        };
-        order.then_with(|| a.0.cmp(&b.0))
-    });
-    ranking
+    summary::rank(entries, inputs.len(), metric.higher_is_better())
 }
 
 /// Builds the report of the result files in `dirs`.
