@@ -44,7 +44,9 @@ pub use map_grid::MapGrid;
 pub use reader::{ChannelInfo, MessageReader, RawMessage, ReadOrder, list_topics, read_metadata};
 pub use time::{ns_from_secs, secs_from_ns};
 pub use topics::frames;
-pub use writer::{Compression, McapWriter, WriterOptions, ensure_not_an_input};
+pub use writer::{
+    Compression, Encoded, McapWriter, WriterOptions, encode_json, ensure_not_an_input,
+};
 
 use serde::{Serialize, de::DeserializeOwned};
 

@@ -180,16 +180,45 @@ impl McapWriter {
         message: &M,
         durability: Durability,
     ) -> Result<()> {
-        let data = encode(message)?;
-        let metadata = channel_metadata(durability);
-        let id = self.channel(
+        let bytes = Ros2Bytes::encode(message, durability)?;
+        self.write_encoded(&bytes.at(topic, time_ns))
+    }
+}
+
+/// A ROS 2 message CDR-encoded once ([`encode`]), with its schema and its channel's QoS
+/// metadata ([`channel_metadata`]), for every writer of it (the file, the live view).
+#[derive(Clone, Debug)]
+pub struct Ros2Bytes {
+    type_name: &'static str,
+    schema: String,
+    metadata: BTreeMap<String, String>,
+    data: Vec<u8>,
+}
+
+impl Ros2Bytes {
+    /// Encodes `message` for a topic of `durability`.
+    pub fn encode<M: Ros2Message>(message: &M, durability: Durability) -> Result<Self> {
+        Ok(Self {
+            type_name: M::TYPE_NAME,
+            schema: M::schema_text(),
+            metadata: channel_metadata(durability),
+            data: encode(message)?,
+        })
+    }
+
+    /// The message on `topic` at `time_ns` (log and publish time).
+    pub fn at<'a>(&'a self, topic: &'a str, time_ns: u64) -> crate::Encoded<'a> {
+        crate::Encoded {
             topic,
-            M::TYPE_NAME,
-            M::schema_text().as_bytes(),
-            (SCHEMA_ENCODING, MESSAGE_ENCODING),
-            &metadata,
-        )?;
-        self.write_bytes(id, time_ns, time_ns, &data)
+            schema_name: self.type_name,
+            schema_encoding: SCHEMA_ENCODING,
+            schema: self.schema.as_bytes(),
+            message_encoding: MESSAGE_ENCODING,
+            metadata: &self.metadata,
+            log_time_ns: time_ns,
+            publish_time_ns: time_ns,
+            data: &self.data,
+        }
     }
 }
 

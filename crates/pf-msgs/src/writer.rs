@@ -200,39 +200,28 @@ impl McapWriter {
     /// Writes one message; `log_time` and `publish_time` are both `time_ns`.
     pub fn write<M: Message>(&mut self, topic: &str, time_ns: u64, message: &M) -> Result<()> {
         let mut buffer = std::mem::take(&mut self.buffer);
-        buffer.clear();
-        serde_json::to_writer(&mut buffer, message).map_err(|source| Error::Encode {
-            schema: M::SCHEMA_NAME,
-            source,
-        })?;
-        let id = self.channel(
-            topic,
-            M::SCHEMA_NAME,
-            M::schema_json().as_bytes(),
-            (SCHEMA_ENCODING, MESSAGE_ENCODING),
-            &BTreeMap::new(),
-        )?;
-        let result = self.write_bytes(id, time_ns, time_ns, &buffer);
+        let result = encode_json(message, &mut buffer)
+            .and_then(|()| self.write_encoded(&Encoded::json::<M>(topic, time_ns, &buffer)));
         self.buffer = buffer;
         result
     }
 
     /// Copies a message read from another file, unchanged (passthrough).
     pub fn write_raw(&mut self, message: &crate::RawMessage) -> Result<()> {
-        let c = &message.channel;
+        self.write_encoded(&Encoded::raw(message))
+    }
+
+    /// Writes a message encoded once for every writer of it (the file and the live view).
+    /// The first message on a topic and schema fixes its channel.
+    pub fn write_encoded(&mut self, m: &Encoded<'_>) -> Result<()> {
         let id = self.channel(
-            &c.topic,
-            &c.schema_name,
-            &c.schema_data,
-            (&c.schema_encoding, &c.message_encoding),
-            &c.metadata,
+            m.topic,
+            m.schema_name,
+            m.schema,
+            (m.schema_encoding, m.message_encoding),
+            m.metadata,
         )?;
-        self.write_bytes(
-            id,
-            message.log_time_ns,
-            message.publish_time_ns,
-            &message.data,
-        )
+        self.write_bytes(id, m.log_time_ns, m.publish_time_ns, m.data)
     }
 
     /// Adds a metadata record.
@@ -296,4 +285,72 @@ fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
 #[cfg(not(unix))]
 fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
     a.len() == b.len() && a.modified().ok() == b.modified().ok()
+}
+/// No channel metadata (our JSON channels have none).
+static NO_METADATA: BTreeMap<String, String> = BTreeMap::new();
+
+/// One message already encoded, with what its channel needs: encode once, then hand the same
+/// bytes to every writer ([`McapWriter::write_encoded`], the live view).
+#[derive(Clone, Copy, Debug)]
+pub struct Encoded<'a> {
+    /// The topic.
+    pub topic: &'a str,
+    /// The schema's name, its encoding and its text.
+    pub schema_name: &'a str,
+    /// See `schema_name`.
+    pub schema_encoding: &'a str,
+    /// See `schema_name`.
+    pub schema: &'a [u8],
+    /// The message encoding (`json`, `cdr`).
+    pub message_encoding: &'a str,
+    /// The channel's metadata (a ROS 2 topic's offered QoS).
+    pub metadata: &'a BTreeMap<String, String>,
+    /// Log time, ns.
+    pub log_time_ns: u64,
+    /// Publish time, ns.
+    pub publish_time_ns: u64,
+    /// The encoded message.
+    pub data: &'a [u8],
+}
+
+impl<'a> Encoded<'a> {
+    /// A message of ours in JSON (`data` from [`encode_json`]) at `time_ns` (log and publish).
+    pub fn json<M: Message>(topic: &'a str, time_ns: u64, data: &'a [u8]) -> Self {
+        Self {
+            topic,
+            schema_name: M::SCHEMA_NAME,
+            schema_encoding: SCHEMA_ENCODING,
+            schema: M::schema_json().as_bytes(),
+            message_encoding: MESSAGE_ENCODING,
+            metadata: &NO_METADATA,
+            log_time_ns: time_ns,
+            publish_time_ns: time_ns,
+            data,
+        }
+    }
+
+    /// A message read from another file, as it was.
+    pub fn raw(message: &'a crate::RawMessage) -> Self {
+        let c = &message.channel;
+        Self {
+            topic: &c.topic,
+            schema_name: &c.schema_name,
+            schema_encoding: &c.schema_encoding,
+            schema: &c.schema_data,
+            message_encoding: &c.message_encoding,
+            metadata: &c.metadata,
+            log_time_ns: message.log_time_ns,
+            publish_time_ns: message.publish_time_ns,
+            data: &message.data,
+        }
+    }
+}
+
+/// Encodes `message` as our JSON channels hold it into `buffer` (cleared first).
+pub fn encode_json<M: Message>(message: &M, buffer: &mut Vec<u8>) -> Result<()> {
+    buffer.clear();
+    serde_json::to_writer(&mut *buffer, message).map_err(|source| Error::Encode {
+        schema: M::SCHEMA_NAME,
+        source,
+    })
 }

@@ -10,8 +10,7 @@
 //! stays on screen. `/map` and `/tf_static` are sent once in a recording; they are latched:
 //! a viewer that subscribes later gets the latest one at once.
 
-use pf_msgs::ros2::{self, Durability, Ros2Message};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -19,7 +18,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail};
 use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{ChannelId, Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};
-use pf_msgs::{MESSAGE_ENCODING, Message, RawMessage, SCHEMA_ENCODING, topics};
+use pf_msgs::{Encoded, topics};
 
 /// Default address of `--live`.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
@@ -131,7 +130,6 @@ pub struct LiveSink {
     rate: Rate,
     /// The first published log time and the wall time it went out (the pacing's origin).
     origin: Option<(u64, Instant)>,
-    buffer: Vec<u8>,
 }
 
 impl std::fmt::Debug for LiveSink {
@@ -181,59 +179,13 @@ impl LiveSink {
             latched,
             rate: config.rate,
             origin: None,
-            buffer: Vec::new(),
         })
     }
 
-    /// Publishes a message the run writes.
-    pub fn write<M: Message>(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        message: &M,
-    ) -> anyhow::Result<()> {
-        let mut buffer = std::mem::take(&mut self.buffer);
-        buffer.clear();
-        serde_json::to_writer(&mut buffer, message)
-            .with_context(|| format!("encoding a {} for {topic}", M::SCHEMA_NAME))?;
-        let schema = Schema::new(M::SCHEMA_NAME, SCHEMA_ENCODING, M::schema_json().as_bytes());
-        let channel = self.channel(topic, schema, MESSAGE_ENCODING, &BTreeMap::new())?;
-        self.publish(&channel, topic, time_ns, &buffer);
-        self.buffer = buffer;
-        Ok(())
-    }
-
-    /// Publishes a ROS 2 message (CDR with its `ros2msg` schema), as the file holds it.
-    pub fn write_ros2_with<M: Ros2Message>(
-        &mut self,
-        topic: &str,
-        time_ns: u64,
-        message: &M,
-        durability: Durability,
-    ) -> anyhow::Result<()> {
-        let data = ros2::encode(message)
-            .with_context(|| format!("encoding a {} for {topic}", M::TYPE_NAME))?;
-        let schema = Schema::new(
-            M::TYPE_NAME,
-            ros2::SCHEMA_ENCODING,
-            M::schema_text().as_bytes().to_vec(),
-        );
-        let metadata = ros2::channel_metadata(durability);
-        let channel = self.channel(topic, schema, ros2::MESSAGE_ENCODING, &metadata)?;
-        self.publish(&channel, topic, time_ns, &data);
-        Ok(())
-    }
-
-    /// Publishes a message copied from the input (passthrough), on its own schema.
-    pub fn write_raw(&mut self, message: &RawMessage) -> anyhow::Result<()> {
-        let c = &message.channel;
-        let schema = Schema::new(
-            c.schema_name.clone(),
-            c.schema_encoding.clone(),
-            c.schema_data.clone(),
-        );
-        let channel = self.channel(&c.topic, schema, &c.message_encoding, &c.metadata)?;
-        self.publish(&channel, &c.topic, message.log_time_ns, &message.data);
+    /// Publishes a message the run writes, encoded once for the file and this view.
+    pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
+        let channel = self.channel(m)?;
+        self.publish(&channel, m.topic, m.log_time_ns, m.data);
         Ok(())
     }
 
@@ -255,25 +207,20 @@ impl LiveSink {
         server.stop().wait_blocking();
     }
 
-    fn channel(
-        &mut self,
-        topic: &str,
-        schema: Schema,
-        encoding: &str,
-        metadata: &BTreeMap<String, String>,
-    ) -> anyhow::Result<Arc<RawChannel>> {
-        let key = (topic.to_owned(), schema.name.clone());
+    fn channel(&mut self, m: &Encoded<'_>) -> anyhow::Result<Arc<RawChannel>> {
+        let key = (m.topic.to_owned(), m.schema_name.to_owned());
         if let Some(c) = self.channels.get(&key) {
             return Ok(c.clone());
         }
+        let schema = Schema::new(m.schema_name, m.schema_encoding, m.schema.to_vec());
         let channel = self
             .context
-            .channel_builder(topic)
-            .message_encoding(encoding)
+            .channel_builder(m.topic)
+            .message_encoding(m.message_encoding)
             .schema(schema)
-            .metadata(metadata.clone())
+            .metadata(m.metadata.clone())
             .build_raw()
-            .with_context(|| format!("advertising {topic} on the live view"))?;
+            .with_context(|| format!("advertising {} on the live view", m.topic))?;
         self.channels.insert(key, channel.clone());
         Ok(channel)
     }

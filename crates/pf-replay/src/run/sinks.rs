@@ -3,22 +3,30 @@
 
 use std::collections::BTreeMap;
 
-use pf_msgs::ros2::{Durability, Ros2Message};
-use pf_msgs::{McapWriter, Message, RawMessage};
+use anyhow::Context as _;
+use pf_msgs::ros2::{Durability, Ros2Bytes, Ros2Message};
+use pf_msgs::{Encoded, McapWriter, Message, RawMessage, encode_json};
 
 use super::live::LiveSink;
 
-/// The output file and the optional live view, fed the same messages in the same order.
+/// The output file and the optional live view, fed the same messages in the same order. Each
+/// message is encoded once; both sinks get the same bytes ([`Encoded`]).
 #[derive(Debug)]
 pub struct Sinks {
     file: McapWriter,
     live: Option<LiveSink>,
+    /// The JSON encoding buffer, reused.
+    buffer: Vec<u8>,
 }
 
 impl Sinks {
     /// The file, and the live view if one was started.
     pub fn new(file: McapWriter, live: Option<LiveSink>) -> Self {
-        Self { file, live }
+        Self {
+            file,
+            live,
+            buffer: Vec::with_capacity(4096),
+        }
     }
 
     /// Writes one message (log and publish time `time_ns`) to every sink.
@@ -28,11 +36,12 @@ impl Sinks {
         time_ns: u64,
         message: &M,
     ) -> anyhow::Result<()> {
-        self.file.write(topic, time_ns, message)?;
-        if let Some(live) = &mut self.live {
-            live.write(topic, time_ns, message)?;
-        }
-        Ok(())
+        let mut buffer = std::mem::take(&mut self.buffer);
+        let result = encode_json(message, &mut buffer)
+            .map_err(anyhow::Error::from)
+            .and_then(|()| self.send(&Encoded::json::<M>(topic, time_ns, &buffer)));
+        self.buffer = buffer;
+        result
     }
 
     /// Writes one ROS 2 message (CDR, `ros2msg` schema) to every sink, volatile.
@@ -53,19 +62,21 @@ impl Sinks {
         message: &M,
         durability: Durability,
     ) -> anyhow::Result<()> {
-        self.file
-            .write_ros2_with(topic, time_ns, message, durability)?;
-        if let Some(live) = &mut self.live {
-            live.write_ros2_with(topic, time_ns, message, durability)?;
-        }
-        Ok(())
+        let bytes = Ros2Bytes::encode(message, durability)
+            .with_context(|| format!("encoding a {} for {topic}", M::TYPE_NAME))?;
+        self.send(&bytes.at(topic, time_ns))
     }
 
     /// Copies a message of the input, unchanged, to every sink.
     pub fn write_raw(&mut self, message: &RawMessage) -> anyhow::Result<()> {
-        self.file.write_raw(message)?;
+        self.send(&Encoded::raw(message))
+    }
+
+    /// The same bytes to every sink.
+    fn send(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
+        self.file.write_encoded(m)?;
         if let Some(live) = &mut self.live {
-            live.write_raw(message)?;
+            live.write_encoded(m)?;
         }
         Ok(())
     }
