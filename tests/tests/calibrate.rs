@@ -68,7 +68,7 @@ fn args(run: &Path, input: &Path, write: Option<PathBuf>) -> CalibrateArgs {
     CalibrateArgs {
         run: run.to_owned(),
         input: Some(input.to_owned()),
-        map: None,
+        source: Default::default(),
         write,
         every: 1,
         pair_cm: 150.0,

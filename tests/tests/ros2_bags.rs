@@ -113,6 +113,63 @@ fn several_scan_topics_need_a_choice() {
     }
 }
 
+/// `pf-replay sweep` takes `run`'s `--scan-topic` (one flattened declaration): the topic is
+/// part of the run key, and without it a bag with two lasers is refused before any run.
+#[test]
+fn a_sweep_on_a_bag_with_two_lasers_takes_the_scan_topic() {
+    let dir = pf_tests::output_dir("ros2_bags_sweep");
+    let input = fixture("room_two_lasers.mcap");
+    let out = dir.join("sweep");
+    let _ = std::fs::remove_dir_all(&out);
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "pf-replay".to_owned(),
+            "sweep".to_owned(),
+            input.display().to_string(),
+            "-o".to_owned(),
+            out.display().to_string(),
+            "--quiet".to_owned(),
+            "--cache-dir".to_owned(),
+            table_cache_dir().display().to_string(),
+        ];
+        args.extend(
+            [
+                "--set",
+                "filter.particles=300",
+                "--set",
+                "filter.kld.enabled=false",
+            ]
+            .iter()
+            .chain(extra)
+            .map(|s| (*s).to_owned()),
+        );
+        pf_replay::cli::run_from_args(args)
+    };
+    let err = format!("{:#}", sweep(&["--seeds", "0..2"]).unwrap_err());
+    assert!(err.contains("--scan-topic"), "{err}");
+    let rows = || {
+        let mut notes = Vec::new();
+        let rows =
+            pf_replay::sweep::report::read_rows(std::slice::from_ref(&out), &mut notes).unwrap();
+        assert!(notes.is_empty(), "{notes:?}");
+        rows
+    };
+    for (topic, want_rows) in [("/scan_front", 2), ("/scan_rear", 4)] {
+        let code = sweep(&["--seeds", "0..2", "--scan-topic", topic]).unwrap();
+        assert_eq!(code, ExitCode::SUCCESS, "{topic}");
+        let rows = rows();
+        assert_eq!(rows.len(), want_rows, "{topic}: a new topic is a new run");
+        for row in &rows {
+            assert_eq!(row.error, None);
+            assert_eq!(
+                row.measures.as_ref().map(|m| m.updates),
+                Some(10),
+                "{topic}"
+            );
+        }
+    }
+}
+
 /// Copies `input` to `output` through `edit`, which may drop (None) or change a message.
 fn rewrite(input: &Path, output: &Path, mut edit: impl FnMut(RawMessage) -> Option<RawMessage>) {
     let mut out = McapWriter::create(output, &WriterOptions::default()).unwrap();

@@ -32,6 +32,7 @@ use pf_core::{Params, Pose2};
 use pf_msgs::foxglove::PoseInFrame;
 use pf_msgs::{MessageReader, topics};
 
+use crate::run::SourceArgs;
 use crate::run::input::{self, Event};
 pub use pf_calib::{
     Band, CONFOUNDED, Calibration, MOUNT_RMS_LIMIT_CM, REFINE_ROUNDS, Scan, beams, fit, mount,
@@ -49,9 +50,9 @@ pub struct CalibrateArgs {
     #[arg(long, value_name = "IN.mcap")]
     pub input: Option<PathBuf>,
     /// The map the run used, when it was given to `run` as `--map` (default: the input's
-    /// `/map`).
-    #[arg(long, value_name = "MAP")]
-    pub map: Option<PathBuf>,
+    /// `/map`), and the topics (calibrate reads no ROS 2 bags yet: it says so).
+    #[command(flatten)]
+    pub source: SourceArgs,
     /// Write the run's parameters with the recommended values to this file (the format of
     /// `pf-replay run --params`).
     #[arg(long, value_name = "PARAMS.json")]
@@ -76,7 +77,7 @@ pub fn execute(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.write {
         let mut inputs = vec![args.run.clone()];
         inputs.extend(args.input.iter().cloned());
-        inputs.extend(args.map.iter().cloned());
+        inputs.extend(args.source.map.iter().cloned());
         let text = crate::params_file::to_pretty_json(&calibration.recommended)?;
         crate::diff::output::Output::write_with(path, &inputs, |w| {
             std::io::Write::write_all(w, text.as_bytes())?;
@@ -102,14 +103,18 @@ pub fn calibrate(args: &CalibrateArgs) -> anyhow::Result<Calibration> {
             )
         })?;
     let input_path = resolve_input(args, &record)?;
-    if args.map.is_none() && record.get("map_file").is_some_and(|m| !m.is_empty()) {
+    if args.source.map.is_none() && record.get("map_file").is_some_and(|m| !m.is_empty()) {
         bail!(
             "{}: the run was made with --map {}; give the same map as --map",
             run.display(),
             record.get("map_file").map_or("", |s| s)
         );
     }
-    let probe = input::probe(&input_path, args.map.as_deref(), &Default::default())?;
+    let probe = input::probe(
+        &input_path,
+        args.source.map.as_deref(),
+        &args.source.topics(),
+    )?;
     if probe.source == input::OdometrySource::Ros2 {
         bail!(
             "{}: calibrate reads the JSON recordings of robotlog2mcap and \

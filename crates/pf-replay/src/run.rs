@@ -79,13 +79,8 @@ pub struct RunArgs {
     /// Worker threads for the filter (default: one per core). Changes speed, never results.
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
-    /// Start filtering this many seconds after the recording's first message (odometry and
-    /// scans before it are skipped; the filter initialises at the first one after it).
-    #[arg(long, value_name = "SECS")]
-    pub start: Option<f64>,
-    /// Stop this many seconds after the recording's first message.
-    #[arg(long, value_name = "SECS")]
-    pub end: Option<f64>,
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// Write a `/pf/particles` snapshot every K-th sensor update (1 = every update, 0 = never).
     #[arg(long, value_name = "K", default_value_t = DEFAULT_SNAPSHOT_EVERY)]
     pub snapshot_every: u64,
@@ -103,6 +98,23 @@ pub struct RunArgs {
     /// exit status 0, without it the output is still written but the exit status is 2.
     #[arg(long)]
     pub allow_truncated: bool,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// The outputs' wire profile: `json` (Foxglove schemas, `/pf/*`; the default) or `ros2`
+    /// (nav2's conventions, all CDR: `/amcl_pose`, `/particle_cloud`, `/tf`; see README).
+    #[arg(long, value_enum, default_value = "json")]
+    pub profile: Profile,
+    /// No progress bar and no summary line (warnings and errors are still printed).
+    #[arg(short, long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub live: live::LiveArgs,
+}
+
+/// How a replay reads its recording: the map and, in a ROS 2 bag, the topics. One declaration
+/// for `run`, `sweep` and `calibrate` (`#[command(flatten)]`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SourceArgs {
     /// Use this map instead of the recording's `/map`: a `wean.dat`-format file (`.gz`
     /// accepted) or a ROS map_server `.yaml` (+ its PGM/PNG image), any origin; the output's
     /// `/map` is then this map.
@@ -116,19 +128,52 @@ pub struct RunArgs {
     /// none, the `odom -> base_link` transforms on `/tf`).
     #[arg(long, value_name = "TOPIC")]
     pub odom_topic: Option<String>,
+}
+
+impl SourceArgs {
+    /// `--scan-topic` and `--odom-topic`.
+    pub fn topics(&self) -> TopicChoice {
+        TopicChoice {
+            scan_topic: self.scan_topic.clone(),
+            odom_topic: self.odom_topic.clone(),
+        }
+    }
+}
+
+/// Which part of the recording a replay filters, and where its range tables are cached. One
+/// declaration for `run` and `sweep` (`#[command(flatten)]`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct WindowArgs {
+    /// Start filtering this many seconds after the recording's first message (odometry and
+    /// scans before it are skipped; the filter initialises at the first one after it).
+    #[arg(long, value_name = "SECS")]
+    pub start: Option<f64>,
+    /// Stop this many seconds after the recording's first message.
+    #[arg(long, value_name = "SECS")]
+    pub end: Option<f64>,
     /// Directory of the range-table cache (default: `$PF_CACHE_DIR`, else the user cache
     /// directory + `pf-toolkit`).
     #[arg(long, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
-    /// The outputs' wire profile: `json` (Foxglove schemas, `/pf/*`; the default) or `ros2`
-    /// (nav2's conventions, all CDR: `/amcl_pose`, `/particle_cloud`, `/tf`; see README).
-    #[arg(long, value_enum, default_value = "json")]
-    pub profile: Profile,
-    /// No progress bar and no summary line (warnings and errors are still printed).
-    #[arg(short, long)]
-    pub quiet: bool,
-    #[command(flatten)]
-    pub live: live::LiveArgs,
+}
+
+impl WindowArgs {
+    /// Checks `--start` and `--end`: seconds >= 0, the end after the start.
+    pub fn check(&self) -> anyhow::Result<()> {
+        for (name, v) in [("--start", self.start), ("--end", self.end)] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    bail!("{name} {v}: expected a number of seconds >= 0");
+                }
+            }
+        }
+        if let (Some(s), Some(e)) = (self.start, self.end) {
+            if e <= s {
+                bail!("--end {e} is not after --start {s}");
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A checked run configuration (parameters loaded and validated, options consistent).
@@ -167,35 +212,21 @@ impl RunConfig {
         if args.threads == Some(0) {
             bail!("--threads 0: give at least 1 (or leave it out for one per core)");
         }
-        for (name, v) in [("--start", args.start), ("--end", args.end)] {
-            if let Some(v) = v {
-                if !(v.is_finite() && v >= 0.0) {
-                    bail!("{name} {v}: expected a number of seconds >= 0");
-                }
-            }
-        }
-        if let (Some(s), Some(e)) = (args.start, args.end) {
-            if e <= s {
-                bail!("--end {e} is not after --start {s}");
-            }
-        }
+        args.window.check()?;
         Ok(Self {
             input: args.input,
             output: args.output,
             params,
             seed: args.seed,
             threads: args.threads,
-            start_secs: args.start,
-            end_secs: args.end,
+            start_secs: args.window.start,
+            end_secs: args.window.end,
             snapshot_every: args.snapshot_every,
             snapshot_max: args.snapshot_max,
             passthrough: !args.no_passthrough,
-            map_file: args.map,
-            topics: TopicChoice {
-                scan_topic: args.scan_topic,
-                odom_topic: args.odom_topic,
-            },
-            cache_dir: crate::table_cache::resolve_dir(args.cache_dir.as_deref()),
+            topics: args.source.topics(),
+            map_file: args.source.map,
+            cache_dir: crate::table_cache::resolve_dir(args.window.cache_dir.as_deref()),
             quiet: args.quiet,
             profile: args.profile,
             live: args.live.config()?,

@@ -34,6 +34,7 @@ use std::process::ExitCode;
 use std::sync::OnceLock;
 
 use crate::params_file::ParamSources;
+use crate::run::{SourceArgs, WindowArgs};
 
 /// Arguments of `pf-replay sweep`.
 #[derive(Debug, Clone, clap::Args)]
@@ -106,16 +107,13 @@ pub struct SweepRunArgs {
     /// input, in the inputs' order. Inputs with `/ground_truth` or `/reference_pose` need none.
     #[arg(long, value_name = "REF.mcap")]
     pub reference: Vec<PathBuf>,
-    /// Use this map (wean.dat or ROS YAML) for every input instead of its `/map` (as for
-    /// `pf-replay run --map`; part of the run key).
-    #[arg(long, value_name = "MAP")]
-    pub map: Option<PathBuf>,
-    /// Start filtering this many seconds after each recording's first message.
-    #[arg(long, value_name = "SECS")]
-    pub start: Option<f64>,
-    /// Stop this many seconds after each recording's first message.
-    #[arg(long, value_name = "SECS")]
-    pub end: Option<f64>,
+    /// The map and the ROS 2 topics of every input (as for `pf-replay run`; part of the run
+    /// key).
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// The time window of every input and the range-table cache (as for `pf-replay run`).
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// `/pf/particles` every K-th update in the outputs (0 = none).
     #[arg(long, value_name = "K", default_value_t = DEFAULT_SNAPSHOT_EVERY)]
     pub snapshot_every: u64,
@@ -125,9 +123,6 @@ pub struct SweepRunArgs {
     /// Print the runs (done or to do) and stop.
     #[arg(long)]
     pub list: bool,
-    /// Range-table cache folder (as for `pf-replay run`).
-    #[arg(long, value_name = "DIR")]
-    pub cache_dir: Option<PathBuf>,
     /// No progress display and no summary.
     #[arg(short, long)]
     pub quiet: bool,

@@ -1,7 +1,6 @@
 //! Running a sweep: plan, skip what is done, run the rest on `--jobs` workers (each run on
 //! its own rayon pool of `--threads`), write each result file atomically.
 
-use crate::run::ros2::TopicChoice;
 use robotlog2mcap::wire::Profile;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -123,23 +122,14 @@ impl Plan {
                 input_paths.len()
             );
         }
-        for (name, v) in [("--start", args.start), ("--end", args.end)] {
-            if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) {
-                bail!("{name}: expected a number of seconds >= 0");
-            }
-        }
-        if let (Some(s), Some(e)) = (args.start, args.end) {
-            if e <= s {
-                bail!("--end {e} is not after --start {s}");
-            }
-        }
+        args.window.check()?;
         if args.jobs == Some(0) || args.threads == Some(0) {
             bail!("--jobs and --threads take at least 1");
         }
         let mut inputs = Vec::new();
         for (i, path) in input_paths.iter().enumerate() {
             let probe =
-                crate::run::input::probe(path, args.map.as_deref(), &TopicChoice::default())?;
+                crate::run::input::probe(path, args.source.map.as_deref(), &args.source.topics())?;
             let reference = reference_of(path, &probe, args.reference.get(i))?;
             inputs.push(InputInfo {
                 path: path.clone(),
@@ -153,6 +143,7 @@ impl Plan {
             });
         }
         let map_sha256 = args
+            .source
             .map
             .as_deref()
             .map(provenance::sha256_file)
@@ -181,9 +172,11 @@ impl Plan {
                         map_sha256: self.map_sha256.as_deref(),
                         params: &set.canonical_json,
                         seed,
-                        start_secs: self.args.start,
-                        end_secs: self.args.end,
+                        start_secs: self.args.window.start,
+                        end_secs: self.args.window.end,
                         snapshot_every: self.args.snapshot_every,
+                        scan_topic: self.args.source.scan_topic.as_deref(),
+                        odom_topic: self.args.source.odom_topic.as_deref(),
                     }
                     .key()?;
                     jobs.push(Job {
@@ -236,17 +229,16 @@ fn run_job(
         params: job.set.params.clone(),
         seed: job.seed,
         threads: Some(threads),
-        start_secs: plan.args.start,
-        end_secs: plan.args.end,
+        start_secs: plan.args.window.start,
+        end_secs: plan.args.window.end,
         snapshot_every: plan.args.snapshot_every,
         snapshot_max: crate::run::DEFAULT_SNAPSHOT_MAX,
         passthrough: true,
-        map_file: plan.args.map.clone(),
-        cache_dir: crate::table_cache::resolve_dir(plan.args.cache_dir.as_deref()),
+        map_file: plan.args.source.map.clone(),
+        cache_dir: crate::table_cache::resolve_dir(plan.args.window.cache_dir.as_deref()),
         quiet: true,
-        // A sweep's inputs are our JSON recordings or bags with one scan topic; its runs write
-        // the JSON profile, which its measures read back.
-        topics: TopicChoice::default(),
+        // A sweep's runs write the JSON profile, which its measures read back.
+        topics: plan.args.source.topics(),
         profile: Profile::Json,
         live: None,
     };
@@ -291,8 +283,8 @@ fn run_job(
         params_sha256: plan::hex(&Sha256::digest(job.set.canonical_json.as_bytes())),
         params: serde_json::to_value(&job.set.params).context("serialising parameters")?,
         seed: job.seed,
-        start_secs: plan.args.start,
-        end_secs: plan.args.end,
+        start_secs: plan.args.window.start,
+        end_secs: plan.args.window.end,
         threads,
         wall_secs,
         log_span_secs,

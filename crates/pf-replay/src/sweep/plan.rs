@@ -298,6 +298,13 @@ pub struct KeyParts<'a> {
     pub start_secs: Option<f64>,
     pub end_secs: Option<f64>,
     pub snapshot_every: u64,
+    /// `--scan-topic` and `--odom-topic` (ROS 2 bags); left out of the JSON when not given,
+    /// so the keys of runs without them are those of before the options.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scan_topic: Option<&'a str>,
+    /// See `scan_topic`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub odom_topic: Option<&'a str>,
 }
 
 impl KeyParts<'_> {
