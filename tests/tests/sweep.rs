@@ -124,7 +124,7 @@ fn the_report_equals_single_runs_and_new_values_leave_old_rows_alone() {
             let single = Measures::of_output(&output, &map, None, false, None).unwrap();
             let row = swept
                 .values()
-                .find(|r| r.seed.to_string() == seed && r.label.ends_with(&format!("={sigma}")))
+                .find(|r| r.seed.to_string() == seed && r.id.label.ends_with(&format!("={sigma}")))
                 .expect("a sweep row of these settings");
             assert_eq!(
                 row.measures.as_ref(),
@@ -136,7 +136,7 @@ fn the_report_equals_single_runs_and_new_values_leave_old_rows_alone() {
         }
         let group = groups(&[&dir])
             .into_iter()
-            .find(|g| g.label == format!("sensor.sigma_hit_cm={sigma}"))
+            .find(|g| g.id.label == format!("sensor.sigma_hit_cm={sigma}"))
             .unwrap();
         assert_eq!(group.seed_agreement_m, measure::seed_agreement_m(&tracks));
         assert_eq!(
@@ -160,7 +160,7 @@ fn the_report_equals_single_runs_and_new_values_leave_old_rows_alone() {
     let groups_after = groups(&[&dir]);
     assert_eq!(groups_after.len(), 3);
     for g in &groups_before {
-        assert!(groups_after.contains(g), "{} changed", g.label);
+        assert!(groups_after.contains(g), "{} changed", g.id.label);
     }
     // A different base parameter set is a different run, not a reuse of these rows.
     run_sweep(
@@ -179,7 +179,7 @@ fn the_report_equals_single_runs_and_new_values_leave_old_rows_alone() {
     assert_eq!(groups_changed.len(), 4);
     let twenty: Vec<&Group> = groups_changed
         .iter()
-        .filter(|g| g.label == "sensor.sigma_hit_cm=20")
+        .filter(|g| g.id.label == "sensor.sigma_hit_cm=20")
         .collect();
     assert_eq!(twenty.len(), 2, "same label, other parameters: two groups");
     assert!(twenty.iter().any(|g| g.seeds == [0, 1]) && twenty.iter().any(|g| g.seeds == [0]));

@@ -13,7 +13,7 @@ use pf_eval::trajectory::Trajectory;
 use sha2::{Digest, Sha256};
 
 use super::plan::{self, KeyParts, ParamSet, Space, SweepFile};
-use super::row::{FORMAT, JudgeMap, Measures, RunRow};
+use super::row::{FORMAT, JudgeMap, Measures, RunIdentity, RunRow};
 use super::{Keep, SweepRunArgs, tool_identity};
 use crate::diff::output::Output;
 use crate::run::{RunConfig, provenance};
@@ -271,20 +271,22 @@ fn run_job(
     Ok(RunRow {
         format: FORMAT,
         key: job.key.clone(),
-        tool: plan.tool.clone(),
+        id: RunIdentity {
+            input_name: job.input.name.clone(),
+            input_sha256: job.input.sha256.clone(),
+            label: job.set.point.label(),
+            point: job.set.point.clone(),
+            params_sha256: plan::hex(&Sha256::digest(job.set.canonical_json.as_bytes())),
+            tool: plan.tool.clone(),
+            start_secs: plan.args.window.start,
+            end_secs: plan.args.window.end,
+            reference: job.input.reference.as_ref().map(|r| r.0.clone()),
+        },
         input: job.input.path.display().to_string(),
-        input_name: job.input.name.clone(),
-        input_sha256: job.input.sha256.clone(),
-        reference: job.input.reference.as_ref().map(|r| r.0.clone()),
         reference_sha256: job.input.reference.as_ref().and_then(|r| r.1.clone()),
         map_sha256: plan.map_sha256.clone(),
-        point: job.set.point.clone(),
-        label: job.set.point.label(),
-        params_sha256: plan::hex(&Sha256::digest(job.set.canonical_json.as_bytes())),
         params: serde_json::to_value(&job.set.params).context("serialising parameters")?,
         seed: job.seed,
-        start_secs: plan.args.window.start,
-        end_secs: plan.args.window.end,
         threads,
         wall_secs,
         log_span_secs,

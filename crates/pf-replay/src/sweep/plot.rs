@@ -55,7 +55,7 @@ fn positions(groups: &[Group], key: &str) -> Vec<(String, f64)> {
 }
 
 fn lines(groups: &[Group], key: &str, metric: Metric, at: &[(String, f64)]) -> Vec<Line> {
-    let mut inputs: Vec<&str> = groups.iter().map(|g| g.input_name.as_str()).collect();
+    let mut inputs: Vec<&str> = groups.iter().map(|g| g.id.input_name.as_str()).collect();
     inputs.dedup();
     inputs
         .into_iter()
@@ -66,7 +66,7 @@ fn lines(groups: &[Group], key: &str, metric: Metric, at: &[(String, f64)]) -> V
                     let v: Vec<f64> = groups
                         .iter()
                         .filter(|g| {
-                            g.input_name == input && swept_value(g, key).as_ref() == Some(value)
+                            g.id.input_name == input && swept_value(g, key).as_ref() == Some(value)
                         })
                         .filter_map(|g| metric.of(g))
                         .collect();

@@ -17,8 +17,7 @@ use serde::Serialize;
 
 use super::exec::RUNS_DIR;
 use super::measure;
-use super::plan::Point;
-use super::row::RunRow;
+use super::row::{RunIdentity, RunRow};
 use crate::diff::output::Output;
 
 /// Arguments of `pf-replay sweep report`.
@@ -144,15 +143,9 @@ pub struct RunLine {
 /// One input and parameter set over its seeds. Means are over the runs that did not fail.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Group {
-    pub input_name: String,
-    pub input_sha256: String,
-    pub label: String,
-    pub point: Point,
-    pub params_sha256: String,
-    pub tool: String,
-    pub start_secs: Option<f64>,
-    pub end_secs: Option<f64>,
-    pub reference: Option<String>,
+    /// What the group's runs are (all alike but for the seed).
+    #[serde(flatten)]
+    pub id: RunIdentity,
     /// Seeds of the runs (sorted), and how many of them failed.
     pub seeds: Vec<u64>,
     pub failed: usize,
@@ -266,15 +259,7 @@ pub fn summarise(rows: &[&RunRow]) -> Option<Group> {
     let log: f64 = ok.iter().map(|r| r.log_span_secs).sum();
     let wall: f64 = ok.iter().map(|r| r.wall_secs).sum();
     Some(Group {
-        input_name: first.input_name.clone(),
-        input_sha256: first.input_sha256.clone(),
-        label: first.label.clone(),
-        point: first.point.clone(),
-        params_sha256: first.params_sha256.clone(),
-        tool: first.tool.clone(),
-        start_secs: first.start_secs,
-        end_secs: first.end_secs,
-        reference: first.reference.clone(),
+        id: first.id.clone(),
         seeds: rows.iter().map(|r| r.seed).collect(),
         failed: rows.len() - ok.len(),
         wall_secs: mean(ok.iter().map(|r| r.wall_secs)),
@@ -298,16 +283,16 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
     let mut groups: BTreeMap<GroupKey, Vec<&RunRow>> = BTreeMap::new();
     for row in rows {
         let key = (
-            row.input_name.clone(),
-            row.label.clone(),
-            row.input_sha256.clone(),
-            row.params_sha256.clone(),
-            format!("{:?} {:?}", row.start_secs, row.end_secs),
+            row.id.input_name.clone(),
+            row.id.label.clone(),
+            row.id.input_sha256.clone(),
+            row.id.params_sha256.clone(),
+            format!("{:?} {:?}", row.id.start_secs, row.id.end_secs),
             format!(
                 "{:?} {:?} {:?}",
-                row.reference, row.reference_sha256, row.map_sha256
+                row.id.reference, row.reference_sha256, row.map_sha256
             ),
-            row.tool.clone(),
+            row.id.tool.clone(),
         );
         groups.entry(key).or_default().push(row);
     }
@@ -318,12 +303,12 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
 /// input are left out), best first; ties by label.
 pub fn rank(groups: &[Group], metric: Metric) -> Vec<(String, f64)> {
     let inputs: std::collections::BTreeSet<&str> =
-        groups.iter().map(|g| g.input_sha256.as_str()).collect();
+        groups.iter().map(|g| g.id.input_sha256.as_str()).collect();
     let entries = groups
         .iter()
         .map(|g| summary::Entry {
-            label: g.label.clone(),
-            set_key: format!("{} {}", g.params_sha256, g.tool),
+            label: g.id.label.clone(),
+            set_key: format!("{} {}", g.id.params_sha256, g.id.tool),
             value: metric.of(g),
         })
         .collect();
@@ -339,7 +324,7 @@ pub fn build(dirs: &[PathBuf], rank_by: Metric) -> anyhow::Result<Report> {
     }
     let tools: Vec<String> = rows
         .iter()
-        .map(|r| r.tool.clone())
+        .map(|r| r.id.tool.clone())
         .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .collect();
@@ -371,11 +356,11 @@ fn display_dirs(dirs: &[PathBuf]) -> String {
 /// Swept keys across the groups, in first-seen order (`preset` first when presets are used).
 pub fn swept_keys(groups: &[Group]) -> Vec<String> {
     let mut keys: Vec<String> = Vec::new();
-    if groups.iter().any(|g| g.point.preset.is_some()) {
+    if groups.iter().any(|g| g.id.point.preset.is_some()) {
         keys.push("preset".to_owned());
     }
     for g in groups {
-        for a in &g.point.values {
+        for a in &g.id.point.values {
             if !keys.contains(&a.key) {
                 keys.push(a.key.clone());
             }
@@ -387,9 +372,9 @@ pub fn swept_keys(groups: &[Group]) -> Vec<String> {
 /// A group's value of a swept key (`preset` for the preset's name).
 pub fn swept_value(g: &Group, key: &str) -> Option<String> {
     if key == "preset" {
-        return g.point.preset.clone();
+        return g.id.point.preset.clone();
     }
-    g.point
+    g.id.point
         .values
         .iter()
         .find(|a| a.key == key)
@@ -431,7 +416,7 @@ pub fn csv(report: &Report) -> String {
     );
     let mut out = header.join(",") + "\n";
     for g in &report.groups {
-        let mut cells: Vec<String> = vec![quote(&g.input_name), quote(&g.label)];
+        let mut cells: Vec<String> = vec![quote(&g.id.input_name), quote(&g.id.label)];
         cells.extend(
             keys.iter()
                 .map(|k| quote(&swept_value(g, k).unwrap_or_default())),
@@ -441,9 +426,9 @@ pub fn csv(report: &Report) -> String {
         cells.extend(Metric::ALL.iter().map(|m| fmt(m.of(g), 6)));
         cells.push(fmt(g.ape_heading_rmse_deg, 6));
         cells.push(g.kld.to_string());
-        cells.push(quote(g.reference.as_deref().unwrap_or("")));
-        cells.push(g.params_sha256.clone());
-        cells.push(quote(&g.tool));
+        cells.push(quote(g.id.reference.as_deref().unwrap_or("")));
+        cells.push(g.id.params_sha256.clone());
+        cells.push(quote(&g.id.tool));
         out += &(cells.join(",") + "\n");
     }
     out
@@ -458,17 +443,17 @@ pub fn markdown(report: &Report) -> String {
     let mut inputs: Vec<(&str, &str)> = report
         .groups
         .iter()
-        .map(|g| (g.input_name.as_str(), g.input_sha256.as_str()))
+        .map(|g| (g.id.input_name.as_str(), g.id.input_sha256.as_str()))
         .collect();
     inputs.dedup();
     for (name, sha) in inputs {
         let groups: Vec<&Group> = report
             .groups
             .iter()
-            .filter(|g| g.input_sha256 == sha && g.input_name == name)
+            .filter(|g| g.id.input_sha256 == sha && g.id.input_name == name)
             .collect();
         out += &format!("## {name} (sha256 {})\n\n", &sha[..sha.len().min(12)]);
-        if let Some(r) = groups.iter().find_map(|g| g.reference.as_deref()) {
+        if let Some(r) = groups.iter().find_map(|g| g.id.reference.as_deref()) {
             out += &format!(
                 "APE/RPE against {r} (as `pf-replay diff`: no alignment, RPE over 1 m).\n\n"
             );
@@ -479,7 +464,7 @@ pub fn markdown(report: &Report) -> String {
         for g in groups {
             out += &format!(
                 "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} |\n",
-                g.label,
+                g.id.label,
                 g.seeds
                     .iter()
                     .map(u64::to_string)

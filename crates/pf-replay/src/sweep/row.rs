@@ -25,6 +25,32 @@ pub fn diff_settings() -> Settings {
     }
 }
 
+/// What a run is, as the report groups runs: its input, parameter set, binary, time window
+/// and reference. One struct in both the result file ([`RunRow`]) and the report's group
+/// (`report::Group`), flattened into each (its fields sit at the top level of their JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunIdentity {
+    /// The input's file name and SHA-256.
+    pub input_name: String,
+    /// See `input_name`.
+    pub input_sha256: String,
+    /// The parameter set's label and the set as swept.
+    pub label: String,
+    /// See `label`.
+    pub point: Point,
+    /// SHA-256 of the canonical parameter JSON.
+    pub params_sha256: String,
+    /// The binary that ran it ([`super::tool_identity`]).
+    pub tool: String,
+    /// `--start` and `--end`, s.
+    pub start_secs: Option<f64>,
+    /// See `start_secs`.
+    pub end_secs: Option<f64>,
+    /// The pose channel APE/RPE compare against (`/ground_truth`, `/reference_pose` of the
+    /// input, or `REF.mcap /pf/pose` of a `--reference` run), if any.
+    pub reference: Option<String>,
+}
+
 /// One run of a sweep and its result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRow {
@@ -32,26 +58,18 @@ pub struct RunRow {
     pub format: u32,
     /// SHA-256 of what the result depends on ([`super::plan::KeyParts`]).
     pub key: String,
-    /// The binary that ran it ([`super::tool_identity`]).
-    pub tool: String,
-    /// The input as given on the command line, its file name and SHA-256.
+    /// What the run is (input, parameter set, binary, window, reference).
+    #[serde(flatten)]
+    pub id: RunIdentity,
+    /// The input as given on the command line.
     pub input: String,
-    pub input_name: String,
-    pub input_sha256: String,
-    /// The pose channel APE/RPE compare against (`/ground_truth`, `/reference_pose` of the
-    /// input, or `REF.mcap /pf/pose` of a `--reference` run), if any.
-    pub reference: Option<String>,
+    /// SHA-256 of the reference's file, if any.
     pub reference_sha256: Option<String>,
     /// SHA-256 of the `--map` file the run used instead of the input's `/map`, if any.
     pub map_sha256: Option<String>,
-    /// The parameter set as swept, its label, and the full effective parameters.
-    pub point: Point,
-    pub label: String,
-    pub params_sha256: String,
+    /// The full effective parameters.
     pub params: serde_json::Value,
     pub seed: u64,
-    pub start_secs: Option<f64>,
-    pub end_secs: Option<f64>,
     /// Filter threads of this run (changes speed, never results).
     pub threads: usize,
     /// Wall time of the run (replay and writing), s.
