@@ -103,7 +103,7 @@ fn a_wean_log_in_ros2_carries_the_json_numbers_and_converts_back() {
     for (i, (j, r)) in json_odom.iter().zip(&ros_odom).enumerate() {
         let j: PoseInFrame = j.decode().unwrap();
         let r: ros2::Odometry = r.decode_ros2(i as u64).unwrap();
-        assert_eq!(r.pose.pose, ros2::Pose::from(j.pose));
+        assert_eq!(r.pose.pose, j.pose);
         assert_eq!(r.child_frame_id, "base_link");
     }
     // /map is latched the way rosbag2 records it.
@@ -202,7 +202,7 @@ fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
     for (i, (p, a)) in poses.iter().zip(&amcl).enumerate() {
         let p: PoseInFrame = p.decode().unwrap();
         let a: PoseWithCovarianceStamped = a.decode_ros2(i as u64).unwrap();
-        assert_eq!(a.pose.pose, ros2::Pose::from(p.pose), "estimate {i}");
+        assert_eq!(a.pose.pose, p.pose, "estimate {i}");
         assert_eq!(a.header.frame_id, "map");
         let c = &a.pose.covariance;
         assert!(c[0] > 0.0 && c[7] > 0.0 && c[35] > 0.0, "{c:?}");

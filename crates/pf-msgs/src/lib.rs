@@ -31,6 +31,7 @@
 pub mod custom;
 mod error;
 pub mod foxglove;
+pub mod geometry;
 mod map_grid;
 mod reader;
 pub mod ros2;

@@ -379,7 +379,7 @@ mod tests {
     #[test]
     fn planar_quaternions_keep_their_yaw() {
         for yaw in [-3.0, -1.0, 0.0, 0.5, 3.1] {
-            assert!((Quaternion::from_yaw(yaw).yaw_rad() - yaw).abs() < 1e-12);
+            assert!((Quaternion::from_yaw(yaw).yaw() - yaw).abs() < 1e-12);
         }
         assert_eq!(Time::from_ns(1_500_000_001).to_ns(), Some(1_500_000_001));
     }

@@ -88,7 +88,7 @@ pub fn pose_stamped(pose: &PoseInFrame) -> PoseStamped {
             stamp: pose.timestamp.into(),
             frame_id: pose.frame_id.clone(),
         },
-        pose: pose.pose.into(),
+        pose: pose.pose,
     }
 }
 

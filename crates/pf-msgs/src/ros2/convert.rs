@@ -3,48 +3,14 @@
 //! recomputed.
 
 use super::types::{
-    Header, LaserScan, MapMetaData, OccupancyGrid, Odometry, Point, Pose, PoseWithCovariance,
-    Quaternion, TfMessage, Time, Transform, TransformStamped, TwistWithCovariance, Vector3,
+    Header, LaserScan, MapMetaData, OccupancyGrid, Odometry, Pose, PoseWithCovariance, TfMessage,
+    Time, Transform, TransformStamped, TwistWithCovariance,
 };
 use crate::{MapGrid, foxglove, frames};
 
 impl From<foxglove::Timestamp> for Time {
     fn from(t: foxglove::Timestamp) -> Self {
         Self::from_ns(t.to_ns())
-    }
-}
-
-impl From<foxglove::Quaternion> for Quaternion {
-    fn from(q: foxglove::Quaternion) -> Self {
-        Self {
-            x: q.x,
-            y: q.y,
-            z: q.z,
-            w: q.w,
-        }
-    }
-}
-
-impl From<foxglove::Vector3> for Vector3 {
-    fn from(v: foxglove::Vector3) -> Self {
-        Self {
-            x: v.x,
-            y: v.y,
-            z: v.z,
-        }
-    }
-}
-
-impl From<foxglove::Pose> for Pose {
-    fn from(p: foxglove::Pose) -> Self {
-        Self {
-            position: Point {
-                x: p.position.x,
-                y: p.position.y,
-                z: p.position.z,
-            },
-            orientation: p.orientation.into(),
-        }
     }
 }
 
@@ -57,8 +23,8 @@ impl From<&foxglove::FrameTransform> for TransformStamped {
             },
             child_frame_id: t.child_frame_id.clone(),
             transform: Transform {
-                translation: t.translation.into(),
-                rotation: t.rotation.into(),
+                translation: t.translation,
+                rotation: t.rotation,
             },
         }
     }
@@ -82,7 +48,7 @@ pub fn odometry(pose: &foxglove::PoseInFrame) -> Odometry {
         },
         child_frame_id: frames::BASE_LINK.to_owned(),
         pose: PoseWithCovariance {
-            pose: pose.pose.into(),
+            pose: pose.pose,
             covariance: [0.0; 36],
         },
         twist: TwistWithCovariance::default(),
@@ -154,7 +120,7 @@ mod tests {
         assert_eq!(ros.child_frame_id, "base_link");
         assert_eq!(ros.transform.translation.x, 1.5);
         assert_eq!(ros.transform.rotation.z, tf.rotation.z);
-        assert_eq!(ros.transform.rotation.yaw_rad(), tf.rotation.yaw());
+        assert_eq!(ros.transform.rotation.yaw(), tf.rotation.yaw());
         assert_eq!(ros.header.stamp.to_ns(), Some(1_500));
     }
 

@@ -67,97 +67,10 @@ pub struct StringMsg {
     pub data: String,
 }
 
-/// `geometry_msgs/msg/Vector3`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Vector3 {
-    /// x.
-    pub x: f64,
-    /// y.
-    pub y: f64,
-    /// z.
-    pub z: f64,
-}
+pub use crate::geometry::{Pose, Quaternion, Vector3};
 
-/// `geometry_msgs/msg/Point`, metres.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Point {
-    /// x, m.
-    pub x: f64,
-    /// y, m.
-    pub y: f64,
-    /// z, m.
-    pub z: f64,
-}
-
-/// `geometry_msgs/msg/Quaternion` (`w` last).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Quaternion {
-    /// x.
-    pub x: f64,
-    /// y.
-    pub y: f64,
-    /// z.
-    pub z: f64,
-    /// w.
-    pub w: f64,
-}
-
-impl Default for Quaternion {
-    fn default() -> Self {
-        Self::IDENTITY
-    }
-}
-
-impl Quaternion {
-    /// No rotation.
-    pub const IDENTITY: Self = Self {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
-    };
-
-    /// A rotation by `yaw_rad` about z.
-    pub fn from_yaw(yaw_rad: f64) -> Self {
-        let (s, c) = (yaw_rad / 2.0).sin_cos();
-        Self {
-            x: 0.0,
-            y: 0.0,
-            z: s,
-            w: c,
-        }
-    }
-
-    /// The rotation about z, rad in `(-pi, pi]` (exact for a planar quaternion).
-    pub fn yaw_rad(&self) -> f64 {
-        let siny = 2.0 * (self.w * self.z + self.x * self.y);
-        let cosy = 1.0 - 2.0 * (self.y * self.y + self.z * self.z);
-        siny.atan2(cosy)
-    }
-}
-
-/// `geometry_msgs/msg/Pose`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Pose {
-    /// Position, m.
-    pub position: Point,
-    /// Orientation.
-    pub orientation: Quaternion,
-}
-
-impl Pose {
-    /// A pose in the plane: `x_m`, `y_m`, heading `yaw_rad`.
-    pub fn planar(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
-        Self {
-            position: Point {
-                x: x_m,
-                y: y_m,
-                z: 0.0,
-            },
-            orientation: Quaternion::from_yaw(yaw_rad),
-        }
-    }
-}
+/// `geometry_msgs/msg/Point`, metres: the same three numbers as [`Vector3`] on the wire.
+pub type Point = Vector3;
 
 /// `geometry_msgs/msg/PoseStamped`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -374,7 +287,6 @@ ros2_type!(Time, "builtin_interfaces/msg/Time", defs::TIME);
 ros2_type!(Header, "std_msgs/msg/Header", defs::HEADER);
 ros2_type!(StringMsg, "std_msgs/msg/String", defs::STRING);
 ros2_type!(Vector3, "geometry_msgs/msg/Vector3", defs::VECTOR3);
-ros2_type!(Point, "geometry_msgs/msg/Point", defs::POINT);
 ros2_type!(Quaternion, "geometry_msgs/msg/Quaternion", defs::QUATERNION);
 ros2_type!(Pose, "geometry_msgs/msg/Pose", defs::POSE);
 ros2_type!(

@@ -388,7 +388,7 @@ fn map_of(grid: &OccupancyGrid) -> anyhow::Result<(MapGrid, (f64, f64))> {
             grid.data.len()
         );
     }
-    let yaw = info.origin.orientation.yaw_rad();
+    let yaw = info.origin.orientation.yaw();
     if yaw.abs() > 1e-9 {
         bail!("the grid is rotated by {yaw} rad: expected an axis-aligned grid");
     }
@@ -453,7 +453,7 @@ impl Ros2Events {
                 pose: Pose2::new(
                     p.position.x * 100.0,
                     p.position.y * 100.0,
-                    p.orientation.yaw_rad(),
+                    p.orientation.yaw(),
                 ),
             });
         } else {
@@ -464,7 +464,7 @@ impl Ros2Events {
                 let p = &t.transform.translation;
                 out.push(Event::Odometry {
                     time_ns: stamp_ns(&t.header.stamp, message, index, input)?,
-                    pose: Pose2::new(p.x * 100.0, p.y * 100.0, t.transform.rotation.yaw_rad()),
+                    pose: Pose2::new(p.x * 100.0, p.y * 100.0, t.transform.rotation.yaw()),
                 });
             }
         }

@@ -56,7 +56,7 @@ pub fn amcl_pose(u: &UpdateOutput) -> PoseWithCovarianceStamped {
         header: Header::new(u.time_ns, frames::MAP),
         ..Default::default()
     };
-    message.pose.pose = pose.pose.into();
+    message.pose.pose = pose.pose;
     // Row-major 6x6 over (x, y, z, roll, pitch, yaw): x, y and yaw are rows/columns 0, 1, 5.
     // The upper triangle is mirrored: the estimate's sums leave the two halves an ulp apart,
     // and a ROS covariance is symmetric.
