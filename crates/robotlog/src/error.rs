@@ -60,7 +60,7 @@ impl From<ParseError> for Error {
 
 /// A malformed line or value, located in its file: path, 1-based line, 1-based byte
 /// column (when one field is to blame) and the [`ParseErrorKind`].
-pub type ParseError = crate::lines::Located<ParseErrorKind>;
+pub type ParseError = crate::located::Located<ParseErrorKind>;
 
 /// What exactly is wrong. Field numbers are 1-based and count the record letter as field 1,
 /// so in `L x y theta ...` field 2 is `x`.

@@ -32,6 +32,7 @@
 
 mod error;
 pub mod lines;
+mod located;
 mod map;
 mod number;
 mod parse;
