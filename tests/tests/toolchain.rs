@@ -1,6 +1,8 @@
 //! The Rust version the project states (`rust-version` in `Cargo.toml`, the README) is the
 //! one the lock file needs: the highest `rust-version` of every locked crate, read with
 //! `cargo metadata`. Issue 16: the README said 1.85 while the locked nalgebra needs 1.87.
+//! And the crates' layering (issue 15): no crate depends on one listed below it in
+//! ARCHITECTURE.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failure is a test failure
 
@@ -81,4 +83,42 @@ fn the_stated_rust_version_is_the_one_the_locked_crates_need() {
         "README.md does not say \"{claim}\" (the lock file needs it for {})",
         needed.1
     );
+}
+
+/// Issue 15: no crate imports upward. ARCHITECTURE.md's code map lists the crates in layers;
+/// every crate's normal dependencies on workspace crates (from `cargo metadata`) are listed
+/// above it, and every crate under `crates/` is in the map.
+#[test]
+fn crates_depend_only_on_crates_above_them_in_the_code_map() {
+    let architecture = std::fs::read_to_string(root().join("ARCHITECTURE.md")).unwrap();
+    let order: Vec<&str> = architecture
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `crates/")?.split('`').next())
+        .collect();
+    let metadata = metadata();
+    let packages = metadata["packages"].as_array().unwrap();
+    let ours: Vec<&Value> = packages
+        .iter()
+        .filter(|p| p["source"].is_null() && p["name"] != "pf-tests")
+        .collect();
+    let names: Vec<&str> = ours.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    for name in &names {
+        assert!(
+            order.contains(name),
+            "crates/{name} is not in ARCHITECTURE.md's code map"
+        );
+    }
+    let layer = |name: &str| order.iter().position(|n| *n == name).unwrap();
+    for p in &ours {
+        let name = p["name"].as_str().unwrap();
+        for dep in p["dependencies"].as_array().unwrap() {
+            let dep_name = dep["name"].as_str().unwrap();
+            if dep["kind"].is_null() && names.contains(&dep_name) {
+                assert!(
+                    layer(dep_name) < layer(name),
+                    "{name} depends on {dep_name}, which ARCHITECTURE.md lists below it"
+                );
+            }
+        }
+    }
 }
