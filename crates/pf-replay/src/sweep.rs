@@ -29,10 +29,13 @@ pub mod plot;
 pub mod report;
 pub mod row;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::OnceLock;
 
+use anyhow::Context as _;
+
+use crate::diff::output::Output;
 use crate::params_file::ParamSources;
 use crate::run::{SourceArgs, WindowArgs};
 
@@ -131,7 +134,7 @@ pub struct SweepRunArgs {
 /// Runs `pf-replay sweep` or `pf-replay sweep report`.
 pub fn execute(args: SweepArgs) -> anyhow::Result<ExitCode> {
     match args.command {
-        Some(SweepCommand::Report(r)) => report::execute(r),
+        Some(SweepCommand::Report(r)) => execute_report(r),
         None => exec::execute(args.run),
     }
 }
@@ -149,4 +152,49 @@ pub fn tool_identity() -> String {
             format!("{} exe {exe_hash}", crate::run::provenance::tool())
         })
         .clone()
+}
+
+fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
+    Output::write_with(path, &[], |w| Ok(w.write_all(text.as_bytes())?))
+}
+
+/// Runs `pf-replay sweep report`: [`report::build`], then the files of [`report`] and [`plot`].
+pub fn execute_report(args: report::ReportArgs) -> anyhow::Result<ExitCode> {
+    let report = report::build(&args.dirs, args.rank_by)?;
+    let out = match &args.out {
+        Some(out) => out.clone(),
+        None => args.dirs[0].join("report"),
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let md = report::markdown(&report);
+    write_text(&out.join("report.md"), &md)?;
+    write_text(&out.join("report.csv"), &report::csv(&report))?;
+    write_text(
+        &out.join("report.json"),
+        &(serde_json::to_string_pretty(&report)? + "\n"),
+    )?;
+    let mut pictures = Vec::new();
+    if !args.no_plots {
+        for key in report::swept_keys(&report.groups) {
+            let path = out.join(format!("{}.png", key.replace(['.', '/'], "_")));
+            plot::write(&path, &report.groups, &key)?;
+            pictures.push(path);
+        }
+    }
+    if !args.quiet {
+        print!("{md}");
+        eprintln!(
+            "wrote {}: report.md, report.csv, report.json{}",
+            out.display(),
+            if pictures.is_empty() {
+                String::new()
+            } else {
+                format!(" and {} PNG (one per swept parameter)", pictures.len())
+            }
+        );
+        for note in &report.notes {
+            eprintln!("note: {note}");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -8,8 +8,7 @@
 //! a group of their own, and the report says that several binaries are present).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use pf_eval::summary::{self, mean, mean_some};
@@ -18,7 +17,6 @@ use serde::Serialize;
 use super::exec::RUNS_DIR;
 use super::measure;
 use super::row::{RunIdentity, RunRow};
-use crate::diff::output::Output;
 
 /// Arguments of `pf-replay sweep report`.
 #[derive(Debug, Clone, clap::Args)]
@@ -499,49 +497,4 @@ pub fn markdown(report: &Report) -> String {
         out += &format!("| {} | {label} | {v:.4} |\n", i + 1);
     }
     out
-}
-
-fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
-    Output::write_with(path, &[], |w| Ok(w.write_all(text.as_bytes())?))
-}
-
-/// Runs `pf-replay sweep report`.
-pub fn execute(args: ReportArgs) -> anyhow::Result<ExitCode> {
-    let report = build(&args.dirs, args.rank_by)?;
-    let out = match &args.out {
-        Some(out) => out.clone(),
-        None => args.dirs[0].join("report"),
-    };
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let md = markdown(&report);
-    write_text(&out.join("report.md"), &md)?;
-    write_text(&out.join("report.csv"), &csv(&report))?;
-    write_text(
-        &out.join("report.json"),
-        &(serde_json::to_string_pretty(&report)? + "\n"),
-    )?;
-    let mut pictures = Vec::new();
-    if !args.no_plots {
-        for key in swept_keys(&report.groups) {
-            let path = out.join(format!("{}.png", key.replace(['.', '/'], "_")));
-            super::plot::write(&path, &report.groups, &key)?;
-            pictures.push(path);
-        }
-    }
-    if !args.quiet {
-        print!("{md}");
-        eprintln!(
-            "wrote {}: report.md, report.csv, report.json{}",
-            out.display(),
-            if pictures.is_empty() {
-                String::new()
-            } else {
-                format!(" and {} PNG (one per swept parameter)", pictures.len())
-            }
-        );
-        for note in &report.notes {
-            eprintln!("note: {note}");
-        }
-    }
-    Ok(ExitCode::SUCCESS)
 }
