@@ -112,6 +112,53 @@ fn several_scan_topics_need_a_choice() {
     }
 }
 
+/// `pf-replay sweep` takes `run`'s `--scan-topic` (one flattened declaration): without it a
+/// bag with two lasers is refused before any run; with it the choice is made.
+#[test]
+fn a_sweep_on_a_bag_with_two_lasers_takes_the_scan_topic() {
+    let dir = pf_tests::output_dir("ros2_bags_sweep");
+    let input = fixture("room_two_lasers.mcap");
+    let out = dir.join("sweep");
+    let _ = std::fs::remove_dir_all(&out);
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "pf-replay".to_owned(),
+            "sweep".to_owned(),
+            input.display().to_string(),
+            "-o".to_owned(),
+            out.display().to_string(),
+            "--quiet".to_owned(),
+            "--cache-dir".to_owned(),
+            table_cache_dir().display().to_string(),
+        ];
+        args.extend(
+            [
+                "--set",
+                "filter.particles=300",
+                "--set",
+                "filter.kld.enabled=false",
+            ]
+            .iter()
+            .chain(extra)
+            .map(|s| (*s).to_owned()),
+        );
+        pf_replay::cli::run_from_args(args)
+    };
+    let err = format!("{:#}", sweep(&["--seeds", "0..2"]).unwrap_err());
+    assert!(err.contains("--scan-topic"), "{err}");
+    // With the topic, the sweep gets past the topic choice and stops at a known gap: its
+    // reference reader (pf_eval::trajectory::load) reads only our JSON pose channels, not
+    // the bag's geometry_msgs/PoseStamped /ground_truth.
+    let err = format!(
+        "{:#}",
+        sweep(&["--seeds", "0..2", "--scan-topic", "/scan_front"]).unwrap_err()
+    );
+    assert!(
+        err.contains("/ground_truth") && err.contains("PoseStamped"),
+        "{err}"
+    );
+}
+
 /// Copies `input` to `output` through `edit`, which may drop (None) or change a message.
 fn rewrite(input: &Path, output: &Path, mut edit: impl FnMut(RawMessage) -> Option<RawMessage>) {
     let mut out = McapWriter::create(output, &WriterOptions::default()).unwrap();

@@ -29,11 +29,15 @@ pub mod plot;
 pub mod report;
 pub mod row;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::OnceLock;
 
+use anyhow::Context as _;
+
+use crate::diff::output::Output;
 use crate::params_file::ParamSources;
+use crate::run::{SourceArgs, WindowArgs};
 
 /// Arguments of `pf-replay sweep`.
 #[derive(Debug, Clone, clap::Args)]
@@ -106,16 +110,13 @@ pub struct SweepRunArgs {
     /// input, in the inputs' order. Inputs with `/ground_truth` or `/reference_pose` need none.
     #[arg(long, value_name = "REF.mcap")]
     pub reference: Vec<PathBuf>,
-    /// Use this map (wean.dat or ROS YAML) for every input instead of its `/map` (as for
-    /// `pf-replay run --map`; part of the run key).
-    #[arg(long, value_name = "MAP")]
-    pub map: Option<PathBuf>,
-    /// Start filtering this many seconds after each recording's first message.
-    #[arg(long, value_name = "SECS")]
-    pub start: Option<f64>,
-    /// Stop this many seconds after each recording's first message.
-    #[arg(long, value_name = "SECS")]
-    pub end: Option<f64>,
+    /// The map and the ROS 2 topics of every input (as for `pf-replay run`; part of the run
+    /// key).
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// The time window of every input and the range-table cache (as for `pf-replay run`).
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// `/pf/particles` every K-th update in the outputs (0 = none).
     #[arg(long, value_name = "K", default_value_t = DEFAULT_SNAPSHOT_EVERY)]
     pub snapshot_every: u64,
@@ -125,9 +126,6 @@ pub struct SweepRunArgs {
     /// Print the runs (done or to do) and stop.
     #[arg(long)]
     pub list: bool,
-    /// Range-table cache folder (as for `pf-replay run`).
-    #[arg(long, value_name = "DIR")]
-    pub cache_dir: Option<PathBuf>,
     /// No progress display and no summary.
     #[arg(short, long)]
     pub quiet: bool,
@@ -136,7 +134,7 @@ pub struct SweepRunArgs {
 /// Runs `pf-replay sweep` or `pf-replay sweep report`.
 pub fn execute(args: SweepArgs) -> anyhow::Result<ExitCode> {
     match args.command {
-        Some(SweepCommand::Report(r)) => report::execute(r),
+        Some(SweepCommand::Report(r)) => execute_report(r),
         None => exec::execute(args.run),
     }
 }
@@ -154,4 +152,49 @@ pub fn tool_identity() -> String {
             format!("{} exe {exe_hash}", crate::run::provenance::tool())
         })
         .clone()
+}
+
+fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
+    Output::write_with(path, &[], |w| Ok(w.write_all(text.as_bytes())?))
+}
+
+/// Runs `pf-replay sweep report`: [`report::build`], then the files of [`report`] and [`plot`].
+pub fn execute_report(args: report::ReportArgs) -> anyhow::Result<ExitCode> {
+    let report = report::build(&args.dirs, args.rank_by)?;
+    let out = match &args.out {
+        Some(out) => out.clone(),
+        None => args.dirs[0].join("report"),
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let md = report::markdown(&report);
+    write_text(&out.join("report.md"), &md)?;
+    write_text(&out.join("report.csv"), &report::csv(&report))?;
+    write_text(
+        &out.join("report.json"),
+        &(serde_json::to_string_pretty(&report)? + "\n"),
+    )?;
+    let mut pictures = Vec::new();
+    if !args.no_plots {
+        for key in report::swept_keys(&report.groups) {
+            let path = out.join(format!("{}.png", key.replace(['.', '/'], "_")));
+            plot::write(&path, &report.groups, &key)?;
+            pictures.push(path);
+        }
+    }
+    if !args.quiet {
+        print!("{md}");
+        eprintln!(
+            "wrote {}: report.md, report.csv, report.json{}",
+            out.display(),
+            if pictures.is_empty() {
+                String::new()
+            } else {
+                format!(" and {} PNG (one per swept parameter)", pictures.len())
+            }
+        );
+        for note in &report.notes {
+            eprintln!("note: {note}");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -445,7 +445,7 @@ fn map_of(grid: &OccupancyGrid) -> anyhow::Result<(MapGrid, (f64, f64))> {
             grid.data.len()
         );
     }
-    let yaw = info.origin.orientation.yaw_rad();
+    let yaw = info.origin.orientation.yaw();
     if yaw.abs() > 1e-9 {
         bail!("the grid is rotated by {yaw} rad: expected an axis-aligned grid");
     }

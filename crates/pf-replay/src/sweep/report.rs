@@ -8,17 +8,15 @@
 //! a group of their own, and the report says that several binaries are present).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
+use pf_eval::summary::{self, mean, mean_some};
 use serde::Serialize;
 
 use super::exec::RUNS_DIR;
 use super::measure;
-use super::plan::Point;
-use super::row::RunRow;
-use crate::diff::output::Output;
+use super::row::{RunIdentity, RunRow};
 
 /// Arguments of `pf-replay sweep report`.
 #[derive(Debug, Clone, clap::Args)]
@@ -143,15 +141,9 @@ pub struct RunLine {
 /// One input and parameter set over its seeds. Means are over the runs that did not fail.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Group {
-    pub input_name: String,
-    pub input_sha256: String,
-    pub label: String,
-    pub point: Point,
-    pub params_sha256: String,
-    pub tool: String,
-    pub start_secs: Option<f64>,
-    pub end_secs: Option<f64>,
-    pub reference: Option<String>,
+    /// What the group's runs are (all alike but for the seed).
+    #[serde(flatten)]
+    pub id: RunIdentity,
     /// Seeds of the runs (sorted), and how many of them failed.
     pub seeds: Vec<u64>,
     pub failed: usize,
@@ -222,19 +214,6 @@ pub fn read_rows(dirs: &[PathBuf], notes: &mut Vec<String>) -> anyhow::Result<Ve
     Ok(by_key.into_values().collect())
 }
 
-fn mean(values: impl Iterator<Item = f64>) -> f64 {
-    let v: Vec<f64> = values.collect();
-    measure::mean_from(&v, 0)
-}
-
-fn mean_some(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    let v: Vec<Option<f64>> = values.collect();
-    if v.is_empty() || v.iter().any(Option::is_none) {
-        return None;
-    }
-    Some(mean(v.into_iter().flatten()))
-}
-
 fn run_line(row: &RunRow) -> RunLine {
     let m = row.measures.as_ref();
     RunLine {
@@ -278,15 +257,7 @@ pub fn summarise(rows: &[&RunRow]) -> Option<Group> {
     let log: f64 = ok.iter().map(|r| r.log_span_secs).sum();
     let wall: f64 = ok.iter().map(|r| r.wall_secs).sum();
     Some(Group {
-        input_name: first.input_name.clone(),
-        input_sha256: first.input_sha256.clone(),
-        label: first.label.clone(),
-        point: first.point.clone(),
-        params_sha256: first.params_sha256.clone(),
-        tool: first.tool.clone(),
-        start_secs: first.start_secs,
-        end_secs: first.end_secs,
-        reference: first.reference.clone(),
+        id: first.id.clone(),
         seeds: rows.iter().map(|r| r.seed).collect(),
         failed: rows.len() - ok.len(),
         wall_secs: mean(ok.iter().map(|r| r.wall_secs)),
@@ -310,16 +281,16 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
     let mut groups: BTreeMap<GroupKey, Vec<&RunRow>> = BTreeMap::new();
     for row in rows {
         let key = (
-            row.input_name.clone(),
-            row.label.clone(),
-            row.input_sha256.clone(),
-            row.params_sha256.clone(),
-            format!("{:?} {:?}", row.start_secs, row.end_secs),
+            row.id.input_name.clone(),
+            row.id.label.clone(),
+            row.id.input_sha256.clone(),
+            row.id.params_sha256.clone(),
+            format!("{:?} {:?}", row.id.start_secs, row.id.end_secs),
             format!(
                 "{:?} {:?} {:?}",
-                row.reference, row.reference_sha256, row.map_sha256
+                row.id.reference, row.reference_sha256, row.map_sha256
             ),
-            row.tool.clone(),
+            row.id.tool.clone(),
         );
         groups.entry(key).or_default().push(row);
     }
@@ -330,33 +301,16 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<Group> {
 /// input are left out), best first; ties by label.
 pub fn rank(groups: &[Group], metric: Metric) -> Vec<(String, f64)> {
     let inputs: std::collections::BTreeSet<&str> =
-        groups.iter().map(|g| g.input_sha256.as_str()).collect();
-    let mut by_set: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
-    let mut missing = std::collections::BTreeSet::new();
-    for g in groups {
-        let key = (g.label.clone(), format!("{} {}", g.params_sha256, g.tool));
-        match metric.of(g) {
-            Some(v) => by_set.entry(key).or_default().push(v),
-            None => {
-                missing.insert(key);
-            }
-        }
-    }
-    let mut ranking: Vec<(String, f64)> = by_set
-        .into_iter()
-        .filter(|(k, v)| !missing.contains(k) && v.len() == inputs.len())
-        .map(|((label, _), v)| (label, mean(v.into_iter())))
+        groups.iter().map(|g| g.id.input_sha256.as_str()).collect();
+    let entries = groups
+        .iter()
+        .map(|g| summary::Entry {
+            label: g.id.label.clone(),
+            set_key: format!("{} {}", g.id.params_sha256, g.id.tool),
+            value: metric.of(g),
+        })
         .collect();
-    ranking.sort_by(|a, b| {
-        let order = a.1.total_cmp(&b.1);
-        let order = if metric.higher_is_better() {
-            order.reverse()
-        } else {
-            order
-        };
-        order.then_with(|| a.0.cmp(&b.0))
-    });
-    ranking
+    summary::rank(entries, inputs.len(), metric.higher_is_better())
 }
 
 /// Builds the report of the result files in `dirs`.
@@ -368,7 +322,7 @@ pub fn build(dirs: &[PathBuf], rank_by: Metric) -> anyhow::Result<Report> {
     }
     let tools: Vec<String> = rows
         .iter()
-        .map(|r| r.tool.clone())
+        .map(|r| r.id.tool.clone())
         .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .collect();
@@ -400,11 +354,11 @@ fn display_dirs(dirs: &[PathBuf]) -> String {
 /// Swept keys across the groups, in first-seen order (`preset` first when presets are used).
 pub fn swept_keys(groups: &[Group]) -> Vec<String> {
     let mut keys: Vec<String> = Vec::new();
-    if groups.iter().any(|g| g.point.preset.is_some()) {
+    if groups.iter().any(|g| g.id.point.preset.is_some()) {
         keys.push("preset".to_owned());
     }
     for g in groups {
-        for a in &g.point.values {
+        for a in &g.id.point.values {
             if !keys.contains(&a.key) {
                 keys.push(a.key.clone());
             }
@@ -416,9 +370,9 @@ pub fn swept_keys(groups: &[Group]) -> Vec<String> {
 /// A group's value of a swept key (`preset` for the preset's name).
 pub fn swept_value(g: &Group, key: &str) -> Option<String> {
     if key == "preset" {
-        return g.point.preset.clone();
+        return g.id.point.preset.clone();
     }
-    g.point
+    g.id.point
         .values
         .iter()
         .find(|a| a.key == key)
@@ -460,7 +414,7 @@ pub fn csv(report: &Report) -> String {
     );
     let mut out = header.join(",") + "\n";
     for g in &report.groups {
-        let mut cells: Vec<String> = vec![quote(&g.input_name), quote(&g.label)];
+        let mut cells: Vec<String> = vec![quote(&g.id.input_name), quote(&g.id.label)];
         cells.extend(
             keys.iter()
                 .map(|k| quote(&swept_value(g, k).unwrap_or_default())),
@@ -470,9 +424,9 @@ pub fn csv(report: &Report) -> String {
         cells.extend(Metric::ALL.iter().map(|m| fmt(m.of(g), 6)));
         cells.push(fmt(g.ape_heading_rmse_deg, 6));
         cells.push(g.kld.to_string());
-        cells.push(quote(g.reference.as_deref().unwrap_or("")));
-        cells.push(g.params_sha256.clone());
-        cells.push(quote(&g.tool));
+        cells.push(quote(g.id.reference.as_deref().unwrap_or("")));
+        cells.push(g.id.params_sha256.clone());
+        cells.push(quote(&g.id.tool));
         out += &(cells.join(",") + "\n");
     }
     out
@@ -487,17 +441,17 @@ pub fn markdown(report: &Report) -> String {
     let mut inputs: Vec<(&str, &str)> = report
         .groups
         .iter()
-        .map(|g| (g.input_name.as_str(), g.input_sha256.as_str()))
+        .map(|g| (g.id.input_name.as_str(), g.id.input_sha256.as_str()))
         .collect();
     inputs.dedup();
     for (name, sha) in inputs {
         let groups: Vec<&Group> = report
             .groups
             .iter()
-            .filter(|g| g.input_sha256 == sha && g.input_name == name)
+            .filter(|g| g.id.input_sha256 == sha && g.id.input_name == name)
             .collect();
         out += &format!("## {name} (sha256 {})\n\n", &sha[..sha.len().min(12)]);
-        if let Some(r) = groups.iter().find_map(|g| g.reference.as_deref()) {
+        if let Some(r) = groups.iter().find_map(|g| g.id.reference.as_deref()) {
             out += &format!(
                 "APE/RPE against {r} (as `pf-replay diff`: no alignment, RPE over 1 m).\n\n"
             );
@@ -508,7 +462,7 @@ pub fn markdown(report: &Report) -> String {
         for g in groups {
             out += &format!(
                 "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} |\n",
-                g.label,
+                g.id.label,
                 g.seeds
                     .iter()
                     .map(u64::to_string)
@@ -543,49 +497,4 @@ pub fn markdown(report: &Report) -> String {
         out += &format!("| {} | {label} | {v:.4} |\n", i + 1);
     }
     out
-}
-
-fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
-    Output::write_with(path, &[], |w| Ok(w.write_all(text.as_bytes())?))
-}
-
-/// Runs `pf-replay sweep report`.
-pub fn execute(args: ReportArgs) -> anyhow::Result<ExitCode> {
-    let report = build(&args.dirs, args.rank_by)?;
-    let out = match &args.out {
-        Some(out) => out.clone(),
-        None => args.dirs[0].join("report"),
-    };
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let md = markdown(&report);
-    write_text(&out.join("report.md"), &md)?;
-    write_text(&out.join("report.csv"), &csv(&report))?;
-    write_text(
-        &out.join("report.json"),
-        &(serde_json::to_string_pretty(&report)? + "\n"),
-    )?;
-    let mut pictures = Vec::new();
-    if !args.no_plots {
-        for key in swept_keys(&report.groups) {
-            let path = out.join(format!("{}.png", key.replace(['.', '/'], "_")));
-            super::plot::write(&path, &report.groups, &key)?;
-            pictures.push(path);
-        }
-    }
-    if !args.quiet {
-        print!("{md}");
-        eprintln!(
-            "wrote {}: report.md, report.csv, report.json{}",
-            out.display(),
-            if pictures.is_empty() {
-                String::new()
-            } else {
-                format!(" and {} PNG (one per swept parameter)", pictures.len())
-            }
-        );
-        for note in &report.notes {
-            eprintln!("note: {note}");
-        }
-    }
-    Ok(ExitCode::SUCCESS)
 }

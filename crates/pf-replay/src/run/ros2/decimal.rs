@@ -50,9 +50,9 @@ pub fn cm_from_m(x_m: f64) -> f64 {
 }
 
 /// The heading of a planar quaternion: the shortest decimal `yaw` whose
-/// [`Quaternion::from_yaw`] is exactly `q`, else `q.yaw_rad()`.
+/// [`Quaternion::from_yaw`] is exactly `q`, else `q.yaw()`.
 pub fn yaw_rad_of(q: &Quaternion) -> f64 {
-    let plain = q.yaw_rad();
+    let plain = q.yaw();
     if q.x != 0.0 || q.y != 0.0 {
         return plain;
     }
@@ -132,11 +132,11 @@ mod tests {
         let x_m = std::f64::consts::PI;
         assert_eq!(cm_from_m(x_m), x_m * 100.0);
         let q = Quaternion::from_yaw(1.0 / 3.0);
-        assert_eq!(yaw_rad_of(&q), q.yaw_rad());
+        assert_eq!(yaw_rad_of(&q), q.yaw());
         let tilted = Quaternion {
             x: 0.1,
             ..Quaternion::from_yaw(0.5)
         };
-        assert_eq!(yaw_rad_of(&tilted), tilted.yaw_rad());
+        assert_eq!(yaw_rad_of(&tilted), tilted.yaw());
     }
 }
