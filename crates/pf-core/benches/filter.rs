@@ -333,17 +333,36 @@ fn sensor_models(
                 );
             }
         };
-        let mut beam = BeamSensor::new(&params.sensor, table.clone());
-        measure(
-            &mut |out| {
-                beam.prepare(scan, &geometry);
-                beam.evaluate(&x, &y, &th, out);
-                SensorModel::beams(&beam)
-            },
-            "beam model",
-        );
-        for (f, what) in &fields {
+        for simd in [true, false] {
+            let mut beam = BeamSensor::new(&params.sensor, table.clone());
+            beam.set_simd(simd);
+            SensorModel::prepare(&mut beam, scan, &geometry);
+            let what = if beam.scan_likelihood().simd() {
+                "beam model avx2"
+            } else {
+                "beam model portable"
+            };
+            measure(
+                &mut |out| {
+                    beam.prepare(scan, &geometry);
+                    beam.evaluate(&x, &y, &th, out);
+                    SensorModel::beams(&beam)
+                },
+                what,
+            );
+        }
+        for (f, what, simd) in fields
+            .iter()
+            .map(|(f, what)| (f, what.to_string(), true))
+            .chain([(&fields[0].0, "u8 portable".to_string(), false)])
+        {
             let mut lf = FieldScanLikelihood::new(f.clone(), &params.sensor);
+            lf.set_simd(simd);
+            let what = if lf.simd() {
+                format!("{what} avx2")
+            } else {
+                what
+            };
             measure(
                 &mut |out| {
                     SensorModel::prepare(&mut lf, scan, &geometry);

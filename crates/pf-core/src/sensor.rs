@@ -166,6 +166,13 @@ impl BeamSensor {
         }
     }
 
+    /// Uses the AVX2 kernel where the CPU has it (the default) or always the
+    /// portable loop: the same results bit for bit
+    /// ([`ScanLikelihood::set_simd`]).
+    pub fn set_simd(&mut self, enabled: bool) {
+        self.scan.set_simd(enabled);
+    }
+
     /// The fast per-scan evaluation.
     pub fn scan_likelihood(&self) -> &ScanLikelihood {
         &self.scan

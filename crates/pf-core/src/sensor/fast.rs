@@ -10,6 +10,11 @@
 //! component is not negligible extend to where its normaliser `eta(e)` is 1
 //! within `1e-7`.
 //!
+//! On x86-64 CPUs with AVX2 (checked at run time) the aligned path (beams on
+//! heading-bin centres, every Wean scan) gathers eight beams' table entries
+//! and row values per step (`fast/avx2.rs`), bit for bit the same sums as the
+//! portable loop (proptested); [`ScanLikelihood::set_simd`] turns it off.
+//!
 //! Most rows are shared and built once: every integer reading `z` with a
 //! negligible short component (`z >= 118 cm` with Table 1) uses the same
 //! "generic" row, indexed by `e - z`; every max-range reading uses the "max"
@@ -23,6 +28,9 @@
 //! bins are computed as `floor(theta/bin + beam/bin + 1/2)` instead of
 //! `floor((theta + beam)/bin + 1/2)`; they can differ only when a beam lies
 //! within ~1e-13 rad of a bin boundary.
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill, usable};
 use crate::params::SensorParams;
@@ -74,6 +82,25 @@ pub struct ScanLikelihood {
     custom: Vec<(f64, i32, i32)>,
     lut: Vec<f32>,
     outside_total: f64,
+    /// A `0.0` slot of `lut` (the AVX2 kernel's padding beams read it).
+    zero_slot: u32,
+    /// The aligned beams' whole quads for the AVX2 kernel (`fast/avx2.rs`).
+    #[cfg(target_arch = "x86_64")]
+    lanes: avx2::Lanes,
+    /// The CPU runs the AVX2 kernel; same results either way.
+    avx2: bool,
+}
+
+/// True if this CPU runs the AVX2 kernel.
+fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        avx2::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 impl ScanLikelihood {
@@ -125,6 +152,8 @@ impl ScanLikelihood {
         for e in lo..=e_max {
             lut.push(m.log_probability(m.max_range_cm, f64::from(e)) as f32);
         }
+        let zero_slot = lut.len() as u32;
+        lut.push(0.0);
         let fixed_len = lut.len();
         let stride = ((e_max + 1).min((2 * w + 2).max(eta_one_cm + 1))) as usize;
         Self {
@@ -146,8 +175,25 @@ impl ScanLikelihood {
             custom: Vec::new(),
             lut,
             outside_total: 0.0,
+            zero_slot,
+            #[cfg(target_arch = "x86_64")]
+            lanes: avx2::Lanes::default(),
+            avx2: avx2_available(),
             model: m,
         }
+    }
+
+    /// Uses the AVX2 kernel where the CPU has it (`true`, the default) or
+    /// always the portable loop (`false`; for tests and benchmarks: both
+    /// give the same results bit for bit).
+    pub fn set_simd(&mut self, enabled: bool) {
+        self.avx2 = enabled && avx2_available();
+    }
+
+    /// True if the prepared scan runs the AVX2 kernel (x86-64 CPU with
+    /// AVX2, beams on bin centres, SIMD not turned off).
+    pub fn simd(&self) -> bool {
+        self.avx2 && self.aligned
     }
 
     /// The beam model.
@@ -244,6 +290,20 @@ impl ScanLikelihood {
             });
         }
         self.aligned = aligned;
+        #[cfg(target_arch = "x86_64")]
+        {
+            // Whole quads, padded to whole blocks of eight by beams that read
+            // the 0.0 slot; the remainder stays with the portable tail.
+            let quads = self.beams.len() / 4 * 4;
+            self.lanes.clear();
+            for b in &self.beams[..quads] {
+                self.lanes
+                    .push(b.bin_step as i32, b.lo, b.last, b.base as i32);
+            }
+            while self.lanes.len() % 8 != 0 {
+                self.lanes.push(0, 0, 0, self.zero_slot as i32);
+            }
+        }
         self.outside_total = self.beams.len() as f64 * m.outside_log_p();
         let stride = self.stride;
         self.lut
@@ -291,15 +351,22 @@ impl ScanLikelihood {
                 let k = b0 + b.bin_step as usize;
                 if k >= bins { k - bins } else { k }
             };
-            let mut acc = [0.0f64; 4];
-            let mut quads = self.beams.chunks_exact(4);
-            for q in &mut quads {
-                for (a, b) in acc.iter_mut().zip(q) {
-                    *a += value(b, bin(b));
+            let quads = self.beams.chunks_exact(4);
+            let tail = quads.remainder();
+            #[cfg(target_arch = "x86_64")]
+            let simd = avx2::sum_aligned(row, b0, &self.lanes, lut, self.avx2);
+            #[cfg(not(target_arch = "x86_64"))]
+            let simd = None;
+            let mut sum = simd.unwrap_or_else(|| {
+                let mut acc = [0.0f64; 4];
+                for q in quads {
+                    for (a, b) in acc.iter_mut().zip(q) {
+                        *a += value(b, bin(b));
+                    }
                 }
-            }
-            let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-            for b in quads.remainder() {
+                (acc[0] + acc[1]) + (acc[2] + acc[3])
+            });
+            for b in tail {
                 sum += value(b, bin(b));
             }
             sum
@@ -438,8 +505,13 @@ mod tests {
         let mut s = ScanLikelihood::new(params);
         s.prepare(t, geometry, ranges);
         let tol = 4e-6 * s.beams() as f64 + 1e-9;
+        let mut portable = s.clone();
+        portable.set_simd(false);
         for p in poses {
             let fast = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
+            // The AVX2 kernel (where it runs) is the portable loop bit for bit.
+            let plain = portable.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
+            prop_assert_eq!(fast.to_bits(), plain.to_bits(), "pose {:?}", p);
             let slow = s.reference(t, *p);
             prop_assert!(
                 (fast - slow).abs() <= tol,
@@ -520,6 +592,60 @@ mod tests {
                 lambda_short_per_m: lambda, max_range_cm: max_range, ..Default::default()
             };
             check(&p, &ranges, &poses)?;
+        }
+    }
+
+    #[test]
+    fn avx2_kernel_equals_the_portable_loop_bit_for_bit() {
+        // Aligned scans of every quad count parity and remainder (subsample
+        // 1-4 of 180 and 360 beams, short readings with their own rows, max
+        // readings), on poses all over the room, off it and in obstacles.
+        let (_, t) = fixture(8183.0);
+        for (n, sub) in [
+            (180, 1),
+            (180, 2),
+            (180, 3),
+            (180, 4),
+            (360, 1),
+            (7, 1),
+            (13, 1),
+        ] {
+            // One-degree beams on the one-degree bins.
+            let geometry = match n {
+                180 => half_turn(n),
+                360 => ScanGeometry::new(n, -std::f64::consts::PI, std::f64::consts::PI / 180.0),
+                _ => ScanGeometry::new(
+                    n,
+                    -std::f64::consts::FRAC_PI_2,
+                    std::f64::consts::PI / 180.0,
+                ),
+            };
+            let ranges: Vec<f32> = (0..n)
+                .map(|i| match i % 11 {
+                    0 => 8183.0,
+                    1 => 37.5,
+                    2 => (i % 90) as f32,
+                    _ => 100.0 + (i * 37 % 900) as f32,
+                })
+                .collect();
+            let p = SensorParams {
+                beam_subsample: sub,
+                ..Default::default()
+            };
+            let mut s = ScanLikelihood::new(&p);
+            s.prepare(t, &geometry, &ranges);
+            assert_eq!(s.simd(), avx2_available(), "{n} beams / {sub}");
+            let mut portable = s.clone();
+            portable.set_simd(false);
+            for i in 0..600 {
+                let (x, y) = ((i % 30) as f64 * 21.0 - 15.0, (i / 30) as f64 * 21.0 - 10.0);
+                let th = i as f64 * 0.37 - 7.0;
+                let (a, b) = (
+                    s.log_likelihood(t, x, y, th),
+                    portable.log_likelihood(t, x, y, th),
+                );
+                assert_eq!(a.to_bits(), b.to_bits(), "{n}/{sub} at ({x}, {y}, {th})");
+            }
         }
     }
 

@@ -51,7 +51,10 @@
 //! `f32` per cell are kept for the benchmark that compared them (equal
 //! speed within its noise, RESULTS.md). Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
 //! cells; per particle one `sin_cos`, then per beam two multiply-adds, a
-//! bounds check, one byte load and one table load.
+//! bounds check, one byte load and one table load. On x86-64 CPUs with AVX2
+//! (checked at run time) that loop runs four beams per instruction with
+//! gathered loads (`likelihood_field/avx2.rs`), bit for bit the same sums
+//! (proptested); [`FieldScanLikelihood::set_simd`] turns it off.
 //!
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
@@ -61,6 +64,9 @@
 //! path rotates the beam by `cos(theta) cos(a) - sin(theta) sin(a)` and
 //! multiplies by `1 / resolution` instead of dividing: an endpoint within
 //! about 1e-9 cm of a cell boundary can land in the neighbouring cell.
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 use super::{LOG_P_MIN, usable};
 use crate::distance_field::DistanceField;
@@ -170,7 +176,8 @@ pub enum CellStorage {
     U8,
 }
 
-/// Per-cell codes; the last cell is the off-map sentinel.
+/// Per-cell codes; the cell after the map's is the off-map sentinel (`U8`
+/// pads three more bytes after it for the AVX2 kernel's 4-byte gathers).
 #[derive(Clone, Debug)]
 enum Cells {
     F32(Vec<f32>),
@@ -242,7 +249,7 @@ impl LikelihoodField {
                     let codes = squared
                         .iter()
                         .map(|&d2| rank[d2.min(cap) as usize])
-                        .chain([255])
+                        .chain([255; 1 + U8_PADDING])
                         .collect();
                     Cells::U8(codes, lut)
                 }
@@ -310,11 +317,26 @@ fn u16_cells(squared: &[u32], cap: u32, lnp: &impl Fn(u32) -> f32, off_map: f32)
     Cells::U16(codes, lut)
 }
 
+/// Bytes after the `U8` sentinel, so that a 4-byte read at it stays inside.
+const U8_PADDING: usize = 3;
+
 /// Beams per block of [`FieldScanLikelihood`]'s inner loop.
 const BLOCK: usize = 8;
 /// `1.5 * 2^52`: `(x + ROUND) - ROUND` is `x` rounded to an integer, and the
 /// low 51 bits of `x + ROUND` hold that integer (for `|x| < 2^51`).
 const ROUND: f64 = 6_755_399_441_055_744.0;
+
+/// True if this CPU runs the AVX2 kernel.
+fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        avx2::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// `floor(x)` for `|x| < 2^51` in plain arithmetic (no SSE4.1 `roundsd`
 /// on the baseline x86-64 target; `f64::floor` is a library call there).
@@ -352,6 +374,8 @@ pub struct FieldScanLikelihood {
     forward: Vec<f64>,
     left: Vec<f64>,
     outside_total: f64,
+    /// The CPU runs the AVX2 kernel (`avx2.rs`); same results either way.
+    avx2: bool,
 }
 
 impl FieldScanLikelihood {
@@ -372,7 +396,21 @@ impl FieldScanLikelihood {
             forward: Vec::new(),
             left: Vec::new(),
             outside_total: 0.0,
+            avx2: avx2_available(),
         }
+    }
+
+    /// Uses the AVX2 kernel where the CPU has it (`true`, the default) or
+    /// always the portable loop (`false`; for tests and benchmarks: both
+    /// give the same results bit for bit).
+    pub fn set_simd(&mut self, enabled: bool) {
+        self.avx2 = enabled && avx2_available();
+    }
+
+    /// True if [`log_likelihood`](Self::log_likelihood) runs the AVX2 kernel
+    /// (x86-64 CPU with AVX2, `u8` or `f32` cells, SIMD not turned off).
+    pub fn simd(&self) -> bool {
+        self.avx2 && !matches!(self.field.cells, Cells::U16(..))
     }
 
     /// The field.
@@ -432,6 +470,25 @@ impl FieldScanLikelihood {
         let k = self.inv_resolution;
         let lx = (x_cm + self.laser_offset_cm * c) * k;
         let ly = (y_cm + self.laser_offset_cm * s) * k;
+        #[cfg(target_arch = "x86_64")]
+        {
+            let codes = match &self.field.cells {
+                Cells::U8(cells, lut) => Some(avx2::Codes::U8(cells, lut)),
+                Cells::F32(cells) => Some(avx2::Codes::F32(cells)),
+                Cells::U16(..) => None,
+            };
+            if let Some(codes) = codes {
+                let grid = avx2::ByteGrid {
+                    width: self.width,
+                    height: self.height,
+                    codes,
+                };
+                let (f, l) = (&self.forward[..], &self.left[..]);
+                if let Some(v) = avx2::sum_cells(grid, lx, ly, s, c, f, l, self.avx2) {
+                    return v;
+                }
+            }
+        }
         match &self.field.cells {
             Cells::F32(cells) => self.sum(lx, ly, s, c, cells, |v| v),
             Cells::U16(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
@@ -456,10 +513,11 @@ impl FieldScanLikelihood {
         cells: &[T],
         value: impl Fn(T) -> f32,
     ) -> f64 {
+        // The sentinel follows the map's cells.
         let grid = (
             self.width as f64,
             self.height as f64,
-            (cells.len() - 1) as f64,
+            (self.width * self.height) as f64,
         );
         let mut sum = 0.0f64;
         let mut fwd = self.forward.chunks_exact(BLOCK);
@@ -677,6 +735,36 @@ mod tests {
     }
 
     #[test]
+    fn avx2_kernel_equals_the_portable_loop_bit_for_bit() {
+        // Poses on and off a 30 x 20 map, endpoints on cell boundaries
+        // (whole-cell readings from whole-cell poses), beam counts that leave
+        // every remainder of a block of eight.
+        let g = room(30, 20, &[(7, 7), (20, 12)], &[(3, 3)]);
+        let p = SensorParams {
+            beam_subsample: 1,
+            ..lf_params()
+        };
+        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        assert_eq!(f.bytes_per_cell(), 1);
+        for beams in [1, 7, 8, 9, 16, 181, 361] {
+            let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
+            let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
+            let mut s = FieldScanLikelihood::new(f.clone(), &p);
+            s.prepare(&scan, &geometry);
+            assert_eq!(s.simd(), avx2_available());
+            let mut portable = s.clone();
+            portable.set_simd(false);
+            assert!(!portable.simd());
+            for i in 0..400 {
+                let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
+                let t = i as f64 * 0.25 - 3.0;
+                let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
+                assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
+            }
+        }
+    }
+
+    #[test]
     fn the_true_pose_scores_best() {
         // A simulated scan (exact ray casts, 361 half-degree beams) from a
         // pose in an L-shaped room scores higher there than 20 cm or 5 deg off.
@@ -751,7 +839,7 @@ mod tests {
             sub in 1usize..4,
             start in -3.2..0.0f64,
             span in 0.0..6.3f64,
-            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::F32, CellStorage::U16]),
+            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::U8, CellStorage::F32, CellStorage::U16]),
             sigma in 3.0..100.0f64,
             max_distance in 5.0..400.0f64,
             z in (0.0..1.0f64, 0.001..1.0f64),
@@ -771,8 +859,12 @@ mod tests {
             let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
             s.prepare(&ranges, &geometry);
             let tol = 4e-6 * s.beams() as f64 + 1e-9;
+            let mut portable = s.clone();
+            portable.set_simd(false);
             for (x, y, t) in poses {
                 let fast = s.log_likelihood(x, y, t);
+                // The AVX2 kernel (where it runs) is the portable loop bit for bit.
+                prop_assert_eq!(fast.to_bits(), portable.log_likelihood(x, y, t).to_bits());
                 let slow = s.reference(Pose2::new(x, y, t));
                 prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
             }

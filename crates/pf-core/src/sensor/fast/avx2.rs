@@ -1,0 +1,154 @@
+//! The beam model's per-particle sum with AVX2 gathers, for scans whose
+//! beams sit on heading-bin centres (`ScanLikelihood`'s aligned path: every
+//! Wean scan).
+//!
+//! **Same result, bit for bit, as the portable loop**: the same table entry,
+//! row index and `f32` value per beam, summed in the same tree: four f64
+//! accumulators, beam `4q + j` into accumulator `j` in order of `q`, then
+//! `(acc_0 + acc_1) + (acc_2 + acc_3)`; the caller adds the last `< 4` beams
+//! one by one as before. Eight beams per step: their four-lane halves are
+//! added to the accumulators one after the other, which is the portable
+//! order. When the number of whole quads is odd, [`Lanes`] ends with four
+//! padding beams that read a `0.0` table slot (`x + 0.0 == x`; no `ln p` is
+//! `-0.0`). Proptested against the portable loop (`avx2_matches_portable`).
+//!
+//! Why: on baseline x86-64 the portable loop spends about 6 cycles per beam
+//! (a dependent chain of two loads, the clamp and the add per beam); here the
+//! range-table loads and the row loads are two 8-lane gathers per eight
+//! beams. Measured with `cargo bench -p pf-core --bench filter --
+//! sensor_models` (RESULTS.md).
+//!
+//! Memory safety is by construction: every gathered index is clamped into
+//! its slice in the kernel (two instructions per eight beams).
+#![allow(unsafe_code)]
+
+use std::arch::x86_64::*;
+
+/// True if this CPU can run [`sum_aligned`].
+pub(super) fn available() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// The aligned beams of one scan, structure of arrays, a multiple of eight
+/// long (see the module docs for the padding).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Lanes {
+    /// Beam angle in whole bins, `[0, bins)`.
+    pub step: Vec<i32>,
+    /// First expected range of the beam's row.
+    pub lo: Vec<i32>,
+    /// Last index into the row.
+    pub last: Vec<i32>,
+    /// Where the row starts in the lookup table.
+    pub base: Vec<i32>,
+}
+
+impl Lanes {
+    /// Empties the lanes (keeps the buffers).
+    pub fn clear(&mut self) {
+        self.step.clear();
+        self.lo.clear();
+        self.last.clear();
+        self.base.clear();
+    }
+
+    /// Appends one beam.
+    pub fn push(&mut self, step: i32, lo: i32, last: i32, base: i32) {
+        self.step.push(step);
+        self.lo.push(lo);
+        self.last.push(last);
+        self.base.push(base);
+    }
+
+    /// Number of beams, padding included.
+    pub fn len(&self) -> usize {
+        self.step.len()
+    }
+}
+
+/// `(acc_0 + acc_1) + (acc_2 + acc_3)` of the portable aligned loop over the
+/// beams of `lanes`, for a laser in the cell of table row `row` with nearest
+/// heading bin `b0`. `None` if the CPU lacks AVX2 or the inputs are not as
+/// the kernel needs (the caller then runs the portable loop).
+#[inline]
+pub(super) fn sum_aligned(
+    row: &[u16],
+    b0: usize,
+    lanes: &Lanes,
+    lut: &[f32],
+    avx2: bool,
+) -> Option<f64> {
+    let bins = row.len();
+    let n = lanes.len();
+    let fits = |v: usize| v < i32::MAX as usize;
+    let ok = avx2
+        && bins >= 2
+        && b0 < bins
+        && fits(bins)
+        && !lut.is_empty()
+        && fits(lut.len())
+        && n % 8 == 0
+        && [&lanes.lo, &lanes.last, &lanes.base]
+            .iter()
+            .all(|v| v.len() == n);
+    if !ok {
+        return None;
+    }
+    // SAFETY: AVX2 is present (`avx2` comes from `available()`); the lane
+    // vectors hold `n`, a multiple of 8, values each; every gather index is
+    // clamped into its slice inside the kernel (see there).
+    Some(unsafe { sum_aligned_avx2(row, b0, lanes, lut) })
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn sum_aligned_avx2(row: &[u16], b0: usize, lanes: &Lanes, lut: &[f32]) -> f64 {
+    let bins = row.len() as i32;
+    let vb0 = _mm256_set1_epi32(b0 as i32);
+    let vbins = _mm256_set1_epi32(bins);
+    let last_bin = _mm256_set1_epi32(bins - 1);
+    let last_slot = _mm256_set1_epi32(lut.len() as i32 - 1);
+    let zero = _mm256_setzero_si256();
+    let low16 = _mm256_set1_epi32(0xffff);
+    let sixteen = _mm256_set1_epi32(16);
+    let row_ptr = row.as_ptr() as *const i32;
+    let lut_ptr = lut.as_ptr();
+    // Eight lanes of a beam field from beam `k` (k + 8 <= len, the loop's).
+    macro_rules! load {
+        ($v:expr, $k:expr) => {
+            // SAFETY: k + 8 <= v.len() (the loop below).
+            unsafe { _mm256_loadu_si256($v.as_ptr().add($k) as *const __m256i) }
+        };
+    }
+    let mut acc = _mm256_setzero_pd();
+    let mut k = 0;
+    while k < lanes.len() {
+        // Heading bin b0 + step, wrapped once (both are below `bins`), and
+        // clamped into the row for safety.
+        let bin = _mm256_add_epi32(vb0, load!(lanes.step, k));
+        let wrap = _mm256_and_si256(_mm256_cmpgt_epi32(bin, last_bin), vbins);
+        let bin = _mm256_min_epu32(_mm256_sub_epi32(bin, wrap), last_bin);
+        // The u16 at `bin` is the high half of the 4 bytes at byte 2 bin - 2
+        // (the low half at bin 0): reads stay inside the row (bins >= 2).
+        let bytes = _mm256_max_epi32(
+            _mm256_sub_epi32(_mm256_add_epi32(bin, bin), _mm256_set1_epi32(2)),
+            zero,
+        );
+        let shift = _mm256_and_si256(_mm256_cmpgt_epi32(bin, zero), sixteen);
+        // SAFETY: 0 <= bytes <= 2 bins - 4, so bytes..bytes + 4 is inside `row`.
+        let words = unsafe { _mm256_i32gather_epi32::<1>(row_ptr, bytes) };
+        let e = _mm256_and_si256(_mm256_srlv_epi32(words, shift), low16);
+        // (e - lo).clamp(0, last) into the beam's row.
+        let idx = _mm256_sub_epi32(e, load!(lanes.lo, k));
+        let idx = _mm256_max_epi32(_mm256_min_epi32(idx, load!(lanes.last, k)), zero);
+        let slot = _mm256_add_epi32(load!(lanes.base, k), idx);
+        let slot = _mm256_min_epu32(slot, last_slot);
+        // SAFETY: slot <= lut.len() - 1.
+        let v = unsafe { _mm256_i32gather_ps::<4>(lut_ptr, slot) };
+        acc = _mm256_add_pd(acc, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
+        acc = _mm256_add_pd(acc, _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)));
+        k += 8;
+    }
+    // [acc0 + acc1, acc2 + acc3], then their sum.
+    let h = _mm_hadd_pd(_mm256_castpd256_pd128(acc), _mm256_extractf128_pd::<1>(acc));
+    _mm_cvtsd_f64(h) + _mm_cvtsd_f64(_mm_unpackhi_pd(h, h))
+}
