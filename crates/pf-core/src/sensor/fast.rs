@@ -300,7 +300,7 @@ impl ScanLikelihood {
                 self.lanes
                     .push(b.bin_step as i32, b.lo, b.last, b.base as i32);
             }
-            while self.lanes.len() % 8 != 0 {
+            while !self.lanes.len().is_multiple_of(8) {
                 self.lanes.push(0, 0, 0, self.zero_slot as i32);
             }
         }

@@ -43,19 +43,20 @@
 //!   per beam, the same `ln(floor) - ln 1000` as the beam model's outside score.
 //!
 //! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
-//! depend on the scan, so [`LikelihoodField`] stores it per cell once, as a
-//! small code into a lookup table: `u8` when the distinct squared distances
-//! up to the clamp fit in 255 codes (they always do for 200 cm at 10 cm
-//! cells: at most 153 sums of two squares up to 421; the Wean map's 640,000
-//! cells are 640 KB, inside this machine's 2 MB L2), else `u16`; `u16` and
-//! `f32` per cell are kept for the benchmark that compared them (equal
-//! speed within its noise, RESULTS.md). Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
-//! cells; per particle one `sin_cos`, then per beam two multiply-adds, a
-//! bounds check, one byte load and one table load. On x86-64 CPUs with AVX2
-//! (checked at run time) that loop runs four beams per instruction with
-//! gathered loads (`likelihood_field/avx2.rs`), bit for bit the same sums
-//! (proptested); [`FieldScanLikelihood::set_simd`] turns it off.
-//!
+//! depend on the scan, so [`LikelihoodField`] stores it per cell once. Per
+//! scan each beam's `(z cos a_i, z sin a_i)` is precomputed in cells; per
+//! particle one `sin_cos`, then per beam two multiply-adds, a bounds check
+//! and the cell's value. On x86-64 CPUs with AVX2 (checked at run time) that
+//! loop runs four beams per instruction with gathered loads
+//! (`likelihood_field/avx2.rs`), bit for bit the same sums (proptested;
+//! [`FieldScanLikelihood::set_simd`] turns it off), and the cells hold the
+//! `f32` `ln p` itself (one gather per eight beams; 2.56 MB for the Wean
+//! map). Without AVX2 they hold a small code into a lookup table: `u8` when
+//! the distinct squared distances up to the clamp fit in 255 codes (they
+//! always do for 200 cm at 10 cm cells: at most 153 sums of two squares up to
+//! 421; the Wean map's 640,000 cells are 640 KB, inside this machine's 2 MB
+//! L2), else `u16`. Every storage gives the same values; the benchmark
+//! compares them (RESULTS.md).
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
 //! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
@@ -165,7 +166,11 @@ impl LikelihoodFieldModel {
 /// How [`LikelihoodField`] stores each cell's `ln p`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CellStorage {
-    /// The smallest exact one: `U8` if the codes fit, else `U16`.
+    /// The fastest on this CPU: `F32` where the AVX2 kernel runs (one
+    /// gather per eight beams instead of two: 620-634 against 524-538 M
+    /// particle-beams/s on a converged cloud, equal on uniform ones,
+    /// RESULTS.md), else the smallest exact one, `U8` if the codes fit, else
+    /// `U16`. All give the same values.
     Auto,
     /// `ln p` itself, 4 bytes per cell.
     F32,
@@ -225,6 +230,10 @@ impl LikelihoodField {
         let squared = distances.squared_cells();
         let off_map = model.off_map_log_p() as f32;
         let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
+        let storage = match storage {
+            CellStorage::Auto if avx2_available() => CellStorage::F32,
+            other => other,
+        };
         let cells = match storage {
             CellStorage::F32 => {
                 Cells::F32(squared.iter().map(|&d2| lnp(d2)).chain([off_map]).collect())
@@ -717,8 +726,10 @@ mod tests {
         assert_eq!(values[0], values[1]);
         assert_eq!(values[0], values[2]);
         let auto = LikelihoodField::build(&g, 0.5, &p);
+        let small = LikelihoodField::build_with(&g, 0.5, &p, CellStorage::U8);
+        assert_eq!(auto.bytes_per_cell(), if avx2_available() { 4 } else { 1 });
         assert_eq!(
-            auto.bytes_per_cell(),
+            small.bytes_per_cell(),
             1,
             "200 cm at 10 cm cells fits u8 codes"
         );
@@ -731,7 +742,8 @@ mod tests {
         let mut occ = vec![0.0f32; 300 * 300];
         occ[150 * 300 + 150] = 1.0;
         let big = OccupancyGrid::new(300, 300, 10.0, occ).unwrap();
-        assert_eq!(LikelihoodField::build(&big, 0.5, &far).bytes_per_cell(), 2);
+        let big = LikelihoodField::build_with(&big, 0.5, &far, CellStorage::U8);
+        assert_eq!(big.bytes_per_cell(), 2);
     }
 
     #[test]
@@ -744,22 +756,23 @@ mod tests {
             beam_subsample: 1,
             ..lf_params()
         };
-        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
-        assert_eq!(f.bytes_per_cell(), 1);
-        for beams in [1, 7, 8, 9, 16, 181, 361] {
-            let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
-            let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
-            let mut s = FieldScanLikelihood::new(f.clone(), &p);
-            s.prepare(&scan, &geometry);
-            assert_eq!(s.simd(), avx2_available());
-            let mut portable = s.clone();
-            portable.set_simd(false);
-            assert!(!portable.simd());
-            for i in 0..400 {
-                let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
-                let t = i as f64 * 0.25 - 3.0;
-                let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
-                assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
+        for storage in [CellStorage::U8, CellStorage::F32] {
+            let f = Arc::new(LikelihoodField::build_with(&g, 0.5, &p, storage));
+            for beams in [1, 7, 8, 9, 16, 181, 361] {
+                let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
+                let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
+                let mut s = FieldScanLikelihood::new(f.clone(), &p);
+                s.prepare(&scan, &geometry);
+                assert_eq!(s.simd(), avx2_available());
+                let mut portable = s.clone();
+                portable.set_simd(false);
+                assert!(!portable.simd());
+                for i in 0..400 {
+                    let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
+                    let t = i as f64 * 0.25 - 3.0;
+                    let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
+                    assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
+                }
             }
         }
     }

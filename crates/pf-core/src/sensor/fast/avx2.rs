@@ -29,40 +29,42 @@ pub(super) fn available() -> bool {
     std::arch::is_x86_feature_detected!("avx2")
 }
 
-/// The aligned beams of one scan, structure of arrays, a multiple of eight
-/// long (see the module docs for the padding).
+/// The aligned beams of one scan, structure of arrays in blocks of eight
+/// beams: per block the eight heading-bin steps (`[0, bins)`), the eight
+/// rows' first expected ranges, their last indices and where they start in
+/// the lookup table. A multiple of eight long (see the module docs for the
+/// padding).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Lanes {
-    /// Beam angle in whole bins, `[0, bins)`.
-    pub step: Vec<i32>,
-    /// First expected range of the beam's row.
-    pub lo: Vec<i32>,
-    /// Last index into the row.
-    pub last: Vec<i32>,
-    /// Where the row starts in the lookup table.
-    pub base: Vec<i32>,
+    blocks: Vec<i32>,
+    len: usize,
 }
 
+/// `i32`s per block of [`Lanes`].
+const BLOCK: usize = 32;
+
 impl Lanes {
-    /// Empties the lanes (keeps the buffers).
+    /// Empties the lanes (keeps the buffer).
     pub fn clear(&mut self) {
-        self.step.clear();
-        self.lo.clear();
-        self.last.clear();
-        self.base.clear();
+        self.blocks.clear();
+        self.len = 0;
     }
 
     /// Appends one beam.
     pub fn push(&mut self, step: i32, lo: i32, last: i32, base: i32) {
-        self.step.push(step);
-        self.lo.push(lo);
-        self.last.push(last);
-        self.base.push(base);
+        let (block, lane) = (self.len / 8, self.len % 8);
+        if lane == 0 {
+            self.blocks.resize((block + 1) * BLOCK, 0);
+        }
+        for (field, v) in [step, lo, last, base].into_iter().enumerate() {
+            self.blocks[block * BLOCK + field * 8 + lane] = v;
+        }
+        self.len += 1;
     }
 
     /// Number of beams, padding included.
     pub fn len(&self) -> usize {
-        self.step.len()
+        self.len
     }
 }
 
@@ -87,15 +89,13 @@ pub(super) fn sum_aligned(
         && fits(bins)
         && !lut.is_empty()
         && fits(lut.len())
-        && n % 8 == 0
-        && [&lanes.lo, &lanes.last, &lanes.base]
-            .iter()
-            .all(|v| v.len() == n);
+        && n.is_multiple_of(8)
+        && lanes.blocks.len() == n / 8 * BLOCK;
     if !ok {
         return None;
     }
-    // SAFETY: AVX2 is present (`avx2` comes from `available()`); the lane
-    // vectors hold `n`, a multiple of 8, values each; every gather index is
+    // SAFETY: AVX2 is present (`avx2` comes from `available()`); the blocks
+    // hold `n / 8` whole blocks; every gather index is
     // clamped into its slice inside the kernel (see there).
     Some(unsafe { sum_aligned_avx2(row, b0, lanes, lut) })
 }
@@ -112,19 +112,17 @@ unsafe fn sum_aligned_avx2(row: &[u16], b0: usize, lanes: &Lanes, lut: &[f32]) -
     let sixteen = _mm256_set1_epi32(16);
     let row_ptr = row.as_ptr() as *const i32;
     let lut_ptr = lut.as_ptr();
-    // Eight lanes of a beam field from beam `k` (k + 8 <= len, the loop's).
-    macro_rules! load {
-        ($v:expr, $k:expr) => {
-            // SAFETY: k + 8 <= v.len() (the loop below).
-            unsafe { _mm256_loadu_si256($v.as_ptr().add($k) as *const __m256i) }
-        };
-    }
     let mut acc = _mm256_setzero_pd();
-    let mut k = 0;
-    while k < lanes.len() {
+    for block in lanes.blocks.chunks_exact(BLOCK) {
+        // The eight values of field `f` (0 step, 1 lo, 2 last, 3 base).
+        let load = |f: usize| -> __m256i {
+            let v = &block[f * 8..f * 8 + 8];
+            // SAFETY: `v` holds eight i32.
+            unsafe { _mm256_loadu_si256(v.as_ptr() as *const __m256i) }
+        };
         // Heading bin b0 + step, wrapped once (both are below `bins`), and
         // clamped into the row for safety.
-        let bin = _mm256_add_epi32(vb0, load!(lanes.step, k));
+        let bin = _mm256_add_epi32(vb0, load(0));
         let wrap = _mm256_and_si256(_mm256_cmpgt_epi32(bin, last_bin), vbins);
         let bin = _mm256_min_epu32(_mm256_sub_epi32(bin, wrap), last_bin);
         // The u16 at `bin` is the high half of the 4 bytes at byte 2 bin - 2
@@ -138,15 +136,14 @@ unsafe fn sum_aligned_avx2(row: &[u16], b0: usize, lanes: &Lanes, lut: &[f32]) -
         let words = unsafe { _mm256_i32gather_epi32::<1>(row_ptr, bytes) };
         let e = _mm256_and_si256(_mm256_srlv_epi32(words, shift), low16);
         // (e - lo).clamp(0, last) into the beam's row.
-        let idx = _mm256_sub_epi32(e, load!(lanes.lo, k));
-        let idx = _mm256_max_epi32(_mm256_min_epi32(idx, load!(lanes.last, k)), zero);
-        let slot = _mm256_add_epi32(load!(lanes.base, k), idx);
+        let idx = _mm256_sub_epi32(e, load(1));
+        let idx = _mm256_max_epi32(_mm256_min_epi32(idx, load(2)), zero);
+        let slot = _mm256_add_epi32(load(3), idx);
         let slot = _mm256_min_epu32(slot, last_slot);
         // SAFETY: slot <= lut.len() - 1.
         let v = unsafe { _mm256_i32gather_ps::<4>(lut_ptr, slot) };
         acc = _mm256_add_pd(acc, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
         acc = _mm256_add_pd(acc, _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)));
-        k += 8;
     }
     // [acc0 + acc1, acc2 + acc3], then their sum.
     let h = _mm_hadd_pd(_mm256_castpd256_pd128(acc), _mm256_extractf128_pd::<1>(acc));

@@ -65,7 +65,7 @@ impl ByteGrid<'_> {
     }
 }
 
-/// `sum_beams lut[codes[cell of endpoint]]` for a laser at `(lx, ly)` cells
+/// `sum_beams ln p(cell of endpoint)` for a laser at `(lx, ly)` cells
 /// with heading `(s, c) = sin_cos(theta)`; beam `k` ends `forward[k]` cells
 /// ahead and `left[k]` cells to the left. `None` if the CPU lacks AVX2 or
 /// the grid is not laid out as [`ByteGrid`] says (the caller then runs the
@@ -87,9 +87,9 @@ pub(super) fn sum_cells(
         return None;
     }
     // SAFETY: AVX2 is present (`avx2` comes from `available()`), and every
-    // gathered index is at most `sentinel` (clamped in the kernel), whose
-    // 4-byte read ends inside `codes` (checked by `sentinel()`); table
-    // indices are bytes (< 256 = lut.len()).
+    // gathered cell index is at most `sentinel` (clamped in the kernel),
+    // whose 4-byte read ends inside the cells (checked by `sentinel()`);
+    // `U8` table indices are bytes (< 256 = lut.len()).
     Some(unsafe { sum_cells_avx2(grid, sentinel, lx, ly, s, c, forward, left) })
 }
 
