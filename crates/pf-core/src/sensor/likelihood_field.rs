@@ -43,16 +43,20 @@
 //!   per beam, the same `ln(floor) - ln 1000` as the beam model's outside score.
 //!
 //! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
-//! depend on the scan, so [`LikelihoodField`] stores it per cell once, as a
-//! small code into a lookup table: `u8` when the distinct squared distances
-//! up to the clamp fit in 255 codes (they always do for 200 cm at 10 cm
-//! cells: at most 153 sums of two squares up to 421; the Wean map's 640,000
-//! cells are 640 KB, inside this machine's 2 MB L2), else `u16`; `u16` and
-//! `f32` per cell are kept for the benchmark that compared them (equal
-//! speed within its noise, RESULTS.md). Per scan each beam's `(z cos a_i, z sin a_i)` is precomputed in
-//! cells; per particle one `sin_cos`, then per beam two multiply-adds, a
-//! bounds check, one byte load and one table load.
-//!
+//! depend on the scan, so [`LikelihoodField`] stores it per cell once. Per
+//! scan each beam's `(z cos a_i, z sin a_i)` is precomputed in cells; per
+//! particle one `sin_cos`, then per beam two multiply-adds, a bounds check
+//! and the cell's value. On x86-64 CPUs with AVX2 (checked at run time) that
+//! loop runs four beams per instruction with gathered loads
+//! (`likelihood_field/avx2.rs`), bit for bit the same sums (proptested;
+//! [`FieldScanLikelihood::set_simd`] turns it off), and the cells hold the
+//! `f32` `ln p` itself (one gather per eight beams; 2.56 MB for the Wean
+//! map). Without AVX2 they hold a small code into a lookup table: `u8` when
+//! the distinct squared distances up to the clamp fit in 255 codes (they
+//! always do for 200 cm at 10 cm cells: at most 153 sums of two squares up to
+//! 421; the Wean map's 640,000 cells are 640 KB, inside this machine's 2 MB
+//! L2), else `u16`. Every storage gives the same values; the benchmark
+//! compares them (RESULTS.md).
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
 //! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
@@ -61,6 +65,9 @@
 //! path rotates the beam by `cos(theta) cos(a) - sin(theta) sin(a)` and
 //! multiplies by `1 / resolution` instead of dividing: an endpoint within
 //! about 1e-9 cm of a cell boundary can land in the neighbouring cell.
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 use super::{LOG_P_MIN, usable};
 use crate::distance_field::DistanceField;
@@ -159,7 +166,11 @@ impl LikelihoodFieldModel {
 /// How [`LikelihoodField`] stores each cell's `ln p`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CellStorage {
-    /// The smallest exact one: `U8` if the codes fit, else `U16`.
+    /// The fastest on this CPU: `F32` where the AVX2 kernel runs (one
+    /// gather per eight beams instead of two: 620-634 against 524-538 M
+    /// particle-beams/s on a converged cloud, equal on uniform ones,
+    /// RESULTS.md), else the smallest exact one, `U8` if the codes fit, else
+    /// `U16`. All give the same values.
     Auto,
     /// `ln p` itself, 4 bytes per cell.
     F32,
@@ -170,7 +181,8 @@ pub enum CellStorage {
     U8,
 }
 
-/// Per-cell codes; the last cell is the off-map sentinel.
+/// Per-cell codes; the cell after the map's is the off-map sentinel (`U8`
+/// pads three more bytes after it for the AVX2 kernel's 4-byte gathers).
 #[derive(Clone, Debug)]
 enum Cells {
     F32(Vec<f32>),
@@ -218,6 +230,10 @@ impl LikelihoodField {
         let squared = distances.squared_cells();
         let off_map = model.off_map_log_p() as f32;
         let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
+        let storage = match storage {
+            CellStorage::Auto if avx2_available() => CellStorage::F32,
+            other => other,
+        };
         let cells = match storage {
             CellStorage::F32 => {
                 Cells::F32(squared.iter().map(|&d2| lnp(d2)).chain([off_map]).collect())
@@ -242,7 +258,7 @@ impl LikelihoodField {
                     let codes = squared
                         .iter()
                         .map(|&d2| rank[d2.min(cap) as usize])
-                        .chain([255])
+                        .chain([255; 1 + U8_PADDING])
                         .collect();
                     Cells::U8(codes, lut)
                 }
@@ -310,11 +326,26 @@ fn u16_cells(squared: &[u32], cap: u32, lnp: &impl Fn(u32) -> f32, off_map: f32)
     Cells::U16(codes, lut)
 }
 
+/// Bytes after the `U8` sentinel, so that a 4-byte read at it stays inside.
+const U8_PADDING: usize = 3;
+
 /// Beams per block of [`FieldScanLikelihood`]'s inner loop.
 const BLOCK: usize = 8;
 /// `1.5 * 2^52`: `(x + ROUND) - ROUND` is `x` rounded to an integer, and the
 /// low 51 bits of `x + ROUND` hold that integer (for `|x| < 2^51`).
 const ROUND: f64 = 6_755_399_441_055_744.0;
+
+/// True if this CPU runs the AVX2 kernel.
+fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        avx2::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// `floor(x)` for `|x| < 2^51` in plain arithmetic (no SSE4.1 `roundsd`
 /// on the baseline x86-64 target; `f64::floor` is a library call there).
@@ -352,6 +383,8 @@ pub struct FieldScanLikelihood {
     forward: Vec<f64>,
     left: Vec<f64>,
     outside_total: f64,
+    /// The CPU runs the AVX2 kernel (`avx2.rs`); same results either way.
+    avx2: bool,
 }
 
 impl FieldScanLikelihood {
@@ -372,7 +405,21 @@ impl FieldScanLikelihood {
             forward: Vec::new(),
             left: Vec::new(),
             outside_total: 0.0,
+            avx2: avx2_available(),
         }
+    }
+
+    /// Uses the AVX2 kernel where the CPU has it (`true`, the default) or
+    /// always the portable loop (`false`; for tests and benchmarks: both
+    /// give the same results bit for bit).
+    pub fn set_simd(&mut self, enabled: bool) {
+        self.avx2 = enabled && avx2_available();
+    }
+
+    /// True if [`log_likelihood`](Self::log_likelihood) runs the AVX2 kernel
+    /// (x86-64 CPU with AVX2, `u8` or `f32` cells, SIMD not turned off).
+    pub fn simd(&self) -> bool {
+        self.avx2 && !matches!(self.field.cells, Cells::U16(..))
     }
 
     /// The field.
@@ -432,6 +479,25 @@ impl FieldScanLikelihood {
         let k = self.inv_resolution;
         let lx = (x_cm + self.laser_offset_cm * c) * k;
         let ly = (y_cm + self.laser_offset_cm * s) * k;
+        #[cfg(target_arch = "x86_64")]
+        {
+            let codes = match &self.field.cells {
+                Cells::U8(cells, lut) => Some(avx2::Codes::U8(cells, lut)),
+                Cells::F32(cells) => Some(avx2::Codes::F32(cells)),
+                Cells::U16(..) => None,
+            };
+            if let Some(codes) = codes {
+                let grid = avx2::ByteGrid {
+                    width: self.width,
+                    height: self.height,
+                    codes,
+                };
+                let (f, l) = (&self.forward[..], &self.left[..]);
+                if let Some(v) = avx2::sum_cells(grid, lx, ly, s, c, f, l, self.avx2) {
+                    return v;
+                }
+            }
+        }
         match &self.field.cells {
             Cells::F32(cells) => self.sum(lx, ly, s, c, cells, |v| v),
             Cells::U16(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
@@ -456,10 +522,11 @@ impl FieldScanLikelihood {
         cells: &[T],
         value: impl Fn(T) -> f32,
     ) -> f64 {
+        // The sentinel follows the map's cells.
         let grid = (
             self.width as f64,
             self.height as f64,
-            (cells.len() - 1) as f64,
+            (self.width * self.height) as f64,
         );
         let mut sum = 0.0f64;
         let mut fwd = self.forward.chunks_exact(BLOCK);
@@ -659,8 +726,10 @@ mod tests {
         assert_eq!(values[0], values[1]);
         assert_eq!(values[0], values[2]);
         let auto = LikelihoodField::build(&g, 0.5, &p);
+        let small = LikelihoodField::build_with(&g, 0.5, &p, CellStorage::U8);
+        assert_eq!(auto.bytes_per_cell(), if avx2_available() { 4 } else { 1 });
         assert_eq!(
-            auto.bytes_per_cell(),
+            small.bytes_per_cell(),
             1,
             "200 cm at 10 cm cells fits u8 codes"
         );
@@ -673,7 +742,39 @@ mod tests {
         let mut occ = vec![0.0f32; 300 * 300];
         occ[150 * 300 + 150] = 1.0;
         let big = OccupancyGrid::new(300, 300, 10.0, occ).unwrap();
-        assert_eq!(LikelihoodField::build(&big, 0.5, &far).bytes_per_cell(), 2);
+        let big = LikelihoodField::build_with(&big, 0.5, &far, CellStorage::U8);
+        assert_eq!(big.bytes_per_cell(), 2);
+    }
+
+    #[test]
+    fn avx2_kernel_equals_the_portable_loop_bit_for_bit() {
+        // Poses on and off a 30 x 20 map, endpoints on cell boundaries
+        // (whole-cell readings from whole-cell poses), beam counts that leave
+        // every remainder of a block of eight.
+        let g = room(30, 20, &[(7, 7), (20, 12)], &[(3, 3)]);
+        let p = SensorParams {
+            beam_subsample: 1,
+            ..lf_params()
+        };
+        for storage in [CellStorage::U8, CellStorage::F32] {
+            let f = Arc::new(LikelihoodField::build_with(&g, 0.5, &p, storage));
+            for beams in [1, 7, 8, 9, 16, 181, 361] {
+                let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
+                let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
+                let mut s = FieldScanLikelihood::new(f.clone(), &p);
+                s.prepare(&scan, &geometry);
+                assert_eq!(s.simd(), avx2_available());
+                let mut portable = s.clone();
+                portable.set_simd(false);
+                assert!(!portable.simd());
+                for i in 0..400 {
+                    let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
+                    let t = i as f64 * 0.25 - 3.0;
+                    let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
+                    assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
+                }
+            }
+        }
     }
 
     #[test]
@@ -751,7 +852,7 @@ mod tests {
             sub in 1usize..4,
             start in -3.2..0.0f64,
             span in 0.0..6.3f64,
-            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::F32, CellStorage::U16]),
+            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::U8, CellStorage::F32, CellStorage::U16]),
             sigma in 3.0..100.0f64,
             max_distance in 5.0..400.0f64,
             z in (0.0..1.0f64, 0.001..1.0f64),
@@ -771,8 +872,12 @@ mod tests {
             let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
             s.prepare(&ranges, &geometry);
             let tol = 4e-6 * s.beams() as f64 + 1e-9;
+            let mut portable = s.clone();
+            portable.set_simd(false);
             for (x, y, t) in poses {
                 let fast = s.log_likelihood(x, y, t);
+                // The AVX2 kernel (where it runs) is the portable loop bit for bit.
+                prop_assert_eq!(fast.to_bits(), portable.log_likelihood(x, y, t).to_bits());
                 let slow = s.reference(Pose2::new(x, y, t));
                 prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
             }
