@@ -45,45 +45,12 @@ use crate::estimate::{Estimate, estimate};
 use crate::particles::{Cloud, Particles, ParticlesView};
 use crate::resample::effective_sample_size;
 use resampling::Buffers;
-use serde::{Deserialize, Serialize};
 
 /// Hypotheses whose means are this close (cm, rad) are merged.
 const MERGE_CM: f64 = 50.0;
 const MERGE_RAD: f64 = 0.2;
 
-/// Parameters of multi-hypothesis tracking (`hypotheses.*`).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-#[serde(default, deny_unknown_fields)]
-pub struct HypothesisParams {
-    /// The filter tracks a mixture of hypotheses when true, else one cloud.
-    /// Default false (the report's filter); `data/params.wean.json` turns it on.
-    pub enabled: bool,
-    /// Most hypotheses kept at once. Default 16.
-    pub max: usize,
-    /// Particles within this distance (cm) and `radius_rad` of a cluster's
-    /// best particle belong to it at initialisation. Default 60 cm.
-    pub radius_cm: f64,
-    /// See `radius_cm`, rad. Default 0.6 (34 deg).
-    pub radius_rad: f64,
-    /// A hypothesis whose log weight falls this far below the best one's is
-    /// dropped, nats. Default 60.
-    pub prune_nats: f64,
-    /// Exponent on the scan likelihood in the hypothesis weights and in the
-    /// resampling weights (1 = beams independent). Default 0.5.
-    pub evidence_exponent: f64,
-    /// Candidate poses scored at global initialisation. Default 1,000,000.
-    pub init_candidates: usize,
-    /// Metropolis-Hastings moves per annealing stage. Default 2.
-    pub init_moves: usize,
-    /// Proposal standard deviation of the first stage's moves, cm (shrinks
-    /// as `1 / (1 + 0.3 stage)`). Default 20 cm.
-    pub init_jitter_cm: f64,
-    /// See `init_jitter_cm`, rad. Default 0.087 (5 deg).
-    pub init_jitter_rad: f64,
-    /// Clusters holding less than this fraction of the particles after
-    /// initialisation are dropped. Default 0.0005.
-    pub min_share: f64,
-}
+pub use crate::params::HypothesisParams;
 
 impl Default for HypothesisParams {
     fn default() -> Self {

@@ -31,41 +31,10 @@ use crate::particles::Cloud;
 use crate::pose::normalize_angle;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::hash::{BuildHasherDefault, DefaultHasher};
 
-/// Parameters of KLD-sampling (`filter.kld.*`).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-#[serde(default, deny_unknown_fields)]
-pub struct KldParams {
-    /// Adapt the particle count by KLD-sampling at every resampling. Default
-    /// true (false: a fixed `filter.particles`, the report's filter). A fresh set
-    /// still has `filter.particles` (or `filter.initial_particles`)
-    /// particles; every resampling after that, including the large initial
-    /// set's reduction, draws the KLD count. Not available with
-    /// `hypotheses.enabled` yet (rejected).
-    pub enabled: bool,
-    /// Bound on the Kullback-Leibler distance, `epsilon` (Thrun et al.,
-    /// Table 8.4). Range `(0, 1)`. Default 0.05 (nav2 AMCL's `pf_err`).
-    pub epsilon: f64,
-    /// Upper `1 - delta` quantile of the standard normal, `z_{1-delta}`
-    /// (Table 8.4). Default 2.326 (`delta = 0.01`). Must be positive.
-    pub quantile_z: f64,
-    /// Bin size in x, cm (Table 8.4's histogram `H`). Default 50.
-    pub bin_x_cm: f64,
-    /// Bin size in y, cm. Default 50.
-    pub bin_y_cm: f64,
-    /// Bin size in heading, rad. Default 0.1745 (10 deg).
-    pub bin_theta_rad: f64,
-    /// Fewest particles after resampling (`M_x_min`). Default 2000: on
-    /// robotdata1 (issue 11's closing note) seeds agreed to 5.5 cm, as with
-    /// the fixed 10,000, where 500 left them 14.4 cm apart.
-    pub min_particles: usize,
-    /// Most particles after resampling. Default 10,000 (`filter.particles`'s
-    /// default: never more than the fixed filter uses).
-    pub max_particles: usize,
-}
+pub use crate::params::KldParams;
 
 impl Default for KldParams {
     fn default() -> Self {

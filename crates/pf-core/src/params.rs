@@ -21,7 +21,7 @@ pub struct Params {
     /// Map interpretation and the range lookup table.
     pub map: MapParams,
     /// Multi-hypothesis tracking ([`crate::hypotheses`]), a component of the filter.
-    pub hypotheses: crate::hypotheses::HypothesisParams,
+    pub hypotheses: HypothesisParams,
 }
 
 /// `sample_motion_model_odometry` (Thrun, Burgard, Fox, *Probabilistic
@@ -123,8 +123,8 @@ pub struct SensorParams {
     /// range table, the report's model) or `"likelihood_field"` (Table 6.3
     /// over the map's distance transform, no ray casting at run time; uses the
     /// `lf_*` keys below). Not in the textbook (a choice between its models).
-    /// Default `"beam"`. See [`crate::sensor::SensorModelKind`].
-    pub model: crate::sensor::SensorModelKind,
+    /// Default `"beam"`. See [`SensorModelKind`].
+    pub model: SensorModelKind,
     /// Likelihood field: weight of the hit component, Thrun et al. Table 6.3
     /// `z_hit` (AMCL `laser_z_hit`). Default 0.5.
     ///
@@ -170,7 +170,7 @@ impl Default for SensorParams {
             beam_subsample: 2,
             laser_offset_cm: 25.0,
             range_bias_cm: 0.0,
-            model: crate::sensor::SensorModelKind::Beam,
+            model: SensorModelKind::Beam,
             lf_z_hit: 0.5,
             lf_z_rand: 0.5,
             lf_sigma_hit_cm: 20.0,
@@ -284,10 +284,10 @@ pub struct FilterParams {
     pub free_space_prior: bool,
     /// KLD-sampling: an adaptive particle count at every resampling, in
     /// place of `particles` (see [`crate::kld`]). On by default.
-    pub kld: crate::kld::KldParams,
+    pub kld: KldParams,
     /// Recovery from a wrong or lost estimate: augmented MCL with
     /// sensor-based resetting (see [`crate::recovery`]). Off by default.
-    pub recovery: crate::recovery::RecoveryParams,
+    pub recovery: RecoveryParams,
 }
 
 impl Default for FilterParams {
@@ -304,8 +304,8 @@ impl Default for FilterParams {
             evidence_exponent: 1.0,
             estimate_radius_cm: 0.0,
             free_space_prior: false,
-            kld: crate::kld::KldParams::default(),
-            recovery: crate::recovery::RecoveryParams::default(),
+            kld: KldParams::default(),
+            recovery: RecoveryParams::default(),
         }
     }
 }
@@ -532,6 +532,142 @@ fn unit_interval(key: &str, v: f64, zero_ok: bool) -> Result<(), ParamError> {
     }
 }
 
+/// `sensor.model`: which sensor model weighs the particles.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorModelKind {
+    /// Beam range finder model over the range table (Table 6.1, the report's).
+    #[default]
+    Beam,
+    /// Likelihood field over the map's distance transform (Table 6.3).
+    LikelihoodField,
+}
+
+/// Parameters of multi-hypothesis tracking (`hypotheses.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct HypothesisParams {
+    /// The filter tracks a mixture of hypotheses when true, else one cloud.
+    /// Default false (the report's filter); `data/params.wean.json` turns it on.
+    pub enabled: bool,
+    /// Most hypotheses kept at once. Default 16.
+    pub max: usize,
+    /// Particles within this distance (cm) and `radius_rad` of a cluster's
+    /// best particle belong to it at initialisation. Default 60 cm.
+    pub radius_cm: f64,
+    /// See `radius_cm`, rad. Default 0.6 (34 deg).
+    pub radius_rad: f64,
+    /// A hypothesis whose log weight falls this far below the best one's is
+    /// dropped, nats. Default 60.
+    pub prune_nats: f64,
+    /// Exponent on the scan likelihood in the hypothesis weights and in the
+    /// resampling weights (1 = beams independent). Default 0.5.
+    pub evidence_exponent: f64,
+    /// Candidate poses scored at global initialisation. Default 1,000,000.
+    pub init_candidates: usize,
+    /// Metropolis-Hastings moves per annealing stage. Default 2.
+    pub init_moves: usize,
+    /// Proposal standard deviation of the first stage's moves, cm (shrinks
+    /// as `1 / (1 + 0.3 stage)`). Default 20 cm.
+    pub init_jitter_cm: f64,
+    /// See `init_jitter_cm`, rad. Default 0.087 (5 deg).
+    pub init_jitter_rad: f64,
+    /// Clusters holding less than this fraction of the particles after
+    /// initialisation are dropped. Default 0.0005.
+    pub min_share: f64,
+}
+
+/// Parameters of the recover step (`filter.recovery.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecoveryParams {
+    /// Inject particles when the short-term average likelihood falls below
+    /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
+    /// false. Not available with `hypotheses.enabled` (rejected). The
+    /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
+    /// either way.
+    pub enabled: bool,
+    /// Decay rate of the long-term average, `alpha_slow` (Table 8.3). Range
+    /// `(0, 1)`, below `alpha_fast`. Default 0.001 (nav2 AMCL's suggested
+    /// `recovery_alpha_slow`).
+    pub alpha_slow: f64,
+    /// Decay rate of the short-term average, `alpha_fast` (Table 8.3). Range
+    /// `(0, 1)`. Default 0.1 (nav2 AMCL's suggested `recovery_alpha_fast`).
+    pub alpha_fast: f64,
+    /// Free-space poses scored with the scan at each update that injects
+    /// (sensor-based resetting). Default 2000.
+    pub candidates: usize,
+    /// Largest share of the set replaced at one update. Range `(0, 1]`.
+    /// Default 0.5.
+    pub max_share: f64,
+    /// Metropolis-Hastings moves refining every candidate onto the scan's
+    /// likelihood peak before the injected ones are drawn from them (the moves of the hypotheses'
+    /// global initialisation; 0: none). A uniform candidate is rarely within
+    /// the beam model's reach of the truth (tens of nats below the peak at
+    /// 30 cm / 5 deg off), so unrefined it loses against a cloud that has
+    /// settled on a look-alike place. Default 4.
+    pub moves: usize,
+    /// Proposal standard deviation of the first move, cm; move `m` uses
+    /// `jitter_cm / (1 + 0.5 m)`. Default 20 (`hypotheses.init_jitter_cm`).
+    pub jitter_cm: f64,
+    /// Proposal standard deviation of the first move's heading, rad.
+    /// Default 0.087 (5 deg, `hypotheses.init_jitter_rad`).
+    pub jitter_rad: f64,
+    /// An injected particle is weighed with its scan log-likelihood minus
+    /// this, nats: the log prior odds against the robot being somewhere the
+    /// motion model did not take it. Without it, on real logs (where
+    /// `w_fast < w_slow` for much of a localized run, because the map fits
+    /// some places better than others) a candidate refined onto a look-alike
+    /// peak out-scored the true cloud for single scans and the estimate
+    /// jumped 6-24 m away for seconds at a time (robotdata3, seed 1, with the
+    /// Wean calibration: at 30 it still did, at 60 it agrees with the run
+    /// without recovery). But on simulated kidnaps (default sensor model, its
+    /// broad `sigma_hit_cm`) the kidnapped cloud scores less than 60 nats
+    /// below the truth, and at 60 only 1 of the first 6 runs re-converged
+    /// (at 0: all of them). Default 0 (the figures in the README).
+    pub penalty_nats: f64,
+    /// Inject only when the short-term average has fallen at least this far
+    /// below the long-term one, nats per used beam (`ln w_slow - ln
+    /// w_fast`); then the share is Table 8.3's. A localized real Wean run
+    /// dips to 0.33-0.60 (the map fits some places better than others), so
+    /// with 0 it injects there at many updates; a cloud lost in a wall with
+    /// the likelihood field drops by several nats per beam. Default 0
+    /// (Table 8.3).
+    pub trigger_nats: f64,
+}
+
+/// Parameters of KLD-sampling (`filter.kld.*`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct KldParams {
+    /// Adapt the particle count by KLD-sampling at every resampling. Default
+    /// true (false: a fixed `filter.particles`, the report's filter). A fresh set
+    /// still has `filter.particles` (or `filter.initial_particles`)
+    /// particles; every resampling after that, including the large initial
+    /// set's reduction, draws the KLD count. Not available with
+    /// `hypotheses.enabled` yet (rejected).
+    pub enabled: bool,
+    /// Bound on the Kullback-Leibler distance, `epsilon` (Thrun et al.,
+    /// Table 8.4). Range `(0, 1)`. Default 0.05 (nav2 AMCL's `pf_err`).
+    pub epsilon: f64,
+    /// Upper `1 - delta` quantile of the standard normal, `z_{1-delta}`
+    /// (Table 8.4). Default 2.326 (`delta = 0.01`). Must be positive.
+    pub quantile_z: f64,
+    /// Bin size in x, cm (Table 8.4's histogram `H`). Default 50.
+    pub bin_x_cm: f64,
+    /// Bin size in y, cm. Default 50.
+    pub bin_y_cm: f64,
+    /// Bin size in heading, rad. Default 0.1745 (10 deg).
+    pub bin_theta_rad: f64,
+    /// Fewest particles after resampling (`M_x_min`). Default 2000: on
+    /// robotdata1 (issue 11's closing note) seeds agreed to 5.5 cm, as with
+    /// the fixed 10,000, where 500 left them 14.4 cm apart.
+    pub min_particles: usize,
+    /// Most particles after resampling. Default 10,000 (`filter.particles`'s
+    /// default: never more than the fixed filter uses).
+    pub max_particles: usize,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -582,10 +718,7 @@ mod tests {
         assert!(serde_json::from_str::<Params>(r#"{"sensr": {}}"#).is_err());
         let lf: Params =
             serde_json::from_str(r#"{"sensor": {"model": "likelihood_field"}}"#).unwrap();
-        assert_eq!(
-            lf.sensor.model,
-            crate::sensor::SensorModelKind::LikelihoodField
-        );
+        assert_eq!(lf.sensor.model, SensorModelKind::LikelihoodField);
         let e = serde_json::from_str::<Params>(r#"{"sensor": {"model": "field"}}"#).unwrap_err();
         assert!(e.to_string().contains("likelihood_field"), "{e}");
     }

@@ -48,66 +48,8 @@ use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::Sensor;
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
-/// Parameters of the recover step (`filter.recovery.*`).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-#[serde(default, deny_unknown_fields)]
-pub struct RecoveryParams {
-    /// Inject particles when the short-term average likelihood falls below
-    /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
-    /// false. Not available with `hypotheses.enabled` (rejected). The
-    /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
-    /// either way.
-    pub enabled: bool,
-    /// Decay rate of the long-term average, `alpha_slow` (Table 8.3). Range
-    /// `(0, 1)`, below `alpha_fast`. Default 0.001 (nav2 AMCL's suggested
-    /// `recovery_alpha_slow`).
-    pub alpha_slow: f64,
-    /// Decay rate of the short-term average, `alpha_fast` (Table 8.3). Range
-    /// `(0, 1)`. Default 0.1 (nav2 AMCL's suggested `recovery_alpha_fast`).
-    pub alpha_fast: f64,
-    /// Free-space poses scored with the scan at each update that injects
-    /// (sensor-based resetting). Default 2000.
-    pub candidates: usize,
-    /// Largest share of the set replaced at one update. Range `(0, 1]`.
-    /// Default 0.5.
-    pub max_share: f64,
-    /// Metropolis-Hastings moves refining every candidate onto the scan's
-    /// likelihood peak before the injected ones are drawn from them (the moves of the hypotheses'
-    /// global initialisation; 0: none). A uniform candidate is rarely within
-    /// the beam model's reach of the truth (tens of nats below the peak at
-    /// 30 cm / 5 deg off), so unrefined it loses against a cloud that has
-    /// settled on a look-alike place. Default 4.
-    pub moves: usize,
-    /// Proposal standard deviation of the first move, cm; move `m` uses
-    /// `jitter_cm / (1 + 0.5 m)`. Default 20 (`hypotheses.init_jitter_cm`).
-    pub jitter_cm: f64,
-    /// Proposal standard deviation of the first move's heading, rad.
-    /// Default 0.087 (5 deg, `hypotheses.init_jitter_rad`).
-    pub jitter_rad: f64,
-    /// An injected particle is weighed with its scan log-likelihood minus
-    /// this, nats: the log prior odds against the robot being somewhere the
-    /// motion model did not take it. Without it, on real logs (where
-    /// `w_fast < w_slow` for much of a localized run, because the map fits
-    /// some places better than others) a candidate refined onto a look-alike
-    /// peak out-scored the true cloud for single scans and the estimate
-    /// jumped 6-24 m away for seconds at a time (robotdata3, seed 1, with the
-    /// Wean calibration: at 30 it still did, at 60 it agrees with the run
-    /// without recovery). But on simulated kidnaps (default sensor model, its
-    /// broad `sigma_hit_cm`) the kidnapped cloud scores less than 60 nats
-    /// below the truth, and at 60 only 1 of the first 6 runs re-converged
-    /// (at 0: all of them). Default 0 (the figures in the README).
-    pub penalty_nats: f64,
-    /// Inject only when the short-term average has fallen at least this far
-    /// below the long-term one, nats per used beam (`ln w_slow - ln
-    /// w_fast`); then the share is Table 8.3's. A localized real Wean run
-    /// dips to 0.33-0.60 (the map fits some places better than others), so
-    /// with 0 it injects there at many updates; a cloud lost in a wall with
-    /// the likelihood field drops by several nats per beam. Default 0
-    /// (Table 8.3).
-    pub trigger_nats: f64,
-}
+pub use crate::params::RecoveryParams;
 
 impl Default for RecoveryParams {
     fn default() -> Self {

@@ -68,7 +68,6 @@ use crate::range_table::RangeTable;
 use crate::raycast::BlockMask;
 use crate::scan::ScanGeometry;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -78,16 +77,7 @@ pub const LOG_P_MIN: f64 = -50.0;
 /// Particles per rayon task of [`par_fill`].
 const CHUNK: usize = 256;
 
-/// `sensor.model`: which sensor model weighs the particles.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum SensorModelKind {
-    /// Beam range finder model over the range table (Table 6.1, the report's).
-    #[default]
-    Beam,
-    /// Likelihood field over the map's distance transform (Table 6.3).
-    LikelihoodField,
-}
+pub use crate::params::SensorModelKind;
 
 impl SensorModelKind {
     /// The name used in parameter files and diagnostics.

@@ -25,6 +25,7 @@
 //! zero motion would only add the `alpha` noise's floor (zero here) and waste time. The
 //! sensor update runs on every scan.
 
+pub mod event;
 pub mod frame;
 pub mod input;
 pub mod live;

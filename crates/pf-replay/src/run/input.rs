@@ -8,6 +8,7 @@ use pf_msgs::custom::{RawLaser, RawOdometry};
 use pf_msgs::foxglove::{LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, MessageReader, RawMessage, ReadOrder, topics};
 
+pub use super::event::{Event, TopicCount, describe_topics};
 use super::ros2::{self, Plan as Ros2Plan, Ros2Events, TopicChoice};
 
 /// A `/scan` geometry whose every beam is within this of the Wean laser's is taken as
@@ -15,14 +16,6 @@ use super::ros2::{self, Plan as Ros2Plan, Ros2Events, TopicChoice};
 /// and the increment recomputed from them differs from `pi / 180` in the last bits, which would
 /// move some beams across a heading bin boundary of the range table.
 pub const SNAP_TO_WEAN_RAD: f64 = 1e-9;
-
-/// One channel of the input: topic, schema name, message count.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TopicCount {
-    pub topic: String,
-    pub schema: String,
-    pub count: u64,
-}
 
 /// Where the filter's odometry and ranges come from (see the `run` module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -211,18 +204,6 @@ impl Probe {
     }
 }
 
-/// `topic (schema, N)` for each channel, for error messages.
-pub fn describe_topics(topics: &[TopicCount]) -> String {
-    if topics.is_empty() {
-        return "no messages at all".to_owned();
-    }
-    topics
-        .iter()
-        .map(|t| format!("{} ({}, {} messages)", t.topic, t.schema, t.count))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 /// Channels and counts: from the summary where there is one, else by reading the file up to
 /// its end or its damage.
 fn list_channels(input: &Path) -> anyhow::Result<Vec<TopicCount>> {
@@ -271,21 +252,6 @@ fn decode<M: pf_msgs::Message>(message: &RawMessage, input: &Path) -> anyhow::Re
     message
         .decode::<M>()
         .with_context(|| format!("reading {}", input.display()))
-}
-
-/// An input message the filter acts on.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    /// A robot pose in the odometry frame (cm, rad).
-    Odometry { time_ns: u64, pose: Pose2 },
-    /// A scan; `odom` is the odometry pose at the scan's time where the record carries one.
-    Scan {
-        time_ns: u64,
-        odom: Option<Pose2>,
-        /// Where its beams point (`ranges_cm.len() == geometry.beams`).
-        geometry: ScanGeometry,
-        ranges_cm: Vec<f32>,
-    },
 }
 
 /// Turns messages into [`Event`]s, for either kind of recording: one event stream into one

@@ -45,7 +45,7 @@ use pf_msgs::{MapGrid, MessageReader, RawMessage, frames, topics};
 use self::at_stamp::AtScanStamp;
 use self::mount::LaserMount;
 use self::tf::{Rigid, TfTree};
-use super::input::{Event, TopicCount, describe_topics};
+use super::event::{Event, TopicCount, describe_topics};
 
 /// The most a `header.stamp` may differ from its message's log time, ns (2 s).
 pub const MAX_STAMP_SKEW_NS: u64 = 2_000_000_000;

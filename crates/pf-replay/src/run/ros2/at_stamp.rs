@@ -20,7 +20,7 @@ use std::collections::VecDeque;
 
 use pf_core::{Pose2, angle_diff, normalize_angle};
 
-use super::super::input::Event;
+use super::super::event::Event;
 
 /// Odometry samples not yet used and the scans waiting for the pose at their stamp.
 #[derive(Debug, Default)]
