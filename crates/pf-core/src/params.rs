@@ -532,6 +532,10 @@ fn unit_interval(key: &str, v: f64, zero_ok: bool) -> Result<(), ParamError> {
     }
 }
 
+// The parameter types of the filter's components. They are declared here so that `params`
+// imports no filter module; their `Default` and validation stay beside the code they configure
+// (`sensor`, `hypotheses`, `recovery`, `kld`), which re-exports them.
+
 /// `sensor.model`: which sensor model weighs the particles.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]

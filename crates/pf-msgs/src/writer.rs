@@ -303,6 +303,7 @@ fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
 fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
     a.len() == b.len() && a.modified().ok() == b.modified().ok()
 }
+
 /// No channel metadata (our JSON channels have none).
 static NO_METADATA: BTreeMap<String, String> = BTreeMap::new();
 
