@@ -71,6 +71,19 @@ use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
+/// True if this CPU runs the sensor models' AVX2 kernels (`sensor/fast/avx2.rs`,
+/// `sensor/likelihood_field/avx2.rs`); checked once per model. Same results either way.
+pub(crate) fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Lower clamp of a single beam's `ln p`.
 pub const LOG_P_MIN: f64 = -50.0;
 

@@ -91,18 +91,6 @@ pub struct ScanLikelihood {
     avx2: bool,
 }
 
-/// True if this CPU runs the AVX2 kernel.
-fn avx2_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        avx2::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 impl ScanLikelihood {
     /// Builds the shared rows for these (validated) sensor parameters.
     pub fn new(params: &SensorParams) -> Self {
@@ -178,7 +166,7 @@ impl ScanLikelihood {
             zero_slot,
             #[cfg(target_arch = "x86_64")]
             lanes: avx2::Lanes::default(),
-            avx2: avx2_available(),
+            avx2: crate::sensor::avx2_available(),
             model: m,
         }
     }
@@ -187,7 +175,7 @@ impl ScanLikelihood {
     /// always the portable loop (`false`; for tests and benchmarks: both
     /// give the same results bit for bit).
     pub fn set_simd(&mut self, enabled: bool) {
-        self.avx2 = enabled && avx2_available();
+        self.avx2 = enabled && crate::sensor::avx2_available();
     }
 
     /// True if the prepared scan runs the AVX2 kernel (x86-64 CPU with
@@ -634,7 +622,11 @@ mod tests {
             };
             let mut s = ScanLikelihood::new(&p);
             s.prepare(t, &geometry, &ranges);
-            assert_eq!(s.simd(), avx2_available(), "{n} beams / {sub}");
+            assert_eq!(
+                s.simd(),
+                crate::sensor::avx2_available(),
+                "{n} beams / {sub}"
+            );
             let mut portable = s.clone();
             portable.set_simd(false);
             for i in 0..600 {

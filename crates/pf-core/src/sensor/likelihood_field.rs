@@ -231,7 +231,7 @@ impl LikelihoodField {
         let off_map = model.off_map_log_p() as f32;
         let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
         let storage = match storage {
-            CellStorage::Auto if avx2_available() => CellStorage::F32,
+            CellStorage::Auto if crate::sensor::avx2_available() => CellStorage::F32,
             other => other,
         };
         let cells = match storage {
@@ -335,18 +335,6 @@ const BLOCK: usize = 8;
 /// low 51 bits of `x + ROUND` hold that integer (for `|x| < 2^51`).
 const ROUND: f64 = 6_755_399_441_055_744.0;
 
-/// True if this CPU runs the AVX2 kernel.
-fn avx2_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        avx2::available()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// `floor(x)` for `|x| < 2^51` in plain arithmetic (no SSE4.1 `roundsd`
 /// on the baseline x86-64 target; `f64::floor` is a library call there).
 #[inline(always)]
@@ -405,7 +393,7 @@ impl FieldScanLikelihood {
             forward: Vec::new(),
             left: Vec::new(),
             outside_total: 0.0,
-            avx2: avx2_available(),
+            avx2: crate::sensor::avx2_available(),
         }
     }
 
@@ -413,7 +401,7 @@ impl FieldScanLikelihood {
     /// always the portable loop (`false`; for tests and benchmarks: both
     /// give the same results bit for bit).
     pub fn set_simd(&mut self, enabled: bool) {
-        self.avx2 = enabled && avx2_available();
+        self.avx2 = enabled && crate::sensor::avx2_available();
     }
 
     /// True if [`log_likelihood`](Self::log_likelihood) runs the AVX2 kernel
@@ -727,7 +715,14 @@ mod tests {
         assert_eq!(values[0], values[2]);
         let auto = LikelihoodField::build(&g, 0.5, &p);
         let small = LikelihoodField::build_with(&g, 0.5, &p, CellStorage::U8);
-        assert_eq!(auto.bytes_per_cell(), if avx2_available() { 4 } else { 1 });
+        assert_eq!(
+            auto.bytes_per_cell(),
+            if crate::sensor::avx2_available() {
+                4
+            } else {
+                1
+            }
+        );
         assert_eq!(
             small.bytes_per_cell(),
             1,
@@ -763,7 +758,7 @@ mod tests {
                 let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
                 let mut s = FieldScanLikelihood::new(f.clone(), &p);
                 s.prepare(&scan, &geometry);
-                assert_eq!(s.simd(), avx2_available());
+                assert_eq!(s.simd(), crate::sensor::avx2_available());
                 let mut portable = s.clone();
                 portable.set_simd(false);
                 assert!(!portable.simd());

@@ -24,11 +24,6 @@
 
 use std::arch::x86_64::*;
 
-/// True if this CPU can run [`sum_aligned`].
-pub(super) fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
-}
-
 /// The aligned beams of one scan, structure of arrays in blocks of eight
 /// beams: per block the eight heading-bin steps (`[0, bins)`), the eight
 /// rows' first expected ranges, their last indices and where they start in
@@ -94,7 +89,7 @@ pub(super) fn sum_aligned(
     if !ok {
         return None;
     }
-    // SAFETY: AVX2 is present (`avx2` comes from `available()`); the blocks
+    // SAFETY: AVX2 is present (`avx2` comes from `crate::sensor::avx2_available()`); the blocks
     // hold `n / 8` whole blocks; every gather index is
     // clamped into its slice inside the kernel (see there).
     Some(unsafe { sum_aligned_avx2(row, b0, lanes, lut) })

@@ -24,12 +24,6 @@
 
 use std::arch::x86_64::*;
 
-/// True if this CPU can run [`sum_cells`] (checked once per filter, when the
-/// scan likelihood is built).
-pub(super) fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
-}
-
 /// What the kernel reads per cell `y * width + x` (the off-map sentinel at
 /// `width * height`).
 #[derive(Clone, Copy, Debug)]
@@ -86,7 +80,7 @@ pub(super) fn sum_cells(
     if !avx2 || forward.len() != left.len() {
         return None;
     }
-    // SAFETY: AVX2 is present (`avx2` comes from `available()`), and every
+    // SAFETY: AVX2 is present (`avx2` comes from `crate::sensor::avx2_available()`), and every
     // gathered cell index is at most `sentinel` (clamped in the kernel),
     // whose 4-byte read ends inside the cells (checked by `sentinel()`);
     // `U8` table indices are bytes (< 256 = lut.len()).
