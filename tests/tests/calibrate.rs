@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use crate::support;
 use pf_replay::calibrate::{CalibrateArgs, calibrate};
 
 fn path_str(p: &Path) -> &str {
@@ -20,24 +21,7 @@ fn simulate(dir: &Path, name: &str, sim_json: &str, seed: &str) -> PathBuf {
     let params = dir.join(format!("{name}.sim.json"));
     std::fs::write(&params, sim_json).unwrap();
     let out = dir.join(format!("{name}.mcap"));
-    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
-    let code = pf_replay::cli::run_from_args([
-        "pf-replay",
-        "simulate",
-        "--map",
-        path_str(&map),
-        "-o",
-        path_str(&out),
-        "--seed",
-        seed,
-        "--duration",
-        "120",
-        "--params",
-        path_str(&params),
-        "-q",
-    ])
-    .unwrap();
-    assert_eq!(code, ExitCode::SUCCESS);
+    support::simulate_demo(&out, seed, "120", &["--params", path_str(&params), "-q"]);
     out
 }
 

@@ -27,22 +27,7 @@ fn path_str(p: &Path) -> &str {
 /// A short simulated run on the shipped demo map.
 fn simulated(dir: &Path, seconds: u32) -> PathBuf {
     let out = dir.join("sim.mcap");
-    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
-    let secs = seconds.to_string();
-    let code = pf_replay::cli::run_from_args([
-        "pf-replay",
-        "simulate",
-        "--map",
-        path_str(&map),
-        "-o",
-        path_str(&out),
-        "--seed",
-        "3",
-        "--duration",
-        &secs,
-    ])
-    .unwrap();
-    assert_eq!(code, ExitCode::SUCCESS);
+    support::simulate_demo(&out, "3", &seconds.to_string(), &[]);
     out
 }
 

@@ -158,21 +158,7 @@ fn replay(input: &Path, output: &Path, profile: &str) {
 fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
     let out = pf_tests::output_dir("ros2-replay");
     let input = out.join("sim.mcap");
-    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
-    let code = pf_replay::cli::run_from_args([
-        "pf-replay",
-        "simulate",
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        input.to_str().unwrap(),
-        "--seed",
-        "3",
-        "--duration",
-        "15",
-    ])
-    .unwrap();
-    assert_eq!(code, ExitCode::SUCCESS);
+    support::simulate_demo(&input, "3", "15", &[]);
     let (json, ros) = (out.join("run.json.mcap"), out.join("run.ros2.mcap"));
     replay(&input, &json, "json");
     replay(&input, &ros, "ros2");

@@ -11,6 +11,27 @@ use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 use pf_replay::sweep::measure;
 
+/// `pf-replay simulate` on the shipped demo map: `seconds` of driving from `seed` into `out`,
+/// with `extra` arguments (e.g. `--params FILE`, `-q`).
+pub fn simulate_demo(out: &Path, seed: &str, seconds: &str, extra: &[&str]) {
+    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
+    let mut args = vec![
+        "pf-replay",
+        "simulate",
+        "--map",
+        map.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--seed",
+        seed,
+        "--duration",
+        seconds,
+    ];
+    args.extend_from_slice(extra);
+    let code = pf_replay::cli::run_from_args(args).unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+}
+
 /// The `sensor.laser_offset_cm` a run recorded in its `pf.params` (the mount it used).
 pub fn laser_offset_cm_of(run: &Path) -> f64 {
     let (_, params) = pf_msgs::read_metadata(run)
