@@ -18,8 +18,12 @@
 //! Most rows are shared and built once: every integer reading `z` with a
 //! negligible short component (`z >= 118 cm` with Table 1) uses the same
 //! "generic" row, indexed by `e - z`; every max-range reading uses the "max"
-//! row. Only other readings (short, or non-integer as from a simulator) get a
-//! row computed per scan, in parallel over beams, with the reference formula.
+//! row. An integer short reading `z` (below that bound) has a row of its own,
+//! computed with the reference formula the first time a scan holds `z` and
+//! kept for later scans (a real laser repeats the same short readings: on
+//! robotdata1 recomputing them every scan was 7 % of the run). Only other
+//! readings (non-integer, as from a simulator) get a row computed per scan, in
+//! parallel over beams.
 //!
 //! **Tolerance vs [`super::log_likelihood_reference`]:** per beam at most
 //! `f32` rounding of `ln p` (`|ln p| * 2^-24`, at most 3e-6 since
@@ -43,6 +47,16 @@ use std::f64::consts::TAU;
 
 /// Relative size of what the row windows cut off.
 const TAIL_EPS: f64 = 1e-7;
+
+/// Most `f32` slots kept for the integer short readings' rows (8 MB); with
+/// parameters needing more, the readings beyond get a row per scan instead.
+/// Table 1 needs 118 rows of 1322 slots (0.6 MB).
+const SHORT_ROWS_MAX_SLOTS: usize = 1 << 21;
+
+/// State of one integer short reading's row (`ScanLikelihood::short_state`).
+const SHORT_UNSET: u8 = 0;
+const SHORT_WANTED: u8 = 1;
+const SHORT_READY: u8 = 2;
 
 #[derive(Clone, Copy, Debug)]
 struct Beam {
@@ -70,6 +84,12 @@ pub struct ScanLikelihood {
     eta_one_cm: i32,
     e_max: i32,
     max_row: (u32, i32, i32),
+    /// Where the integer short readings' rows start in `lut`: the row of
+    /// reading `z` is at `short_base + z * stride`, for `z < short_state.len()`.
+    short_base: usize,
+    /// Per integer short reading: [`SHORT_UNSET`], [`SHORT_WANTED`] (this
+    /// scan computes it) or [`SHORT_READY`].
+    short_state: Vec<u8>,
     fixed_len: usize,
     stride: usize,
     // Per scan:
@@ -142,8 +162,13 @@ impl ScanLikelihood {
         }
         let zero_slot = lut.len() as u32;
         lut.push(0.0);
-        let fixed_len = lut.len();
         let stride = ((e_max + 1).min((2 * w + 2).max(eta_one_cm + 1))) as usize;
+        // Integer readings below `generic_min_cm` (and below the max range).
+        let shorts = generic_min_cm.min(f64::from(e_max)).max(0.0).ceil() as usize;
+        let shorts = shorts.min(SHORT_ROWS_MAX_SLOTS / stride.max(1));
+        let short_base = lut.len();
+        lut.resize(short_base + shorts * stride, 0.0);
+        let fixed_len = lut.len();
         Self {
             laser_offset_cm: params.laser_offset_cm,
             range_bias_cm: params.range_bias_cm,
@@ -153,6 +178,8 @@ impl ScanLikelihood {
             eta_one_cm,
             e_max,
             max_row: (max_base, lo, e_max - lo),
+            short_base,
+            short_state: vec![SHORT_UNSET; shorts],
             fixed_len,
             stride,
             geometry: ScanGeometry::new(0, 0.0, 0.0),
@@ -258,6 +285,15 @@ impl ScanLikelihood {
                 self.max_row
             } else if z.fract() == 0.0 && z >= self.generic_min_cm {
                 (0, z as i32 - w, 2 * w)
+            } else if z.fract() == 0.0 && (z as usize) < self.short_state.len() {
+                // Same window as a per-scan row of this `z` below.
+                let zi = z as usize;
+                let lo = (z as i32 - w).max(0);
+                let hi = (z as i32 + w).max(self.eta_one_cm).min(self.e_max);
+                if self.short_state[zi] == SHORT_UNSET {
+                    self.short_state[zi] = SHORT_WANTED;
+                }
+                ((self.short_base + zi * self.stride) as u32, lo, hi - lo)
             } else {
                 let lo = (z.floor() as i32 - w).max(0);
                 let mut hi = z.ceil() as i32 + w;
@@ -297,14 +333,28 @@ impl ScanLikelihood {
         self.lut
             .resize(self.fixed_len + self.custom.len() * stride, 0.0);
         let model = &self.model;
+        let fill = |row: &mut [f32], z: f64, lo: i32, hi: i32| {
+            for (slot, e) in row.iter_mut().zip(lo..=hi) {
+                *slot = model.log_probability(z, f64::from(e)) as f32;
+            }
+        };
+        let (w, eta_one, e_max) = (self.window_cm, self.eta_one_cm, self.e_max);
+        if self.short_state.contains(&SHORT_WANTED) {
+            self.lut[self.short_base..self.fixed_len]
+                .par_chunks_mut(stride)
+                .zip(self.short_state.par_iter_mut())
+                .enumerate()
+                .filter(|(_, (_, state))| **state == SHORT_WANTED)
+                .for_each(|(z, (row, state))| {
+                    let z = z as i32;
+                    fill(row, f64::from(z), (z - w).max(0), (z + w).max(eta_one).min(e_max));
+                    *state = SHORT_READY;
+                });
+        }
         self.lut[self.fixed_len..]
             .par_chunks_mut(stride)
             .zip(self.custom.par_iter())
-            .for_each(|(row, &(z, lo, hi))| {
-                for (slot, e) in row.iter_mut().zip(lo..=hi) {
-                    *slot = model.log_probability(z, f64::from(e)) as f32;
-                }
-            });
+            .for_each(|(row, &(z, lo, hi))| fill(row, z, lo, hi));
     }
 
     /// Log-likelihood of the prepared scan for one robot pose. `table` must
@@ -678,14 +728,29 @@ mod tests {
         let (_, t) = fixture(8183.0);
         let mut s = ScanLikelihood::new(&SensorParams::default());
         let ranges: Vec<f32> = (0..180)
-            .map(|i| if i < 10 { 50.0 } else { 300.0 + i as f32 })
+            .map(|i| match i {
+                0..10 => 50.0,
+                10..14 => 50.5,
+                _ => 300.0 + i as f32,
+            })
             .collect();
         s.prepare(t, &ScanGeometry::wean(), &ranges);
         assert_eq!(s.beams(), 90);
         assert_eq!(
             s.custom_rows(),
-            5,
-            "only the 5 used beams under ~118 cm get their own row"
+            2,
+            "only the 2 used non-integer beams get a row of this scan; integer short \
+             readings (under ~118 cm) have their own kept rows"
         );
+        let bytes = s.lut_bytes();
+        let pose = Pose2::new(300.0, 50.0, 0.3);
+        let first = s.log_likelihood(t, pose.x_cm, pose.y_cm, pose.theta_rad);
+        assert!((first - s.reference(t, pose)).abs() < 4e-6 * 90.0);
+        // The next scan reuses the kept row of 50 cm: same rows, same value.
+        s.prepare(t, &ScanGeometry::wean(), &vec![300.0; 180]);
+        s.prepare(t, &ScanGeometry::wean(), &ranges);
+        assert_eq!(s.lut_bytes(), bytes);
+        let again = s.log_likelihood(t, pose.x_cm, pose.y_cm, pose.theta_rad);
+        assert_eq!(again.to_bits(), first.to_bits());
     }
 }
