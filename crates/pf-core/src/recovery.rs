@@ -189,26 +189,31 @@ fn blend(l: f64, x: f64, a: f64) -> f64 {
 /// `ln sum_i w_i exp(ll_i)`: the log marginal likelihood of the scan under
 /// the weighted set, summed sequentially (thread-count independent).
 pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64]) -> f64 {
-    let term = |(w, l): (&f64, &f64)| {
-        if *w > 0.0 {
-            w.ln() + l
+    // `ln w` of the previous particle is reused when the weight repeats: after
+    // a resampling every weight is 1/N, and two `ln` per particle were 5 % of a
+    // robotdata1 run (report params). Same values bit for bit.
+    let mut last = (f64::NAN, f64::NAN);
+    let mut term = |w: f64, l: f64| {
+        if w > 0.0 {
+            if w.to_bits() != last.0.to_bits() {
+                last = (w, w.ln());
+            }
+            last.1 + l
         } else {
             f64::NEG_INFINITY
         }
     };
-    let max = weight
-        .iter()
-        .zip(log_likelihood)
-        .map(term)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let mut max = f64::NEG_INFINITY;
+    for (&w, &l) in weight.iter().zip(log_likelihood) {
+        max = max.max(term(w, l));
+    }
     if !max.is_finite() {
         return max;
     }
-    let sum: f64 = weight
-        .iter()
-        .zip(log_likelihood)
-        .map(|p| (term(p) - max).exp())
-        .sum();
+    let mut sum = 0.0;
+    for (&w, &l) in weight.iter().zip(log_likelihood) {
+        sum += (term(w, l) - max).exp();
+    }
     max + sum.ln()
 }
 
