@@ -53,6 +53,18 @@ const TAIL_EPS: f64 = 1e-7;
 /// Table 1 needs 118 rows of 1322 slots (0.6 MB).
 const SHORT_ROWS_MAX_SLOTS: usize = 1 << 21;
 
+/// Particles per rayon task of the memoised evaluation (`evaluate_where`).
+const MEMO_CHUNK: usize = 1024;
+/// Slots of its memo (a power of two; 8 KB on the stack).
+const MEMO_SLOTS: usize = 512;
+
+/// The memo slot of a `(row, bin)` key: Fibonacci hashing, so that the keys
+/// of neighbouring cells and bins spread over the slots.
+#[inline]
+fn memo_slot(key: u64) -> usize {
+    (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - MEMO_SLOTS.trailing_zeros())) as usize
+}
+
 /// State of one integer short reading's row (`ScanLikelihood::short_state`).
 const SHORT_UNSET: u8 = 0;
 const SHORT_WANTED: u8 = 1;
@@ -362,65 +374,91 @@ impl ScanLikelihood {
     /// falls back to the reference loop).
     #[inline]
     pub fn log_likelihood(&self, table: &RangeTable, x_cm: f64, y_cm: f64, theta_rad: f64) -> f64 {
-        let bins = self.bins;
-        if table.heading_bins() != bins {
+        if table.heading_bins() != self.bins {
             return self.reference(table, Pose2::new(x_cm, y_cm, theta_rad));
         }
-        let (s, c) = theta_rad.sin_cos();
-        let Some(r) = table.row_of(
-            x_cm + self.laser_offset_cm * c,
-            y_cm + self.laser_offset_cm * s,
-        ) else {
+        let Some((r, phi)) = self.laser_row(table, x_cm, y_cm, theta_rad) else {
             return self.outside_total;
         };
         let row = table.row(r);
-        let phi = theta_rad * (bins as f64 / TAU);
-        let lut = &self.lut[..];
-        let value = |b: &Beam, k: usize| {
-            let e = i32::from(row[k]);
-            let idx = (e - b.lo).clamp(0, b.last) as usize;
-            f64::from(lut[b.base as usize + idx])
-        };
         if self.aligned {
-            // Beams sit on bin centres: bin = nearest bin of the heading + a
-            // whole number of bins. Four sums break the add latency chain.
-            let b0 = ((phi + 0.5).floor() as i64).rem_euclid(bins as i64) as usize;
-            let bin = |b: &Beam| {
-                let k = b0 + b.bin_step as usize;
-                if k >= bins { k - bins } else { k }
-            };
-            let quads = self.beams.chunks_exact(4);
-            let tail = quads.remainder();
-            #[cfg(target_arch = "x86_64")]
-            let simd = avx2::sum_aligned(row, b0, &self.lanes, lut, self.avx2);
-            #[cfg(not(target_arch = "x86_64"))]
-            let simd = None;
-            let mut sum = simd.unwrap_or_else(|| {
-                let mut acc = [0.0f64; 4];
-                for q in quads {
-                    for (a, b) in acc.iter_mut().zip(q) {
-                        *a += value(b, bin(b));
-                    }
-                }
-                (acc[0] + acc[1]) + (acc[2] + acc[3])
-            });
-            for b in tail {
-                sum += value(b, bin(b));
-            }
-            sum
-        } else {
-            let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
-            let mut sum = 0.0f64;
-            for b in &self.beams {
-                // phi + offset is in [0.5 bins, 2.5 bins + 0.5]: positive, so `as` floors.
-                let mut k = (phi + b.bin_offset) as usize;
-                while k >= bins {
-                    k -= bins;
-                }
-                sum += value(b, k);
-            }
-            sum
+            return self.sum_aligned(row, self.nearest_bin(phi));
         }
+        let bins = self.bins;
+        let phi = phi - (phi / bins as f64).floor() * bins as f64; // [0, bins]
+        let mut sum = 0.0f64;
+        for b in &self.beams {
+            // phi + offset is in [0.5 bins, 2.5 bins + 0.5]: positive, so `as` floors.
+            let mut k = (phi + b.bin_offset) as usize;
+            while k >= bins {
+                k -= bins;
+            }
+            sum += self.value(row, b, k);
+        }
+        sum
+    }
+
+    /// The table row of the laser's cell for a robot pose (`None` outside the
+    /// table), and the robot heading in bins.
+    #[inline]
+    fn laser_row(
+        &self,
+        table: &RangeTable,
+        x_cm: f64,
+        y_cm: f64,
+        theta_rad: f64,
+    ) -> Option<(usize, f64)> {
+        let (s, c) = theta_rad.sin_cos();
+        let r = table.row_of(
+            x_cm + self.laser_offset_cm * c,
+            y_cm + self.laser_offset_cm * s,
+        )?;
+        Some((r, theta_rad * (self.bins as f64 / TAU)))
+    }
+
+    /// The heading bin nearest `phi` (the heading in bins), in `[0, bins)`.
+    #[inline]
+    fn nearest_bin(&self, phi: f64) -> usize {
+        ((phi + 0.5).floor() as i64).rem_euclid(self.bins as i64) as usize
+    }
+
+    /// `ln p` of beam `b` for table entry `row[k]`.
+    #[inline]
+    fn value(&self, row: &[u16], b: &Beam, k: usize) -> f64 {
+        let e = i32::from(row[k]);
+        let idx = (e - b.lo).clamp(0, b.last) as usize;
+        f64::from(self.lut[b.base as usize + idx])
+    }
+
+    /// The aligned scan's log-likelihood from table row `row` with the robot
+    /// heading in bin `b0`: beams sit on bin centres, so beam `b` reads bin
+    /// `b0 + b.bin_step`. Four sums break the add latency chain.
+    #[inline]
+    fn sum_aligned(&self, row: &[u16], b0: usize) -> f64 {
+        let bins = self.bins;
+        let bin = |b: &Beam| {
+            let k = b0 + b.bin_step as usize;
+            if k >= bins { k - bins } else { k }
+        };
+        let quads = self.beams.chunks_exact(4);
+        let tail = quads.remainder();
+        #[cfg(target_arch = "x86_64")]
+        let simd = avx2::sum_aligned(row, b0, &self.lanes, &self.lut, self.avx2);
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = None;
+        let mut sum = simd.unwrap_or_else(|| {
+            let mut acc = [0.0f64; 4];
+            for q in quads {
+                for (a, b) in acc.iter_mut().zip(q) {
+                    *a += self.value(row, b, bin(b));
+                }
+            }
+            (acc[0] + acc[1]) + (acc[2] + acc[3])
+        });
+        for b in tail {
+            sum += self.value(row, b, bin(b));
+        }
+        sum
     }
 
     /// Log-likelihoods of all particles (parallel over particles; each value
@@ -433,9 +471,7 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        par_fill(out, |i| {
-            self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-        });
+        self.evaluate_where(table, None, x_cm, y_cm, theta_rad, out);
     }
 
     /// [`evaluate`](Self::evaluate) with the map prior: a robot centre in a cell
@@ -452,13 +488,65 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        par_fill(out, |i| {
-            if blocked.blocks_point(x_cm[i], y_cm[i]) {
-                self.outside_total
-            } else {
-                self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-            }
-        });
+        self.evaluate_where(table, Some(blocked), x_cm, y_cm, theta_rad, out);
+    }
+
+    /// [`evaluate`](Self::evaluate), with the map prior when `blocked` is given.
+    ///
+    /// **Memo.** On an aligned scan a particle's log-likelihood depends only
+    /// on its laser's table row and its nearest heading bin, and a converged
+    /// cloud holds few such pairs (10 cm cells, 1-degree bins): every chunk of
+    /// [`MEMO_CHUNK`] particles keeps the last sum of each pair in a
+    /// direct-mapped memo of [`MEMO_SLOTS`] and reuses it. The values are the
+    /// same bits as [`log_likelihood`](Self::log_likelihood)'s (tested), and
+    /// each depends only on its particle, so the result is thread-count
+    /// independent. On robotdata1 (Table 1, 10,000 particles) this cut the
+    /// weight step by ~xx (`cargo bench -p pf-core --bench filter --
+    /// sensor_models`, "memo" rows); on a uniform cloud a miss costs a hash.
+    fn evaluate_where(
+        &self,
+        table: &RangeTable,
+        blocked: Option<&BlockMask>,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let blocks = |i: usize| blocked.is_some_and(|b| b.blocks_point(x_cm[i], y_cm[i]));
+        if !(self.aligned && table.heading_bins() == self.bins) {
+            par_fill(out, |i| {
+                if blocks(i) {
+                    self.outside_total
+                } else {
+                    self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
+                }
+            });
+            return;
+        }
+        let bins = self.bins as u64;
+        out.par_chunks_mut(MEMO_CHUNK)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
+                for (j, o) in out.iter_mut().enumerate() {
+                    let i = c * MEMO_CHUNK + j;
+                    *o = if blocks(i) {
+                        self.outside_total
+                    } else if let Some((r, phi)) =
+                        self.laser_row(table, x_cm[i], y_cm[i], theta_rad[i])
+                    {
+                        let b0 = self.nearest_bin(phi);
+                        let key = r as u64 * bins + b0 as u64;
+                        let slot = &mut memo[memo_slot(key)];
+                        if slot.0 != key {
+                            *slot = (key, self.sum_aligned(table.row(r), b0));
+                        }
+                        slot.1
+                    } else {
+                        self.outside_total
+                    };
+                }
+            });
     }
 
     /// The reference loop on the prepared scan (for tests and fallbacks).
@@ -545,6 +633,18 @@ mod tests {
         let tol = 4e-6 * s.beams() as f64 + 1e-9;
         let mut portable = s.clone();
         portable.set_simd(false);
+        // The batch (memoised where aligned) gives each pose's own value.
+        let (x, y, th): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+            poses.iter().map(|p| p.x_cm).collect(),
+            poses.iter().map(|p| p.y_cm).collect(),
+            poses.iter().map(|p| p.theta_rad).collect(),
+        );
+        let mut batch = vec![0.0; poses.len()];
+        s.evaluate(t, &x, &y, &th, &mut batch);
+        for (p, b) in poses.iter().zip(&batch) {
+            let one = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
+            prop_assert_eq!(b.to_bits(), one.to_bits(), "pose {:?}", p);
+        }
         for p in poses {
             let fast = s.log_likelihood(t, p.x_cm, p.y_cm, p.theta_rad);
             // The AVX2 kernel (where it runs) is the portable loop bit for bit.
@@ -721,6 +821,49 @@ mod tests {
         let t2 = RangeTable::build(g, &cfg);
         let v = s.log_likelihood(&t2, 300.0, 50.0, 0.3);
         assert!((v - s.reference(&t2, Pose2::new(300.0, 50.0, 0.3))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn memoised_evaluation_is_the_per_particle_value_bit_for_bit() {
+        let (g, t) = fixture(8183.0);
+        let mask = BlockMask::new(g, 0.5);
+        let mut s = ScanLikelihood::new(&SensorParams::default());
+        let ranges: Vec<f32> = (0..361).map(|i| 40.0 + (i * 7 % 500) as f32).collect();
+        // Every other particle in a tight cloud (many per table row and
+        // heading bin: memo hits), the others all over the room, off it and
+        // in obstacles (misses, slot collisions, the prior).
+        let n = 5000;
+        let pose = |i: usize| {
+            let k = i as f64;
+            if i % 2 == 0 {
+                (300.0 + k * 0.37 % 15.0, 200.0 + k * 0.61 % 15.0, 0.3 + k * 0.013 % 0.05)
+            } else {
+                (-20.0 + k * 7.3 % 640.0, -20.0 + k * 3.7 % 440.0, k * 0.77 % 7.0 - 3.5)
+            }
+        };
+        let (x, y, th): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+            (0..n).map(|i| pose(i).0).collect(),
+            (0..n).map(|i| pose(i).1).collect(),
+            (0..n).map(|i| pose(i).2).collect(),
+        );
+        // Aligned (memoised) and half-degree (not aligned: per particle).
+        for (geometry, aligned) in [(ScanGeometry::wean(), true), (half_turn(361), false)] {
+            s.prepare(t, &geometry, &ranges[..geometry.beams]);
+            assert_eq!(s.aligned, aligned);
+            let (mut plain, mut prior) = (vec![0.0; n], vec![0.0; n]);
+            s.evaluate(t, &x, &y, &th, &mut plain);
+            s.evaluate_with_prior(t, &mask, &x, &y, &th, &mut prior);
+            for i in 0..n {
+                let one = s.log_likelihood(t, x[i], y[i], th[i]);
+                assert_eq!(plain[i].to_bits(), one.to_bits(), "particle {i}");
+                let want = if mask.blocks_point(x[i], y[i]) {
+                    s.outside_log_likelihood()
+                } else {
+                    one
+                };
+                assert_eq!(prior[i].to_bits(), want.to_bits(), "particle {i}");
+            }
+        }
     }
 
     #[test]
