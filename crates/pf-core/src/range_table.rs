@@ -141,12 +141,15 @@ impl RangeTable {
         }
     }
 
-    /// SHA-256 over the algorithm version, the (uneroded) map's
+    /// SHA-256 over the algorithm version, the cache file's format version
+    /// (so that builds reading different formats keep different files in a
+    /// shared cache instead of rebuilding each other's), the (uneroded) map's
     /// [`OccupancyGrid::content_hash`] and every config field.
     pub fn cache_key(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> [u8; 32] {
         let mut h = Sha256::new();
         h.update(b"pf-core RangeTable");
         h.update(ALGORITHM_VERSION.to_le_bytes());
+        h.update(codec::VERSION.to_le_bytes());
         h.update(grid.content_hash());
         h.update((cfg.heading_bins as u64).to_le_bytes());
         for v in [

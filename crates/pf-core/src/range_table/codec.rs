@@ -3,26 +3,36 @@
 //! ```text
 //! offset size  field
 //!      0    8  magic  b"PFRTABLE"
-//!      8    4  format version (u32) = 1
+//!      8    4  format version (u32) = 2
 //!     12    4  reserved, 0
 //!     16   32  cache key (RangeTable::cache_key of map + config)
 //!     48    8  width (cells, u64)          56  8  height (u64)
 //!     64    8  resolution_cm (f64 bits)    72  8  heading_bins (u64)
 //!     80    8  max_range_cm (f64 bits)     88  8  rows (u64)
 //!     96    8  payload length in bytes (u64)
-//!    104   32  SHA-256 of bytes [0, 104) followed by the payload
+//!    104   32  checksum of bytes [0, 104) followed by the payload (below)
 //!    136    -  payload: cell_row as width*height u32, then rows*heading_bins u16
 //! ```
 //!
 //! Decoding checks, in order: length, magic, version, key (stale), sizes
 //! consistent with the payload length, checksum, every row index in range.
+//!
+//! **Checksum** (version 2): the file is local and written by this code, so
+//! the checksum only has to catch damage (a flipped bit, a truncated or
+//! padded file), not an adversary. Version 1 used SHA-256, which took 57 ms
+//! of every run's 62 MB table load (7 % of a robotdata1 run at the default
+//! parameters); this one is four lanes of `h = rotl(((h ^ w) * P), 31)` over
+//! the 8-byte words (word `i` of the header, then of the payload, into lane
+//! `i % 4`, a last short word zero-padded),
+//! each step a bijection of `h`, so any change to one word changes its lane;
+//! the byte length is folded in at the end. The cache key stays SHA-256.
 
 use super::{NO_ROW, RangeTable};
 use crate::error::{Error, Result};
-use sha2::{Digest, Sha256};
 
 const MAGIC: &[u8; 8] = b"PFRTABLE";
-const VERSION: u32 = 1;
+/// Format version; also part of [`RangeTable::cache_key`].
+pub(super) const VERSION: u32 = 2;
 const HEADER_LEN: usize = 136;
 const CHECKSUM_AT: usize = 104;
 
@@ -143,10 +153,43 @@ pub(super) fn decode(bytes: &[u8], key: [u8; 32]) -> Result<RangeTable> {
 }
 
 fn checksum(header: &[u8], payload: &[u8]) -> [u8; 32] {
-    let mut h = Sha256::new();
-    h.update(header);
-    h.update(payload);
-    h.finalize().into()
+    const P: u64 = 0x9e37_79b9_7f4a_7c15;
+    let step = |h: u64, w: &[u8]| {
+        let mut word = [0u8; 8];
+        word[..w.len()].copy_from_slice(w);
+        ((h ^ u64::from_le_bytes(word)).wrapping_mul(P)).rotate_left(31)
+    };
+    let mut lanes = [
+        0x243f_6a88_85a3_08d3u64,
+        0x1319_8a2e_0370_7344,
+        0xa409_3822_299f_31d0,
+        0x082e_fa98_ec4e_6c89,
+    ];
+    for part in [header, payload] {
+        // Four independent chains: 32 bytes per step.
+        let blocks = part.chunks_exact(32);
+        let tail = blocks.remainder();
+        let [mut a, mut b, mut c, mut d] = lanes;
+        for blk in blocks {
+            a = step(a, &blk[..8]);
+            b = step(b, &blk[8..16]);
+            c = step(c, &blk[16..24]);
+            d = step(d, &blk[24..]);
+        }
+        lanes = [a, b, c, d];
+        for (lane, w) in lanes.iter_mut().zip(tail.chunks(8)) {
+            *lane = step(*lane, w);
+        }
+    }
+    let len = (header.len() + payload.len()) as u64;
+    let mut out = [0u8; 32];
+    for (o, h) in out.chunks_exact_mut(8).zip(lanes) {
+        let mut z = h ^ len;
+        z = (z ^ (z >> 33)).wrapping_mul(0xff51_afd7_ed55_8ccd);
+        z ^= z >> 33;
+        o.copy_from_slice(&z.to_le_bytes());
+    }
+    out
 }
 
 fn take<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
