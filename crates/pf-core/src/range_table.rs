@@ -207,10 +207,17 @@ impl RangeTable {
     /// Row of the cell containing a world point, if the table covers it.
     #[inline]
     pub(crate) fn row_of(&self, x_cm: f64, y_cm: f64) -> Option<usize> {
-        let fx = (x_cm / self.resolution_cm).floor();
-        let fy = (y_cm / self.resolution_cm).floor();
-        if fx >= 0.0 && fy >= 0.0 && fx < self.width as f64 && fy < self.height as f64 {
-            let r = self.cell_row[fy as usize * self.width + fx as usize];
+        // The cell is `floor(x / resolution)`: for the non-negative values that
+        // can be on the table that is the truncating cast (saturating for huge
+        // ones), and negative or NaN ones are off it. No `floor` call: without
+        // SSE4.1 in the target it is a library call, 5 % of a robotdata1 run.
+        let (fx, fy) = (x_cm / self.resolution_cm, y_cm / self.resolution_cm);
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return None;
+        }
+        let (ix, iy) = (fx as usize, fy as usize);
+        if ix < self.width && iy < self.height {
+            let r = self.cell_row[iy * self.width + ix];
             if r != NO_ROW {
                 return Some(r as usize);
             }
@@ -324,6 +331,25 @@ mod tests {
                 // Nearest bin: +-0.49 degrees maps to the same entry.
                 assert_eq!(t.lookup_cm(x, y, th + 0.0085), Some(want));
                 assert_eq!(t.lookup_cm(x, y, th - 0.0085 + TAU), Some(want));
+            }
+        }
+    }
+
+    #[test]
+    fn row_of_is_the_floored_cell() {
+        let t = RangeTable::build(&room(), &cfg());
+        let floored = |x: f64, y: f64| {
+            let (fx, fy) = ((x / 10.0).floor(), (y / 10.0).floor());
+            (fx >= 0.0 && fy >= 0.0 && fx < 40.0 && fy < 30.0)
+                .then(|| t.cell_row[fy as usize * 40 + fx as usize])
+                .filter(|&r| r != NO_ROW)
+                .map(|r| r as usize)
+        };
+        let edges = [-1e300, -10.0, -1e-300, -0.0, 0.0, 1e-300, 9.999, 10.0, 399.99, 400.0, 1e300];
+        for x in edges.iter().copied().chain((0..450).map(|i| i as f64 * 0.91 - 5.0)) {
+            for y in edges.iter().copied().chain([f64::NAN, 155.5, 299.99, 300.0]) {
+                assert_eq!(t.row_of(x, y), floored(x, y), "({x}, {y})");
+                assert_eq!(t.row_of(y, x), floored(y, x), "({y}, {x})");
             }
         }
     }

@@ -65,6 +65,15 @@ fn memo_slot(key: u64) -> usize {
     (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - MEMO_SLOTS.trailing_zeros())) as usize
 }
 
+/// `v.floor() as i64` for every `v` (NaN and the saturation included) without
+/// the `floor` library call (x86-64 without SSE4.1 has no rounding
+/// instruction): the truncating cast, one less where it rounded up.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    t.saturating_sub(i64::from(t as f64 > v))
+}
+
 /// State of one integer short reading's row (`ScanLikelihood::short_state`).
 const SHORT_UNSET: u8 = 0;
 const SHORT_WANTED: u8 = 1;
@@ -419,7 +428,7 @@ impl ScanLikelihood {
     /// The heading bin nearest `phi` (the heading in bins), in `[0, bins)`.
     #[inline]
     fn nearest_bin(&self, phi: f64) -> usize {
-        ((phi + 0.5).floor() as i64).rem_euclid(self.bins as i64) as usize
+        floor_i64(phi + 0.5).rem_euclid(self.bins as i64) as usize
     }
 
     /// `ln p` of beam `b` for table entry `row[k]`.
@@ -863,6 +872,20 @@ mod tests {
                 };
                 assert_eq!(prior[i].to_bits(), want.to_bits(), "particle {i}");
             }
+        }
+    }
+
+    #[test]
+    fn floor_i64_is_floor_as_i64() {
+        let mut values = vec![
+            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 359.5, -359.5, 1e15 + 0.5, -1e15 - 0.5,
+            9.007_199_254_740_993e15, -9.3e18, 9.3e18, -9.223_372_036_854_775_808e18,
+            f64::MAX, f64::MIN, f64::INFINITY, f64::NEG_INFINITY, f64::NAN,
+            f64::MIN_POSITIVE, -f64::MIN_POSITIVE,
+        ];
+        values.extend((0..2000).map(|i| (i as f64 - 1000.0) * 0.37 + 0.5));
+        for v in values {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
         }
     }
 
