@@ -78,7 +78,7 @@ fn main() {
         assert!(RangeTable::from_bytes(&bytes, table.key()).is_ok())
     });
     row(
-        "table from_bytes (SHA-256 check + decode), best of 5",
+        "table from_bytes (checksum + decode), best of 5",
         1,
         secs(t),
     );
@@ -88,8 +88,12 @@ fn main() {
     let grid_t = Arc::new(transpose(&grid));
     let table_t = Arc::new(RangeTable::build(&grid_t, &cfg));
 
-    // A converged particle cloud: replay the log once with the default parameters.
-    let run = localize(&params, &grid_t, &table_t, &log, 1);
+    // A converged cloud of PARTICLES particles: replay the log once with the
+    // default parameters at a fixed count (KLD-sampling would shrink the cloud
+    // to its `min_particles`, and `clone_cloud` below wants `filter.particles`).
+    let mut fixed = params.clone();
+    fixed.filter.kld.enabled = false;
+    let run = localize(&fixed, &grid_t, &table_t, &log, 1);
     let scan = run.last_scan.clone();
     let (grid, table) = (grid_t, table_t);
 
@@ -146,13 +150,13 @@ fn main() {
         }
     }
 
-    // Full filter steps on the converged cloud.
+    // Full filter steps on the converged cloud, at its fixed count.
     for threads in thread_counts(all).into_iter().filter(|_| want("steps")) {
-        let mut no_resample = params.clone();
+        let mut no_resample = fixed.clone();
         no_resample.filter.resample_ess_fraction = 0.0;
         for (p, what) in [
             (&no_resample, "update, 90 beams, no resampling"),
-            (&params, "update, 90 beams, resampling"),
+            (&fixed, "update, 90 beams, resampling"),
         ] {
             let mut pf = clone_cloud(&run.filter, p, &grid, &table);
             // A tiny motion before each update so it is not skipped as stationary.
@@ -173,7 +177,7 @@ fn main() {
                 ),
             );
         }
-        let mut pf = clone_cloud(&run.filter, &params, &grid, &table);
+        let mut pf = clone_cloud(&run.filter, &fixed, &grid, &table);
         let (a, b) = (Pose2::new(0.0, 0.0, 0.0), Pose2::new(4.0, 1.0, 0.02));
         let t = pool(threads, || best_of(50, || pf.predict(a, b)));
         row("filter predict (motion model), per step", threads, ms(t));
@@ -349,6 +353,17 @@ fn sensor_models(
                     SensorModel::beams(&beam)
                 },
                 what,
+            );
+            // What the filter's weight step runs: the same values, memoised
+            // by (table row, heading bin) on aligned scans (`sensor/fast.rs`).
+            measure(
+                &mut |out| {
+                    beam.prepare(scan, &geometry);
+                    let lik = beam.scan_likelihood();
+                    lik.evaluate(beam.table(), &x, &y, &th, out);
+                    SensorModel::beams(&beam)
+                },
+                &format!("{what} + memo (the filter's path)"),
             );
         }
         for (f, what, simd) in fields

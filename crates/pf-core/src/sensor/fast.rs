@@ -509,9 +509,11 @@ impl ScanLikelihood {
     /// direct-mapped memo of [`MEMO_SLOTS`] and reuses it. The values are the
     /// same bits as [`log_likelihood`](Self::log_likelihood)'s (tested), and
     /// each depends only on its particle, so the result is thread-count
-    /// independent. On robotdata1 (Table 1, 10,000 particles) this cut the
-    /// weight step by ~xx (`cargo bench -p pf-core --bench filter --
-    /// sensor_models`, "memo" rows); on a uniform cloud a miss costs a hash.
+    /// independent. On robotdata1 (`data/params.report.json`, 10,000
+    /// particles, 1 thread) it took the whole run from 1.52 to 1.12 s of CPU;
+    /// `cargo bench -p pf-core --bench filter -- sensor_models` has "memo"
+    /// rows beside the per-particle ones. On a uniform cloud a miss costs a
+    /// hash and a compare.
     fn evaluate_where(
         &self,
         table: &RangeTable,
