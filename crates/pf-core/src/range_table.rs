@@ -345,9 +345,19 @@ mod tests {
                 .filter(|&r| r != NO_ROW)
                 .map(|r| r as usize)
         };
-        let edges = [-1e300, -10.0, -1e-300, -0.0, 0.0, 1e-300, 9.999, 10.0, 399.99, 400.0, 1e300];
-        for x in edges.iter().copied().chain((0..450).map(|i| i as f64 * 0.91 - 5.0)) {
-            for y in edges.iter().copied().chain([f64::NAN, 155.5, 299.99, 300.0]) {
+        let edges = [
+            -1e300, -10.0, -1e-300, -0.0, 0.0, 1e-300, 9.999, 10.0, 399.99, 400.0, 1e300,
+        ];
+        for x in edges
+            .iter()
+            .copied()
+            .chain((0..450).map(|i| i as f64 * 0.91 - 5.0))
+        {
+            for y in edges
+                .iter()
+                .copied()
+                .chain([f64::NAN, 155.5, 299.99, 300.0])
+            {
                 assert_eq!(t.row_of(x, y), floored(x, y), "({x}, {y})");
                 assert_eq!(t.row_of(y, x), floored(y, x), "({y}, {x})");
             }

@@ -368,7 +368,12 @@ impl ScanLikelihood {
                 .filter(|(_, (_, state))| **state == SHORT_WANTED)
                 .for_each(|(z, (row, state))| {
                     let z = z as i32;
-                    fill(row, f64::from(z), (z - w).max(0), (z + w).max(eta_one).min(e_max));
+                    fill(
+                        row,
+                        f64::from(z),
+                        (z - w).max(0),
+                        (z + w).max(eta_one).min(e_max),
+                    );
                     *state = SHORT_READY;
                 });
         }
@@ -846,10 +851,18 @@ mod tests {
         let n = 5000;
         let pose = |i: usize| {
             let k = i as f64;
-            if i % 2 == 0 {
-                (300.0 + k * 0.37 % 15.0, 200.0 + k * 0.61 % 15.0, 0.3 + k * 0.013 % 0.05)
+            if i.is_multiple_of(2) {
+                (
+                    300.0 + k * 0.37 % 15.0,
+                    200.0 + k * 0.61 % 15.0,
+                    0.3 + k * 0.013 % 0.05,
+                )
             } else {
-                (-20.0 + k * 7.3 % 640.0, -20.0 + k * 3.7 % 440.0, k * 0.77 % 7.0 - 3.5)
+                (
+                    -20.0 + k * 7.3 % 640.0,
+                    -20.0 + k * 3.7 % 440.0,
+                    k * 0.77 % 7.0 - 3.5,
+                )
             }
         };
         let (x, y, th): (Vec<f64>, Vec<f64>, Vec<f64>) = (
@@ -880,10 +893,27 @@ mod tests {
     #[test]
     fn floor_i64_is_floor_as_i64() {
         let mut values = vec![
-            0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 359.5, -359.5, 1e15 + 0.5, -1e15 - 0.5,
-            9.007_199_254_740_993e15, -9.3e18, 9.3e18, -9.223_372_036_854_775_808e18,
-            f64::MAX, f64::MIN, f64::INFINITY, f64::NEG_INFINITY, f64::NAN,
-            f64::MIN_POSITIVE, -f64::MIN_POSITIVE,
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            359.5,
+            -359.5,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            9.007_199_254_740_993e15,
+            -9.3e18,
+            9.3e18,
+            -(2f64.powi(63)),
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
         ];
         values.extend((0..2000).map(|i| (i as f64 - 1000.0) * 0.37 + 0.5));
         for v in values {
