@@ -12,8 +12,8 @@
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
 //! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`], `filter/mode.rs` | weighted mean of the cloud, of its heaviest cluster (`filter.estimate_radius_cm`) or of the best hypothesis |
 //!
-//! **Multi-hypothesis tracking** (`hypotheses.enabled`, on in
-//! `data/params.wean.json`) is a component of this filter, not a second
+//! **Multi-hypothesis tracking** (`hypotheses.enabled`, on by default) is a
+//! component of this filter, not a second
 //! filter: [`crate::hypotheses`] owns the hypotheses (particle ranges of the
 //! one set, with weights), initialises them globally from the first used scan,
 //! and supplies the posterior, resampling and estimate steps for a mixture.
@@ -240,7 +240,7 @@ impl ParticleFilter {
         seed: u64,
     ) -> Result<Self, ParamError> {
         let (grid, free_cells, sensor) = checked_model(params, grid, table)?;
-        let tracking = params.hypotheses.enabled.then(Tracking::default);
+        let tracking = params.hypotheses.enabled.then(|| Tracking::new(params));
         // Allocated once at the largest size the set can have (the
         // hypotheses' global initialisation brings its own set).
         let f = &params.filter;
@@ -261,6 +261,10 @@ impl ParticleFilter {
         };
         let blocked = BlockMask::new(&grid, prior_threshold);
         let mode = mode::ModeFinder::new(&grid, f.estimate_radius_cm);
+        let kld = f.kld.enabled.then(|| {
+            let room = tracking.as_ref().map_or(n, Tracking::capacity);
+            KldSampler::new(room, f.kld.max_particles)
+        });
         let mut pf = Self {
             params: params.clone(),
             grid,
@@ -271,10 +275,7 @@ impl ParticleFilter {
             free_cells,
             sensor,
             tracking,
-            kld: f
-                .kld
-                .enabled
-                .then(|| KldSampler::new(n, f.kld.max_particles)),
+            kld,
             recovery: Recovery::new(&f.recovery, n),
             mode,
             moved: Travel::default(),

@@ -1,5 +1,5 @@
-//! Multi-hypothesis tracking (`hypotheses.enabled`, on in
-//! `data/params.wean.json`): a component of [`crate::ParticleFilter`].
+//! Multi-hypothesis tracking (`hypotheses.enabled`, on by default, off in
+//! `data/params.report.json`): a component of [`crate::ParticleFilter`].
 //!
 //! With it the filter's particle set is a **mixture of hypotheses** (Vermaak,
 //! Doucet & Pérez, "Maintaining multimodality through mixture tracking", ICCV
@@ -11,9 +11,12 @@
 //! * posterior: hypothesis weights `log pi_h += e * log mean_{i in h}
 //!   exp(ll_i)` with `e = hypotheses.evidence_exponent`; renormalise; keep
 //!   the hypotheses within `hypotheses.prune_nats` of the best;
-//! * resample (`hypotheses/resampling.rs`): low-variance within each kept
-//!   hypothesis by `exp(e * ll_i)`, every surviving hypothesis getting an
-//!   equal share of `filter.particles`; merge hypotheses whose means
+//! * resample (`hypotheses/resampling.rs`): within each kept hypothesis by
+//!   `exp(e * ll_i)`: with a fixed count low-variance to an equal share of
+//!   `filter.particles`; with `filter.kld` (the default) each to its own
+//!   KLD-sampling count (bins of its own particles, Fox 2003), floored at
+//!   `hypotheses.min_particles` and capped at an equal share of
+//!   `filter.kld.max_particles`; merge hypotheses whose means
 //!   coincide; then roughening (`filter.roughen_*`);
 //! * estimate: the mean of the most probable hypothesis, not of the mixture
 //!   (a mean between two corridors is in a wall).
@@ -42,6 +45,7 @@ pub(crate) use global::Context as GlobalContext;
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
+use crate::params::Params;
 use crate::particles::{Cloud, Particles, ParticlesView};
 use crate::resample::effective_sample_size;
 use resampling::Buffers;
@@ -55,17 +59,18 @@ pub use crate::params::HypothesisParams;
 impl Default for HypothesisParams {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             max: 16,
             radius_cm: 60.0,
             radius_rad: 0.6,
             prune_nats: 60.0,
             evidence_exponent: 0.5,
-            init_candidates: 1_000_000,
+            init_candidates: 200_000,
             init_moves: 2,
             init_jitter_cm: 20.0,
             init_jitter_rad: 0.087,
             min_share: 0.0005,
+            min_particles: 200,
         }
     }
 }
@@ -141,9 +146,33 @@ pub(crate) struct Tracking {
     hyps: Vec<Hypothesis>,
     /// Reused buffers, so that a steady-state step does not allocate.
     buffers: Buffers,
+    /// The most particles the set holds after a resampling: `filter.particles`,
+    /// or with KLD the larger of it and `filter.kld.max_particles`.
+    capacity: usize,
 }
 
 impl Tracking {
+    /// Tracking for the filter with `params`, no hypothesis yet.
+    pub(crate) fn new(params: &Params) -> Self {
+        let f = &params.filter;
+        let capacity = if f.kld.enabled {
+            f.particles.max(f.kld.max_particles)
+        } else {
+            f.particles
+        };
+        Self {
+            hyps: Vec::new(),
+            buffers: Buffers::default(),
+            capacity,
+        }
+    }
+
+    /// The most particles the set holds after a resampling (what its buffers
+    /// are reserved for).
+    pub(crate) fn capacity(&self) -> usize {
+        self.capacity
+    }
+
     /// True until the hypotheses are initialised (by the first used scan).
     pub(crate) fn awaits_scan(&self) -> bool {
         self.hyps.is_empty()
@@ -168,8 +197,10 @@ impl Tracking {
     }
 
     /// One hypothesis holding all `n` particles (a known start).
-    pub(crate) fn cover(&mut self, n: usize, max: usize) {
-        self.buffers.reserve(n, max);
+    pub(crate) fn cover(&mut self, cloud: &mut Cloud, n: usize, max: usize) {
+        let room = n.max(self.capacity);
+        reserve(cloud, room);
+        self.buffers.reserve(room, max);
         self.hyps.reserve(max);
         self.hyps.clear();
         self.hyps.push(Hypothesis {
@@ -196,7 +227,9 @@ impl Tracking {
         self.hyps = hyps;
         cloud.scratch = Particles::with_len(n);
         cloud.log_likelihood = vec![0.0; n];
-        self.buffers.reserve(n, cx.params.max);
+        let room = n.max(self.capacity);
+        reserve(cloud, room);
+        self.buffers.reserve(room, cx.params.max);
         self.hyps.reserve(cx.params.max);
         self.keep_all();
     }
@@ -240,6 +273,24 @@ impl Tracking {
             None => estimate(&p.view()),
         }
     }
+}
+
+/// Room for `n` particles in every per-particle buffer of `cloud` (the
+/// hypotheses' resampling writes and swaps within it).
+fn reserve(cloud: &mut Cloud, n: usize) {
+    for p in [&mut cloud.particles, &mut cloud.scratch] {
+        for a in [
+            &mut p.x_cm,
+            &mut p.y_cm,
+            &mut p.theta_rad,
+            &mut p.log_weight,
+            &mut p.weight,
+        ] {
+            a.reserve(n.saturating_sub(a.len()));
+        }
+    }
+    let ll = &mut cloud.log_likelihood;
+    ll.reserve(n.saturating_sub(ll.len()));
 }
 
 /// The estimate of one hypothesis's particles.

@@ -27,7 +27,7 @@
 //! for `max_particles` keys, so the loop does not allocate.
 
 use crate::error::ParamError;
-use crate::particles::Cloud;
+use crate::particles::{Cloud, Particles};
 use crate::pose::normalize_angle;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
@@ -129,29 +129,63 @@ impl KldSampler {
         seed: u64,
         step: u64,
     ) -> usize {
+        cloud.scratch.resize(p.max_particles);
+        let draw = Draw {
+            at: 0,
+            floor: p.min_particles,
+            cap: p.max_particles,
+        };
         let src = &cloud.particles;
+        let m = self.draw(src, 0, &src.weight, &mut cloud.scratch, draw, p, seed, step);
+        cloud.scratch.resize(m);
+        std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
+        cloud.particles.set_uniform_weights();
+        cloud.log_likelihood.truncate(m);
+        m
+    }
+
+    /// KLD-sampling of one set: draws from the particles `start..start +
+    /// weights.len()` of `src` (multinomial by `weights`, which need not be
+    /// normalised; sample `m` from the stream of index `draw.at + m`) into
+    /// `dst[draw.at..]`, counting the occupied bins of the drawn poses, until
+    /// `clamp(M_x, draw.floor, draw.cap)` are drawn. Returns how many; `dst`
+    /// must have room for `draw.at + draw.cap`. Sequential: the same for any
+    /// thread count; allocates nothing within the capacity of
+    /// [`KldSampler::new`].
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn draw(
+        &mut self,
+        src: &Particles,
+        start: usize,
+        weights: &[f64],
+        dst: &mut Particles,
+        draw: Draw,
+        p: &KldParams,
+        seed: u64,
+        step: u64,
+    ) -> usize {
         self.cumulative.clear();
         let mut total = 0.0;
-        for &w in &src.weight {
+        for &w in weights {
             total += w;
             self.cumulative.push(total);
         }
         self.bins.clear();
-        let last = src.len().saturating_sub(1);
-        let dst = &mut cloud.scratch;
-        dst.resize(p.max_particles);
-        let mut target = p.min_particles;
+        let last = weights.len().saturating_sub(1);
+        let Draw { at, floor, cap } = draw;
+        let mut target = floor.min(cap);
         let mut m = 0;
         while m < target {
-            let u: f64 = StreamRng::new(seed, Purpose::Resample, step, m as u64).random();
-            let i = self
-                .cumulative
-                .partition_point(|&c| c <= u * total)
-                .min(last);
+            let u: f64 = StreamRng::new(seed, Purpose::Resample, step, (at + m) as u64).random();
+            let i = start
+                + self
+                    .cumulative
+                    .partition_point(|&c| c <= u * total)
+                    .min(last);
             let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
-            dst.x_cm[m] = x;
-            dst.y_cm[m] = y;
-            dst.theta_rad[m] = t;
+            dst.x_cm[at + m] = x;
+            dst.y_cm[at + m] = y;
+            dst.theta_rad[at + m] = t;
             m += 1;
             let bin = (
                 (x / p.bin_x_cm).floor() as i64,
@@ -160,15 +194,22 @@ impl KldSampler {
             );
             if self.bins.insert(bin) {
                 let bound = kld_bound(self.bins.len(), p.epsilon, p.quantile_z).ceil();
-                target = (bound as usize).clamp(p.min_particles, p.max_particles);
+                target = (bound as usize).clamp(floor.min(cap), cap);
             }
         }
-        dst.resize(m);
-        std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
-        cloud.particles.set_uniform_weights();
-        cloud.log_likelihood.truncate(m);
         m
     }
+}
+
+/// Where one KLD draw writes and its bounds on the count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Draw {
+    /// First index of the destination written.
+    pub at: usize,
+    /// Fewest samples drawn (KLD's `M_x_min`; at most `cap`).
+    pub floor: usize,
+    /// Most samples drawn.
+    pub cap: usize,
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@
 //! | estimate | [`estimate`] | weighted / circular mean, covariance, ESS |
 //! | laser geometry (beam angles, from the recording) | [`scan`] | `sensor_msgs/LaserScan` layout |
 //! | the filter: one step composed of the above | [`filter`] | MCL, Table 8.2 |
-//! | multi-hypothesis tracking, a component of the filter (`hypotheses.enabled`, `data/params.wean.json`) | [`hypotheses`] | mixture tracking, global init from the first scan |
+//! | multi-hypothesis tracking, a component of the filter (`hypotheses.enabled`, on by default) | [`hypotheses`] | mixture tracking, global init from the first scan |
 //!
 //! ```
 //! use pf_core::{OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry};
@@ -73,9 +73,11 @@
 //!   [`ScanGeometry`] (beam count, start angle, increment), taken from the
 //!   recording by the caller; nothing assumes 180 beams.
 //! * **Multi-hypothesis tracking** ([`hypotheses`], `hypotheses.enabled`): the
-//!   same particle set as a mixture of hypotheses, resampled within each,
-//!   initialised globally from the first used scan; the estimate is the best
-//!   hypothesis's mean.
+//!   same particle set as a mixture of hypotheses, resampled within each (to
+//!   its own KLD count with `filter.kld`), initialised globally from the
+//!   first used scan; the estimate is the best hypothesis's mean. On by
+//!   default (`data/params.report.json` turns it off for the report's
+//!   single cloud).
 //! * **Global localization** ([`filter`]): `init_uniform_free` draws
 //!   `filter.initial_particles` (200,000), reduced to `filter.particles` by the
 //!   first used scan's resampling (KLD-sampling's large initial set, fixed

@@ -77,11 +77,13 @@ pub struct SensorParams {
     pub z_max: f64,
     /// Weight of the random-measurement component. Textbook `z_rand`. Default 500.
     pub z_rand: f64,
-    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 100 cm
-    /// (Table 1). `data/params.wean.json` uses 20 cm (with `map.erode_cm` 10 and
-    /// `range_bias_cm` 6): measured on the five Wean logs with the multi-hypothesis filter
-    /// (`pf-replay` survey, 5 seeds each), 100 cm leaves the estimate 0.1-0.2 m loose and
-    /// loses robotdata2 (seeds 6.5 m apart); 20 cm tracks within a few cm.
+    /// Standard deviation of the hit Gaussian, cm. Textbook `sigma_hit`. Default 20 cm;
+    /// Table 1 (`data/params.report.json`, [`SensorParams::report`]) has 100 cm. Not
+    /// specific to one map: on the simulator's demo and Wean maps (default filter, issue 11's
+    /// closing note) 20 and 100 both localize every `nominal` and `symmetric` run, 20 with
+    /// equal or lower RMSE; on the five real Wean logs (with their calibration,
+    /// `data/params.wean.json`, and the default filter) 100 leaves robotdata2 and 5 ending
+    /// 12 m from the place every seed of 20 cm agrees on, and robotdata3 seeds 0.18 m apart.
     pub sigma_hit_cm: f64,
     /// Rate of the short-reading exponential, **per metre**. Textbook
     /// `lambda_short`. Default 15 per m (= 0.15 per cm: mean 6.7 cm).
@@ -164,7 +166,7 @@ impl Default for SensorParams {
             z_short: 2.0,
             z_max: 1.5,
             z_rand: 500.0,
-            sigma_hit_cm: 100.0,
+            sigma_hit_cm: 20.0,
             lambda_short_per_m: 15.0,
             max_range_cm: 8183.0,
             beam_subsample: 2,
@@ -180,8 +182,8 @@ impl Default for SensorParams {
 }
 
 impl SensorParams {
-    /// The reference report's Table 1 sensor model: `sigma_hit_cm` 100, no
-    /// range bias (the defaults; named so tests say what they rely on).
+    /// The reference report's Table 1 sensor model: `sigma_hit_cm` 100 (the
+    /// default is 20), no range bias (named so tests say what they rely on).
     pub fn report() -> Self {
         Self {
             sigma_hit_cm: 100.0,
@@ -427,14 +429,6 @@ impl Params {
             ));
         }
         f.kld.validate()?;
-        if f.kld.enabled && self.hypotheses.enabled {
-            return Err(ParamError::new(
-                "filter.kld.enabled",
-                "KLD-sampling (on by default) does not work with hypotheses.enabled yet \
-                 (each hypothesis gets an equal share of filter.particles): set \
-                 filter.kld.enabled=false with it, as data/params.wean.json does",
-            ));
-        }
         f.recovery.validate()?;
         if f.recovery.enabled && self.hypotheses.enabled {
             return Err(ParamError::new(
@@ -551,8 +545,11 @@ pub enum SensorModelKind {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HypothesisParams {
-    /// The filter tracks a mixture of hypotheses when true, else one cloud.
-    /// Default false (the report's filter); `data/params.wean.json` turns it on.
+    /// The filter tracks a mixture of hypotheses when true, else one cloud
+    /// (the report's filter, `data/params.report.json`). Default true: any
+    /// map with look-alike places needs it; on the real Wean logs the single
+    /// cloud locks onto a look-alike corridor of robotdata2-5 however it is
+    /// tempered (issue 11's notes).
     pub enabled: bool,
     /// Most hypotheses kept at once. Default 16.
     pub max: usize,
@@ -567,7 +564,10 @@ pub struct HypothesisParams {
     /// Exponent on the scan likelihood in the hypothesis weights and in the
     /// resampling weights (1 = beams independent). Default 0.5.
     pub evidence_exponent: f64,
-    /// Candidate poses scored at global initialisation. Default 1,000,000.
+    /// Candidate poses scored at global initialisation. Default 200,000:
+    /// on the five Wean logs (seeds 0-2, default filter with the Wean
+    /// calibration) 200,000 localize all of them as 1,000,000 did, and the
+    /// first scan costs about 0.15 s of CPU instead of 0.8 s.
     pub init_candidates: usize,
     /// Metropolis-Hastings moves per annealing stage. Default 2.
     pub init_moves: usize,
@@ -579,6 +579,14 @@ pub struct HypothesisParams {
     /// Clusters holding less than this fraction of the particles after
     /// initialisation are dropped. Default 0.0005.
     pub min_share: f64,
+    /// With `filter.kld.enabled`: fewest particles a kept hypothesis is
+    /// resampled to (its KLD count's floor, raised from the equal share of
+    /// `filter.kld.min_particles`; never above the equal share of
+    /// `filter.kld.max_particles`), so that a hypothesis that is behind but
+    /// converged stays precisely tracked until the evidence turns. Unused
+    /// with a fixed count (each hypothesis gets an equal share of
+    /// `filter.particles`). Default 200.
+    pub min_particles: usize,
 }
 
 /// Parameters of the recover step (`filter.recovery.*`).
@@ -648,8 +656,8 @@ pub struct KldParams {
     /// true (false: a fixed `filter.particles`, the report's filter). A fresh set
     /// still has `filter.particles` (or `filter.initial_particles`)
     /// particles; every resampling after that, including the large initial
-    /// set's reduction, draws the KLD count. Not available with
-    /// `hypotheses.enabled` yet (rejected).
+    /// set's reduction, draws the KLD count. With `hypotheses.enabled` each
+    /// kept hypothesis draws its own count (see [`crate::hypotheses`]).
     pub enabled: bool,
     /// Bound on the Kullback-Leibler distance, `epsilon` (Thrun et al.,
     /// Table 8.4). Range `(0, 1)`. Default 0.05 (nav2 AMCL's `pf_err`).
@@ -677,7 +685,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_are_table_1_and_valid() {
+    fn defaults_are_table_1_but_sigma_hit_and_valid() {
         let p = Params::default();
         p.validate().unwrap();
         assert_eq!(
@@ -698,7 +706,9 @@ mod tests {
             ],
             [15.0, 2.0, 1.5, 500.0]
         );
-        assert_eq!(p.sensor.sigma_hit_cm, 100.0);
+        // Table 1 has 100 cm (`SensorParams::report`); see `sigma_hit_cm`.
+        assert_eq!(p.sensor.sigma_hit_cm, 20.0);
+        assert_eq!(SensorParams::report().sigma_hit_cm, 100.0);
         assert_eq!(p.sensor.lambda_short_per_m, 15.0);
         assert_eq!(p.sensor.beam_subsample, 2);
         assert_eq!(p.filter.particles, 10_000);
@@ -708,6 +718,8 @@ mod tests {
         assert_eq!(p.sensor.max_range_cm, 8183.0);
         assert_eq!(p.sensor.laser_offset_cm, 25.0);
         assert_eq!(p.map.erode_cm, 0.0, "the map as given");
+        // The recommended filter: hypotheses with KLD-sampling within them.
+        assert!(p.hypotheses.enabled && p.filter.kld.enabled);
     }
 
     #[test]

@@ -99,6 +99,7 @@ fn single_cloud() {
         (1.0, false, true),
     ] {
         let mut params = Params::default();
+        params.hypotheses.enabled = false;
         params.filter.particles = 4000;
         params.filter.resample_ess_fraction = fraction;
         params.filter.kld.enabled = kld;
@@ -163,10 +164,20 @@ fn room() -> Arc<OccupancyGrid> {
 }
 
 fn multi_hypothesis_tracking() {
+    // KLD: each hypothesis resampled to its own count.
+    for kld in [false, true] {
+        hypotheses_with(kld);
+    }
+}
+
+fn hypotheses_with(kld: bool) {
     let grid = room();
     let mut params = Params::default();
     params.hypotheses.enabled = true;
-    params.filter.kld.enabled = false;
+    params.filter.kld.enabled = kld;
+    params.filter.kld.min_particles = 500;
+    params.filter.kld.max_particles = 4000;
+    params.hypotheses.min_particles = 100;
     params.filter.recovery.enabled = false;
     params.filter.particles = 3000;
     params.hypotheses.init_candidates = 30_000;
@@ -208,7 +219,7 @@ fn multi_hypothesis_tracking() {
         assert_eq!(
             after - before,
             0,
-            "allocations in 5 steps ({hypotheses} hypotheses at the start)"
+            "allocations in 5 steps ({hypotheses} hypotheses at the start, KLD {kld})"
         );
     });
 }

@@ -130,7 +130,7 @@ impl ParticleFilter {
     fn set_known_len(&mut self, n: usize) {
         self.cloud.set_len(n);
         if let Some(t) = &mut self.tracking {
-            t.cover(n, self.params.hypotheses.max);
+            t.cover(&mut self.cloud, n, self.params.hypotheses.max);
         }
     }
 }

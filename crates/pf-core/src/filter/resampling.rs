@@ -10,7 +10,7 @@ use rand::Rng;
 impl ParticleFilter {
     /// Resamples now (low-variance), whatever the ESS; advances the step.
     /// A large initial set is reduced to `filter.particles`; hypotheses are
-    /// each resampled to an equal share of it.
+    /// each resampled to an equal share of it, or to their own KLD count.
     pub fn resample_now(&mut self) {
         let s = self.next_step();
         self.initial_left = 0;
@@ -27,12 +27,21 @@ impl ParticleFilter {
     /// scratch set, then swap; draws `filter.particles` copies, or keeps the
     /// size while a large initial set has updates left; with `filter.kld`
     /// (after a large initial set's phase) as many as KLD-sampling asks for,
-    /// see [`crate::kld`]. With hypotheses: each
-    /// kept hypothesis to an equal share, by its particles' likelihoods when
-    /// `weighted` (after a weight step), else uniformly.
+    /// see [`crate::kld`]. With hypotheses: each kept hypothesis within
+    /// itself, to an equal share or (`filter.kld`) to its own KLD count, by
+    /// its particles' likelihoods when `weighted` (after a weight step), else
+    /// uniformly (see `hypotheses/resampling.rs`).
     pub(super) fn resample(&mut self, step: u64, weighted: bool) {
         if let Some(t) = &mut self.tracking {
-            t.resample(&mut self.cloud, &self.params, self.seed, step, weighted);
+            let kld = self.kld.as_mut();
+            t.resample(
+                &mut self.cloud,
+                &self.params,
+                self.seed,
+                step,
+                weighted,
+                kld,
+            );
             return;
         }
         let c = &mut self.cloud;

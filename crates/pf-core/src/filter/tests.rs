@@ -47,7 +47,8 @@ fn world() -> (Arc<OccupancyGrid>, Arc<RangeTable>) {
     .clone()
 }
 
-/// One feature at a time: a fixed count and no recovery (the tests of KLD
+/// One feature at a time: the single cloud (hypotheses are tested in
+/// `hypotheses/tests.rs`), a fixed count and no recovery (the tests of KLD
 /// and recovery switch them on).
 fn params(particles: usize) -> Params {
     let mut filter = FilterParams {
@@ -56,12 +57,14 @@ fn params(particles: usize) -> Params {
     };
     filter.kld.enabled = false;
     filter.recovery.enabled = false;
-    Params {
+    let mut p = Params {
         filter,
         // Exact synthetic scans: the report's sensor model, no Wean range bias.
         sensor: crate::params::SensorParams::report(),
         ..Default::default()
-    }
+    };
+    p.hypotheses.enabled = false;
+    p
 }
 
 fn filter(particles: usize, seed: u64) -> ParticleFilter {
@@ -507,6 +510,7 @@ fn roughening_spreads_copies_by_the_given_deviation() {
 fn the_single_cloud_and_the_hypotheses_model_the_eroded_map() {
     let (grid, _) = world();
     let mut p = Params::default();
+    p.hypotheses.enabled = false;
     p.filter.particles = 500;
     p.filter.initial_particles = 0;
     p.hypotheses.init_candidates = 5_000;
@@ -521,7 +525,6 @@ fn the_single_cloud_and_the_hypotheses_model_the_eroded_map() {
     let east = pf.expected_scan(&laser(), pose)[90];
     assert!((east - 110.0).abs() < 1.0, "{east}");
     p.hypotheses.enabled = true;
-    p.filter.kld.enabled = false; // on by default, refused with hypotheses
     let hf = ParticleFilter::new(&p, grid.clone(), table, 1).unwrap();
     assert_eq!(**hf.grid(), thin);
     assert_eq!(
@@ -606,17 +609,6 @@ fn kld_sampling_is_bit_identical_for_1_and_2_threads() {
     assert!(ca.iter().any(|&n| n < 15_000), "the count adapts: {ca:?}");
     assert_eq!(a, b);
     assert_eq!(ea, eb);
-}
-
-#[test]
-fn kld_sampling_with_hypotheses_is_refused() {
-    let (g, t) = world();
-    let mut p = kld_params(1000);
-    p.hypotheses.enabled = true;
-    assert_eq!(
-        ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
-        "filter.kld.enabled"
-    );
 }
 
 fn recovery_params(particles: usize, enabled: bool) -> Params {

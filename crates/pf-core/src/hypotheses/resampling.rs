@@ -4,6 +4,7 @@
 //! steady state does not allocate.
 
 use super::{Hypothesis, MERGE_CM, MERGE_RAD, Tracking, estimate_of, global, normalise};
+use crate::kld::{Draw, KldSampler};
 use crate::params::Params;
 use crate::particles::Cloud;
 use crate::pose::{Pose2, angle_diff};
@@ -41,10 +42,21 @@ impl Buffers {
 }
 
 impl Tracking {
-    /// Resamples each kept hypothesis (`buffers.hyps`) to an equal share of
-    /// `filter.particles` (by `exp(e * ll)` when `weighted`, else uniformly:
-    /// right after initialisation), merges coinciding ones, roughens, and
-    /// sets the particle weights to `pi_h / len_h`.
+    /// Resamples each kept hypothesis (`buffers.hyps`) within itself (by
+    /// `exp(e * ll)` when `weighted`, else uniformly: right after
+    /// initialisation), merges coinciding ones, roughens, and sets the
+    /// particle weights to `pi_h / len_h`.
+    ///
+    /// How many particles each gets ([`shares`]): without `kld`, an equal
+    /// share of `filter.particles` (low-variance). With `kld`
+    /// (`filter.kld.enabled`), its own KLD-sampling count, from the bins of
+    /// its own particles ([`crate::kld`], multinomial), between a floor and
+    /// a cap: the cap is an equal share of `kld.max_particles`, the floor the
+    /// larger of an equal share of `kld.min_particles` and
+    /// `hypotheses.min_particles` (a hypothesis that is behind stays
+    /// precisely tracked). So the total is within
+    /// `kld.min_particles..=kld.max_particles`, and one converged hypothesis
+    /// gets about `kld.min_particles`, as the single cloud does.
     pub(crate) fn resample(
         &mut self,
         cloud: &mut Cloud,
@@ -52,17 +64,22 @@ impl Tracking {
         seed: u64,
         step: u64,
         weighted: bool,
+        mut kld: Option<&mut KldSampler>,
     ) {
-        let n = params.filter.particles;
         let e = params.hypotheses.evidence_exponent;
         let mut hyps = std::mem::take(&mut self.buffers.hyps);
         normalise(&mut hyps);
         let k = hyps.len().max(1);
-        cloud.scratch.resize(n);
+        let room = if kld.is_some() {
+            params.filter.kld.max_particles
+        } else {
+            params.filter.particles
+        };
+        cloud.scratch.resize(room.max(k));
         self.hyps.clear();
         let mut at = 0;
         for (j, h) in hyps.iter().enumerate() {
-            let share = n / k + usize::from(j < n % k);
+            let (floor, cap) = shares(params, kld.is_some(), k, j);
             let src = h.start..h.start + h.len;
             let w = &mut self.buffers.weights;
             w.resize(h.len, 0.0);
@@ -71,22 +88,31 @@ impl Tracking {
             } else {
                 w.fill(1.0 / h.len as f64);
             }
-            let idx = &mut self.buffers.indices;
-            idx.resize(share, 0);
-            let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, j as u64 + 1).random();
-            low_variance_indices(w, r01, idx);
-            for (m, &i) in idx.iter().enumerate() {
-                cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
-                cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
-                cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
-            }
+            let len = if let Some(sampler) = kld.as_deref_mut() {
+                let draw = Draw { at, floor, cap };
+                let p = &params.filter.kld;
+                let (src, dst) = (&cloud.particles, &mut cloud.scratch);
+                sampler.draw(src, h.start, w, dst, draw, p, seed, step)
+            } else {
+                let idx = &mut self.buffers.indices;
+                idx.resize(cap, 0);
+                let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, j as u64 + 1).random();
+                low_variance_indices(w, r01, idx);
+                for (m, &i) in idx.iter().enumerate() {
+                    cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
+                    cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
+                    cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
+                }
+                cap
+            };
             self.hyps.push(Hypothesis {
                 start: at,
-                len: share,
+                len,
                 log_weight: h.log_weight,
             });
-            at += share;
+            at += len;
         }
+        cloud.scratch.resize(at);
         self.buffers.hyps = hyps;
         std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
         self.merge(cloud);
@@ -176,4 +202,22 @@ impl Tracking {
             *lw = w.ln();
         }
     }
+}
+
+/// The floor and cap of the particle count of kept hypothesis `j` of `k`
+/// (see [`Tracking::resample`]): equal shares (the first `total % k`
+/// hypotheses one more) of `filter.particles` (fixed: floor = cap) or, with
+/// KLD, of `kld.min_particles` (raised to `hypotheses.min_particles`) and
+/// `kld.max_particles`. The cap is at least 1, so every kept hypothesis keeps
+/// a particle even when there are more hypotheses than particles.
+pub(super) fn shares(params: &Params, kld: bool, k: usize, j: usize) -> (usize, usize) {
+    let share = |n: usize| n / k + usize::from(j < n % k);
+    if !kld {
+        let n = share(params.filter.particles).max(1);
+        return (n, n);
+    }
+    let p = &params.filter.kld;
+    let cap = share(p.max_particles).max(1);
+    let floor = share(p.min_particles).max(params.hypotheses.min_particles);
+    (floor.min(cap), cap)
 }

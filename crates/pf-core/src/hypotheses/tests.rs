@@ -43,17 +43,30 @@ fn room() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
 
 fn run(seed: u64, threads: usize) -> (Vec<f64>, Estimate) {
     let (grid, p, table) = room();
+    run_with(&p, grid, table, seed, threads).0
+}
+
+/// [`run`] with `p`; also the particle count after each update.
+fn run_with(
+    p: &Params,
+    grid: Arc<OccupancyGrid>,
+    table: Arc<RangeTable>,
+    seed: u64,
+    threads: usize,
+) -> ((Vec<f64>, Estimate), Vec<usize>) {
+    let mut counts = Vec::new();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
-        let mut f = ParticleFilter::new(&p, grid, table, seed).unwrap();
+        let mut f = ParticleFilter::new(p, grid, table, seed).unwrap();
         let mut truth = Pose2::new(250.0, 450.0, 0.3);
         let mut odom = Pose2::new(0.0, 0.0, 0.0);
         for _ in 0..30 {
             let scan = f.expected_scan(&laser(), truth);
             f.update(&laser(), &scan);
+            counts.push(f.len());
             let next_truth = Pose2::new(
                 truth.x_cm + 10.0 * truth.theta_rad.cos(),
                 truth.y_cm + 10.0 * truth.theta_rad.sin(),
@@ -71,8 +84,149 @@ fn run(seed: u64, threads: usize) -> (Vec<f64>, Estimate) {
         all.extend_from_slice(f.particles().weight);
         all.push(truth.x_cm);
         all.push(truth.y_cm);
-        (all, e)
+        ((all, e), counts)
     })
+}
+
+/// The room with KLD-sampling within the hypotheses.
+fn room_kld() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
+    let (grid, mut p, table) = room();
+    p.filter.kld.enabled = true;
+    p.filter.kld.min_particles = 300;
+    p.filter.kld.max_particles = 2000;
+    p.hypotheses.min_particles = 50;
+    (grid, p, table)
+}
+
+#[test]
+fn kld_within_hypotheses_localizes_and_shrinks_to_about_min_particles() {
+    let (grid, p, table) = room_kld();
+    let ((all, e), counts) = run_with(&p, grid, table, 3, 2);
+    let (tx, ty) = (all[all.len() - 2], all[all.len() - 1]);
+    let d = (e.mean.x_cm - tx).hypot(e.mean.y_cm - ty);
+    assert!(
+        d < 20.0,
+        "estimate {:?} is {d:.1} cm from the truth",
+        e.mean
+    );
+    let k = &p.filter.kld;
+    assert!(
+        counts
+            .iter()
+            .all(|&n| (k.min_particles..=k.max_particles).contains(&n)),
+        "{counts:?}"
+    );
+    // Converged on one hypothesis of a few bins: about kld.min_particles.
+    let last = *counts.last().unwrap();
+    assert!(last < 2 * k.min_particles, "{counts:?}");
+    assert_eq!(f_hypotheses_after(&p), 1);
+}
+
+/// Hypotheses left after [`run_with`]'s run (seed 3).
+fn f_hypotheses_after(p: &Params) -> usize {
+    let (grid, _, table) = room();
+    let mut f = ParticleFilter::new(p, grid, table, 3).unwrap();
+    let truth = Pose2::new(250.0, 450.0, 0.3);
+    let scan = f.expected_scan(&laser(), truth);
+    f.update(&laser(), &scan);
+    for k in 1..=10 {
+        let (a, b) = (
+            Pose2::new(10.0 * (k - 1) as f64, 0.0, 0.0),
+            Pose2::new(10.0 * k as f64, 0.0, 0.0),
+        );
+        f.predict(a, b);
+        let t = Pose2::new(
+            truth.x_cm + 10.0 * k as f64 * truth.theta_rad.cos(),
+            truth.y_cm + 10.0 * k as f64 * truth.theta_rad.sin(),
+            truth.theta_rad,
+        );
+        let scan = f.expected_scan(&laser(), t);
+        f.update(&laser(), &scan);
+    }
+    f.hypothesis_count()
+}
+
+#[test]
+fn kld_within_a_hypothesis_draws_more_for_a_spread_set() {
+    let (grid, p, table) = room_kld();
+    let k = p.filter.kld.clone();
+    let mut f = ParticleFilter::new(&p, grid, table, 2).unwrap();
+    let mean = Pose2::new(600.0, 300.0, 0.0);
+    let count = |f: &mut ParticleFilter, sd_cm: f64, sd_rad: f64| {
+        let cov = [
+            [sd_cm * sd_cm, 0.0, 0.0],
+            [0.0, sd_cm * sd_cm, 0.0],
+            [0.0, 0.0, sd_rad * sd_rad],
+        ];
+        f.init_gaussian(mean, cov);
+        f.resample_now();
+        assert_eq!(f.hypothesis_count(), 1);
+        f.len()
+    };
+    // 1 cm: one bin; 2 m and 1 rad: hundreds of bins, the cap.
+    assert_eq!(count(&mut f, 1.0, 0.001), k.min_particles);
+    assert_eq!(count(&mut f, 200.0, 1.0), k.max_particles);
+    let mid = count(&mut f, 40.0, 0.1);
+    assert!(k.min_particles < mid && mid < k.max_particles, "{mid}");
+}
+
+#[test]
+fn kld_within_hypotheses_does_not_depend_on_the_thread_count() {
+    let (grid, p, table) = room_kld();
+    let a = run_with(&p, grid.clone(), table.clone(), 7, 1);
+    let b = run_with(&p, grid, table, 7, 2);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn kld_shares_keep_the_total_within_the_bounds() {
+    let mut p = Params::default();
+    p.filter.kld.min_particles = 2000;
+    p.filter.kld.max_particles = 10_000;
+    p.hypotheses.min_particles = 200;
+    let sums = |p: &Params, k: usize| {
+        (0..k)
+            .map(|j| resampling::shares(p, true, k, j))
+            .fold((0, 0), |(f, c), (a, b)| (f + a, c + b))
+    };
+    // One hypothesis: the single cloud's bounds.
+    assert_eq!(resampling::shares(&p, true, 1, 0), (2000, 10_000));
+    // 16: the floor is raised to hypotheses.min_particles (2000 / 16 = 125).
+    assert_eq!(sums(&p, 16), (16 * 200, 10_000));
+    // 3: equal shares of both bounds, the remainder to the first ones.
+    assert_eq!(resampling::shares(&p, true, 3, 0), (667, 3334));
+    assert_eq!(sums(&p, 3), (2000, 10_000));
+    // More hypotheses than the cap allows at the floor: floor = cap.
+    p.hypotheses.min_particles = 5000;
+    assert_eq!(sums(&p, 4), (10_000, 10_000));
+    // A fixed count: equal shares of filter.particles.
+    assert_eq!(resampling::shares(&p, false, 3, 2), (3333, 3333));
+}
+
+proptest::proptest! {
+    #[test]
+    fn kld_shares_are_within_the_bounds(
+        k in 1usize..64,
+        min in 1usize..5000,
+        extra in 0usize..20_000,
+        floor in 0usize..2000,
+    ) {
+        let mut p = Params::default();
+        p.filter.kld.min_particles = min;
+        p.filter.kld.max_particles = min + extra;
+        p.hypotheses.min_particles = floor;
+        let (mut lo, mut hi) = (0, 0);
+        for j in 0..k {
+            let (f, c) = resampling::shares(&p, true, k, j);
+            proptest::prop_assert!(1 <= c && f <= c);
+            lo += f;
+            hi += c;
+        }
+        if k <= min + extra {
+            proptest::prop_assert!(hi <= min + extra, "caps {hi}");
+        }
+        proptest::prop_assert!(lo >= min.min(hi), "floors {lo}");
+    }
 }
 
 #[test]
