@@ -88,23 +88,30 @@ impl Tracking {
             } else {
                 w.fill(1.0 / h.len as f64);
             }
-            let len = if let Some(sampler) = kld.as_deref_mut() {
-                let draw = Draw { at, floor, cap };
-                let p = &params.filter.kld;
-                let (src, dst) = (&cloud.particles, &mut cloud.scratch);
-                sampler.draw(src, h.start, w, dst, draw, p, seed, step)
-            } else {
-                let idx = &mut self.buffers.indices;
-                idx.resize(cap, 0);
-                let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, j as u64 + 1).random();
-                low_variance_indices(w, r01, idx);
-                for (m, &i) in idx.iter().enumerate() {
-                    cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
-                    cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
-                    cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
+            // With KLD the count is the KLD draw's; the particles are then
+            // drawn again, low-variance, to that count (the multinomial draws
+            // are overwritten: they only count bins). Low-variance resampling
+            // adds less noise, which the seed agreement on the Wean logs
+            // shows (issue 11's closing note).
+            let (len, offset) = match kld.as_deref_mut() {
+                Some(sampler) => {
+                    let draw = Draw { at, floor, cap };
+                    let p = &params.filter.kld;
+                    let (src, dst) = (&cloud.particles, &mut cloud.scratch);
+                    let len = sampler.draw(src, h.start, w, dst, draw, p, seed, step);
+                    (len, u64::MAX - j as u64)
                 }
-                cap
+                None => (cap, j as u64 + 1),
             };
+            let idx = &mut self.buffers.indices;
+            idx.resize(len, 0);
+            let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, offset).random();
+            low_variance_indices(w, r01, idx);
+            for (m, &i) in idx.iter().enumerate() {
+                cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
+                cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
+                cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
+            }
             self.hyps.push(Hypothesis {
                 start: at,
                 len,
