@@ -1,6 +1,7 @@
 //! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes with the
-//! Wean preset (`data/params.wean.json`: the multi-hypothesis filter, the thinned map and the
-//! tuned sensor values; the defaults are the report's Table 1), that three seeds agree on
+//! Wean preset (`data/params.wean.json`: the default filter, multi-hypothesis tracking with
+//! KLD-sampling, plus the Wean map's calibration, its thinned walls and the range bias;
+//! the report's Table 1 is `data/params.report.json`), that three seeds agree on
 //! robotdata2, 3 and 5, that the `/odom` path and `--map` give the same answer as the raw
 //! records and `/map`, output options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
 //! error and seed-agreement tests.) The multi-log, multi-seed survey is a

@@ -257,7 +257,8 @@ fn a_cut_recording_is_replayed_up_to_the_damage() {
     pf_tests::assert_mcap_check(&output, &["/pf/pose:foxglove.PoseInFrame"]);
 }
 
-/// The system test: on robotdata1 the estimate converges, stays in free space, and two seeds
+/// The system test: on robotdata1, with the default filter and the Wean map's calibration
+/// (`data/params.wean.json`), the estimate converges, stays in free space, and two seeds
 /// give the same trajectory over the second half of the log (mean distance under 25 cm).
 #[test]
 #[cfg_attr(
@@ -273,7 +274,19 @@ fn localizes_robotdata1_with_seeds_that_agree() {
     let mut tracks = Vec::new();
     for seed in ["1", "2"] {
         let output = out.join(&format!("robotdata1.seed{seed}.mcap"));
-        let code = replay(&[path_str(&input), "-o", path_str(&output), "--seed", seed]).unwrap();
+        // The defaults plus the Wean map's calibration (its wall thickness and the range bias):
+        // without it the default beam model (sigma_hit 20 cm) puts robotdata1 4 m off.
+        let preset = pf_tests::workspace_root().join("data/params.wean.json");
+        let args = [
+            path_str(&input),
+            "-o",
+            path_str(&output),
+            "--seed",
+            seed,
+            "--params",
+            path_str(&preset),
+        ];
+        let code = replay(&args).unwrap();
         assert_eq!(code, ExitCode::SUCCESS);
         tracks.push(read_track(&output));
     }
