@@ -371,6 +371,7 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
         w_slow: 0.0,
         w_fast: 0.0,
         injected: 0,
+        spawned: 0,
         position_std_m: 0.0,
         heading_std_rad: 0.0,
     })

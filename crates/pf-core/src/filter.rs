@@ -95,6 +95,10 @@ pub struct UpdateReport {
     /// Particles replaced by the recover step at this update
     /// (`filter.recovery`, see [`crate::recovery`]); 0 when it is off.
     pub injected: usize,
+    /// Hypotheses spawned by the recover step at this update (with
+    /// `hypotheses.enabled` and `filter.recovery.enabled`; `injected` counts
+    /// their particles).
+    pub spawned: usize,
     /// Long-term average likelihood after this update, `ln w_slow` in nats
     /// per used beam (see [`crate::recovery`]); NaN before the first used
     /// scan. Tracked whether or not recovery is enabled.
@@ -119,6 +123,7 @@ impl UpdateReport {
             resampled,
             skipped,
             injected: 0,
+            spawned: 0,
             log_w_slow: f64::NAN,
             log_w_fast: f64::NAN,
         }
@@ -322,6 +327,7 @@ impl ParticleFilter {
             return self.skipped_report();
         }
         self.fresh = false;
+        let moved_cm = self.moved.translation_cm();
         self.moved = Travel::default();
         if self.tracking.as_ref().is_some_and(Tracking::awaits_scan) {
             self.initialise_hypotheses(s);
@@ -330,8 +336,22 @@ impl ParticleFilter {
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
         }
         self.weigh();
-        let injected = self.recover(s);
+        let (mut injected, mut spawned) = (0, 0);
+        let search = match self.tracking {
+            Some(_) => self.search_due(moved_cm),
+            None => {
+                injected = self.recover(s);
+                false
+            }
+        };
         let (mut report, resample) = self.posterior();
+        if let Some(t) = &mut self.tracking {
+            let p = &mut self.recovery.probation;
+            t.judge(&self.cloud, p, &self.params.hypotheses);
+        }
+        if search {
+            (injected, spawned) = self.spawn(s);
+        }
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
         }
@@ -340,6 +360,7 @@ impl ParticleFilter {
         }
         let a = self.recovery.averages();
         report.injected = injected;
+        report.spawned = spawned;
         report.log_w_slow = a.log_w_slow;
         report.log_w_fast = a.log_w_fast;
         report
@@ -348,7 +369,7 @@ impl ParticleFilter {
     /// Recover step (augmented MCL with sensor-based resetting, see
     /// [`crate::recovery`]): after the weight step and before the posterior,
     /// so that the injected particles are weighed too. Returns how many were
-    /// injected.
+    /// injected. With hypotheses see `search_due` and `spawn` instead.
     fn recover(&mut self, step: u64) -> usize {
         let sc = Scorer {
             grid: &self.grid,
@@ -365,6 +386,51 @@ impl ParticleFilter {
             self.seed,
             step,
         )
+    }
+
+    /// The recover step with `hypotheses.enabled`, first half (after the
+    /// weight step, before the posterior, which changes the weights the
+    /// averages read): updates `w_slow` / `w_fast` and says whether to search.
+    fn search_due(&mut self, moved_cm: f64) -> bool {
+        let beams = self.sensor.beams();
+        let rp = &self.params.filter.recovery;
+        self.recovery.search_due(&self.cloud, beams, rp, moved_cm)
+    }
+
+    /// The recover step with `hypotheses.enabled`, second half (after the
+    /// posterior, before resampling): the hypotheses' global search on the
+    /// current scan, and its clusters that no hypothesis tracks yet join the
+    /// mixture (`Tracking::spawn`). They enter after this scan's evidence:
+    /// the search chose them because they fit this scan, so counting it
+    /// again would favour them (measured: with it, newcomers took the
+    /// estimate of a localized robotdata1 run at many scans). Returns the
+    /// particles added and the hypotheses spawned.
+    fn spawn(&mut self, step: u64) -> (usize, usize) {
+        let rp = &self.params.filter.recovery;
+        let Some(t) = &mut self.tracking else {
+            return (0, 0);
+        };
+        let hp = Recovery::search_params(&self.params.hypotheses, rp);
+        let cx = GlobalContext {
+            grid: &self.grid,
+            sensor: &self.sensor,
+            free_cells: &self.free_cells,
+            blocked: &self.blocked,
+            params: &hp,
+            particles: rp.search_particles,
+            seed: self.seed,
+            step,
+        };
+        let (found, found_hyps) = crate::hypotheses::global::initialise(&cx);
+        let (r, spawned) = t.spawn(
+            &mut self.cloud,
+            &found,
+            &found_hyps,
+            rp.entry_nats,
+            &self.params.hypotheses,
+            (&mut self.recovery.probation, rp.probation_updates),
+        );
+        (r.len(), spawned)
     }
 
     /// Weight step: the scan log-likelihood of every particle, with the map

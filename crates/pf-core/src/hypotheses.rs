@@ -37,6 +37,7 @@
 
 pub(crate) mod global;
 mod resampling;
+pub(crate) mod spawn;
 
 pub(crate) use global::Context as GlobalContext;
 

@@ -169,6 +169,11 @@ impl Travel {
         self.rot_rad += d.rot1_rad.abs() + d.rot2_rad.abs();
     }
 
+    /// Sum of |translation| since the last reset, cm.
+    pub(crate) fn translation_cm(&self) -> f64 {
+        self.trans_cm
+    }
+
     /// Moved more than the thresholds since the last reset.
     pub(crate) fn enough(&self, f: &FilterParams) -> bool {
         self.trans_cm > f.update_min_translation_cm || self.rot_rad > f.update_min_rotation_rad

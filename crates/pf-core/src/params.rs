@@ -436,11 +436,17 @@ impl Params {
             ));
         }
         f.recovery.validate()?;
-        if f.recovery.enabled && self.hypotheses.enabled {
+        if f.recovery.enabled
+            && self.hypotheses.enabled
+            && f.recovery.entry_nats >= self.hypotheses.prune_nats
+        {
             return Err(ParamError::new(
-                "filter.recovery.enabled",
-                "recovery does not work with hypotheses.enabled yet (injected particles \
-                 would belong to no hypothesis)",
+                "filter.recovery.entry_nats",
+                format!(
+                    "{} must be below hypotheses.prune_nats = {} (a spawned hypothesis \
+                     would be pruned as it enters)",
+                    f.recovery.entry_nats, self.hypotheses.prune_nats
+                ),
             ));
         }
         if !(f.evidence_exponent > 0.0 && f.evidence_exponent <= 1.0) {
@@ -587,7 +593,8 @@ pub struct HypothesisParams {
 pub struct RecoveryParams {
     /// Inject particles when the short-term average likelihood falls below
     /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
-    /// false. Not available with `hypotheses.enabled` (rejected). The
+    /// false. With `hypotheses.enabled` the recover step spawns hypotheses
+    /// instead of injecting particles (see [`crate::recovery`]). The
     /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
     /// either way.
     pub enabled: bool,
@@ -638,6 +645,39 @@ pub struct RecoveryParams {
     /// the likelihood field drops by several nats per beam. Default 0
     /// (Table 8.3).
     pub trigger_nats: f64,
+    /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
+    /// enters with the log weight of the best hypothesis minus this, nats
+    /// (the log prior odds against the robot having been carried there), so
+    /// it becomes the estimate only once its tempered evidence has
+    /// out-explained the incumbent by this much. Must be below
+    /// `hypotheses.prune_nats`. Default 20.
+    pub entry_nats: f64,
+    /// With `hypotheses.enabled`: also run the recover step's global search
+    /// every this many used scans, whatever `w_fast / w_slow` say (0: only
+    /// when they trigger). Default 0.
+    pub search_every: usize,
+    /// With `hypotheses.enabled`: particles of the recover step's global
+    /// search (the `filter.particles` of the hypotheses' global
+    /// initialisation, run with `recovery.candidates` candidates and
+    /// `recovery.moves` moves per annealing stage); its clusters that no
+    /// hypothesis tracks yet become hypotheses. Default 2000.
+    pub search_particles: usize,
+    /// With `hypotheses.enabled`: a spawned hypothesis that has not become
+    /// the best one within this many used scans is dropped (see
+    /// `hypotheses/spawn.rs`), so it must gain `entry_nats` at a rate of at
+    /// least `entry_nats / probation_updates` tempered nats per scan. At
+    /// least 1. Default 10.
+    pub probation_updates: usize,
+    /// With `hypotheses.enabled`: search only at a scan taken after the robot
+    /// moved at least this far since the previous used scan, cm. Why: a robot
+    /// standing still sees the same scan again and again, and each copy is
+    /// counted as new evidence (with `filter.update_min_translation_cm` 0, as
+    /// in `data/params.wean.json`): robotdata2 stands at (40.9, 44.8) m for
+    /// tens of seconds where a look-alike 18 m away fits 60 nats better per
+    /// scan, and a newcomer spawned there took the estimate. nav2 AMCL and
+    /// Beluga gate every update on motion (`update_min_d`) for the same
+    /// reason. Default 2.
+    pub min_travel_cm: f64,
 }
 
 /// Parameters of KLD-sampling (`filter.kld.*`).

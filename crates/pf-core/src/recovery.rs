@@ -33,13 +33,40 @@
 //!   no weight and is gone after resampling (the estimate does not move),
 //!   while after a kidnap the first candidate that fits the scan takes the set.
 //!
+//! **With `hypotheses.enabled`** the recover step does not inject particles
+//! into a cloud; it **spawns hypotheses** (`hypotheses/spawn.rs`): when a
+//! search is due (the averages above trigger, or every
+//! `recovery.search_every` used scans, and only at a scan taken after the
+//! robot moved `recovery.min_travel_cm`), the hypotheses' global
+//! initialisation runs on the current scan (`recovery.candidates`
+//! candidates, `recovery.search_particles` particles,
+//! `hypotheses/global.rs`), and its clusters that no hypothesis tracks yet
+//! join the mixture after this scan's posterior, with the best hypothesis's
+//! log weight minus `recovery.entry_nats`. A newcomer must become the best
+//! hypothesis within `recovery.probation_updates` used scans or it is
+//! dropped. After a search both averages restart (nav2 AMCL and Beluga reset
+//! them after an injection), which keeps the trigger shut for the next
+//! `1 / alpha_fast` used scans.
+//!
+//! Measured (README "Recovery"): on the real Wean logs there are stretches
+//! where a place 18 m along the same corridor fits the scans 10-60 nats per
+//! scan better than the track the run holds without recovery (robotdata1
+//! and robotdata2 at (40.4-40.9, 44.5-44.8) m), more than a simulated kidnap
+//! gives the right place over the lost one (about 13-30 nats per scan once
+//! the lost filter has settled on a nearby look-alike). So no entry penalty
+//! and probation tried both finds simulated kidnaps and leaves every real
+//! run alone: the defaults (55 nats within 2 scans) spare robotdata1, 3, 4
+//! and 5 but not 2, and find few simulated kidnaps.
+//!
 //! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
 //! per update, and only when something is injected; all buffers are sized at construction. Every draw
 //! comes from a per-index stream and every sum is sequential, so the result
 //! is the same for any thread count.
 
 use crate::error::ParamError;
+use crate::hypotheses::HypothesisParams;
 use crate::hypotheses::global::{Moves, largest_exponent, metropolis_moves, tempered_weights_into};
+use crate::hypotheses::spawn::Probation;
 use crate::init;
 use crate::map::OccupancyGrid;
 use crate::particles::{Cloud, Particles};
@@ -64,6 +91,11 @@ impl Default for RecoveryParams {
             jitter_rad: 0.087,
             penalty_nats: 0.0,
             trigger_nats: 0.0,
+            entry_nats: 55.0,
+            search_every: 0,
+            search_particles: 2000,
+            probation_updates: 2,
+            min_travel_cm: 2.0,
         }
     }
 }
@@ -106,6 +138,8 @@ impl RecoveryParams {
             ("filter.recovery.jitter_rad", self.jitter_rad),
             ("filter.recovery.penalty_nats", self.penalty_nats),
             ("filter.recovery.trigger_nats", self.trigger_nats),
+            ("filter.recovery.entry_nats", self.entry_nats),
+            ("filter.recovery.min_travel_cm", self.min_travel_cm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ParamError::new(
@@ -113,6 +147,18 @@ impl RecoveryParams {
                     format!("{v}: must be finite and >= 0"),
                 ));
             }
+        }
+        if self.probation_updates == 0 {
+            return Err(ParamError::new(
+                "filter.recovery.probation_updates",
+                "0: must be at least 1",
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.search_particles) {
+            return Err(ParamError::new(
+                "filter.recovery.search_particles",
+                format!("{}: must be in 1..=1000000", self.search_particles),
+            ));
         }
         if !(self.max_share > 0.0 && self.max_share <= 1.0) {
             return Err(ParamError::new(
@@ -225,6 +271,10 @@ pub(crate) struct Scorer<'a> {
 #[derive(Clone, Debug)]
 pub(crate) struct Recovery {
     averages: Averages,
+    /// Used scans since the last global search (hypotheses mode).
+    since_search: u64,
+    /// Spawned hypotheses on probation (hypotheses mode).
+    pub(crate) probation: Vec<Probation>,
     candidates: Particles,
     candidate_ll: Vec<f64>,
     candidate_w: Vec<f64>,
@@ -246,6 +296,8 @@ impl Recovery {
         };
         Self {
             averages: Averages::unset(),
+            since_search: 0,
+            probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
             candidate_w: vec![0.0; m],
@@ -258,6 +310,8 @@ impl Recovery {
     /// Forgets the averages (a re-initialised filter starts them again).
     pub fn reset(&mut self) {
         self.averages = Averages::unset();
+        self.since_search = 0;
+        self.probation.clear();
     }
 
     /// The averages after the last used scan.
@@ -277,17 +331,12 @@ impl Recovery {
         seed: u64,
         step: u64,
     ) -> usize {
-        let lm = log_marginal(&cloud.particles.weight, &cloud.log_likelihood);
-        self.averages.observe(lm / beams.max(1) as f64, p);
-        if !p.enabled {
+        self.observe(cloud, beams, p);
+        if !p.enabled || !self.triggered(p) {
             return 0;
         }
         let n = cloud.particles.len();
-        let a = self.averages;
-        if a.log_w_slow - a.log_w_fast < p.trigger_nats {
-            return 0;
-        }
-        let share = a.reset_share().min(p.max_share);
+        let share = self.averages.reset_share().min(p.max_share);
         let k = ((share * n as f64).round() as usize).min(self.picks.len());
         if k == 0 {
             return 0;
@@ -313,6 +362,72 @@ impl Recovery {
             cloud.log_likelihood[slot] = self.candidate_ll[i] - p.penalty_nats;
         }
         k
+    }
+
+    /// Updates the averages with the weighed cloud (`cloud.log_likelihood`
+    /// filled, weights those before this scan).
+    fn observe(&mut self, cloud: &Cloud, beams: usize, p: &RecoveryParams) {
+        let lm = log_marginal(&cloud.particles.weight, &cloud.log_likelihood);
+        self.averages.observe(lm / beams.max(1) as f64, p);
+        self.since_search += 1;
+    }
+
+    /// After a search: both averages start again from the current one, as
+    /// nav2 AMCL (`pf_update_resample`: `w_slow = w_fast = 0` after an
+    /// injection, "to avoid spiraling off into complete randomness") and
+    /// Beluga (`ThrunRecoveryProbabilityEstimator::reset`) do. With the warm
+    /// start of `Averages::observe` the two are then equal for the next
+    /// `1 / alpha_fast` used scans, so a search is not triggered again before.
+    fn restart(&mut self) {
+        let a = &mut self.averages;
+        a.log_w_slow = a.log_w_fast;
+        a.updates = 1;
+    }
+
+    /// Table 8.3's condition, `w_fast < w_slow`, by at least
+    /// `recovery.trigger_nats` per beam.
+    fn triggered(&self, p: &RecoveryParams) -> bool {
+        let a = self.averages;
+        a.reset_share() > 0.0 && a.log_w_slow - a.log_w_fast >= p.trigger_nats
+    }
+
+    /// The recover step with `hypotheses.enabled`: updates the averages and
+    /// says whether to run the global search at this update (the averages
+    /// trigger, or `recovery.search_every` used scans have passed since the
+    /// last search) and the robot moved at least `recovery.min_travel_cm`
+    /// since the previous used scan (`moved_cm`); the caller spawns
+    /// hypotheses from it.
+    pub fn search_due(
+        &mut self,
+        cloud: &Cloud,
+        beams: usize,
+        p: &RecoveryParams,
+        moved_cm: f64,
+    ) -> bool {
+        self.observe(cloud, beams, p);
+        if !p.enabled || moved_cm < p.min_travel_cm {
+            return false;
+        }
+        let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
+        let due = periodic || self.triggered(p);
+        if due {
+            self.since_search = 0;
+            self.restart();
+        }
+        due
+    }
+
+    /// The hypotheses' parameters for the recover step's global search:
+    /// `hypotheses` with `recovery.candidates` candidates and
+    /// `recovery.moves` moves per annealing stage.
+    pub fn search_params(hp: &HypothesisParams, p: &RecoveryParams) -> HypothesisParams {
+        HypothesisParams {
+            init_candidates: p.candidates,
+            init_moves: p.moves,
+            init_jitter_cm: p.jitter_cm,
+            init_jitter_rad: p.jitter_rad,
+            ..hp.clone()
+        }
     }
 
     /// `p.moves` Metropolis-Hastings moves (target `p(z | x)`, shrinking

@@ -90,6 +90,10 @@ pub struct FilterStats {
     pub w_fast: f64,
     /// Particles injected by the recover step at this update.
     pub injected: u64,
+    /// Hypotheses spawned by the recover step at this update (with multi-hypothesis tracking;
+    /// `injected` counts their particles). Absent in files written before it: 0.
+    #[serde(default)]
+    pub spawned: u64,
     /// Square root of the trace of the position covariance, m.
     pub position_std_m: f64,
     /// Standard deviation of the heading, rad (from the estimate's covariance).

@@ -194,6 +194,7 @@ mod tests {
                 w_slow: -2.0,
                 w_fast: -1.5,
                 injected: 0,
+                spawned: 0,
                 position_std_m: 0.1,
                 heading_std_rad: 0.01,
             }),

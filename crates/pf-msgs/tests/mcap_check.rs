@@ -132,6 +132,7 @@ fn every_message_type_passes_mcap_check_strict() {
             w_slow: -3.0,
             w_fast: -3.1,
             injected: 5,
+            spawned: 0,
             position_std_m: 0.2,
             heading_std_rad: 0.05,
         };

@@ -700,14 +700,53 @@ fn a_filter_that_is_where_it_thinks_injects_little_and_is_not_moved() {
     assert!(worst < 25.0, "worst position error {worst} cm");
 }
 
-#[test]
-fn recovery_with_hypotheses_is_refused() {
-    let (g, t) = world();
-    let mut p = recovery_params(1000, true);
+fn hypothesis_recovery_params(enabled: bool) -> Params {
+    let mut p = recovery_params(2000, enabled);
     p.hypotheses.enabled = true;
+    p.hypotheses.init_candidates = 20_000;
+    // The synthetic world's default sensor model is broad: a right newcomer
+    // gains less per scan than on the Wean map, so give it longer.
+    p.filter.recovery.entry_nats = 20.0;
+    p.filter.recovery.probation_updates = 10;
+    p
+}
+
+/// With hypotheses the recover step spawns hypotheses from a global search
+/// (`hypotheses/spawn.rs`); a newcomer that out-explains the lost incumbent
+/// within its probation becomes the estimate.
+#[test]
+fn recovery_with_hypotheses_spawns_the_kidnapped_robot_back() {
+    let (with, _) = kidnapped_run(&hypothesis_recovery_params(true), 3);
+    let (without, _) = kidnapped_run(&hypothesis_recovery_params(false), 3);
+    assert!(with.iter().any(|&(_, n)| n > 0), "{with:?}");
+    assert!(
+        with[with.len() - 10..].iter().all(|&(e, _)| e < 30.0),
+        "with recovery: {with:?}"
+    );
+    assert!(without.iter().all(|&(_, n)| n == 0));
+    assert!(
+        without[without.len() - 1].0 > 100.0,
+        "without recovery: {without:?}"
+    );
+}
+
+#[test]
+fn hypothesis_recovery_is_bit_identical_for_1_and_2_threads() {
+    let p = hypothesis_recovery_params(true);
+    let a = on_threads(1, || kidnapped_run(&p, 4));
+    let b = on_threads(2, || kidnapped_run(&p, 4));
+    assert!(a.0.iter().any(|&(_, n)| n > 0));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn an_entry_penalty_the_pruning_would_remove_is_refused() {
+    let (g, t) = world();
+    let mut p = hypothesis_recovery_params(true);
+    p.filter.recovery.entry_nats = p.hypotheses.prune_nats;
     assert_eq!(
         ParticleFilter::new(&p, g, t, 1).unwrap_err().key,
-        "filter.recovery.enabled"
+        "filter.recovery.entry_nats"
     );
 }
 

@@ -140,6 +140,7 @@ impl UpdateOutput<'_> {
             w_slow: finite(self.report.log_w_slow, 0.0),
             w_fast: finite(self.report.log_w_fast, 0.0),
             injected: self.report.injected as u64,
+            spawned: self.report.spawned as u64,
             position_std_m: finite((cov[0][0] + cov[1][1]).max(0.0).sqrt() / 100.0, 0.0),
             heading_std_rad: finite(cov[2][2].max(0.0).sqrt(), 0.0),
         }
@@ -321,6 +322,7 @@ mod tests {
             resampled: false,
             skipped: false,
             injected: 0,
+            spawned: 0,
             log_w_slow: -3.0,
             log_w_fast: -3.0,
         };
