@@ -102,13 +102,7 @@ fn room_kld() -> (Arc<OccupancyGrid>, Params, Arc<RangeTable>) {
 fn kld_within_hypotheses_localizes_and_shrinks_to_about_min_particles() {
     let (grid, p, table) = room_kld();
     let ((all, e), counts) = run_with(&p, grid, table, 3, 2);
-    let (tx, ty) = (all[all.len() - 2], all[all.len() - 1]);
-    let d = (e.mean.x_cm - tx).hypot(e.mean.y_cm - ty);
-    assert!(
-        d < 20.0,
-        "estimate {:?} is {d:.1} cm from the truth",
-        e.mean
-    );
+    assert_near_the_truth(&all, &e);
     let k = &p.filter.kld;
     assert!(
         counts
@@ -232,6 +226,11 @@ proptest::proptest! {
 #[test]
 fn localizes_globally_in_a_room_from_perfect_scans() {
     let (all, e) = run(3, 2);
+    assert_near_the_truth(&all, &e);
+}
+
+/// The estimate is within 20 cm of the truth [`run_with`] appends to `all`.
+fn assert_near_the_truth(all: &[f64], e: &Estimate) {
     let (tx, ty) = (all[all.len() - 2], all[all.len() - 1]);
     let d = (e.mean.x_cm - tx).hypot(e.mean.y_cm - ty);
     assert!(
