@@ -20,7 +20,9 @@
 //! model inside the loop; here the filter's resample step draws the samples
 //! from the weighted set after the sensor update and the motion model moves
 //! them at the next `predict` (the order of nav2's AMCL), so bins are counted
-//! on the resampled poses. The draws are multinomial (one counter-based random
+//! on the resampled poses. (With `hypotheses.enabled` each hypothesis draws its
+//! own count this way and is then resampled low-variance to it, see
+//! `hypotheses/resampling.rs`.) The draws are multinomial (one counter-based random
 //! number per sample), not low-variance: the count is not known in advance.
 //! The loop is sequential, so the count and the particles are the same for
 //! any thread count; bins are counted in a hash set reserved at construction

@@ -50,7 +50,8 @@ impl Tracking {
     /// How many particles each gets ([`shares`]): without `kld`, an equal
     /// share of `filter.particles` (low-variance). With `kld`
     /// (`filter.kld.enabled`), its own KLD-sampling count, from the bins of
-    /// its own particles ([`crate::kld`], multinomial), between a floor and
+    /// its own particles ([`crate::kld`]'s multinomial draws; the particles
+    /// are then drawn low-variance to that count), between a floor and
     /// a cap: the cap is an equal share of `kld.max_particles`, the floor the
     /// larger of an equal share of `kld.min_particles` and
     /// `hypotheses.min_particles` (a hypothesis that is behind stays
