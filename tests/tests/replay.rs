@@ -1,6 +1,7 @@
 //! End-to-end tests of `pf-replay run` on a converted Wean log: where it localizes with the
-//! Wean preset (`data/params.wean.json`: the multi-hypothesis filter, the thinned map and the
-//! tuned sensor values; the defaults are the report's Table 1), that three seeds agree on
+//! Wean preset (`data/params.wean.json`: the default filter, multi-hypothesis tracking with
+//! KLD-sampling, plus the Wean map's calibration, its thinned walls and the range bias;
+//! the report's Table 1 is `data/params.report.json`), that three seeds agree on
 //! robotdata2, 3 and 5, that the `/odom` path and `--map` give the same answer as the raw
 //! records and `/map`, output options, the shipped Foxglove layout. (`replay_ci.rs` holds the thread-count, mcap-check,
 //! error and seed-agreement tests.) The multi-log, multi-seed survey is a
@@ -371,6 +372,7 @@ fn the_shipped_layout_shows_every_channel_in_the_map_frame() {
         w_slow: 0.0,
         w_fast: 0.0,
         injected: 0,
+        spawned: 0,
         position_std_m: 0.0,
         heading_std_rad: 0.0,
     })
