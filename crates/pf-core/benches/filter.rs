@@ -270,7 +270,7 @@ fn sensor_models(
     let all = rayon::current_num_threads();
     let thr = params.map.obstacle_threshold;
     let t = best_of(5, || {
-        std::hint::black_box(DistanceField::build(grid, thr));
+        std::hint::black_box(DistanceField::build(grid, thr, params.map.free_threshold));
     });
     row(
         &format!(
@@ -290,14 +290,14 @@ fn sensor_models(
         let t = best_of(5, || {
             std::hint::black_box(LikelihoodField::build_with(
                 grid,
-                thr,
+                &params.map,
                 &params.sensor,
                 storage,
             ));
         });
         let f = Arc::new(LikelihoodField::build_with(
             grid,
-            thr,
+            &params.map,
             &params.sensor,
             storage,
         ));

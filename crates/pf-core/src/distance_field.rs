@@ -20,6 +20,14 @@
 //! likelihood field decides what an endpoint off the map scores
 //! ([`crate::sensor::likelihood_field`]).
 //!
+//! **Inside obstacles**: a second transform of the *open* cells ([`open_mask`]:
+//! known and below the threshold) gives every obstacle cell its depth, the
+//! distance to the nearest open cell ([`DistanceField::inside_squared_cells`]),
+//! so that the likelihood field can score an endpoint by its distance to the
+//! nearest obstacle *surface* from either side (`sensor.lf_surface_distance`).
+//! A third, of the free cells, gives every cell its distance to free space
+//! ([`DistanceField::free_squared_cells`]; the field's free-space points).
+//!
 //! **The grid's edge**: [`squared_distances`] counts nothing outside the grid
 //! as an obstacle; [`squared_distances_beyond`] with [`Beyond::Blocked`] counts
 //! the ring of cells just outside it as obstacles (the simulator's clearance:
@@ -43,22 +51,26 @@ pub struct DistanceField {
     height: usize,
     resolution_cm: f64,
     squared_cells: Vec<u32>,
+    inside_squared_cells: Vec<u32>,
+    free_squared_cells: Vec<u32>,
 }
 
 impl DistanceField {
-    /// The transform of `grid`'s obstacle cells (known, P(occupied) at least
-    /// `obstacle_threshold`).
-    pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64) -> Self {
-        let squared_cells = squared_distances(
-            grid.width(),
-            grid.height(),
-            &obstacle_mask(grid, obstacle_threshold),
-        );
+    /// The transforms of `grid`'s obstacle cells (known, P(occupied) at least
+    /// `obstacle_threshold`), open cells (known, below it) and free cells
+    /// (known, below `free_threshold`).
+    pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64, free_threshold: f64) -> Self {
+        let (w, h) = (grid.width(), grid.height());
+        let squared_cells = squared_distances(w, h, &obstacle_mask(grid, obstacle_threshold));
+        let inside_squared_cells = squared_distances(w, h, &open_mask(grid, obstacle_threshold));
+        let free_squared_cells = squared_distances(w, h, &open_mask(grid, free_threshold));
         Self {
-            width: grid.width(),
-            height: grid.height(),
+            width: w,
+            height: h,
             resolution_cm: grid.resolution_cm(),
             squared_cells,
+            inside_squared_cells,
+            free_squared_cells,
         }
     }
 
@@ -83,6 +95,23 @@ impl DistanceField {
         &self.squared_cells
     }
 
+    /// The transform of the open cells ([`open_mask`]), row-major: 0 on an
+    /// open cell, and on an obstacle cell the squared distance in cells to
+    /// the nearest open cell's centre, i.e. how deep inside an obstacle
+    /// region the cell lies; [`NO_OBSTACLE`] when the map has no open cell.
+    pub fn inside_squared_cells(&self) -> &[u32] {
+        &self.inside_squared_cells
+    }
+
+    /// The transform of the free cells (known, P(occupied) below
+    /// `free_threshold`), row-major: 0 on a free cell, else the squared
+    /// distance in cells to the nearest free cell's centre; [`NO_OBSTACLE`]
+    /// when the map has no free cell. The likelihood field's free-space
+    /// points read it (`sensor.lf_free_back_cm`, `sensor.lf_free_fraction`).
+    pub fn free_squared_cells(&self) -> &[u32] {
+        &self.free_squared_cells
+    }
+
     /// Distance from cell `(ix, iy)`'s centre to the nearest obstacle
     /// cell's centre, cm (infinite without obstacles). `None` off the grid.
     pub fn distance_cm(&self, ix: usize, iy: usize) -> Option<f64> {
@@ -102,6 +131,18 @@ pub fn obstacle_mask(grid: &OccupancyGrid, obstacle_threshold: f64) -> Vec<bool>
     grid.occupancy()
         .iter()
         .map(|&o| o >= 0.0 && f64::from(o) >= obstacle_threshold)
+        .collect()
+}
+
+/// `true` for the cells of `grid` that are known and below `threshold`,
+/// row-major: with `map.obstacle_threshold` the open cells (free or grey),
+/// with `map.free_threshold` the free ones. Unknown cells are neither
+/// obstacles nor open: a laser sees an obstacle's surface only from open
+/// space.
+pub fn open_mask(grid: &OccupancyGrid, threshold: f64) -> Vec<bool> {
+    grid.occupancy()
+        .iter()
+        .map(|&o| o >= 0.0 && f64::from(o) < threshold)
         .collect()
 }
 
@@ -299,7 +340,7 @@ mod tests {
         occ[6] = 1.0;
         occ[4] = -1.0;
         let g = OccupancyGrid::new(5, 3, 10.0, occ).unwrap();
-        let df = DistanceField::build(&g, 0.5);
+        let df = DistanceField::build(&g, 0.5, 0.2);
         #[rustfmt::skip]
         let want = [
             2, 1, 2, 5, 10,
@@ -307,10 +348,20 @@ mod tests {
             2, 1, 2, 5, 10,
         ];
         assert_eq!(df.squared_cells(), &want, "unknown is not an obstacle");
+        // Only the obstacle is inside; the unknown cell is not open either.
+        #[rustfmt::skip]
+        let inside = [
+            0, 0, 0, 0, 1,
+            0, 1, 0, 0, 0,
+            0, 0, 0, 0, 0,
+        ];
+        assert_eq!(df.inside_squared_cells(), &inside);
+        // Free: all but the obstacle and the unknown cell.
+        assert_eq!(df.free_squared_cells(), &inside);
         assert_eq!(df.distance_cm(3, 1), Some(20.0));
         assert_eq!(df.distance_cm(5, 0), None);
         let empty = OccupancyGrid::new(2, 2, 10.0, vec![0.4; 4]).unwrap();
-        let df = DistanceField::build(&empty, 0.5);
+        let df = DistanceField::build(&empty, 0.5, 0.2);
         assert!(df.squared_cells().iter().all(|&d| d == NO_OBSTACLE));
         assert_eq!(df.distance_cm(0, 0), Some(f64::INFINITY));
     }
@@ -318,7 +369,10 @@ mod tests {
     #[test]
     fn threshold_is_inclusive_like_the_ray_casts() {
         let g = OccupancyGrid::new(2, 1, 10.0, vec![0.5, 0.49]).unwrap();
-        assert_eq!(DistanceField::build(&g, 0.5).squared_cells(), &[0, 1]);
+        let df = DistanceField::build(&g, 0.5, 0.2);
+        assert_eq!(df.squared_cells(), &[0, 1]);
+        assert_eq!(df.inside_squared_cells(), &[1, 0]);
+        assert_eq!(df.free_squared_cells(), &[NO_OBSTACLE, NO_OBSTACLE]);
     }
 
     proptest! {

@@ -155,6 +155,39 @@ pub struct SensorParams {
     /// `lf_sigma_hit_cm` the hit term is negligible anyway; the clamp bounds
     /// the lookup table. Not in the textbook. Default 200 cm.
     pub lf_max_distance_cm: f64,
+    /// Likelihood field: `d` is the distance to the nearest obstacle
+    /// *surface* from either side, so an endpoint inside an obstacle region
+    /// scores its depth (the distance to the nearest open cell) instead of
+    /// Table 6.3's and AMCL's 0 (false). Not in the textbook. Default true.
+    ///
+    /// Why: a real endpoint lies on a surface; one deep inside a thick wall,
+    /// a pillar or the Wean map's dark unexplored areas (P(occupied) 0.6-1,
+    /// obstacles at `map.obstacle_threshold` 0.5) means the beam went
+    /// through it. With 0 there, a robot facing into such an area scored
+    /// every beam as a perfect hit: on robotdata1's first scan that beat the
+    /// true pose by 28 nats, and the field never localized the log.
+    pub lf_surface_distance: bool,
+    /// Likelihood field: a free-space point this far before each endpoint,
+    /// cm; 0 turns it off. Not in the textbook (Table 6.3 ignores the space
+    /// a beam crossed: "the sensor can see through walls"). Default 50 cm.
+    ///
+    /// Each used beam adds up to two points along the beam, here and at
+    /// `lf_free_fraction` of the reading, that the laser saw empty. Each
+    /// scores `ln p(d) - ln p(0)` with `p` the field's mixture and `d` the
+    /// point's distance to the nearest free cell (P(occupied) below
+    /// `map.free_threshold`): 0 in free space, down to about -5 nats (the
+    /// hit term's whole gain) deep in walls, grey or unknown space or off
+    /// the map. Two more lookups per beam, no ray casting.
+    ///
+    /// Why: on robotdata1 a pose whose beams cross the corridor walls and end
+    /// near the walls behind them scores as well as the truth. Over the log
+    /// the track a field run settled on (3-15 m off) beat the beam model's
+    /// track on 95 of 713 scans without these points and on none with both.
+    pub lf_free_back_cm: f64,
+    /// Likelihood field: a free-space point at this fraction of each reading
+    /// (see `lf_free_back_cm`); 0 turns it off. Not in the textbook.
+    /// Default 0.5.
+    pub lf_free_fraction: f64,
 }
 
 impl Default for SensorParams {
@@ -175,6 +208,9 @@ impl Default for SensorParams {
             lf_z_rand: 0.5,
             lf_sigma_hit_cm: 20.0,
             lf_max_distance_cm: 200.0,
+            lf_surface_distance: true,
+            lf_free_back_cm: 50.0,
+            lf_free_fraction: 0.5,
         }
     }
 }
@@ -407,6 +443,13 @@ impl Params {
         }
         positive("sensor.lf_sigma_hit_cm", s.lf_sigma_hit_cm)?;
         positive("sensor.lf_max_distance_cm", s.lf_max_distance_cm)?;
+        non_negative("sensor.lf_free_back_cm", s.lf_free_back_cm)?;
+        if !(0.0..1.0).contains(&s.lf_free_fraction) {
+            return Err(ParamError::new(
+                "sensor.lf_free_fraction",
+                format!("{}: must be at least 0 and below 1", s.lf_free_fraction),
+            ));
+        }
         let f = &self.filter;
         if f.particles == 0 || f.particles > u32::MAX as usize {
             return Err(ParamError::new(
@@ -806,6 +849,14 @@ mod tests {
         assert_eq!(
             key_of(|p| p.sensor.lf_max_distance_cm = -3.0),
             "sensor.lf_max_distance_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.lf_free_back_cm = -1.0),
+            "sensor.lf_free_back_cm"
+        );
+        assert_eq!(
+            key_of(|p| p.sensor.lf_free_fraction = 1.0),
+            "sensor.lf_free_fraction"
         );
         let e = Params {
             sensor: SensorParams {

@@ -266,7 +266,7 @@ impl Sensor {
     /// The likelihood field of `grid` (the model map) for `params`
     /// (validated), whatever `sensor.model` says.
     pub fn likelihood_field(params: &Params, grid: &OccupancyGrid) -> Self {
-        let field = LikelihoodField::build(grid, params.map.obstacle_threshold, &params.sensor);
+        let field = LikelihoodField::build(grid, &params.map, &params.sensor);
         Self::LikelihoodField(FieldScanLikelihood::new(Arc::new(field), &params.sensor))
     }
 

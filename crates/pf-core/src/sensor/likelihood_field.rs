@@ -72,7 +72,7 @@ mod avx2;
 use super::{LOG_P_MIN, usable};
 use crate::distance_field::DistanceField;
 use crate::map::OccupancyGrid;
-use crate::params::SensorParams;
+use crate::params::{MapParams, SensorParams};
 use crate::pose::Pose2;
 use crate::scan::ScanGeometry;
 use std::f64::consts::PI;
@@ -96,6 +96,15 @@ pub struct LikelihoodFieldModel {
     pub max_distance_cm: f64,
     /// Maximum range `z_max`, cm (`sensor.max_range_cm`).
     pub max_range_cm: f64,
+    /// `d` of an endpoint inside an obstacle is its depth, the distance to
+    /// the nearest open cell (`sensor.lf_surface_distance`), not 0.
+    pub surface_distance: bool,
+    /// A free-space point this far before each endpoint, cm; 0: none
+    /// (`sensor.lf_free_back_cm`).
+    pub free_back_cm: f64,
+    /// A free-space point at this fraction of each reading; 0: none
+    /// (`sensor.lf_free_fraction`).
+    pub free_fraction: f64,
 }
 
 impl LikelihoodFieldModel {
@@ -107,7 +116,37 @@ impl LikelihoodFieldModel {
             sigma_hit_cm: p.lf_sigma_hit_cm,
             max_distance_cm: p.lf_max_distance_cm,
             max_range_cm: p.max_range_cm,
+            surface_distance: p.lf_surface_distance,
+            free_back_cm: p.lf_free_back_cm,
+            free_fraction: p.lf_free_fraction,
         }
+    }
+
+    /// The free-space points of a (range-biased) reading `z_cm`, as ranges
+    /// along the beam: `z - free_back_cm` and `free_fraction * z`, each only
+    /// if enabled and ahead of the laser.
+    pub fn free_points(&self, z_cm: f64) -> [Option<f64>; 2] {
+        let back = z_cm - self.free_back_cm;
+        let part = self.free_fraction * z_cm;
+        [
+            (self.free_back_cm > 0.0 && back > 0.0).then_some(back),
+            (self.free_fraction > 0.0 && part > 0.0).then_some(part),
+        ]
+    }
+
+    /// `ln p` of a free-space point `distance_cm` from the nearest free
+    /// cell: `ln p(d) - ln p(0)` with `p` [`log_probability`]'s mixture
+    /// (Self::log_probability), i.e. 0 in free space and down to the hit
+    /// term's whole gain (about -5 nats with the defaults) deep in
+    /// non-free space.
+    pub fn free_log_probability(&self, distance_cm: f64) -> f64 {
+        self.log_probability(distance_cm) - self.log_probability(0.0)
+    }
+
+    /// [`free_log_probability`](Self::free_log_probability) of a point off
+    /// the map (the clamped distance).
+    pub fn off_map_free_log_p(&self) -> f64 {
+        self.free_log_probability(self.max_distance_cm)
     }
 
     /// The random floor `z_rand / z_max`, per cm.
@@ -198,25 +237,27 @@ pub struct LikelihoodField {
     model: LikelihoodFieldModel,
     distances: DistanceField,
     cells: Cells,
+    /// The free-space points' `ln p` per cell, stored as `cells`.
+    free_cells: Cells,
 }
 
 impl LikelihoodField {
     /// The field of `grid` (the model map, after `map.erode_cm`) with
-    /// `obstacle_threshold` (`map.obstacle_threshold`), stored the smallest
-    /// exact way.
-    pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64, params: &SensorParams) -> Self {
-        Self::build_with(grid, obstacle_threshold, params, CellStorage::Auto)
+    /// `map.obstacle_threshold` (and `map.free_threshold` for the free-space
+    /// points), stored the fastest exact way ([`CellStorage::Auto`]).
+    pub fn build(grid: &OccupancyGrid, map: &MapParams, params: &SensorParams) -> Self {
+        Self::build_with(grid, map, params, CellStorage::Auto)
     }
 
     /// [`build`](Self::build) with a chosen storage (for the benchmark).
     pub fn build_with(
         grid: &OccupancyGrid,
-        obstacle_threshold: f64,
+        map: &MapParams,
         params: &SensorParams,
         storage: CellStorage,
     ) -> Self {
         let model = LikelihoodFieldModel::new(params);
-        let distances = DistanceField::build(grid, obstacle_threshold);
+        let distances = DistanceField::build(grid, map.obstacle_threshold, map.free_threshold);
         let res = grid.resolution_cm();
         // Smallest squared distance whose distance reaches the clamp: every
         // larger one has the same ln p.
@@ -227,47 +268,38 @@ impl LikelihoodField {
         {
             cap += 1;
         }
-        let squared = distances.squared_cells();
-        let off_map = model.off_map_log_p() as f32;
-        let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
         let storage = match storage {
             CellStorage::Auto if crate::sensor::avx2_available() => CellStorage::F32,
             other => other,
         };
-        let cells = match storage {
-            CellStorage::F32 => {
-                Cells::F32(squared.iter().map(|&d2| lnp(d2)).chain([off_map]).collect())
-            }
-            CellStorage::U16 => u16_cells(squared, cap, &lnp, off_map),
-            CellStorage::U8 | CellStorage::Auto => {
-                // Codes = ranks of the squared distances that occur (<= cap).
-                let mut seen = vec![false; cap as usize + 1];
-                for &d2 in squared {
-                    seen[d2.min(cap) as usize] = true;
-                }
-                let used: Vec<u32> = (0..=cap).filter(|&d2| seen[d2 as usize]).collect();
-                if used.len() > 255 {
-                    u16_cells(squared, cap, &lnp, off_map)
-                } else {
-                    let mut rank = vec![0u8; cap as usize + 1];
-                    let mut lut = Box::new([off_map; 256]);
-                    for (r, &d2) in used.iter().enumerate() {
-                        rank[d2 as usize] = r as u8;
-                        lut[r] = lnp(d2);
-                    }
-                    let codes = squared
-                        .iter()
-                        .map(|&d2| rank[d2.min(cap) as usize])
-                        .chain([255; 1 + U8_PADDING])
-                        .collect();
-                    Cells::U8(codes, lut)
-                }
-            }
+        let surface: Vec<u32>;
+        let squared = if model.surface_distance {
+            surface = distances
+                .squared_cells()
+                .iter()
+                .zip(distances.inside_squared_cells())
+                .map(|(&out, &inside)| if out == 0 { inside } else { out })
+                .collect();
+            &surface[..]
+        } else {
+            distances.squared_cells()
         };
+        let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
+        let cells = cells_of(squared, cap, &lnp, model.off_map_log_p() as f32, storage);
+        let free_lnp =
+            |d2: u32| model.free_log_probability(LikelihoodFieldModel::distance_cm(d2, res)) as f32;
+        let free_cells = cells_of(
+            distances.free_squared_cells(),
+            cap,
+            &free_lnp,
+            model.off_map_free_log_p() as f32,
+            storage,
+        );
         Self {
             model,
             distances,
             cells,
+            free_cells,
         }
     }
 
@@ -290,12 +322,38 @@ impl LikelihoodField {
         }
     }
 
-    /// Bytes of cell codes and lookup table.
+    /// Bytes of cell codes and lookup tables (the endpoints' and the
+    /// free-space points').
     pub fn memory_bytes(&self) -> usize {
-        match &self.cells {
+        let bytes = |cells: &Cells| match cells {
             Cells::F32(c) => c.len() * 4,
             Cells::U16(c, l) => c.len() * 2 + l.len() * 4,
             Cells::U8(c, _) => c.len() + 256 * 4,
+        };
+        bytes(&self.cells) + bytes(&self.free_cells)
+    }
+
+    /// The cell index of `(x_cm, y_cm)` by [`OccupancyGrid::cell_of`]
+    /// semantics, `None` off the map.
+    fn reference_cell(&self, x_cm: f64, y_cm: f64) -> Option<usize> {
+        let d = &self.distances;
+        let res = d.resolution_cm();
+        let (fx, fy) = ((x_cm / res).floor(), (y_cm / res).floor());
+        (fx >= 0.0 && fy >= 0.0 && fx < d.width() as f64 && fy < d.height() as f64)
+            .then(|| fy as usize * d.width() + fx as usize)
+    }
+
+    /// The reference `ln p` of a free-space point: the free cells'
+    /// transform, `exp`/`ln`.
+    fn reference_free_log_p(&self, x_cm: f64, y_cm: f64) -> f64 {
+        match self.reference_cell(x_cm, y_cm) {
+            Some(i) => {
+                let res = self.distances.resolution_cm();
+                let d2 = self.distances.free_squared_cells()[i];
+                self.model
+                    .free_log_probability(LikelihoodFieldModel::distance_cm(d2, res))
+            }
+            None => self.model.off_map_free_log_p(),
         }
     }
 
@@ -304,13 +362,59 @@ impl LikelihoodField {
     fn reference_log_p(&self, x_cm: f64, y_cm: f64) -> f64 {
         let d = &self.distances;
         let res = d.resolution_cm();
-        let (fx, fy) = ((x_cm / res).floor(), (y_cm / res).floor());
-        if fx >= 0.0 && fy >= 0.0 && fx < d.width() as f64 && fy < d.height() as f64 {
-            let i = fy as usize * d.width() + fx as usize;
-            self.model
-                .log_probability_squared(d.squared_cells()[i], res)
+        if let Some(i) = self.reference_cell(x_cm, y_cm) {
+            let mut d2 = d.squared_cells()[i];
+            if d2 == 0 && self.model.surface_distance {
+                // Inside an obstacle: its depth.
+                d2 = d.inside_squared_cells()[i];
+            }
+            self.model.log_probability_squared(d2, res)
         } else {
             self.model.off_map_log_p()
+        }
+    }
+}
+
+/// The cells `lnp(min(d2, cap))` of every squared distance `d2` in the
+/// chosen storage (not `Auto`), with `off_map` as the sentinel.
+fn cells_of(
+    squared: &[u32],
+    cap: u32,
+    lnp: &impl Fn(u32) -> f32,
+    off_map: f32,
+    storage: CellStorage,
+) -> Cells {
+    match storage {
+        CellStorage::F32 => Cells::F32(
+            squared
+                .iter()
+                .map(|&d2| lnp(d2.min(cap)))
+                .chain([off_map])
+                .collect(),
+        ),
+        CellStorage::U16 => u16_cells(squared, cap, lnp, off_map),
+        CellStorage::U8 | CellStorage::Auto => {
+            // Codes = ranks of the squared distances that occur (<= cap).
+            let mut seen = vec![false; cap as usize + 1];
+            for &d2 in squared {
+                seen[d2.min(cap) as usize] = true;
+            }
+            let used: Vec<u32> = (0..=cap).filter(|&d2| seen[d2 as usize]).collect();
+            if used.len() > 255 {
+                return u16_cells(squared, cap, lnp, off_map);
+            }
+            let mut rank = vec![0u8; cap as usize + 1];
+            let mut lut = Box::new([off_map; 256]);
+            for (r, &d2) in used.iter().enumerate() {
+                rank[d2 as usize] = r as u8;
+                lut[r] = lnp(d2);
+            }
+            let codes = squared
+                .iter()
+                .map(|&d2| rank[d2.min(cap) as usize])
+                .chain([255; 1 + U8_PADDING])
+                .collect();
+            Cells::U8(codes, lut)
         }
     }
 }
@@ -370,6 +474,9 @@ pub struct FieldScanLikelihood {
     /// Each used beam's endpoint in the laser frame, in cells: ahead, left.
     forward: Vec<f64>,
     left: Vec<f64>,
+    /// The used beams' free-space points, likewise.
+    free_forward: Vec<f64>,
+    free_left: Vec<f64>,
     outside_total: f64,
     /// The CPU runs the AVX2 kernel (`avx2.rs`); same results either way.
     avx2: bool,
@@ -392,6 +499,8 @@ impl FieldScanLikelihood {
             ranges: Vec::new(),
             forward: Vec::new(),
             left: Vec::new(),
+            free_forward: Vec::new(),
+            free_left: Vec::new(),
             outside_total: 0.0,
             avx2: crate::sensor::avx2_available(),
         }
@@ -418,6 +527,12 @@ impl FieldScanLikelihood {
     /// Number of beams used in the current scan (max-range readings are not).
     pub fn beams(&self) -> usize {
         self.forward.len()
+    }
+
+    /// Number of cells read per pose: the used beams' endpoints and their
+    /// free-space points.
+    pub fn points(&self) -> usize {
+        self.forward.len() + self.free_forward.len()
     }
 
     /// [`LikelihoodFieldModel::outside_log_p`] per used beam of the scan.
@@ -449,27 +564,57 @@ impl FieldScanLikelihood {
             .extend_from_slice(&ranges_cm[..ranges_cm.len().min(geometry.beams)]);
         self.forward.clear();
         self.left.clear();
+        self.free_forward.clear();
+        self.free_left.clear();
         for i in (0..self.ranges.len()).step_by(self.subsample) {
             if let Some(z) = self.used_reading(i) {
                 let (s, c) = geometry.beam_angle_rad(i).sin_cos();
-                let z = z * self.inv_resolution;
-                self.forward.push(z * c);
-                self.left.push(z * s);
+                let k = self.inv_resolution;
+                self.forward.push(z * k * c);
+                self.left.push(z * k * s);
+                for r in self.field.model.free_points(z).into_iter().flatten() {
+                    self.free_forward.push(r * k * c);
+                    self.free_left.push(r * k * s);
+                }
             }
         }
         self.outside_total = self.forward.len() as f64 * self.field.model.outside_log_p();
     }
 
-    /// Log-likelihood of the prepared scan for one robot pose.
+    /// Log-likelihood of the prepared scan for one robot pose: the
+    /// endpoints' sum, then the free-space points' (if any).
     #[inline]
     pub fn log_likelihood(&self, x_cm: f64, y_cm: f64, theta_rad: f64) -> f64 {
         let (s, c) = theta_rad.sin_cos();
         let k = self.inv_resolution;
         let lx = (x_cm + self.laser_offset_cm * c) * k;
         let ly = (y_cm + self.laser_offset_cm * s) * k;
+        let ends = self.sum_cells(&self.field.cells, lx, ly, s, c, &self.forward, &self.left);
+        if self.free_forward.is_empty() {
+            return ends;
+        }
+        let (f, l) = (&self.free_forward[..], &self.free_left[..]);
+        ends + self.sum_cells(&self.field.free_cells, lx, ly, s, c, f, l)
+    }
+
+    /// `sum_k value(cells[cell of point k])` for the points `(forward[k],
+    /// left[k])` (cells, laser frame) of a laser at `(lx, ly)` cells with
+    /// heading `(s, c)`: the AVX2 kernel where it runs, else the portable loop.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn sum_cells(
+        &self,
+        cells: &Cells,
+        lx: f64,
+        ly: f64,
+        s: f64,
+        c: f64,
+        forward: &[f64],
+        left: &[f64],
+    ) -> f64 {
         #[cfg(target_arch = "x86_64")]
         {
-            let codes = match &self.field.cells {
+            let codes = match cells {
                 Cells::U8(cells, lut) => Some(avx2::Codes::U8(cells, lut)),
                 Cells::F32(cells) => Some(avx2::Codes::F32(cells)),
                 Cells::U16(..) => None,
@@ -480,16 +625,16 @@ impl FieldScanLikelihood {
                     height: self.height,
                     codes,
                 };
-                let (f, l) = (&self.forward[..], &self.left[..]);
-                if let Some(v) = avx2::sum_cells(grid, lx, ly, s, c, f, l, self.avx2) {
+                if let Some(v) = avx2::sum_cells(grid, lx, ly, s, c, forward, left, self.avx2) {
                     return v;
                 }
             }
         }
-        match &self.field.cells {
-            Cells::F32(cells) => self.sum(lx, ly, s, c, cells, |v| v),
-            Cells::U16(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
-            Cells::U8(cells, lut) => self.sum(lx, ly, s, c, cells, |v| lut[usize::from(v)]),
+        let p = (forward, left);
+        match cells {
+            Cells::F32(cells) => self.sum(lx, ly, s, c, p, cells, |v| v),
+            Cells::U16(cells, lut) => self.sum(lx, ly, s, c, p, cells, |v| lut[usize::from(v)]),
+            Cells::U8(cells, lut) => self.sum(lx, ly, s, c, p, cells, |v| lut[usize::from(v)]),
         }
     }
 
@@ -501,12 +646,14 @@ impl FieldScanLikelihood {
     /// loads. Measured (`cargo bench -p pf-core --bench filter --
     /// sensor_models`) against one loop doing both per beam; see RESULTS.md.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn sum<T: Copy>(
         &self,
         lx: f64,
         ly: f64,
         s: f64,
         c: f64,
+        (forward, left): (&[f64], &[f64]),
         cells: &[T],
         value: impl Fn(T) -> f32,
     ) -> f64 {
@@ -517,8 +664,8 @@ impl FieldScanLikelihood {
             (self.width * self.height) as f64,
         );
         let mut sum = 0.0f64;
-        let mut fwd = self.forward.chunks_exact(BLOCK);
-        let mut left = self.left.chunks_exact(BLOCK);
+        let mut fwd = forward.chunks_exact(BLOCK);
+        let mut left = left.chunks_exact(BLOCK);
         let mut idx = [0usize; BLOCK];
         for (f, l) in (&mut fwd).zip(&mut left) {
             for ((i, &f), &l) in idx.iter_mut().zip(f).zip(l) {
@@ -550,7 +697,7 @@ impl FieldScanLikelihood {
     /// scan, in f64 with `cos`/`sin`/`exp`/`ln` per beam.
     pub fn reference(&self, robot: Pose2) -> f64 {
         let laser = robot.laser_pose(self.laser_offset_cm);
-        let mut sum = 0.0;
+        let (mut sum, mut free) = (0.0, 0.0);
         for i in (0..self.ranges.len()).step_by(self.subsample) {
             let Some(z) = self.used_reading(i) else {
                 continue;
@@ -559,8 +706,13 @@ impl FieldScanLikelihood {
             sum += self
                 .field
                 .reference_log_p(laser.x_cm + z * a.cos(), laser.y_cm + z * a.sin());
+            for r in self.field.model.free_points(z).into_iter().flatten() {
+                free += self
+                    .field
+                    .reference_free_log_p(laser.x_cm + r * a.cos(), laser.y_cm + r * a.sin());
+            }
         }
-        sum
+        sum + free
     }
 }
 
@@ -650,7 +802,7 @@ mod tests {
         // top wall row y = 9 (5 from y = 0, 8 from x = 0, 11 from x = 19).
         let g = room(20, 10, &[], &[]);
         let p = lf_params();
-        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
         let mut s = FieldScanLikelihood::new(f.clone(), &p);
         s.prepare(&[25.0], &ScanGeometry::new(1, 0.0, 0.0));
         assert_eq!(s.beams(), 1);
@@ -674,7 +826,7 @@ mod tests {
             beam_subsample: 1,
             ..lf_params()
         };
-        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
         let mut s = FieldScanLikelihood::new(f, &p);
         let ranges = [100.0, 8183.0, 9000.0, f32::NAN, -1.0, 50.0];
         s.prepare(&ranges, &ScanGeometry::from_start_end(6, -1.0, 1.0));
@@ -689,13 +841,109 @@ mod tests {
     fn off_map_endpoints_score_the_floor_and_unknown_is_not_an_obstacle() {
         let g = room(20, 10, &[], &[(10, 5)]);
         let p = lf_params();
-        let f = Arc::new(LikelihoodField::build(&g, 0.5, &p));
+        let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
         let mut s = FieldScanLikelihood::new(f.clone(), &p);
         s.prepare(&[5000.0], &ScanGeometry::new(1, 0.0, 0.0));
         let v = s.log_likelihood(50.0, 50.0, 0.0);
-        assert_eq!(v, f64::from(f.model().off_map_log_p() as f32));
+        // Both free-space points (4950 and 2500 cm along) are off the map too.
+        let m = f.model();
+        let free = f64::from(m.off_map_free_log_p() as f32);
+        assert_eq!(v, f64::from(m.off_map_log_p() as f32) + (free + free));
+        assert!(
+            (m.off_map_free_log_p() - (m.off_map_log_p() - m.log_probability(0.0))).abs() < 1e-12
+        );
         // The unknown cell (10, 5) is 4 cells from the ring, not 0.
         assert_eq!(f.distances().distance_cm(10, 5), Some(40.0));
+    }
+
+    /// A 60 x 20 room split by a 6-cell-thick block (x 20..26) with its
+    /// own ring wall: beams ending deep in the block, and beams crossing it.
+    fn split_room() -> OccupancyGrid {
+        let block: Vec<(usize, usize)> = (20..26)
+            .flat_map(|x| (1..19).map(move |y| (x, y)))
+            .collect();
+        room(60, 20, &block, &[])
+    }
+
+    #[test]
+    fn a_robot_facing_into_a_thick_block_does_not_score_every_beam_as_a_hit() {
+        // Regression (robotdata1): with d = 0 in every obstacle cell, a robot
+        // whose beams all end inside a pillar or a dark unexplored area scored
+        // each beam as a perfect hit and beat the true pose.
+        let g = split_room();
+        let plain = SensorParams {
+            beam_subsample: 1,
+            lf_free_back_cm: 0.0,
+            lf_free_fraction: 0.0,
+            ..lf_params()
+        };
+        let zero = SensorParams {
+            lf_surface_distance: false,
+            ..plain.clone()
+        };
+        // Laser at x = 170 cm facing +x: a 60 cm beam ends at 230 cm, three
+        // cells (x 20, 21, 22 -> cell 23) inside the block that starts at 200.
+        let robot = Pose2::new(170.0 - 25.0, 95.0, 0.0);
+        let geometry = ScanGeometry::new(1, 0.0, 0.0);
+        let score = |p: &SensorParams| {
+            let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), p));
+            let mut s = FieldScanLikelihood::new(f.clone(), p);
+            s.prepare(&[60.0], &geometry);
+            let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
+            assert!((fast - s.reference(robot)).abs() < 4e-6);
+            (fast, f)
+        };
+        let (v_zero, f) = score(&zero);
+        assert!((v_zero - f.model().log_probability(0.0)).abs() < 4e-6);
+        // Cell 23 is 3 cells from the open cell 26: (3 - 0.5) cells = 25 cm.
+        let (v_surface, f) = score(&plain);
+        assert_eq!(f.distances().inside_squared_cells()[5 * 60 + 23], 9);
+        assert!((v_surface - f.model().log_probability(25.0)).abs() < 4e-6);
+        assert!(v_surface < v_zero - 0.5, "{v_surface} vs {v_zero}");
+    }
+
+    #[test]
+    fn a_beam_through_a_wall_pays_for_its_free_space_points() {
+        // From x = 100 cm facing +x a 495 cm beam crosses the block (200-260
+        // cm) and ends on the ring wall at 595 cm: a good endpoint, but one of
+        // its free-space points lands inside the block.
+        let g = split_room();
+        let on = SensorParams {
+            beam_subsample: 1,
+            lf_free_back_cm: 50.0,
+            lf_free_fraction: 0.3,
+            ..lf_params()
+        };
+        let off = SensorParams {
+            lf_free_back_cm: 0.0,
+            lf_free_fraction: 0.0,
+            ..on.clone()
+        };
+        let robot = Pose2::new(100.0 - 25.0, 95.0, 0.0);
+        let geometry = ScanGeometry::new(1, 0.0, 0.0);
+        let score = |p: &SensorParams, z: f32| {
+            let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), p));
+            let mut s = FieldScanLikelihood::new(f.clone(), p);
+            s.prepare(&[z], &geometry);
+            let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
+            assert!((fast - s.reference(robot)).abs() < 1e-5);
+            (fast, f)
+        };
+        // Points at 495 - 50 = 445 cm (x 545, free) and 0.3 * 495 = 148.5 cm
+        // (x 248.5, cell 24 inside the block: 2 cells from the free cell 26,
+        // 1.5 cells = 15 cm from free space).
+        let (v_on, f) = score(&on, 495.0);
+        let (v_off, _) = score(&off, 495.0);
+        let m = f.model();
+        assert!((v_off - v_on + m.free_log_probability(15.0)).abs() < 1e-5);
+        assert!(m.free_log_probability(15.0) < -0.1);
+        // A beam that stops at the block's face (100 cm -> x 200) has its
+        // points (50 and 30 cm along) in free space: they cost nothing.
+        let (face_on, _) = score(&on, 100.0);
+        let (face_off, _) = score(&off, 100.0);
+        assert!((face_on - face_off).abs() < 1e-5);
+        assert_eq!(m.free_log_probability(0.0), 0.0);
+        assert!(m.off_map_free_log_p() < -5.0);
     }
 
     #[test]
@@ -706,15 +954,20 @@ mod tests {
         let geometry = ScanGeometry::from_start_end(181, -PI / 2.0, PI / 2.0);
         let mut values = Vec::new();
         for storage in [CellStorage::F32, CellStorage::U16, CellStorage::U8] {
-            let f = Arc::new(LikelihoodField::build_with(&g, 0.5, &p, storage));
+            let f = Arc::new(LikelihoodField::build_with(
+                &g,
+                &MapParams::default(),
+                &p,
+                storage,
+            ));
             let mut s = FieldScanLikelihood::new(f, &p);
             s.prepare(&scan, &geometry);
             values.push(s.log_likelihood(123.0, 87.0, 0.4));
         }
         assert_eq!(values[0], values[1]);
         assert_eq!(values[0], values[2]);
-        let auto = LikelihoodField::build(&g, 0.5, &p);
-        let small = LikelihoodField::build_with(&g, 0.5, &p, CellStorage::U8);
+        let auto = LikelihoodField::build(&g, &MapParams::default(), &p);
+        let small = LikelihoodField::build_with(&g, &MapParams::default(), &p, CellStorage::U8);
         assert_eq!(
             auto.bytes_per_cell(),
             if crate::sensor::avx2_available() {
@@ -737,7 +990,7 @@ mod tests {
         let mut occ = vec![0.0f32; 300 * 300];
         occ[150 * 300 + 150] = 1.0;
         let big = OccupancyGrid::new(300, 300, 10.0, occ).unwrap();
-        let big = LikelihoodField::build_with(&big, 0.5, &far, CellStorage::U8);
+        let big = LikelihoodField::build_with(&big, &MapParams::default(), &far, CellStorage::U8);
         assert_eq!(big.bytes_per_cell(), 2);
     }
 
@@ -752,7 +1005,12 @@ mod tests {
             ..lf_params()
         };
         for storage in [CellStorage::U8, CellStorage::F32] {
-            let f = Arc::new(LikelihoodField::build_with(&g, 0.5, &p, storage));
+            let f = Arc::new(LikelihoodField::build_with(
+                &g,
+                &MapParams::default(),
+                &p,
+                storage,
+            ));
             for beams in [1, 7, 8, 9, 16, 181, 361] {
                 let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
                 let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
@@ -796,7 +1054,7 @@ mod tests {
                 ) as f32
             })
             .collect();
-        let f = Arc::new(LikelihoodField::build(&g, 0.5, &sp));
+        let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &sp));
         let mut s = FieldScanLikelihood::new(f, &sp);
         s.prepare(&scan, &geometry);
         let at = |p: Pose2| s.log_likelihood(p.x_cm, p.y_cm, p.theta_rad);
@@ -852,8 +1110,14 @@ mod tests {
             max_distance in 5.0..400.0f64,
             z in (0.0..1.0f64, 0.001..1.0f64),
             bias in prop::sample::select(vec![0.0, 6.0]),
+            surface in any::<bool>(),
+            free_back in prop::sample::select(vec![0.0, 30.0, 50.0]),
+            free_fraction in prop::sample::select(vec![0.0, 0.25, 0.5]),
         ) {
             let p = SensorParams {
+                lf_surface_distance: surface,
+                lf_free_back_cm: free_back,
+                lf_free_fraction: free_fraction,
                 beam_subsample: sub,
                 lf_sigma_hit_cm: sigma,
                 lf_max_distance_cm: max_distance,
@@ -862,11 +1126,11 @@ mod tests {
                 range_bias_cm: bias,
                 ..lf_params()
             };
-            let f = Arc::new(LikelihoodField::build_with(&grid, 0.5, &p, storage));
+            let f = Arc::new(LikelihoodField::build_with(&grid, &MapParams::default(), &p, storage));
             let mut s = FieldScanLikelihood::new(f, &p);
             let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
             s.prepare(&ranges, &geometry);
-            let tol = 4e-6 * s.beams() as f64 + 1e-9;
+            let tol = 4e-6 * s.points() as f64 + 1e-9;
             let mut portable = s.clone();
             portable.set_simd(false);
             for (x, y, t) in poses {
