@@ -160,6 +160,7 @@ fn main() -> Res<()> {
     let mut pos = Vec::new();
     let mut search: Vec<usize> = Vec::new();
     let mut sets = Vec::new();
+    let mut around: Vec<usize> = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -172,6 +173,7 @@ fn main() -> Res<()> {
                     .collect::<Result<_, _>>()?
             }
             "--set" => sets.push(it.next().ok_or("--set k=v")?.clone()),
+            "--around" => around.push(it.next().ok_or("--around K")?.parse()?),
             _ => pos.push(a.clone()),
         }
     }
@@ -245,6 +247,35 @@ fn main() -> Res<()> {
         );
         print_breakdown("truth, whole log", &cls_t);
         print_breakdown("other, whole log", &cls_o);
+    }
+    // The landscape around the reference pose: best over headings +-0.1 rad
+    // per 10 cm step, relative to the reference pose's score.
+    for &k in &around {
+        s.prepare(&scans[k], &g);
+        let t = truth[k];
+        let at = |x: f64, y: f64, th: f64| s.log_likelihood(x, y, th);
+        let t0 = at(t.x_cm, t.y_cm, t.theta_rad);
+        println!(
+            "scan {k}: around ({:.0},{:.0},{:.2}) = {t0:.1}; rows +y down, columns +x",
+            t.x_cm, t.y_cm, t.theta_rad
+        );
+        for dy in (-6..=6).rev() {
+            let row: Vec<String> = (-6..=6)
+                .map(|dx| {
+                    let (x, y) = (t.x_cm + 10.0 * f64::from(dx), t.y_cm + 10.0 * f64::from(dy));
+                    let best = (-10..=10)
+                        .map(|h| at(x, y, t.theta_rad + 0.01 * f64::from(h)))
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    let free = if grid.is_free(x, y, p.map.free_threshold) {
+                        ' '
+                    } else {
+                        '#'
+                    };
+                    format!("{:6.1}{free}", best - t0)
+                })
+                .collect();
+            println!("  {}", row.join(""));
+        }
     }
     // Global search: every free cell (robot centre P(occupied) < free_threshold)
     // on a 10 cm grid, 72 headings, then a local refinement.

@@ -18,12 +18,36 @@
 //! `lf_max_distance_cm` (AMCL's
 //! `laser_likelihood_max_dist`), `N` the Gaussian density per cm and
 //! `z_max` the maximum range `max_range_cm`, so both terms are densities per
-//! cm like the beam model's. The scan's log-likelihood is `sum_i ln p_i`.
+//! cm like the beam model's. The scan's log-likelihood is `sum_i ln p_i`
+//! plus the free-space points' terms below.
+//!
+//! **Two additions to Table 6.3**, both measured on robotdata1 with
+//! `cargo run --release -p pf-core --example field_margin` (the field's score
+//! along the beam model's track against the place a field run settled on and
+//! against a global search) and both on by default:
+//! * *surface distance* (`sensor.lf_surface_distance`): inside an obstacle
+//!   `d` is the endpoint cell's depth, its distance to the nearest open cell
+//!   ([`crate::distance_field::DistanceField::inside_squared_cells`]), not 0.
+//!   With 0 a robot facing into a pillar or into the Wean map's dark
+//!   unexplored areas (P(occupied) 0.6-1, obstacles at the 0.5 threshold)
+//!   had all 90 endpoints inside obstacles and scored each as a perfect hit:
+//!   28 nats over the true pose at the first scan, where the filter settled;
+//! * *free-space points* (`sensor.lf_free_back_cm`, `sensor.lf_free_fraction`):
+//!   per used beam up to two points on the beam (50 cm before the endpoint
+//!   and half way), which the laser saw empty, each scoring
+//!   `ln p(d_free) - ln p(0)` with `d_free` the point's distance to the
+//!   nearest free cell (0 in free space, about -5 nats deep in walls, grey
+//!   or unknown space). Table 6.3 "sees through walls": with the surface
+//!   distance alone, the track a field run settled on (3-15 m off, its beams
+//!   crossing corridor walls and ending near the walls behind) still beat
+//!   the truth on 95 of 713 scans; with the points on none, and the filter
+//!   localizes robotdata1. Two more lookups per beam, no ray casting.
 //!
 //! **Decisions** (AMCL's `likelihood_field` model, nav2 `amcl/sensors/laser`):
 //! * max-range readings (`z >= max_range_cm`) are skipped, as Table 6.3 and
 //!   AMCL do; NaN and negative readings are ignored;
-//! * unknown cells are not obstacles ([`crate::distance_field`]);
+//! * unknown cells are not obstacles ([`crate::distance_field`]), nor free
+//!   (a free-space point there pays);
 //! * an endpoint off the map scores the random floor only,
 //!   `ln(z_rand / z_max)` (AMCL uses the clamped maximum distance there,
 //!   which is the floor plus a hit tail of `exp(-50)` with its defaults);
@@ -43,7 +67,9 @@
 //!   per beam, the same `ln(floor) - ln 1000` as the beam model's outside score.
 //!
 //! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
-//! depend on the scan, so [`LikelihoodField`] stores it per cell once. Per
+//! depend on the scan, so [`LikelihoodField`] stores it per cell once (and
+//! the free-space points' per cell in a second grid, summed by the same loop
+//! over the points' own offsets). Per
 //! scan each beam's `(z cos a_i, z sin a_i)` is precomputed in cells; per
 //! particle one `sin_cos`, then per beam two multiply-adds, a bounds check
 //! and the cell's value. On x86-64 CPUs with AVX2 (checked at run time) that
@@ -60,8 +86,8 @@
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
 //! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
-//! `50 * 2^-24 = 3e-6` nats), so `|fast - reference| <= 4e-6` nats per used
-//! beam (sums in `f64`); proptested on random maps, poses and scans. The fast
+//! `50 * 2^-24 = 3e-6` nats), so `|fast - reference| <= 4e-6` nats per cell
+//! read, endpoint or free-space point (sums in `f64`); proptested on random maps, poses and scans. The fast
 //! path rotates the beam by `cos(theta) cos(a) - sin(theta) sin(a)` and
 //! multiplies by `1 / resolution` instead of dividing: an endpoint within
 //! about 1e-9 cm of a cell boundary can land in the neighbouring cell.
