@@ -17,6 +17,7 @@ use pf_core::sensor::{
 };
 use pf_core::{
     OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry,
+    SensorParams,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -311,6 +312,17 @@ fn sensor_models(
         );
         fields.push((f, what));
     }
+    // The cost of the free-space points (two more cells per beam): the
+    // fastest storage without them (Table 6.3's endpoints only).
+    let endpoints_only = SensorParams {
+        lf_free_back_cm: 0.0,
+        lf_free_fraction: 0.0,
+        ..params.sensor.clone()
+    };
+    fields.push((
+        Arc::new(LikelihoodField::build(grid, &params.map, &endpoints_only)),
+        "auto, endpoints only,",
+    ));
     let geometry = ScanGeometry::wean();
     for (cloud, name) in [
         (converged, "converged"),
