@@ -891,6 +891,22 @@ mod tests {
         room(60, 20, &block, &[])
     }
 
+    /// One beam of `z_cm` straight ahead of `robot` on `g`: the fast score
+    /// (checked against the reference) and the field.
+    fn one_beam(
+        g: &OccupancyGrid,
+        p: &SensorParams,
+        robot: Pose2,
+        z_cm: f32,
+    ) -> (f64, Arc<LikelihoodField>) {
+        let f = Arc::new(LikelihoodField::build(g, &MapParams::default(), p));
+        let mut s = FieldScanLikelihood::new(f.clone(), p);
+        s.prepare(&[z_cm], &ScanGeometry::new(1, 0.0, 0.0));
+        let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
+        assert!((fast - s.reference(robot)).abs() < 1e-5);
+        (fast, f)
+    }
+
     #[test]
     fn a_robot_facing_into_a_thick_block_does_not_score_every_beam_as_a_hit() {
         // Regression (robotdata1): with d = 0 in every obstacle cell, a robot
@@ -910,20 +926,11 @@ mod tests {
         // Laser at x = 170 cm facing +x: a 60 cm beam ends at 230 cm, three
         // cells (x 20, 21, 22 -> cell 23) inside the block that starts at 200.
         let robot = Pose2::new(170.0 - 25.0, 95.0, 0.0);
-        let geometry = ScanGeometry::new(1, 0.0, 0.0);
-        let score = |p: &SensorParams| {
-            let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), p));
-            let mut s = FieldScanLikelihood::new(f.clone(), p);
-            s.prepare(&[60.0], &geometry);
-            let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
-            assert!((fast - s.reference(robot)).abs() < 4e-6);
-            (fast, f)
-        };
-        let (v_zero, f) = score(&zero);
+        let (v_zero, f) = one_beam(&g, &zero, robot, 60.0);
         assert!((v_zero - f.model().log_probability(0.0)).abs() < 4e-6);
         // Cell 23 is 3 cells from the open cell 26: (3 - 0.5) cells = 25 cm.
-        let (v_surface, f) = score(&plain);
-        assert_eq!(f.distances().inside_squared_cells()[5 * 60 + 23], 9);
+        let (v_surface, f) = one_beam(&g, &plain, robot, 60.0);
+        assert_eq!(f.distances().inside_squared_cells()[9 * 60 + 23], 9);
         assert!((v_surface - f.model().log_probability(25.0)).abs() < 4e-6);
         assert!(v_surface < v_zero - 0.5, "{v_surface} vs {v_zero}");
     }
@@ -946,15 +953,7 @@ mod tests {
             ..on.clone()
         };
         let robot = Pose2::new(100.0 - 25.0, 95.0, 0.0);
-        let geometry = ScanGeometry::new(1, 0.0, 0.0);
-        let score = |p: &SensorParams, z: f32| {
-            let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), p));
-            let mut s = FieldScanLikelihood::new(f.clone(), p);
-            s.prepare(&[z], &geometry);
-            let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
-            assert!((fast - s.reference(robot)).abs() < 1e-5);
-            (fast, f)
-        };
+        let score = |p: &SensorParams, z: f32| one_beam(&g, p, robot, z);
         // Points at 495 - 50 = 445 cm (x 545, free) and 0.3 * 495 = 148.5 cm
         // (x 248.5, cell 24 inside the block: 2 cells from the free cell 26,
         // 1.5 cells = 15 cm from free space).
