@@ -95,8 +95,12 @@ fn main() {
     let (grid, table) = (grid_t, table_t);
 
     // Sensor kernel: ScanLikelihood::prepare + evaluate over all particles.
+    // (One cloud: with the hypotheses on by default the filter starts empty
+    // and brings its own set at the first scan.)
+    let mut single = params.clone();
+    single.hypotheses.enabled = false;
     let uniform =
-        ParticleFilter::new(&params, grid.clone(), table.clone(), 7).expect("valid params");
+        ParticleFilter::new(&single, grid.clone(), table.clone(), 7).expect("valid params");
     let shuffled = shuffle(&uniform);
     if want("sensor_models") {
         sensor_models(
