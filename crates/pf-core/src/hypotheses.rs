@@ -40,6 +40,7 @@
 
 pub(crate) mod global;
 mod resampling;
+pub(crate) mod spawn;
 
 pub(crate) use global::Context as GlobalContext;
 
