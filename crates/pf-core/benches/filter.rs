@@ -17,6 +17,7 @@ use pf_core::sensor::{
 };
 use pf_core::{
     OccupancyGrid, Params, ParticleFilter, Pose2, RangeTable, RangeTableConfig, ScanGeometry,
+    SensorParams,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -98,8 +99,12 @@ fn main() {
     let (grid, table) = (grid_t, table_t);
 
     // Sensor kernel: ScanLikelihood::prepare + evaluate over all particles.
+    // (One cloud: with the hypotheses on by default the filter starts empty
+    // and brings its own set at the first scan.)
+    let mut single = params.clone();
+    single.hypotheses.enabled = false;
     let uniform =
-        ParticleFilter::new(&params, grid.clone(), table.clone(), 7).expect("valid params");
+        ParticleFilter::new(&single, grid.clone(), table.clone(), 7).expect("valid params");
     let shuffled = shuffle(&uniform);
     if want("sensor_models") {
         sensor_models(
@@ -274,7 +279,7 @@ fn sensor_models(
     let all = rayon::current_num_threads();
     let thr = params.map.obstacle_threshold;
     let t = best_of(5, || {
-        std::hint::black_box(DistanceField::build(grid, thr));
+        std::hint::black_box(DistanceField::build(grid, thr, params.map.free_threshold));
     });
     row(
         &format!(
@@ -294,14 +299,14 @@ fn sensor_models(
         let t = best_of(5, || {
             std::hint::black_box(LikelihoodField::build_with(
                 grid,
-                thr,
+                &params.map,
                 &params.sensor,
                 storage,
             ));
         });
         let f = Arc::new(LikelihoodField::build_with(
             grid,
-            thr,
+            &params.map,
             &params.sensor,
             storage,
         ));
@@ -315,6 +320,17 @@ fn sensor_models(
         );
         fields.push((f, what));
     }
+    // The cost of the free-space points (two more cells per beam): the
+    // fastest storage without them (Table 6.3's endpoints only).
+    let endpoints_only = SensorParams {
+        lf_free_back_cm: 0.0,
+        lf_free_fraction: 0.0,
+        ..params.sensor.clone()
+    };
+    fields.push((
+        Arc::new(LikelihoodField::build(grid, &params.map, &endpoints_only)),
+        "auto, endpoints only,",
+    ));
     let geometry = ScanGeometry::wean();
     for (cloud, name) in [
         (converged, "converged"),
