@@ -20,8 +20,9 @@
 //!   `Odometry` topic, and the laser mount from TF ([`ros2`]); every scan takes the odometry
 //!   at its own stamp (the sample of that stamp or the interpolation around it).
 //!
-//! The motion update runs whenever a new odometry pose arrives **and differs** from the last
-//! one: an unchanged pose means the robot did not move, and sampling the motion model for a
+//! The motion update runs once before each scan, with the odometry composed since the last
+//! one (as nav2's AMCL and Beluga do; [`odometry::OdometryTracker`]), and only if the robot
+//! moved: an unchanged pose means the robot did not move, and sampling the motion model for a
 //! zero motion would only add the `alpha` noise's floor (zero here) and waste time. The
 //! sensor update runs on every scan.
 

@@ -2,27 +2,45 @@
 
 use pf_core::Pose2;
 
-/// The last odometry pose, deciding when a motion update is due.
+/// The odometry poses seen, deciding when a motion update is due.
+///
+/// Motion is composed between sensor updates, as nav2's AMCL and Beluga do: odometry poses
+/// are only recorded as they arrive ([`OdometryTracker::advance`]), and before each scan the
+/// filter moves its particles once, by the odometry from the pose it last moved them to up to
+/// the latest ([`OdometryTracker::due`]; Table 5.6 on that composed `prev -> now`). robotdata1
+/// has about three odometry poses per scan, so this samples the motion model a third as often.
+/// Nothing is published per odometry message, so the outputs are still written per scan,
+/// with all the motion up to that scan applied.
 #[derive(Debug, Clone, Default)]
 pub struct OdometryTracker {
+    /// The latest odometry pose.
     last: Option<Pose2>,
+    /// The odometry pose the particles were last moved to.
+    applied: Option<Pose2>,
     poses: u64,
     moves: u64,
 }
 
 impl OdometryTracker {
-    /// Records a new odometry pose. Returns `(previous, now)` when a motion update is due:
-    /// there was a previous pose and this one differs from it. An unchanged pose (the robot
-    /// stood still) gives no motion update, on purpose: sampling a zero motion would only
-    /// jitter particles by the noise floor of the motion model.
-    pub fn advance(&mut self, pose: Pose2) -> Option<(Pose2, Pose2)> {
+    /// Records a new odometry pose.
+    pub fn advance(&mut self, pose: Pose2) {
         self.poses += 1;
-        let previous = self.last.replace(pose)?;
-        if previous == pose {
+        self.last = Some(pose);
+        self.applied.get_or_insert(pose);
+    }
+
+    /// The motion update due before a scan: `(previous, now)` from the pose the particles were
+    /// last moved to up to the latest pose, if they differ (the pair is then consumed). An
+    /// unchanged pose (the robot stood still) gives no motion update, on purpose: sampling a
+    /// zero motion would only jitter particles by the noise floor of the motion model.
+    pub fn due(&mut self) -> Option<(Pose2, Pose2)> {
+        let now = self.last?;
+        let previous = self.applied.replace(now)?;
+        if previous == now {
             return None;
         }
         self.moves += 1;
-        Some((previous, pose))
+        Some((previous, now))
     }
 
     /// The latest odometry pose.
@@ -35,7 +53,7 @@ impl OdometryTracker {
         self.poses
     }
 
-    /// Motion updates issued.
+    /// Motion updates issued (at most one per scan).
     pub fn moves(&self) -> u64 {
         self.moves
     }
@@ -69,12 +87,34 @@ mod tests {
     #[test]
     fn a_still_robot_gets_no_motion_update() {
         let mut t = OdometryTracker::default();
+        assert_eq!(t.due(), None);
         let a = Pose2::new(1.0, 2.0, 0.1);
-        assert_eq!(t.advance(a), None);
-        assert_eq!(t.advance(a), None);
+        t.advance(a);
+        assert_eq!(t.due(), None);
+        t.advance(a);
+        assert_eq!(t.due(), None);
         let b = Pose2::new(1.5, 2.0, 0.1);
-        assert_eq!(t.advance(b), Some((a, b)));
+        t.advance(b);
+        assert_eq!(t.due(), Some((a, b)));
+        assert_eq!(t.due(), None, "consumed");
         assert_eq!((t.poses(), t.moves()), (3, 1));
         assert_eq!(t.latest(), Some(b));
+    }
+
+    #[test]
+    fn odometry_between_scans_is_composed_into_one_motion_update() {
+        let mut t = OdometryTracker::default();
+        let poses = [
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(5.0, 0.0, 0.1),
+            Pose2::new(9.0, 1.0, 0.2),
+        ];
+        poses.iter().for_each(|&p| t.advance(p));
+        assert_eq!(t.due(), Some((poses[0], poses[2])));
+        // Away and back again between two scans: no net motion, no update.
+        t.advance(poses[0]);
+        t.advance(poses[2]);
+        assert_eq!(t.due(), None, "ended where the particles already are");
+        assert_eq!((t.poses(), t.moves()), (5, 1));
     }
 }

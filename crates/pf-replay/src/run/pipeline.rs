@@ -298,7 +298,7 @@ impl Loop<'_> {
         for event in events.drain(..) {
             match event {
                 Event::Odometry { time_ns, pose } => {
-                    self.odometry_step(pose);
+                    self.odometry.advance(pose);
                     self.last_ns = Some(time_ns);
                 }
                 Event::Scan {
@@ -308,8 +308,9 @@ impl Loop<'_> {
                     ranges_cm,
                 } => {
                     if let Some(pose) = odom {
-                        self.odometry_step(pose);
+                        self.odometry.advance(pose);
                     }
+                    self.motion_step();
                     self.sensor_step(time_ns, &geometry, &ranges_cm)?;
                     self.last_ns = Some(time_ns);
                     on_scan();
@@ -334,8 +335,10 @@ impl Loop<'_> {
         Ok(())
     }
 
-    fn odometry_step(&mut self, pose: Pose2) {
-        if let Some((previous, now)) = self.odometry.advance(pose) {
+    /// The motion update before a scan: the odometry since the last one, composed (see
+    /// [`OdometryTracker`]).
+    fn motion_step(&mut self) {
+        if let Some((previous, now)) = self.odometry.due() {
             let start = Instant::now();
             self.filter.predict(previous, now);
             let spent = start.elapsed();
