@@ -54,11 +54,13 @@ fn lowest_sustained(agreement: &[f64], k: usize) -> f64 {
 }
 
 /// The guard for issue 11 item 5, to hold in CI once recovery is safe (about 20 s): the first
-/// 60 s of robotdata1 with recovery on (the Wean calibration, one cloud, seed 1) stay where
-/// the run without recovery is. Today's recover step moves the estimate up to 23.1 m away in
-/// that minute (it replaces 10-30 % of the set at many updates of this localized run).
+/// 60 s of robotdata1 with recovery on (the Wean calibration with its hypotheses, seed 1) stay
+/// where the run without recovery is. With one cloud the recover step moved the estimate up to
+/// 23.1 m away in that minute; with hypotheses (spawned by the recover step, default entry
+/// penalty and probation) whole runs of robotdata1 seeds 1 and 2 were moved 18-34 m
+/// (2026-12-18, README "Recovery").
 #[test]
-#[ignore = "known failure: recovery moves this localized run up to 23 m (issue 11 item 5)"]
+#[ignore = "known failure: recovery moves robotdata1 seeds 1-2 18-34 m (issue 11 item 5)"]
 fn recovery_leaves_a_localized_real_run_where_it_is() {
     let out = pf_tests::output_dir("recovery-robotdata1");
     let Some(input) = convert_wean_log("robotdata1.log", &out.path) else {
@@ -71,8 +73,6 @@ fn recovery_leaves_a_localized_real_run_where_it_is() {
         let args = [
             "--params",
             preset.as_str(),
-            "--set",
-            "hypotheses.enabled=false",
             "--set",
             set.as_str(),
             "--seed",
