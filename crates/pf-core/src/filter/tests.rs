@@ -654,10 +654,11 @@ fn kidnapped_run(p: &Params, seed: u64) -> (Vec<(f64, usize)>, Vec<u64>) {
     (out, bits(&pf))
 }
 
-#[test]
-fn recovery_finds_a_kidnapped_robot_and_without_it_the_filter_stays_lost() {
-    let (with, _) = kidnapped_run(&recovery_params(2000, true), 3);
-    let (without, _) = kidnapped_run(&recovery_params(2000, false), 3);
+/// `with` re-converges after the kidnap (something injected, the last 10
+/// steps within 30 cm), `without` injects nothing and stays lost.
+fn assert_recovers(with: &Params, without: &Params) {
+    let (with, _) = kidnapped_run(with, 3);
+    let (without, _) = kidnapped_run(without, 3);
     assert!(with.iter().any(|&(_, n)| n > 0), "{with:?}");
     assert!(
         with[with.len() - 10..].iter().all(|&(e, _)| e < 30.0),
@@ -668,6 +669,11 @@ fn recovery_finds_a_kidnapped_robot_and_without_it_the_filter_stays_lost() {
         without[without.len() - 1].0 > 100.0,
         "without recovery: {without:?}"
     );
+}
+
+#[test]
+fn recovery_finds_a_kidnapped_robot_and_without_it_the_filter_stays_lost() {
+    assert_recovers(&recovery_params(2000, true), &recovery_params(2000, false));
 }
 
 #[test]
@@ -716,17 +722,9 @@ fn hypothesis_recovery_params(enabled: bool) -> Params {
 /// within its probation becomes the estimate.
 #[test]
 fn recovery_with_hypotheses_spawns_the_kidnapped_robot_back() {
-    let (with, _) = kidnapped_run(&hypothesis_recovery_params(true), 3);
-    let (without, _) = kidnapped_run(&hypothesis_recovery_params(false), 3);
-    assert!(with.iter().any(|&(_, n)| n > 0), "{with:?}");
-    assert!(
-        with[with.len() - 10..].iter().all(|&(e, _)| e < 30.0),
-        "with recovery: {with:?}"
-    );
-    assert!(without.iter().all(|&(_, n)| n == 0));
-    assert!(
-        without[without.len() - 1].0 > 100.0,
-        "without recovery: {without:?}"
+    assert_recovers(
+        &hypothesis_recovery_params(true),
+        &hypothesis_recovery_params(false),
     );
 }
 
