@@ -270,9 +270,14 @@ fn splice_survey() {
         let spliced_mcap = convert(&spliced, &format!("splice{a}-{b}.mcap"));
         let second_mcap = convert(&second, &format!("second{b}.mcap"));
         for seed in &seeds {
-            let run = |input: &Path, name: &str| {
+            // The reference (the second log alone) runs without recovery: with it a
+            // localized run can itself be moved (robotdata1 seeds 1-2, README "Recovery").
+            let run = |input: &Path, name: &str, reference: bool| {
                 let output = out.join(name);
                 let mut args: Vec<String> = extra.clone();
+                if reference {
+                    args.extend(["--set", "filter.recovery.enabled=false"].map(str::to_owned));
+                }
                 args.extend(
                     ["--seed", seed, "--snapshot-every", "0", "--no-passthrough"]
                         .map(str::to_owned),
@@ -281,8 +286,12 @@ fn splice_survey() {
                 run_replay(input, &output, &args).unwrap();
                 read_track(&output)
             };
-            let s = run(&spliced_mcap, &format!("splice{a}-{b}-seed{seed}.mcap"));
-            let r = run(&second_mcap, &format!("second{b}-seed{seed}.mcap"));
+            let s = run(
+                &spliced_mcap,
+                &format!("splice{a}-{b}-seed{seed}.mcap"),
+                false,
+            );
+            let r = run(&second_mcap, &format!("second{b}-seed{seed}.mcap"), true);
             // Pair each spliced update after the seam with the reference update nearest in time.
             let seam_ns = (seam_s * 1e9) as i64;
             let mut errors = Vec::new();
