@@ -161,8 +161,8 @@ impl LikelihoodFieldModel {
     }
 
     /// `ln p` of a free-space point `distance_cm` from the nearest free
-    /// cell: `ln p(d) - ln p(0)` with `p` [`log_probability`]'s mixture
-    /// (Self::log_probability), i.e. 0 in free space and down to the hit
+    /// cell: `ln p(d) - ln p(0)` with `p` the mixture of
+    /// [`log_probability`](Self::log_probability), i.e. 0 in free space and down to the hit
     /// term's whole gain (about -5 nats with the defaults) deep in
     /// non-free space.
     pub fn free_log_probability(&self, distance_cm: f64) -> f64 {
