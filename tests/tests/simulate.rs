@@ -632,14 +632,17 @@ fn scenario_report() {
     }
 }
 
-/// Held in CI, the cheapest of the recovery measurements (README "Recovery"): on simulated
-/// 60 s kidnap runs of the demo map (carried at least 10 m at 30 s), the filter with
-/// `filter.recovery.enabled` is localized before the jump and re-converges within 20 s of
-/// it (error below 0.5 m for good, then the nominal RMSE bound).
+/// Held in CI, the cheapest of the recovery measurements (README "Recovery"), issue 11's bound
+/// on it: on simulated 60 s kidnap runs of the demo map (carried at least 10 m at 30 s), seeds
+/// 1-10, the filter with `filter.recovery.enabled` is localized before the jump on every seed
+/// and re-converges within 20 s of it (error below 0.5 m for good, then the nominal RMSE bound)
+/// on at least 9 of the 10.
 #[test]
 fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
     let dir = pf_tests::output_dir("simulate-kidnap");
-    for seed in [1u64, 2] {
+    let mut recovered = Vec::new();
+    let mut lost = Vec::new();
+    for seed in 1u64..=10 {
         let sim = dir.join(&format!("demo-kidnap-{seed}.sim.mcap"));
         let run = dir.join(&format!("demo-kidnap-{seed}.pf.mcap"));
         let s = seed.to_string();
@@ -683,12 +686,17 @@ fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
             "seed {seed} before the kidnap: {}",
             before.describe()
         );
-        assert!(
-            after.meets(20.0),
-            "seed {seed} after the kidnap: {}",
-            after.describe()
-        );
+        if after.meets(20.0) {
+            recovered.push(seed);
+        } else {
+            lost.push(format!("seed {seed}: {}", after.describe()));
+        }
     }
+    assert!(
+        recovered.len() >= 9,
+        "{} of 10 re-converged within 20 s of the kidnap; lost: {lost:?}",
+        recovered.len()
+    );
 }
 
 /// The time of the one jump in a ground truth, ns.
