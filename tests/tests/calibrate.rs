@@ -21,7 +21,7 @@ fn simulate(dir: &Path, name: &str, sim_json: &str, seed: &str) -> PathBuf {
     let params = dir.join(format!("{name}.sim.json"));
     std::fs::write(&params, sim_json).unwrap();
     let out = dir.join(format!("{name}.mcap"));
-    support::simulate_demo(&out, seed, "120", &["--params", path_str(&params), "-q"]);
+    support::simulate_demo(&out, seed, "120", &["--params", path_str(&params)]);
     out
 }
 

@@ -14,6 +14,8 @@ use pf_msgs::{MessageReader, topics};
 use pf_sim::stats;
 use robotlog::{LogReader, ReadOptions, Record};
 
+use crate::support::simulate;
+
 /// The channels a simulation must hold (`--require-topic` of mcap-check).
 const SIM_TOPICS: &[&str] = &[
     "/map:foxglove.Grid",
@@ -31,21 +33,6 @@ fn demo_dir() -> PathBuf {
 
 fn demo_map() -> PathBuf {
     demo_dir().join("demo_map.dat")
-}
-
-fn simulate(map: &Path, out: &Path, extra: &[&str]) {
-    let mut args = vec![
-        "pf-replay",
-        "simulate",
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "-q",
-    ];
-    args.extend(extra);
-    let code = pf_replay::cli::run_from_args(args).expect("simulate");
-    assert_eq!(code, std::process::ExitCode::SUCCESS);
 }
 
 /// `(topic, log time, data)` of every message, in log-time order.

@@ -11,10 +11,9 @@ use pf_msgs::foxglove::{Grid, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, WriterOptions, topics};
 use pf_replay::sweep::measure;
 
-/// `pf-replay simulate` on the shipped demo map: `seconds` of driving from `seed` into `out`,
-/// with `extra` arguments (e.g. `--params FILE`, `-q`).
-pub fn simulate_demo(out: &Path, seed: &str, seconds: &str, extra: &[&str]) {
-    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
+/// `pf-replay simulate -q` on `map` into `out`, with `extra` arguments (`--scenario`, `--seed`,
+/// `--duration`, `--params FILE`, ...).
+pub fn simulate(map: &Path, out: &Path, extra: &[&str]) {
     let mut args = vec![
         "pf-replay",
         "simulate",
@@ -22,14 +21,20 @@ pub fn simulate_demo(out: &Path, seed: &str, seconds: &str, extra: &[&str]) {
         map.to_str().unwrap(),
         "-o",
         out.to_str().unwrap(),
-        "--seed",
-        seed,
-        "--duration",
-        seconds,
+        "-q",
     ];
     args.extend_from_slice(extra);
-    let code = pf_replay::cli::run_from_args(args).unwrap();
+    let code = pf_replay::cli::run_from_args(args).expect("simulate");
     assert_eq!(code, std::process::ExitCode::SUCCESS);
+}
+
+/// [`simulate`] on the shipped demo map: `seconds` of driving from `seed` into `out`, with
+/// `extra` arguments (e.g. `--params FILE`).
+pub fn simulate_demo(out: &Path, seed: &str, seconds: &str, extra: &[&str]) {
+    let map = pf_tests::workspace_root().join("data/demo/demo_map.dat");
+    let mut args = vec!["--seed", seed, "--duration", seconds];
+    args.extend_from_slice(extra);
+    simulate(&map, out, &args);
 }
 
 /// The `sensor.laser_offset_cm` a run recorded in its `pf.params` (the mount it used).
