@@ -67,6 +67,13 @@ impl Pose2 {
         Pose2::new(x_cm, y_cm, theta_rad)
     }
 
+    /// True if `other` is closer than `radius_cm` in position and `radius_rad` in heading
+    /// (the hypotheses' test of two means being one place).
+    pub fn is_within(&self, other: &Pose2, radius_cm: f64, radius_rad: f64) -> bool {
+        (self.x_cm - other.x_cm).hypot(self.y_cm - other.y_cm) < radius_cm
+            && angle_diff(self.theta_rad, other.theta_rad).abs() < radius_rad
+    }
+
     fn triple(&self) -> (f64, f64, f64) {
         (self.x_cm, self.y_cm, self.theta_rad)
     }

@@ -7,7 +7,7 @@ use super::{Hypothesis, MERGE_CM, MERGE_RAD, Tracking, estimate_of, global, norm
 use crate::kld::{Draw, KldSampler};
 use crate::params::Params;
 use crate::particles::Cloud;
-use crate::pose::{Pose2, angle_diff};
+use crate::pose::Pose2;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
@@ -136,10 +136,7 @@ impl Tracking {
         for h in &self.hyps {
             b.means.push(estimate_of(&cloud.particles, h).mean);
         }
-        let close = |a: &Pose2, b: &Pose2| {
-            (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < MERGE_CM
-                && angle_diff(a.theta_rad, b.theta_rad).abs() < MERGE_RAD
-        };
+        let close = |a: &Pose2, b: &Pose2| a.is_within(b, MERGE_CM, MERGE_RAD);
         b.reps.clear();
         b.group_of.clear();
         for m in &b.means {

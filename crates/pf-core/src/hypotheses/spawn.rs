@@ -24,7 +24,7 @@
 
 use super::{Hypothesis, HypothesisParams, Tracking, estimate_of};
 use crate::particles::{Cloud, Particles};
-use crate::pose::{Pose2, angle_diff};
+use crate::pose::Pose2;
 use std::ops::Range;
 
 /// A spawned hypothesis on probation: found again at each update as the
@@ -37,8 +37,7 @@ pub(crate) struct Probation {
 }
 
 fn close(a: &Pose2, b: &Pose2, hp: &HypothesisParams) -> bool {
-    (a.x_cm - b.x_cm).hypot(a.y_cm - b.y_cm) < hp.radius_cm
-        && angle_diff(a.theta_rad, b.theta_rad).abs() < hp.radius_rad
+    a.is_within(b, hp.radius_cm, hp.radius_rad)
 }
 
 impl Tracking {
