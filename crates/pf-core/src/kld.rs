@@ -26,7 +26,12 @@
 //! number per sample), not low-variance: the count is not known in advance.
 //! The loop is sequential, so the count and the particles are the same for
 //! any thread count; bins are counted in a hash set reserved at construction
-//! for `max_particles` keys, so the loop does not allocate.
+//! for `max_particles` keys, so the loop does not allocate. The set hashes
+//! with [`BinHasher`] (a multiply-rotate hash like rustc's FxHash) rather than
+//! the standard SipHash: on robotdata1 at the default parameters SipHash was
+//! 5 % of the whole run (`perf`), and the keys are our own bin numbers, not
+//! input an adversary chooses. Which bins are counted does not depend on the
+//! hash, so neither do the counts.
 
 use crate::error::ParamError;
 use crate::particles::{Cloud, Particles};
@@ -34,7 +39,7 @@ use crate::pose::normalize_angle;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
 use std::collections::HashSet;
-use std::hash::{BuildHasherDefault, DefaultHasher};
+use std::hash::{BuildHasherDefault, Hasher};
 
 pub use crate::params::KldParams;
 
@@ -103,13 +108,45 @@ pub fn kld_bound(bins: usize, epsilon: f64, quantile_z: f64) -> f64 {
 /// A histogram bin of a pose.
 type Bin = (i64, i64, i64);
 
+/// The bins' hash: each word folded in by rotate, xor and an odd multiply
+/// (rustc's FxHash step), the high bits mixed down at the end because the
+/// hash table indexes by the low bits.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct BinHasher(u64);
+
+impl BinHasher {
+    #[inline]
+    fn add(&mut self, word: u64) {
+        self.0 = (self.0.rotate_left(5) ^ word).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for BinHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.add(u64::from(b));
+        }
+    }
+
+    #[inline]
+    fn write_i64(&mut self, v: i64) {
+        self.add(v as u64);
+    }
+
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0 ^ (self.0 >> 29)
+    }
+}
+
 /// The buffers of KLD resampling, reserved once.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct KldSampler {
     /// Cumulative weights of the set being resampled.
     cumulative: Vec<f64>,
     /// Occupied bins of the samples drawn so far.
-    bins: HashSet<Bin, BuildHasherDefault<DefaultHasher>>,
+    bins: HashSet<Bin, BuildHasherDefault<BinHasher>>,
 }
 
 impl KldSampler {
