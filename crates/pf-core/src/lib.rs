@@ -120,6 +120,6 @@ pub use map::OccupancyGrid;
 pub use params::{FilterParams, MapParams, MotionParams, Params, SensorParams};
 pub use particles::ParticlesView;
 pub use pose::{Pose2, angle_diff, normalize_angle};
-pub use range_table::{RangeTable, RangeTableConfig};
+pub use range_table::{RangeTable, RangeTableConfig, TableBytes};
 pub use raycast::cast_ray;
 pub use scan::ScanGeometry;

@@ -32,6 +32,7 @@ use crate::raycast::BlockMask;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 use std::f64::consts::TAU;
+use std::sync::Arc;
 
 /// Row number meaning "cell not in the table".
 pub(crate) const NO_ROW: u32 = u32::MAX;
@@ -79,7 +80,73 @@ pub struct RangeTable {
     /// Per grid cell: its row, or [`NO_ROW`].
     pub(crate) cell_row: Vec<u32>,
     /// `rows * heading_bins` ranges in whole cm.
-    pub(crate) ranges: Vec<u16>,
+    pub(crate) ranges: Ranges,
+}
+
+/// Bytes a table can be read from in place: a serialised table (see
+/// [`RangeTable::to_bytes`]) that someone else owns, e.g. a memory-mapped
+/// cache file. `as_ref` must return the same bytes every time.
+pub type TableBytes = Arc<dyn AsRef<[u8]> + Send + Sync>;
+
+/// The ranges of a table: built here, or viewed in place in the bytes they
+/// were read from ([`RangeTable::from_shared_bytes`]), which saves copying
+/// (and first touching) 50-60 MB per run on the Wean map.
+#[derive(Clone)]
+pub(crate) enum Ranges {
+    Owned(Vec<u16>),
+    /// `len` little-endian `u16` at byte `start` of `bytes`, 2-aligned
+    /// (checked when made).
+    Shared {
+        bytes: TableBytes,
+        start: usize,
+        len: usize,
+    },
+}
+
+impl Ranges {
+    /// All ranges, row after row.
+    #[inline]
+    pub(crate) fn as_slice(&self) -> &[u16] {
+        match self {
+            Self::Owned(v) => v,
+            Self::Shared { bytes, start, len } => {
+                let b: &[u8] = (**bytes).as_ref();
+                bytemuck::cast_slice(&b[*start..*start + 2 * *len])
+            }
+        }
+    }
+}
+
+impl std::fmt::Debug for Ranges {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let how = match self {
+            Self::Owned(_) => "owned",
+            Self::Shared { .. } => "shared",
+        };
+        write!(f, "Ranges({} {how})", self.as_slice().len())
+    }
+}
+
+impl PartialEq for Ranges {
+    fn eq(&self, other: &Self) -> bool {
+        self.as_slice() == other.as_slice()
+    }
+}
+
+/// The rows of a table, for loops that look up many rows (one borrow of the
+/// ranges instead of one per row).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Rows<'a> {
+    ranges: &'a [u16],
+    bins: usize,
+}
+
+impl<'a> Rows<'a> {
+    /// All headings of one row.
+    #[inline]
+    pub(crate) fn row(&self, row: usize) -> &'a [u16] {
+        &self.ranges[row * self.bins..(row + 1) * self.bins]
+    }
 }
 
 /// Version of the table's contents (ray caster, rounding, cell selection);
@@ -137,7 +204,7 @@ impl RangeTable {
             max_range_cm: max_range,
             key,
             cell_row,
-            ranges,
+            ranges: Ranges::Owned(ranges),
         }
     }
 
@@ -179,7 +246,22 @@ impl RangeTable {
     /// and [`crate::Error::CorruptRangeTable`] if they are truncated, of
     /// another format/version or fail the checksum. Never panics.
     pub fn from_bytes(bytes: &[u8], key: [u8; 32]) -> crate::Result<Self> {
-        codec::decode(bytes, key)
+        codec::decode(bytes, key, None)
+    }
+
+    /// [`RangeTable::from_bytes`] that keeps `bytes` and reads the ranges in
+    /// place (on little-endian CPUs, when they are 2-aligned in memory, as in
+    /// a memory-mapped file; otherwise it copies them like `from_bytes`).
+    /// Same checks, same errors, same table.
+    pub fn from_shared_bytes(bytes: TableBytes, key: [u8; 32]) -> crate::Result<Self> {
+        let view: &[u8] = (*bytes).as_ref();
+        codec::decode(view, key, Some(&bytes))
+    }
+
+    /// True if the ranges are read in place from shared bytes
+    /// ([`RangeTable::from_shared_bytes`]).
+    pub fn is_shared(&self) -> bool {
+        matches!(self.ranges, Ranges::Shared { .. })
     }
 
     /// Number of heading bins.
@@ -189,12 +271,12 @@ impl RangeTable {
 
     /// Number of cells in the table.
     pub fn covered_cells(&self) -> usize {
-        self.ranges.len() / self.heading_bins
+        self.ranges.as_slice().len() / self.heading_bins
     }
 
-    /// Bytes of heap memory the table holds.
+    /// Bytes of memory the table holds (its ranges possibly in shared bytes).
     pub fn memory_bytes(&self) -> usize {
-        self.cell_row.len() * size_of::<u32>() + self.ranges.len() * size_of::<u16>()
+        self.cell_row.len() * size_of::<u32>() + self.ranges.as_slice().len() * size_of::<u16>()
     }
 
     /// Heading bin of an angle: nearest bin centre, wrapped.
@@ -228,7 +310,16 @@ impl RangeTable {
     /// All headings of one row.
     #[inline]
     pub(crate) fn row(&self, row: usize) -> &[u16] {
-        &self.ranges[row * self.heading_bins..(row + 1) * self.heading_bins]
+        self.rows().row(row)
+    }
+
+    /// The rows, borrowed once.
+    #[inline]
+    pub(crate) fn rows(&self) -> Rows<'_> {
+        Rows {
+            ranges: self.ranges.as_slice(),
+            bins: self.heading_bins,
+        }
     }
 
     /// True if the table covers the cell containing this point.

@@ -117,8 +117,8 @@ pub fn load_or_build(
     let key = RangeTable::cache_key(grid, config);
     let path = file_for(dir, &key);
     let mut rejected = None;
-    match std::fs::read(&path) {
-        Ok(bytes) => match RangeTable::from_bytes(&bytes, key) {
+    match read_shared(&path) {
+        Ok(bytes) => match RangeTable::from_shared_bytes(bytes, key) {
             Ok(table) => {
                 // Least recently used goes first when the cache is over its bound.
                 let _ = std::fs::File::options()
@@ -182,6 +182,29 @@ pub fn load_or_build(
         path: Some(path),
         elapsed: start.elapsed(),
     })
+}
+
+/// The bytes of a cache file: memory-mapped, so the table reads its ranges in place from the
+/// page cache (`RangeTable::from_shared_bytes`) instead of copying 62 MB into fresh memory
+/// per run; read into memory if the file cannot be mapped.
+///
+/// Measured on robotdata1 (`pf-replay run`, warm cache, Xeon VM): reading the file and
+/// decoding it into two new vectors took 0.09-0.2 s of the run, most of it the kernel
+/// zeroing and faulting in the new pages (`perf`: `clear_page_erms`).
+fn read_shared(path: &Path) -> std::io::Result<pf_core::TableBytes> {
+    let file = std::fs::File::open(path)?;
+    // SAFETY: a mapping is undefined behaviour only if the file changes under it. This
+    // program never writes a cache file in place: tables are written to a temporary file
+    // and renamed over the old name (`store`) and evicted by unlinking, and both leave the
+    // mapped file unchanged. Another program truncating the file by hand could still end
+    // the run with SIGBUS; it cannot make it read wrong ranges unnoticed, since the
+    // checksum is checked on the mapped bytes before use.
+    #[allow(unsafe_code)]
+    let mapped = unsafe { memmap2::Mmap::map(&file) };
+    match mapped {
+        Ok(map) => Ok(std::sync::Arc::new(map)),
+        Err(_) => Ok(std::sync::Arc::new(std::fs::read(path)?)),
+    }
 }
 
 /// One table file of the cache.
@@ -299,7 +322,13 @@ mod tests {
         let second =
             load_or_build(&grid, &cfg, Some(dir.path()), &mut |w| warnings.push(w)).unwrap();
         assert_eq!(second.outcome, CacheOutcome::Hit);
+        assert!(
+            second.table.is_shared(),
+            "read in place from the mapped file"
+        );
         assert_eq!(second.table.to_bytes(), first.table.to_bytes());
+        // The mapping ends before the file is cut below (as it would in another process).
+        drop(second);
 
         // Cut the file in half: rejected, rebuilt, replaced.
         let bytes = std::fs::read(&path).unwrap();

@@ -27,7 +27,7 @@
 //! each step a bijection of `h`, so any change to one word changes its lane;
 //! the byte length is folded in at the end. The cache key stays SHA-256.
 
-use super::{NO_ROW, RangeTable};
+use super::{NO_ROW, RangeTable, Ranges, TableBytes};
 use crate::error::{Error, Result};
 
 const MAGIC: &[u8; 8] = b"PFRTABLE";
@@ -37,7 +37,7 @@ const HEADER_LEN: usize = 136;
 const CHECKSUM_AT: usize = 104;
 
 pub(super) fn encode(t: &RangeTable) -> Vec<u8> {
-    let payload_len = t.cell_row.len() * 4 + t.ranges.len() * 2;
+    let payload_len = t.cell_row.len() * 4 + t.ranges.as_slice().len() * 2;
     let mut out = Vec::with_capacity(HEADER_LEN + payload_len);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
@@ -51,7 +51,7 @@ pub(super) fn encode(t: &RangeTable) -> Vec<u8> {
     ] {
         out.extend_from_slice(&v.to_le_bytes());
     }
-    let rows = (t.ranges.len() / t.heading_bins) as u64;
+    let rows = (t.ranges.as_slice().len() / t.heading_bins) as u64;
     for v in [t.max_range_cm.to_bits(), rows, payload_len as u64] {
         out.extend_from_slice(&v.to_le_bytes());
     }
@@ -60,7 +60,7 @@ pub(super) fn encode(t: &RangeTable) -> Vec<u8> {
     for r in &t.cell_row {
         out.extend_from_slice(&r.to_le_bytes());
     }
-    for r in &t.ranges {
+    for r in t.ranges.as_slice() {
         out.extend_from_slice(&r.to_le_bytes());
     }
     let sum = checksum(&out[..CHECKSUM_AT], &out[HEADER_LEN..]);
@@ -68,7 +68,13 @@ pub(super) fn encode(t: &RangeTable) -> Vec<u8> {
     out
 }
 
-pub(super) fn decode(bytes: &[u8], key: [u8; 32]) -> Result<RangeTable> {
+/// Decodes `bytes`; with `shared` (the owner of `bytes`) the ranges are
+/// viewed in place where the CPU's byte order and their alignment allow.
+pub(super) fn decode(
+    bytes: &[u8],
+    key: [u8; 32],
+    shared: Option<&TableBytes>,
+) -> Result<RangeTable> {
     if bytes.len() < HEADER_LEN {
         return Err(corrupt(format!(
             "{} bytes, shorter than the {HEADER_LEN}-byte header",
@@ -133,10 +139,21 @@ pub(super) fn decode(bytes: &[u8], key: [u8; 32]) -> Result<RangeTable> {
     {
         return Err(corrupt("a cell refers to a row past the end".into()));
     }
-    let ranges: Vec<u16> = ranges_bytes
-        .chunks_exact(2)
-        .map(|c| u16::from_le_bytes([c[0], c[1]]))
-        .collect();
+    let in_place =
+        cfg!(target_endian = "little") && bytemuck::try_cast_slice::<u8, u16>(ranges_bytes).is_ok();
+    let ranges = match shared {
+        Some(owner) if in_place => Ranges::Shared {
+            bytes: owner.clone(),
+            start: HEADER_LEN + cells * 4,
+            len: ranges_bytes.len() / 2,
+        },
+        _ => Ranges::Owned(
+            ranges_bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect(),
+        ),
+    };
     if !(res.is_finite() && res > 0.0 && max_range.is_finite()) {
         return Err(corrupt("bad resolution or max range in header".into()));
     }
@@ -226,6 +243,41 @@ mod tests {
             HEADER_LEN + 40 * 30 * 4 + t.covered_cells() * 360 * 2
         );
         assert_eq!(RangeTable::from_bytes(&b, t.key()).unwrap(), t);
+    }
+
+    /// Bytes in an 8-aligned buffer, as a memory-mapped file has them.
+    struct Aligned(Vec<u64>, usize);
+
+    impl AsRef<[u8]> for Aligned {
+        fn as_ref(&self) -> &[u8] {
+            &bytemuck::cast_slice(&self.0)[..self.1]
+        }
+    }
+
+    fn shared(b: &[u8]) -> TableBytes {
+        let mut words = vec![0u64; b.len().div_ceil(8)];
+        bytemuck::cast_slice_mut::<u64, u8>(&mut words)[..b.len()].copy_from_slice(b);
+        std::sync::Arc::new(Aligned(words, b.len()))
+    }
+
+    #[test]
+    fn shared_bytes_give_the_same_table_read_in_place() {
+        let t = table();
+        let b = t.to_bytes();
+        let s = RangeTable::from_shared_bytes(shared(&b), t.key()).unwrap();
+        assert_eq!(s.is_shared(), cfg!(target_endian = "little"));
+        assert!(!t.is_shared());
+        assert_eq!(s, t);
+        assert_eq!(s.to_bytes(), b);
+        assert_eq!(s.memory_bytes(), t.memory_bytes());
+        // The same checks: a flipped bit anywhere, a cut file.
+        for at in [9, 50, HEADER_LEN, b.len() - 1] {
+            let mut c = b.clone();
+            c[at] ^= 0x10;
+            let e = RangeTable::from_shared_bytes(shared(&c), t.key()).unwrap_err();
+            assert!(e.is_cache_rejection(), "offset {at}: {e}");
+        }
+        assert!(RangeTable::from_shared_bytes(shared(&b[..b.len() - 1]), t.key()).is_err());
     }
 
     #[test]

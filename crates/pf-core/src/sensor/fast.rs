@@ -540,6 +540,7 @@ impl ScanLikelihood {
             return;
         }
         let bins = self.bins as u64;
+        let rows = table.rows();
         out.par_chunks_mut(MEMO_CHUNK)
             .enumerate()
             .for_each(|(c, out)| {
@@ -555,7 +556,7 @@ impl ScanLikelihood {
                         let key = r as u64 * bins + b0 as u64;
                         let slot = &mut memo[memo_slot(key)];
                         if slot.0 != key {
-                            *slot = (key, self.sum_aligned(table.row(r), b0));
+                            *slot = (key, self.sum_aligned(rows.row(r), b0));
                         }
                         slot.1
                     } else {
