@@ -121,6 +121,55 @@ pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut
     cx.sensor.score_with_prior(cx.blocked, x, y, t, out);
 }
 
+/// [`score`] of every pose of `p` into `out`, evaluated in the order of
+/// their map cells (a counting sort by cell) and written back in `p`'s order.
+/// Each score depends only on its pose, so the values are the ones `score`
+/// gives in `p`'s order; in cell order neighbouring poses read neighbouring
+/// table rows. The candidates are uniform over the map, so in their own
+/// order every one read its 720-byte row of the 62 MB table from memory:
+/// on robotdata1 (defaults, 200,000 candidates) scoring them was a quarter
+/// of the whole run.
+fn score_in_cell_order(cx: &Context<'_>, p: &Particles, out: &mut [f64]) {
+    let (w, h, res) = (cx.grid.width(), cx.grid.height(), cx.grid.resolution_cm());
+    // Off-map poses (none are drawn, but be total) share the last bucket.
+    let cells = w * h;
+    let cell = |i: usize| {
+        let (fx, fy) = (p.x_cm[i] / res, p.y_cm[i] / res);
+        if fx >= 0.0 && fy >= 0.0 && (fx as usize) < w && (fy as usize) < h {
+            fy as usize * w + fx as usize
+        } else {
+            cells
+        }
+    };
+    let n = p.len();
+    let keys: Vec<usize> = (0..n).map(cell).collect();
+    let mut start = vec![0usize; cells + 2];
+    for &k in &keys {
+        start[k + 2] += 1;
+    }
+    for c in 2..start.len() {
+        start[c] += start[c - 1];
+    }
+    // `start[k + 1]` is now where bucket `k` begins; fill it as a cursor.
+    let mut order = vec![0usize; n];
+    for (i, &k) in keys.iter().enumerate() {
+        order[start[k + 1]] = i;
+        start[k + 1] += 1;
+    }
+    drop((keys, start));
+    let mut sorted = Particles::with_len(n);
+    for (k, &i) in order.iter().enumerate() {
+        sorted.x_cm[k] = p.x_cm[i];
+        sorted.y_cm[k] = p.y_cm[i];
+        sorted.theta_rad[k] = p.theta_rad[i];
+    }
+    let mut ll = vec![0.0; n];
+    score(cx, &sorted.x_cm, &sorted.y_cm, &sorted.theta_rad, &mut ll);
+    for (k, &i) in order.iter().enumerate() {
+        out[i] = ll[k];
+    }
+}
+
 /// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
 /// hypotheses.
 pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
@@ -138,7 +187,7 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
         },
     );
     let mut ll = vec![0.0; m0];
-    score(cx, &cand.x_cm, &cand.y_cm, &cand.theta_rad, &mut ll);
+    score_in_cell_order(cx, &cand, &mut ll);
     let beta0 = largest_exponent(&ll, n as f64, 1.0);
     let weights = tempered_weights(&ll, beta0);
     let mut idx = vec![0usize; n];
