@@ -77,6 +77,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const CHUNK: usize = 1024;
+/// Chunks per rayon task at least ([`crate::init::MIN_PARTICLES_PER_TASK`]).
+const MIN_TASK_CHUNKS: usize = crate::init::MIN_PARTICLES_PER_TASK / CHUNK;
 
 /// Summary of one sensor update.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -633,6 +635,7 @@ fn normalise_log_weights(c: &mut Cloud, e: f64) {
     p.weight
         .par_chunks_mut(CHUNK)
         .zip(p.log_weight.par_chunks(CHUNK))
+        .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|(w, lw)| {
             for (w, lw) in w.iter_mut().zip(lw) {
                 *w = (lw - max).exp();
@@ -644,6 +647,7 @@ fn normalise_log_weights(c: &mut Cloud, e: f64) {
     p.weight
         .par_chunks_mut(CHUNK)
         .zip(p.log_weight.par_chunks_mut(CHUNK))
+        .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|(w, lw)| {
             for (w, lw) in w.iter_mut().zip(lw) {
                 *w *= inv;

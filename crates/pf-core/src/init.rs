@@ -10,6 +10,17 @@ use std::f64::consts::PI;
 
 const CHUNK: usize = 512;
 
+/// Fewest particles a rayon task of the cheap per-particle loops gets (the
+/// motion model, the memoised beam model, the weight normalisation): a
+/// smaller set runs on the calling thread. Chunk boundaries do not move, so
+/// results are the same either way. A converged default run (KLD, 2,000
+/// particles) otherwise handed two or four tasks of 10-50 us each to the
+/// other thread per step, and on a busy machine waiting for that thread to
+/// be scheduled made `--threads 2` slower than `--threads 1` (robotdata1,
+/// defaults + Wean calibration: 1.23-1.67 s wall against 0.71-0.76 s at
+/// load 3).
+pub(crate) const MIN_PARTICLES_PER_TASK: usize = 4096;
+
 /// Row-major indices of the free cells (known, occupancy `< free_threshold`).
 pub fn free_cells(grid: &OccupancyGrid, free_threshold: f64) -> Vec<u32> {
     grid.occupancy()
@@ -143,6 +154,7 @@ pub(crate) fn for_each_particle(
         .zip(y.par_chunks_mut(CHUNK))
         .zip(th.par_chunks_mut(CHUNK))
         .enumerate()
+        .with_min_len(MIN_PARTICLES_PER_TASK / CHUNK)
         .for_each(|(c, ((xs, ys), ts))| {
             for (j, ((px, py), pt)) in xs
                 .iter_mut()

@@ -543,6 +543,7 @@ impl ScanLikelihood {
         let rows = table.rows();
         out.par_chunks_mut(MEMO_CHUNK)
             .enumerate()
+            .with_min_len(crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK)
             .for_each(|(c, out)| {
                 let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
                 for (j, o) in out.iter_mut().enumerate() {
