@@ -145,6 +145,10 @@ impl Hasher for BinHasher {
 pub(crate) struct KldSampler {
     /// Cumulative weights of the set being resampled.
     cumulative: Vec<f64>,
+    /// Guide table (Chen and Asau 1974) over `cumulative`: `guide[j]` is the
+    /// first index whose cumulative weight exceeds `j / len` of the total, so
+    /// a draw starts its search there instead of bisecting the whole set.
+    guide: Vec<usize>,
     /// Occupied bins of the samples drawn so far.
     bins: HashSet<Bin, BuildHasherDefault<BinHasher>>,
 }
@@ -154,6 +158,7 @@ impl KldSampler {
     pub(crate) fn new(n: usize, max_particles: usize) -> Self {
         Self {
             cumulative: Vec::with_capacity(n),
+            guide: Vec::with_capacity(n),
             bins: HashSet::with_capacity_and_hasher(max_particles, BuildHasherDefault::default()),
         }
     }
@@ -209,6 +214,7 @@ impl KldSampler {
             total += w;
             self.cumulative.push(total);
         }
+        self.fill_guide(total);
         self.bins.clear();
         let last = weights.len().saturating_sub(1);
         let Draw { at, floor, cap } = draw;
@@ -216,11 +222,7 @@ impl KldSampler {
         let mut m = 0;
         while m < target {
             let u: f64 = StreamRng::new(seed, Purpose::Resample, step, (at + m) as u64).random();
-            let i = start
-                + self
-                    .cumulative
-                    .partition_point(|&c| c <= u * total)
-                    .min(last);
+            let i = start + self.first_above(u, u * total).min(last);
             let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
             dst.x_cm[at + m] = x;
             dst.y_cm[at + m] = y;
@@ -240,6 +242,47 @@ impl KldSampler {
     }
 }
 
+impl KldSampler {
+    /// Fills `guide` for the current `cumulative` (one pass over both).
+    fn fill_guide(&mut self, total: f64) {
+        let (c, g) = (&self.cumulative, &mut self.guide);
+        let len = c.len();
+        g.clear();
+        let mut i = 0;
+        for j in 0..len {
+            let t = j as f64 / len as f64 * total;
+            while i < len && c[i] <= t {
+                i += 1;
+            }
+            g.push(i);
+        }
+    }
+
+    /// `cumulative.partition_point(|&c| c <= target)` for `target = u *
+    /// total` (`u` in `[0, 1)`), found from the guide: the same index for
+    /// any weights (the predicate is partitioned: the cumulative sums only
+    /// grow, up to a NaN that stays), in one or two steps on average.
+    #[inline]
+    fn first_above(&self, u: f64, target: f64) -> usize {
+        let c = &self.cumulative;
+        let len = c.len();
+        if len == 0 {
+            return 0;
+        }
+        let j = ((u * len as f64) as usize).min(len - 1);
+        let mut i = self.guide[j];
+        // The guide's threshold is at most `target` but for rounding; if
+        // not, search the whole set.
+        if i > 0 && !(c[i - 1] <= target) {
+            return c.partition_point(|&v| v <= target);
+        }
+        while i < len && c[i] <= target {
+            i += 1;
+        }
+        i
+    }
+}
+
 /// Where one KLD draw writes and its bounds on the count.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Draw {
@@ -254,6 +297,29 @@ pub(crate) struct Draw {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        #[test]
+        fn the_guide_finds_what_bisection_finds(
+            weights in proptest::collection::vec(
+                proptest::prop_oneof![4 => 0.0..1.0f64, 1 => proptest::strategy::Just(0.0),
+                    1 => 1e-300..1e-290f64, 1 => proptest::strategy::Just(f64::NAN)],
+                0..300),
+            us in proptest::collection::vec(0.0..1.0f64, 1..50),
+        ) {
+            let mut s = KldSampler::new(weights.len(), 10);
+            let mut total = 0.0;
+            for &w in &weights {
+                total += w;
+                s.cumulative.push(total);
+            }
+            s.fill_guide(total);
+            for u in us.into_iter().chain([0.0, 1.0 - f64::EPSILON]) {
+                let want = s.cumulative.partition_point(|&c| c <= u * total);
+                proptest::prop_assert_eq!(s.first_above(u, u * total), want, "u {}", u);
+            }
+        }
+    }
 
     #[test]
     fn the_bound_is_the_chi_square_quantile_over_two_epsilon() {
