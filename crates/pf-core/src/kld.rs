@@ -273,7 +273,7 @@ impl KldSampler {
         let mut i = self.guide[j];
         // The guide's threshold is at most `target` but for rounding; if
         // not, search the whole set.
-        if i > 0 && !(c[i - 1] <= target) {
+        if i > 0 && c[i - 1].partial_cmp(&target).is_none_or(|o| o.is_gt()) {
             return c.partition_point(|&v| v <= target);
         }
         while i < len && c[i] <= target {

@@ -276,7 +276,7 @@ impl RangeTable {
 
     /// Bytes of memory the table holds (its ranges possibly in shared bytes).
     pub fn memory_bytes(&self) -> usize {
-        self.cell_row.len() * size_of::<u32>() + self.ranges.as_slice().len() * size_of::<u16>()
+        size_of_val(self.cell_row.as_slice()) + size_of_val(self.ranges.as_slice())
     }
 
     /// Heading bin of an angle: nearest bin centre, wrapped.
