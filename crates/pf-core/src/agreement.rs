@@ -6,7 +6,7 @@
 use crate::map::OccupancyGrid;
 use crate::params::Params;
 use crate::pose::Pose2;
-use crate::raycast::cast_ray;
+use crate::raycast::{BlockMask, cast_ray};
 use crate::scan::ScanGeometry;
 use crate::sensor::usable;
 
@@ -18,23 +18,40 @@ pub fn expected_scan(
     geometry: &ScanGeometry,
     robot_pose: Pose2,
 ) -> Vec<f32> {
+    expected_scan_by(&Rays::Grid(grid), params, geometry, robot_pose)
+}
+
+/// What casts the rays: [`cast_ray`] on the grid, or the same traversal bit
+/// for bit on a [`BlockMask`] made with `map.obstacle_threshold` (the
+/// filter keeps one: casting 180 rays per update on the grid was 5 % of a
+/// default robotdata1 run).
+pub(crate) enum Rays<'a> {
+    Grid(&'a OccupancyGrid),
+    Mask(&'a BlockMask),
+}
+
+/// [`expected_scan`] cast by `rays`.
+pub(crate) fn expected_scan_by(
+    rays: &Rays<'_>,
+    params: &Params,
+    geometry: &ScanGeometry,
+    robot_pose: Pose2,
+) -> Vec<f32> {
     let s = &params.sensor;
     let laser = robot_pose.laser_pose(s.laser_offset_cm);
     (0..geometry.beams)
-        .map(|i| cast_beam(grid, params, laser, geometry.beam_angle_rad(i)) as f32)
+        .map(|i| cast_beam(rays, params, laser, geometry.beam_angle_rad(i)) as f32)
         .collect()
 }
 
 /// The exact ray cast from `laser` at `beam_angle_rad` from its heading, cm.
-fn cast_beam(grid: &OccupancyGrid, params: &Params, laser: Pose2, beam_angle_rad: f64) -> f64 {
-    cast_ray(
-        grid,
-        laser.x_cm,
-        laser.y_cm,
-        laser.theta_rad + beam_angle_rad,
-        params.sensor.max_range_cm,
-        params.map.obstacle_threshold,
-    )
+fn cast_beam(rays: &Rays<'_>, params: &Params, laser: Pose2, beam_angle_rad: f64) -> f64 {
+    let (x, y, theta) = (laser.x_cm, laser.y_cm, laser.theta_rad + beam_angle_rad);
+    let max = params.sensor.max_range_cm;
+    match rays {
+        Rays::Grid(grid) => cast_ray(grid, x, y, theta, max, params.map.obstacle_threshold),
+        Rays::Mask(mask) => mask.cast(x, y, theta, max),
+    }
 }
 
 /// Fraction of the used beams (every `sensor.beam_subsample`-th of
@@ -45,6 +62,19 @@ fn cast_beam(grid: &OccupancyGrid, params: &Params, laser: Pose2, beam_angle_rad
 /// `sensor.range_bias_cm` (clamped at 0). 0 if no beam is usable.
 pub fn beam_agreement(
     grid: &OccupancyGrid,
+    params: &Params,
+    geometry: &ScanGeometry,
+    robot_pose: Pose2,
+    ranges_cm: &[f32],
+    tolerance_cm: f64,
+) -> f64 {
+    let rays = Rays::Grid(grid);
+    beam_agreement_by(&rays, params, geometry, robot_pose, ranges_cm, tolerance_cm)
+}
+
+/// [`beam_agreement`] cast by `rays`.
+pub(crate) fn beam_agreement_by(
+    rays: &Rays<'_>,
     params: &Params,
     geometry: &ScanGeometry,
     robot_pose: Pose2,
@@ -66,7 +96,7 @@ pub fn beam_agreement(
             raw
         };
         used += 1;
-        if (z - cast_beam(grid, params, laser, geometry.beam_angle_rad(i))).abs() <= tolerance_cm {
+        if (z - cast_beam(rays, params, laser, geometry.beam_angle_rad(i))).abs() <= tolerance_cm {
             agree += 1;
         }
     }

@@ -147,6 +147,10 @@ pub struct ParticleFilter {
     sensor: Sensor,
     /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
     blocked: BlockMask,
+    /// The grid's blocking cells at `map.obstacle_threshold`, for the ray
+    /// casts of [`ParticleFilter::expected_scan`] and
+    /// [`ParticleFilter::beam_agreement`].
+    rays: BlockMask,
     /// Multi-hypothesis tracking (`hypotheses.enabled`); `None`: one cloud.
     tracking: Option<Tracking>,
     /// KLD-sampling (`filter.kld.enabled`); `None`: a fixed count.
@@ -267,6 +271,7 @@ impl ParticleFilter {
             m.obstacle_threshold
         };
         let blocked = BlockMask::new(&grid, prior_threshold);
+        let rays = BlockMask::new(&grid, m.obstacle_threshold);
         let mode = mode::ModeFinder::new(&grid, f.estimate_radius_cm);
         let kld = f.kld.enabled.then(|| {
             let room = tracking.as_ref().map_or(n, Tracking::capacity);
@@ -288,6 +293,7 @@ impl ParticleFilter {
             moved: Travel::default(),
             fresh: true,
             blocked,
+            rays,
             last_resample_time: Duration::ZERO,
         };
         pf.init_uniform_free();
@@ -592,7 +598,8 @@ impl ParticleFilter {
     /// `geometry`: exact ray casts from its laser pose (not the quantised
     /// table). See [`crate::agreement::expected_scan`].
     pub fn expected_scan(&self, geometry: &ScanGeometry, robot_pose: Pose2) -> Vec<f32> {
-        agreement::expected_scan(&self.grid, &self.params, geometry, robot_pose)
+        let rays = agreement::Rays::Mask(&self.rays);
+        agreement::expected_scan_by(&rays, &self.params, geometry, robot_pose)
     }
 
     /// Fraction of the used beams whose reading (as the beam model sees it) is
@@ -605,8 +612,8 @@ impl ParticleFilter {
         ranges_cm: &[f32],
         tolerance_cm: f64,
     ) -> f64 {
-        agreement::beam_agreement(
-            &self.grid,
+        agreement::beam_agreement_by(
+            &agreement::Rays::Mask(&self.rays),
             &self.params,
             geometry,
             robot_pose,
