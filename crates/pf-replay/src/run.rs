@@ -27,6 +27,7 @@
 //! sensor update runs on every scan.
 
 pub mod event;
+pub mod file_thread;
 pub mod frame;
 pub mod input;
 pub mod live;

@@ -109,7 +109,7 @@ pub fn replay_with_bar(
         Some(live) => Some(LiveSink::start(live, &mut say)?),
         None => None,
     };
-    let mut out = Sinks::new(file, live);
+    let mut out = Sinks::new(file, live)?;
     out.metadata(
         topics::META_PARAMS,
         provenance::params_record(config, &probe)?,

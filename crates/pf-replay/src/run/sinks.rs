@@ -8,26 +8,28 @@ use anyhow::Context as _;
 use pf_msgs::ros2::{Durability, Ros2Bytes, Ros2Message};
 use pf_msgs::{Encoded, McapWriter, Message, RawMessage, encode_json};
 
+use super::file_thread::FileThread;
 use super::live::LiveSink;
 
 /// The output file and the live view, each optional, fed the same messages in the same order.
 /// Each message is encoded once; both sinks get the same bytes ([`Encoded`]).
 #[derive(Debug)]
 pub struct Sinks {
-    file: Option<McapWriter>,
+    /// The output file, written on its own thread ([`FileThread`]).
+    file: Option<FileThread>,
     live: Option<LiveSink>,
     /// The JSON encoding buffer, reused.
     buffer: Vec<u8>,
 }
 
 impl Sinks {
-    /// The file, and the live view if one was started.
-    pub fn new(file: Option<McapWriter>, live: Option<LiveSink>) -> Self {
-        Self {
-            file,
+    /// The file (handed to its writing thread), and the live view if one was started.
+    pub fn new(file: Option<McapWriter>, live: Option<LiveSink>) -> anyhow::Result<Self> {
+        Ok(Self {
+            file: file.map(FileThread::start).transpose()?,
             live,
             buffer: Vec::with_capacity(4096),
-        }
+        })
     }
 
     /// Writes one message (log and publish time `time_ns`) to every sink.

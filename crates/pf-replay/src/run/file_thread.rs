@@ -1,0 +1,244 @@
+//! The output file, written on a thread of its own: the pipeline hands each encoded message
+//! over and goes on filtering while the thread writes it (the mcap crate's chunking and zstd
+//! compression). The thread makes the same calls on the same [`McapWriter`] in the same order
+//! as writing in place would, so the file is the same, byte for byte.
+//!
+//! Why: writing was 5 % of a default robotdata1 run (`perf`), all on the filter's thread; a
+//! converged KLD cloud (2,000 particles) leaves the second core idle, so the write now costs
+//! the run's wall time nothing where a core is free.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use anyhow::anyhow;
+use pf_msgs::{Encoded, McapWriter};
+
+/// Messages waiting for the thread at most (then the pipeline waits for it).
+const QUEUE: usize = 256;
+
+/// What a channel needs, owned: sent once, before its first message.
+#[derive(Debug)]
+struct Channel {
+    topic: String,
+    schema_name: String,
+    schema_encoding: String,
+    schema: Vec<u8>,
+    message_encoding: String,
+    metadata: BTreeMap<String, String>,
+}
+
+#[derive(Debug)]
+enum Op {
+    Channel(Channel),
+    Message {
+        channel: usize,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: Vec<u8>,
+    },
+    Metadata {
+        name: String,
+        values: BTreeMap<String, String>,
+    },
+    /// Write the summary and rename the file into place.
+    Finish,
+}
+
+/// An [`McapWriter`] on its own thread. Dropped without [`FileThread::finish`], the thread
+/// drops the writer, which removes the temporary file (as dropping the writer does).
+#[derive(Debug)]
+pub struct FileThread {
+    sender: Option<SyncSender<Op>>,
+    thread: Option<JoinHandle<pf_msgs::Result<u64>>>,
+    /// `(topic, schema name)` -> channel number, as the writer keys its channels.
+    channels: HashMap<(String, String), usize>,
+}
+
+impl FileThread {
+    /// Starts the thread that writes `file`.
+    pub fn start(file: McapWriter) -> anyhow::Result<Self> {
+        let (sender, receiver) = sync_channel(QUEUE);
+        let thread = std::thread::Builder::new()
+            .name("pf-replay output".into())
+            .spawn(move || write_all(file, receiver))
+            .map_err(|e| anyhow!("starting the output file's thread: {e}"))?;
+        Ok(Self {
+            sender: Some(sender),
+            thread: Some(thread),
+            channels: HashMap::new(),
+        })
+    }
+
+    /// Queues one message (its bytes copied).
+    pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
+        let key = (m.topic.to_owned(), m.schema_name.to_owned());
+        let channel = match self.channels.get(&key) {
+            Some(&c) => c,
+            None => {
+                let c = self.channels.len();
+                self.send(Op::Channel(Channel {
+                    topic: m.topic.to_owned(),
+                    schema_name: m.schema_name.to_owned(),
+                    schema_encoding: m.schema_encoding.to_owned(),
+                    schema: m.schema.to_vec(),
+                    message_encoding: m.message_encoding.to_owned(),
+                    metadata: m.metadata.clone(),
+                }))?;
+                self.channels.insert(key, c);
+                c
+            }
+        };
+        self.send(Op::Message {
+            channel,
+            log_time_ns: m.log_time_ns,
+            publish_time_ns: m.publish_time_ns,
+            data: m.data.to_vec(),
+        })
+    }
+
+    /// Queues a metadata record.
+    pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> anyhow::Result<()> {
+        self.send(Op::Metadata {
+            name: name.to_owned(),
+            values,
+        })
+    }
+
+    /// Waits for everything queued to be written, then finishes the file (summary, rename);
+    /// returns its size in bytes.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        self.send(Op::Finish)?;
+        self.join()
+    }
+
+    fn send(&mut self, op: Op) -> anyhow::Result<()> {
+        let sent = match &self.sender {
+            Some(sender) => sender.send(op).is_ok(),
+            None => false,
+        };
+        if sent {
+            return Ok(());
+        }
+        // The thread stopped: it failed. Its error says why.
+        Err(match self.join() {
+            Err(e) => e,
+            Ok(_) => anyhow!("the output file's thread stopped early"),
+        })
+    }
+
+    /// Closes the queue and waits for the thread's result.
+    fn join(&mut self) -> anyhow::Result<u64> {
+        self.sender = None;
+        let thread = self
+            .thread
+            .take()
+            .ok_or_else(|| anyhow!("the output file was already finished"))?;
+        match thread.join() {
+            Ok(result) => Ok(result?),
+            Err(_) => Err(anyhow!("the output file's thread panicked")),
+        }
+    }
+}
+
+impl Drop for FileThread {
+    fn drop(&mut self) {
+        // Unfinished: the thread drops the writer (removing the temporary file) before we go.
+        if self.thread.is_some() {
+            let _ = self.join();
+        }
+    }
+}
+
+/// The thread: every queued operation in order, until `Finish` (or until the queue closes
+/// without it: then the writer is dropped unfinished).
+fn write_all(mut file: McapWriter, queue: Receiver<Op>) -> pf_msgs::Result<u64> {
+    let mut channels: Vec<Channel> = Vec::new();
+    for op in queue {
+        match op {
+            Op::Channel(c) => channels.push(c),
+            Op::Message {
+                channel,
+                log_time_ns,
+                publish_time_ns,
+                data,
+            } => {
+                let c = &channels[channel];
+                file.write_encoded(&Encoded {
+                    topic: &c.topic,
+                    schema_name: &c.schema_name,
+                    schema_encoding: &c.schema_encoding,
+                    schema: &c.schema,
+                    message_encoding: &c.message_encoding,
+                    metadata: &c.metadata,
+                    log_time_ns,
+                    publish_time_ns,
+                    data: &data,
+                })?;
+            }
+            Op::Metadata { name, values } => file.metadata(&name, values)?,
+            Op::Finish => return file.finish(),
+        }
+    }
+    Err(pf_msgs::Error::Invalid {
+        what: "the output was abandoned before it was finished".into(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pf_msgs::WriterOptions;
+    use pf_msgs::foxglove::PoseInFrame;
+
+    fn write(path: &std::path::Path, threaded: bool) -> u64 {
+        let mut file = McapWriter::create(path, &WriterOptions::default()).unwrap();
+        let mut values = BTreeMap::new();
+        values.insert("k".to_owned(), "v".to_owned());
+        let mut buffer = Vec::new();
+        let messages: Vec<Vec<u8>> = (0..500u64)
+            .map(|i| {
+                let m = PoseInFrame::planar(i * 1000, "map", i as f64, 2.0, 0.5);
+                pf_msgs::encode_json(&m, &mut buffer).unwrap();
+                buffer.clone()
+            })
+            .collect();
+        if threaded {
+            let mut t = FileThread::start(file).unwrap();
+            t.metadata("meta", values).unwrap();
+            for (i, data) in messages.iter().enumerate() {
+                let topic = if i % 3 == 0 { "/a" } else { "/b" };
+                t.write_encoded(&Encoded::json::<PoseInFrame>(topic, i as u64, data))
+                    .unwrap();
+            }
+            t.finish().unwrap()
+        } else {
+            file.metadata("meta", values).unwrap();
+            for (i, data) in messages.iter().enumerate() {
+                let topic = if i % 3 == 0 { "/a" } else { "/b" };
+                file.write_encoded(&Encoded::json::<PoseInFrame>(topic, i as u64, data))
+                    .unwrap();
+            }
+            file.finish().unwrap()
+        }
+    }
+
+    #[test]
+    fn the_thread_writes_the_same_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+        assert_eq!(write(&a, false), write(&b, true));
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    }
+
+    #[test]
+    fn an_unfinished_file_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.mcap");
+        let file = McapWriter::create(&path, &WriterOptions::default()).unwrap();
+        let mut t = FileThread::start(file).unwrap();
+        t.metadata("meta", BTreeMap::new()).unwrap();
+        drop(t);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+}
