@@ -2,6 +2,9 @@
 // tests/live_check.sh: connects to URL, subscribes to each TOPIC as the server advertises it,
 // and writes every message it receives as a JSON line {topic, schema_name, log_time_ns,
 // message} to OUT.jsonl until it has N messages of every topic; then it disconnects.
+// Every channel must be advertised before the first message arrives: pf-replay makes all its
+// channels before it listens (src/run/live.rs explains the race this avoids), so a channel
+// advertised later means that guarantee broke.
 //
 //   node client.mjs URL OUT.jsonl N TOPIC [TOPIC ...]
 //
@@ -44,7 +47,13 @@ function finish(code, why) {
 }
 
 const advertised = new Set();
+let messagesSeen = 0;
 client.on("advertise", (channels) => {
+  if (messagesSeen > 0) {
+    const late = channels.map((c) => c.topic).join(", ");
+    finish(1, `${late} advertised after ${messagesSeen} messages (all channels must exist first)`);
+    return;
+  }
   for (const channel of channels) {
     advertised.add(`${channel.topic} (${channel.schemaName})`);
     if (topics.includes(channel.topic)) {
@@ -53,6 +62,7 @@ client.on("advertise", (channels) => {
   }
 });
 client.on("message", ({ subscriptionId, timestamp, data }) => {
+  messagesSeen += 1;
   const channel = bySubscription.get(subscriptionId);
   if (!channel) return;
   let message;

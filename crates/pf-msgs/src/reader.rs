@@ -244,6 +244,17 @@ impl MessageReader {
         self.indexed
     }
 
+    /// The file's channels as its summary lists them, by channel id; empty when it is read
+    /// without an index (its channels are then known only as their messages come).
+    pub fn summary_channels(&self) -> Vec<Arc<ChannelInfo>> {
+        let Mode::Indexed { channels, .. } = &self.mode else {
+            return Vec::new();
+        };
+        let mut list: Vec<_> = channels.values().cloned().collect();
+        list.sort_by_key(|c| c.id);
+        list
+    }
+
     /// Messages delivered so far.
     pub fn messages_read(&self) -> u64 {
         self.messages_read

@@ -349,7 +349,17 @@ impl<'a> Encoded<'a> {
 
     /// A message read from another file, as it was.
     pub fn raw(message: &'a crate::RawMessage) -> Self {
-        let c = &message.channel;
+        Self {
+            log_time_ns: message.log_time_ns,
+            publish_time_ns: message.publish_time_ns,
+            data: &message.data,
+            ..Self::channel_only(&message.channel)
+        }
+    }
+
+    /// The channel of an input file with no message (empty `data`, time 0): for a sink that
+    /// makes its channels before their first message.
+    pub fn channel_only(c: &'a crate::ChannelInfo) -> Self {
         Self {
             topic: &c.topic,
             schema_name: &c.schema_name,
@@ -357,9 +367,9 @@ impl<'a> Encoded<'a> {
             schema: &c.schema_data,
             message_encoding: &c.message_encoding,
             metadata: &c.metadata,
-            log_time_ns: message.log_time_ns,
-            publish_time_ns: message.publish_time_ns,
-            data: &message.data,
+            log_time_ns: 0,
+            publish_time_ns: 0,
+            data: &[],
         }
     }
 }

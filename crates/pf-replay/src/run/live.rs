@@ -6,10 +6,21 @@
 //! run writes is also published here, paced to the recording's clock at `--rate`. Without `-o`
 //! it is the only sink: the replay is watched, not kept. The server
 //! listens on loopback only unless `--live-allow-remote` is given (the protocol has no
-//! authentication). The replay starts when the first viewer connects, and after the last
-//! message the server keeps serving until every viewer has disconnected, so the last state
-//! stays on screen. `/map` and `/tf_static` are sent once in a recording; they are latched:
-//! a viewer that subscribes later gets the latest one at once.
+//! authentication). After the last message the server keeps serving until every viewer has
+//! disconnected, so the last state stays on screen. `/map` and `/tf_static` are sent once in
+//! a recording; they are latched: a viewer that subscribes later gets the latest one at once.
+//!
+//! **Every channel exists before a viewer connects.** The run filters its first scan before
+//! the server listens, holding what it writes until then ([`LiveSink::serve`]); by then it has
+//! written on every channel it writes (the outputs of an update, the first particle snapshot,
+//! and, declared from the input's summary, every input channel the run copies). Why: the `foxglove` server (0.25 and 0.30) sends a
+//! connected viewer the advertisement of a new channel *before* it records the channel as
+//! advertised to that viewer, so a viewer that subscribes at once (Foxglove, Lichtblick and the
+//! test client all do) can be told "unknown channel" and never gets that topic. Under load this
+//! lost `/pf/pose` in 2 of 16 watch-only runs of `tests/live_check.sh` (load 8 on 2 cores). Channels that exist
+//! when a viewer connects are advertised while it is registered, before the server reads
+//! anything from it, so that race cannot happen. Only an input read without an index (no
+//! summary to declare its channels from) can still bring a channel that appears later.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -26,9 +37,6 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 
 /// How often the waits poll the client count.
 const POLL: Duration = Duration::from_millis(50);
-
-/// How long the replay waits after the first viewer connected, before it writes anything.
-const HANDSHAKE: Duration = Duration::from_millis(500);
 
 /// Topics written once per recording, re-sent to every viewer that subscribes later.
 const LATCHED: [&str; 2] = [topics::MAP, topics::TF_STATIC];
@@ -123,9 +131,25 @@ impl ServerListener for Latch {
     }
 }
 
-/// The running server and the channels made on it so far.
+/// A message written before the server listened: published once a viewer connected.
+struct Held {
+    channel: Arc<RawChannel>,
+    topic: String,
+    time_ns: u64,
+    data: Vec<u8>,
+}
+
+/// The live view: the channels made so far, and the server once [`LiveSink::serve`] started it.
 pub struct LiveSink {
+    config: LiveConfig,
+    /// Prints a line for the user (where to connect, what the view is doing).
+    say: Box<dyn FnMut(String)>,
+    /// `None` until [`LiveSink::serve`]; `None` again after [`LiveSink::finish`].
     server: Option<WebSocketServerHandle>,
+    /// Whether [`LiveSink::serve`] has run (messages are then published, not held).
+    serving: bool,
+    /// What the run wrote before the server listened, in order.
+    held: Vec<Held>,
     context: Arc<Context>,
     channels: HashMap<(String, String), Arc<RawChannel>>,
     latched: Latched,
@@ -138,66 +162,108 @@ impl std::fmt::Debug for LiveSink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LiveSink")
             .field("channels", &self.channels.len())
+            .field("serving", &self.serving)
+            .field("held", &self.held.len())
             .field("rate", &self.rate)
             .finish_non_exhaustive()
     }
 }
 
 impl LiveSink {
-    /// Starts the server, prints where it is, and waits until a viewer connects.
-    pub fn start(config: LiveConfig, say: &mut dyn FnMut(String)) -> anyhow::Result<Self> {
-        let context = Context::new();
-        let latched = Latched::default();
-        let server = context
+    /// The live view of `config`, not yet listening: it holds what the run writes until
+    /// [`LiveSink::serve`]. Fails at once if the address cannot be listened on. `say` prints a
+    /// line for the user.
+    pub fn new(config: LiveConfig, say: Box<dyn FnMut(String)>) -> anyhow::Result<Self> {
+        // The server listens only once the first scan is filtered (module docs); a busy port
+        // is reported now rather than after the range table and the first scan.
+        drop(
+            std::net::TcpListener::bind(config.addr)
+                .with_context(|| format!("starting the live view's server on {}", config.addr))?,
+        );
+        Ok(Self {
+            config,
+            say,
+            server: None,
+            serving: false,
+            held: Vec::new(),
+            context: Context::new(),
+            channels: HashMap::new(),
+            latched: Latched::default(),
+            rate: config.rate,
+            origin: None,
+        })
+    }
+
+    /// Starts the server, prints where it is, waits until a viewer connects, then publishes
+    /// what was held (paced from the first held message on). Call it once every channel the
+    /// run writes has been written on (after the first update); later calls do nothing.
+    pub fn serve(&mut self) -> anyhow::Result<()> {
+        if self.serving {
+            return Ok(());
+        }
+        let addr = self.config.addr;
+        let server = self
+            .context
             .websocket_server()
             .name(format!("pf-replay {}", env!("CARGO_PKG_VERSION")))
-            .bind(config.addr.ip().to_string(), config.addr.port())
+            .bind(addr.ip().to_string(), addr.port())
             .capabilities([Capability::Time])
-            .listener(Arc::new(Latch(latched.clone())))
+            .listener(Arc::new(Latch(self.latched.clone())))
             .start_blocking()
-            .with_context(|| format!("starting the live view's server on {}", config.addr))?;
-        let url = match config.addr {
+            .with_context(|| format!("starting the live view's server on {addr}"))?;
+        let url = match addr {
             SocketAddr::V4(a) => format!("ws://{}:{}", a.ip(), server.port()),
             SocketAddr::V6(a) => format!("ws://[{}]:{}", a.ip(), server.port()),
         };
-        say(format!(
+        (self.say)(format!(
             "live view at {url} (Foxglove or Lichtblick: Open connection > Foxglove WebSocket); \
              waiting for a viewer to connect"
         ));
         while server.client_count() == 0 {
             std::thread::sleep(POLL);
         }
-        // Channels are made as the run first writes on them. Once, under heavy load, the
-        // test client got /scan but never /pf/pose; the likely cause is a channel made while
-        // the server was still registering the new client (counted, but not yet sent later
-        // advertisements). A moment for the handshake before the first channel avoids that
-        // gap; it was not seen again in the runs since.
-        std::thread::sleep(HANDSHAKE);
-        say("a viewer connected; replaying".to_owned());
-        Ok(Self {
-            server: Some(server),
-            context,
-            channels: HashMap::new(),
-            latched,
-            rate: config.rate,
-            origin: None,
-        })
-    }
-
-    /// Publishes a message the run writes, encoded once for the file and this view.
-    pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
-        let channel = self.channel(m)?;
-        self.publish(&channel, m.topic, m.log_time_ns, m.data);
+        (self.say)("a viewer connected; replaying".to_owned());
+        self.server = Some(server);
+        self.serving = true;
+        for held in std::mem::take(&mut self.held) {
+            self.publish(&held.channel, &held.topic, held.time_ns, &held.data);
+        }
         Ok(())
     }
 
-    /// After the last message: keeps serving until every viewer has disconnected, then stops.
-    pub fn finish(mut self, say: &mut dyn FnMut(String)) {
+    /// Makes the channel of `m` (its `data` is not sent) now, before the server listens, so
+    /// that a viewer connecting later is told of it safely (module docs). For the input's
+    /// channels the run will copy: their first message may come after the first update.
+    pub fn declare(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
+        self.channel(m).map(drop)
+    }
+
+    /// Publishes a message the run writes, encoded once for the file and this view (held
+    /// until [`LiveSink::serve`]).
+    pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
+        let channel = self.channel(m)?;
+        if self.serving {
+            self.publish(&channel, m.topic, m.log_time_ns, m.data);
+        } else {
+            self.held.push(Held {
+                channel,
+                topic: m.topic.to_owned(),
+                time_ns: m.log_time_ns,
+                data: m.data.to_vec(),
+            });
+        }
+        Ok(())
+    }
+
+    /// After the last message: serves what is held if nothing was served yet, then keeps
+    /// serving until every viewer has disconnected, and stops.
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        self.serve()?;
         let Some(server) = self.server.take() else {
-            return;
+            return Ok(());
         };
         if server.client_count() > 0 {
-            say(
+            (self.say)(
                 "replay done; still serving its last state until the viewer disconnects \
                  (Ctrl-C to stop)"
                     .to_owned(),
@@ -207,6 +273,7 @@ impl LiveSink {
             std::thread::sleep(POLL);
         }
         server.stop().wait_blocking();
+        Ok(())
     }
 
     fn channel(&mut self, m: &Encoded<'_>) -> anyhow::Result<Arc<RawChannel>> {

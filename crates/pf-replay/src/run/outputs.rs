@@ -16,7 +16,7 @@ use pf_core::{Estimate, Pose2, ScanGeometry, UpdateReport};
 use pf_maps::PlacedMap;
 use pf_msgs::custom::{FilterStats, FilterTiming};
 use pf_msgs::foxglove::{FrameTransform, FrameTransforms, LaserScan, Pose, PoseInFrame, Timestamp};
-use pf_msgs::{RawMessage, frames, topics};
+use pf_msgs::{ChannelInfo, RawMessage, frames, topics};
 use robotlog2mcap::wire::Profile;
 
 use super::sinks::Sinks;
@@ -178,6 +178,11 @@ pub trait OutputProfile: std::fmt::Debug {
     ) -> anyhow::Result<()>;
     /// `/pf/timing`: the wall-clock time of the steps before an update.
     fn timing(&mut self, out: &mut Sinks, time_ns: u64, times: &StepTimes) -> anyhow::Result<()>;
+    /// Whether this profile can carry messages of the input channel `channel` (passthrough).
+    fn carries(&self, channel: &ChannelInfo) -> bool {
+        let _ = channel;
+        true
+    }
     /// Copies an input message into the output (passthrough), if this profile can carry it.
     fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()>;
     /// Whether `/map` is always written from the map the filter uses, never copied.

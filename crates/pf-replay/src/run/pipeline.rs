@@ -104,9 +104,12 @@ pub fn replay_with_bar(
         Some(path) => Some(McapWriter::create(path, &options)?),
         None => None,
     };
-    let mut say = |message: String| bar.suspend(|| eprintln!("pf-replay run: {message}"));
     let live = match config.live {
-        Some(live) => Some(LiveSink::start(live, &mut say)?),
+        Some(live) => {
+            let bar = bar.clone();
+            let say = move |message: String| bar.suspend(|| eprintln!("pf-replay run: {message}"));
+            Some(LiveSink::new(live, Box::new(say))?)
+        }
         None => None,
     };
     let mut out = Sinks::new(file, live);
@@ -168,7 +171,7 @@ pub fn replay_with_bar(
             input::describe_topics(&probe.topics)
         );
     }
-    let output_bytes = out.finish(&mut say)?;
+    let output_bytes = out.finish()?;
     Ok(RunSummary {
         scans: updates,
         odometry_poses: odometry.poses(),
@@ -189,6 +192,16 @@ pub fn replay_with_bar(
         truncated,
         laser_mount: mount.describe(),
     })
+}
+
+/// Whether passthrough copies the input's `topic` (within the time window; `/map` whatever
+/// its time): not the input's transforms, which the output's own chain replaces (see
+/// `static_tf_message`), nor its `/map` when the output writes the map itself.
+fn copied(topic: &str, override_map: bool) -> bool {
+    if topic == topics::MAP {
+        return !override_map;
+    }
+    ![topics::TF, topics::TF_STATIC].contains(&topic)
 }
 
 /// The state of the loop over the messages.
@@ -233,6 +246,13 @@ impl Loop<'_> {
         // it came from `--map`, or when the profile writes maps its own way (ROS 2).
         let override_map =
             matches!(self.probe.map_source, MapSource::File(_)) || self.outputs.rewrites_map();
+        if self.config.passthrough {
+            for channel in reader.summary_channels() {
+                if copied(&channel.topic, override_map) && self.outputs.carries(&channel) {
+                    self.out.declare_raw(&channel)?;
+                }
+            }
+        }
         let mut decoder = input::Events::new(self.probe);
         let mut events = Vec::new();
         loop {
@@ -272,13 +292,11 @@ impl Loop<'_> {
                 continue;
             }
             let in_window = since_first >= window.start_ns;
-            if self.config.passthrough {
-                let is_map = message.topic() == topics::MAP;
-                // The output's own transforms replace the input's (see `static_tf_message`).
-                let is_tf = [topics::TF, topics::TF_STATIC].contains(&message.topic());
-                if (is_map && !override_map) || (!is_map && !is_tf && in_window) {
-                    self.outputs.passthrough(&mut self.out, &message)?;
-                }
+            if self.config.passthrough
+                && copied(message.topic(), override_map)
+                && (in_window || message.topic() == topics::MAP)
+            {
+                self.outputs.passthrough(&mut self.out, &message)?;
             }
             if !in_window {
                 continue;
@@ -415,6 +433,10 @@ impl Loop<'_> {
         }
         let times = std::mem::take(&mut self.times);
         self.outputs.timing(&mut self.out, time_ns, &times)?;
+        if self.updates == 0 {
+            // Every output channel now has its first message: the live view may listen.
+            self.out.serve_live()?;
+        }
         self.updates += 1;
         self.final_estimate = Some(estimate.mean);
         self.final_std_cm = (estimate.cov[0][0] + estimate.cov[1][1]).max(0.0).sqrt();

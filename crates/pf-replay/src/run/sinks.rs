@@ -92,15 +92,33 @@ impl Sinks {
         Ok(())
     }
 
+    /// Makes an input channel the run will copy on the live view now (see
+    /// [`LiveSink::declare`]); the file makes its channels as they come.
+    pub fn declare_raw(&mut self, channel: &pf_msgs::ChannelInfo) -> anyhow::Result<()> {
+        match &mut self.live {
+            Some(live) => live.declare(&Encoded::channel_only(channel)),
+            None => Ok(()),
+        }
+    }
+
+    /// Starts serving the live view, if there is one (see [`LiveSink::serve`]): call it once
+    /// every channel has been written on.
+    pub fn serve_live(&mut self) -> anyhow::Result<()> {
+        match &mut self.live {
+            Some(live) => live.serve(),
+            None => Ok(()),
+        }
+    }
+
     /// Finishes the file (returns its size in bytes, 0 without a file), then lets the live
     /// view linger until its viewers leave.
-    pub fn finish(self, say: &mut dyn FnMut(String)) -> anyhow::Result<u64> {
+    pub fn finish(self) -> anyhow::Result<u64> {
         let bytes = match self.file {
             Some(file) => file.finish()?,
             None => 0,
         };
         if let Some(live) = self.live {
-            live.finish(say);
+            live.finish()?;
         }
         Ok(bytes)
     }

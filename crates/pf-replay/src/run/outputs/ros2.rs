@@ -29,7 +29,7 @@ use pf_msgs::ros2::types::{
     Header, Particle, ParticleCloud, Pose, PoseWithCovarianceStamped, StringMsg, TfMessage,
 };
 use pf_msgs::ros2::{self, Durability};
-use pf_msgs::{RawMessage, frames, topics};
+use pf_msgs::{ChannelInfo, RawMessage, frames, topics};
 
 use super::Sinks;
 
@@ -154,8 +154,13 @@ impl OutputProfile for Ros2Outputs {
         out.write_ros2(topics::PF_TIMING, time_ns, &text)
     }
 
+    /// CDR channels only: a bag holds nothing else.
+    fn carries(&self, channel: &ChannelInfo) -> bool {
+        channel.message_encoding == ros2::MESSAGE_ENCODING
+    }
+
     fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()> {
-        if message.channel.message_encoding == ros2::MESSAGE_ENCODING {
+        if self.carries(&message.channel) {
             out.write_raw(message)
         } else {
             if !self.skipped_topics.contains(message.topic()) {
