@@ -44,10 +44,17 @@ impl BlockMask {
     /// True if the point is in a blocking cell or off the grid.
     #[inline]
     pub(crate) fn blocks_point(&self, x: f64, y: f64) -> bool {
-        let fx = (x / self.resolution_cm).floor();
-        let fy = (y / self.resolution_cm).floor();
-        if fx >= 0.0 && fy >= 0.0 && fx < self.width as f64 && fy < self.height as f64 {
-            self.blocked[(fy as usize + 1) * (self.width + 2) + fx as usize + 1]
+        // The cell is `floor(x / resolution)`; for the non-negative values
+        // that can be on the grid that is the truncating cast (saturating for
+        // huge ones), and negative or NaN ones are off it: no `floor` library
+        // call (the target has no SSE4.1), two per particle and update.
+        let (fx, fy) = (x / self.resolution_cm, y / self.resolution_cm);
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return true;
+        }
+        let (ix, iy) = (fx as usize, fy as usize);
+        if ix < self.width && iy < self.height {
+            self.blocked[(iy + 1) * (self.width + 2) + ix + 1]
         } else {
             true
         }

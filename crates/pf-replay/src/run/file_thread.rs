@@ -14,8 +14,11 @@ use std::thread::JoinHandle;
 use anyhow::anyhow;
 use pf_msgs::{Encoded, McapWriter};
 
-/// Messages waiting for the thread at most (then the pipeline waits for it).
-const QUEUE: usize = 256;
+/// Batches waiting for the thread at most (then the pipeline waits for it).
+const QUEUE: usize = 16;
+/// Operations handed over at once: one wake-up of the thread per batch, not per message
+/// (sending each message alone was half as costly again as writing it).
+const BATCH: usize = 64;
 
 /// What a channel needs, owned: sent once, before its first message.
 #[derive(Debug)]
@@ -49,7 +52,9 @@ enum Op {
 /// drops the writer, which removes the temporary file (as dropping the writer does).
 #[derive(Debug)]
 pub struct FileThread {
-    sender: Option<SyncSender<Op>>,
+    sender: Option<SyncSender<Vec<Op>>>,
+    /// Operations not handed over yet.
+    batch: Vec<Op>,
     thread: Option<JoinHandle<pf_msgs::Result<u64>>>,
     /// `(topic, schema name)` -> channel number, as the writer keys its channels.
     channels: HashMap<(String, String), usize>,
@@ -65,6 +70,7 @@ impl FileThread {
             .map_err(|e| anyhow!("starting the output file's thread: {e}"))?;
         Ok(Self {
             sender: Some(sender),
+            batch: Vec::with_capacity(BATCH),
             thread: Some(thread),
             channels: HashMap::new(),
         })
@@ -113,8 +119,14 @@ impl FileThread {
     }
 
     fn send(&mut self, op: Op) -> anyhow::Result<()> {
+        let last = matches!(op, Op::Finish);
+        self.batch.push(op);
+        if self.batch.len() < BATCH && !last {
+            return Ok(());
+        }
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         let sent = match &self.sender {
-            Some(sender) => sender.send(op).is_ok(),
+            Some(sender) => sender.send(batch).is_ok(),
             None => false,
         };
         if sent {
@@ -152,9 +164,9 @@ impl Drop for FileThread {
 
 /// The thread: every queued operation in order, until `Finish` (or until the queue closes
 /// without it: then the writer is dropped unfinished).
-fn write_all(mut file: McapWriter, queue: Receiver<Op>) -> pf_msgs::Result<u64> {
+fn write_all(mut file: McapWriter, queue: Receiver<Vec<Op>>) -> pf_msgs::Result<u64> {
     let mut channels: Vec<Channel> = Vec::new();
-    for op in queue {
+    for op in queue.into_iter().flatten() {
         match op {
             Op::Channel(c) => channels.push(c),
             Op::Message {
