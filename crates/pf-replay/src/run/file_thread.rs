@@ -215,22 +215,20 @@ mod tests {
                 buffer.clone()
             })
             .collect();
+        let each = |put: &mut dyn FnMut(&Encoded<'_>)| {
+            for (i, data) in messages.iter().enumerate() {
+                let topic = if i % 3 == 0 { "/a" } else { "/b" };
+                put(&Encoded::json::<PoseInFrame>(topic, i as u64, data));
+            }
+        };
         if threaded {
             let mut t = FileThread::start(file).unwrap();
             t.metadata("meta", values).unwrap();
-            for (i, data) in messages.iter().enumerate() {
-                let topic = if i % 3 == 0 { "/a" } else { "/b" };
-                t.write_encoded(&Encoded::json::<PoseInFrame>(topic, i as u64, data))
-                    .unwrap();
-            }
+            each(&mut |m| t.write_encoded(m).unwrap());
             t.finish().unwrap()
         } else {
             file.metadata("meta", values).unwrap();
-            for (i, data) in messages.iter().enumerate() {
-                let topic = if i % 3 == 0 { "/a" } else { "/b" };
-                file.write_encoded(&Encoded::json::<PoseInFrame>(topic, i as u64, data))
-                    .unwrap();
-            }
+            each(&mut |m| file.write_encoded(m).unwrap());
             file.finish().unwrap()
         }
     }
