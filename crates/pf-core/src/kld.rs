@@ -27,7 +27,7 @@
 //! The loop is sequential, so the count and the particles are the same for
 //! any thread count; bins are counted in a hash set reserved at construction
 //! for `max_particles` keys, so the loop does not allocate. The set hashes
-//! with [`BinHasher`] (a multiply-rotate hash like rustc's FxHash) rather than
+//! with `BinHasher` (a multiply-rotate hash like rustc's FxHash) rather than
 //! the standard SipHash: on robotdata1 at the default parameters SipHash was
 //! 5 % of the whole run (`perf`), and the keys are our own bin numbers, not
 //! input an adversary chooses. Which bins are counted does not depend on the
