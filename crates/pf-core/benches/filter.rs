@@ -382,12 +382,33 @@ fn sensor_models(
                 &format!("{what} + memo (the filter's path)"),
             );
         }
-        for (f, what, simd) in fields
+        // The snapped field (`sensor.lf_heading_bins`, memoised by cell and
+        // bin like the beam model) on the fastest storage.
+        let snapped = |bins: usize| SensorParams {
+            lf_heading_bins: bins,
+            ..params.sensor.clone()
+        };
+        for (f, what, simd, sensor) in fields
             .iter()
-            .map(|(f, what)| (f, what.to_string(), true))
-            .chain([(&fields[0].0, "u8 portable".to_string(), false)])
+            .map(|(f, what)| (f, what.to_string(), true, params.sensor.clone()))
+            .chain([(
+                &fields[0].0,
+                "u8 portable".to_string(),
+                false,
+                params.sensor.clone(),
+            )])
+            .chain([360, 3600].into_iter().flat_map(|bins| {
+                [(&fields[2].0, "f32", true), (&fields[0].0, "u8", false)].map(|(f, what, simd)| {
+                    (
+                        f,
+                        format!("{what} snapped to {bins} bins + memo"),
+                        simd,
+                        snapped(bins),
+                    )
+                })
+            }))
         {
-            let mut lf = FieldScanLikelihood::new(f.clone(), &params.sensor);
+            let mut lf = FieldScanLikelihood::new(f.clone(), &sensor);
             lf.set_simd(simd);
             let what = if lf.simd() {
                 format!("{what} avx2")

@@ -6,7 +6,7 @@
 //!
 //! ```text
 //! cargo run --release -p pf-core --example field_margin -- \
-//!     PARAMS.json wean.dat robotdata1.log TRUE.tum [OTHER.tum] [--search K,K,..] [--set key=value]..
+//!     PARAMS.json wean.dat robotdata1.log TRUE.tum [OTHER.tum] [--search K,K,..] [--around K] [--beams K] [--set key=value]..
 //! ```
 //!
 //! `TRUE.tum` / `OTHER.tum`: one row per laser line of the log (`t x_m y_m
@@ -161,6 +161,7 @@ fn main() -> Res<()> {
     let mut search: Vec<usize> = Vec::new();
     let mut sets = Vec::new();
     let mut around: Vec<usize> = Vec::new();
+    let mut beams: Vec<usize> = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -174,6 +175,7 @@ fn main() -> Res<()> {
             }
             "--set" => sets.push(it.next().ok_or("--set k=v")?.clone()),
             "--around" => around.push(it.next().ok_or("--around K")?.parse()?),
+            "--beams" => beams.push(it.next().ok_or("--beams K")?.parse()?),
             _ => pos.push(a.clone()),
         }
     }
@@ -247,6 +249,30 @@ fn main() -> Res<()> {
         );
         print_breakdown("truth, whole log", &cls_t);
         print_breakdown("other, whole log", &cls_o);
+    }
+    // Per beam of scan K: its whole score (endpoint and free-space points)
+    // at the reference pose and at the other track's.
+    for &k in beams.iter().filter(|_| other.is_some()) {
+        let o = other.as_ref().map_or(truth[k], |o| o[k]);
+        println!(
+            "scan {k}: per beam, reference ({:.0},{:.0},{:.3}) vs other ({:.0},{:.0},{:.3})",
+            truth[k].x_cm, truth[k].y_cm, truth[k].theta_rad, o.x_cm, o.y_cm, o.theta_rad
+        );
+        let mut one = vec![f32::NAN; scans[k].len()];
+        for i in (0..scans[k].len()).step_by(p.sensor.beam_subsample.max(1)) {
+            one[i] = scans[k][i];
+            s.prepare(&one, &g);
+            one[i] = f32::NAN;
+            if s.beams() == 0 {
+                continue;
+            }
+            let (a, b) = (s.reference(truth[k]), s.reference(o));
+            println!(
+                "  beam {i:3} z {:6.0}: {a:7.2} {b:7.2} other-ref {:+.2}",
+                scans[k][i],
+                b - a
+            );
+        }
     }
     // The landscape around the reference pose: best over headings +-0.1 rad
     // per 10 cm step, relative to the reference pose's score.

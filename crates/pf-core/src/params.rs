@@ -190,7 +190,21 @@ pub struct SensorParams {
     /// (see `lf_free_back_cm`); 0 turns it off. Not in the textbook.
     /// Default 0.5.
     pub lf_free_fraction: f64,
+    /// Likelihood field: 0 scores every particle at its own pose; `N > 0`
+    /// snaps it the way the beam model's range table does: the laser to the
+    /// centre of its cell and the heading to the nearest of `N` bins (the
+    /// laser offset taken along the bin's heading), so that particles sharing
+    /// a (cell, bin) share one evaluation (a memo per chunk of particles, as
+    /// the beam model's) and each bin's beam endpoints are whole-cell offsets
+    /// computed once per scan. Not in the textbook (a speed choice, like the
+    /// beam model's 1-degree table). Default 0 (see the README's likelihood
+    /// field section for the measurements).
+    pub lf_heading_bins: usize,
 }
+
+/// Largest `sensor.lf_heading_bins` (0.1-degree bins; the per-scan offset
+/// tables stay a few MB).
+pub const MAX_LF_HEADING_BINS: usize = 3_600;
 
 impl Default for SensorParams {
     fn default() -> Self {
@@ -213,6 +227,7 @@ impl Default for SensorParams {
             lf_surface_distance: true,
             lf_free_back_cm: 50.0,
             lf_free_fraction: 0.5,
+            lf_heading_bins: 0,
         }
     }
 }
@@ -446,6 +461,12 @@ impl Params {
         positive("sensor.lf_sigma_hit_cm", s.lf_sigma_hit_cm)?;
         positive("sensor.lf_max_distance_cm", s.lf_max_distance_cm)?;
         non_negative("sensor.lf_free_back_cm", s.lf_free_back_cm)?;
+        if s.lf_heading_bins > MAX_LF_HEADING_BINS {
+            return Err(ParamError::new(
+                "sensor.lf_heading_bins",
+                format!("{}: at most {MAX_LF_HEADING_BINS}", s.lf_heading_bins),
+            ));
+        }
         if !(0.0..1.0).contains(&s.lf_free_fraction) {
             return Err(ParamError::new(
                 "sensor.lf_free_fraction",

@@ -234,6 +234,19 @@ impl SensorModel for FieldScanLikelihood {
     fn reference(&self, robot: Pose2) -> f64 {
         FieldScanLikelihood::reference(self, robot)
     }
+    fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
+        FieldScanLikelihood::evaluate(self, x_cm, y_cm, theta_rad, out);
+    }
+    fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        FieldScanLikelihood::evaluate_with_prior(self, blocked, x_cm, y_cm, theta_rad, out);
+    }
 }
 
 /// The sensor model `sensor.model` selects: what the filter holds.

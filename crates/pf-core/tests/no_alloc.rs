@@ -92,13 +92,20 @@ fn single_cloud() {
     let grid = Arc::new(OccupancyGrid::new(w, h, 10.0, occ).unwrap());
     // Recovery: the scan stays that of one pose while the odometry drives on,
     // so the fit falls and the recover step injects (checked below).
-    for (fraction, kld, recovery) in [
-        (1.0, false, false),
-        (0.0, false, false),
-        (1.0, true, false),
-        (1.0, false, true),
+    // `field`: the likelihood field, continuous (0) or snapped to heading bins.
+    for (fraction, kld, recovery, field) in [
+        (1.0, false, false, None),
+        (0.0, false, false, None),
+        (1.0, true, false, None),
+        (1.0, false, true, None),
+        (1.0, false, false, Some(0)),
+        (1.0, true, false, Some(360)),
     ] {
         let mut params = Params::default();
+        if let Some(bins) = field {
+            params.sensor.model = pf_core::params::SensorModelKind::LikelihoodField;
+            params.sensor.lf_heading_bins = bins;
+        }
         params.hypotheses.enabled = false;
         params.filter.particles = 4000;
         params.filter.resample_ess_fraction = fraction;
@@ -137,7 +144,7 @@ fn single_cloud() {
                 after - before,
                 0,
                 "allocations in 5 steps (resample fraction {fraction}, KLD {kld}, recovery \
-                 {recovery})"
+                 {recovery}, field {field:?})"
             );
             assert_eq!(
                 injected > 0,

@@ -793,10 +793,20 @@ fn the_likelihood_field_tracks_and_localizes_globally_in_the_filter() {
 
 #[test]
 fn the_likelihood_field_filter_is_bit_identical_for_1_and_2_threads() {
+    // Continuous, and snapped to heading bins (memoised by cell and bin).
+    for bins in [0, 360] {
+        likelihood_field_thread_check(bins);
+    }
+}
+
+fn likelihood_field_thread_check(bins: usize) {
     let truth = trajectory(8);
     let run = |threads: usize| {
         on_threads(threads, || {
-            let mut pf = lf_filter(3000, 9);
+            let (g, _) = world();
+            let mut p = lf_params(3000);
+            p.sensor.lf_heading_bins = bins;
+            let mut pf = ParticleFilter::with_table(&p, g, None, 9).unwrap();
             for k in 1..truth.len() {
                 pf.predict(truth[k - 1], truth[k]);
                 let s = scan(&pf, truth[k], k);

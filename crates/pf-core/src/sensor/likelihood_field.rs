@@ -94,6 +94,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod snap;
 
 use super::{LOG_P_MIN, usable};
 use crate::distance_field::DistanceField;
@@ -372,7 +373,13 @@ impl LikelihoodField {
     /// The reference `ln p` of a free-space point: the free cells'
     /// transform, `exp`/`ln`.
     fn reference_free_log_p(&self, x_cm: f64, y_cm: f64) -> f64 {
-        match self.reference_cell(x_cm, y_cm) {
+        self.reference_cell_free_log_p(self.reference_cell(x_cm, y_cm))
+    }
+
+    /// [`reference_free_log_p`](Self::reference_free_log_p) of cell `i`
+    /// (`None`: off the map).
+    fn reference_cell_free_log_p(&self, i: Option<usize>) -> f64 {
+        match i {
             Some(i) => {
                 let res = self.distances.resolution_cm();
                 let d2 = self.distances.free_squared_cells()[i];
@@ -386,9 +393,15 @@ impl LikelihoodField {
     /// The reference `ln p` of an endpoint: its cell by
     /// [`OccupancyGrid::cell_of`] semantics, the distance transform, `exp`/`ln`.
     fn reference_log_p(&self, x_cm: f64, y_cm: f64) -> f64 {
+        self.reference_cell_log_p(self.reference_cell(x_cm, y_cm))
+    }
+
+    /// [`reference_log_p`](Self::reference_log_p) of cell `i` (`None`: off
+    /// the map).
+    fn reference_cell_log_p(&self, i: Option<usize>) -> f64 {
         let d = &self.distances;
         let res = d.resolution_cm();
-        if let Some(i) = self.reference_cell(x_cm, y_cm) {
+        if let Some(i) = i {
             let mut d2 = d.squared_cells()[i];
             if d2 == 0 && self.model.surface_distance {
                 // Inside an obstacle: its depth.
@@ -506,6 +519,8 @@ pub struct FieldScanLikelihood {
     outside_total: f64,
     /// The CPU runs the AVX2 kernel (`avx2.rs`); same results either way.
     avx2: bool,
+    /// `sensor.lf_heading_bins` > 0: the snapped model (`snap.rs`).
+    snap: Option<snap::Snap>,
 }
 
 impl FieldScanLikelihood {
@@ -529,7 +544,13 @@ impl FieldScanLikelihood {
             free_left: Vec::new(),
             outside_total: 0.0,
             avx2: crate::sensor::avx2_available(),
+            snap: (params.lf_heading_bins > 0).then(|| snap::Snap::new(params.lf_heading_bins)),
         }
+    }
+
+    /// `sensor.lf_heading_bins`: 0 for the continuous model.
+    pub fn heading_bins(&self) -> usize {
+        self.snap.as_ref().map_or(0, snap::Snap::bins)
     }
 
     /// Uses the AVX2 kernel where the CPU has it (`true`, the default) or
@@ -605,12 +626,20 @@ impl FieldScanLikelihood {
             }
         }
         self.outside_total = self.forward.len() as f64 * self.field.model.outside_log_p();
+        let points = self.points();
+        if let Some(snap) = &mut self.snap {
+            snap.reset(points);
+        }
     }
 
     /// Log-likelihood of the prepared scan for one robot pose: the
     /// endpoints' sum, then the free-space points' (if any).
+    /// With `sensor.lf_heading_bins` the snapped model's (`snap.rs`).
     #[inline]
     pub fn log_likelihood(&self, x_cm: f64, y_cm: f64, theta_rad: f64) -> f64 {
+        if let Some(snap) = &self.snap {
+            return self.snapped_log_likelihood(snap, x_cm, y_cm, theta_rad);
+        }
         let (s, c) = theta_rad.sin_cos();
         let k = self.inv_resolution;
         let lx = (x_cm + self.laser_offset_cm * c) * k;
@@ -714,14 +743,43 @@ impl FieldScanLikelihood {
     }
 
     /// Log-likelihoods of all poses (parallel over fixed chunks of particles,
-    /// so thread-count independent).
+    /// so thread-count independent); memoised by (cell, bin) with
+    /// `sensor.lf_heading_bins` (`snap.rs`).
     pub fn evaluate(&self, x_cm: &[f64], y_cm: &[f64], theta_rad: &[f64], out: &mut [f64]) {
-        super::par_fill(out, |i| self.log_likelihood(x_cm[i], y_cm[i], theta_rad[i]));
+        self.evaluate_with_prior(|_, _| false, x_cm, y_cm, theta_rad, out);
+    }
+
+    /// [`evaluate`](Self::evaluate) with the map prior: a pose whose robot
+    /// centre `blocked(x, y)` accepts scores
+    /// [`outside_log_likelihood`](Self::outside_log_likelihood).
+    pub fn evaluate_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+        &self,
+        blocked: B,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        if let Some(snap) = &self.snap {
+            return self.evaluate_snapped(snap, &blocked, x_cm, y_cm, theta_rad, out);
+        }
+        let outside = self.outside_total;
+        super::par_fill(out, |i| {
+            if blocked(x_cm[i], y_cm[i]) {
+                outside
+            } else {
+                self.log_likelihood(x_cm[i], y_cm[i], theta_rad[i])
+            }
+        });
     }
 
     /// The reference: Table 6.3's loop for one robot pose on the prepared
     /// scan, in f64 with `cos`/`sin`/`exp`/`ln` per beam.
+    /// With `sensor.lf_heading_bins` the snapped model's (`snap.rs`).
     pub fn reference(&self, robot: Pose2) -> f64 {
+        if let Some(snap) = &self.snap {
+            return self.snapped_reference(snap, robot);
+        }
         let laser = robot.laser_pose(self.laser_offset_cm);
         let (mut sum, mut free) = (0.0, 0.0);
         for i in (0..self.ranges.len()).step_by(self.subsample) {
@@ -1138,8 +1196,10 @@ mod tests {
             surface in any::<bool>(),
             free_back in prop::sample::select(vec![0.0, 30.0, 50.0]),
             free_fraction in prop::sample::select(vec![0.0, 0.25, 0.5]),
+            bins in prop::sample::select(vec![0usize, 0, 1, 7, 360, 720]),
         ) {
             let p = SensorParams {
+                lf_heading_bins: bins,
                 lf_surface_distance: surface,
                 lf_free_back_cm: free_back,
                 lf_free_fraction: free_fraction,
@@ -1158,12 +1218,36 @@ mod tests {
             let tol = 4e-6 * s.points() as f64 + 1e-9;
             let mut portable = s.clone();
             portable.set_simd(false);
-            for (x, y, t) in poses {
+            for &(x, y, t) in &poses {
                 let fast = s.log_likelihood(x, y, t);
                 // The AVX2 kernel (where it runs) is the portable loop bit for bit.
                 prop_assert_eq!(fast.to_bits(), portable.log_likelihood(x, y, t).to_bits());
                 let slow = s.reference(Pose2::new(x, y, t));
                 prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
+            }
+            // The batch (memoised when snapped, with the map prior) gives
+            // each pose's own value bit for bit, AVX2 or not.
+            let (xs, ys, ts): (Vec<f64>, Vec<f64>, Vec<f64>) = poses
+                .iter()
+                .flat_map(|&(x, y, t)| [(x, y, t), (x + 0.01, y, t + 1e-4), (x, y, t)])
+                .fold((vec![], vec![], vec![]), |mut v, (x, y, t)| {
+                    v.0.push(x);
+                    v.1.push(y);
+                    v.2.push(t);
+                    v
+                });
+            let blocked = |x: f64, _y: f64| x < 0.0;
+            for model in [&s, &portable] {
+                let mut out = vec![0.0; xs.len()];
+                model.evaluate_with_prior(blocked, &xs, &ys, &ts, &mut out);
+                for i in 0..xs.len() {
+                    let want = if blocked(xs[i], ys[i]) {
+                        model.outside_log_likelihood()
+                    } else {
+                        model.log_likelihood(xs[i], ys[i], ts[i])
+                    };
+                    prop_assert_eq!(out[i].to_bits(), want.to_bits(), "pose {}", i);
+                }
             }
         }
     }

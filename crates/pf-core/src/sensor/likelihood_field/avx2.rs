@@ -118,29 +118,124 @@ unsafe fn sum_cells_avx2(
         // SAFETY: `f` and `l` hold eight values each.
         let idx = unsafe { _mm256_set_m128i(index4(&k, f.add(4), l.add(4)), index4(&k, f, l)) };
         let idx = _mm256_min_epu32(idx, max_index);
-        let v = match grid.codes {
-            Codes::U8(codes, lut) => {
-                // SAFETY: see `sum_cells`: idx <= sentinel, 4 bytes readable there.
-                let words =
-                    unsafe { _mm256_i32gather_epi32::<1>(codes.as_ptr() as *const i32, idx) };
-                let code = _mm256_and_si256(words, byte);
-                // SAFETY: code < 256 = lut.len().
-                unsafe { _mm256_i32gather_ps::<4>(lut.as_ptr(), code) }
-            }
-            // SAFETY: idx <= sentinel < cells.len().
-            Codes::F32(cells) => unsafe { _mm256_i32gather_ps::<4>(cells.as_ptr(), idx) },
-        };
-        let p = _mm256_add_pd(
-            _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
-            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
-        );
-        // [p0 + p1, p2 + p3], then their sum.
-        let h = _mm_hadd_pd(_mm256_castpd256_pd128(p), _mm256_extractf128_pd::<1>(p));
-        sum += _mm_cvtsd_f64(h) + _mm_cvtsd_f64(_mm_unpackhi_pd(h, h));
+        // SAFETY: see `sum_cells`: idx <= sentinel.
+        let v = unsafe { gather(grid.codes, idx, byte) };
+        sum += block_sum(v);
     }
     let dims = (grid.width as f64, grid.height as f64, sentinel as f64);
     for (&f, &l) in fwd.remainder().iter().zip(lft.remainder()) {
         let i = super::cell_index(dims, lx + c * f - s * l, ly + s * f + c * l);
+        sum += f64::from(match grid.codes {
+            Codes::U8(codes, lut) => lut[usize::from(codes[i])],
+            Codes::F32(cells) => cells[i],
+        });
+    }
+    sum
+}
+
+/// The cells' `ln p` at eight indices.
+///
+/// # Safety
+/// AVX2 present; every index at most the grid's sentinel, which
+/// [`ByteGrid::sentinel`] checked readable (four bytes for `U8`).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather(codes: Codes<'_>, idx: __m256i, byte: __m256i) -> __m256 {
+    match codes {
+        Codes::U8(codes, lut) => {
+            // SAFETY: the caller's: idx <= sentinel, 4 bytes readable there.
+            let words = unsafe { _mm256_i32gather_epi32::<1>(codes.as_ptr() as *const i32, idx) };
+            let code = _mm256_and_si256(words, byte);
+            // SAFETY: code < 256 = lut.len().
+            unsafe { _mm256_i32gather_ps::<4>(lut.as_ptr(), code) }
+        }
+        // SAFETY: the caller's: idx <= sentinel < cells.len().
+        Codes::F32(cells) => unsafe { _mm256_i32gather_ps::<4>(cells.as_ptr(), idx) },
+    }
+}
+
+/// `(v_0 + v_4 + (v_1 + v_5)) + (v_2 + v_6 + (v_3 + v_7))` in f64: one
+/// block of the portable loops' summation tree.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn block_sum(v: __m256) -> f64 {
+    let p = _mm256_add_pd(
+        _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+        _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
+    );
+    // [p0 + p1, p2 + p3], then their sum.
+    let h = _mm_hadd_pd(_mm256_castpd256_pd128(p), _mm256_extractf128_pd::<1>(p));
+    _mm_cvtsd_f64(h) + _mm_cvtsd_f64(_mm_unpackhi_pd(h, h))
+}
+
+/// The snapped model's sum (`snap.rs`): `sum_k ln p(cell (cx + dx_k, cy +
+/// dy_k))`, the sentinel off the grid. `None` if the CPU lacks AVX2 or the
+/// grid is not laid out as [`ByteGrid`] says.
+#[inline]
+pub(super) fn sum_offsets(
+    grid: ByteGrid<'_>,
+    cx: i32,
+    cy: i32,
+    dx: &[i32],
+    dy: &[i32],
+    avx2: bool,
+) -> Option<f64> {
+    let sentinel = grid.sentinel()?;
+    if !avx2 || dx.len() != dy.len() {
+        return None;
+    }
+    // SAFETY: AVX2 is present (`avx2` comes from `crate::sensor::avx2_available()`);
+    // every gathered index is a cell inside the grid or the sentinel
+    // (blended in the kernel), readable as `sentinel()` checked.
+    Some(unsafe { sum_offsets_avx2(grid, sentinel, cx, cy, dx, dy) })
+}
+
+#[target_feature(enable = "avx2")]
+fn sum_offsets_avx2(
+    grid: ByteGrid<'_>,
+    sentinel: usize,
+    cx: i32,
+    cy: i32,
+    dx: &[i32],
+    dy: &[i32],
+) -> f64 {
+    let (w, h) = (grid.width as i32, grid.height as i32);
+    let (wv, hv) = (_mm256_set1_epi32(w), _mm256_set1_epi32(h));
+    let minus_one = _mm256_set1_epi32(-1);
+    let off = _mm256_set1_epi32(sentinel as i32);
+    let (cxv, cyv) = (_mm256_set1_epi32(cx), _mm256_set1_epi32(cy));
+    let byte = _mm256_set1_epi32(0xff);
+    let mut sum = 0.0f64;
+    let mut xs = dx.chunks_exact(8);
+    let mut ys = dy.chunks_exact(8);
+    for (a, b) in (&mut xs).zip(&mut ys) {
+        // SAFETY: `a` and `b` hold eight i32 each.
+        let (a, b) = unsafe {
+            (
+                _mm256_loadu_si256(a.as_ptr() as *const __m256i),
+                _mm256_loadu_si256(b.as_ptr() as *const __m256i),
+            )
+        };
+        let x = _mm256_add_epi32(cxv, a);
+        let y = _mm256_add_epi32(cyv, b);
+        let inside = _mm256_and_si256(
+            _mm256_and_si256(_mm256_cmpgt_epi32(x, minus_one), _mm256_cmpgt_epi32(wv, x)),
+            _mm256_and_si256(_mm256_cmpgt_epi32(y, minus_one), _mm256_cmpgt_epi32(hv, y)),
+        );
+        // Off the grid the product may wrap: it is replaced by the sentinel.
+        let i = _mm256_add_epi32(_mm256_mullo_epi32(y, wv), x);
+        let idx = _mm256_blendv_epi8(off, i, inside);
+        // SAFETY: idx is a cell of the grid or the sentinel.
+        let v = unsafe { gather(grid.codes, idx, byte) };
+        sum += block_sum(v);
+    }
+    for (&a, &b) in xs.remainder().iter().zip(ys.remainder()) {
+        let (x, y) = (cx.wrapping_add(a), cy.wrapping_add(b));
+        let i = if x >= 0 && x < w && y >= 0 && y < h {
+            y as usize * grid.width + x as usize
+        } else {
+            sentinel
+        };
         sum += f64::from(match grid.codes {
             Codes::U8(codes, lut) => lut[usize::from(codes[i])],
             Codes::F32(cells) => cells[i],
