@@ -398,7 +398,7 @@ fn sensor_models(
                 params.sensor.clone(),
             )])
             .chain([360, 3600].into_iter().flat_map(|bins| {
-                [(&fields[2].0, "f32", true), (&fields[0].0, "u8", false)].map(|(f, what, simd)| {
+                [(&fields[2].0, "f32", true), (&fields[0].0, "u8", true)].map(|(f, what, simd)| {
                     (
                         f,
                         format!("{what} snapped to {bins} bins + memo"),

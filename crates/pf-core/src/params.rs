@@ -144,7 +144,22 @@ pub struct SensorParams {
     pub lf_z_hit: f64,
     /// Likelihood field: weight of the random-measurement component (its
     /// density is `1 / max_range_cm`, per cm). Table 6.3 `z_random` (AMCL
-    /// `laser_z_rand`). Default 0.5.
+    /// `laser_z_rand`). Default 2.
+    ///
+    /// Only the ratio `lf_z_hit / lf_z_rand` matters (scaling both adds the
+    /// same constant to every particle's score): 0.5 / 2 is Table 6.3's
+    /// normalised 0.2 / 0.8. A perfect endpoint is worth
+    /// `ln(1 + 0.5 N(0; 0, 20^2) / (2 / 8183)) = 3.7` nats over one in empty
+    /// space (5.1 with AMCL's 0.5 / 0.5).
+    ///
+    /// Why 2 (measured, `--params data/params.wean.json --set
+    /// sensor.model=likelihood_field`, seeds 0-2, worst pair of the mean over
+    /// the second half): with 0.5 robotdata5's seeds part by 0.061 m (at
+    /// 71-80 s, in a corridor whose length only a door recess and the far
+    /// wall fix, the seeds lock 0.1-0.35 m apart); with 2 the five logs
+    /// agree within 0.039/0.015/0.029/0.012/0.024 m. With 5 they agree
+    /// within 0.025 m but the simulated Wean kidnap (recovery on) falls to
+    /// 8 of 10; with 2 it is 9 of 10 on both maps, 10 of 10 with 0.5.
     pub lf_z_rand: f64,
     /// Likelihood field: standard deviation of the Gaussian of an endpoint's
     /// distance to the nearest obstacle, cm. Table 6.3 `sigma_hit` (AMCL
@@ -177,7 +192,7 @@ pub struct SensorParams {
     /// `lf_free_fraction` of the reading, that the laser saw empty. Each
     /// scores `ln p(d) - ln p(0)` with `p` the field's mixture and `d` the
     /// point's distance to the nearest free cell (P(occupied) below
-    /// `map.free_threshold`): 0 in free space, down to about -5 nats (the
+    /// `map.free_threshold`): 0 in free space, down to about -3.7 nats (the
     /// hit term's whole gain) deep in walls, grey or unknown space or off
     /// the map. Two more lookups per beam, no ray casting.
     ///
@@ -221,7 +236,7 @@ impl Default for SensorParams {
             range_bias_cm: 0.0,
             model: SensorModelKind::Beam,
             lf_z_hit: 0.5,
-            lf_z_rand: 0.5,
+            lf_z_rand: 2.0,
             lf_sigma_hit_cm: 20.0,
             lf_max_distance_cm: 200.0,
             lf_surface_distance: true,

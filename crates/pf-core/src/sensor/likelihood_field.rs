@@ -36,7 +36,7 @@
 //!   per used beam up to two points on the beam (50 cm before the endpoint
 //!   and half way), which the laser saw empty, each scoring
 //!   `ln p(d_free) - ln p(0)` with `d_free` the point's distance to the
-//!   nearest free cell (0 in free space, about -5 nats deep in walls, grey
+//!   nearest free cell (0 in free space, about -3.7 nats deep in walls, grey
 //!   or unknown space). Table 6.3 "sees through walls": with the surface
 //!   distance alone, the track a field run settled on (3-15 m off, its beams
 //!   crossing corridor walls and ending near the walls behind) still beat
@@ -164,7 +164,7 @@ impl LikelihoodFieldModel {
     /// `ln p` of a free-space point `distance_cm` from the nearest free
     /// cell: `ln p(d) - ln p(0)` with `p` the mixture of
     /// [`log_probability`](Self::log_probability), i.e. 0 in free space and down to the hit
-    /// term's whole gain (about -5 nats with the defaults) deep in
+    /// term's whole gain (about -3.7 nats with the defaults) deep in
     /// non-free space.
     pub fn free_log_probability(&self, distance_cm: f64) -> f64 {
         self.log_probability(distance_cm) - self.log_probability(0.0)
@@ -896,7 +896,7 @@ mod tests {
         assert!((s.log_likelihood(robot.x_cm, robot.y_cm, 0.0) - want).abs() < 4e-6);
         let m = f.model();
         let n0 = 1.0 / (20.0 * (2.0 * PI).sqrt());
-        let floor = 0.5 / 8183.0;
+        let floor = 2.0 / 8183.0;
         assert!((m.log_probability(0.0) - (0.5 * n0 + floor).ln()).abs() < 1e-12);
         assert!((m.log_probability(1e9) - m.log_probability(200.0)).abs() < 1e-15);
         assert_eq!(m.off_map_log_p(), floor.ln());
@@ -1026,7 +1026,7 @@ mod tests {
         let (face_off, _) = score(&off, 100.0);
         assert!((face_on - face_off).abs() < 1e-5);
         assert_eq!(m.free_log_probability(0.0), 0.0);
-        assert!(m.off_map_free_log_p() < -5.0);
+        assert!(m.off_map_free_log_p() < -3.5);
     }
 
     #[test]
