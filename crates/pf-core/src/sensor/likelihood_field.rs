@@ -83,6 +83,14 @@
 //! 421; the Wean map's 640,000 cells are 640 KB, inside this machine's 2 MB
 //! L2), else `u16`. Every storage gives the same values; the benchmark
 //! compares them (RESULTS.md).
+//! **Snapped** (`sensor.lf_heading_bins` > 0, off by default; `snap.rs`):
+//! the laser at its cell's centre and the heading at the nearest bin, as
+//! the beam model's range table has them, so particles sharing a (cell,
+//! bin) share one evaluation (a memo per chunk, as the beam model's) and a
+//! miss is integer offsets and gathers. 10x the continuous field on a
+//! converged cloud at 360 bins, but robotdata5's seeds then part by 0.068 m
+//! (0.018 m at 3600 bins, where the memo hits too rarely to pay); see the
+//! README's likelihood-field section.
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
 //! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
