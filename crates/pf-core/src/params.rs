@@ -144,7 +144,22 @@ pub struct SensorParams {
     pub lf_z_hit: f64,
     /// Likelihood field: weight of the random-measurement component (its
     /// density is `1 / max_range_cm`, per cm). Table 6.3 `z_random` (AMCL
-    /// `laser_z_rand`). Default 0.5.
+    /// `laser_z_rand`). Default 2.
+    ///
+    /// Only the ratio `lf_z_hit / lf_z_rand` matters (scaling both adds the
+    /// same constant to every particle's score): 0.5 / 2 is Table 6.3's
+    /// normalised 0.2 / 0.8. A perfect endpoint is worth
+    /// `ln(1 + 0.5 N(0; 0, 20^2) / (2 / 8183)) = 3.7` nats over one in empty
+    /// space (5.1 with AMCL's 0.5 / 0.5).
+    ///
+    /// Why 2 (measured, `--params data/params.wean.json --set
+    /// sensor.model=likelihood_field`, seeds 0-2, worst pair of the mean over
+    /// the second half): with 0.5 robotdata5's seeds part by 0.061 m (at
+    /// 71-80 s, in a corridor whose length only a door recess and the far
+    /// wall fix, the seeds lock 0.1-0.35 m apart); with 2 the five logs
+    /// agree within 0.039/0.015/0.029/0.012/0.024 m. With 5 they agree
+    /// within 0.025 m but the simulated Wean kidnap (recovery on) falls to
+    /// 8 of 10; with 2 it is 9 of 10 on both maps, 10 of 10 with 0.5.
     pub lf_z_rand: f64,
     /// Likelihood field: standard deviation of the Gaussian of an endpoint's
     /// distance to the nearest obstacle, cm. Table 6.3 `sigma_hit` (AMCL
@@ -177,7 +192,7 @@ pub struct SensorParams {
     /// `lf_free_fraction` of the reading, that the laser saw empty. Each
     /// scores `ln p(d) - ln p(0)` with `p` the field's mixture and `d` the
     /// point's distance to the nearest free cell (P(occupied) below
-    /// `map.free_threshold`): 0 in free space, down to about -5 nats (the
+    /// `map.free_threshold`): 0 in free space, down to about -3.7 nats (the
     /// hit term's whole gain) deep in walls, grey or unknown space or off
     /// the map. Two more lookups per beam, no ray casting.
     ///
@@ -190,7 +205,21 @@ pub struct SensorParams {
     /// (see `lf_free_back_cm`); 0 turns it off. Not in the textbook.
     /// Default 0.5.
     pub lf_free_fraction: f64,
+    /// Likelihood field: 0 scores every particle at its own pose; `N > 0`
+    /// snaps it the way the beam model's range table does: the laser to the
+    /// centre of its cell and the heading to the nearest of `N` bins (the
+    /// laser offset taken along the bin's heading), so that particles sharing
+    /// a (cell, bin) share one evaluation (a memo per chunk of particles, as
+    /// the beam model's) and each bin's beam endpoints are whole-cell offsets
+    /// computed once per scan. Not in the textbook (a speed choice, like the
+    /// beam model's 1-degree table). Default 0 (see the README's likelihood
+    /// field section for the measurements).
+    pub lf_heading_bins: usize,
 }
+
+/// Largest `sensor.lf_heading_bins` (0.1-degree bins; the per-scan offset
+/// tables stay a few MB).
+pub const MAX_LF_HEADING_BINS: usize = 3_600;
 
 impl Default for SensorParams {
     fn default() -> Self {
@@ -207,12 +236,13 @@ impl Default for SensorParams {
             range_bias_cm: 0.0,
             model: SensorModelKind::Beam,
             lf_z_hit: 0.5,
-            lf_z_rand: 0.5,
+            lf_z_rand: 2.0,
             lf_sigma_hit_cm: 20.0,
             lf_max_distance_cm: 200.0,
             lf_surface_distance: true,
             lf_free_back_cm: 50.0,
             lf_free_fraction: 0.5,
+            lf_heading_bins: 0,
         }
     }
 }
@@ -446,6 +476,12 @@ impl Params {
         positive("sensor.lf_sigma_hit_cm", s.lf_sigma_hit_cm)?;
         positive("sensor.lf_max_distance_cm", s.lf_max_distance_cm)?;
         non_negative("sensor.lf_free_back_cm", s.lf_free_back_cm)?;
+        if s.lf_heading_bins > MAX_LF_HEADING_BINS {
+            return Err(ParamError::new(
+                "sensor.lf_heading_bins",
+                format!("{}: at most {MAX_LF_HEADING_BINS}", s.lf_heading_bins),
+            ));
+        }
         if !(0.0..1.0).contains(&s.lf_free_fraction) {
             return Err(ParamError::new(
                 "sensor.lf_free_fraction",
