@@ -643,21 +643,27 @@ pub struct HypothesisParams {
 #[serde(default, deny_unknown_fields)]
 pub struct RecoveryParams {
     /// Inject particles when the short-term average likelihood falls below
-    /// the long-term one (augmented MCL, Thrun et al. Table 8.3). Default
-    /// false. With `hypotheses.enabled` the recover step spawns hypotheses
-    /// instead of injecting particles (see [`crate::recovery`]). The
-    /// averages are tracked and reported (`/pf/stats` `w_slow`, `w_fast`)
-    /// either way.
+    /// the long-term one (augmented MCL, Thrun et al. Table 8.3), by at least
+    /// `trigger_nats`. Default true. With `hypotheses.enabled` the recover
+    /// step spawns hypotheses instead of injecting particles (see
+    /// [`crate::recovery`]). The averages are tracked and reported
+    /// (`/pf/stats` `w_slow`, `w_fast`) either way.
     pub enabled: bool,
     /// Decay rate of the long-term average, `alpha_slow` (Table 8.3). Range
     /// `(0, 1)`, below `alpha_fast`. Default 0.001 (nav2 AMCL's suggested
     /// `recovery_alpha_slow`).
     pub alpha_slow: f64,
     /// Decay rate of the short-term average, `alpha_fast` (Table 8.3). Range
-    /// `(0, 1)`. Default 0.1 (nav2 AMCL's suggested `recovery_alpha_fast`).
+    /// `(0, 1)`. Default 0.3 (nav2 AMCL suggests 0.1): the short-term average
+    /// then follows a kidnapped robot's drop within 3 s (simulated Wean and
+    /// demo kidnaps), see `trigger_nats`.
     pub alpha_fast: f64,
     /// Free-space poses scored with the scan at each update that injects
-    /// (sensor-based resetting). Default 2000.
+    /// (sensor-based resetting), or the candidates of the recover step's
+    /// global search with `hypotheses.enabled`. Default 50,000: with 2000 the
+    /// search missed the right place of 2 of 10 simulated Wean kidnaps (about
+    /// 0.3 candidates per 0.5 m x 20 deg basin of the Wean map's free space).
+    /// It is paid only at a search.
     pub candidates: usize,
     /// Largest share of the set replaced at one update. Range `(0, 1]`.
     /// Default 0.5.
@@ -688,25 +694,33 @@ pub struct RecoveryParams {
     /// below the truth, and at 60 only 1 of the first 6 runs re-converged
     /// (at 0: all of them). Default 0 (the figures in the README).
     pub penalty_nats: f64,
-    /// Inject only when the short-term average has fallen at least this far
-    /// below the long-term one, nats per used beam (`ln w_slow - ln
-    /// w_fast`); then the share is Table 8.3's. A localized real Wean run
-    /// dips to 0.33-0.60 (the map fits some places better than others), so
-    /// with 0 it injects there at many updates; a cloud lost in a wall with
-    /// the likelihood field drops by several nats per beam. Default 0
-    /// (Table 8.3).
+    /// Inject (or search) only when the short-term average has fallen at
+    /// least this far below the long-term one, nats per used beam (`ln
+    /// w_slow - ln w_fast`); then the share is Table 8.3's. With the default
+    /// `alpha_fast`, a localized real Wean run (beam model, Wean calibration,
+    /// robotdata1-5) dips at most 0.39-0.71 below (the map fits some places
+    /// worse: a closed door, people), a simulated kidnapped robot 0.6-1.4
+    /// within 3 s of the jump. Default 0.8 (0: Table 8.3, any dip). The
+    /// likelihood field's per-beam fit varies more: its real runs dip up to
+    /// 2.3, so with it the default searches on real runs too.
     pub trigger_nats: f64,
     /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
     /// enters with the log weight of the best hypothesis minus this, nats
     /// (the log prior odds against the robot having been carried there), so
     /// it becomes the estimate only once its tempered evidence has
     /// out-explained the incumbent by this much. Must be below
-    /// `hypotheses.prune_nats`. Default 20.
+    /// `hypotheses.prune_nats`. Default 55.
     pub entry_nats: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only
     /// when they trigger). Default 0.
     pub search_every: usize,
+    /// With `hypotheses.enabled`: at least this many used scans between two
+    /// global searches (0 counts as 1). The averages are not restarted after
+    /// a search (`w_slow` keeps its long memory), so while the robot is lost
+    /// the trigger stays on and the search repeats every `search_gap` used
+    /// scans until a spawned hypothesis explains the scans again. Default 5.
+    pub search_gap: usize,
     /// With `hypotheses.enabled`: particles of the recover step's global
     /// search (the `filter.particles` of the hypotheses' global
     /// initialisation, run with `recovery.candidates` candidates and
@@ -717,7 +731,7 @@ pub struct RecoveryParams {
     /// the best one within this many used scans is dropped (see
     /// `hypotheses/spawn.rs`), so it must gain `entry_nats` at a rate of at
     /// least `entry_nats / probation_updates` tempered nats per scan. At
-    /// least 1. Default 10.
+    /// least 1. Default 2.
     pub probation_updates: usize,
     /// With `hypotheses.enabled`: search only at a scan taken after the robot
     /// moved at least this far since the previous used scan, cm. Why: a robot

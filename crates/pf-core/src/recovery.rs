@@ -81,18 +81,19 @@ pub use crate::params::RecoveryParams;
 impl Default for RecoveryParams {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             alpha_slow: 0.001,
-            alpha_fast: 0.1,
-            candidates: 2000,
+            alpha_fast: 0.3,
+            candidates: 50_000,
             max_share: 0.5,
             moves: 4,
             jitter_cm: 20.0,
             jitter_rad: 0.087,
             penalty_nats: 0.0,
-            trigger_nats: 0.0,
+            trigger_nats: 0.8,
             entry_nats: 55.0,
             search_every: 0,
+            search_gap: 5,
             search_particles: 2000,
             probation_updates: 2,
             min_travel_cm: 2.0,
@@ -278,6 +279,8 @@ pub(crate) struct Recovery {
     averages: Averages,
     /// Used scans since the last global search (hypotheses mode).
     since_search: u64,
+    /// Whether a global search ran since the last reset (hypotheses mode).
+    searched: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
     candidates: Particles,
@@ -302,6 +305,7 @@ impl Recovery {
         Self {
             averages: Averages::unset(),
             since_search: 0,
+            searched: false,
             probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
@@ -316,6 +320,7 @@ impl Recovery {
     pub fn reset(&mut self) {
         self.averages = Averages::unset();
         self.since_search = 0;
+        self.searched = false;
         self.probation.clear();
     }
 
@@ -377,18 +382,6 @@ impl Recovery {
         self.since_search += 1;
     }
 
-    /// After a search: both averages start again from the current one, as
-    /// nav2 AMCL (`pf_update_resample`: `w_slow = w_fast = 0` after an
-    /// injection, "to avoid spiraling off into complete randomness") and
-    /// Beluga (`ThrunRecoveryProbabilityEstimator::reset`) do. With the warm
-    /// start of `Averages::observe` the two are then equal for the next
-    /// `1 / alpha_fast` used scans, so a search is not triggered again before.
-    fn restart(&mut self) {
-        let a = &mut self.averages;
-        a.log_w_slow = a.log_w_fast;
-        a.updates = 1;
-    }
-
     /// Table 8.3's condition, `w_fast < w_slow`, by at least
     /// `recovery.trigger_nats` per beam.
     fn triggered(&self, p: &RecoveryParams) -> bool {
@@ -414,10 +407,11 @@ impl Recovery {
             return false;
         }
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
-        let due = periodic || self.triggered(p);
+        let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
+        let due = spaced && (periodic || self.triggered(p));
         if due {
             self.since_search = 0;
-            self.restart();
+            self.searched = true;
         }
         due
     }
@@ -527,7 +521,7 @@ mod tests {
     fn params_are_checked() {
         let mut p = RecoveryParams::default();
         p.validate().unwrap();
-        p.alpha_slow = 0.2;
+        p.alpha_slow = p.alpha_fast;
         assert_eq!(p.validate().unwrap_err().key, "filter.recovery.alpha_slow");
         let p = RecoveryParams {
             max_share: 0.0,

@@ -105,6 +105,10 @@ fn single_cloud() {
         params.filter.kld.enabled = kld;
         params.filter.kld.max_particles = 4000;
         params.filter.recovery.enabled = recovery;
+        // Table 8.3's trigger (any dip), so that this world's gentle drop injects.
+        params.filter.recovery.trigger_nats = 0.0;
+        params.filter.recovery.alpha_fast = 0.1;
+        params.filter.recovery.candidates = 2000;
         let table = Arc::new(RangeTable::build(
             &grid,
             &RangeTableConfig::from_params(&params),

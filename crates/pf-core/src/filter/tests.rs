@@ -611,9 +611,18 @@ fn kld_sampling_is_bit_identical_for_1_and_2_threads() {
     assert_eq!(ea, eb);
 }
 
+/// Recovery on the synthetic world with Table 8.3's trigger (any dip of
+/// `w_fast` below `w_slow`, nav2's `alpha_fast` 0.1) and 2000 candidates: the
+/// world's broad default sensor model drops less than the default
+/// `trigger_nats` (0.8 nats per beam, set for the Wean map) after a kidnap.
+/// The defaults are held by the simulator's kidnap test (`tests/tests/simulate.rs`).
 fn recovery_params(particles: usize, enabled: bool) -> Params {
     let mut p = params(particles);
-    p.filter.recovery.enabled = enabled;
+    let r = &mut p.filter.recovery;
+    r.enabled = enabled;
+    r.trigger_nats = 0.0;
+    r.alpha_fast = 0.1;
+    r.candidates = 2000;
     p
 }
 
