@@ -621,7 +621,7 @@ fn scenario_report() {
 
 /// Held in CI, the cheapest of the recovery measurements (README "Recovery"), issue 11's bound
 /// on it: on simulated 60 s kidnap runs of the demo map (carried at least 10 m at 30 s), seeds
-/// 1-10, the filter with `filter.recovery.enabled` is localized before the jump on every seed
+/// 1-10, the default filter (recovery on) is localized before the jump on every seed
 /// and re-converges within 20 s of it (error below 0.5 m for good, then the nominal RMSE bound)
 /// on at least 9 of the 10.
 #[test]
@@ -648,8 +648,6 @@ fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
             "--quiet",
             "--seed",
             &s,
-            "--set",
-            "filter.recovery.enabled=true",
             "--snapshot-every",
             "0",
             "--cache-dir",

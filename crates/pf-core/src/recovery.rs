@@ -36,7 +36,8 @@
 //! **With `hypotheses.enabled`** the recover step does not inject particles
 //! into a cloud; it **spawns hypotheses** (`hypotheses/spawn.rs`): when a
 //! search is due (the averages above trigger, or every
-//! `recovery.search_every` used scans, and only at a scan taken after the
+//! `recovery.search_every` used scans; at least `recovery.search_gap` used
+//! scans after the previous search, and only at a scan taken after the
 //! robot moved `recovery.min_travel_cm`), the hypotheses' global
 //! initialisation runs on the current scan (`recovery.candidates`
 //! candidates, `recovery.search_particles` particles,
@@ -44,19 +45,27 @@
 //! join the mixture after this scan's posterior, with the best hypothesis's
 //! log weight minus `recovery.entry_nats`. A newcomer must become the best
 //! hypothesis within `recovery.probation_updates` used scans or it is
-//! dropped. After a search both averages restart (nav2 AMCL and Beluga reset
-//! them after an injection), which keeps the trigger shut for the next
-//! `1 / alpha_fast` used scans.
+//! dropped.
 //!
-//! Measured (README "Recovery"): on the real Wean logs there are stretches
-//! where a place 18 m along the same corridor fits the scans 10-60 nats per
-//! scan better than the track the run holds without recovery (robotdata1
-//! and robotdata2 at (40.4-40.9, 44.5-44.8) m), more than a simulated kidnap
-//! gives the right place over the lost one (about 13-30 nats per scan once
-//! the lost filter has settled on a nearby look-alike). So no entry penalty
-//! and probation tried both finds simulated kidnaps and leaves every real
-//! run alone: the defaults (55 nats within 2 scans) spare robotdata1, 3, 4
-//! and 5 but not 2, and find few simulated kidnaps.
+//! **The trigger means "lost".** The averages are *not* restarted after a
+//! search (nav2 AMCL's `pf_update_resample` and Beluga's
+//! `ThrunRecoveryProbabilityEstimator::reset` do restart them after an
+//! injection): a restart sets `w_slow = w_fast`, and with the warm start the
+//! two then stay equal for `1 / alpha_fast` used scans, so the trigger fired
+//! about every 10 used scans through a localized real Wean run (each search
+//! spawning 2-15 look-alikes, one of which a closed door let win) and was
+//! blind for 2 s after a kidnap. With `w_slow`'s long memory kept, the
+//! trigger is `ln w_slow - ln w_fast >= recovery.trigger_nats` (0.8 nats per
+//! used beam, `alpha_fast` 0.3). Measured (README "Recovery"), beam model:
+//! localized robotdata1-5 (Wean calibration) dip at most 0.39-0.71, so no
+//! search fires and their trajectories are byte-identical to recovery off;
+//! simulated kidnaps reach 0.62-1.44 within 3 s of the jump and a search
+//! every `search_gap` scans follows until the robot is found. The
+//! likelihood field's per-beam fit varies more (real runs dip up to 2.3,
+//! simulated kidnaps 0.74-3.5), so with it real runs search too and are
+//! moved. The search is 50,000 candidates (not 2000: that put about 0.3
+//! candidates in the right 0.5 m x 20 deg basin of the Wean map and missed
+//! 2 of 10 simulated kidnaps) because it is paid only when lost.
 //!
 //! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
 //! per update, and only when something is injected; all buffers are sized at construction. Every draw
@@ -515,6 +524,40 @@ mod tests {
         }
         // w_fast ~ (0.9^10 e^-3 + (1 - 0.9^10) e^-6), w_slow ~ e^-3.
         assert!(a.reset_share() > 0.5, "{}", a.reset_share());
+    }
+
+    /// A lost robot (the fit 1 nat per beam below its long-term level for 30
+    /// used scans) keeps the trigger on after a search, and searches come
+    /// `search_gap` used scans apart until the fit is back; a dip of 0.5 per
+    /// beam never searches.
+    #[test]
+    fn the_trigger_stays_on_while_lost_and_searches_are_spaced() {
+        let p = RecoveryParams::default();
+        let beams = 90;
+        let mut cloud = Cloud::with_len(1);
+        let mut r = Recovery::new(&p, 1);
+        let mut searches = Vec::new();
+        for k in 0..200 {
+            let per_beam = match k {
+                100..130 => -2.0,
+                130..160 => -2.5,
+                _ => -1.5,
+            };
+            cloud.log_likelihood[0] = per_beam * beams as f64;
+            if r.search_due(&cloud, beams, &p, 10.0) {
+                searches.push(k);
+            }
+        }
+        assert!(
+            searches.iter().all(|&k| (130..165).contains(&k)),
+            "{searches:?}"
+        );
+        assert!(searches.len() >= 4, "{searches:?}");
+        assert!(
+            searches.windows(2).all(|w| w[1] - w[0] == p.search_gap),
+            "{searches:?}"
+        );
+        assert!(searches[0] <= 136, "{searches:?}");
     }
 
     #[test]
