@@ -33,23 +33,13 @@ fn distances(a: &Track, b: &Track, from: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Hypotheses spawned per update (`/pf/stats` `spawned`).
-fn spawned(path: &Path) -> Vec<u64> {
+/// One `/pf/stats` field per update (`injected`, `spawned`, ...).
+fn stats_field(path: &Path, field: fn(&FilterStats) -> u64) -> Vec<u64> {
     pf_msgs::MessageReader::open(path)
         .unwrap()
         .map(Result::unwrap)
         .filter(|m| m.topic() == topics::PF_STATS)
-        .map(|m| m.decode::<FilterStats>().unwrap().spawned)
-        .collect()
-}
-
-/// Particles injected per update (`/pf/stats` `injected`).
-fn injected(path: &Path) -> Vec<u64> {
-    pf_msgs::MessageReader::open(path)
-        .unwrap()
-        .map(Result::unwrap)
-        .filter(|m| m.topic() == topics::PF_STATS)
-        .map(|m| m.decode::<FilterStats>().unwrap().injected)
+        .map(|m| field(&m.decode::<FilterStats>().unwrap()))
         .collect()
 }
 
@@ -107,7 +97,7 @@ fn recovery_leaves_a_localized_real_run_where_it_is() {
     println!(
         "robotdata2 0-40 s: worst distance with/without recovery after 5 s {worst:.3} m, \
          {} hypotheses spawned",
-        spawned(&on).iter().sum::<u64>()
+        stats_field(&on, |s| s.spawned).iter().sum::<u64>()
     );
     assert!(worst < 0.05, "recovery moved the estimate {worst:.3} m");
 }
@@ -171,7 +161,7 @@ fn recovery_survey() {
                 );
                 let args: Vec<&str> = args.iter().map(String::as_str).collect();
                 run_replay(&input, &output, &args).unwrap();
-                inj += injected(&output).iter().sum::<u64>();
+                inj += stats_field(&output, |s| s.injected).iter().sum::<u64>();
                 tracks.push(read_track(&output));
             }
             let v = verdict(&log, &map, &tracks);
