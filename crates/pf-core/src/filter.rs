@@ -281,7 +281,9 @@ impl ParticleFilter {
             sensor,
             tracking,
             kld,
-            recovery: Recovery::new(&f.recovery, n),
+            // With hypotheses the recover step searches with the global
+            // initialisation's own buffers; the injection buffers stay empty.
+            recovery: Recovery::new(&f.recovery, if params.hypotheses.enabled { 0 } else { n }),
             mode,
             moved: Travel::default(),
             fresh: true,

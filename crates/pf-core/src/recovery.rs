@@ -303,9 +303,10 @@ pub(crate) struct Recovery {
 
 impl Recovery {
     /// Buffers for `p.candidates` candidates and (when enabled) up to
-    /// `max_share * max_particles` injected particles.
+    /// `max_share * max_particles` injected particles; none when
+    /// `max_particles` is 0 (with hypotheses, which do not inject).
     pub fn new(p: &RecoveryParams, max_particles: usize) -> Self {
-        let (m, k) = if p.enabled {
+        let (m, k) = if p.enabled && max_particles > 0 {
             let k = (p.max_share * max_particles as f64).ceil() as usize;
             (p.candidates, k.min(max_particles))
         } else {
