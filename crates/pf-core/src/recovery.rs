@@ -36,7 +36,8 @@
 //! **With `hypotheses.enabled`** the recover step does not inject particles
 //! into a cloud; it **spawns hypotheses** (`hypotheses/spawn.rs`): when a
 //! search is due (the averages above trigger, or every
-//! `recovery.search_every` used scans, and only at a scan taken after the
+//! `recovery.search_every` used scans; at least `recovery.search_gap` used
+//! scans after the previous search, and only at a scan taken after the
 //! robot moved `recovery.min_travel_cm`), the hypotheses' global
 //! initialisation runs on the current scan (`recovery.candidates`
 //! candidates, `recovery.search_particles` particles,
@@ -44,19 +45,27 @@
 //! join the mixture after this scan's posterior, with the best hypothesis's
 //! log weight minus `recovery.entry_nats`. A newcomer must become the best
 //! hypothesis within `recovery.probation_updates` used scans or it is
-//! dropped. After a search both averages restart (nav2 AMCL and Beluga reset
-//! them after an injection), which keeps the trigger shut for the next
-//! `1 / alpha_fast` used scans.
+//! dropped.
 //!
-//! Measured (README "Recovery"): on the real Wean logs there are stretches
-//! where a place 18 m along the same corridor fits the scans 10-60 nats per
-//! scan better than the track the run holds without recovery (robotdata1
-//! and robotdata2 at (40.4-40.9, 44.5-44.8) m), more than a simulated kidnap
-//! gives the right place over the lost one (about 13-30 nats per scan once
-//! the lost filter has settled on a nearby look-alike). So no entry penalty
-//! and probation tried both finds simulated kidnaps and leaves every real
-//! run alone: the defaults (55 nats within 2 scans) spare robotdata1, 3, 4
-//! and 5 but not 2, and find few simulated kidnaps.
+//! **The trigger means "lost".** The averages are *not* restarted after a
+//! search (nav2 AMCL's `pf_update_resample` and Beluga's
+//! `ThrunRecoveryProbabilityEstimator::reset` do restart them after an
+//! injection): a restart sets `w_slow = w_fast`, and with the warm start the
+//! two then stay equal for `1 / alpha_fast` used scans, so the trigger fired
+//! about every 10 used scans through a localized real Wean run (each search
+//! spawning 2-15 look-alikes, one of which a closed door let win) and was
+//! blind for 2 s after a kidnap. With `w_slow`'s long memory kept, the
+//! trigger is `ln w_slow - ln w_fast >= recovery.trigger_nats` (0.8 nats per
+//! used beam, `alpha_fast` 0.3). Measured (README "Recovery"), beam model:
+//! localized robotdata1-5 (Wean calibration) dip at most 0.39-0.71, so no
+//! search fires and their trajectories are byte-identical to recovery off;
+//! simulated kidnaps reach 0.62-1.44 within 3 s of the jump and a search
+//! every `search_gap` scans follows until the robot is found. The
+//! likelihood field's per-beam fit varies more (real runs dip up to 2.3,
+//! simulated kidnaps 0.74-3.5), so with it real runs search too and are
+//! moved. The search is 50,000 candidates (not 2000: that put about 0.3
+//! candidates in the right 0.5 m x 20 deg basin of the Wean map and missed
+//! 2 of 10 simulated kidnaps) because it is paid only when lost.
 //!
 //! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
 //! per update, and only when something is injected; all buffers are sized at construction. Every draw
@@ -81,18 +90,19 @@ pub use crate::params::RecoveryParams;
 impl Default for RecoveryParams {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             alpha_slow: 0.001,
-            alpha_fast: 0.1,
-            candidates: 2000,
+            alpha_fast: 0.3,
+            candidates: 50_000,
             max_share: 0.5,
             moves: 4,
             jitter_cm: 20.0,
             jitter_rad: 0.087,
             penalty_nats: 0.0,
-            trigger_nats: 0.0,
+            trigger_nats: 0.8,
             entry_nats: 55.0,
             search_every: 0,
+            search_gap: 5,
             search_particles: 2000,
             probation_updates: 2,
             min_travel_cm: 2.0,
@@ -278,6 +288,8 @@ pub(crate) struct Recovery {
     averages: Averages,
     /// Used scans since the last global search (hypotheses mode).
     since_search: u64,
+    /// Whether a global search ran since the last reset (hypotheses mode).
+    searched: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
     candidates: Particles,
@@ -291,9 +303,10 @@ pub(crate) struct Recovery {
 
 impl Recovery {
     /// Buffers for `p.candidates` candidates and (when enabled) up to
-    /// `max_share * max_particles` injected particles.
+    /// `max_share * max_particles` injected particles; none when
+    /// `max_particles` is 0 (with hypotheses, which do not inject).
     pub fn new(p: &RecoveryParams, max_particles: usize) -> Self {
-        let (m, k) = if p.enabled {
+        let (m, k) = if p.enabled && max_particles > 0 {
             let k = (p.max_share * max_particles as f64).ceil() as usize;
             (p.candidates, k.min(max_particles))
         } else {
@@ -302,6 +315,7 @@ impl Recovery {
         Self {
             averages: Averages::unset(),
             since_search: 0,
+            searched: false,
             probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
@@ -316,6 +330,7 @@ impl Recovery {
     pub fn reset(&mut self) {
         self.averages = Averages::unset();
         self.since_search = 0;
+        self.searched = false;
         self.probation.clear();
     }
 
@@ -377,18 +392,6 @@ impl Recovery {
         self.since_search += 1;
     }
 
-    /// After a search: both averages start again from the current one, as
-    /// nav2 AMCL (`pf_update_resample`: `w_slow = w_fast = 0` after an
-    /// injection, "to avoid spiraling off into complete randomness") and
-    /// Beluga (`ThrunRecoveryProbabilityEstimator::reset`) do. With the warm
-    /// start of `Averages::observe` the two are then equal for the next
-    /// `1 / alpha_fast` used scans, so a search is not triggered again before.
-    fn restart(&mut self) {
-        let a = &mut self.averages;
-        a.log_w_slow = a.log_w_fast;
-        a.updates = 1;
-    }
-
     /// Table 8.3's condition, `w_fast < w_slow`, by at least
     /// `recovery.trigger_nats` per beam.
     fn triggered(&self, p: &RecoveryParams) -> bool {
@@ -414,10 +417,11 @@ impl Recovery {
             return false;
         }
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
-        let due = periodic || self.triggered(p);
+        let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
+        let due = spaced && (periodic || self.triggered(p));
         if due {
             self.since_search = 0;
-            self.restart();
+            self.searched = true;
         }
         due
     }
@@ -523,11 +527,45 @@ mod tests {
         assert!(a.reset_share() > 0.5, "{}", a.reset_share());
     }
 
+    /// A lost robot (the fit 1 nat per beam below its long-term level for 30
+    /// used scans) keeps the trigger on after a search, and searches come
+    /// `search_gap` used scans apart until the fit is back; a dip of 0.5 per
+    /// beam never searches.
+    #[test]
+    fn the_trigger_stays_on_while_lost_and_searches_are_spaced() {
+        let p = RecoveryParams::default();
+        let beams = 90;
+        let mut cloud = Cloud::with_len(1);
+        let mut r = Recovery::new(&p, 1);
+        let mut searches = Vec::new();
+        for k in 0..200 {
+            let per_beam = match k {
+                100..130 => -2.0,
+                130..160 => -2.5,
+                _ => -1.5,
+            };
+            cloud.log_likelihood[0] = per_beam * beams as f64;
+            if r.search_due(&cloud, beams, &p, 10.0) {
+                searches.push(k);
+            }
+        }
+        assert!(
+            searches.iter().all(|&k| (130..165).contains(&k)),
+            "{searches:?}"
+        );
+        assert!(searches.len() >= 4, "{searches:?}");
+        assert!(
+            searches.windows(2).all(|w| w[1] - w[0] == p.search_gap),
+            "{searches:?}"
+        );
+        assert!(searches[0] <= 136, "{searches:?}");
+    }
+
     #[test]
     fn params_are_checked() {
         let mut p = RecoveryParams::default();
         p.validate().unwrap();
-        p.alpha_slow = 0.2;
+        p.alpha_slow = p.alpha_fast;
         assert_eq!(p.validate().unwrap_err().key, "filter.recovery.alpha_slow");
         let p = RecoveryParams {
             max_share: 0.0,
