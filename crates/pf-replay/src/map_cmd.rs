@@ -1,7 +1,8 @@
 //! `pf-replay map export IN -o OUT.yaml [--mode trinary|scale|raw] [--origin X,Y]`: writes
 //! any map we hold (`wean.dat`-format, ROS YAML, or the `/map` of an MCAP) as a ROS
 //! map_server map (YAML + PGM) that map_server and nav2 load. `pf-replay map build`: a map
-//! from a recording's scans at known poses ([`build`]).
+//! from a recording's scans at known poses ([`build`]). `pf-replay map floorplan`: writes
+//! the simulator's generated floor plan (the demo's office, or its `twin` look-alike).
 
 pub mod build;
 
@@ -27,6 +28,29 @@ pub enum MapCommand {
     Export(ExportArgs),
     /// Build an occupancy grid from a recording's scans at known poses (log odds).
     Build(build::BuildArgs),
+    /// Write a generated floor plan (wean.dat format): the demo's office, or the `twin`
+    /// building whose halves are exact look-alikes (the `symmetric` scenario's test map).
+    Floorplan(FloorplanArgs),
+}
+
+/// `pf-replay map floorplan`.
+#[derive(Debug, Args)]
+pub struct FloorplanArgs {
+    /// The map file to write (wean.dat format, replaced atomically).
+    #[arg(short, long, value_name = "MAP.dat")]
+    pub output: PathBuf,
+    /// office: the shipped demo's map (with the default seed); twin: the same kind of
+    /// building made 180-degree symmetric but for two cabinets in its south corridor.
+    #[arg(
+        long,
+        default_value = "office",
+        value_parser = clap::builder::PossibleValuesParser::new(pf_sim::floorplan::Layout::NAMES)
+            .try_map(|s: String| s.parse::<pf_sim::floorplan::Layout>())
+    )]
+    pub layout: pf_sim::floorplan::Layout,
+    /// Seed of the random layout (default: the shipped demo's).
+    #[arg(long, default_value_t = crate::demo::data::FLOORPLAN_SEED)]
+    pub seed: u64,
 }
 
 /// `pf-replay map export`.
@@ -56,7 +80,33 @@ pub fn execute(args: MapArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         MapCommand::Export(args) => export(&args),
         MapCommand::Build(args) => build::execute(&args),
+        MapCommand::Floorplan(args) => floorplan(&args),
     }
+}
+
+fn floorplan(args: &FloorplanArgs) -> anyhow::Result<ExitCode> {
+    let plan = pf_sim::floorplan::generate(&pf_sim::floorplan::FloorPlanConfig {
+        seed: args.seed,
+        layout: args.layout,
+        ..Default::default()
+    });
+    let map = robotlog::MapFile::new(
+        plan.width,
+        plan.height,
+        plan.resolution_cm,
+        plan.free_probability,
+    )?;
+    pf_sim::output::write_atomically(&args.output, &map.to_text(), &[])?;
+    eprintln!(
+        "{} floor plan (seed {}) -> {}: {} x {} cells of {} cm",
+        args.layout.name(),
+        args.seed,
+        args.output.display(),
+        plan.width,
+        plan.height,
+        plan.resolution_cm
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {

@@ -82,7 +82,12 @@ pub fn simulate(
         &mut stream(seed, Stream::Schedule),
     );
     let odometry = OdometrySim::new(&params.odometry);
-    let laser = LaserSim::new(grid, &params.laser);
+    let laser = match scenario {
+        Scenario::Symmetric => {
+            LaserSim::new(grid, &params.laser).with_reach(params.symmetric.laser_reach_m * 100.0)
+        }
+        Scenario::Nominal | Scenario::Kidnap => LaserSim::new(grid, &params.laser),
+    };
     let mut odom_rng = stream(seed, Stream::Odometry);
     let mut laser_rng = stream(seed, Stream::Laser);
 

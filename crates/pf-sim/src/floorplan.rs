@@ -5,6 +5,15 @@
 //! the outer wall. Most rooms have a door onto a corridor and some furniture; some doors are
 //! shut. Outside the building is unknown (-1). Values are the probability that a cell is
 //! free, as in `wean.dat`: 1 free, 0 wall or furniture.
+//!
+//! [`Layout::Twin`] makes the same kind of building an exact look-alike of itself: the
+//! north half is the south half turned by 180 degrees (corridors, rooms, doors, furniture
+//! and pillars), so every pose has a twin, turned about the building's centre, that sees
+//! exactly the same scan. One feature breaks the symmetry: two cabinets against the walls of
+//! the south corridor, about 13 m either side of the centre, which the north corridor lacks.
+//! A robot in the middle of either long corridor (where the `symmetric` scenario starts)
+//! with a laser that sees 8 m cannot tell its corridor from the other one until it has
+//! driven a few metres towards either end.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -20,6 +29,45 @@ pub struct FloorPlanConfig {
     pub resolution_cm: f64,
     /// Seed of the random layout.
     pub seed: u64,
+    /// What kind of building.
+    pub layout: Layout,
+}
+
+/// The kinds of building [`generate`] makes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Layout {
+    /// An office floor with irregular rooms (the shipped demo's map).
+    #[default]
+    Office,
+    /// The office turned into its own look-alike (see the module's overview): the
+    /// `symmetric` scenario's test of global localization.
+    Twin,
+}
+
+impl Layout {
+    /// Every layout, in the order of [`Layout::NAMES`].
+    pub const ALL: [Layout; 2] = [Self::Office, Self::Twin];
+    /// The layouts' names as the command line spells them.
+    pub const NAMES: [&'static str; 2] = ["office", "twin"];
+
+    /// The name as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Office => "office",
+            Self::Twin => "twin",
+        }
+    }
+}
+
+impl std::str::FromStr for Layout {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| format!("unknown layout {s:?} (expected one of {:?})", Self::NAMES))
+    }
 }
 
 impl Default for FloorPlanConfig {
@@ -30,6 +78,7 @@ impl Default for FloorPlanConfig {
             height_m: 25.0,
             resolution_cm: 10.0,
             seed: 2024,
+            layout: Layout::Office,
         }
     }
 }
@@ -109,10 +158,17 @@ impl Canvas {
 pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
     let res = config.resolution_cm;
     let cells = |m: f64| (m * 100.0 / res).round() as usize;
-    let (width, height) = (
+    let twin = config.layout == Layout::Twin;
+    let (mut width, mut height) = (
         cells(config.width_m).max(60),
         cells(config.height_m).max(60),
     );
+    if twin {
+        // Even sides, so the turn maps cells onto cells and the centre cross corridor can
+        // sit exactly in the middle.
+        width += width % 2;
+        height += height % 2;
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut c = Canvas {
         width,
@@ -131,9 +187,14 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
     let depth = inside.y1 - inside.y0;
     let corridor_w = |rng: &mut ChaCha8Rng| cells(rng.random_range(2.0..2.5));
     let south_w = corridor_w(&mut rng);
-    let north_w = corridor_w(&mut rng);
+    let mut north_w = corridor_w(&mut rng);
     let south_y0 = inside.y0 + depth * 28 / 100 + rng.random_range(0..cells(1.0));
-    let north_y0 = inside.y0 + depth * 68 / 100 + rng.random_range(0..cells(1.0));
+    let mut north_y0 = inside.y0 + depth * 68 / 100 + rng.random_range(0..cells(1.0));
+    if twin {
+        // The north corridor is the south one turned about the centre.
+        north_w = south_w;
+        north_y0 = height - (south_y0 + south_w);
+    }
     let south = Rect::new(inside.x0, south_y0, inside.x1, south_y0 + south_w);
     let north = Rect::new(inside.x0, north_y0, inside.x1, north_y0 + north_w);
     // Cross corridors join them: near each end and off-centre in the middle, so the two
@@ -144,10 +205,22 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
         inside.x0 + span * 45 / 100 + rng.random_range(0..cells(3.0)),
         inside.x0 + span * 85 / 100 + rng.random_range(0..cells(1.5)),
     ];
-    let cross: Vec<Rect> = cross_xs
+    let mut cross: Vec<Rect> = cross_xs
         .iter()
         .map(|&x| Rect::new(x, south.y1, x + corridor_w(&mut rng), north.y0))
         .collect();
+    if twin {
+        // Cross corridors that are their own turned copies: one in the middle and a pair
+        // at the same distance from either end (the south half of each is copied onto the
+        // north half of its partner).
+        let w = cross[0].x1 - cross[0].x0;
+        let w = w - w % 2;
+        let x0 = cross[0].x0;
+        cross = [x0, (width - w) / 2, width - x0 - w]
+            .iter()
+            .map(|&x| Rect::new(x, south.y1, x + w, north.y0))
+            .collect();
+    }
 
     // Room blocks: south of the south corridor, north of the north corridor, and the parts of
     // the middle band between cross corridors (split into a south and a north row).
@@ -269,11 +342,43 @@ pub fn generate(config: &FloorPlanConfig) -> FloorPlan {
             x += cells(rng.random_range(4.0..9.0));
         }
     }
+    if twin {
+        make_twin(&mut c, south, cells(13.0));
+    }
     FloorPlan {
         width,
         height,
         resolution_cm: res,
         free_probability: c.cells,
+    }
+}
+
+/// Copies the south half onto the north half turned by 180 degrees (in row-major order
+/// that turn is the reversal of the cell array), then puts the one asymmetric feature
+/// into the south corridor: a cabinet (1.2 m x 0.5 m) against a solid stretch of its wall
+/// (no door, no pillar) about `offset` cells either side of the centre.
+fn make_twin(c: &mut Canvas, south: Rect, offset: usize) {
+    let n = c.cells.len();
+    for i in n / 2..n {
+        c.cells[i] = c.cells[n - 1 - i];
+    }
+    let (len, depth) = (12, 5);
+    let centre = c.width / 2;
+    for side in [-1i64, 1] {
+        // Walk outwards from the nominal place to the first stretch of wall with no door,
+        // on the corridor's south side, else its north side.
+        'search: for shift in 0..c.width / 4 {
+            let x0 = (centre as i64 + side * (offset + shift) as i64) as usize - len / 2;
+            for (wall_y, y0) in [(south.y0 - 1, south.y0), (south.y1, south.y1 - depth)] {
+                let solid = (x0 - 1..x0 + len + 1).all(|x| c.cells[wall_y * c.width + x] == WALL);
+                let clear = (y0..y0 + depth)
+                    .all(|y| (x0..x0 + len).all(|x| c.cells[y * c.width + x] == FREE));
+                if solid && clear {
+                    c.fill(Rect::new(x0, y0, x0 + len, y0 + depth), WALL);
+                    break 'search;
+                }
+            }
+        }
     }
 }
 
@@ -376,6 +481,40 @@ mod tests {
             a.free_probability
                 .iter()
                 .all(|&v| v == FREE || v == WALL || v == UNKNOWN)
+        );
+    }
+
+    #[test]
+    fn the_twin_is_its_own_half_turn_but_for_two_cabinets_in_the_south_corridor() {
+        let config = FloorPlanConfig {
+            layout: Layout::Twin,
+            ..FloorPlanConfig::default()
+        };
+        let a = generate(&config);
+        assert_eq!(a, generate(&config));
+        assert_ne!(a, generate(&FloorPlanConfig::default()));
+        let n = a.free_probability.len();
+        let differ: Vec<usize> = (0..n)
+            .filter(|&i| a.free_probability[i] != a.free_probability[n - 1 - i])
+            .collect();
+        // Each cabinet (12 x 5 cells) is a wall where its twin place is free: both the
+        // cabinet's cells and their turned copies differ.
+        assert_eq!(differ.len(), 2 * 2 * 12 * 5, "{} cells", differ.len());
+        let (w, h) = (a.width, a.height);
+        let cabinets: Vec<(usize, usize)> = differ
+            .iter()
+            .map(|&i| (i % w, i / w))
+            .filter(|&(x, y)| y < h / 2 && a.free_probability[y * w + x] == WALL)
+            .collect();
+        assert_eq!(cabinets.len(), 2 * 12 * 5);
+        // One on either side of the centre, at least 10 m from it.
+        let centre = w as f64 / 2.0;
+        assert!(cabinets.iter().any(|&(x, _)| centre - x as f64 > 100.0));
+        assert!(cabinets.iter().any(|&(x, _)| x as f64 - centre > 100.0));
+        assert!(
+            cabinets
+                .iter()
+                .all(|&(x, _)| (x as f64 - centre).abs() > 100.0)
         );
     }
 }

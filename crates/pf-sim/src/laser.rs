@@ -8,6 +8,11 @@
 //! For calibration tests the laser can be mounted with a yaw (`yaw_rad`) and read ranges with
 //! a scale and a bias: a hit on a surface at true range `z*` reads
 //! `range_scale * z* + range_bias_cm` plus the noise; max-range readings stay max-range.
+//!
+//! A laser with a shorter reach ([`LaserSim::with_reach`], the `symmetric` scenario's) gets
+//! no return from surfaces farther than its reach: those beams read the no-return value
+//! `max_range_cm`, as a real indoor laser's do (a dark surface 8 m away returns too little
+//! light), so the filter's parameters need no change to replay it.
 
 use pf_core::{OccupancyGrid, Pose2, ScanGeometry, cast_ray};
 use rand::Rng;
@@ -36,6 +41,8 @@ pub enum Component {
 pub struct LaserSim<'a> {
     grid: &'a OccupancyGrid,
     params: LaserParams,
+    /// Surfaces farther than this (cm) return nothing: `max_range_cm` unless limited.
+    reach_cm: f64,
 }
 
 impl<'a> LaserSim<'a> {
@@ -44,7 +51,15 @@ impl<'a> LaserSim<'a> {
         Self {
             grid,
             params: params.clone(),
+            reach_cm: params.max_range_cm,
         }
+    }
+
+    /// The same laser, returning nothing from surfaces farther than `reach_cm` (they read
+    /// the no-return value, `max_range_cm`).
+    pub fn with_reach(mut self, reach_cm: f64) -> Self {
+        self.reach_cm = reach_cm.min(self.params.max_range_cm);
+        self
     }
 
     /// The noise-free true ranges (cm) from a robot pose (the laser sits `offset_cm` ahead,
@@ -69,7 +84,15 @@ impl<'a> LaserSim<'a> {
     /// One noisy scan (whole cm) from the true robot pose.
     pub fn scan(&self, robot: Pose2, rng: &mut impl Rng) -> [f64; LASER.beams] {
         let expected = self.expected_ranges(robot);
-        std::array::from_fn(|i| self.corrupt(self.distorted(expected[i]), rng).0)
+        let max = self.params.max_range_cm;
+        std::array::from_fn(|i| {
+            let z = if expected[i] > self.reach_cm {
+                max
+            } else {
+                expected[i]
+            };
+            self.corrupt(self.distorted(z), rng).0
+        })
     }
 
     /// A true range as the laser's scale and bias distort it (max range stays max range;
@@ -169,6 +192,42 @@ mod tests {
             "diagonal {}",
             r[45]
         );
+    }
+
+    #[test]
+    fn beyond_the_reach_every_beam_reads_no_return() {
+        let g = box_map();
+        let noise_free = LaserParams {
+            p_hit: 1.0,
+            p_short: 0.0,
+            p_max: 0.0,
+            p_rand: 0.0,
+            sigma_hit_cm: 1e-6,
+            ..LaserParams::default()
+        };
+        // From (200, 500) facing +x the laser (at 225, 500) has the wall 265 cm behind
+        // it, 765 cm ahead and 490 cm to either side.
+        let robot = Pose2::new(200.0, 500.0, 0.0);
+        let full = LaserSim::new(&g, &noise_free);
+        let short = LaserSim::new(&g, &noise_free).with_reach(500.0);
+        let expected = full.expected_ranges(robot);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let z = short.scan(robot, &mut rng);
+        for (i, (&e, &z)) in expected.iter().zip(&z).enumerate() {
+            if e > 500.0 {
+                assert_eq!(z, noise_free.max_range_cm, "beam {i}: true {e}");
+            } else {
+                assert_eq!(z, e.round(), "beam {i}");
+            }
+        }
+        assert_eq!(z[90], noise_free.max_range_cm);
+        assert_eq!(z[0], 490.0);
+        // The default reach is the whole range: the same draws as without it.
+        let mut a = ChaCha8Rng::seed_from_u64(4);
+        let mut b = ChaCha8Rng::seed_from_u64(4);
+        let reach = LaserSim::new(&g, &LaserParams::default()).with_reach(1e9);
+        let plain = LaserSim::new(&g, &LaserParams::default());
+        assert_eq!(reach.scan(robot, &mut a), plain.scan(robot, &mut b));
     }
 
     #[test]

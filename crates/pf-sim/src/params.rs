@@ -26,6 +26,10 @@ pub struct SimParams {
     pub timing: TimingParams,
     /// The kidnap scenario.
     pub kidnap: KidnapParams,
+    /// The symmetric scenario (left out of the serialised parameters at its defaults, so
+    /// simulations made before it existed keep their bytes).
+    #[serde(skip_serializing_if = "SymmetricParams::is_default")]
+    pub symmetric: SymmetricParams,
 }
 
 /// The robot's motion: speeds, accelerations, how far it keeps from walls.
@@ -253,6 +257,32 @@ impl Default for KidnapParams {
     }
 }
 
+/// The `symmetric` scenario.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct SymmetricParams {
+    /// In this scenario the laser returns nothing from surfaces farther than this, m (those
+    /// beams read the no-return value `laser.max_range_cm`, so the filter needs no other
+    /// parameters). Default 8: a short-range indoor laser (a SICK LMS 2xx in its 8 m
+    /// millimetre mode). With the Wean logs' full 81.83 m the start is not ambiguous on
+    /// either map: from the middle of the longest corridor the laser sees both of its ends
+    /// and every door along it, and the filter is localized from the first scan (issue 11).
+    /// `laser.max_range_cm` (or more) gives the full range back.
+    pub laser_reach_m: f64,
+}
+
+impl Default for SymmetricParams {
+    fn default() -> Self {
+        Self { laser_reach_m: 8.0 }
+    }
+}
+
+impl SymmetricParams {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
 impl SimParams {
     /// Reads a JSON file (any subset of keys) over the defaults and validates it.
     pub fn from_file(path: &Path) -> Result<Self> {
@@ -290,6 +320,7 @@ impl SimParams {
             ("laser.obstacle_threshold", l.obstacle_threshold),
             ("timing.odometry_period_s", t.odometry_period_s),
             ("timing.scan_period_s", t.scan_period_s),
+            ("symmetric.laser_reach_m", self.symmetric.laser_reach_m),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {

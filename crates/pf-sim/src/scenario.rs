@@ -2,8 +2,13 @@
 //!
 //! - `nominal`: a random start on a waypoint cell, then random waypoints.
 //! - `symmetric`: the start is the middle of the longest straight corridor, facing along
-//!   it, and the first leg drives on along the corridor: the scan alone cannot tell the two
-//!   ends apart (nor, in a plain corridor, where along it the robot is).
+//!   it, and the first leg drives on along the corridor, with a laser that sees only
+//!   `symmetric.laser_reach_m` (8 m; farther beams read no-return). On the `twin` floor plan
+//!   ([`crate::floorplan::Layout::Twin`]) the start then has an exact look-alike, the same
+//!   pose turned about the building's centre, until the robot comes within sight of the
+//!   cabinets in the south corridor. On other maps the start is only as ambiguous as the map
+//!   makes it: on the demo's office and on the Wean map the first 8 m scan already fits one
+//!   place best (issue 11's measurements).
 //! - `kidnap`: like `nominal`, but at `kidnap.at_fraction` of the duration the robot stops,
 //!   is carried at least `kidnap.min_jump_m` away and set down facing a random way; the
 //!   odometry sees nothing of it (it stands still on both sides of the jump).
