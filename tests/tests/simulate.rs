@@ -346,6 +346,87 @@ fn the_symmetric_scenario_starts_along_a_long_corridor() {
     assert!(ray(pi / 2.0) + ray(-pi / 2.0) < 350.0);
 }
 
+/// Issue 11 item 6 ("global localization that does not commit early"): on the `twin` floor
+/// plan the symmetric start has an exact look-alike (the same pose turned 180 degrees about
+/// the building's centre) that the 8 m laser cannot tell apart until the cabinets of the
+/// south corridor come into sight. With the default filter every seed keeps both places as
+/// hypotheses through the first 5 s, drops the wrong one once the cabinets separate them,
+/// and ends at the right one (converged within 40 s, then the nominal RMSE bound). Seeds
+/// 1-3, the first ones (their first estimate is on the wrong twin for seeds 2 and 3).
+#[test]
+fn the_twin_start_keeps_both_look_alikes_until_the_cabinets_separate_them() {
+    use pf_msgs::custom::FilterStats;
+    let dir = pf_tests::output_dir("simulate-twin");
+    let map = dir.join("twin_map.dat");
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay",
+        "map",
+        "floorplan",
+        "--layout",
+        "twin",
+        "-o",
+        map.to_str().unwrap(),
+    ])
+    .expect("map floorplan");
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    for seed in 1u64..=3 {
+        let sim = dir.join(&format!("twin-{seed}.sim.mcap"));
+        let run = dir.join(&format!("twin-{seed}.pf.mcap"));
+        let s = seed.to_string();
+        simulate(
+            &map,
+            &sim,
+            &["--scenario", "symmetric", "--seed", &s, "--duration", "45"],
+        );
+        let cache = dir.join("table-cache");
+        let code = pf_replay::cli::run_from_args([
+            "pf-replay",
+            "run",
+            sim.to_str().unwrap(),
+            "-o",
+            run.to_str().unwrap(),
+            "--quiet",
+            "--seed",
+            &s,
+            "--snapshot-every",
+            "0",
+            "--cache-dir",
+            cache.to_str().unwrap(),
+        ])
+        .expect("run");
+        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        let stats: Vec<(u64, u64)> = pf_msgs::MessageReader::open(&run)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.topic() == topics::PF_STATS)
+            .map(|m| {
+                let st = m.decode::<FilterStats>().unwrap();
+                (m.log_time_ns, st.hypotheses)
+            })
+            .collect();
+        let truth = accuracy::read_ground_truth(&sim).unwrap();
+        let start = truth[0].time_ns;
+        let early: Vec<u64> = stats
+            .iter()
+            .filter(|&&(t, _)| t < start + 5_000_000_000)
+            .map(|&(_, h)| h)
+            .collect();
+        assert!(
+            early.len() >= 20 && early.iter().all(|&h| h >= 2),
+            "seed {seed}: hypotheses over the first 5 s {early:?}"
+        );
+        assert_eq!(
+            stats.last().map(|&(_, h)| h),
+            Some(1),
+            "seed {seed}: the look-alike is still tracked at the end"
+        );
+        let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
+        let a = accuracy::evaluate(&truth, &est, start, u64::MAX);
+        println!("twin seed {seed}: {}", a.describe());
+        assert!(a.meets(40.0), "seed {seed}: {}", a.describe());
+    }
+}
+
 /// The Wean logs' figures the simulated ones are checked against, from all five logs.
 fn real_stats() -> Option<Vec<stats::LogStats>> {
     let dir = pf_tests::wean_dir()?;

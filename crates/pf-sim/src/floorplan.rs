@@ -10,7 +10,7 @@
 //! north half is the south half turned by 180 degrees (corridors, rooms, doors, furniture
 //! and pillars), so every pose has a twin, turned about the building's centre, that sees
 //! exactly the same scan. One feature breaks the symmetry: two cabinets against the walls of
-//! the south corridor, about 13 m either side of the centre, which the north corridor lacks.
+//! the south corridor, 13-15 m either side of the centre, which the north corridor lacks.
 //! A robot in the middle of either long corridor (where the `symmetric` scenario starts)
 //! with a laser that sees 8 m cannot tell its corridor from the other one until it has
 //! driven a few metres towards either end.
