@@ -346,6 +346,27 @@ fn the_symmetric_scenario_starts_along_a_long_corridor() {
     assert!(ray(pi / 2.0) + ray(-pi / 2.0) < 350.0);
 }
 
+/// `pf-replay run SIM -o RUN` with the default parameters and filter seed `seed`, no
+/// snapshots, the range table cached in `cache`.
+fn replay(sim: &Path, run: &Path, cache: &Path, seed: &str) {
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay",
+        "run",
+        sim.to_str().unwrap(),
+        "-o",
+        run.to_str().unwrap(),
+        "--quiet",
+        "--seed",
+        seed,
+        "--snapshot-every",
+        "0",
+        "--cache-dir",
+        cache.to_str().unwrap(),
+    ])
+    .expect("run");
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+}
+
 /// Issue 11 item 6 ("global localization that does not commit early"): on the `twin` floor
 /// plan the symmetric start has an exact look-alike (the same pose turned 180 degrees about
 /// the building's centre) that the 8 m laser cannot tell apart until the cabinets of the
@@ -378,23 +399,7 @@ fn the_twin_start_keeps_both_look_alikes_until_the_cabinets_separate_them() {
             &sim,
             &["--scenario", "symmetric", "--seed", &s, "--duration", "45"],
         );
-        let cache = dir.join("table-cache");
-        let code = pf_replay::cli::run_from_args([
-            "pf-replay",
-            "run",
-            sim.to_str().unwrap(),
-            "-o",
-            run.to_str().unwrap(),
-            "--quiet",
-            "--seed",
-            &s,
-            "--snapshot-every",
-            "0",
-            "--cache-dir",
-            cache.to_str().unwrap(),
-        ])
-        .expect("run");
-        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        replay(&sim, &run, &dir.join("table-cache"), &s);
         let stats: Vec<(u64, u64)> = pf_msgs::MessageReader::open(&run)
             .unwrap()
             .map(Result::unwrap)
@@ -502,21 +507,8 @@ fn replay_accuracy(map: &Path, name: &str, seed: u64, duration_s: u32) -> Accura
     let run = dir.join(&format!("{name}-{seed}.pf.mcap"));
     let (seed_s, duration) = (seed.to_string(), duration_s.to_string());
     simulate(map, &sim, &["--seed", &seed_s, "--duration", &duration]);
-    let cache = dir.join("table-cache");
-    let code = pf_replay::cli::run_from_args([
-        "pf-replay",
-        "run",
-        sim.to_str().unwrap(),
-        "-o",
-        run.to_str().unwrap(),
-        "--quiet",
-        "--snapshot-every",
-        "0",
-        "--cache-dir",
-        cache.to_str().unwrap(),
-    ])
-    .expect("run");
-    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    // Filter seed 0, `pf-replay run`'s default.
+    replay(&sim, &run, &dir.join("table-cache"), "0");
     let truth = accuracy::read_ground_truth(&sim).unwrap();
     let estimates = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
     let start = truth[0].time_ns;
