@@ -67,7 +67,7 @@ impl Default for HypothesisParams {
             prune_nats: 60.0,
             evidence_exponent: 0.5,
             init_candidates: 200_000,
-            init_moves: 6,
+            init_moves: 2,
             init_jitter_cm: 20.0,
             init_jitter_rad: 0.087,
             min_share: 0.0005,

@@ -618,16 +618,7 @@ pub struct HypothesisParams {
     /// calibration) 200,000 localize all of them as 1,000,000 did, and the
     /// first scan costs about 0.15 s of CPU instead of 0.8 s.
     pub init_candidates: usize,
-    /// Metropolis-Hastings moves per annealing stage. Default 6 (was 2).
-    /// The annealing resamples across places, so of two exact look-alikes
-    /// the one whose particles climb to their peak later can lose them all
-    /// before the clusters are formed. On the simulator's `twin` map
-    /// (`symmetric` scenario, seeds 1-40, the other defaults): with 2 moves
-    /// 4 of 40 runs kept only one twin after the first scan and 2 of them
-    /// tracked the wrong one to the end; with 6 every run kept both and was
-    /// localized by 25 s. On the five Wean logs (seeds 0-2, with
-    /// `data/params.wean.json`) the seed agreement stays within 0.05 m
-    /// (0.016-0.045 m, against 0.017-0.037 m with 2).
+    /// Metropolis-Hastings moves per annealing stage. Default 2.
     pub init_moves: usize,
     /// Proposal standard deviation of the first stage's moves, cm (shrinks
     /// as `1 / (1 + 0.3 stage)`). Default 20 cm.
