@@ -711,23 +711,7 @@ fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
             &sim,
             &["--scenario", "kidnap", "--seed", &s, "--duration", "60"],
         );
-        let cache = dir.join("table-cache");
-        let code = pf_replay::cli::run_from_args([
-            "pf-replay",
-            "run",
-            sim.to_str().unwrap(),
-            "-o",
-            run.to_str().unwrap(),
-            "--quiet",
-            "--seed",
-            &s,
-            "--snapshot-every",
-            "0",
-            "--cache-dir",
-            cache.to_str().unwrap(),
-        ])
-        .expect("run");
-        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        replay(&sim, &run, &dir.join("table-cache"), &s);
         let truth = accuracy::read_ground_truth(&sim).unwrap();
         let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
         let k = kidnap_time(&truth);
