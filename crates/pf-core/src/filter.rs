@@ -7,7 +7,7 @@
 //! | predict | [`ParticleFilter::predict`], [`crate::motion`] | `sample_motion_model_odometry` on every particle |
 //! | gate | [`ParticleFilter::update`] | skip scans taken while standing still (`filter.update_min_*`) |
 //! | weight | `weigh` below, `Sensor::score_with_prior` | scan log-likelihood (`sensor.model`: beam or likelihood field) with the map prior (`filter.free_space_prior`), tempered by `filter.evidence_exponent` in the posterior |
-//! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, off by default) |
+//! | recover | `recover` below, [`crate::recovery`] | augmented MCL with sensor-based resetting (`filter.recovery`, on by default; it searches only when the fit says the filter is lost) |
 //! | posterior | `posterior` below | single cloud: normalised weights; hypotheses: mixture weights, pruning |
 //! | resample | `filter/resampling.rs`, `hypotheses/resampling.rs`, [`crate::kld`] | low-variance, when and to how many (fixed, or KLD-sampling) |
 //! | estimate | [`ParticleFilter::estimate`], [`crate::estimate`], `filter/mode.rs` | weighted mean of the cloud, of its heaviest cluster (`filter.estimate_radius_cm`) or of the best hypothesis |

@@ -354,7 +354,8 @@ pub struct FilterParams {
     /// place of `particles` (see [`crate::kld`]). On by default.
     pub kld: KldParams,
     /// Recovery from a wrong or lost estimate: augmented MCL with
-    /// sensor-based resetting (see [`crate::recovery`]). Off by default.
+    /// sensor-based resetting (see [`crate::recovery`]). On by default
+    /// (off in `data/params.report.json`).
     pub recovery: RecoveryParams,
 }
 
