@@ -131,6 +131,12 @@ impl Tracking {
     /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
     /// particles of a group are copied together, its weight is the sum.
     fn merge(&mut self, cloud: &mut Cloud) {
+        // One hypothesis (a localized run, nearly every update) has nothing to merge with:
+        // its mean, a pass over its particles with a sin_cos each, was 3 % of a default
+        // robotdata1 replay.
+        if self.hyps.len() < 2 {
+            return;
+        }
         let mut b = std::mem::take(&mut self.buffers);
         b.means.clear();
         for h in &self.hyps {
