@@ -134,7 +134,6 @@ impl ServerListener for Latch {
 /// A message written before the server listened: published once a viewer connected.
 struct Held {
     channel: Arc<RawChannel>,
-    topic: String,
     time_ns: u64,
     data: Vec<u8>,
 }
@@ -144,16 +143,13 @@ pub struct LiveSink {
     config: LiveConfig,
     /// Prints a line for the user (where to connect, what the view is doing).
     say: Box<dyn FnMut(String)>,
-    /// `None` until [`LiveSink::serve`]; `None` again after [`LiveSink::finish`].
+    /// `None` until [`LiveSink::serve`] (messages are held until then, published after).
     server: Option<WebSocketServerHandle>,
-    /// Whether [`LiveSink::serve`] has run (messages are then published, not held).
-    serving: bool,
     /// What the run wrote before the server listened, in order.
     held: Vec<Held>,
     context: Arc<Context>,
     channels: HashMap<(String, String), Arc<RawChannel>>,
     latched: Latched,
-    rate: Rate,
     /// The first published log time and the wall time it went out (the pacing's origin).
     origin: Option<(u64, Instant)>,
 }
@@ -162,9 +158,9 @@ impl std::fmt::Debug for LiveSink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LiveSink")
             .field("channels", &self.channels.len())
-            .field("serving", &self.serving)
+            .field("serving", &self.server.is_some())
             .field("held", &self.held.len())
-            .field("rate", &self.rate)
+            .field("rate", &self.config.rate)
             .finish_non_exhaustive()
     }
 }
@@ -184,12 +180,10 @@ impl LiveSink {
             config,
             say,
             server: None,
-            serving: false,
             held: Vec::new(),
             context: Context::new(),
             channels: HashMap::new(),
             latched: Latched::default(),
-            rate: config.rate,
             origin: None,
         })
     }
@@ -198,7 +192,7 @@ impl LiveSink {
     /// what was held (paced from the first held message on). Call it once every channel the
     /// run writes has been written on (after the first update); later calls do nothing.
     pub fn serve(&mut self) -> anyhow::Result<()> {
-        if self.serving {
+        if self.server.is_some() {
             return Ok(());
         }
         let addr = self.config.addr;
@@ -224,9 +218,8 @@ impl LiveSink {
         }
         (self.say)("a viewer connected; replaying".to_owned());
         self.server = Some(server);
-        self.serving = true;
         for held in std::mem::take(&mut self.held) {
-            self.publish(&held.channel, &held.topic, held.time_ns, &held.data);
+            self.publish(&held.channel, held.time_ns, &held.data);
         }
         Ok(())
     }
@@ -242,12 +235,11 @@ impl LiveSink {
     /// until [`LiveSink::serve`]).
     pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
         let channel = self.channel(m)?;
-        if self.serving {
-            self.publish(&channel, m.topic, m.log_time_ns, m.data);
+        if self.server.is_some() {
+            self.publish(&channel, m.log_time_ns, m.data);
         } else {
             self.held.push(Held {
                 channel,
-                topic: m.topic.to_owned(),
                 time_ns: m.log_time_ns,
                 data: m.data.to_vec(),
             });
@@ -295,9 +287,9 @@ impl LiveSink {
     }
 
     /// Waits until `time_ns` is due at the rate, tells the viewers the time, and sends.
-    fn publish(&mut self, channel: &Arc<RawChannel>, topic: &str, time_ns: u64, data: &[u8]) {
+    fn publish(&mut self, channel: &Arc<RawChannel>, time_ns: u64, data: &[u8]) {
         let (first_ns, started) = *self.origin.get_or_insert((time_ns, Instant::now()));
-        if let Rate::Times(rate) = self.rate {
+        if let Rate::Times(rate) = self.config.rate {
             let due = Duration::from_secs_f64(
                 pf_msgs::secs_from_ns(time_ns.saturating_sub(first_ns)) / rate,
             );
@@ -308,7 +300,7 @@ impl LiveSink {
         if let Some(server) = &self.server {
             server.broadcast_time(time_ns);
         }
-        if LATCHED.contains(&topic) {
+        if LATCHED.contains(&channel.topic()) {
             let mut latched = self.latched.lock().unwrap_or_else(PoisonError::into_inner);
             latched.insert(channel.id(), (channel.clone(), data.to_vec(), time_ns));
         }
