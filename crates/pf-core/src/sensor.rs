@@ -142,14 +142,14 @@ pub trait SensorModel: Sync {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        let outside = self.outside_log_likelihood();
-        par_fill(out, |i| {
-            if blocked(x_cm[i], y_cm[i]) {
-                outside
-            } else {
-                self.log_likelihood(Pose2::new(x_cm[i], y_cm[i], theta_rad[i]))
-            }
-        });
+        par_fill_with_prior(
+            out,
+            &blocked,
+            x_cm,
+            y_cm,
+            self.outside_log_likelihood(),
+            |i| self.log_likelihood(Pose2::new(x_cm[i], y_cm[i], theta_rad[i])),
+        );
     }
 }
 
@@ -386,6 +386,25 @@ pub(crate) fn par_fill(out: &mut [f64], score: impl Fn(usize) -> f64 + Sync) {
         let start = c * CHUNK;
         for (j, o) in out.iter_mut().enumerate() {
             *o = score(start + j);
+        }
+    });
+}
+
+/// [`par_fill`] with the map prior: `outside` for a particle whose centre
+/// `blocked(x, y)` accepts, `score(i)` for the others.
+pub(crate) fn par_fill_with_prior<B: Fn(f64, f64) -> bool + Sync>(
+    out: &mut [f64],
+    blocked: &B,
+    x_cm: &[f64],
+    y_cm: &[f64],
+    outside: f64,
+    score: impl Fn(usize) -> f64 + Sync,
+) {
+    par_fill(out, |i| {
+        if blocked(x_cm[i], y_cm[i]) {
+            outside
+        } else {
+            score(i)
         }
     });
 }

@@ -36,7 +36,7 @@
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
-use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill, usable};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill_with_prior, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
@@ -528,14 +528,11 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        let blocks = |i: usize| blocked.is_some_and(|b| b.blocks_point(x_cm[i], y_cm[i]));
+        let blocks_at = |x: f64, y: f64| blocked.is_some_and(|b| b.blocks_point(x, y));
+        let blocks = |i: usize| blocks_at(x_cm[i], y_cm[i]);
         if !(self.aligned && table.heading_bins() == self.bins) {
-            par_fill(out, |i| {
-                if blocks(i) {
-                    self.outside_total
-                } else {
-                    self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-                }
+            par_fill_with_prior(out, &blocks_at, x_cm, y_cm, self.outside_total, |i| {
+                self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
             });
             return;
         }

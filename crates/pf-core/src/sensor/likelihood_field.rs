@@ -771,13 +771,8 @@ impl FieldScanLikelihood {
         if let Some(snap) = &self.snap {
             return self.evaluate_snapped(snap, &blocked, x_cm, y_cm, theta_rad, out);
         }
-        let outside = self.outside_total;
-        super::par_fill(out, |i| {
-            if blocked(x_cm[i], y_cm[i]) {
-                outside
-            } else {
-                self.log_likelihood(x_cm[i], y_cm[i], theta_rad[i])
-            }
+        super::par_fill_with_prior(out, &blocked, x_cm, y_cm, self.outside_total, |i| {
+            self.log_likelihood(x_cm[i], y_cm[i], theta_rad[i])
         });
     }
 
