@@ -653,20 +653,8 @@ fn scenario_report() {
                     &sim,
                     &["--scenario", scenario, "--seed", &s, "--duration", &d],
                 );
-                let cache = dir.join("table-cache");
-                pf_replay::cli::run_from_args([
-                    "pf-replay",
-                    "run",
-                    sim.to_str().unwrap(),
-                    "-o",
-                    run.to_str().unwrap(),
-                    "--quiet",
-                    "--snapshot-every",
-                    "0",
-                    "--cache-dir",
-                    cache.to_str().unwrap(),
-                ])
-                .unwrap();
+                // Filter seed 0, `pf-replay run`'s default.
+                replay(&sim, &run, &dir.join("table-cache"), "0");
                 let truth = accuracy::read_ground_truth(&sim).unwrap();
                 let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
                 let whole = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
