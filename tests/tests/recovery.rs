@@ -203,22 +203,14 @@ fn recovery_survey() {
     }
 }
 
-/// Time (s, the log's own clock) of the first `O`/`L` record of a robotlog.
-fn first_record_secs(log: &Path) -> f64 {
-    let text = std::fs::read_to_string(log).unwrap();
-    text.lines()
-        .map(|l| l.split_whitespace().collect::<Vec<_>>())
-        .find(|t| matches!(t.first(), Some(&"O") | Some(&"L")))
-        .and_then(|t| t.last().and_then(|s| s.parse().ok()))
-        .unwrap()
-}
-
 /// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
 /// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
 /// seam against a run of SECOND alone with the same arguments: when the estimate comes within
-/// 0.5 m of it and stays there.
-/// `PF_REC_SPLICES=3-1,1-3 PF_REC_SEEDS=1 cargo test -p pf-tests --test e2e recovery:: -- --ignored
-/// splice_survey --nocapture`
+/// 0.5 m of it and stays there. `2@59-4@24` cuts: robotdata2's first 59 s, then robotdata4 from
+/// 24 s on (the whole logs all start and end near (41.4, 40.0) m; cut ones carry the robot tens
+/// of metres).
+/// `PF_REC_SPLICES=3-1,2@59-4@24 PF_REC_SEEDS=1 cargo test -p pf-tests --test e2e recovery:: --
+/// --ignored splice_survey --nocapture`
 #[test]
 #[ignore]
 fn splice_survey() {
@@ -235,25 +227,33 @@ fn splice_survey() {
     let script = pf_tests::workspace_root().join("tests/scripts/splice_robotlogs.py");
     for pair in env("PF_REC_SPLICES", "3-1,1-3,2-4,4-2,5-1,1-5").split(',') {
         let (a, b) = pair.split_once('-').unwrap();
+        let ((a, until), (b, from)) = (
+            a.split_once('@').unwrap_or((a, "inf")),
+            b.split_once('@').unwrap_or((b, "0")),
+        );
+        let name = pair.replace('@', "at");
         let (first, second) = (
             wean.join(format!("robotdata{a}.log")),
             wean.join(format!("robotdata{b}.log")),
         );
-        let spliced = out.join(format!("splice{a}-{b}.log"));
+        let spliced = out.join(format!("splice{name}.log"));
         let seam = std::process::Command::new("python3")
             .arg(&script)
             .arg(&first)
             .arg(&second)
             .arg(&spliced)
+            .args(["--first-until", until, "--second-from", from])
             .output()
             .unwrap();
         assert!(seam.status.success());
-        let seam_s: f64 = String::from_utf8(seam.stdout)
+        let times: Vec<f64> = String::from_utf8(seam.stdout)
             .unwrap()
-            .trim()
-            .parse()
-            .unwrap();
-        let shift_ns = ((seam_s - first_record_secs(&second)) * 1e9) as i64;
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        // The seam in the splice's clock, and SECOND's first kept record in SECOND's clock.
+        let (seam_s, second_start_s) = (times[0], times[1]);
+        let shift_ns = ((seam_s - second_start_s) * 1e9) as i64;
         let convert = |log: &Path, name: &str| {
             let output = out.join(name);
             robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
@@ -267,7 +267,7 @@ fn splice_survey() {
             .unwrap();
             output
         };
-        let spliced_mcap = convert(&spliced, &format!("splice{a}-{b}.mcap"));
+        let spliced_mcap = convert(&spliced, &format!("splice{name}.mcap"));
         let second_mcap = convert(&second, &format!("second{b}.mcap"));
         for seed in &seeds {
             // The reference (the second log alone) runs without recovery: with it a
@@ -288,7 +288,7 @@ fn splice_survey() {
             };
             let s = run(
                 &spliced_mcap,
-                &format!("splice{a}-{b}-seed{seed}.mcap"),
+                &format!("splice{name}-seed{seed}.mcap"),
                 false,
             );
             let r = run(&second_mcap, &format!("second{b}-seed{seed}.mcap"), true);
@@ -318,7 +318,7 @@ fn splice_survey() {
             let end = errors.last().map_or(f64::NAN, |&(_, e)| e);
             let before: Vec<f64> = errors.iter().map(|&(_, e)| e).collect();
             println!(
-                "splice {a}-{b} seed {seed}: {} updates after the seam; within 0.5 m for good \
+                "splice {pair} seed {seed}: {} updates after the seam; within 0.5 m for good \
                  from {} s after it; error at the end {end:.3} m, max over the last half {:.3} m",
                 errors.len(),
                 settled.map_or("never".to_owned(), |t| format!("{t:.1}")),
