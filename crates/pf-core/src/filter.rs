@@ -510,8 +510,16 @@ impl ParticleFilter {
         out
     }
 
+    /// The report of a skipped update: nothing changed, so the averages are
+    /// the last used scan's (a viewer's `w_slow` / `w_fast` plot must not
+    /// drop to 0 while the robot stands still).
     fn skipped_report(&self) -> UpdateReport {
-        UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, false, true)
+        let a = self.recovery.averages();
+        UpdateReport {
+            log_w_slow: a.log_w_slow,
+            log_w_fast: a.log_w_fast,
+            ..UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, false, true)
+        }
     }
 
     /// The current estimate: the weighted mean of the cloud, or with

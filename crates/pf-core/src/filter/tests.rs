@@ -352,7 +352,15 @@ fn stationary_scans_are_skipped() {
     pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.0, 0.0, 0.0));
     assert!(pf.update(&laser(), &z).skipped, "no motion");
     pf.predict(Pose2::new(0.0, 0.0, 0.0), Pose2::new(1.0, 0.0, 0.0));
-    assert!(!pf.update(&laser(), &z).skipped);
+    let used = pf.update(&laser(), &z);
+    assert!(!used.skipped && used.log_w_slow.is_finite() && used.log_w_fast.is_finite());
+    let r = pf.update(&laser(), &z);
+    assert!(r.skipped);
+    assert_eq!(
+        (r.log_w_slow.to_bits(), r.log_w_fast.to_bits()),
+        (used.log_w_slow.to_bits(), used.log_w_fast.to_bits()),
+        "a skipped update reports the last used scan's averages"
+    );
     pf.init_uniform_free();
     assert!(
         !pf.update(&laser(), &z).skipped,
