@@ -16,7 +16,9 @@
 //! `map.obstacle_threshold`, the threshold the beam model's ray casts stop
 //! at. Unknown cells are **not** obstacles (as in AMCL's likelihood field: an
 //! endpoint in unexplored space is scored by its distance to the nearest
-//! mapped obstacle), and nothing outside the grid is an obstacle; the
+//! mapped obstacle) unless [`DistanceField::build_with_unknown`] is asked to
+//! count them (as the ray casts do; the likelihood field's default,
+//! `sensor.lf_unknown_is_obstacle`), and nothing outside the grid is an obstacle; the
 //! likelihood field decides what an endpoint off the map scores
 //! ([`crate::sensor::likelihood_field`]).
 //!
@@ -60,8 +62,22 @@ impl DistanceField {
     /// `obstacle_threshold`), open cells (known, below it) and free cells
     /// (known, below `free_threshold`).
     pub fn build(grid: &OccupancyGrid, obstacle_threshold: f64, free_threshold: f64) -> Self {
+        Self::build_with_unknown(grid, obstacle_threshold, free_threshold, false)
+    }
+
+    /// [`build`](Self::build), with the unknown cells counted as obstacles
+    /// too when `unknown_is_obstacle` ([`obstacle_mask_with_unknown`]; the
+    /// likelihood field's `sensor.lf_unknown_is_obstacle`). The open and free
+    /// transforms do not change: unknown cells are never open.
+    pub fn build_with_unknown(
+        grid: &OccupancyGrid,
+        obstacle_threshold: f64,
+        free_threshold: f64,
+        unknown_is_obstacle: bool,
+    ) -> Self {
         let (w, h) = (grid.width(), grid.height());
-        let squared_cells = squared_distances(w, h, &obstacle_mask(grid, obstacle_threshold));
+        let obstacles = obstacle_mask_with_unknown(grid, obstacle_threshold, unknown_is_obstacle);
+        let squared_cells = squared_distances(w, h, &obstacles);
         let inside_squared_cells = squared_distances(w, h, &open_mask(grid, obstacle_threshold));
         let free_squared_cells = squared_distances(w, h, &open_mask(grid, free_threshold));
         Self {
@@ -128,9 +144,26 @@ impl DistanceField {
 /// `true` for the obstacle cells of `grid`, row-major: known and at or above
 /// `obstacle_threshold` (unknown cells are not obstacles).
 pub fn obstacle_mask(grid: &OccupancyGrid, obstacle_threshold: f64) -> Vec<bool> {
+    obstacle_mask_with_unknown(grid, obstacle_threshold, false)
+}
+
+/// [`obstacle_mask`], with the unknown cells as obstacles too when
+/// `unknown_is_obstacle`: then the mask is exactly the cells a ray cast stops
+/// in ([`OccupancyGrid::is_cell_blocking`]).
+pub fn obstacle_mask_with_unknown(
+    grid: &OccupancyGrid,
+    obstacle_threshold: f64,
+    unknown_is_obstacle: bool,
+) -> Vec<bool> {
     grid.occupancy()
         .iter()
-        .map(|&o| o >= 0.0 && f64::from(o) >= obstacle_threshold)
+        .map(|&o| {
+            if o < 0.0 {
+                unknown_is_obstacle
+            } else {
+                f64::from(o) >= obstacle_threshold
+            }
+        })
         .collect()
 }
 
@@ -364,6 +397,22 @@ mod tests {
         let df = DistanceField::build(&empty, 0.5, 0.2);
         assert!(df.squared_cells().iter().all(|&d| d == NO_OBSTACLE));
         assert_eq!(df.distance_cm(0, 0), Some(f64::INFINITY));
+    }
+
+    #[test]
+    fn unknown_cells_can_count_as_obstacles_like_the_ray_casts() {
+        // 5 x 1: unknown at 0, open cells 1-3, an obstacle at 4.
+        let g = OccupancyGrid::new(5, 1, 10.0, vec![-1.0, 0.0, 0.3, 0.0, 0.9]).unwrap();
+        let df = DistanceField::build_with_unknown(&g, 0.5, 0.2, true);
+        assert_eq!(df.squared_cells(), &[0, 1, 4, 1, 0]);
+        // The unknown cell is 1 cell from the open cell 1; open and free as before.
+        assert_eq!(df.inside_squared_cells(), &[1, 0, 0, 0, 1]);
+        assert_eq!(df.free_squared_cells(), &[1, 0, 1, 0, 1]);
+        let mask = obstacle_mask_with_unknown(&g, 0.5, true);
+        let blocking: Vec<bool> = (0..5).map(|x| g.is_cell_blocking(x, 0, 0.5)).collect();
+        assert_eq!(mask, blocking);
+        let plain = DistanceField::build(&g, 0.5, 0.2);
+        assert_eq!(plain.squared_cells(), &[16, 9, 4, 1, 0]);
     }
 
     #[test]

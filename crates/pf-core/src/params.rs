@@ -205,6 +205,44 @@ pub struct SensorParams {
     /// (see `lf_free_back_cm`); 0 turns it off. Not in the textbook.
     /// Default 0.5.
     pub lf_free_fraction: f64,
+    /// Likelihood field: a free-space point in a grey cell (known, P(occupied)
+    /// at least `map.free_threshold` and below `map.obstacle_threshold`: a
+    /// cell the beam model's rays pass) counts as at most this far from free
+    /// space, cm; points in obstacles, unknown cells or off the map keep
+    /// their whole distance to free space. Not in the textbook. Default 0
+    /// (grey cells cost nothing); `lf_max_distance_cm` (200) scores grey
+    /// like any other non-free cell, as before 2026-12-18.
+    ///
+    /// Why 0 (measured 2026-12-18, lfacc; `--params data/params.wean.json
+    /// --set sensor.model=likelihood_field`, recovery on, seeds 0-2): the
+    /// Wean map has 110,000 grey cells (rooms, erosion's wall edges) against
+    /// 48,000 free ones. Where a robot looks across grey space its true pose
+    /// paid up to 3.7 nats per point, the fit dipped (simulated Wean
+    /// `nominal` seed 8, 0.04 m from the truth: 1.3 nats per beam), the
+    /// recovery's lost trigger fired and its search moved the run 9-26 m:
+    /// robotdata2, 3 and 4 had 552/1126, 255/621 and 243/300 second-half
+    /// estimates more than 1 m from the beam model's track (every seed
+    /// alike). With 0: none on any log, seeds agree within
+    /// 0.034/0.017/0.037/0.021/0.015 m. 50 stops none of the jumps. Inside
+    /// walls the distance stays the one to *free* space: measured to the
+    /// nearest open cell instead, a robot 6 m up the corridor of robotdata1
+    /// beat the truth at the first scan and the run stayed there.
+    pub lf_free_grey_cm: f64,
+    /// Likelihood field: unknown cells count as obstacles for the endpoints'
+    /// distances (and, with `lf_surface_distance`, an endpoint deep in
+    /// unknown space scores its depth), as the beam model's ray casts, its
+    /// range table and the simulator's laser stop in them. Table 6.3 and
+    /// AMCL count only known obstacles. Not in the textbook. Default true.
+    ///
+    /// Why (measured 2026-12-18, lfacc, with `lf_free_grey_cm` 0, default
+    /// filter, recovery on): on the simulated Wean `nominal` seed 8 the robot
+    /// drives a strip of free cells between a 7 m grey area and unknown space
+    /// (x 57-61 m, y 22-28 m); 25 of 90 true endpoints lie on the unknown
+    /// border and scored the floor, the fit dipped, a search moved the run
+    /// 24 m at 60 s. With true it stays within 0.05 m (Wean nominal 10/10,
+    /// RMSE 0.009-0.068 m; was 8/10). The real logs keep their agreement
+    /// (above); robotdata1-5's beams rarely end in unknown space.
+    pub lf_unknown_is_obstacle: bool,
     /// Likelihood field: 0 scores every particle at its own pose; `N > 0`
     /// snaps it the way the beam model's range table does: the laser to the
     /// centre of its cell and the heading to the nearest of `N` bins (the
@@ -242,6 +280,8 @@ impl Default for SensorParams {
             lf_surface_distance: true,
             lf_free_back_cm: 50.0,
             lf_free_fraction: 0.5,
+            lf_free_grey_cm: 0.0,
+            lf_unknown_is_obstacle: true,
             lf_heading_bins: 0,
         }
     }
@@ -477,6 +517,7 @@ impl Params {
         positive("sensor.lf_sigma_hit_cm", s.lf_sigma_hit_cm)?;
         positive("sensor.lf_max_distance_cm", s.lf_max_distance_cm)?;
         non_negative("sensor.lf_free_back_cm", s.lf_free_back_cm)?;
+        non_negative("sensor.lf_free_grey_cm", s.lf_free_grey_cm)?;
         if s.lf_heading_bins > MAX_LF_HEADING_BINS {
             return Err(ParamError::new(
                 "sensor.lf_heading_bins",

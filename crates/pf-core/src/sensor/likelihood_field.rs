@@ -36,8 +36,8 @@
 //!   per used beam up to two points on the beam (50 cm before the endpoint
 //!   and half way), which the laser saw empty, each scoring
 //!   `ln p(d_free) - ln p(0)` with `d_free` the point's distance to the
-//!   nearest free cell (0 in free space, about -3.7 nats deep in walls, grey
-//!   or unknown space). Table 6.3 "sees through walls": with the surface
+//!   nearest free cell (0 in free space, about -3.7 nats deep in walls or
+//!   unknown space; grey cells capped by `sensor.lf_free_grey_cm`). Table 6.3 "sees through walls": with the surface
 //!   distance alone, the track a field run settled on (3-15 m off, its beams
 //!   crossing corridor walls and ending near the walls behind) still beat
 //!   the truth on 95 of 713 scans; with the points on none, and the filter
@@ -46,8 +46,13 @@
 //! **Decisions** (AMCL's `likelihood_field` model, nav2 `amcl/sensors/laser`):
 //! * max-range readings (`z >= max_range_cm`) are skipped, as Table 6.3 and
 //!   AMCL do; NaN and negative readings are ignored;
-//! * unknown cells are not obstacles ([`crate::distance_field`]), nor free
-//!   (a free-space point there pays);
+//! * unknown cells are obstacles for the endpoints
+//!   (`sensor.lf_unknown_is_obstacle`, default true; AMCL's are not), as
+//!   the beam model's ray casts and the simulator's laser stop in them, and
+//!   never free (a free-space point there pays);
+//! * a free-space point in a grey cell (P(occupied) between
+//!   `map.free_threshold` and `map.obstacle_threshold`, which rays pass)
+//!   counts at most `sensor.lf_free_grey_cm` (default 0) from free space;
 //! * an endpoint off the map scores the random floor only,
 //!   `ln(z_rand / z_max)` (AMCL uses the clamped maximum distance there,
 //!   which is the floor plus a hit tail of `exp(-50)` with its defaults);
@@ -140,6 +145,12 @@ pub struct LikelihoodFieldModel {
     /// A free-space point at this fraction of each reading; 0: none
     /// (`sensor.lf_free_fraction`).
     pub free_fraction: f64,
+    /// A free-space point in a grey cell counts as at most this far from
+    /// free space, cm (`sensor.lf_free_grey_cm`).
+    pub free_grey_cm: f64,
+    /// Unknown cells are obstacles for the endpoints' distances
+    /// (`sensor.lf_unknown_is_obstacle`).
+    pub unknown_is_obstacle: bool,
 }
 
 impl LikelihoodFieldModel {
@@ -154,6 +165,8 @@ impl LikelihoodFieldModel {
             surface_distance: p.lf_surface_distance,
             free_back_cm: p.lf_free_back_cm,
             free_fraction: p.lf_free_fraction,
+            free_grey_cm: p.lf_free_grey_cm,
+            unknown_is_obstacle: p.lf_unknown_is_obstacle,
         }
     }
 
@@ -274,6 +287,9 @@ pub struct LikelihoodField {
     cells: Cells,
     /// The free-space points' `ln p` per cell, stored as `cells`.
     free_cells: Cells,
+    /// The free-space points' squared distance (cells^2) to free space per
+    /// cell, grey cells capped ([`free_squared_cells`]).
+    free_squared: Vec<u32>,
 }
 
 impl LikelihoodField {
@@ -292,7 +308,12 @@ impl LikelihoodField {
         storage: CellStorage,
     ) -> Self {
         let model = LikelihoodFieldModel::new(params);
-        let distances = DistanceField::build(grid, map.obstacle_threshold, map.free_threshold);
+        let distances = DistanceField::build_with_unknown(
+            grid,
+            map.obstacle_threshold,
+            map.free_threshold,
+            model.unknown_is_obstacle,
+        );
         let res = grid.resolution_cm();
         // Smallest squared distance whose distance reaches the clamp: every
         // larger one has the same ln p.
@@ -323,8 +344,9 @@ impl LikelihoodField {
         let cells = cells_of(squared, cap, &lnp, model.off_map_log_p() as f32, storage);
         let free_lnp =
             |d2: u32| model.free_log_probability(LikelihoodFieldModel::distance_cm(d2, res)) as f32;
+        let free_squared = free_squared_cells(grid, map, &distances, model.free_grey_cm);
         let free_cells = cells_of(
-            distances.free_squared_cells(),
+            &free_squared,
             cap,
             &free_lnp,
             model.off_map_free_log_p() as f32,
@@ -335,6 +357,7 @@ impl LikelihoodField {
             distances,
             cells,
             free_cells,
+            free_squared,
         }
     }
 
@@ -390,7 +413,7 @@ impl LikelihoodField {
         match i {
             Some(i) => {
                 let res = self.distances.resolution_cm();
-                let d2 = self.distances.free_squared_cells()[i];
+                let d2 = self.free_squared[i];
                 self.model
                     .free_log_probability(LikelihoodFieldModel::distance_cm(d2, res))
             }
@@ -424,6 +447,39 @@ impl LikelihoodField {
 
 /// The cells `lnp(min(d2, cap))` of every squared distance `d2` in the
 /// chosen storage (not `Auto`), with `off_map` as the sentinel.
+/// Every cell's squared distance (cells^2) to the nearest free cell
+/// ([`DistanceField::free_squared_cells`]), in grey cells (known, P(occupied)
+/// in `[map.free_threshold, map.obstacle_threshold)`) at most the largest
+/// squared distance whose [`LikelihoodFieldModel::distance_cm`] is within
+/// `grey_cm`.
+fn free_squared_cells(
+    grid: &OccupancyGrid,
+    map: &MapParams,
+    distances: &DistanceField,
+    grey_cm: f64,
+) -> Vec<u32> {
+    let res = grid.resolution_cm();
+    // distance_cm(d2) = (sqrt(d2) - 0.5) * res <= grey_cm.
+    let cells = grey_cm / res + 0.5;
+    let cap = if cells * cells >= f64::from(MAX_SQUARED_CELLS) {
+        MAX_SQUARED_CELLS
+    } else {
+        (cells * cells).floor() as u32
+    };
+    grid.occupancy()
+        .iter()
+        .zip(distances.free_squared_cells())
+        .map(|(&o, &d2)| {
+            let o = f64::from(o);
+            if o >= map.free_threshold && o < map.obstacle_threshold {
+                d2.min(cap)
+            } else {
+                d2
+            }
+        })
+        .collect()
+}
+
 fn cells_of(
     squared: &[u32],
     cap: u32,
@@ -927,7 +983,10 @@ mod tests {
     #[test]
     fn off_map_endpoints_score_the_floor_and_unknown_is_not_an_obstacle() {
         let g = room(20, 10, &[], &[(10, 5)]);
-        let p = lf_params();
+        let p = SensorParams {
+            lf_unknown_is_obstacle: false,
+            ..lf_params()
+        };
         let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
         let mut s = FieldScanLikelihood::new(f.clone(), &p);
         s.prepare(&[5000.0], &ScanGeometry::new(1, 0.0, 0.0));
@@ -941,6 +1000,71 @@ mod tests {
         );
         // The unknown cell (10, 5) is 4 cells from the ring, not 0.
         assert_eq!(f.distances().distance_cm(10, 5), Some(40.0));
+    }
+
+    #[test]
+    fn an_endpoint_on_unknown_space_is_a_hit_by_default() {
+        // Regression (simulated Wean `nominal` seed 8): beams ending where
+        // the map turns unknown, where the ray casts stop, scored the floor.
+        let unknown: Vec<(usize, usize)> = (1..9).map(|y| (15, y)).collect();
+        let g = room(20, 10, &[], &unknown);
+        // Laser at x = 55 cm facing +x: a 100 cm beam ends in cell 15.
+        let robot = Pose2::new(55.0 - 25.0, 55.0, 0.0);
+        let plain = SensorParams {
+            beam_subsample: 1,
+            lf_free_back_cm: 0.0,
+            lf_free_fraction: 0.0,
+            ..lf_params()
+        };
+        let (hit, f) = one_beam(&g, &plain, robot, 100.0);
+        // Cell 15 is 1 cell deep in the unknown strip: (1 - 0.5) cells.
+        assert!((hit - f.model().log_probability(5.0)).abs() < 4e-6);
+        let amcl = SensorParams {
+            lf_unknown_is_obstacle: false,
+            ..plain
+        };
+        // Without: the nearest obstacle is the ring wall, 4 cells away.
+        let (far, f) = one_beam(&g, &amcl, robot, 100.0);
+        assert!((far - f.model().log_probability(35.0)).abs() < 4e-6);
+        assert!(hit > far + 1.0, "{hit} vs {far}");
+    }
+
+    #[test]
+    fn a_free_space_point_in_a_grey_cell_costs_at_most_lf_free_grey_cm() {
+        // Regression (Wean map, real and simulated runs): a beam crossing a
+        // grey area (P(occupied) 0.2-0.5, which the ray casts pass) paid for
+        // its free-space points like one crossing a wall.
+        let mut occ = vec![0.0f32; 40 * 10];
+        for y in 0..10 {
+            for x in 0..40 {
+                if x == 0 || y == 0 || x == 39 || y == 9 {
+                    occ[y * 40 + x] = 1.0;
+                } else if (10..30).contains(&x) {
+                    occ[y * 40 + x] = 0.3;
+                }
+            }
+        }
+        let g = OccupancyGrid::new(40, 10, 10.0, occ).unwrap();
+        // Laser at x = 55 cm facing +x; a 330 cm beam ends on the wall at
+        // x 385: its points at 280 cm (x 335, free) and 165 cm (x 220, cell
+        // 22 of the grey strip, 8 cells from the free cell 30: 75 cm).
+        let robot = Pose2::new(55.0 - 25.0, 55.0, 0.0);
+        let with = |grey_cm: f64| SensorParams {
+            beam_subsample: 1,
+            lf_free_grey_cm: grey_cm,
+            ..lf_params()
+        };
+        let (free, f) = one_beam(&g, &with(0.0), robot, 330.0);
+        let (capped, _) = one_beam(&g, &with(20.0), robot, 330.0);
+        let (full, _) = one_beam(&g, &with(200.0), robot, 330.0);
+        let m = f.model();
+        // Capped at 20 cm: the largest squared distance within it, 6 cells^2
+        // ((sqrt 6 - 0.5) cells = 19.5 cm).
+        let cap_cm = LikelihoodFieldModel::distance_cm(6, 10.0);
+        assert!(cap_cm <= 20.0 && LikelihoodFieldModel::distance_cm(7, 10.0) > 20.0);
+        assert!((capped - free - m.free_log_probability(cap_cm)).abs() < 1e-5);
+        assert!((full - free - m.free_log_probability(75.0)).abs() < 1e-5);
+        assert!(full < capped && capped < free);
     }
 
     /// A 60 x 20 room split by a 6-cell-thick block (x 20..26) with its
@@ -1200,8 +1324,12 @@ mod tests {
             free_back in prop::sample::select(vec![0.0, 30.0, 50.0]),
             free_fraction in prop::sample::select(vec![0.0, 0.25, 0.5]),
             bins in prop::sample::select(vec![0usize, 0, 1, 7, 360, 720]),
+            grey in prop::sample::select(vec![0.0, 20.0, 200.0]),
+            unknown in any::<bool>(),
         ) {
             let p = SensorParams {
+                lf_free_grey_cm: grey,
+                lf_unknown_is_obstacle: unknown,
                 lf_heading_bins: bins,
                 lf_surface_distance: surface,
                 lf_free_back_cm: free_back,
