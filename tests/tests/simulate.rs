@@ -348,21 +348,25 @@ fn the_symmetric_scenario_starts_along_a_long_corridor() {
 
 /// `pf-replay run SIM -o RUN` with the default parameters and filter seed `seed`, no
 /// snapshots, the range table cached in `cache`.
-fn replay(sim: &Path, run: &Path, cache: &Path, seed: &str) {
-    let code = pf_replay::cli::run_from_args([
-        "pf-replay",
-        "run",
-        sim.to_str().unwrap(),
-        "-o",
-        run.to_str().unwrap(),
-        "--quiet",
-        "--seed",
-        seed,
-        "--snapshot-every",
-        "0",
-        "--cache-dir",
-        cache.to_str().unwrap(),
-    ])
+fn replay(sim: &Path, run: &Path, cache: &Path, seed: &str, extra: &[&str]) {
+    let code = pf_replay::cli::run_from_args(
+        [
+            "pf-replay",
+            "run",
+            sim.to_str().unwrap(),
+            "-o",
+            run.to_str().unwrap(),
+            "--quiet",
+            "--seed",
+            seed,
+            "--snapshot-every",
+            "0",
+            "--cache-dir",
+            cache.to_str().unwrap(),
+        ]
+        .into_iter()
+        .chain(extra.iter().copied()),
+    )
     .expect("run");
     assert_eq!(code, std::process::ExitCode::SUCCESS);
 }
@@ -399,7 +403,7 @@ fn the_twin_start_keeps_both_look_alikes_until_the_cabinets_separate_them() {
             &sim,
             &["--scenario", "symmetric", "--seed", &s, "--duration", "45"],
         );
-        replay(&sim, &run, &dir.join("table-cache"), &s);
+        replay(&sim, &run, &dir.join("table-cache"), &s, &[]);
         let stats: Vec<(u64, u64)> = pf_msgs::MessageReader::open(&run)
             .unwrap()
             .map(Result::unwrap)
@@ -508,11 +512,46 @@ fn replay_accuracy(map: &Path, name: &str, seed: u64, duration_s: u32) -> Accura
     let (seed_s, duration) = (seed.to_string(), duration_s.to_string());
     simulate(map, &sim, &["--seed", &seed_s, "--duration", &duration]);
     // Filter seed 0, `pf-replay run`'s default.
-    replay(&sim, &run, &dir.join("table-cache"), "0");
+    replay(&sim, &run, &dir.join("table-cache"), "0", &[]);
     let truth = accuracy::read_ground_truth(&sim).unwrap();
     let estimates = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
     let start = truth[0].time_ns;
     accuracy::evaluate(&truth, &estimates, start, u64::MAX)
+}
+
+/// Regression (issue 11, the likelihood field's nominal bound): the simulated Wean `nominal`
+/// run of seed 8 drives, at 55-70 s, a strip of free cells between a 7 m grey area and unknown
+/// space. The field's fit at the true pose used to dip there (free-space points in grey cells
+/// paid as in walls, endpoints on the unknown border scored the floor), the recovery's search
+/// fired at 58.5 s and moved the estimate 24 m. With the defaults (`sensor.lf_free_grey_cm` 0,
+/// `sensor.lf_unknown_is_obstacle`) the field converges within 20 s and stays within the
+/// nominal bound (RMSE at most 0.10 m and 3 degrees) to the end. 70 s of simulation, a 2,000-
+/// particle field run: about 2 s of CPU.
+#[test]
+fn the_likelihood_field_stays_localized_beside_the_wean_maps_grey_and_unknown_space() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let dir = pf_tests::output_dir("simulate-field-grey");
+    let sim = dir.join("wean-nominal-8.sim.mcap");
+    let run = dir.join("wean-nominal-8.pf.mcap");
+    simulate(
+        &wean.join("wean.dat"),
+        &sim,
+        &["--seed", "8", "--duration", "70"],
+    );
+    let field = ["--set", "sensor.model=likelihood_field"];
+    replay(&sim, &run, &dir.join("table-cache"), "8", &field);
+    let truth = accuracy::read_ground_truth(&sim).unwrap();
+    let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
+    let a = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
+    println!("wean nominal seed 8, field: {}", a.describe());
+    assert!(a.meets(20.0), "{}", a.describe());
+    assert!(
+        a.translation_rmse_m <= 0.10 && a.heading_rmse_deg <= 3.0,
+        "{}",
+        a.describe()
+    );
 }
 
 /// Seeds of the accuracy tests: the first few, not chosen.
@@ -654,7 +693,7 @@ fn scenario_report() {
                     &["--scenario", scenario, "--seed", &s, "--duration", &d],
                 );
                 // Filter seed 0, `pf-replay run`'s default.
-                replay(&sim, &run, &dir.join("table-cache"), "0");
+                replay(&sim, &run, &dir.join("table-cache"), "0", &[]);
                 let truth = accuracy::read_ground_truth(&sim).unwrap();
                 let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
                 let whole = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
@@ -699,7 +738,7 @@ fn recovery_finds_the_robot_again_after_a_simulated_kidnap() {
             &sim,
             &["--scenario", "kidnap", "--seed", &s, "--duration", "60"],
         );
-        replay(&sim, &run, &dir.join("table-cache"), &s);
+        replay(&sim, &run, &dir.join("table-cache"), &s, &[]);
         let truth = accuracy::read_ground_truth(&sim).unwrap();
         let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
         let k = kidnap_time(&truth);
