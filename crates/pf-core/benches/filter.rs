@@ -11,7 +11,6 @@
 //! parsed here by hand (pf-core reads no files).
 
 use pf_core::distance_field::DistanceField;
-use pf_core::sensor::likelihood_field::CellStorage;
 use pf_core::sensor::{
     BeamSensor, FieldScanLikelihood, LikelihoodField, ScanLikelihood, SensorModel,
 };
@@ -291,35 +290,20 @@ fn sensor_models(
         ms(t),
     );
     let mut fields = Vec::new();
-    for (storage, what) in [
-        (CellStorage::U8, "u8"),
-        (CellStorage::U16, "u16"),
-        (CellStorage::F32, "f32"),
-    ] {
-        let t = best_of(5, || {
-            std::hint::black_box(LikelihoodField::build_with(
-                grid,
-                &params.map,
-                &params.sensor,
-                storage,
-            ));
-        });
-        let f = Arc::new(LikelihoodField::build_with(
-            grid,
-            &params.map,
-            &params.sensor,
-            storage,
-        ));
-        row(
-            &format!(
-                "likelihood field build, {what} cells ({:.2} MB), best of 5",
-                f.memory_bytes() as f64 / 1e6
-            ),
-            1,
-            ms(t),
-        );
-        fields.push((f, what));
-    }
+    let t = best_of(5, || {
+        std::hint::black_box(LikelihoodField::build(grid, &params.map, &params.sensor));
+    });
+    let f = Arc::new(LikelihoodField::build(grid, &params.map, &params.sensor));
+    row(
+        &format!(
+            "likelihood field build, u16 codes ({:.2} MB, cell error <= {:.1e} nats), best of 5",
+            f.memory_bytes() as f64 / 1e6,
+            f.max_cell_error()
+        ),
+        1,
+        ms(t),
+    );
+    fields.push((f, "u16"));
     // The cost of the free-space points (two more cells per beam): the
     // fastest storage without them (Table 6.3's endpoints only).
     let endpoints_only = SensorParams {
@@ -329,7 +313,7 @@ fn sensor_models(
     };
     fields.push((
         Arc::new(LikelihoodField::build(grid, &params.map, &endpoints_only)),
-        "auto, endpoints only,",
+        "u16, endpoints only,",
     ));
     let geometry = ScanGeometry::wean();
     for (cloud, name) in [
@@ -393,12 +377,12 @@ fn sensor_models(
             .map(|(f, what)| (f, what.to_string(), true, params.sensor.clone()))
             .chain([(
                 &fields[0].0,
-                "u8 portable".to_string(),
+                "u16 portable".to_string(),
                 false,
                 params.sensor.clone(),
             )])
             .chain([360, 3600].into_iter().flat_map(|bins| {
-                [(&fields[2].0, "f32", true), (&fields[0].0, "u8", true)].map(|(f, what, simd)| {
+                [(&fields[0].0, "u16", true)].map(|(f, what, simd)| {
                     (
                         f,
                         format!("{what} snapped to {bins} bins + memo"),

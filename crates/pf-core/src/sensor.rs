@@ -666,9 +666,17 @@ mod tests {
                     s.log_likelihood(p)
                 };
                 assert_eq!(one[i], want);
-                assert!(
-                    (s.log_likelihood(p) - s.reference(p)).abs() < 4e-6 * s.beams() as f64 + 1e-9
-                );
+                // The beam model's f32 table rounding. The field's f32
+                // geometry may read a neighbouring cell for a point on a cell
+                // boundary (these whole-cm poses have some): its proptest
+                // checks it against the reference's bounds
+                // (`likelihood_field.rs`, `fast_matches_reference`).
+                if kind == SensorModelKind::Beam {
+                    assert!(
+                        (s.log_likelihood(p) - s.reference(p)).abs()
+                            < 4e-6 * s.beams() as f64 + 1e-9
+                    );
+                }
             }
         }
     }

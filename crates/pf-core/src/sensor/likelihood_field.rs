@@ -69,20 +69,18 @@
 //! **Fast path** ([`FieldScanLikelihood`]): the per-cell `ln p` does not
 //! depend on the scan, so [`LikelihoodField`] stores it per cell once (and
 //! the free-space points' per cell in a second grid, summed by the same loop
-//! over the points' own offsets). Per
-//! scan each beam's `(z cos a_i, z sin a_i)` is precomputed in cells; per
-//! particle one `sin_cos`, then per beam two multiply-adds, a bounds check
-//! and the cell's value. On x86-64 CPUs with AVX2 (checked at run time) that
-//! loop runs four beams per instruction with gathered loads
-//! (`likelihood_field/avx2.rs`), bit for bit the same sums (proptested;
-//! [`FieldScanLikelihood::set_simd`] turns it off), and the cells hold the
-//! `f32` `ln p` itself (one gather per eight beams; 2.56 MB for the Wean
-//! map). Without AVX2 they hold a small code into a lookup table: `u8` when
-//! the distinct squared distances up to the clamp fit in 255 codes (they
-//! always do for 200 cm at 10 cm cells: at most 153 sums of two squares up to
-//! 421; the Wean map's 640,000 cells are 640 KB, inside this machine's 2 MB
-//! L2), else `u16`. Every storage gives the same values; the benchmark
-//! compares them (RESULTS.md).
+//! over the points' own offsets), quantised to a `u16` code per cell
+//! (`likelihood_field/cells.rs`: 1.28 MB per grid for the Wean map, and the
+//! codes add up exactly in integers). Per scan each used point's place in
+//! the laser frame, in cells, is precomputed and rounded to `f32`; per
+//! particle one `sin_cos`, then per point two `f32` multiply-adds (not
+//! fused), a bounds test and the cell's code. On x86-64 CPUs with AVX2
+//! (checked at run time) that loop runs eight points per instruction with
+//! one masked gather (`likelihood_field/avx2.rs`), the same integer sums
+//! (tested; [`FieldScanLikelihood::set_simd`] turns it off). Measured
+//! (RESULTS.md, 2026-12-18 "lfvec") against the previous design (`f64`
+//! geometry four points per instruction, `f32` cells summed in `f64` in a
+//! fixed tree): 2.7x on a converged cloud, 7x on a uniform one.
 //! **Snapped** (`sensor.lf_heading_bins` > 0, off by default; `snap.rs`):
 //! the laser at its cell's centre and the heading at the nearest bin, as
 //! the beam model's range table has them, so particles sharing a (cell,
@@ -93,15 +91,17 @@
 //! README's likelihood-field section.
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
-//! `exp`/`ln` per beam): per beam the `f32` rounding of `ln p` (at most
-//! `50 * 2^-24 = 3e-6` nats), so `|fast - reference| <= 4e-6` nats per cell
-//! read, endpoint or free-space point (sums in `f64`); proptested on random maps, poses and scans. The fast
-//! path rotates the beam by `cos(theta) cos(a) - sin(theta) sin(a)` and
-//! multiplies by `1 / resolution` instead of dividing: an endpoint within
-//! about 1e-9 cm of a cell boundary can land in the neighbouring cell.
+//! `exp`/`ln` per point): per cell read, endpoint or free-space point, the
+//! code's quantisation, at most [`LikelihoodField::max_cell_error`]
+//! (2.8e-5 nats for the defaults on the Wean map); and the `f32` geometry
+//! puts a point within about `2^-21` times its coordinates (in cells: laser
+//! place plus range; 0.01 cm on the Wean map) of a cell boundary in either
+//! cell. Proptested on random maps, poses and scans, whole-cm axis-aligned
+//! poses included, against the reference's bounds over those cells.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod cells;
 mod snap;
 
 use super::{LOG_P_MIN, usable};
@@ -110,6 +110,7 @@ use crate::map::OccupancyGrid;
 use crate::params::{MapParams, SensorParams};
 use crate::pose::Pose2;
 use crate::scan::ScanGeometry;
+use cells::{Dims, Laser, QuantisedGrid};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -237,60 +238,24 @@ impl LikelihoodFieldModel {
     }
 }
 
-/// How [`LikelihoodField`] stores each cell's `ln p`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CellStorage {
-    /// The fastest on this CPU: `F32` where the AVX2 kernel runs (one
-    /// gather per eight beams instead of two: 620-634 against 524-538 M
-    /// particle-beams/s on a converged cloud, equal on uniform ones,
-    /// RESULTS.md), else the smallest exact one, `U8` if the codes fit, else
-    /// `U16`. All give the same values.
-    Auto,
-    /// `ln p` itself, 4 bytes per cell.
-    F32,
-    /// The clamped squared distance, 2 bytes per cell, and a table of `ln p`.
-    U16,
-    /// The rank of the clamped squared distance, 1 byte per cell, and a
-    /// 256-entry table; falls back to `U16` when more than 255 codes are needed.
-    U8,
-}
-
-/// Per-cell codes; the cell after the map's is the off-map sentinel (`U8`
-/// pads three more bytes after it for the AVX2 kernel's 4-byte gathers).
-#[derive(Clone, Debug)]
-enum Cells {
-    F32(Vec<f32>),
-    U16(Vec<u16>, Vec<f32>),
-    U8(Vec<u8>, Box<[f32; 256]>),
-}
-
 /// The likelihood field of one map: each cell's `ln p` for these
-/// parameters. Built once (it does not depend on the scan), shared by
-/// [`Arc`] between filters.
+/// parameters, quantised (`likelihood_field/cells.rs`). Built once (it does not depend on the
+/// scan), shared by [`Arc`] between filters.
 #[derive(Clone, Debug)]
 pub struct LikelihoodField {
     model: LikelihoodFieldModel,
     distances: DistanceField,
-    cells: Cells,
-    /// The free-space points' `ln p` per cell, stored as `cells`.
-    free_cells: Cells,
+    /// The endpoints' `ln p` per cell.
+    cells: QuantisedGrid,
+    /// The free-space points' `ln p` per cell.
+    free_cells: QuantisedGrid,
 }
 
 impl LikelihoodField {
     /// The field of `grid` (the model map, after `map.erode_cm`) with
     /// `map.obstacle_threshold` (and `map.free_threshold` for the free-space
-    /// points), stored the fastest exact way ([`CellStorage::Auto`]).
+    /// points).
     pub fn build(grid: &OccupancyGrid, map: &MapParams, params: &SensorParams) -> Self {
-        Self::build_with(grid, map, params, CellStorage::Auto)
-    }
-
-    /// [`build`](Self::build) with a chosen storage (for the benchmark).
-    pub fn build_with(
-        grid: &OccupancyGrid,
-        map: &MapParams,
-        params: &SensorParams,
-        storage: CellStorage,
-    ) -> Self {
         let model = LikelihoodFieldModel::new(params);
         let distances = DistanceField::build(grid, map.obstacle_threshold, map.free_threshold);
         let res = grid.resolution_cm();
@@ -303,10 +268,6 @@ impl LikelihoodField {
         {
             cap += 1;
         }
-        let storage = match storage {
-            CellStorage::Auto if crate::sensor::avx2_available() => CellStorage::F32,
-            other => other,
-        };
         let surface: Vec<u32>;
         let squared = if model.surface_distance {
             surface = distances
@@ -319,16 +280,15 @@ impl LikelihoodField {
         } else {
             distances.squared_cells()
         };
-        let lnp = |d2: u32| model.log_probability_squared(d2, res) as f32;
-        let cells = cells_of(squared, cap, &lnp, model.off_map_log_p() as f32, storage);
+        let lnp = |d2: u32| model.log_probability_squared(d2, res);
+        let cells = QuantisedGrid::new(squared, cap, lnp, model.off_map_log_p());
         let free_lnp =
-            |d2: u32| model.free_log_probability(LikelihoodFieldModel::distance_cm(d2, res)) as f32;
-        let free_cells = cells_of(
+            |d2: u32| model.free_log_probability(LikelihoodFieldModel::distance_cm(d2, res));
+        let free_cells = QuantisedGrid::new(
             distances.free_squared_cells(),
             cap,
-            &free_lnp,
-            model.off_map_free_log_p() as f32,
-            storage,
+            free_lnp,
+            model.off_map_free_log_p(),
         );
         Self {
             model,
@@ -348,24 +308,21 @@ impl LikelihoodField {
         &self.distances
     }
 
-    /// Bytes per cell of the stored codes (1, 2 or 4).
+    /// Bytes per cell of the stored codes (2: `likelihood_field/cells.rs`).
     pub fn bytes_per_cell(&self) -> usize {
-        match &self.cells {
-            Cells::F32(_) => 4,
-            Cells::U16(..) => 2,
-            Cells::U8(..) => 1,
-        }
+        2
     }
 
-    /// Bytes of cell codes and lookup tables (the endpoints' and the
-    /// free-space points').
+    /// Bytes of the cell codes (the endpoints' and the free-space points').
     pub fn memory_bytes(&self) -> usize {
-        let bytes = |cells: &Cells| match cells {
-            Cells::F32(c) => c.len() * 4,
-            Cells::U16(c, l) => c.len() * 2 + l.len() * 4,
-            Cells::U8(c, _) => c.len() + 256 * 4,
-        };
-        bytes(&self.cells) + bytes(&self.free_cells)
+        self.cells.memory_bytes() + self.free_cells.memory_bytes()
+    }
+
+    /// The most one cell read (endpoint or free-space point) differs from
+    /// the model's `ln p` by the quantisation (`likelihood_field/cells.rs`): half a code step
+    /// of the coarser grid.
+    pub fn max_cell_error(&self) -> f64 {
+        self.cells.max_error().max(self.free_cells.max_error())
     }
 
     /// The cell index of `(x_cm, y_cm)` by [`OccupancyGrid::cell_of`]
@@ -422,68 +379,9 @@ impl LikelihoodField {
     }
 }
 
-/// The cells `lnp(min(d2, cap))` of every squared distance `d2` in the
-/// chosen storage (not `Auto`), with `off_map` as the sentinel.
-fn cells_of(
-    squared: &[u32],
-    cap: u32,
-    lnp: &impl Fn(u32) -> f32,
-    off_map: f32,
-    storage: CellStorage,
-) -> Cells {
-    match storage {
-        CellStorage::F32 => Cells::F32(
-            squared
-                .iter()
-                .map(|&d2| lnp(d2.min(cap)))
-                .chain([off_map])
-                .collect(),
-        ),
-        CellStorage::U16 => u16_cells(squared, cap, lnp, off_map),
-        CellStorage::U8 | CellStorage::Auto => {
-            // Codes = ranks of the squared distances that occur (<= cap).
-            let mut seen = vec![false; cap as usize + 1];
-            for &d2 in squared {
-                seen[d2.min(cap) as usize] = true;
-            }
-            let used: Vec<u32> = (0..=cap).filter(|&d2| seen[d2 as usize]).collect();
-            if used.len() > 255 {
-                return u16_cells(squared, cap, lnp, off_map);
-            }
-            let mut rank = vec![0u8; cap as usize + 1];
-            let mut lut = Box::new([off_map; 256]);
-            for (r, &d2) in used.iter().enumerate() {
-                rank[d2 as usize] = r as u8;
-                lut[r] = lnp(d2);
-            }
-            let codes = squared
-                .iter()
-                .map(|&d2| rank[d2.min(cap) as usize])
-                .chain([255; 1 + U8_PADDING])
-                .collect();
-            Cells::U8(codes, lut)
-        }
-    }
-}
-
-fn u16_cells(squared: &[u32], cap: u32, lnp: &impl Fn(u32) -> f32, off_map: f32) -> Cells {
-    let mut lut: Vec<f32> = (0..=cap).map(lnp).collect();
-    lut.push(off_map);
-    let codes = squared
-        .iter()
-        .map(|&d2| d2.min(cap) as u16)
-        .chain([(cap + 1) as u16])
-        .collect();
-    Cells::U16(codes, lut)
-}
-
-/// Bytes after the `U8` sentinel, so that a 4-byte read at it stays inside.
-const U8_PADDING: usize = 3;
-
-/// Beams per block of [`FieldScanLikelihood`]'s inner loop.
-const BLOCK: usize = 8;
 /// `1.5 * 2^52`: `(x + ROUND) - ROUND` is `x` rounded to an integer, and the
 /// low 51 bits of `x + ROUND` hold that integer (for `|x| < 2^51`).
+/// (The snapped model's floor, `snap.rs`.)
 const ROUND: f64 = 6_755_399_441_055_744.0;
 
 /// `floor(x)` for `|x| < 2^51` in plain arithmetic (no SSE4.1 `roundsd`
@@ -492,17 +390,6 @@ const ROUND: f64 = 6_755_399_441_055_744.0;
 fn floor_small(x: f64) -> f64 {
     let r = (x + ROUND) - ROUND;
     if r > x { r - 1.0 } else { r }
-}
-
-/// Row-major index of the cell containing `(gx, gy)` (in cells) on a grid of
-/// `(width, height)` cells, or `sentinel` off the grid (and for NaN).
-#[inline(always)]
-fn cell_index((width, height, sentinel): (f64, f64, f64), gx: f64, gy: f64) -> usize {
-    let (fx, fy) = (floor_small(gx), floor_small(gy));
-    let inside = (fx >= 0.0) & (fx < width) & (fy >= 0.0) & (fy < height);
-    let i = if inside { fy * width + fx } else { sentinel };
-    // i is a whole number below 2^51: read it from the mantissa.
-    ((i + ROUND).to_bits() & ((1 << 51) - 1)) as usize
 }
 
 /// The likelihood field prepared for one scan; evaluate it for many poses.
@@ -518,12 +405,18 @@ pub struct FieldScanLikelihood {
     // Per scan:
     geometry: ScanGeometry,
     ranges: Vec<f32>,
-    /// Each used beam's endpoint in the laser frame, in cells: ahead, left.
+    /// Each used beam's endpoint in the laser frame, in cells: ahead, left
+    /// (for the snapped model's offsets).
     forward: Vec<f64>,
     left: Vec<f64>,
     /// The used beams' free-space points, likewise.
     free_forward: Vec<f64>,
     free_left: Vec<f64>,
+    /// The same four rounded to `f32`, for the per-particle loop.
+    forward32: Vec<f32>,
+    left32: Vec<f32>,
+    free_forward32: Vec<f32>,
+    free_left32: Vec<f32>,
     outside_total: f64,
     /// The CPU runs the AVX2 kernel (`avx2.rs`); same results either way.
     avx2: bool,
@@ -550,6 +443,10 @@ impl FieldScanLikelihood {
             left: Vec::new(),
             free_forward: Vec::new(),
             free_left: Vec::new(),
+            forward32: Vec::new(),
+            left32: Vec::new(),
+            free_forward32: Vec::new(),
+            free_left32: Vec::new(),
             outside_total: 0.0,
             avx2: crate::sensor::avx2_available(),
             snap: (params.lf_heading_bins > 0).then(|| snap::Snap::new(params.lf_heading_bins)),
@@ -569,9 +466,9 @@ impl FieldScanLikelihood {
     }
 
     /// True if [`log_likelihood`](Self::log_likelihood) runs the AVX2 kernel
-    /// (x86-64 CPU with AVX2, `u8` or `f32` cells, SIMD not turned off).
+    /// (x86-64 CPU with AVX2, SIMD not turned off).
     pub fn simd(&self) -> bool {
-        self.avx2 && !matches!(self.field.cells, Cells::U16(..))
+        self.avx2
     }
 
     /// The field.
@@ -633,6 +530,14 @@ impl FieldScanLikelihood {
                 }
             }
         }
+        let to32 = |v: &[f64], out: &mut Vec<f32>| {
+            out.clear();
+            out.extend(v.iter().map(|&x| x as f32));
+        };
+        to32(&self.forward, &mut self.forward32);
+        to32(&self.left, &mut self.left32);
+        to32(&self.free_forward, &mut self.free_forward32);
+        to32(&self.free_left, &mut self.free_left32);
         self.outside_total = self.forward.len() as f64 * self.field.model.outside_log_p();
         let points = self.points();
         if let Some(snap) = &mut self.snap {
@@ -650,104 +555,42 @@ impl FieldScanLikelihood {
         }
         let (s, c) = theta_rad.sin_cos();
         let k = self.inv_resolution;
-        let lx = (x_cm + self.laser_offset_cm * c) * k;
-        let ly = (y_cm + self.laser_offset_cm * s) * k;
-        let ends = self.sum_cells(&self.field.cells, lx, ly, s, c, &self.forward, &self.left);
-        if self.free_forward.is_empty() {
+        let laser = Laser {
+            x: ((x_cm + self.laser_offset_cm * c) * k) as f32,
+            y: ((y_cm + self.laser_offset_cm * s) * k) as f32,
+            s: s as f32,
+            c: c as f32,
+        };
+        let (f, l) = (&self.forward32[..], &self.left32[..]);
+        let ends = self.sum_cells(&self.field.cells, laser, f, l);
+        if self.free_forward32.is_empty() {
             return ends;
         }
-        let (f, l) = (&self.free_forward[..], &self.free_left[..]);
-        ends + self.sum_cells(&self.field.free_cells, lx, ly, s, c, f, l)
+        let (f, l) = (&self.free_forward32[..], &self.free_left32[..]);
+        ends + self.sum_cells(&self.field.free_cells, laser, f, l)
     }
 
-    /// `sum_k value(cells[cell of point k])` for the points `(forward[k],
-    /// left[k])` (cells, laser frame) of a laser at `(lx, ly)` cells with
-    /// heading `(s, c)`: the AVX2 kernel where it runs, else the portable loop.
+    /// The grid's size.
+    fn dims(&self) -> Dims {
+        Dims {
+            width: self.width,
+            height: self.height,
+        }
+    }
+
+    /// `sum_k ln p(cell of point k)` over `grid` for the points `(forward[k],
+    /// left[k])` (cells, laser frame) of `laser`: the codes' integer sum (the
+    /// AVX2 kernel where it runs, else the portable loop; the same integer),
+    /// then its `ln p`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn sum_cells(
-        &self,
-        cells: &Cells,
-        lx: f64,
-        ly: f64,
-        s: f64,
-        c: f64,
-        forward: &[f64],
-        left: &[f64],
-    ) -> f64 {
+    fn sum_cells(&self, grid: &QuantisedGrid, laser: Laser, forward: &[f32], left: &[f32]) -> f64 {
+        let dims = self.dims();
         #[cfg(target_arch = "x86_64")]
-        {
-            let codes = match cells {
-                Cells::U8(cells, lut) => Some(avx2::Codes::U8(cells, lut)),
-                Cells::F32(cells) => Some(avx2::Codes::F32(cells)),
-                Cells::U16(..) => None,
-            };
-            if let Some(codes) = codes {
-                let grid = avx2::ByteGrid {
-                    width: self.width,
-                    height: self.height,
-                    codes,
-                };
-                if let Some(v) = avx2::sum_cells(grid, lx, ly, s, c, forward, left, self.avx2) {
-                    return v;
-                }
-            }
-        }
-        let p = (forward, left);
-        match cells {
-            Cells::F32(cells) => self.sum(lx, ly, s, c, p, cells, |v| v),
-            Cells::U16(cells, lut) => self.sum(lx, ly, s, c, p, cells, |v| lut[usize::from(v)]),
-            Cells::U8(cells, lut) => self.sum(lx, ly, s, c, p, cells, |v| lut[usize::from(v)]),
-        }
-    }
-
-    /// `sum_beams value(cells[cell of the endpoint])`, the off-map sentinel
-    /// being the last cell.
-    ///
-    /// In blocks of [`BLOCK`] beams: first every endpoint's cell index
-    /// (branch-free f64 arithmetic, which the compiler vectorises), then the
-    /// loads. Measured (`cargo bench -p pf-core --bench filter --
-    /// sensor_models`) against one loop doing both per beam; see RESULTS.md.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn sum<T: Copy>(
-        &self,
-        lx: f64,
-        ly: f64,
-        s: f64,
-        c: f64,
-        (forward, left): (&[f64], &[f64]),
-        cells: &[T],
-        value: impl Fn(T) -> f32,
-    ) -> f64 {
-        // The sentinel follows the map's cells.
-        let grid = (
-            self.width as f64,
-            self.height as f64,
-            (self.width * self.height) as f64,
-        );
-        let mut sum = 0.0f64;
-        let mut fwd = forward.chunks_exact(BLOCK);
-        let mut left = left.chunks_exact(BLOCK);
-        let mut idx = [0usize; BLOCK];
-        for (f, l) in (&mut fwd).zip(&mut left) {
-            for ((i, &f), &l) in idx.iter_mut().zip(f).zip(l) {
-                *i = cell_index(grid, lx + c * f - s * l, ly + s * f + c * l);
-            }
-            // Four sums break the add latency chain.
-            let mut acc = [0.0f64; 4];
-            for q in idx.chunks_exact(4) {
-                for (a, &i) in acc.iter_mut().zip(q) {
-                    *a += f64::from(value(cells[i]));
-                }
-            }
-            sum += (acc[0] + acc[1]) + (acc[2] + acc[3]);
-        }
-        for (&f, &l) in fwd.remainder().iter().zip(left.remainder()) {
-            let i = cell_index(grid, lx + c * f - s * l, ly + s * f + c * l);
-            sum += f64::from(value(cells[i]));
-        }
-        sum
+        let sum = avx2::sum_codes(grid, dims, laser, forward, left, self.avx2);
+        #[cfg(not(target_arch = "x86_64"))]
+        let sum = None;
+        let sum = sum.unwrap_or_else(|| cells::sum_codes(grid, dims, laser, forward, left));
+        grid.total(forward.len(), sum)
     }
 
     /// Log-likelihoods of all poses (parallel over fixed chunks of particles,
@@ -860,19 +703,6 @@ mod tests {
         ] {
             assert_eq!(floor_small(x), x.floor(), "{x}");
         }
-        let grid = (10.0, 5.0, 50.0);
-        assert_eq!(cell_index(grid, 9.99, 4.5), 49);
-        assert_eq!(cell_index(grid, 0.0, 0.0), 0);
-        assert_eq!(cell_index(grid, 3.0, 2.0), 23);
-        for (x, y) in [
-            (-0.01, 1.0),
-            (10.0, 1.0),
-            (1.0, 5.0),
-            (f64::NAN, 1.0),
-            (f64::INFINITY, 1.0),
-        ] {
-            assert_eq!(cell_index(grid, x, y), 50, "({x}, {y})");
-        }
     }
 
     proptest! {
@@ -896,7 +726,9 @@ mod tests {
         let robot = Pose2::new(55.0 - 25.0, 55.0, 0.0);
         let want = f.model().log_probability(35.0);
         assert!((s.reference(robot) - want).abs() < 1e-12);
-        assert!((s.log_likelihood(robot.x_cm, robot.y_cm, 0.0) - want).abs() < 4e-6);
+        let err = f.max_cell_error();
+        assert!(err < 4e-5, "{err}");
+        assert!((s.log_likelihood(robot.x_cm, robot.y_cm, 0.0) - want).abs() <= err * 3.0);
         let m = f.model();
         let n0 = 1.0 / (20.0 * (2.0 * PI).sqrt());
         let floor = 2.0 / 8183.0;
@@ -934,8 +766,11 @@ mod tests {
         let v = s.log_likelihood(50.0, 50.0, 0.0);
         // Both free-space points (4950 and 2500 cm along) are off the map too.
         let m = f.model();
-        let free = f64::from(m.off_map_free_log_p() as f32);
-        assert_eq!(v, f64::from(m.off_map_log_p() as f32) + (free + free));
+        let want = m.off_map_log_p() + 2.0 * m.off_map_free_log_p();
+        assert!(
+            (v - want).abs() <= 3.0 * f.max_cell_error(),
+            "{v} vs {want}"
+        );
         assert!(
             (m.off_map_free_log_p() - (m.off_map_log_p() - m.log_probability(0.0))).abs() < 1e-12
         );
@@ -964,7 +799,8 @@ mod tests {
         let mut s = FieldScanLikelihood::new(f.clone(), p);
         s.prepare(&[z_cm], &ScanGeometry::new(1, 0.0, 0.0));
         let fast = s.log_likelihood(robot.x_cm, robot.y_cm, robot.theta_rad);
-        assert!((fast - s.reference(robot)).abs() < 1e-5);
+        let tol = s.points() as f64 * f.max_cell_error() + 1e-9;
+        assert!((fast - s.reference(robot)).abs() <= tol);
         (fast, f)
     }
 
@@ -988,11 +824,11 @@ mod tests {
         // cells (x 20, 21, 22 -> cell 23) inside the block that starts at 200.
         let robot = Pose2::new(170.0 - 25.0, 95.0, 0.0);
         let (v_zero, f) = one_beam(&g, &zero, robot, 60.0);
-        assert!((v_zero - f.model().log_probability(0.0)).abs() < 4e-6);
+        assert!((v_zero - f.model().log_probability(0.0)).abs() <= f.max_cell_error());
         // Cell 23 is 3 cells from the open cell 26: (3 - 0.5) cells = 25 cm.
         let (v_surface, f) = one_beam(&g, &plain, robot, 60.0);
         assert_eq!(f.distances().inside_squared_cells()[9 * 60 + 23], 9);
-        assert!((v_surface - f.model().log_probability(25.0)).abs() < 4e-6);
+        assert!((v_surface - f.model().log_probability(25.0)).abs() <= f.max_cell_error());
         assert!(v_surface < v_zero - 0.5, "{v_surface} vs {v_zero}");
     }
 
@@ -1021,67 +857,39 @@ mod tests {
         let (v_on, f) = score(&on, 495.0);
         let (v_off, _) = score(&off, 495.0);
         let m = f.model();
-        assert!((v_off - v_on + m.free_log_probability(15.0)).abs() < 1e-5);
+        // Four cells read in all (one endpoint each, two free-space points).
+        let tol = 4.0 * f.max_cell_error();
+        assert!((v_off - v_on + m.free_log_probability(15.0)).abs() <= tol);
         assert!(m.free_log_probability(15.0) < -0.1);
         // A beam that stops at the block's face (100 cm -> x 200) has its
         // points (50 and 30 cm along) in free space: they cost nothing.
         let (face_on, _) = score(&on, 100.0);
         let (face_off, _) = score(&off, 100.0);
-        assert!((face_on - face_off).abs() < 1e-5);
+        assert!((face_on - face_off).abs() <= tol);
         assert_eq!(m.free_log_probability(0.0), 0.0);
         assert!(m.off_map_free_log_p() < -3.5);
     }
 
     #[test]
-    fn every_storage_gives_the_same_values() {
+    fn every_cell_is_within_its_quantisation_error() {
         let g = room(30, 20, &[(7, 7), (20, 12)], &[(3, 3)]);
         let p = lf_params();
-        let scan: Vec<f32> = (0..181).map(|i| 20.0 + (i * 7 % 250) as f32).collect();
-        let geometry = ScanGeometry::from_start_end(181, -PI / 2.0, PI / 2.0);
-        let mut values = Vec::new();
-        for storage in [CellStorage::F32, CellStorage::U16, CellStorage::U8] {
-            let f = Arc::new(LikelihoodField::build_with(
-                &g,
-                &MapParams::default(),
-                &p,
-                storage,
-            ));
-            let mut s = FieldScanLikelihood::new(f, &p);
-            s.prepare(&scan, &geometry);
-            values.push(s.log_likelihood(123.0, 87.0, 0.4));
+        let f = LikelihoodField::build(&g, &MapParams::default(), &p);
+        assert_eq!(f.bytes_per_cell(), 2);
+        assert_eq!(f.memory_bytes(), 2 * 2 * (30 * 20 + 2));
+        let err = f.max_cell_error();
+        for i in 0..30 * 20 {
+            let ends = f.cells.value(f.cells.code(i));
+            let free = f.free_cells.value(f.free_cells.code(i));
+            assert!((ends - f.reference_cell_log_p(Some(i))).abs() <= err);
+            assert!((free - f.reference_cell_free_log_p(Some(i))).abs() <= err);
         }
-        assert_eq!(values[0], values[1]);
-        assert_eq!(values[0], values[2]);
-        let auto = LikelihoodField::build(&g, &MapParams::default(), &p);
-        let small = LikelihoodField::build_with(&g, &MapParams::default(), &p, CellStorage::U8);
-        assert_eq!(
-            auto.bytes_per_cell(),
-            if crate::sensor::avx2_available() {
-                4
-            } else {
-                1
-            }
-        );
-        assert_eq!(
-            small.bytes_per_cell(),
-            1,
-            "200 cm at 10 cm cells fits u8 codes"
-        );
-        let far = SensorParams {
-            lf_max_distance_cm: 2000.0,
-            ..p
-        };
-        // One obstacle in a 300 x 300 map: every sum of two squares up to
-        // 200^2 occurs, far more than 255 codes.
-        let mut occ = vec![0.0f32; 300 * 300];
-        occ[150 * 300 + 150] = 1.0;
-        let big = OccupancyGrid::new(300, 300, 10.0, occ).unwrap();
-        let big = LikelihoodField::build_with(&big, &MapParams::default(), &far, CellStorage::U8);
-        assert_eq!(big.bytes_per_cell(), 2);
+        // Free space is exactly 0 for a free-space point.
+        assert_eq!(f.free_cells.value(f.free_cells.code(5 * 30 + 5)), 0.0);
     }
 
     #[test]
-    fn avx2_kernel_equals_the_portable_loop_bit_for_bit() {
+    fn avx2_kernel_equals_the_portable_loop() {
         // Poses on and off a 30 x 20 map, endpoints on cell boundaries
         // (whole-cell readings from whole-cell poses), beam counts that leave
         // every remainder of a block of eight.
@@ -1090,30 +898,69 @@ mod tests {
             beam_subsample: 1,
             ..lf_params()
         };
-        for storage in [CellStorage::U8, CellStorage::F32] {
-            let f = Arc::new(LikelihoodField::build_with(
-                &g,
-                &MapParams::default(),
-                &p,
-                storage,
-            ));
-            for beams in [1, 7, 8, 9, 16, 181, 361] {
-                let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
-                let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
-                let mut s = FieldScanLikelihood::new(f.clone(), &p);
-                s.prepare(&scan, &geometry);
-                assert_eq!(s.simd(), crate::sensor::avx2_available());
-                let mut portable = s.clone();
-                portable.set_simd(false);
-                assert!(!portable.simd());
-                for i in 0..400 {
-                    let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
-                    let t = i as f64 * 0.25 - 3.0;
-                    let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
-                    assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
-                }
+        let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
+        for beams in [1, 7, 8, 9, 16, 181, 361] {
+            let scan: Vec<f32> = (0..beams).map(|i| (i * 10 % 400) as f32).collect();
+            let geometry = ScanGeometry::from_start_end(beams, -PI, PI);
+            let mut s = FieldScanLikelihood::new(f.clone(), &p);
+            s.prepare(&scan, &geometry);
+            assert_eq!(s.simd(), crate::sensor::avx2_available());
+            let mut portable = s.clone();
+            portable.set_simd(false);
+            assert!(!portable.simd());
+            for i in 0..400 {
+                let (x, y) = ((i % 40) as f64 * 10.0 - 50.0, (i / 40) as f64 * 25.0 - 30.0);
+                let t = i as f64 * 0.25 - 3.0;
+                let (a, b) = (s.log_likelihood(x, y, t), portable.log_likelihood(x, y, t));
+                assert_eq!(a.to_bits(), b.to_bits(), "{beams} beams at ({x}, {y}, {t})");
             }
         }
+    }
+
+    /// The reference's bounds for one pose when each point may land in any
+    /// cell within `eps(point)` cells of it (x and y), the `f32` geometry's
+    /// rounding: the sums of the smallest and of the largest reference
+    /// `ln p` over those cells (off the map where they are).
+    fn reference_bounds(s: &FieldScanLikelihood, robot: Pose2) -> (f64, f64) {
+        let f = s.field();
+        let res = f.distances().resolution_cm();
+        let laser = robot.laser_pose(s.laser_offset_cm);
+        let (w, h) = (s.width as f64, s.height as f64);
+        let (mut lo, mut hi) = (0.0, 0.0);
+        let mut add = |x_cm: f64, y_cm: f64, z_cm: f64, free: bool| {
+            let (gx, gy) = (x_cm / res, y_cm / res);
+            // 2^-20 (16 units in the last place of f32) of the magnitudes
+            // the f32 arithmetic rounds: the laser's cell coordinates and the
+            // point's range, in cells.
+            let eps =
+                2f64.powi(-20) * ((laser.x_cm.abs() + laser.y_cm.abs() + 2.0 * z_cm) / res + 1.0);
+            let (mut a, mut b) = (f64::INFINITY, f64::NEG_INFINITY);
+            for cx in [(gx - eps).floor(), (gx + eps).floor()] {
+                for cy in [(gy - eps).floor(), (gy + eps).floor()] {
+                    let i = (cx >= 0.0 && cy >= 0.0 && cx < w && cy < h)
+                        .then(|| cy as usize * s.width + cx as usize);
+                    let v = if free {
+                        f.reference_cell_free_log_p(i)
+                    } else {
+                        f.reference_cell_log_p(i)
+                    };
+                    (a, b) = (a.min(v), b.max(v));
+                }
+            }
+            lo += a;
+            hi += b;
+        };
+        for i in (0..s.ranges.len()).step_by(s.subsample) {
+            let Some(z) = s.used_reading(i) else {
+                continue;
+            };
+            let a = laser.theta_rad + s.geometry.beam_angle_rad(i);
+            add(laser.x_cm + z * a.cos(), laser.y_cm + z * a.sin(), z, false);
+            for r in f.model().free_points(z).into_iter().flatten() {
+                add(laser.x_cm + r * a.cos(), laser.y_cm + r * a.sin(), r, true);
+            }
+        }
+        (lo, hi)
     }
 
     #[test]
@@ -1191,7 +1038,6 @@ mod tests {
             sub in 1usize..4,
             start in -3.2..0.0f64,
             span in 0.0..6.3f64,
-            storage in prop::sample::select(vec![CellStorage::Auto, CellStorage::U8, CellStorage::F32, CellStorage::U16]),
             sigma in 3.0..100.0f64,
             max_distance in 5.0..400.0f64,
             z in (0.0..1.0f64, 0.001..1.0f64),
@@ -1214,19 +1060,31 @@ mod tests {
                 range_bias_cm: bias,
                 ..lf_params()
             };
-            let f = Arc::new(LikelihoodField::build_with(&grid, &MapParams::default(), &p, storage));
-            let mut s = FieldScanLikelihood::new(f, &p);
+            let f = Arc::new(LikelihoodField::build(&grid, &MapParams::default(), &p));
+            let mut s = FieldScanLikelihood::new(f.clone(), &p);
             let geometry = ScanGeometry::from_start_end(ranges.len(), start, start + span);
             s.prepare(&ranges, &geometry);
-            let tol = 4e-6 * s.points() as f64 + 1e-9;
+            // Half a code step per cell read (`cells.rs`).
+            let tol = f.max_cell_error() * s.points() as f64 + 1e-9;
             let mut portable = s.clone();
             portable.set_simd(false);
-            for &(x, y, t) in &poses {
+            // Also whole-cm, axis-aligned poses: points on cell boundaries.
+            let rounded = poses.iter().map(|&(x, y, _)| (x.round(), y.round(), 0.0));
+            for (x, y, t) in poses.clone().into_iter().chain(rounded) {
                 let fast = s.log_likelihood(x, y, t);
                 // The AVX2 kernel (where it runs) is the portable loop bit for bit.
                 prop_assert_eq!(fast.to_bits(), portable.log_likelihood(x, y, t).to_bits());
-                let slow = s.reference(Pose2::new(x, y, t));
-                prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
+                let pose = Pose2::new(x, y, t);
+                let slow = s.reference(pose);
+                if bins == 0 {
+                    // The continuous model's f32 geometry: a point within
+                    // rounding of a cell boundary may read the neighbour.
+                    let (lo, hi) = reference_bounds(&s, pose);
+                    prop_assert!(lo <= slow + 1e-9 && slow <= hi + 1e-9);
+                    prop_assert!(fast >= lo - tol && fast <= hi + tol, "({x}, {y}, {t}): fast {fast} ref {slow} in [{lo}, {hi}] tol {tol}");
+                } else {
+                    prop_assert!((fast - slow).abs() <= tol, "({x}, {y}, {t}): fast {fast} ref {slow} tol {tol}");
+                }
             }
             // The batch (memoised when snapped, with the map prior) gives
             // each pose's own value bit for bit, AVX2 or not.

@@ -35,7 +35,8 @@
 //! ([`FieldScanLikelihood::reference`]) computes the same snapped geometry
 //! with `f64::floor` and the distance transform with `exp`/`ln` per point.
 
-use super::{Cells, FieldScanLikelihood, floor_small};
+use super::cells::{Dims, QuantisedGrid};
+use super::{FieldScanLikelihood, floor_small};
 use rayon::prelude::*;
 use std::f64::consts::TAU;
 use std::sync::{Mutex, PoisonError};
@@ -125,24 +126,6 @@ impl Snap {
     }
 }
 
-/// `sum_k value(k)` in blocks of eight, `(v_0 + v_4 + (v_1 + v_5)) + (v_2 +
-/// v_6 + (v_3 + v_7))` per block, then the rest one by one: the summation
-/// tree of the continuous path and of the AVX2 kernels.
-#[inline(always)]
-pub(super) fn tree_sum(n: usize, value: impl Fn(usize) -> f32) -> f64 {
-    let mut sum = 0.0f64;
-    let blocks = n / 8;
-    for b in 0..blocks {
-        let v = |j: usize| f64::from(value(8 * b + j));
-        let p = [v(0) + v(4), v(1) + v(5), v(2) + v(6), v(3) + v(7)];
-        sum += (p[0] + p[1]) + (p[2] + p[3]);
-    }
-    for k in 8 * blocks..n {
-        sum += f64::from(value(k));
-    }
-    sum
-}
-
 /// Row-major index of cell `(x, y)` on a `width x height` grid, or the
 /// sentinel `width * height` off it.
 #[inline(always)]
@@ -154,24 +137,24 @@ fn snapped_index(width: usize, height: usize, x: i32, y: i32) -> usize {
     }
 }
 
-/// `value(cells[i])` for one storage, as a closure over the cell index.
-macro_rules! with_cells {
-    ($cells:expr, |$value:ident| $body:expr) => {
-        match $cells {
-            Cells::F32(c) => {
-                let $value = |i: usize| c[i];
-                $body
-            }
-            Cells::U16(c, lut) => {
-                let $value = |i: usize| lut[usize::from(c[i])];
-                $body
-            }
-            Cells::U8(c, lut) => {
-                let $value = |i: usize| lut[usize::from(c[i])];
-                $body
-            }
-        }
-    };
+/// The sum of the codes of the cells `(cx + dx_k, cy + dy_k)`, the off-map
+/// code off the grid (the portable loop; the AVX2 kernel gives the same
+/// integer).
+pub(super) fn sum_offsets_portable(
+    grid: &QuantisedGrid,
+    dims: Dims,
+    (cx, cy): (i32, i32),
+    dx: &[i32],
+    dy: &[i32],
+) -> u64 {
+    let (w, h) = (dims.width, dims.height);
+    dx.iter()
+        .zip(dy)
+        .map(|(&a, &b)| {
+            let i = snapped_index(w, h, cx.wrapping_add(a), cy.wrapping_add(b));
+            u64::from(grid.code(i))
+        })
+        .sum()
 }
 
 impl FieldScanLikelihood {
@@ -214,12 +197,17 @@ impl FieldScanLikelihood {
     fn snapped_direct(&self, snap: &Snap, cx: i32, cy: i32, b: usize) -> f64 {
         let dir = snap.dir[b];
         let (w, h) = (self.width, self.height);
-        let part = |cells: &Cells, forward: &[f64], left: &[f64]| {
-            let index = |k: usize| {
-                let (dx, dy) = Self::snapped_offset(dir, forward[k], left[k]);
-                snapped_index(w, h, cx.wrapping_add(dx), cy.wrapping_add(dy))
-            };
-            with_cells!(cells, |value| tree_sum(forward.len(), |k| value(index(k))))
+        let part = |grid: &QuantisedGrid, forward: &[f64], left: &[f64]| {
+            let codes = forward
+                .iter()
+                .zip(left)
+                .map(|(&f, &l)| {
+                    let (dx, dy) = Self::snapped_offset(dir, f, l);
+                    let i = snapped_index(w, h, cx.wrapping_add(dx), cy.wrapping_add(dy));
+                    u64::from(grid.code(i))
+                })
+                .sum();
+            grid.total(forward.len(), codes)
         };
         let ends = part(&self.field.cells, &self.forward, &self.left);
         if self.free_forward.is_empty() {
@@ -238,31 +226,18 @@ impl FieldScanLikelihood {
         ends + self.sum_offsets(&self.field.free_cells, cx, cy, &dx[n..], &dy[n..])
     }
 
-    /// `sum_k value(cells[cell (cx + dx_k, cy + dy_k)])`: the AVX2 kernel
-    /// where it runs, else the portable loop (same bits).
+    /// `sum_k ln p(cell (cx + dx_k, cy + dy_k))` over `grid`: the codes'
+    /// sum by the AVX2 kernel where it runs, else the portable loop (the
+    /// same integer).
     #[inline(always)]
-    fn sum_offsets(&self, cells: &Cells, cx: i32, cy: i32, dx: &[i32], dy: &[i32]) -> f64 {
+    fn sum_offsets(&self, grid: &QuantisedGrid, cx: i32, cy: i32, dx: &[i32], dy: &[i32]) -> f64 {
+        let dims = self.dims();
         #[cfg(target_arch = "x86_64")]
-        {
-            let codes = match cells {
-                Cells::U8(cells, lut) => Some(super::avx2::Codes::U8(cells, lut)),
-                Cells::F32(cells) => Some(super::avx2::Codes::F32(cells)),
-                Cells::U16(..) => None,
-            };
-            if let Some(codes) = codes {
-                let grid = super::avx2::ByteGrid {
-                    width: self.width,
-                    height: self.height,
-                    codes,
-                };
-                if let Some(v) = super::avx2::sum_offsets(grid, cx, cy, dx, dy, self.avx2) {
-                    return v;
-                }
-            }
-        }
-        let (w, h) = (self.width, self.height);
-        let index = |k: usize| snapped_index(w, h, cx.wrapping_add(dx[k]), cy.wrapping_add(dy[k]));
-        with_cells!(cells, |value| tree_sum(dx.len(), |k| value(index(k))))
+        let sum = super::avx2::sum_offsets(grid, dims, (cx, cy), dx, dy, self.avx2);
+        #[cfg(not(target_arch = "x86_64"))]
+        let sum = None;
+        let sum = sum.unwrap_or_else(|| sum_offsets_portable(grid, dims, (cx, cy), dx, dy));
+        grid.total(dx.len(), sum)
     }
 
     /// The snapped log-likelihood of one robot pose.
