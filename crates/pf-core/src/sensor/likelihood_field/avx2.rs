@@ -77,11 +77,20 @@ fn sum_codes_avx2(
     let low = _mm256_set1_epi32(0xffff);
     let zero = _mm256_setzero_ps();
     let mut acc = _mm256_setzero_si256();
-    let mut fwd = forward.chunks_exact(8);
-    let mut lft = left.chunks_exact(8);
-    for (f, l) in (&mut fwd).zip(&mut lft) {
-        // SAFETY: `f` and `l` hold eight f32 each.
-        let (f, l) = unsafe { (_mm256_loadu_ps(f.as_ptr()), _mm256_loadu_ps(l.as_ptr())) };
+    let n = forward.len();
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let mut k = 0;
+    while k < n {
+        // The last block's lanes past `n` load nothing, read nothing and add 0.
+        let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - k).min(8) as i32), lane);
+        // SAFETY: `k < n`, and the lanes `valid` selects are `k..min(k + 8,
+        // n)`, inside both slices (equal lengths, checked by the caller).
+        let (f, l) = unsafe {
+            (
+                _mm256_maskload_ps(forward.as_ptr().add(k), valid),
+                _mm256_maskload_ps(left.as_ptr().add(k), valid),
+            )
+        };
         let gx = _mm256_sub_ps(_mm256_add_ps(x, _mm256_mul_ps(c, f)), _mm256_mul_ps(s, l));
         let gy = _mm256_add_ps(_mm256_add_ps(y, _mm256_mul_ps(s, f)), _mm256_mul_ps(c, l));
         let inside = _mm256_and_ps(
@@ -94,25 +103,26 @@ fn sum_codes_avx2(
                 _mm256_cmp_ps::<_CMP_LT_OQ>(gy, h),
             ),
         );
+        let read = _mm256_and_si256(_mm256_castps_si256(inside), valid);
         let idx = _mm256_add_epi32(
             _mm256_mullo_epi32(_mm256_cvttps_epi32(gy), width),
             _mm256_cvttps_epi32(gx),
         );
-        // SAFETY: the lanes `inside` selects are cells of the grid, whose
-        // four bytes from there are readable (`readable`); the others are
-        // not read and take `off`.
+        // SAFETY: the lanes `read` selects are cells of the grid, whose four
+        // bytes from there are readable (`readable`); the others are not
+        // read and take `off` (valid lanes off the map) or 0 (past `n`).
         let v = unsafe {
             _mm256_mask_i32gather_epi32::<2>(
-                off,
+                _mm256_and_si256(off, valid),
                 grid.codes().as_ptr() as *const i32,
                 idx,
-                _mm256_castps_si256(inside),
+                read,
             )
         };
         acc = _mm256_add_epi32(acc, _mm256_and_si256(v, low));
+        k += 8;
     }
-    let tail = super::cells::sum_codes(grid, dims, laser, fwd.remainder(), lft.remainder());
-    lanes_sum(acc) + tail
+    lanes_sum(acc)
 }
 
 /// The sum of eight `u32` lanes.

@@ -135,11 +135,15 @@ pub(super) fn cell_of(dims: Dims, laser: Laser, f: f32, l: f32) -> Option<usize>
     let gx = (laser.x + laser.c * f) - laser.s * l;
     let gy = (laser.y + laser.s * f) + laser.c * l;
     let inside = (gx >= 0.0) & (gx < dims.width as f32) & (gy >= 0.0) & (gy < dims.height as f32);
-    inside.then(|| gy as usize * dims.width + gx as usize)
+    // Through i32: Rust's saturating f32 -> usize is a slow sequence on x86-64.
+    inside.then(|| gy as i32 as usize * dims.width + gx as i32 as usize)
 }
 
 /// The sum of the codes of the points `(forward[k], left[k])` seen from
 /// `laser` (the portable loop; the AVX2 kernel gives the same integer).
+///
+/// In blocks of eight: first every point's cell (off the map: the
+/// sentinel, branch-free, which the compiler vectorises), then the loads.
 #[inline(always)]
 pub(super) fn sum_codes(
     grid: &QuantisedGrid,
@@ -148,12 +152,21 @@ pub(super) fn sum_codes(
     forward: &[f32],
     left: &[f32],
 ) -> u64 {
-    let off = grid.off_map_code();
-    forward
-        .iter()
-        .zip(left)
-        .map(|(&f, &l)| u64::from(cell_of(dims, laser, f, l).map_or(off, |i| grid.code(i))))
-        .sum()
+    let index = |f: f32, l: f32| cell_of(dims, laser, f, l).unwrap_or(grid.sentinel);
+    let mut sum = 0u64;
+    let mut fwd = forward.chunks_exact(8);
+    let mut lft = left.chunks_exact(8);
+    for (f, l) in (&mut fwd).zip(&mut lft) {
+        let mut idx = [0usize; 8];
+        for ((i, &f), &l) in idx.iter_mut().zip(f).zip(l) {
+            *i = index(f, l);
+        }
+        sum += idx.iter().map(|&i| u64::from(grid.code(i))).sum::<u64>();
+    }
+    for (&f, &l) in fwd.remainder().iter().zip(lft.remainder()) {
+        sum += u64::from(grid.code(index(f, l)));
+    }
+    sum
 }
 
 #[cfg(test)]
