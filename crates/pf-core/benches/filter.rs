@@ -407,6 +407,32 @@ fn sensor_models(
                 },
                 &format!("likelihood field {what}"),
             );
+            // How far the fast path is from the f64 reference on this cloud
+            // (the quantised cells, and the f32 geometry's cell boundaries).
+            if simd && sensor.lf_heading_bins == 0 && f.model().free_back_cm > 0.0 {
+                SensorModel::prepare(&mut lf, scan, &geometry);
+                let diffs: Vec<f64> = (0..x.len().min(20_000))
+                    .map(|i| {
+                        let fast = lf.log_likelihood(x[i], y[i], th[i]);
+                        (fast - lf.reference(Pose2::new(x[i], y[i], th[i]))).abs()
+                    })
+                    .collect();
+                let over = |t: f64| diffs.iter().filter(|&&d| d > t).count();
+                row(
+                    &format!(
+                        "likelihood field {what} vs reference, {name}: {} poses",
+                        diffs.len()
+                    ),
+                    1,
+                    format!(
+                        "mean |diff| {:.1e}, max {:.2e} nats; > 1e-2: {}, > 1e-3: {}",
+                        diffs.iter().sum::<f64>() / diffs.len() as f64,
+                        diffs.iter().fold(0.0f64, |a, &d| a.max(d)),
+                        over(1e-2),
+                        over(1e-3)
+                    ),
+                );
+            }
         }
     }
 }
