@@ -85,7 +85,7 @@
 //! the laser at its cell's centre and the heading at the nearest bin, as
 //! the beam model's range table has them, so particles sharing a (cell,
 //! bin) share one evaluation (a memo per chunk, as the beam model's) and a
-//! miss is integer offsets and gathers. 10x the continuous field on a
+//! miss is integer offsets and gathers. 4x the continuous field on a
 //! converged cloud at 360 bins, but robotdata5's seeds then part by 0.068 m
 //! (0.018 m at 3600 bins, where the memo hits too rarely to pay); see the
 //! README's likelihood-field section.
