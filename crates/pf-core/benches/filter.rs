@@ -11,7 +11,6 @@
 //! parsed here by hand (pf-core reads no files).
 
 use pf_core::distance_field::DistanceField;
-use pf_core::sensor::likelihood_field::CellStorage;
 use pf_core::sensor::{
     BeamSensor, FieldScanLikelihood, LikelihoodField, ScanLikelihood, SensorModel,
 };
@@ -291,35 +290,20 @@ fn sensor_models(
         ms(t),
     );
     let mut fields = Vec::new();
-    for (storage, what) in [
-        (CellStorage::U8, "u8"),
-        (CellStorage::U16, "u16"),
-        (CellStorage::F32, "f32"),
-    ] {
-        let t = best_of(5, || {
-            std::hint::black_box(LikelihoodField::build_with(
-                grid,
-                &params.map,
-                &params.sensor,
-                storage,
-            ));
-        });
-        let f = Arc::new(LikelihoodField::build_with(
-            grid,
-            &params.map,
-            &params.sensor,
-            storage,
-        ));
-        row(
-            &format!(
-                "likelihood field build, {what} cells ({:.2} MB), best of 5",
-                f.memory_bytes() as f64 / 1e6
-            ),
-            1,
-            ms(t),
-        );
-        fields.push((f, what));
-    }
+    let t = best_of(5, || {
+        std::hint::black_box(LikelihoodField::build(grid, &params.map, &params.sensor));
+    });
+    let f = Arc::new(LikelihoodField::build(grid, &params.map, &params.sensor));
+    row(
+        &format!(
+            "likelihood field build, u16 codes ({:.2} MB, cell error <= {:.1e} nats), best of 5",
+            f.memory_bytes() as f64 / 1e6,
+            f.max_cell_error()
+        ),
+        1,
+        ms(t),
+    );
+    fields.push((f, "u16"));
     // The cost of the free-space points (two more cells per beam): the
     // fastest storage without them (Table 6.3's endpoints only).
     let endpoints_only = SensorParams {
@@ -329,7 +313,7 @@ fn sensor_models(
     };
     fields.push((
         Arc::new(LikelihoodField::build(grid, &params.map, &endpoints_only)),
-        "auto, endpoints only,",
+        "u16, endpoints only,",
     ));
     let geometry = ScanGeometry::wean();
     for (cloud, name) in [
@@ -393,12 +377,12 @@ fn sensor_models(
             .map(|(f, what)| (f, what.to_string(), true, params.sensor.clone()))
             .chain([(
                 &fields[0].0,
-                "u8 portable".to_string(),
+                "u16 portable".to_string(),
                 false,
                 params.sensor.clone(),
             )])
             .chain([360, 3600].into_iter().flat_map(|bins| {
-                [(&fields[2].0, "f32", true), (&fields[0].0, "u8", true)].map(|(f, what, simd)| {
+                [(&fields[0].0, "u16", true)].map(|(f, what, simd)| {
                     (
                         f,
                         format!("{what} snapped to {bins} bins + memo"),
@@ -423,6 +407,32 @@ fn sensor_models(
                 },
                 &format!("likelihood field {what}"),
             );
+            // How far the fast path is from the f64 reference on this cloud
+            // (the quantised cells, and the f32 geometry's cell boundaries).
+            if simd && sensor.lf_heading_bins == 0 && f.model().free_back_cm > 0.0 {
+                SensorModel::prepare(&mut lf, scan, &geometry);
+                let diffs: Vec<f64> = (0..x.len().min(20_000))
+                    .map(|i| {
+                        let fast = lf.log_likelihood(x[i], y[i], th[i]);
+                        (fast - lf.reference(Pose2::new(x[i], y[i], th[i]))).abs()
+                    })
+                    .collect();
+                let over = |t: f64| diffs.iter().filter(|&&d| d > t).count();
+                row(
+                    &format!(
+                        "likelihood field {what} vs reference, {name}: {} poses",
+                        diffs.len()
+                    ),
+                    1,
+                    format!(
+                        "mean |diff| {:.1e}, max {:.2e} nats; > 1e-2: {}, > 1e-3: {}",
+                        diffs.iter().sum::<f64>() / diffs.len() as f64,
+                        diffs.iter().fold(0.0f64, |a, &d| a.max(d)),
+                        over(1e-2),
+                        over(1e-3)
+                    ),
+                );
+            }
         }
     }
 }
