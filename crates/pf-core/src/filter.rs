@@ -433,14 +433,33 @@ impl ParticleFilter {
             step,
         };
         let (found, found_hyps) = crate::hypotheses::global::initialise(&cx);
-        let (r, spawned) = t.spawn(
+        // Each cluster's gain: its best particle's fit of this scan over the
+        // best hypothesis's best particle's, nats per used beam.
+        let mut found_ll = vec![0.0; found.len()];
+        self.sensor.score_with_prior(
+            &self.blocked,
+            &found.x_cm,
+            &found.y_cm,
+            &found.theta_rad,
+            &mut found_ll,
+        );
+        let best_of = |ll: &[f64]| ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let incumbent = t.best().map_or(f64::NEG_INFINITY, |h| {
+            best_of(&self.cloud.log_likelihood[h.start..h.start + h.len])
+        });
+        let beams = self.sensor.beams().max(1) as f64;
+        let gains: Vec<f64> = (found_hyps.iter())
+            .map(|h| (best_of(&found_ll[h.start..h.start + h.len]) - incumbent) / beams)
+            .collect();
+        let (r, spawned, better) = t.spawn(
             &mut self.cloud,
-            &found,
-            &found_hyps,
+            (&found, &found_hyps, &gains),
             rp.entry_nats,
+            rp.gain_nats,
             &self.params.hypotheses,
             (&mut self.recovery.probation, rp.probation_updates),
         );
+        self.recovery.found_better(better);
         (r.len(), spawned)
     }
 

@@ -758,6 +758,22 @@ pub struct RecoveryParams {
     /// out-explained the incumbent by this much. Must be below
     /// `hypotheses.prune_nats`. Default 55.
     pub entry_nats: f64,
+    /// With `hypotheses.enabled`: a cluster of the recover step's global
+    /// search joins the mixture only if its best particle explains the scan
+    /// at least this many nats per used beam better than the best
+    /// hypothesis's best particle does (both scored with this scan, map prior
+    /// included). And while the last search found such a cluster, the search
+    /// repeats every `search_gap` used scans whatever `w_fast / w_slow` say,
+    /// so a lost robot keeps searching until no place fits the scan much
+    /// better than the one it holds. 0: every new cluster joins and only the
+    /// averages decide when to search. Default 1.0. Measured at the first
+    /// search of each run (Wean calibration for the real logs): simulated
+    /// kidnaps (seeds 1-10, demo and Wean maps) gain 0.96-1.58 (beam) and
+    /// 1.02-4.11 (likelihood field) per beam; on localized real runs the
+    /// closed-door look-alike of robotdata2 gains 0.63-0.98 (beam, searches
+    /// forced by `trigger_nats` 0.6), and the field's searches on robotdata3
+    /// and robotdata5, which moved those runs, 0.55-0.98 and 0.64-0.77.
+    pub gain_nats: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only
     /// when they trigger). Default 0.

@@ -101,6 +101,7 @@ impl Default for RecoveryParams {
             penalty_nats: 0.0,
             trigger_nats: 0.8,
             entry_nats: 55.0,
+            gain_nats: 1.0,
             search_every: 0,
             search_gap: 5,
             search_particles: 2000,
@@ -149,6 +150,7 @@ impl RecoveryParams {
             ("filter.recovery.penalty_nats", self.penalty_nats),
             ("filter.recovery.trigger_nats", self.trigger_nats),
             ("filter.recovery.entry_nats", self.entry_nats),
+            ("filter.recovery.gain_nats", self.gain_nats),
             ("filter.recovery.min_travel_cm", self.min_travel_cm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -290,6 +292,10 @@ pub(crate) struct Recovery {
     since_search: u64,
     /// Whether a global search ran since the last reset (hypotheses mode).
     searched: bool,
+    /// The last search found a place that fits the scan `recovery.gain_nats`
+    /// per beam better than the best hypothesis (hypotheses mode): search
+    /// again at the next spaced scan.
+    better_found: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
     candidates: Particles,
@@ -316,6 +322,7 @@ impl Recovery {
             averages: Averages::unset(),
             since_search: 0,
             searched: false,
+            better_found: false,
             probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
@@ -331,6 +338,7 @@ impl Recovery {
         self.averages = Averages::unset();
         self.since_search = 0;
         self.searched = false;
+        self.better_found = false;
         self.probation.clear();
     }
 
@@ -418,12 +426,20 @@ impl Recovery {
         }
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
         let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
-        let due = spaced && (periodic || self.triggered(p));
+        let lost = p.gain_nats > 0.0 && self.better_found;
+        let due = spaced && (periodic || lost || self.triggered(p));
         if due {
             self.since_search = 0;
             self.searched = true;
         }
         due
+    }
+
+    /// Records whether the search of this update found a place that fits
+    /// the scan `recovery.gain_nats` per beam better than the best
+    /// hypothesis (then the next spaced scan searches again).
+    pub fn found_better(&mut self, better: bool) {
+        self.better_found = better;
     }
 
     /// The hypotheses' parameters for the recover step's global search:
