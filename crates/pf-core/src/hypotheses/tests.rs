@@ -324,3 +324,62 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
         );
     }
 }
+
+/// `recovery.gain_nats`: a search's cluster that fits the scan less than
+/// the gain per beam better than the best hypothesis does not join; one that
+/// does joins and reports that a better place was found.
+#[test]
+fn a_searched_cluster_joins_only_with_the_gain() {
+    let mut t = Tracking::new(&Params::default());
+    let mut cloud = crate::particles::Cloud::with_len(10);
+    t.cover(&mut cloud, 10, 16);
+    // Two clusters of 5 particles, 10 m and 20 m from the incumbent at the origin.
+    let mut found = Particles::with_len(10);
+    for i in 0..10 {
+        found.x_cm[i] = if i < 5 { 1000.0 } else { 2000.0 };
+    }
+    let found_hyps = [0, 5].map(|start| Hypothesis {
+        start,
+        len: 5,
+        log_weight: 0.5f64.ln(),
+    });
+    let hp = HypothesisParams::default();
+    let mut probation = Vec::new();
+    let (r, spawned, better) = t.spawn(
+        &mut cloud,
+        (&found, &found_hyps, &[0.5, 1.5]),
+        55.0,
+        1.0,
+        &hp,
+        (&mut probation, 2),
+    );
+    assert_eq!((r, spawned, better), (10..15, 1, true));
+    assert_eq!(t.hypotheses().len(), 2);
+    assert_eq!(
+        cloud.particles.x_cm[10], 2000.0,
+        "the cluster with the gain"
+    );
+    // Neither fits 1 nat per beam better: nothing joins, nothing better.
+    let (r, spawned, better) = t.spawn(
+        &mut cloud,
+        (&found, &found_hyps, &[0.5, 0.9]),
+        55.0,
+        1.0,
+        &hp,
+        (&mut probation, 2),
+    );
+    assert_eq!((r, spawned, better), (15..15, 0, false));
+    // gain_nats 0: every new cluster joins.
+    let mut t = Tracking::new(&Params::default());
+    let mut cloud = crate::particles::Cloud::with_len(10);
+    t.cover(&mut cloud, 10, 16);
+    let (_, spawned, better) = t.spawn(
+        &mut cloud,
+        (&found, &found_hyps, &[0.5, 0.9]),
+        55.0,
+        0.0,
+        &hp,
+        (&mut probation, 2),
+    );
+    assert_eq!((spawned, better), (2, false));
+}
