@@ -361,7 +361,7 @@ impl ParticleFilter {
             t.judge(&self.cloud, p, &self.params.hypotheses);
         }
         if search {
-            (injected, spawned) = self.spawn(s);
+            (injected, spawned) = self.spawn(s, geometry, ranges_cm);
         }
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
@@ -416,7 +416,7 @@ impl ParticleFilter {
     /// again would favour them (measured: with it, newcomers took the
     /// estimate of a localized robotdata1 run at many scans). Returns the
     /// particles added and the hypotheses spawned.
-    fn spawn(&mut self, step: u64) -> (usize, usize) {
+    fn spawn(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) -> (usize, usize) {
         let rp = &self.params.filter.recovery;
         let Some(t) = &mut self.tracking else {
             return (0, 0);
@@ -433,8 +433,9 @@ impl ParticleFilter {
             step,
         };
         let (found, found_hyps) = crate::hypotheses::global::initialise(&cx);
-        // Each cluster's gain: its best particle's fit of this scan over the
-        // best hypothesis's best particle's, nats per used beam.
+        // The gate (`recovery.gain_nats`, `recovery.agreement_gain`): each
+        // cluster's best particle against the best hypothesis's best particle,
+        // both scored with this scan.
         let mut found_ll = vec![0.0; found.len()];
         self.sensor.score_with_prior(
             &self.blocked,
@@ -443,19 +444,35 @@ impl ParticleFilter {
             &found.theta_rad,
             &mut found_ll,
         );
-        let best_of = |ll: &[f64]| ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let incumbent = t.best().map_or(f64::NEG_INFINITY, |h| {
-            best_of(&self.cloud.log_likelihood[h.start..h.start + h.len])
-        });
+        let rays = agreement::Rays::Mask(&self.rays);
+        let agree = |p: &crate::particles::Particles, i: usize| {
+            let pose = Pose2::new(p.x_cm[i], p.y_cm[i], p.theta_rad[i]);
+            let tol = crate::recovery::AGREEMENT_TOLERANCE_CM;
+            agreement::beam_agreement_by(&rays, &self.params, geometry, pose, ranges_cm, tol)
+        };
         let beams = self.sensor.beams().max(1) as f64;
-        let gains: Vec<f64> = (found_hyps.iter())
-            .map(|h| (best_of(&found_ll[h.start..h.start + h.len]) - incumbent) / beams)
+        let incumbent = t.best().map(|h| {
+            let i = h.start + argmax(&self.cloud.log_likelihood[h.start..h.start + h.len]);
+            (
+                self.cloud.log_likelihood[i],
+                agree(&self.cloud.particles, i),
+            )
+        });
+        let admitted: Vec<bool> = (found_hyps.iter())
+            .map(|h| {
+                let i = h.start + argmax(&found_ll[h.start..h.start + h.len]);
+                incumbent.is_none_or(|(ll, a)| {
+                    let gain = (found_ll[i] - ll) / beams;
+                    let agreement_gain = agree(&found, i) - a;
+                    crate::recovery::admits(rp, gain, agreement_gain)
+                })
+            })
             .collect();
-        let (r, spawned, better) = t.spawn(
+        let better = rp.gated() && admitted.iter().any(|&a| a);
+        let (r, spawned) = t.spawn(
             &mut self.cloud,
-            (&found, &found_hyps, &gains),
+            (&found, &found_hyps, &admitted),
             rp.entry_nats,
-            rp.gain_nats,
             &self.params.hypotheses,
             (&mut self.recovery.probation, rp.probation_updates),
         );
@@ -656,6 +673,17 @@ impl ParticleFilter {
         self.step += 1;
         s
     }
+}
+
+/// Index of the largest value (the first of equal ones; 0 when empty).
+fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, x) in v.iter().enumerate() {
+        if *x > v[best] {
+            best = i;
+        }
+    }
+    best
 }
 
 /// The single cloud's posterior: `lw_i += e * ll_i` (`e`:

@@ -774,6 +774,21 @@ pub struct RecoveryParams {
     /// forced by `trigger_nats` 0.6), and the field's searches on robotdata3
     /// and robotdata5, which moved those runs, 0.55-0.98 and 0.64-0.77.
     pub gain_nats: f64,
+    /// With `hypotheses.enabled`: a cluster of the recover step's global
+    /// search joins the mixture only if the share of used beams its best
+    /// particle's ray casts agree with (within 30 cm, `/pf/stats`
+    /// `beam_agreement`) is at least this much higher than the best
+    /// hypothesis's best particle's: a check of the map's geometry that does
+    /// not depend on the sensor model's nats scale. Default 0.25. Measured
+    /// (as for `gain_nats`): the first search that found the right place
+    /// after a simulated kidnap gained +0.40 to +0.96 (both models, demo and
+    /// Wean maps, seeds 1-10); the places the likelihood field preferred on
+    /// localized real runs (robotdata2-5, gains up to 1.45 nats per beam,
+    /// which took robotdata2 and robotdata4 18-25 m away with recovery on)
+    /// -0.66 to +0.07: the field fits them better, the map's geometry does
+    /// not. The beam model's closed-door look-alike gains +0.48 to +0.52; it
+    /// is kept out by `gain_nats`.
+    pub agreement_gain: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only
     /// when they trigger). Default 0.

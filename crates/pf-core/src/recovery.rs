@@ -87,6 +87,18 @@ use rand::Rng;
 
 pub use crate::params::RecoveryParams;
 
+/// Tolerance of the beam agreement `recovery.agreement_gain` compares, cm
+/// (the `/pf/stats` `beam_agreement` tolerance).
+pub const AGREEMENT_TOLERANCE_CM: f64 = 30.0;
+
+/// Whether a cluster of the recover step's search joins the mixture: it fits
+/// the scan at least `recovery.gain_nats` per used beam better than the best
+/// hypothesis (`gain`, both best particles) and its beam agreement with the
+/// map is at least `recovery.agreement_gain` higher (`agreement_gain`).
+pub(crate) fn admits(p: &RecoveryParams, gain: f64, agreement_gain: f64) -> bool {
+    gain >= p.gain_nats && agreement_gain >= p.agreement_gain
+}
+
 impl Default for RecoveryParams {
     fn default() -> Self {
         Self {
@@ -102,6 +114,7 @@ impl Default for RecoveryParams {
             trigger_nats: 0.8,
             entry_nats: 55.0,
             gain_nats: 1.0,
+            agreement_gain: 0.25,
             search_every: 0,
             search_gap: 5,
             search_particles: 2000,
@@ -112,6 +125,12 @@ impl Default for RecoveryParams {
 }
 
 impl RecoveryParams {
+    /// Whether the recover step's search gates its clusters
+    /// (`gain_nats` or `agreement_gain` above 0).
+    pub fn gated(&self) -> bool {
+        self.gain_nats > 0.0 || self.agreement_gain > 0.0
+    }
+
     /// Rejects rates outside `(0, 1)` or not ordered, no candidates, a share
     /// outside `(0, 1]`.
     pub fn validate(&self) -> Result<(), ParamError> {
@@ -151,6 +170,7 @@ impl RecoveryParams {
             ("filter.recovery.trigger_nats", self.trigger_nats),
             ("filter.recovery.entry_nats", self.entry_nats),
             ("filter.recovery.gain_nats", self.gain_nats),
+            ("filter.recovery.agreement_gain", self.agreement_gain),
             ("filter.recovery.min_travel_cm", self.min_travel_cm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -426,7 +446,7 @@ impl Recovery {
         }
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
         let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
-        let lost = p.gain_nats > 0.0 && self.better_found;
+        let lost = p.gated() && self.better_found;
         let due = spaced && (periodic || lost || self.triggered(p));
         if due {
             self.since_search = 0;

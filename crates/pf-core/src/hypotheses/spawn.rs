@@ -52,30 +52,24 @@ impl Tracking {
     pub(crate) fn spawn(
         &mut self,
         cloud: &mut Cloud,
-        (found, found_hyps, gains): (&Particles, &[Hypothesis], &[f64]),
+        (found, found_hyps, admitted): (&Particles, &[Hypothesis], &[bool]),
         entry_nats: f64,
-        gain_nats: f64,
         hp: &HypothesisParams,
         probation: (&mut Vec<Probation>, usize),
-    ) -> (Range<usize>, usize, bool) {
+    ) -> (Range<usize>, usize) {
         let start = cloud.particles.len();
         let Some(best) = self.best() else {
-            return (start..start, 0, false);
+            return (start..start, 0);
         };
-        let mut better = false;
         // Allocates, like the search itself: the recover step is rare.
         let mut means: Vec<_> = (self.hyps.iter())
             .map(|h| estimate_of(&cloud.particles, h).mean)
             .collect();
         let mut spawned = 0;
-        for (fh, &gain) in found_hyps.iter().zip(gains) {
+        for (fh, _) in found_hyps.iter().zip(admitted).filter(|(_, a)| **a) {
             if self.hyps.len() >= hp.max {
                 break;
             }
-            if gain_nats > 0.0 && gain < gain_nats {
-                continue;
-            }
-            better |= gain_nats > 0.0;
             let m = estimate_of(found, fh).mean;
             if means.iter().any(|e| close(e, &m, hp)) {
                 continue;
@@ -104,7 +98,7 @@ impl Tracking {
         }
         let end = cloud.particles.len();
         cloud.log_likelihood.resize(end, 0.0);
-        (start..end, spawned, better)
+        (start..end, spawned)
     }
 
     /// The probation step, after the posterior and before a spawn: each

@@ -325,11 +325,10 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
     }
 }
 
-/// `recovery.gain_nats`: a search's cluster that fits the scan less than
-/// the gain per beam better than the best hypothesis does not join; one that
-/// does joins and reports that a better place was found.
+/// The recover step's gate: a search's cluster that is not admitted does
+/// not join; one that is joins unless a hypothesis tracks it already.
 #[test]
-fn a_searched_cluster_joins_only_with_the_gain() {
+fn only_admitted_search_clusters_join() {
     let mut t = Tracking::new(&Params::default());
     let mut cloud = crate::particles::Cloud::with_len(10);
     t.cover(&mut cloud, 10, 16);
@@ -345,41 +344,21 @@ fn a_searched_cluster_joins_only_with_the_gain() {
     });
     let hp = HypothesisParams::default();
     let mut probation = Vec::new();
-    let (r, spawned, better) = t.spawn(
-        &mut cloud,
-        (&found, &found_hyps, &[0.5, 1.5]),
-        55.0,
-        1.0,
-        &hp,
-        (&mut probation, 2),
-    );
-    assert_eq!((r, spawned, better), (10..15, 1, true));
+    let mut spawn = |t: &mut Tracking, cloud: &mut crate::particles::Cloud, admitted: &[bool]| {
+        t.spawn(
+            cloud,
+            (&found, &found_hyps, admitted),
+            55.0,
+            &hp,
+            (&mut probation, 2),
+        )
+    };
+    assert_eq!(spawn(&mut t, &mut cloud, &[false, true]), (10..15, 1));
     assert_eq!(t.hypotheses().len(), 2);
-    assert_eq!(
-        cloud.particles.x_cm[10], 2000.0,
-        "the cluster with the gain"
-    );
-    // Neither fits 1 nat per beam better: nothing joins, nothing better.
-    let (r, spawned, better) = t.spawn(
-        &mut cloud,
-        (&found, &found_hyps, &[0.5, 0.9]),
-        55.0,
-        1.0,
-        &hp,
-        (&mut probation, 2),
-    );
-    assert_eq!((r, spawned, better), (15..15, 0, false));
-    // gain_nats 0: every new cluster joins.
+    assert_eq!(cloud.particles.x_cm[10], 2000.0, "the admitted cluster");
+    assert_eq!(spawn(&mut t, &mut cloud, &[false, false]), (15..15, 0));
     let mut t = Tracking::new(&Params::default());
     let mut cloud = crate::particles::Cloud::with_len(10);
     t.cover(&mut cloud, 10, 16);
-    let (_, spawned, better) = t.spawn(
-        &mut cloud,
-        (&found, &found_hyps, &[0.5, 0.9]),
-        55.0,
-        0.0,
-        &hp,
-        (&mut probation, 2),
-    );
-    assert_eq!((spawned, better), (2, false));
+    assert_eq!(spawn(&mut t, &mut cloud, &[true, true]), (10..20, 2));
 }
