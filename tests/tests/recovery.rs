@@ -66,28 +66,9 @@ fn recovery_leaves_a_localized_real_run_where_it_is() {
     let Some(input) = convert_wean_log("robotdata2.log", &out.path) else {
         return;
     };
-    let preset = wean_calibration();
     let run = |on: bool, name: &str| {
-        let output = out.join(name);
         let set = format!("filter.recovery.enabled={on}");
-        let args = [
-            "--params",
-            preset.as_str(),
-            "--set",
-            set.as_str(),
-            "--seed",
-            "0",
-            "--end",
-            "40",
-            "--snapshot-every",
-            "0",
-            "--no-passthrough",
-        ];
-        assert_eq!(
-            run_replay(&input, &output, &args).unwrap(),
-            ExitCode::SUCCESS
-        );
-        output
+        run_wean_slice(&input, &out.join(name), 40, &["--set", set.as_str()])
     };
     let (on, off) = (run(true, "on.mcap"), run(false, "off.mcap"));
     let (a, b) = (read_track(&on), read_track(&off));
@@ -100,6 +81,60 @@ fn recovery_leaves_a_localized_real_run_where_it_is() {
         stats_field(&on, |s| s.spawned).iter().sum::<u64>()
     );
     assert!(worst < 0.05, "recovery moved the estimate {worst:.3} m");
+}
+
+/// `input`'s first `end_s` seconds with the Wean calibration, seed 0, and `extra` arguments.
+fn run_wean_slice(input: &Path, output: &Path, end_s: u32, extra: &[&str]) -> PathBuf {
+    let preset = wean_calibration();
+    let end = end_s.to_string();
+    let mut args = vec!["--params", preset.as_str()];
+    args.extend_from_slice(extra);
+    args.extend(["--seed", "0", "--end", end.as_str()]);
+    args.extend(["--snapshot-every", "0", "--no-passthrough"]);
+    assert_eq!(run_replay(input, output, &args).unwrap(), ExitCode::SUCCESS);
+    output.to_path_buf()
+}
+
+/// The search's gate, in CI (three 25 s slices of robotdata4 with the likelihood field, a few
+/// seconds): the field's fit of the right place drops about 1.5 nats per beam 13-16 s into the
+/// log, the recover step searches, and a place 25 m away fits the scans 1.1-1.4 nats per beam
+/// better; without the gate (`gain_nats` and `agreement_gain` 0) it took the estimate (from
+/// 15.6 s to 57.9 s in every seed). Its beam agreement with the map is 0.4-0.6 below the
+/// incumbent's, so `agreement_gain` keeps it out and the run stays where the run without recovery
+/// is (2026-12-18, README "Recovery").
+#[test]
+fn the_search_gate_keeps_the_fields_look_alike_out() {
+    let out = pf_tests::output_dir("recovery-robotdata4-field");
+    let Some(input) = convert_wean_log("robotdata4.log", &out.path) else {
+        return;
+    };
+    let field = "sensor.model=likelihood_field";
+    let run = |name: &str, sets: &[&str]| {
+        let mut extra = vec!["--set", field];
+        for s in sets {
+            extra.extend(["--set", s]);
+        }
+        read_track(&run_wean_slice(&input, &out.join(name), 25, &extra))
+    };
+    let off = run("off.mcap", &["filter.recovery.enabled=false"]);
+    let gated = run("gated.mcap", &[]);
+    let open = run(
+        "open.mcap",
+        &[
+            "filter.recovery.gain_nats=0",
+            "filter.recovery.agreement_gain=0",
+        ],
+    );
+    let worst = |t: &Track| distances(t, &off, 0).into_iter().fold(0.0, f64::max);
+    let (g, o) = (worst(&gated), worst(&open));
+    println!(
+        "robotdata4 0-25 s, field: worst distance from recovery off {g:.3} m gated, {o:.1} m without the gate"
+    );
+    assert!(g < 0.05, "the gated recovery moved the estimate {g:.3} m");
+    assert!(
+        o > 5.0,
+        "without the gate the look-alike should win here ({o:.1} m): the test no longer exercises the gate"
+    );
 }
 
 fn env(k: &str, d: &str) -> String {

@@ -765,8 +765,11 @@ pub struct RecoveryParams {
     /// included). And while the last search found such a cluster, the search
     /// repeats every `search_gap` used scans whatever `w_fast / w_slow` say,
     /// so a lost robot keeps searching until no place fits the scan much
-    /// better than the one it holds. 0: every new cluster joins and only the
-    /// averages decide when to search. Default 1.0. Measured at the first
+    /// better than the one it holds. 0: no gate on the fit. Default 0: at
+    /// 1.0 it keeps the beam model's closed-door look-alike out (see below)
+    /// but also the right place after the real cut splice `2@59-4@24`
+    /// (`recovery::splice_survey`; never re-found, 32.6 m off at the end,
+    /// seeds 0-2, where at 0 it is re-found in 0.9 s). Measured at the first
     /// search of each run (Wean calibration for the real logs): simulated
     /// kidnaps (seeds 1-10, demo and Wean maps) gain 0.96-1.58 (beam) and
     /// 1.02-4.11 (likelihood field) per beam; on localized real runs the
@@ -786,8 +789,8 @@ pub struct RecoveryParams {
     /// localized real runs (robotdata2-5, gains up to 1.45 nats per beam,
     /// which took robotdata2 and robotdata4 18-25 m away with recovery on)
     /// -0.66 to +0.07: the field fits them better, the map's geometry does
-    /// not. The beam model's closed-door look-alike gains +0.48 to +0.52; it
-    /// is kept out by `gain_nats`.
+    /// not. The beam model's closed-door look-alike gains +0.48 to +0.52
+    /// (only `gain_nats` 1.0 keeps it out). 0: no gate.
     pub agreement_gain: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only

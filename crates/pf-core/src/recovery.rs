@@ -94,9 +94,11 @@ pub const AGREEMENT_TOLERANCE_CM: f64 = 30.0;
 /// Whether a cluster of the recover step's search joins the mixture: it fits
 /// the scan at least `recovery.gain_nats` per used beam better than the best
 /// hypothesis (`gain`, both best particles) and its beam agreement with the
-/// map is at least `recovery.agreement_gain` higher (`agreement_gain`).
+/// map is at least `recovery.agreement_gain` higher (`agreement_gain`); a
+/// threshold of 0 is no gate.
 pub(crate) fn admits(p: &RecoveryParams, gain: f64, agreement_gain: f64) -> bool {
-    gain >= p.gain_nats && agreement_gain >= p.agreement_gain
+    let pass = |v: f64, min: f64| min <= 0.0 || v >= min;
+    pass(gain, p.gain_nats) && pass(agreement_gain, p.agreement_gain)
 }
 
 impl Default for RecoveryParams {
@@ -113,7 +115,7 @@ impl Default for RecoveryParams {
             penalty_nats: 0.0,
             trigger_nats: 0.8,
             entry_nats: 55.0,
-            gain_nats: 1.0,
+            gain_nats: 0.0,
             agreement_gain: 0.25,
             search_every: 0,
             search_gap: 5,
@@ -631,6 +633,24 @@ mod tests {
             };
             assert_eq!(due, want, "gain_nats {gain_nats}");
         }
+    }
+
+    #[test]
+    fn a_gate_of_zero_admits_everything() {
+        let mut p = RecoveryParams {
+            gain_nats: 0.0,
+            agreement_gain: 0.0,
+            ..RecoveryParams::default()
+        };
+        assert!(!p.gated());
+        assert!(admits(&p, -3.0, -0.5));
+        p.agreement_gain = 0.25;
+        assert!(p.gated());
+        assert!(admits(&p, -3.0, 0.25));
+        assert!(!admits(&p, 3.0, 0.2));
+        p.gain_nats = 1.0;
+        assert!(!admits(&p, 0.9, 0.9));
+        assert!(admits(&p, 1.0, 0.9));
     }
 
     #[test]
