@@ -749,7 +749,8 @@ pub struct RecoveryParams {
     /// worse: a closed door, people), a simulated kidnapped robot 0.6-1.4
     /// within 3 s of the jump. Default 0.8 (0: Table 8.3, any dip). The
     /// likelihood field's per-beam fit varies more: its real runs dip up to
-    /// 2.3, so with it the default searches on real runs too.
+    /// 2.3, so with it the default searches on real runs too
+    /// (`agreement_gain` keeps what those searches find out).
     pub trigger_nats: f64,
     /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
     /// enters with the log weight of the best hypothesis minus this, nats
@@ -782,15 +783,18 @@ pub struct RecoveryParams {
     /// particle's ray casts agree with (within 30 cm, `/pf/stats`
     /// `beam_agreement`) is at least this much higher than the best
     /// hypothesis's best particle's: a check of the map's geometry that does
-    /// not depend on the sensor model's nats scale. Default 0.25. Measured
+    /// not depend on the sensor model's nats scale. Default 0.15. Measured
     /// (as for `gain_nats`): the first search that found the right place
     /// after a simulated kidnap gained +0.40 to +0.96 (both models, demo and
     /// Wean maps, seeds 1-10); the places the likelihood field preferred on
     /// localized real runs (robotdata2-5, gains up to 1.45 nats per beam,
     /// which took robotdata2 and robotdata4 18-25 m away with recovery on)
     /// -0.66 to +0.07: the field fits them better, the map's geometry does
-    /// not. The beam model's closed-door look-alike gains +0.48 to +0.52
-    /// (only `gain_nats` 1.0 keeps it out). 0: no gate.
+    /// not. Real kidnaps agree less better than simulated ones: after the
+    /// cut splice `2@59-4@24` (`recovery::splice_survey`) the field re-finds
+    /// the robot at 0.15 (37.8 s after the seam, seed 0) and never at 0.25.
+    /// The beam model's closed-door look-alike gains +0.48 to +0.52 (only
+    /// `gain_nats` 1.0 keeps it out). 0: no gate.
     pub agreement_gain: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only

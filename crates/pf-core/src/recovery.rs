@@ -62,10 +62,27 @@
 //! simulated kidnaps reach 0.62-1.44 within 3 s of the jump and a search
 //! every `search_gap` scans follows until the robot is found. The
 //! likelihood field's per-beam fit varies more (real runs dip up to 2.3,
-//! simulated kidnaps 0.74-3.5), so with it real runs search too and are
-//! moved. The search is 50,000 candidates (not 2000: that put about 0.3
+//! simulated kidnaps 0.74-3.5), so with it real runs search too; the
+//! search's gate (below) keeps what it finds out. The search is 50,000 candidates (not 2000: that put about 0.3
 //! candidates in the right 0.5 m x 20 deg basin of the Wean map and missed
 //! 2 of 10 simulated kidnaps) because it is paid only when lost.
+//!
+//! **The search's gate** (`recovery.agreement_gain`, `recovery.gain_nats`).
+//! A cluster the search found joins only if its best particle's beam
+//! agreement with the map (the share of used beams within 30 cm of the ray
+//! cast, `/pf/stats` `beam_agreement`) is at least `agreement_gain` (0.15)
+//! above the best hypothesis's best particle's at the same scan. That check
+//! reads the map's geometry, not the sensor model's nats: the places the
+//! likelihood field preferred on localized real Wean runs fit the field up
+//! to 1.45 nats per beam better but agree worse with the map (-0.66 to
+//! +0.07), while the right place after a simulated kidnap agrees +0.40 to
+//! +0.96 better (both models) and after the real cut splice `2@59-4@24`
+//! between +0.15 and +0.25 (found at 0.15, not at 0.25). While a search
+//! keeps finding a cluster that passes the gate, the next spaced scan
+//! searches again whatever `w_fast / w_slow` say, so a lost robot keeps
+//! searching after `w_slow` followed its fit down. `gain_nats` (off by
+//! default) also asks for a better fit per beam; see its docs for why it is
+//! off.
 //!
 //! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
 //! per update, and only when something is injected; all buffers are sized at construction. Every draw
@@ -116,7 +133,7 @@ impl Default for RecoveryParams {
             trigger_nats: 0.8,
             entry_nats: 55.0,
             gain_nats: 0.0,
-            agreement_gain: 0.25,
+            agreement_gain: 0.15,
             search_every: 0,
             search_gap: 5,
             search_particles: 2000,
