@@ -616,18 +616,19 @@ mod tests {
         assert!(searches[0] <= 136, "{searches:?}");
     }
 
-    /// `recovery.gain_nats`: once a search found a place that fits much
-    /// better, the search repeats every `search_gap` used scans while the
-    /// averages are flat (a lost robot whose `w_slow` followed its fit down),
-    /// and stops when a search finds none; with `gain_nats` 0 it does not.
+    /// The search's gate: once a search found a place that passes it, the
+    /// search repeats every `search_gap` used scans while the averages are
+    /// flat (a lost robot whose `w_slow` followed its fit down), and stops
+    /// when a search finds none; without a gate it does not.
     #[test]
     fn a_better_place_keeps_the_search_going() {
         let beams = 90;
         let mut cloud = Cloud::with_len(1);
         cloud.log_likelihood[0] = -1.5 * beams as f64;
-        for gain_nats in [1.0, 0.0] {
+        for gate in [0.15, 0.0] {
             let p = RecoveryParams {
-                gain_nats,
+                gain_nats: 0.0,
+                agreement_gain: gate,
                 ..RecoveryParams::default()
             };
             let mut r = Recovery::new(&p, 1);
@@ -643,12 +644,12 @@ mod tests {
                     due.push(k);
                 }
             }
-            let want: Vec<usize> = if gain_nats > 0.0 {
+            let want: Vec<usize> = if gate > 0.0 {
                 (20..40).step_by(p.search_gap).collect()
             } else {
                 Vec::new()
             };
-            assert_eq!(due, want, "gain_nats {gain_nats}");
+            assert_eq!(due, want, "agreement_gain {gate}");
         }
     }
 
