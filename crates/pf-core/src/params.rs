@@ -790,7 +790,8 @@ pub struct RecoveryParams {
     /// worse: a closed door, people), a simulated kidnapped robot 0.6-1.4
     /// within 3 s of the jump. Default 0.8 (0: Table 8.3, any dip). The
     /// likelihood field's per-beam fit varies more: its real runs dip up to
-    /// 2.3, so with it the default searches on real runs too.
+    /// 2.3, so with it the default searches on real runs too
+    /// (`agreement_gain` keeps what those searches find out).
     pub trigger_nats: f64,
     /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
     /// enters with the log weight of the best hypothesis minus this, nats
@@ -799,6 +800,43 @@ pub struct RecoveryParams {
     /// out-explained the incumbent by this much. Must be below
     /// `hypotheses.prune_nats`. Default 55.
     pub entry_nats: f64,
+    /// With `hypotheses.enabled`: a cluster of the recover step's global
+    /// search joins the mixture only if its best particle explains the scan
+    /// at least this many nats per used beam better than the best
+    /// hypothesis's best particle does (both scored with this scan, map prior
+    /// included). And while the last search found such a cluster, the search
+    /// repeats every `search_gap` used scans whatever `w_fast / w_slow` say,
+    /// so a lost robot keeps searching until no place fits the scan much
+    /// better than the one it holds. 0: no gate on the fit. Default 0: at
+    /// 1.0 it keeps the beam model's closed-door look-alike out (see below)
+    /// but also the right place after the real cut splice `2@59-4@24`
+    /// (`recovery::splice_survey`; never re-found, 32.6 m off at the end,
+    /// seeds 0-2, where at 0 it is re-found in 0.9 s). Measured at the first
+    /// search of each run (Wean calibration for the real logs): simulated
+    /// kidnaps (seeds 1-10, demo and Wean maps) gain 0.96-1.58 (beam) and
+    /// 1.02-4.11 (likelihood field) per beam; on localized real runs the
+    /// closed-door look-alike of robotdata2 gains 0.63-0.98 (beam, searches
+    /// forced by `trigger_nats` 0.6), and the field's searches on robotdata3
+    /// and robotdata5, which moved those runs, 0.55-0.98 and 0.64-0.77.
+    pub gain_nats: f64,
+    /// With `hypotheses.enabled`: a cluster of the recover step's global
+    /// search joins the mixture only if the share of used beams its best
+    /// particle's ray casts agree with (within 30 cm, `/pf/stats`
+    /// `beam_agreement`) is at least this much higher than the best
+    /// hypothesis's best particle's: a check of the map's geometry that does
+    /// not depend on the sensor model's nats scale. Default 0.15. Measured
+    /// (as for `gain_nats`): the first search that found the right place
+    /// after a simulated kidnap gained +0.40 to +0.96 (both models, demo and
+    /// Wean maps, seeds 1-10); the places the likelihood field preferred on
+    /// localized real runs (robotdata2-5, gains up to 1.45 nats per beam,
+    /// which took robotdata2 and robotdata4 18-25 m away with recovery on)
+    /// -0.66 to +0.07: the field fits them better, the map's geometry does
+    /// not. Real kidnaps agree less better than simulated ones: after the
+    /// cut splice `2@59-4@24` (`recovery::splice_survey`) the field re-finds
+    /// the robot at 0.15 (37.8 s after the seam, seed 0) and never at 0.25.
+    /// The beam model's closed-door look-alike gains +0.48 to +0.52 (only
+    /// `gain_nats` 1.0 keeps it out). 0: no gate.
+    pub agreement_gain: f64,
     /// With `hypotheses.enabled`: also run the recover step's global search
     /// every this many used scans, whatever `w_fast / w_slow` say (0: only
     /// when they trigger). Default 0.

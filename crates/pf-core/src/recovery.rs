@@ -62,10 +62,27 @@
 //! simulated kidnaps reach 0.62-1.44 within 3 s of the jump and a search
 //! every `search_gap` scans follows until the robot is found. The
 //! likelihood field's per-beam fit varies more (real runs dip up to 2.3,
-//! simulated kidnaps 0.74-3.5), so with it real runs search too and are
-//! moved. The search is 50,000 candidates (not 2000: that put about 0.3
+//! simulated kidnaps 0.74-3.5), so with it real runs search too; the
+//! search's gate (below) keeps what it finds out. The search is 50,000 candidates (not 2000: that put about 0.3
 //! candidates in the right 0.5 m x 20 deg basin of the Wean map and missed
 //! 2 of 10 simulated kidnaps) because it is paid only when lost.
+//!
+//! **The search's gate** (`recovery.agreement_gain`, `recovery.gain_nats`).
+//! A cluster the search found joins only if its best particle's beam
+//! agreement with the map (the share of used beams within 30 cm of the ray
+//! cast, `/pf/stats` `beam_agreement`) is at least `agreement_gain` (0.15)
+//! above the best hypothesis's best particle's at the same scan. That check
+//! reads the map's geometry, not the sensor model's nats: the places the
+//! likelihood field preferred on localized real Wean runs fit the field up
+//! to 1.45 nats per beam better but agree worse with the map (-0.66 to
+//! +0.07), while the right place after a simulated kidnap agrees +0.40 to
+//! +0.96 better (both models) and after the real cut splice `2@59-4@24`
+//! between +0.15 and +0.25 (found at 0.15, not at 0.25). While a search
+//! keeps finding a cluster that passes the gate, the next spaced scan
+//! searches again whatever `w_fast / w_slow` say, so a lost robot keeps
+//! searching after `w_slow` followed its fit down. `gain_nats` (off by
+//! default) also asks for a better fit per beam; see its docs for why it is
+//! off.
 //!
 //! Costs at most `recovery.candidates * (1 + recovery.moves)` scored poses
 //! per update, and only when something is injected; all buffers are sized at construction. Every draw
@@ -87,6 +104,20 @@ use rand::Rng;
 
 pub use crate::params::RecoveryParams;
 
+/// Tolerance of the beam agreement `recovery.agreement_gain` compares, cm
+/// (the `/pf/stats` `beam_agreement` tolerance).
+pub const AGREEMENT_TOLERANCE_CM: f64 = 30.0;
+
+/// Whether a cluster of the recover step's search joins the mixture: it fits
+/// the scan at least `recovery.gain_nats` per used beam better than the best
+/// hypothesis (`gain`, both best particles) and its beam agreement with the
+/// map is at least `recovery.agreement_gain` higher (`agreement_gain`); a
+/// threshold of 0 is no gate.
+pub(crate) fn admits(p: &RecoveryParams, gain: f64, agreement_gain: f64) -> bool {
+    let pass = |v: f64, min: f64| min <= 0.0 || v >= min;
+    pass(gain, p.gain_nats) && pass(agreement_gain, p.agreement_gain)
+}
+
 impl Default for RecoveryParams {
     fn default() -> Self {
         Self {
@@ -101,6 +132,8 @@ impl Default for RecoveryParams {
             penalty_nats: 0.0,
             trigger_nats: 0.8,
             entry_nats: 55.0,
+            gain_nats: 0.0,
+            agreement_gain: 0.15,
             search_every: 0,
             search_gap: 5,
             search_particles: 2000,
@@ -111,6 +144,12 @@ impl Default for RecoveryParams {
 }
 
 impl RecoveryParams {
+    /// Whether the recover step's search gates its clusters
+    /// (`gain_nats` or `agreement_gain` above 0).
+    pub fn gated(&self) -> bool {
+        self.gain_nats > 0.0 || self.agreement_gain > 0.0
+    }
+
     /// Rejects rates outside `(0, 1)` or not ordered, no candidates, a share
     /// outside `(0, 1]`.
     pub fn validate(&self) -> Result<(), ParamError> {
@@ -149,6 +188,8 @@ impl RecoveryParams {
             ("filter.recovery.penalty_nats", self.penalty_nats),
             ("filter.recovery.trigger_nats", self.trigger_nats),
             ("filter.recovery.entry_nats", self.entry_nats),
+            ("filter.recovery.gain_nats", self.gain_nats),
+            ("filter.recovery.agreement_gain", self.agreement_gain),
             ("filter.recovery.min_travel_cm", self.min_travel_cm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -290,6 +331,10 @@ pub(crate) struct Recovery {
     since_search: u64,
     /// Whether a global search ran since the last reset (hypotheses mode).
     searched: bool,
+    /// The last search found a place that fits the scan `recovery.gain_nats`
+    /// per beam better than the best hypothesis (hypotheses mode): search
+    /// again at the next spaced scan.
+    better_found: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
     candidates: Particles,
@@ -316,6 +361,7 @@ impl Recovery {
             averages: Averages::unset(),
             since_search: 0,
             searched: false,
+            better_found: false,
             probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
@@ -331,6 +377,7 @@ impl Recovery {
         self.averages = Averages::unset();
         self.since_search = 0;
         self.searched = false;
+        self.better_found = false;
         self.probation.clear();
     }
 
@@ -418,12 +465,20 @@ impl Recovery {
         }
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
         let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
-        let due = spaced && (periodic || self.triggered(p));
+        let lost = p.gated() && self.better_found;
+        let due = spaced && (periodic || lost || self.triggered(p));
         if due {
             self.since_search = 0;
             self.searched = true;
         }
         due
+    }
+
+    /// Records whether the search of this update found a place that fits
+    /// the scan `recovery.gain_nats` per beam better than the best
+    /// hypothesis (then the next spaced scan searches again).
+    pub fn found_better(&mut self, better: bool) {
+        self.better_found = better;
     }
 
     /// The hypotheses' parameters for the recover step's global search:
@@ -559,6 +614,61 @@ mod tests {
             "{searches:?}"
         );
         assert!(searches[0] <= 136, "{searches:?}");
+    }
+
+    /// The search's gate: once a search found a place that passes it, the
+    /// search repeats every `search_gap` used scans while the averages are
+    /// flat (a lost robot whose `w_slow` followed its fit down), and stops
+    /// when a search finds none; without a gate it does not.
+    #[test]
+    fn a_better_place_keeps_the_search_going() {
+        let beams = 90;
+        let mut cloud = Cloud::with_len(1);
+        cloud.log_likelihood[0] = -1.5 * beams as f64;
+        for gate in [0.15, 0.0] {
+            let p = RecoveryParams {
+                gain_nats: 0.0,
+                agreement_gain: gate,
+                ..RecoveryParams::default()
+            };
+            let mut r = Recovery::new(&p, 1);
+            let mut due = Vec::new();
+            for k in 0..60 {
+                if k == 20 {
+                    r.found_better(true);
+                }
+                if k == 40 {
+                    r.found_better(false);
+                }
+                if r.search_due(&cloud, beams, &p, 10.0) {
+                    due.push(k);
+                }
+            }
+            let want: Vec<usize> = if gate > 0.0 {
+                (20..40).step_by(p.search_gap).collect()
+            } else {
+                Vec::new()
+            };
+            assert_eq!(due, want, "agreement_gain {gate}");
+        }
+    }
+
+    #[test]
+    fn a_gate_of_zero_admits_everything() {
+        let mut p = RecoveryParams {
+            gain_nats: 0.0,
+            agreement_gain: 0.0,
+            ..RecoveryParams::default()
+        };
+        assert!(!p.gated());
+        assert!(admits(&p, -3.0, -0.5));
+        p.agreement_gain = 0.25;
+        assert!(p.gated());
+        assert!(admits(&p, -3.0, 0.25));
+        assert!(!admits(&p, 3.0, 0.2));
+        p.gain_nats = 1.0;
+        assert!(!admits(&p, 0.9, 0.9));
+        assert!(admits(&p, 1.0, 0.9));
     }
 
     #[test]

@@ -52,8 +52,7 @@ impl Tracking {
     pub(crate) fn spawn(
         &mut self,
         cloud: &mut Cloud,
-        found: &Particles,
-        found_hyps: &[Hypothesis],
+        (found, found_hyps, admitted): (&Particles, &[Hypothesis], &[bool]),
         entry_nats: f64,
         hp: &HypothesisParams,
         probation: (&mut Vec<Probation>, usize),
@@ -67,7 +66,7 @@ impl Tracking {
             .map(|h| estimate_of(&cloud.particles, h).mean)
             .collect();
         let mut spawned = 0;
-        for fh in found_hyps {
+        for (fh, _) in found_hyps.iter().zip(admitted).filter(|(_, a)| **a) {
             if self.hyps.len() >= hp.max {
                 break;
             }

@@ -324,3 +324,41 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
         );
     }
 }
+
+/// The recover step's gate: a search's cluster that is not admitted does
+/// not join; one that is joins unless a hypothesis tracks it already.
+#[test]
+fn only_admitted_search_clusters_join() {
+    let mut t = Tracking::new(&Params::default());
+    let mut cloud = crate::particles::Cloud::with_len(10);
+    t.cover(&mut cloud, 10, 16);
+    // Two clusters of 5 particles, 10 m and 20 m from the incumbent at the origin.
+    let mut found = Particles::with_len(10);
+    for i in 0..10 {
+        found.x_cm[i] = if i < 5 { 1000.0 } else { 2000.0 };
+    }
+    let found_hyps = [0, 5].map(|start| Hypothesis {
+        start,
+        len: 5,
+        log_weight: 0.5f64.ln(),
+    });
+    let hp = HypothesisParams::default();
+    let mut probation = Vec::new();
+    let mut spawn = |t: &mut Tracking, cloud: &mut crate::particles::Cloud, admitted: &[bool]| {
+        t.spawn(
+            cloud,
+            (&found, &found_hyps, admitted),
+            55.0,
+            &hp,
+            (&mut probation, 2),
+        )
+    };
+    assert_eq!(spawn(&mut t, &mut cloud, &[false, true]), (10..15, 1));
+    assert_eq!(t.hypotheses().len(), 2);
+    assert_eq!(cloud.particles.x_cm[10], 2000.0, "the admitted cluster");
+    assert_eq!(spawn(&mut t, &mut cloud, &[false, false]), (15..15, 0));
+    let mut t = Tracking::new(&Params::default());
+    let mut cloud = crate::particles::Cloud::with_len(10);
+    t.cover(&mut cloud, 10, 16);
+    assert_eq!(spawn(&mut t, &mut cloud, &[true, true]), (10..20, 2));
+}
