@@ -657,15 +657,13 @@ pub struct HypothesisParams {
     pub init_candidates: usize,
     /// Metropolis-Hastings moves per annealing stage. Default 2.
     ///
-    /// The annealing resamples across places, so of two exact look-alikes
-    /// the one whose particles climb to their peak later can lose them all
-    /// before the clusters form. On the simulator's `twin` map (`symmetric`
-    /// scenario, seeds 1-40, the other defaults) 2 moves keep only one twin
-    /// after the first scan in 4 of 40 runs (2 of them then track the wrong
-    /// one to the end); 6 moves keep both in all 40. 6 is not the default
-    /// because on robotdata2 (seeds 0-2, `data/params.wean.json`) it puts 1
-    /// of 1126 second-half estimates outside free space, and so does every
-    /// value from 3 to 8 (the replay test asks for none); 2 puts none there.
+    /// The annealing runs within places (`hypotheses/global.rs`), so two
+    /// exact look-alikes both reach the clusters whatever the count; more
+    /// moves refine a place that few candidates hit closer to its peak. On
+    /// the simulator's `twin` map (`symmetric` scenario, seeds 1-40, the
+    /// other defaults) 2 moves keep both twins through the first 5 s in 38
+    /// of 40 runs (the other 2: the twin's place was hit by 13-18 particles
+    /// that stayed 14-21 nats below its peak).
     pub init_moves: usize,
     /// Proposal standard deviation of the first stage's moves, cm (shrinks
     /// as `1 / (1 + 0.3 stage)`). Default 20 cm.

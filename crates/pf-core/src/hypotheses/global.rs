@@ -9,18 +9,27 @@
 //!    the effective sample size of the candidates at least `filter.particles`
 //!    (a tempered selection: every region that explains the scan reasonably
 //!    well keeps some particles, not only the single best-sampled one).
-//! 3. **Annealing** (a sequential Monte Carlo sampler, Del Moral et al. 2006):
-//!    the exponent is raised to 1 in steps that keep the ESS at half the set,
-//!    each step resampling and then moving every particle by
+//! 3. **Places:** the selected particles clustered greedily around the best
+//!    remaining one (within `hypotheses.radius_cm` and `radius_rad`, no cap:
+//!    at the first Wean scan about 2,800 places, most of one particle).
+//! 4. **Annealing within places** (a sequential Monte Carlo sampler, Del
+//!    Moral et al. 2006, run per place): each place's exponent is raised to 1
+//!    in steps that keep the place's ESS at half its particles, each step
+//!    resampling within the place and then moving its particles by
 //!    `hypotheses.init_moves` Metropolis-Hastings steps (Gaussian proposal of
 //!    `init_jitter_*`, shrinking with the stage) that target `p(z | x)^beta`.
 //!    This refines the candidates onto the precise peaks of the likelihood:
 //!    with a sharp beam model a candidate 30 cm / 5 degrees off the truth
 //!    scores tens of nats below it, so without refinement the best-sampled
-//!    look-alike place wins.
-//! 4. **Clusters:** greedily around the best remaining particle, within
-//!    `hypotheses.radius_cm` and `hypotheses.radius_rad`, at most
-//!    `hypotheses.max`; a cluster's prior weight is its share of particles.
+//!    look-alike place wins. A place never loses particles to another, so two
+//!    exact look-alikes both arrive (annealing across places let resampling
+//!    noise and the order in which places reached their peaks take all of one
+//!    look-alike's particles: on the `twin` map 6 of seeds 1-40 started with
+//!    one hypothesis, 3 of them on the wrong twin for good).
+//! 5. **Hypotheses:** greedy clusters of the annealed particles, at most
+//!    `hypotheses.max`, each entering with an equal prior and this scan's
+//!    evidence counted as every later update counts it (see [`hypotheses`]);
+//!    those under `hypotheses.min_share` of the total weight are dropped.
 
 use super::Hypothesis;
 use crate::hypotheses::HypothesisParams;
@@ -170,7 +179,7 @@ fn score_in_cell_order(cx: &Context<'_>, p: &Particles, out: &mut [f64]) {
     }
 }
 
-/// Runs steps 1-4 and returns the particles (grouped by hypothesis) and the
+/// Runs steps 1-5 and returns the particles (grouped by hypothesis) and the
 /// hypotheses.
 pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
     let n = cx.particles;
@@ -202,43 +211,133 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
         cur[m] = ll[i];
     }
     drop((cand, ll, weights));
-    anneal(cx, &mut p, &mut cur, beta0);
-    cluster(cx, p, &cur)
+    let (mut p, mut cur, mut places) = places(cx, &p, &cur, n);
+    anneal(cx, &mut p, &mut cur, &mut places, beta0);
+    hypotheses(cx, &p, &cur)
 }
 
-/// Step 3: raise the exponent from `beta0` to 1 with resampling and MH moves.
-fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
+/// One place of the annealing: particles `start..start + len`, annealed to
+/// `beta`.
+#[derive(Clone, Copy, Debug)]
+struct Place {
+    start: usize,
+    len: usize,
+    beta: f64,
+}
+
+/// Step 3: the places, the selected particles clustered greedily around the
+/// best remaining one (the clusters of step 4, without the cap at
+/// `hypotheses.max`), those with fewer than `min_share` of the particles
+/// dropped; returns the particles grouped by place and their scores.
+fn places(
+    cx: &Context<'_>,
+    p: &Particles,
+    cur: &[f64],
+    n: usize,
+) -> (Particles, Vec<f64>, Vec<Place>) {
+    let members = clusters(cx.params, p, cur, usize::MAX);
+    let mut out = Particles::with_len(n);
+    let mut out_ll = vec![0.0; n];
+    let mut places = Vec::new();
+    let mut k = 0;
+    for m in &members {
+        places.push(Place {
+            start: k,
+            len: m.len(),
+            beta: 0.0,
+        });
+        for &i in m {
+            out.x_cm[k] = p.x_cm[i];
+            out.y_cm[k] = p.y_cm[i];
+            out.theta_rad[k] = p.theta_rad[i];
+            out_ll[k] = cur[i];
+            k += 1;
+        }
+    }
+    out.resize(k);
+    out_ll.truncate(k);
+    (out, out_ll, places)
+}
+
+/// Step 4: raise each place's exponent from `beta0` to 1 with resampling
+/// within the place and MH moves. Every place keeps its particles, so two
+/// look-alikes cannot lose each other by resampling noise: which places
+/// survive is decided once all are refined (step 5).
+fn anneal(
+    cx: &Context<'_>,
+    p: &mut Particles,
+    cur: &mut Vec<f64>,
+    places: &mut [Place],
+    beta0: f64,
+) {
     let n = p.len();
     let hp = cx.params;
-    let mut beta = beta0;
-    let mut stage = 0u64;
+    for pl in places.iter_mut() {
+        pl.beta = beta0;
+    }
     let mut idx = vec![0usize; n];
+    let mut w = vec![0.0; n];
     let mut next = Particles::with_len(n);
+    let mut next_ll = vec![0.0; n];
+    // The moving particles, gathered: their indices, poses, scores, exponents.
+    let mut active: Vec<usize> = Vec::with_capacity(n);
+    let mut act = Particles::with_len(n);
+    let mut act_ll = vec![0.0; n];
+    let mut act_beta = vec![0.0; n];
     let mut prop = Particles::with_len(n);
     let mut prop_ll = vec![0.0; n];
-    let mut next_ll = vec![0.0; n];
-    while beta < 1.0 && stage < 64 {
+    let mut stage = 0u64;
+    while places.iter().any(|pl| pl.beta < 1.0) && stage < 64 {
         stage += 1;
         let step = cx.step * 1000 + stage * 16;
-        let d_beta = largest_exponent(cur, 0.5 * n as f64, 1.0 - beta);
-        beta = if 1.0 - beta - d_beta < 1e-12 {
-            1.0
-        } else {
-            beta + d_beta
-        };
-        let weights = tempered_weights(cur, d_beta);
-        let r01: f64 = StreamRng::new(cx.seed, Purpose::Resample, step, 0).random();
-        low_variance_indices(&weights, r01, &mut idx);
-        for (m, &i) in idx.iter().enumerate() {
-            next.x_cm[m] = p.x_cm[i];
-            next.y_cm[m] = p.y_cm[i];
-            next.theta_rad[m] = p.theta_rad[i];
-            next_ll[m] = cur[i];
+        active.clear();
+        next.x_cm.copy_from_slice(&p.x_cm);
+        next.y_cm.copy_from_slice(&p.y_cm);
+        next.theta_rad.copy_from_slice(&p.theta_rad);
+        next_ll.copy_from_slice(cur);
+        for (k, pl) in places.iter_mut().enumerate() {
+            if pl.beta >= 1.0 {
+                continue;
+            }
+            let r = pl.start..pl.start + pl.len;
+            let l = &cur[r.clone()];
+            let d_beta = largest_exponent(l, 0.5 * pl.len as f64, 1.0 - pl.beta);
+            pl.beta = if 1.0 - pl.beta - d_beta < 1e-12 {
+                1.0
+            } else {
+                pl.beta + d_beta
+            };
+            tempered_weights_into(l, d_beta, &mut w[r.clone()]);
+            let r01: f64 = StreamRng::new(cx.seed, Purpose::Resample, step, k as u64).random();
+            low_variance_indices(&w[r.clone()], r01, &mut idx[r.clone()]);
+            for m in r {
+                let i = pl.start + idx[m];
+                next.x_cm[m] = p.x_cm[i];
+                next.y_cm[m] = p.y_cm[i];
+                next.theta_rad[m] = p.theta_rad[i];
+                next_ll[m] = cur[i];
+                active.push(m);
+            }
         }
         std::mem::swap(p, &mut next);
         std::mem::swap(cur, &mut next_ll);
+        // Gather the places that moved this stage, move them, scatter back.
+        let a = active.len();
+        for (j, &i) in active.iter().enumerate() {
+            act.x_cm[j] = p.x_cm[i];
+            act.y_cm[j] = p.y_cm[i];
+            act.theta_rad[j] = p.theta_rad[i];
+            act_ll[j] = cur[i];
+        }
+        for pl in places.iter() {
+            // Every active index of a place gets its exponent; the indices
+            // are in place order, so find them by range.
+            let r = pl.start..pl.start + pl.len;
+            let lo = active.partition_point(|&i| i < r.start);
+            let hi = active.partition_point(|&i| i < r.end);
+            act_beta[lo..hi].fill(pl.beta);
+        }
         let scale = 1.0 / (1.0 + 0.3 * stage as f64);
-        let (sd_xy, sd_th) = (hp.init_jitter_cm * scale, hp.init_jitter_rad * scale);
         let moves = Moves {
             sensor: cx.sensor,
             blocked: cx.blocked,
@@ -246,11 +345,25 @@ fn anneal(cx: &Context<'_>, p: &mut Particles, cur: &mut Vec<f64>, beta0: f64) {
             purpose: Purpose::GlobalInit,
             step: step + 1,
             moves: hp.init_moves,
-            sd_xy_cm: sd_xy,
-            sd_rad: sd_th,
-            beta,
+            sd_xy_cm: hp.init_jitter_cm * scale,
+            sd_rad: hp.init_jitter_rad * scale,
+            beta: 1.0,
         };
-        metropolis_moves(&moves, p, cur, &mut prop, &mut prop_ll);
+        mh_moves(
+            &moves,
+            &active,
+            &act_beta[..a],
+            &mut act,
+            &mut act_ll[..a],
+            &mut prop,
+            &mut prop_ll,
+        );
+        for (j, &i) in active.iter().enumerate() {
+            p.x_cm[i] = act.x_cm[j];
+            p.y_cm[i] = act.y_cm[j];
+            p.theta_rad[i] = act.theta_rad[j];
+            cur[i] = act_ll[j];
+        }
     }
 }
 
@@ -283,6 +396,32 @@ pub(crate) fn metropolis_moves(
     prop: &mut Particles,
     prop_ll: &mut [f64],
 ) {
+    mh(m, |i| i as u64, |_| m.beta, p, cur, prop, prop_ll);
+}
+
+/// [`metropolis_moves`] with pose `i`'s streams those of index `index[i]`
+/// and its target `p(z | x)^beta[i]` (`m.beta` unused).
+fn mh_moves(
+    m: &Moves<'_>,
+    index: &[usize],
+    beta: &[f64],
+    p: &mut Particles,
+    cur: &mut [f64],
+    prop: &mut Particles,
+    prop_ll: &mut [f64],
+) {
+    mh(m, |i| index[i] as u64, |i| beta[i], p, cur, prop, prop_ll);
+}
+
+fn mh(
+    m: &Moves<'_>,
+    index: impl Fn(usize) -> u64 + Sync,
+    beta: impl Fn(usize) -> f64,
+    p: &mut Particles,
+    cur: &mut [f64],
+    prop: &mut Particles,
+    prop_ll: &mut [f64],
+) {
     let n = cur.len();
     let prop_ll = &mut prop_ll[..n];
     for mv in 0..m.moves as u64 {
@@ -292,7 +431,7 @@ pub(crate) fn metropolis_moves(
             &mut prop.y_cm[..n],
             &mut prop.theta_rad[..n],
             |i, px, py, pt| {
-                let mut rng = StreamRng::new(m.seed, m.purpose, m.step + mv, i as u64);
+                let mut rng = StreamRng::new(m.seed, m.purpose, m.step + mv, index(i));
                 let d: [f64; 3] = [
                     rng.sample(StandardNormal),
                     rng.sample(StandardNormal),
@@ -311,8 +450,8 @@ pub(crate) fn metropolis_moves(
             prop_ll,
         );
         for i in 0..n {
-            let u: f64 = StreamRng::new(m.seed, Purpose::Accept, m.step + mv, i as u64).random();
-            if u.ln() < m.beta * (prop_ll[i] - cur[i]) {
+            let u: f64 = StreamRng::new(m.seed, Purpose::Accept, m.step + mv, index(i)).random();
+            if u.ln() < beta(i) * (prop_ll[i] - cur[i]) {
                 p.x_cm[i] = prop.x_cm[i];
                 p.y_cm[i] = prop.y_cm[i];
                 p.theta_rad[i] = prop.theta_rad[i];
@@ -322,29 +461,67 @@ pub(crate) fn metropolis_moves(
     }
 }
 
-/// Step 4: greedy clusters around the best particles; particles grouped by
-/// cluster, prior weights from the shares.
-fn cluster(cx: &Context<'_>, p: Particles, cur: &[f64]) -> (Particles, Vec<Hypothesis>) {
+/// Greedy clusters around the best remaining particle (by `cur`), within
+/// `hypotheses.radius_cm` and `radius_rad`, at most `max`; each a list of
+/// particle indices in index order, best cluster first. The particles are
+/// bucketed in squares at least `radius_cm` wide, so a centre looks at
+/// the 3 x 3 squares around it only (the same clusters as comparing it with
+/// every particle: at the first scan there are hundreds of places).
+pub(super) fn clusters(
+    hp: &HypothesisParams,
+    p: &Particles,
+    cur: &[f64],
+    max: usize,
+) -> Vec<Vec<usize>> {
     let n = p.len();
-    let hp = cx.params;
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| cur[b].total_cmp(&cur[a]).then(a.cmp(&b)));
+    let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (x0, y0) = (lo(&p.x_cm), lo(&p.y_cm));
+    let span = (hi(&p.x_cm) - x0).max(hi(&p.y_cm) - y0).max(0.0);
+    // At most 512 x 512 squares, whatever the radius.
+    let side = hp.radius_cm.max(span / 511.0).max(1e-9);
+    let sq = |v: f64, o: f64| ((v - o) / side) as usize;
+    let (nx, ny) = (sq(hi(&p.x_cm), x0) + 1, sq(hi(&p.y_cm), y0) + 1);
+    let key = |i: usize| sq(p.y_cm[i], y0) * nx + sq(p.x_cm[i], x0);
+    let mut start = vec![0usize; nx * ny + 1];
+    for i in 0..n {
+        start[key(i) + 1] += 1;
+    }
+    for c in 1..start.len() {
+        start[c] += start[c - 1];
+    }
+    let mut fill = start.clone();
+    let mut bucket = vec![0usize; n];
+    for i in 0..n {
+        let k = key(i);
+        bucket[fill[k]] = i;
+        fill[k] += 1;
+    }
+    drop(fill);
     let mut label = vec![usize::MAX; n];
     let mut centres = 0usize;
     for &i in &order {
         if label[i] != usize::MAX {
             continue;
         }
-        if centres == hp.max {
+        if centres == max {
             break;
         }
         let (cx0, cy0, ct0) = (p.x_cm[i], p.y_cm[i], p.theta_rad[i]);
-        for (j, l) in label.iter_mut().enumerate() {
-            if *l == usize::MAX
-                && (p.x_cm[j] - cx0).hypot(p.y_cm[j] - cy0) < hp.radius_cm
-                && angle_diff(p.theta_rad[j], ct0).abs() < hp.radius_rad
-            {
-                *l = centres;
+        let (bx, by) = (sq(cx0, x0), sq(cy0, y0));
+        for qy in by.saturating_sub(1)..(by + 2).min(ny) {
+            for qx in bx.saturating_sub(1)..(bx + 2).min(nx) {
+                let k = qy * nx + qx;
+                for &j in &bucket[start[k]..start[k + 1]] {
+                    if label[j] == usize::MAX
+                        && (p.x_cm[j] - cx0).hypot(p.y_cm[j] - cy0) < hp.radius_cm
+                        && angle_diff(p.theta_rad[j], ct0).abs() < hp.radius_rad
+                    {
+                        label[j] = centres;
+                    }
+                }
             }
         }
         centres += 1;
@@ -355,13 +532,36 @@ fn cluster(cx: &Context<'_>, p: Particles, cur: &[f64]) -> (Particles, Vec<Hypot
             members[l].push(i);
         }
     }
-    let assigned: usize = members.iter().map(Vec::len).sum();
-    let min = (hp.min_share * n as f64).ceil().max(1.0) as usize;
-    members.retain(|m| m.len() >= min);
-    let mut out = Particles::with_len(n);
-    let mut hyps = Vec::with_capacity(members.len());
+    members
+}
+
+/// Step 5: greedy clusters of the annealed particles around the best ones
+/// (at most `hypotheses.max`), most probable first. Each cluster enters with
+/// the same prior and this scan's evidence counted as every later update
+/// counts it (the posterior step, [`crate::hypotheses`]): `log mean
+/// exp(e * ll)` over its particles, `e = hypotheses.evidence_exponent`.
+/// The annealed particles sit on their peaks, so two look-alikes weigh
+/// about the same, whichever took more particles. Clusters below
+/// `min_share` of the total weight are dropped.
+fn hypotheses(cx: &Context<'_>, p: &Particles, cur: &[f64]) -> (Particles, Vec<Hypothesis>) {
+    let hp = cx.params;
+    let e = hp.evidence_exponent;
+    let members = clusters(hp, p, cur, hp.max);
+    let best = cur.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    // Relative to the best particle, so that the sums do not underflow.
+    let evidence = |m: &Vec<usize>| {
+        m.iter().map(|&i| (e * (cur[i] - best)).exp()).sum::<f64>() / m.len() as f64
+    };
+    let mut sw: Vec<(f64, Vec<usize>)> = members.into_iter().map(|m| (evidence(&m), m)).collect();
+    let total: f64 = sw.iter().map(|(w, _)| w).sum();
+    sw.retain(|(w, _)| *w >= hp.min_share * total);
+    // Stable: equal weights keep the clusters' order (best particle first).
+    sw.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let len: usize = sw.iter().map(|(_, m)| m.len()).sum();
+    let mut out = Particles::with_len(len);
+    let mut hyps = Vec::with_capacity(sw.len());
     let mut k = 0;
-    for m in &members {
+    for (wt, m) in &sw {
         let start = k;
         for &i in m {
             out.x_cm[k] = p.x_cm[i];
@@ -372,10 +572,8 @@ fn cluster(cx: &Context<'_>, p: Particles, cur: &[f64]) -> (Particles, Vec<Hypot
         hyps.push(Hypothesis {
             start,
             len: m.len(),
-            log_weight: (m.len() as f64 / assigned as f64).ln(),
+            log_weight: (wt / total).ln(),
         });
     }
-    out.resize(k);
-    // `resize` reset the weights; keep the poses (resize keeps the prefix).
     (out, hyps)
 }

@@ -324,3 +324,66 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
         );
     }
 }
+
+/// The clusters by brute force: every particle compared with every centre.
+fn clusters_reference(
+    hp: &HypothesisParams,
+    p: &Particles,
+    cur: &[f64],
+    max: usize,
+) -> Vec<Vec<usize>> {
+    let n = p.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| cur[b].total_cmp(&cur[a]).then(a.cmp(&b)));
+    let mut label = vec![usize::MAX; n];
+    let mut centres = 0;
+    for &i in &order {
+        if label[i] != usize::MAX || centres == max {
+            continue;
+        }
+        for (j, l) in label.iter_mut().enumerate() {
+            let near = (p.x_cm[j] - p.x_cm[i]).hypot(p.y_cm[j] - p.y_cm[i]) < hp.radius_cm
+                && crate::pose::angle_diff(p.theta_rad[j], p.theta_rad[i]).abs() < hp.radius_rad;
+            if *l == usize::MAX && near {
+                *l = centres;
+            }
+        }
+        centres += 1;
+    }
+    (0..centres)
+        .map(|c| (0..n).filter(|&i| label[i] == c).collect())
+        .collect()
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// The bucketed greedy clustering of the global initialisation finds the
+    /// brute-force clusters (poses on a small patch, so that the buckets
+    /// matter, and some far away).
+    #[test]
+    fn bucketed_clusters_are_the_brute_force_ones(
+        poses in proptest::collection::vec(
+            (0.0f64..400.0, 0.0f64..300.0, -3.0f64..3.0, -50.0f64..0.0, proptest::bool::weighted(0.1)),
+            1..300,
+        ),
+        radius_cm in 5.0f64..120.0,
+        max in 1usize..40,
+    ) {
+        let mut p = Particles::with_len(poses.len());
+        let mut cur = Vec::new();
+        for (i, &(x, y, t, l, far)) in poses.iter().enumerate() {
+            p.x_cm[i] = if far { x * 100.0 } else { x };
+            p.y_cm[i] = y;
+            p.theta_rad[i] = t;
+            // Some equal scores, so that the index breaks ties.
+            cur.push(l.round());
+        }
+        let hp = HypothesisParams { radius_cm, ..HypothesisParams::default() };
+        for m in [max, usize::MAX] {
+            proptest::prop_assert_eq!(
+                global::clusters(&hp, &p, &cur, m),
+                clusters_reference(&hp, &p, &cur, m)
+            );
+        }
+    }
+}
