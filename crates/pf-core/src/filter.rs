@@ -341,7 +341,7 @@ impl ParticleFilter {
         let moved_cm = self.moved.translation_cm();
         self.moved = Travel::default();
         if self.tracking.as_ref().is_some_and(Tracking::awaits_scan) {
-            self.initialise_hypotheses(s);
+            self.initialise_hypotheses(s, geometry, ranges_cm);
             // Every hypothesis to an equal share of `filter.particles`.
             self.timed_resampling(|f| f.resample(s, false));
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
@@ -361,7 +361,7 @@ impl ParticleFilter {
             t.judge(&self.cloud, p, &self.params.hypotheses);
         }
         if search {
-            (injected, spawned) = self.spawn(s);
+            (injected, spawned) = self.spawn(s, geometry, ranges_cm);
         }
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
@@ -416,15 +416,18 @@ impl ParticleFilter {
     /// again would favour them (measured: with it, newcomers took the
     /// estimate of a localized robotdata1 run at many scans). Returns the
     /// particles added and the hypotheses spawned.
-    fn spawn(&mut self, step: u64) -> (usize, usize) {
+    fn spawn(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) -> (usize, usize) {
         let rp = &self.params.filter.recovery;
         let Some(t) = &mut self.tracking else {
             return (0, 0);
         };
         let hp = Recovery::search_params(&self.params.hypotheses, rp);
         let cx = GlobalContext {
+            purpose: crate::hypotheses::GlobalUse::Search,
             grid: &self.grid,
             sensor: &self.sensor,
+            ranges_cm,
+            geometry,
             free_cells: &self.free_cells,
             blocked: &self.blocked,
             params: &hp,
@@ -486,11 +489,14 @@ impl ParticleFilter {
 
     /// Global initialisation of the hypotheses from the prepared scan (see
     /// [`crate::hypotheses`]); resampling follows.
-    fn initialise_hypotheses(&mut self, step: u64) {
+    fn initialise_hypotheses(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) {
         if let Some(t) = &mut self.tracking {
             let cx = GlobalContext {
+                purpose: crate::hypotheses::GlobalUse::FirstScan,
                 grid: &self.grid,
                 sensor: &self.sensor,
+                ranges_cm,
+                geometry,
                 free_cells: &self.free_cells,
                 blocked: &self.blocked,
                 params: &self.params.hypotheses,

@@ -42,7 +42,7 @@ pub(crate) mod global;
 mod resampling;
 pub(crate) mod spawn;
 
-pub(crate) use global::Context as GlobalContext;
+pub(crate) use global::{Context as GlobalContext, Use as GlobalUse};
 
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};

@@ -299,6 +299,24 @@ impl Sensor {
         }
     }
 
+    /// A copy prepared for `ranges_cm` / `geometry` (the scan this one was
+    /// prepared for) with only every `factor`-th of the beams this one uses:
+    /// a cheaper, coarser score (the global initialisation's first pass).
+    pub(crate) fn thinned(
+        &self,
+        factor: usize,
+        ranges_cm: &[f32],
+        geometry: &ScanGeometry,
+    ) -> Self {
+        let mut s = self.clone();
+        match &mut s {
+            Self::Beam(b) => b.scan.thin_beams(factor),
+            Self::LikelihoodField(f) => f.thin_beams(factor),
+        }
+        s.prepare(ranges_cm, geometry);
+        s
+    }
+
     /// The one call every step that scores poses makes (the filter's weight
     /// step, the hypotheses' global initialisation and its Metropolis moves,
     /// the recover step's candidates): the log-likelihood of the prepared scan

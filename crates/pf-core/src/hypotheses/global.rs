@@ -3,10 +3,13 @@
 //!
 //! 1. **Candidates:** `hypotheses.init_candidates` poses uniform over the free
 //!    cells (uniform heading), each scored with the scan's log-likelihood and
-//!    the map prior (see [`score`]; the annealing's moves can leave free space).
-//! 2. **Selection:** `filter.particles` of them by low-variance resampling of
+//!    the map prior (see [`score_in_cell_order`]; the annealing's moves can
+//!    leave free space). At the first scan coarse to fine: all of them on
+//!    every third used beam, then the best fifth with the whole scan
+//!    ([`coarse_to_fine`]).
+//! 2. **Selection:** `filter.particles` of the (fully scored) ones by low-variance resampling of
 //!    `exp(beta0 * ll)`, `beta0` the largest exponent in `(0, 1]` that keeps
-//!    the effective sample size of the candidates at least `filter.particles`
+//!    their effective sample size at least `filter.particles`
 //!    (a tempered selection: every region that explains the scan reasonably
 //!    well keeps some particles, not only the single best-sampled one).
 //! 3. **Places:** the selected particles clustered greedily around the best
@@ -30,6 +33,10 @@
 //!    `hypotheses.max`, each entering with an equal prior and this scan's
 //!    evidence counted as every later update counts it (see [`hypotheses`]);
 //!    those under `hypotheses.min_share` of the total weight are dropped.
+//!
+//! The recover step's global search ([`Use::Search`]) runs the same code with
+//! the scheme from before: all candidates fully scored, one place (annealing
+//! across places), clusters weighted by their shares of the particles.
 
 use super::Hypothesis;
 use crate::hypotheses::HypothesisParams;
@@ -40,6 +47,7 @@ use crate::pose::{angle_diff, normalize_angle};
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
+use crate::scan::ScanGeometry;
 use crate::sensor::Sensor;
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -103,13 +111,33 @@ pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
     out.iter_mut().for_each(|v| *v /= sum);
 }
 
+/// What the initialisation is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Use {
+    /// The first used scan: coarse-to-fine candidate scores, annealing
+    /// within places, clusters weighted by their evidence.
+    FirstScan,
+    /// The recover step's search ([`crate::recovery`]): every candidate
+    /// scored with the whole scan, annealing across places, clusters in the
+    /// order of their best particles with their shares of the particles (the
+    /// search as it was before the first scan's changes, bit for bit). The
+    /// first scan's scheme made the search worse: simulated Wean kidnaps
+    /// (seeds 1-10, defaults) 9/10 -> 7/10 re-found within 20 s, because
+    /// it spawns more look-alikes of equal standing.
+    Search,
+}
+
 /// Everything the initialisation reads.
 pub(crate) struct Context<'a> {
+    pub purpose: Use,
     pub grid: &'a OccupancyGrid,
     /// The sensor model, prepared for the scan.
     pub sensor: &'a Sensor,
+    /// The scan `sensor` was prepared for (its readings, cm, and geometry).
+    pub ranges_cm: &'a [f32],
+    pub geometry: &'a ScanGeometry,
     pub free_cells: &'a [u32],
-    /// The map prior (see [`score`]).
+    /// The map prior (see [`score_in_cell_order`]).
     pub blocked: &'a BlockMask,
     pub params: &'a HypothesisParams,
     pub particles: usize,
@@ -117,28 +145,25 @@ pub(crate) struct Context<'a> {
     pub step: u64,
 }
 
-/// Scores poses with the prepared scan, in parallel (per-index, so the result
-/// does not depend on the thread count), with the map prior the tracking uses
-/// (the filter's weight step): a robot centre in a blocking cell
-/// (an obstacle, unknown, or off the map) scores like a laser outside the
-/// table. Without it the annealing's moves climb into walls and unknown space,
-/// where the table's rows (cast from inside an obstacle) can fit a scan better
-/// than the true place: on robotdata3 two such spurious peaks took all but 5
-/// of the 10,000 particles (seed 0) or all of them (seed 2, which then tracked
-/// a copy of the trajectory 18 m away).
-pub(super) fn score(cx: &Context<'_>, x: &[f64], y: &[f64], t: &[f64], out: &mut [f64]) {
-    cx.sensor.score_with_prior(cx.blocked, x, y, t, out);
-}
-
-/// [`score`] of every pose of `p` into `out`, evaluated in the order of
-/// their map cells (a counting sort by cell) and written back in `p`'s order.
-/// Each score depends only on its pose, so the values are the ones `score`
-/// gives in `p`'s order; in cell order neighbouring poses read neighbouring
+/// Scores every pose of `p` into `out` with `sensor` (prepared for the
+/// scan), in parallel (per-index, so the result does not depend on the
+/// thread count), with the map prior the tracking uses (the filter's weight
+/// step): a robot centre in a blocking cell (an obstacle, unknown, or off
+/// the map) scores like a laser outside the table. Without it the
+/// annealing's moves climb into walls and unknown space, where the table's
+/// rows (cast from inside an obstacle) can fit a scan better than the true
+/// place: on robotdata3 two such spurious peaks took all but 5 of the 10,000
+/// particles (seed 0) or all of them (seed 2, which then tracked a copy of
+/// the trajectory 18 m away).
+///
+/// The poses are evaluated in the order of their map cells (a counting sort
+/// by cell) and written back in `p`'s order. Each score depends only on its
+/// pose, so the values are the ones `p`'s order would give; in cell order neighbouring poses read neighbouring
 /// table rows. The candidates are uniform over the map, so in their own
 /// order every one read its 720-byte row of the 62 MB table from memory:
 /// on robotdata1 (defaults, 200,000 candidates) scoring them was a quarter
 /// of the whole run.
-fn score_in_cell_order(cx: &Context<'_>, p: &Particles, out: &mut [f64]) {
+fn score_in_cell_order(cx: &Context<'_>, sensor: &Sensor, p: &Particles, out: &mut [f64]) {
     let (w, h, res) = (cx.grid.width(), cx.grid.height(), cx.grid.resolution_cm());
     // Off-map poses (none are drawn, but be total) share the last bucket.
     let cells = w * h;
@@ -173,7 +198,13 @@ fn score_in_cell_order(cx: &Context<'_>, p: &Particles, out: &mut [f64]) {
         sorted.theta_rad[k] = p.theta_rad[i];
     }
     let mut ll = vec![0.0; n];
-    score(cx, &sorted.x_cm, &sorted.y_cm, &sorted.theta_rad, &mut ll);
+    sensor.score_with_prior(
+        cx.blocked,
+        &sorted.x_cm,
+        &sorted.y_cm,
+        &sorted.theta_rad,
+        &mut ll,
+    );
     for (k, &i) in order.iter().enumerate() {
         out[i] = ll[k];
     }
@@ -195,8 +226,13 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
             init::draw_free_pose(&mut rng, cx.free_cells, w, res, x, y, t);
         },
     );
-    let mut ll = vec![0.0; m0];
-    score_in_cell_order(cx, &cand, &mut ll);
+    let (cand, ll) = if cx.purpose == Use::FirstScan {
+        coarse_to_fine(cx, cand, n)
+    } else {
+        let mut ll = vec![0.0; m0];
+        score_in_cell_order(cx, cx.sensor, &cand, &mut ll);
+        (cand, ll)
+    };
     let beta0 = largest_exponent(&ll, n as f64, 1.0);
     let weights = tempered_weights(&ll, beta0);
     let mut idx = vec![0usize; n];
@@ -211,9 +247,57 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
         cur[m] = ll[i];
     }
     drop((cand, ll, weights));
-    let (mut p, mut cur, mut places) = places(cx, &p, &cur, n);
+    let (mut p, mut cur, mut places) = if cx.purpose == Use::FirstScan {
+        places(cx, &p, &cur, n)
+    } else {
+        let all = Place {
+            start: 0,
+            len: n,
+            beta: 0.0,
+        };
+        (p, cur, vec![all])
+    };
     anneal(cx, &mut p, &mut cur, &mut places, beta0);
     hypotheses(cx, &p, &cur)
+}
+
+/// Every how many of the used beams the candidates' first, coarse score
+/// reads.
+const COARSE_EVERY: usize = 3;
+
+/// The share of the candidates (at least `2 n`) that the coarse score passes
+/// on to the full one.
+const COARSE_KEEP: f64 = 0.2;
+
+/// Scores the candidates coarsely (every [`COARSE_EVERY`]-th used beam), then
+/// the best [`COARSE_KEEP`] of them (ties to the lower index) with the whole
+/// scan; returns those, in their candidate order, and their full scores.
+/// The rest would take a negligible share of the tempered selection: a
+/// candidate far from every place that explains the scan scores hundreds of
+/// nats below them with a third of the beams too.
+fn coarse_to_fine(cx: &Context<'_>, cand: Particles, n: usize) -> (Particles, Vec<f64>) {
+    let m0 = cand.len();
+    let keep = ((COARSE_KEEP * m0 as f64) as usize).max(2 * n);
+    let mut ll = vec![0.0; m0];
+    if keep >= m0 {
+        score_in_cell_order(cx, cx.sensor, &cand, &mut ll);
+        return (cand, ll);
+    }
+    let coarse = cx.sensor.thinned(COARSE_EVERY, cx.ranges_cm, cx.geometry);
+    score_in_cell_order(cx, &coarse, &cand, &mut ll);
+    let mut order: Vec<usize> = (0..m0).collect();
+    order.select_nth_unstable_by(keep - 1, |&a, &b| ll[b].total_cmp(&ll[a]).then(a.cmp(&b)));
+    order.truncate(keep);
+    order.sort_unstable();
+    let mut best = Particles::with_len(keep);
+    for (k, &i) in order.iter().enumerate() {
+        best.x_cm[k] = cand.x_cm[i];
+        best.y_cm[k] = cand.y_cm[i];
+        best.theta_rad[k] = cand.theta_rad[i];
+    }
+    let mut full = vec![0.0; keep];
+    score_in_cell_order(cx, cx.sensor, &best, &mut full);
+    (best, full)
 }
 
 /// One place of the annealing: particles `start..start + len`, annealed to
@@ -552,11 +636,19 @@ fn hypotheses(cx: &Context<'_>, p: &Particles, cur: &[f64]) -> (Particles, Vec<H
     let evidence = |m: &Vec<usize>| {
         m.iter().map(|&i| (e * (cur[i] - best)).exp()).sum::<f64>() / m.len() as f64
     };
-    let mut sw: Vec<(f64, Vec<usize>)> = members.into_iter().map(|m| (evidence(&m), m)).collect();
+    let first = cx.purpose == Use::FirstScan;
+    let share = |m: &Vec<usize>| m.len() as f64;
+    let weight = |m: &Vec<usize>| if first { evidence(m) } else { share(m) };
+    let mut sw: Vec<(f64, Vec<usize>)> = members.into_iter().map(|m| (weight(&m), m)).collect();
     let total: f64 = sw.iter().map(|(w, _)| w).sum();
-    sw.retain(|(w, _)| *w >= hp.min_share * total);
-    // Stable: equal weights keep the clusters' order (best particle first).
-    sw.sort_by(|a, b| b.0.total_cmp(&a.0));
+    if first {
+        sw.retain(|(w, _)| *w >= hp.min_share * total);
+        // Stable: equal weights keep the clusters' order (best particle first).
+        sw.sort_by(|a, b| b.0.total_cmp(&a.0));
+    } else {
+        let min = (hp.min_share * p.len() as f64).ceil().max(1.0);
+        sw.retain(|(w, _)| *w >= min);
+    }
     let len: usize = sw.iter().map(|(_, m)| m.len()).sum();
     let mut out = Particles::with_len(len);
     let mut hyps = Vec::with_capacity(sw.len());

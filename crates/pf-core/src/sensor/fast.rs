@@ -133,6 +133,13 @@ pub struct ScanLikelihood {
 }
 
 impl ScanLikelihood {
+    /// Uses only every `factor`-th of the beams it used
+    /// (`sensor.beam_subsample` times `factor`) from the next
+    /// [`prepare`](Self::prepare) on.
+    pub(crate) fn thin_beams(&mut self, factor: usize) {
+        self.subsample *= factor.max(1);
+    }
+
     /// Builds the shared rows for these (validated) sensor parameters.
     pub fn new(params: &SensorParams) -> Self {
         let m = BeamModel::new(params);

@@ -532,6 +532,13 @@ pub struct FieldScanLikelihood {
 }
 
 impl FieldScanLikelihood {
+    /// Uses only every `factor`-th of the beams it used
+    /// (`sensor.beam_subsample` times `factor`) from the next
+    /// [`prepare`](Self::prepare) on.
+    pub(crate) fn thin_beams(&mut self, factor: usize) {
+        self.subsample *= factor.max(1);
+    }
+
     /// The model over `field` for these (validated) sensor parameters (the
     /// field must have been built with the same `lf_*` and `max_range_cm`).
     pub fn new(field: Arc<LikelihoodField>, params: &SensorParams) -> Self {
