@@ -72,6 +72,8 @@ impl Default for HypothesisParams {
             init_jitter_rad: 0.087,
             min_share: 0.0005,
             min_particles: 200,
+            init_within_places: false,
+            init_coarse_keep: 0.0,
         }
     }
 }
@@ -117,6 +119,12 @@ impl HypothesisParams {
             return bad(
                 "init_candidates",
                 format!("{}: must be at most 50,000,000", self.init_candidates),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.init_coarse_keep) {
+            return bad(
+                "init_coarse_keep",
+                format!("{}: must be in [0, 1]", self.init_coarse_keep),
             );
         }
         if self.init_moves > 100 {

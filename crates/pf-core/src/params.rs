@@ -657,13 +657,16 @@ pub struct HypothesisParams {
     pub init_candidates: usize,
     /// Metropolis-Hastings moves per annealing stage. Default 2.
     ///
-    /// The annealing runs within places (`hypotheses/global.rs`), so two
-    /// exact look-alikes both reach the clusters whatever the count; more
-    /// moves refine a place that few candidates hit closer to its peak. On
-    /// the simulator's `twin` map (`symmetric` scenario, seeds 1-40, the
-    /// other defaults) 2 moves keep both twins through the first 5 s in 38
-    /// of 40 runs (the other 2: the twin's place was hit by 13-18 particles
-    /// that stayed 14-21 nats below its peak).
+    /// The annealing resamples across places (unless `init_within_places`),
+    /// so of two exact look-alikes the one whose particles climb to their
+    /// peak later can lose them all before the clusters form. On the
+    /// simulator's `twin` map (`symmetric` scenario, seeds 1-40, the other
+    /// defaults) 2 moves keep only one twin after the first scan in 4 of 40
+    /// runs (2 of them then track the wrong one to the end); 6 moves keep
+    /// both in all 40. 6 is not the default because on robotdata2 (seeds
+    /// 0-2, `data/params.wean.json`) it puts 1 of 1126 second-half estimates
+    /// outside free space, and so does every value from 3 to 8 (the replay
+    /// test asks for none); 2 puts none there.
     pub init_moves: usize,
     /// Proposal standard deviation of the first stage's moves, cm (shrinks
     /// as `1 / (1 + 0.3 stage)`). Default 20 cm.
@@ -681,6 +684,20 @@ pub struct HypothesisParams {
     /// with a fixed count (each hypothesis gets an equal share of
     /// `filter.particles`). Default 200.
     pub min_particles: usize,
+    /// The first scan's annealing runs within places (`hypotheses/global.rs`
+    /// step 4) when true, else across all of them (the scheme before).
+    /// Default false. Within places, on the simulator's `twin` map
+    /// (`symmetric`, seeds 1-40) 38 of 40 runs keep both twins through the
+    /// first 5 s, against 34; the beam model's Wean seed agreement (seeds
+    /// 0-2, `data/params.wean.json`) stays within 0.05 m. Not the default
+    /// because on robotdata2 1 to 3 of the 1,126 second-half estimates of
+    /// seeds 0 and 2 then graze an occupied corner cell at (38.96, 23.39) m,
+    /// about 1 cm inside it (the replay test asks for none).
+    pub init_within_places: bool,
+    /// The share of the first scan's candidates that a coarse score (every
+    /// third used beam) passes on to the full score; 0 scores all of them
+    /// fully (the scheme before). Range `[0, 1]`. Default 0.
+    pub init_coarse_keep: f64,
 }
 
 /// Parameters of the recover step (`filter.recovery.*`).

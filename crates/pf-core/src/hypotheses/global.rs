@@ -4,15 +4,17 @@
 //! 1. **Candidates:** `hypotheses.init_candidates` poses uniform over the free
 //!    cells (uniform heading), each scored with the scan's log-likelihood and
 //!    the map prior (see [`score_in_cell_order`]; the annealing's moves can
-//!    leave free space). At the first scan coarse to fine: all of them on
-//!    every third used beam, then the best fifth with the whole scan
+//!    leave free space). With `hypotheses.init_coarse_keep` > 0 the first
+//!    scan's are scored coarse to fine: all of them on every third used
+//!    beam, then that share of the best with the whole scan
 //!    ([`coarse_to_fine`]).
 //! 2. **Selection:** `filter.particles` of the (fully scored) ones by low-variance resampling of
 //!    `exp(beta0 * ll)`, `beta0` the largest exponent in `(0, 1]` that keeps
 //!    their effective sample size at least `filter.particles`
 //!    (a tempered selection: every region that explains the scan reasonably
 //!    well keeps some particles, not only the single best-sampled one).
-//! 3. **Places:** the selected particles clustered greedily around the best
+//! 3. **Places** (with `hypotheses.init_within_places`; else one place
+//!    holds all): the selected particles clustered greedily around the best
 //!    remaining one (within `hypotheses.radius_cm` and `radius_rad`, no cap:
 //!    at the first Wean scan about 2,800 places, most of one particle).
 //! 4. **Annealing within places** (a sequential Monte Carlo sampler, Del
@@ -30,13 +32,14 @@
 //!    look-alike's particles: on the `twin` map 6 of seeds 1-40 started with
 //!    one hypothesis, 3 of them on the wrong twin for good).
 //! 5. **Hypotheses:** greedy clusters of the annealed particles, at most
-//!    `hypotheses.max`, each entering with an equal prior and this scan's
-//!    evidence counted as every later update counts it (see [`hypotheses`]);
-//!    those under `hypotheses.min_share` of the total weight are dropped.
+//!    `hypotheses.max`. Within places each enters with an equal prior and
+//!    this scan's evidence counted as every later update counts it (see
+//!    [`hypotheses`]), and those under `hypotheses.min_share` of the total
+//!    weight are dropped; else a cluster's prior weight is its share of the
+//!    particles, and those under `min_share` of them are dropped.
 //!
-//! The recover step's global search ([`Use::Search`]) runs the same code with
-//! the scheme from before: all candidates fully scored, one place (annealing
-//! across places), clusters weighted by their shares of the particles.
+//! The recover step's global search ([`Use::Search`]) ignores both keys: all
+//! candidates fully scored, one place, clusters by share.
 
 use super::Hypothesis;
 use crate::hypotheses::HypothesisParams;
@@ -114,14 +117,13 @@ pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
 /// What the initialisation is for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Use {
-    /// The first used scan: coarse-to-fine candidate scores, annealing
-    /// within places, clusters weighted by their evidence.
+    /// The first used scan (`hypotheses.init_within_places` and
+    /// `init_coarse_keep` apply).
     FirstScan,
     /// The recover step's search ([`crate::recovery`]): every candidate
     /// scored with the whole scan, annealing across places, clusters in the
-    /// order of their best particles with their shares of the particles (the
-    /// search as it was before the first scan's changes, bit for bit). The
-    /// first scan's scheme made the search worse: simulated Wean kidnaps
+    /// order of their best particles with their shares of the particles,
+    /// whatever the two keys say. Within places made the search worse: simulated Wean kidnaps
     /// (seeds 1-10, defaults) 9/10 -> 7/10 re-found within 20 s, because
     /// it spawns more look-alikes of equal standing.
     Search,
@@ -226,8 +228,9 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
             init::draw_free_pose(&mut rng, cx.free_cells, w, res, x, y, t);
         },
     );
-    let (cand, ll) = if cx.purpose == Use::FirstScan {
-        coarse_to_fine(cx, cand, n)
+    let keep = cx.params.init_coarse_keep;
+    let (cand, ll) = if cx.purpose == Use::FirstScan && keep > 0.0 {
+        coarse_to_fine(cx, cand, n, keep)
     } else {
         let mut ll = vec![0.0; m0];
         score_in_cell_order(cx, cx.sensor, &cand, &mut ll);
@@ -247,7 +250,8 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
         cur[m] = ll[i];
     }
     drop((cand, ll, weights));
-    let (mut p, mut cur, mut places) = if cx.purpose == Use::FirstScan {
+    let within = cx.purpose == Use::FirstScan && cx.params.init_within_places;
+    let (mut p, mut cur, mut places) = if within {
         places(cx, &p, &cur, n)
     } else {
         let all = Place {
@@ -265,19 +269,20 @@ pub(crate) fn initialise(cx: &Context<'_>) -> (Particles, Vec<Hypothesis>) {
 /// reads.
 const COARSE_EVERY: usize = 3;
 
-/// The share of the candidates (at least `2 n`) that the coarse score passes
-/// on to the full one.
-const COARSE_KEEP: f64 = 0.2;
-
 /// Scores the candidates coarsely (every [`COARSE_EVERY`]-th used beam), then
-/// the best [`COARSE_KEEP`] of them (ties to the lower index) with the whole
+/// the best `share` of them (`hypotheses.init_coarse_keep`, at least `2 n`) (ties to the lower index) with the whole
 /// scan; returns those, in their candidate order, and their full scores.
 /// The rest would take a negligible share of the tempered selection: a
 /// candidate far from every place that explains the scan scores hundreds of
 /// nats below them with a third of the beams too.
-fn coarse_to_fine(cx: &Context<'_>, cand: Particles, n: usize) -> (Particles, Vec<f64>) {
+fn coarse_to_fine(
+    cx: &Context<'_>,
+    cand: Particles,
+    n: usize,
+    share: f64,
+) -> (Particles, Vec<f64>) {
     let m0 = cand.len();
-    let keep = ((COARSE_KEEP * m0 as f64) as usize).max(2 * n);
+    let keep = ((share * m0 as f64) as usize).max(2 * n);
     let mut ll = vec![0.0; m0];
     if keep >= m0 {
         score_in_cell_order(cx, cx.sensor, &cand, &mut ll);
@@ -636,7 +641,7 @@ fn hypotheses(cx: &Context<'_>, p: &Particles, cur: &[f64]) -> (Particles, Vec<H
     let evidence = |m: &Vec<usize>| {
         m.iter().map(|&i| (e * (cur[i] - best)).exp()).sum::<f64>() / m.len() as f64
     };
-    let first = cx.purpose == Use::FirstScan;
+    let first = cx.purpose == Use::FirstScan && hp.init_within_places;
     let share = |m: &Vec<usize>| m.len() as f64;
     let weight = |m: &Vec<usize>| if first { evidence(m) } else { share(m) };
     let mut sw: Vec<(f64, Vec<usize>)> = members.into_iter().map(|m| (weight(&m), m)).collect();
