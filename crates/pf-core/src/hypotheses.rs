@@ -73,7 +73,7 @@ impl Default for HypothesisParams {
             min_share: 0.0005,
             min_particles: 200,
             init_within_places: false,
-            init_coarse_keep: 0.0,
+            init_coarse_keep: 0.2,
         }
     }
 }

@@ -696,7 +696,13 @@ pub struct HypothesisParams {
     pub init_within_places: bool,
     /// The share of the first scan's candidates that a coarse score (every
     /// third used beam) passes on to the full score; 0 scores all of them
-    /// fully (the scheme before). Range `[0, 1]`. Default 0.
+    /// fully (the scheme before). Range `[0, 1]`; at least twice
+    /// `filter.particles` are passed on. Default 0.2: the candidates cost
+    /// about a third of their full score plus a fifth (robotdata1, 200,000
+    /// candidates), and the Wean logs keep their seed agreement and free
+    /// space (defaults + `data/params.wean.json`, seeds 0-2: 0.016 / 0.025
+    /// / 0.039 / 0.023 / 0.023 m, every second-half estimate free; with 0:
+    /// 0.024 / 0.023 / 0.037 / 0.020 / 0.017 m).
     pub init_coarse_keep: f64,
 }
 

@@ -387,3 +387,18 @@ proptest::proptest! {
         }
     }
 }
+
+/// `hypotheses.init_within_places` and `init_coarse_keep` (the first scan's
+/// annealing within places, its candidates scored coarse to fine): the room
+/// is still localized, and the same for any thread count.
+#[test]
+fn the_first_scan_within_places_and_coarse_to_fine_localizes_for_any_thread_count() {
+    let (grid, mut p, table) = room();
+    p.hypotheses.init_within_places = true;
+    p.hypotheses.init_coarse_keep = 0.2;
+    let (a, ea) = run_with(&p, grid.clone(), table.clone(), 3, 1).0;
+    let (b, eb) = run_with(&p, grid, table, 3, 2).0;
+    assert_near_the_truth(&a, &ea);
+    assert_eq!(a, b);
+    assert_eq!(ea, eb);
+}
