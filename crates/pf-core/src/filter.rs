@@ -341,7 +341,7 @@ impl ParticleFilter {
         let moved_cm = self.moved.translation_cm();
         self.moved = Travel::default();
         if self.tracking.as_ref().is_some_and(Tracking::awaits_scan) {
-            self.initialise_hypotheses(s);
+            self.initialise_hypotheses(s, geometry, ranges_cm);
             // Every hypothesis to an equal share of `filter.particles`.
             self.timed_resampling(|f| f.resample(s, false));
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
@@ -423,8 +423,11 @@ impl ParticleFilter {
         };
         let hp = Recovery::search_params(&self.params.hypotheses, rp);
         let cx = GlobalContext {
+            purpose: crate::hypotheses::GlobalUse::Search,
             grid: &self.grid,
             sensor: &self.sensor,
+            ranges_cm,
+            geometry,
             free_cells: &self.free_cells,
             blocked: &self.blocked,
             params: &hp,
@@ -522,11 +525,14 @@ impl ParticleFilter {
 
     /// Global initialisation of the hypotheses from the prepared scan (see
     /// [`crate::hypotheses`]); resampling follows.
-    fn initialise_hypotheses(&mut self, step: u64) {
+    fn initialise_hypotheses(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) {
         if let Some(t) = &mut self.tracking {
             let cx = GlobalContext {
+                purpose: crate::hypotheses::GlobalUse::FirstScan,
                 grid: &self.grid,
                 sensor: &self.sensor,
+                ranges_cm,
+                geometry,
                 free_cells: &self.free_cells,
                 blocked: &self.blocked,
                 params: &self.params.hypotheses,
