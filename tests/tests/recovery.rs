@@ -95,8 +95,8 @@ fn run_wean_slice(input: &Path, output: &Path, end_s: u32, extra: &[&str]) -> Pa
     output.to_path_buf()
 }
 
-/// The search's gate, in CI (three 25 s slices of robotdata4 with the likelihood field, a few
-/// seconds): the field's fit of the right place drops about 1.5 nats per beam 13-16 s into the
+/// The search's gate, in CI (three 25 s slices of robotdata4 with the likelihood field as it was
+/// before its grey-cell and unknown-border defaults, a few seconds): the field's fit of the right place drops about 1.5 nats per beam 13-16 s into the
 /// log, the recover step searches, and a place 25 m away fits the scans 1.1-1.4 nats per beam
 /// better; without the gate (`gain_nats` and `agreement_gain` 0) it took the estimate (from
 /// 15.6 s to 57.9 s in every seed). Its beam agreement with the map is 0.4-0.6 below the
@@ -108,9 +108,15 @@ fn the_search_gate_keeps_the_fields_look_alike_out() {
     let Some(input) = convert_wean_log("robotdata4.log", &out.path) else {
         return;
     };
-    let field = "sensor.model=likelihood_field";
+    // The field as it was before its grey-cell and unknown-border defaults (README "Sensor
+    // models"): those defaults took this dip away, the gate must still hold where one occurs.
+    let field = [
+        "sensor.model=likelihood_field",
+        "sensor.lf_free_grey_cm=200",
+        "sensor.lf_unknown_is_obstacle=false",
+    ];
     let run = |name: &str, sets: &[&str]| {
-        let mut extra = vec!["--set", field];
+        let mut extra: Vec<&str> = field.iter().flat_map(|f| ["--set", f]).collect();
         for s in sets {
             extra.extend(["--set", s]);
         }
