@@ -10,6 +10,11 @@ use crate::raycast::{BlockMask, cast_ray};
 use crate::scan::ScanGeometry;
 use crate::sensor::usable;
 
+/// Beams whose measured range is within this of the range the map predicts
+/// count as agreeing: the tolerance of `/pf/stats` `beam_agreement` and of
+/// the recover step's gate (`filter.recovery.agreement_gain`), cm.
+pub const BEAM_AGREEMENT_TOLERANCE_CM: f64 = 30.0;
+
 /// The ranges (cm) the map predicts for a robot pose, one per beam of
 /// `geometry`, cast from its laser pose.
 pub fn expected_scan(

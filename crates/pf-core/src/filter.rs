@@ -450,7 +450,7 @@ impl ParticleFilter {
         let rays = agreement::Rays::Mask(&self.rays);
         let agree = |p: &crate::particles::Particles, i: usize| {
             let pose = Pose2::new(p.x_cm[i], p.y_cm[i], p.theta_rad[i]);
-            let tol = crate::recovery::AGREEMENT_TOLERANCE_CM;
+            let tol = agreement::BEAM_AGREEMENT_TOLERANCE_CM;
             agreement::beam_agreement_by(&rays, &self.params, geometry, pose, ranges_cm, tol)
         };
         let beams = self.sensor.beams().max(1) as f64;

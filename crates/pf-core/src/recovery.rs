@@ -104,10 +104,6 @@ use rand::Rng;
 
 pub use crate::params::RecoveryParams;
 
-/// Tolerance of the beam agreement `recovery.agreement_gain` compares, cm
-/// (the `/pf/stats` `beam_agreement` tolerance).
-pub const AGREEMENT_TOLERANCE_CM: f64 = 30.0;
-
 /// Whether a cluster of the recover step's search joins the mixture: it fits
 /// the scan at least `recovery.gain_nats` per used beam better than the best
 /// hypothesis (`gain`, both best particles) and its beam agreement with the
@@ -331,9 +327,10 @@ pub(crate) struct Recovery {
     since_search: u64,
     /// Whether a global search ran since the last reset (hypotheses mode).
     searched: bool,
-    /// The last search found a place that fits the scan `recovery.gain_nats`
-    /// per beam better than the best hypothesis (hypotheses mode): search
-    /// again at the next spaced scan.
+    /// The last search found a place that passes the search's gate
+    /// ([`admits`]: `recovery.gain_nats`, `recovery.agreement_gain`) against
+    /// the best hypothesis (hypotheses mode): search again at the next
+    /// spaced scan.
     better_found: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
@@ -474,9 +471,9 @@ impl Recovery {
         due
     }
 
-    /// Records whether the search of this update found a place that fits
-    /// the scan `recovery.gain_nats` per beam better than the best
-    /// hypothesis (then the next spaced scan searches again).
+    /// Records whether the search of this update found a place that passes
+    /// the gate against the best hypothesis (then the next spaced scan
+    /// searches again).
     pub fn found_better(&mut self, better: bool) {
         self.better_found = better;
     }

@@ -25,10 +25,6 @@ use super::snapshot;
 use super::odometry::map_from_odom;
 use pf_core::normalize_angle as wrap_angle;
 
-/// Beams whose measured range is within this of the range the map predicts at the estimate
-/// count as agreeing (`/pf/stats` `beam_agreement`).
-pub const BEAM_AGREEMENT_TOLERANCE_CM: f64 = 30.0;
-
 /// What one sensor update produced, in the filter's units (cm, rad).
 #[derive(Debug, Clone)]
 pub struct UpdateOutput<'a> {

@@ -390,7 +390,7 @@ impl Loop<'_> {
             geometry,
             estimate.mean,
             ranges_cm,
-            super::outputs::BEAM_AGREEMENT_TOLERANCE_CM,
+            pf_core::agreement::BEAM_AGREEMENT_TOLERANCE_CM,
         );
         // The filter works in the grid's frame; what is written is in `map`.
         let shift = MapShift::from_origin_m(self.probe.map_origin_m);
