@@ -9,7 +9,8 @@
 #
 # Exit 0 all clean, or skipped with a printed reason (no viewer-check tool, no Node.js, no
 # Python 3, Chromium neither installed nor installable); 1 the viewer reported something or
-# the check failed. VIEWER_CHECK (the tool folder) and CHROMIUM are passed on.
+# the check failed. VIEWER_CHECK (the tool folder) and CHROMIUM are passed on; VIEWER_CHECK_HOME
+# (the unpacked viewer, kept between runs) defaults to target/viewer-check-home.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 tool="${VIEWER_CHECK:-$root/../shared/tools/viewer-check}"
@@ -35,16 +36,26 @@ if [ -z "${CHROMIUM:-}" ] && ! command -v chromium >/dev/null; then
 fi
 
 mkdir -p "$out"
-failed=0
+# One unpacked viewer and node_modules for every check (the tool sets it up once, under a lock).
+export VIEWER_CHECK_HOME="${VIEWER_CHECK_HOME:-$root/target/viewer-check-home}"
+# The checks run side by side: each mostly waits for the viewer to settle after a seek (19 CPU s
+# in 88 s of wall for two files one after the other).
+names=() pids=()
 for pair in "$@"; do
   mcap="${pair%%:*}"
   layout="${pair#*:}"
   name="$(basename "$mcap" .mcap).$(basename "$layout" .json)"
   echo "== viewer-check $mcap with $layout"
-  if ! bash "$tool/check.sh" "$mcap" --layout "$layout" --times 20,60,120 --out "$out" \
-    --prefix "$name" --crop3d >"$out/$name.log" 2>&1; then
+  bash "$tool/check.sh" "$mcap" --layout "$layout" --times 20,60,120 --out "$out" \
+    --prefix "$name" --crop3d >"$out/$name.log" 2>&1 &
+  names+=("$name") pids+=($!)
+done
+failed=0
+for i in "${!names[@]}"; do
+  name="${names[$i]}"
+  if ! wait "${pids[$i]}"; then
     tail -n 20 "$out/$name.log"
-    echo "viewer-check: FAIL: $mcap did not load or a seek failed (log: $out/$name.log)"
+    echo "viewer-check: FAIL: $name did not load or a seek failed (log: $out/$name.log)"
     failed=1
     continue
   fi
@@ -78,7 +89,7 @@ print(f"  {len(shots)} seeks ({'; '.join(shots)}), {len(problems)} problems")
 sys.exit(1 if problems or len(shots) < 3 else 0)
 EOF
   then
-    echo "viewer-check: FAIL: the viewer reported problems with $mcap (log: $out/$name.log)"
+    echo "viewer-check: FAIL: the viewer reported problems with $name (log: $out/$name.log)"
     failed=1
   fi
 done
