@@ -44,8 +44,10 @@
 //!   localizes robotdata1. Two more lookups per beam, no ray casting.
 //!
 //! **Decisions** (AMCL's `likelihood_field` model, nav2 `amcl/sensors/laser`):
-//! * max-range readings (`z >= max_range_cm`) are skipped, as Table 6.3 and
-//!   AMCL do; NaN and negative readings are ignored;
+//! * max-range readings are skipped, as Table 6.3 and AMCL do, and so are
+//!   readings within [`NEAR_MAX_SIGMAS`] `sigma_hit` below the maximum range
+//!   ([`LikelihoodFieldModel::is_max_reading`]); NaN and negative readings
+//!   are ignored;
 //! * unknown cells are obstacles for the endpoints
 //!   (`sensor.lf_unknown_is_obstacle`, default true; AMCL's are not), as
 //!   the beam model's ray casts and the simulator's laser stop in them, and
@@ -124,6 +126,24 @@ use std::sync::Arc;
 /// `lf_max_distance_cm` is larger).
 pub const MAX_SQUARED_CELLS: u32 = u16::MAX as u32 - 1;
 
+/// A reading at least `max_range_cm - NEAR_MAX_SIGMAS * lf_sigma_hit_cm` is a
+/// max-range (no-return) reading, skipped like one at `max_range_cm`. Not a
+/// parameter; not in the textbook (Table 6.3 skips `z = z_max` only).
+///
+/// Why: a laser's range noise also blurs its no-return value, as the
+/// simulator's does (its `symmetric` scenario's laser reaches 8 m; a beam
+/// with nothing within reach reads 81.79-81.82 m against the 81.83 m
+/// maximum). Scored as a reading, such a beam's endpoint is off the map
+/// wherever the robot is, but its free-space point half way (40.9 m out)
+/// falls in a wall at one place and in free space at another: on Wean
+/// `symmetric` seed 5 six such beams gave a look-alike 18 m from the truth
+/// 3.7 nats each, 22 nats in all, its whole margin at the first scan
+/// (`examples/field_margin.rs --beams 0`), and the hypotheses never held the
+/// true place (6/10 localized by 60 s). The Wean logs read exactly 8183 cm
+/// for no return (none of their 533,520 readings lies in 8000-8182 cm), so
+/// they are unchanged.
+pub const NEAR_MAX_SIGMAS: f64 = 3.0;
+
 /// The likelihood field's parameters in the units the maths uses (cm).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LikelihoodFieldModel {
@@ -169,6 +189,13 @@ impl LikelihoodFieldModel {
             free_grey_cm: p.lf_free_grey_cm,
             unknown_is_obstacle: p.lf_unknown_is_obstacle,
         }
+    }
+
+    /// True if the (raw) reading `z_cm` counts as a max-range reading and is
+    /// skipped: `z_cm >= max_range_cm - NEAR_MAX_SIGMAS * sigma_hit_cm`
+    /// (see [`NEAR_MAX_SIGMAS`]).
+    pub fn is_max_reading(&self, z_cm: f64) -> bool {
+        z_cm >= self.max_range_cm - NEAR_MAX_SIGMAS * self.sigma_hit_cm
     }
 
     /// The free-space points of a (range-biased) reading `z_cm`, as ranges
@@ -554,8 +581,7 @@ impl FieldScanLikelihood {
     /// The (range-biased) reading of beam `i`, or `None` if it is not used.
     fn used_reading(&self, i: usize) -> Option<f64> {
         let z = self.ranges[i];
-        let max = self.field.model.max_range_cm;
-        (usable(z) && f64::from(z) < max).then(|| {
+        (usable(z) && !self.field.model.is_max_reading(f64::from(z))).then(|| {
             let z = f64::from(z);
             if self.range_bias_cm > 0.0 {
                 (z - self.range_bias_cm).max(0.0)
@@ -806,12 +832,14 @@ mod tests {
         };
         let f = Arc::new(LikelihoodField::build(&g, &MapParams::default(), &p));
         let mut s = FieldScanLikelihood::new(f, &p);
-        let ranges = [100.0, 8183.0, 9000.0, f32::NAN, -1.0, 50.0];
-        s.prepare(&ranges, &ScanGeometry::from_start_end(6, -1.0, 1.0));
-        assert_eq!(s.beams(), 2);
+        // 8183 is the maximum; 8130 is within 3 sigma_hit (20 cm) below it,
+        // 8120 is not.
+        let ranges = [100.0, 8183.0, 9000.0, f32::NAN, -1.0, 50.0, 8130.0, 8120.0];
+        s.prepare(&ranges, &ScanGeometry::from_start_end(8, -1.0, 1.0));
+        assert_eq!(s.beams(), 3);
         assert_eq!(
             s.outside_log_likelihood(),
-            2.0 * s.field().model().outside_log_p()
+            3.0 * s.field().model().outside_log_p()
         );
     }
 
