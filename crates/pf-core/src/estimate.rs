@@ -75,6 +75,73 @@ pub(crate) fn estimate_where(p: &ParticlesView<'_>, keep: impl Fn(usize) -> bool
     }
 }
 
+/// How far [`in_free_space`] looks for a free cell when no particle is free, cm.
+pub const FREE_CELL_SEARCH_CM: f64 = 50.0;
+
+/// `e` with its position moved into free space when the weighted mean is
+/// not there: if `not_free(mean)` holds, the estimate's `x`, `y` become those
+/// of the free particle of `p` (positive weight) nearest to the mean (lowest
+/// index on ties), or if none is free, the centre of the free cell (side
+/// `cell_cm`, `not_free` tested at cell centres) nearest to the mean within
+/// [`FREE_CELL_SEARCH_CM`]; heading, `best`, `cov` (about the weighted mean)
+/// and `ess` stay. Otherwise (or if nothing free is found) `e` unchanged.
+///
+/// Why: the weighted mean of a cloud that hugs a wall's tip or a corner can
+/// lie in the wall although no particle does (robotdata2 at 180-183 s with
+/// the likelihood field: a compact cloud around the end of a bar, its mean
+/// in the bar), and a cloud pressed against a wall by a scan that fits the
+/// map badly can step into it whole (robotdata5 at 99 s, field, seed 0: a
+/// two-cell jamb, every particle in it for two scans, beam agreement 0.1).
+/// A pose the map rules out is never the answer. Sequential: the same for
+/// any thread count.
+pub(crate) fn in_free_space(
+    e: Estimate,
+    p: &ParticlesView<'_>,
+    cell_cm: f64,
+    not_free: impl Fn(f64, f64) -> bool,
+) -> Estimate {
+    if !not_free(e.mean.x_cm, e.mean.y_cm) {
+        return e;
+    }
+    let moved = |x: f64, y: f64| Estimate {
+        mean: Pose2::new(x, y, e.mean.theta_rad),
+        ..e
+    };
+    let mut nearest: Option<(f64, usize)> = None;
+    for i in 0..p.len() {
+        if !(p.weight[i] > 0.0) || not_free(p.x_cm[i], p.y_cm[i]) {
+            continue;
+        }
+        let d2 = (p.x_cm[i] - e.mean.x_cm).powi(2) + (p.y_cm[i] - e.mean.y_cm).powi(2);
+        if nearest.is_none_or(|(b, _)| d2 < b) {
+            nearest = Some((d2, i));
+        }
+    }
+    if let Some((_, i)) = nearest {
+        return moved(p.x_cm[i], p.y_cm[i]);
+    }
+    let (cx, cy) = (
+        (e.mean.x_cm / cell_cm).floor(),
+        (e.mean.y_cm / cell_cm).floor(),
+    );
+    let r = (FREE_CELL_SEARCH_CM / cell_cm).ceil() as i64;
+    let mut cell: Option<(f64, f64, f64)> = None;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let x = (cx + dx as f64 + 0.5) * cell_cm;
+            let y = (cy + dy as f64 + 0.5) * cell_cm;
+            let d2 = (x - e.mean.x_cm).powi(2) + (y - e.mean.y_cm).powi(2);
+            if d2 <= FREE_CELL_SEARCH_CM * FREE_CELL_SEARCH_CM
+                && !not_free(x, y)
+                && cell.is_none_or(|(b, _, _)| d2 < b)
+            {
+                cell = Some((d2, x, y));
+            }
+        }
+    }
+    cell.map_or(e, |(_, x, y)| moved(x, y))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -124,5 +191,37 @@ mod tests {
             log_weight: &lw,
         });
         assert_eq!(e.best, Pose2::new(2.0, 2.0, 2.0));
+    }
+
+    #[test]
+    fn a_mean_in_a_wall_moves_to_the_nearest_free_particle() {
+        // Two particles either side of a wall at 4 <= x < 6: their mean (4.9)
+        // is in it and moves to the nearer of them; the third has no weight.
+        let x = [3.5, 7.0, 9.0];
+        let y = [2.0; 3];
+        let th = [0.1, 0.1, 0.1];
+        let w = [0.6, 0.4, 0.0];
+        let lw = w.map(f64::ln);
+        let v = ParticlesView {
+            x_cm: &x,
+            y_cm: &y,
+            theta_rad: &th,
+            weight: &w,
+            log_weight: &lw,
+        };
+        let wall = |x: f64, _y: f64| (4.0..6.0).contains(&x);
+        let e = estimate(&v);
+        assert!((e.mean.x_cm - 4.9).abs() < 1e-12);
+        let m = in_free_space(e, &v, 1.0, wall);
+        assert_eq!(m.mean, Pose2::new(3.5, 2.0, e.mean.theta_rad));
+        assert_eq!((m.best, m.cov, m.ess), (e.best, e.cov, e.ess));
+        // A mean in free space: unchanged.
+        assert_eq!(in_free_space(e, &v, 1.0, |_, _| false), e);
+        // No free particle with weight (x < 8 is not free, the one at 9 has
+        // none): the nearest free cell centre (10 cm cells), (15, 5).
+        let m = in_free_space(e, &v, 10.0, |x, _| x < 8.0);
+        assert_eq!(m.mean, Pose2::new(15.0, 5.0, e.mean.theta_rad));
+        // Nothing free within FREE_CELL_SEARCH_CM: unchanged.
+        assert_eq!(in_free_space(e, &v, 10.0, |x, _| x < 60.0), e);
     }
 }

@@ -145,8 +145,14 @@ pub struct ParticleFilter {
     free_cells: Vec<u32>,
     /// The sensor model (`sensor.model`), prepared for the current scan.
     sensor: Sensor,
-    /// Cells a robot centre cannot be in (obstacle, unknown, off the map).
+    /// Cells a robot centre cannot be in (obstacle, unknown, off the map), on
+    /// the map as given: `map.erode_cm` thins the walls the sensor model
+    /// sees, not the space a robot can stand in.
     blocked: BlockMask,
+    /// The map's non-free cells (as given, at `map.free_threshold`): the
+    /// estimate's position is kept out of them when the cloud allows
+    /// ([`crate::estimate::in_free_space`]).
+    not_free: BlockMask,
     /// The grid's blocking cells at `map.obstacle_threshold`, for the ray
     /// casts of [`ParticleFilter::expected_scan`] and
     /// [`ParticleFilter::beam_agreement`].
@@ -250,6 +256,7 @@ impl ParticleFilter {
         table: Option<Arc<RangeTable>>,
         seed: u64,
     ) -> Result<Self, ParamError> {
+        let given = grid.clone();
         let (grid, free_cells, sensor) = checked_model(params, grid, table)?;
         let tracking = params.hypotheses.enabled.then(|| Tracking::new(params));
         // Allocated once at the largest size the set can have (the
@@ -270,7 +277,12 @@ impl ParticleFilter {
         } else {
             m.obstacle_threshold
         };
-        let blocked = BlockMask::new(&grid, prior_threshold);
+        // The prior on the map as given, not the eroded one: erosion turns a
+        // bar one or two cells thick grey, and the likelihood field (which
+        // casts no rays) then let robotdata2's cloud stand in the bar's tip
+        // (180-183 s, 31 of 1,126 second-half estimates outside free space).
+        let blocked = BlockMask::new(&given, prior_threshold);
+        let not_free = BlockMask::new(&given, m.free_threshold);
         let rays = BlockMask::new(&grid, m.obstacle_threshold);
         let mode = mode::ModeFinder::new(&grid, f.estimate_radius_cm);
         let kld = f.kld.enabled.then(|| {
@@ -295,6 +307,7 @@ impl ParticleFilter {
             moved: Travel::default(),
             fresh: true,
             blocked,
+            not_free,
             rays,
             last_resample_time: Duration::ZERO,
         };
@@ -566,12 +579,22 @@ impl ParticleFilter {
 
     /// The current estimate: the weighted mean of the cloud, or with
     /// `hypotheses.enabled` of the most probable hypothesis (a mean between
-    /// two corridors is in a wall); `ess` is always the whole set's.
+    /// two corridors is in a wall); `ess` is always the whole set's. A mean
+    /// outside the map's free cells moves to the nearest free particle of
+    /// the set it is the mean of ([`crate::estimate::in_free_space`]).
     pub fn estimate(&self) -> Estimate {
-        match &self.tracking {
-            Some(t) => t.estimate(&self.cloud.particles),
-            None => self.mode.estimate(&self.cloud.particles.view()),
-        }
+        let all = self.cloud.particles.view();
+        let (e, of) = match &self.tracking {
+            Some(t) => (
+                t.estimate(&self.cloud.particles),
+                t.best()
+                    .map_or(all, |h| all.range(h.start..h.start + h.len)),
+            ),
+            None => (self.mode.estimate(&all), all),
+        };
+        crate::estimate::in_free_space(e, &of, self.grid.resolution_cm(), |x, y| {
+            self.not_free.blocks_point(x, y)
+        })
     }
 
     /// The particle set (with hypotheses: weights `pi_h / len_h`, summing to 1).

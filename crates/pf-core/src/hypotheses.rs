@@ -47,7 +47,7 @@ pub(crate) use global::{Context as GlobalContext, Use as GlobalUse};
 use crate::error::ParamError;
 use crate::estimate::{Estimate, estimate};
 use crate::params::Params;
-use crate::particles::{Cloud, Particles, ParticlesView};
+use crate::particles::{Cloud, Particles};
 use crate::resample::effective_sample_size;
 use resampling::Buffers;
 
@@ -304,14 +304,7 @@ fn reserve(cloud: &mut Cloud, n: usize) {
 
 /// The estimate of one hypothesis's particles.
 fn estimate_of(p: &Particles, h: &Hypothesis) -> Estimate {
-    let r = h.start..h.start + h.len;
-    estimate(&ParticlesView {
-        x_cm: &p.x_cm[r.clone()],
-        y_cm: &p.y_cm[r.clone()],
-        theta_rad: &p.theta_rad[r.clone()],
-        weight: &p.weight[r.clone()],
-        log_weight: &p.log_weight[r],
-    })
+    estimate(&p.view().range(h.start..h.start + h.len))
 }
 
 /// Renormalises log weights (log-sum-exp).

@@ -173,8 +173,9 @@ impl OccupancyGrid {
     /// The map with its known obstacles thinned by `radius_cm` (`map.erode_cm`):
     /// every known cell at or above `obstacle_threshold` whose centre lies within
     /// `radius_cm` of the centre of a known cell below it becomes grey (occupancy
-    /// halfway between `free_threshold` and `obstacle_threshold`): rays pass it
-    /// and the robot may stand in it, but the initial cloud is not sampled there.
+    /// halfway between `free_threshold` and `obstacle_threshold`): rays pass it,
+    /// but the initial cloud is not sampled there, and the filter's map prior
+    /// keeps the map as given (a robot centre stands in no mapped obstacle).
     /// Decided on the original cells in one pass, so the result does not depend
     /// on the scan order. Unknown cells stay unknown and erode nothing; a
     /// radius below one cell returns the map unchanged.

@@ -88,6 +88,19 @@ impl ParticlesView<'_> {
     }
 }
 
+impl<'a> ParticlesView<'a> {
+    /// The particles `r` (e.g. one hypothesis's), weights as they are.
+    pub(crate) fn range(&self, r: std::ops::Range<usize>) -> ParticlesView<'a> {
+        ParticlesView {
+            x_cm: &self.x_cm[r.clone()],
+            y_cm: &self.y_cm[r.clone()],
+            theta_rad: &self.theta_rad[r.clone()],
+            weight: &self.weight[r.clone()],
+            log_weight: &self.log_weight[r],
+        }
+    }
+}
+
 /// The particle set with the per-particle buffers the filter's steps share:
 /// the scan log-likelihood of each particle (written by the weight step, read
 /// by the posterior and resampling steps) and the resampling scratch space.

@@ -890,10 +890,14 @@ fn the_cluster_estimate_reports_the_heavier_place_and_a_converged_cloud_as_befor
     );
     pf.set_poses(&x, &y, &[0.0; 5]).unwrap();
     let plain = estimate(&pf.particles());
-    assert!(
-        (pf.estimate().mean.x_cm - plain.mean.x_cm).abs() < 1e-9,
-        "no scan yet"
-    );
+    // No scan yet: the whole set's mean, which lies between the places and
+    // outside free space, so it moves to the nearest free particle.
+    let res = pf.grid.resolution_cm();
+    let moved = crate::estimate::in_free_space(plain, &pf.particles(), res, |x, y| {
+        pf.not_free.blocks_point(x, y)
+    });
+    assert_ne!(moved.mean, plain.mean);
+    assert_eq!(pf.estimate(), moved, "no scan yet");
     pf.mode.observe(&pf.cloud.particles);
     let e = pf.estimate();
     assert!(
