@@ -554,6 +554,36 @@ fn the_likelihood_field_stays_localized_beside_the_wean_maps_grey_and_unknown_sp
     );
 }
 
+/// Regression (issue 11, the likelihood field on Wean `symmetric`, 6/10 localized by 60 s):
+/// the scenario's laser reaches 8 m, and a beam with nothing within reach reads its no-return
+/// value blurred by the range noise (81.79-81.82 m against the 81.83 m maximum). The field
+/// scored those as readings: their free-space point half way (40.9 m out) is in a wall at the
+/// truth and in free space at a look-alike 18 m south, which won the first scan by 22 nats, and
+/// seed 5 stayed 18 m off until 57 s. Readings within `NEAR_MAX_SIGMAS` sigma_hit of the maximum
+/// are now skipped as no-return readings: converged within 5 s (2.5 s), nominal RMSE
+/// bound after. 15 s of simulation, a 2,000-particle field run: about 1 s of CPU.
+#[test]
+fn the_likelihood_field_skips_near_max_readings_and_finds_the_symmetric_wean_start() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let dir = pf_tests::output_dir("simulate-field-symmetric");
+    let sim = dir.join("wean-symmetric-5.sim.mcap");
+    let run = dir.join("wean-symmetric-5.pf.mcap");
+    simulate(
+        &wean.join("wean.dat"),
+        &sim,
+        &["--scenario", "symmetric", "--seed", "5", "--duration", "15"],
+    );
+    let field = ["--set", "sensor.model=likelihood_field"];
+    replay(&sim, &run, &dir.join("table-cache"), "5", &field);
+    let truth = accuracy::read_ground_truth(&sim).unwrap();
+    let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
+    let a = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
+    println!("wean symmetric seed 5, field: {}", a.describe());
+    assert!(a.meets(5.0), "{}", a.describe());
+}
+
 /// Seeds of the accuracy tests: the first few, not chosen.
 const ACCURACY_SEEDS: [u64; 3] = [1, 2, 3];
 
