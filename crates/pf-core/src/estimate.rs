@@ -109,7 +109,8 @@ pub(crate) fn in_free_space(
     };
     let mut nearest: Option<(f64, usize)> = None;
     for i in 0..p.len() {
-        if !(p.weight[i] > 0.0) || not_free(p.x_cm[i], p.y_cm[i]) {
+        let weighs = p.weight[i] > 0.0;
+        if !weighs || not_free(p.x_cm[i], p.y_cm[i]) {
             continue;
         }
         let d2 = (p.x_cm[i] - e.mean.x_cm).powi(2) + (p.y_cm[i] - e.mean.y_cm).powi(2);
