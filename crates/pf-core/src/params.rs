@@ -100,7 +100,10 @@ pub struct SensorParams {
     /// seeds that converge (`cargo bench -p pf-core --bench filter`).
     pub lambda_short_per_m: f64,
     /// Maximum range of the laser, cm: readings at or beyond it are "max"
-    /// readings, ray casts are clipped to it. Textbook `z_max` (the range).
+    /// readings (the likelihood field also skips those within 3
+    /// `lf_sigma_hit_cm` below it, see
+    /// [`crate::sensor::likelihood_field::NEAR_MAX_SIGMAS`]), ray casts are
+    /// clipped to it. Textbook `z_max` (the range).
     /// Default 8183 cm (the Wean logs' no-return value).
     pub max_range_cm: f64,
     /// Use every k-th beam (beams 0, k, 2k, ...). Default 2 (90 of 180 beams).
@@ -379,7 +382,8 @@ pub struct FilterParams {
     /// (see `filter/mode.rs`), so that a cloud still holding two look-alike
     /// places reports one of them, not a pose between them. Default 0.
     pub estimate_radius_cm: f64,
-    /// The map prior of the weight step: false (the report's) makes a
+    /// The map prior of the weight step (on the map as given, before
+    /// `map.erode_cm`): false (the report's) makes a
     /// particle impossible only where its robot centre is in a blocking cell
     /// (`map.obstacle_threshold`, unknown, off the map); true also where the
     /// cell is not free (`P(occupied) >= map.free_threshold`). Wean's map
@@ -437,9 +441,12 @@ pub struct MapParams {
     /// table_margin_cm` (rounded up to whole cells), so a particle up to this
     /// far outside free space still has a laser cell in the table. Default 20 cm.
     pub table_margin_cm: f64,
-    /// Thin the map's known obstacles by this much before anything uses the
-    /// map (ray casts, the range table, the free-space prior, the diagnostics),
-    /// cm; see [`crate::OccupancyGrid::eroded`]. Default 0 (the map as given);
+    /// Thin the map's known obstacles by this much before the sensor models
+    /// and the ray casts use the map (ray casts, the range table, the
+    /// likelihood field, the initial cloud's free cells, the diagnostics),
+    /// cm; the map prior (`filter.free_space_prior`) keeps the map as given,
+    /// since a robot centre stands in no mapped obstacle. See
+    /// [`crate::OccupancyGrid::eroded`]. Default 0 (the map as given);
     /// `data/params.wean.json` sets 10 (one cell), because the Wean walls stand
     /// about 16 cm inside the corridors the laser sees.
     pub erode_cm: f64,
