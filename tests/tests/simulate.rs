@@ -519,6 +519,32 @@ fn replay_accuracy(map: &Path, name: &str, seed: u64, duration_s: u32) -> Accura
     accuracy::evaluate(&truth, &estimates, start, u64::MAX)
 }
 
+/// Simulates `scenario` on the Wean map (simulator seed `seed`, `duration_s`) into output
+/// folder `dir`, replays it with the default filter but `sensor.model=likelihood_field` (filter
+/// seed `seed`) and evaluates it from the first ground-truth pose.
+fn field_on_wean(wean: &Path, dir: &str, scenario: &str, seed: &str, duration_s: &str) -> Accuracy {
+    let dir = pf_tests::output_dir(dir);
+    let sim = dir.join(&format!("wean-{scenario}-{seed}.sim.mcap"));
+    let run = dir.join(&format!("wean-{scenario}-{seed}.pf.mcap"));
+    simulate(
+        &wean.join("wean.dat"),
+        &sim,
+        &[
+            "--scenario",
+            scenario,
+            "--seed",
+            seed,
+            "--duration",
+            duration_s,
+        ],
+    );
+    let field = ["--set", "sensor.model=likelihood_field"];
+    replay(&sim, &run, &dir.join("table-cache"), seed, &field);
+    let truth = accuracy::read_ground_truth(&sim).unwrap();
+    let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
+    accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX)
+}
+
 /// Regression (issue 11, the likelihood field's nominal bound): the simulated Wean `nominal`
 /// run of seed 8 drives, at 55-70 s, a strip of free cells between a 7 m grey area and unknown
 /// space. The field's fit at the true pose used to dip there (free-space points in grey cells
@@ -532,19 +558,7 @@ fn the_likelihood_field_stays_localized_beside_the_wean_maps_grey_and_unknown_sp
     let Some(wean) = pf_tests::wean_dir() else {
         return;
     };
-    let dir = pf_tests::output_dir("simulate-field-grey");
-    let sim = dir.join("wean-nominal-8.sim.mcap");
-    let run = dir.join("wean-nominal-8.pf.mcap");
-    simulate(
-        &wean.join("wean.dat"),
-        &sim,
-        &["--seed", "8", "--duration", "70"],
-    );
-    let field = ["--set", "sensor.model=likelihood_field"];
-    replay(&sim, &run, &dir.join("table-cache"), "8", &field);
-    let truth = accuracy::read_ground_truth(&sim).unwrap();
-    let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
-    let a = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
+    let a = field_on_wean(&wean, "simulate-field-grey", "nominal", "8", "70");
     println!("wean nominal seed 8, field: {}", a.describe());
     assert!(a.meets(20.0), "{}", a.describe());
     assert!(
@@ -567,19 +581,7 @@ fn the_likelihood_field_skips_near_max_readings_and_finds_the_symmetric_wean_sta
     let Some(wean) = pf_tests::wean_dir() else {
         return;
     };
-    let dir = pf_tests::output_dir("simulate-field-symmetric");
-    let sim = dir.join("wean-symmetric-5.sim.mcap");
-    let run = dir.join("wean-symmetric-5.pf.mcap");
-    simulate(
-        &wean.join("wean.dat"),
-        &sim,
-        &["--scenario", "symmetric", "--seed", "5", "--duration", "15"],
-    );
-    let field = ["--set", "sensor.model=likelihood_field"];
-    replay(&sim, &run, &dir.join("table-cache"), "5", &field);
-    let truth = accuracy::read_ground_truth(&sim).unwrap();
-    let est = accuracy::read_poses(&run, topics::PF_POSE).unwrap();
-    let a = accuracy::evaluate(&truth, &est, truth[0].time_ns, u64::MAX);
+    let a = field_on_wean(&wean, "simulate-field-symmetric", "symmetric", "5", "15");
     println!("wean symmetric seed 5, field: {}", a.describe());
     assert!(a.meets(5.0), "{}", a.describe());
 }

@@ -75,7 +75,9 @@ pub(crate) fn estimate_where(p: &ParticlesView<'_>, keep: impl Fn(usize) -> bool
     }
 }
 
-/// How far [`in_free_space`] looks for a free cell when no particle is free, cm.
+/// How far the estimate step looks for a free cell when the weighted mean
+/// is outside free space and no particle is free, cm (see
+/// [`crate::ParticleFilter::estimate`]).
 pub const FREE_CELL_SEARCH_CM: f64 = 50.0;
 
 /// `e` with its position moved into free space when the weighted mean is

@@ -151,7 +151,7 @@ pub struct ParticleFilter {
     blocked: BlockMask,
     /// The map's non-free cells (as given, at `map.free_threshold`): the
     /// estimate's position is kept out of them when the cloud allows
-    /// ([`crate::estimate::in_free_space`]).
+    /// (`estimate::in_free_space`).
     not_free: BlockMask,
     /// The grid's blocking cells at `map.obstacle_threshold`, for the ray
     /// casts of [`ParticleFilter::expected_scan`] and
@@ -581,7 +581,8 @@ impl ParticleFilter {
     /// `hypotheses.enabled` of the most probable hypothesis (a mean between
     /// two corridors is in a wall); `ess` is always the whole set's. A mean
     /// outside the map's free cells moves to the nearest free particle of
-    /// the set it is the mean of ([`crate::estimate::in_free_space`]).
+    /// the set it is the mean of, or if none is free to the nearest free
+    /// cell within [`crate::estimate::FREE_CELL_SEARCH_CM`].
     pub fn estimate(&self) -> Estimate {
         let all = self.cloud.particles.view();
         let (e, of) = match &self.tracking {

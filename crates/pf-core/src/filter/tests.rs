@@ -877,6 +877,20 @@ fn the_free_space_prior_rules_out_grey_cells() {
 }
 
 #[test]
+fn the_map_prior_keeps_the_obstacles_that_erosion_thins() {
+    // The L's vertical wall covers cells x 60-62; `map.erode_cm` 10 turns its
+    // edge cell 60 grey for the sensor model, but a robot centre there
+    // (605 cm) stays impossible; one cell to the west (595 cm) is free.
+    let field = |p: &mut Params| {
+        p.sensor.model = crate::params::SensorModelKind::LikelihoodField;
+        p.map.erode_cm = 10.0;
+    };
+    let free = two_particle_log_weights(field, (595.0, 305.0));
+    let edge = two_particle_log_weights(field, (605.0, 305.0));
+    assert!(edge[1] < free[1] - 100.0, "{free:?} {edge:?}");
+}
+
+#[test]
 fn the_cluster_estimate_reports_the_heavier_place_and_a_converged_cloud_as_before() {
     let (g, t) = world();
     let mut p = params(5);
