@@ -358,7 +358,8 @@ impl ParticleFilter {
         let (mut report, resample) = self.posterior();
         if let Some(t) = &mut self.tracking {
             let p = &mut self.recovery.probation;
-            t.judge(&self.cloud, p, &self.params.hypotheses);
+            let vs_incumbent = self.params.filter.recovery.probation_vs_incumbent;
+            t.judge(&self.cloud, p, &self.params.hypotheses, vs_incumbent);
         }
         if search {
             (injected, spawned) = self.spawn(s, geometry, ranges_cm);

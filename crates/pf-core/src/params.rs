@@ -880,6 +880,22 @@ pub struct RecoveryParams {
     /// least `entry_nats / probation_updates` tempered nats per scan. At
     /// least 1. Default 2.
     pub probation_updates: usize,
+    /// With `hypotheses.enabled`: a spawned hypothesis passes its probation
+    /// once it out-weighs the hypothesis that was the best when it was
+    /// spawned (the incumbent), not only once it is the best itself, so
+    /// every newcomer that beats a failing incumbent stays until the
+    /// posterior (`hypotheses.prune_nats`) separates them (issue 11 item 6).
+    /// Against a right incumbent nothing changes: no newcomer beats it.
+    /// Default false. Why: measured on the six real cut splices
+    /// (`recovery::splice_survey`, defaults + Wean calibration, seeds 0-2),
+    /// re-found within 20 s: beam 9/18 -> 12/18 (`4@24-2@59` 0/3 -> 3/3, in
+    /// 10.8-11.8 s), likelihood field 6/18 -> 0/18 (along the x ~ 40 m
+    /// corridor 16 newcomers 1-6 m apart survive and a wrong one wins; the
+    /// field then re-finds 13/18 within 110 s, against 11/18 ever with
+    /// false). `1@50-3@99` and `5@51-1@33` fail with both: for 10 s after
+    /// the first search the right place fits the scans worse than a corridor
+    /// look-alike (beam agreement 0.66-0.77 against 0.86-0.91).
+    pub probation_vs_incumbent: bool,
     /// With `hypotheses.enabled`: search only at a scan taken after the robot
     /// moved at least this far since the previous used scan, cm. Why: a robot
     /// standing still sees the same scan again and again, and each copy is

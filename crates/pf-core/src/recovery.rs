@@ -44,8 +44,9 @@
 //! `hypotheses/global.rs`), and its clusters that no hypothesis tracks yet
 //! join the mixture after this scan's posterior, with the best hypothesis's
 //! log weight minus `recovery.entry_nats`. A newcomer must become the best
-//! hypothesis within `recovery.probation_updates` used scans or it is
-//! dropped.
+//! hypothesis (with `recovery.probation_vs_incumbent`: out-weigh the
+//! hypothesis that was the best at its spawn) within
+//! `recovery.probation_updates` used scans or it is dropped.
 //!
 //! **The trigger means "lost".** The averages are *not* restarted after a
 //! search (nav2 AMCL's `pf_update_resample` and Beluga's
@@ -134,6 +135,7 @@ impl Default for RecoveryParams {
             search_gap: 5,
             search_particles: 2000,
             probation_updates: 2,
+            probation_vs_incumbent: false,
             min_travel_cm: 2.0,
         }
     }

@@ -21,6 +21,12 @@
 //! nats over its life). Any entry penalty below `prune_nats` let it take the
 //! estimate; after a kidnap the incumbent loses tens of nats per scan, so a
 //! right newcomer becomes the best within a few scans.
+//!
+//! With `recovery.probation_vs_incumbent` a newcomer passes once it
+//! out-weighs the incumbent it was spawned against (the best hypothesis at
+//! its spawn), so after a kidnap every place that beats the failing
+//! incumbent stays until the posterior separates them, not only the one
+//! that fitted the first scans best (see that key for what it measured).
 
 use super::{Hypothesis, HypothesisParams, Tracking, estimate_of};
 use crate::particles::{Cloud, Particles};
@@ -32,7 +38,11 @@ use std::ops::Range;
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Probation {
     mean: Pose2,
-    /// Used scans left to become the best hypothesis.
+    /// The mean of the hypothesis that was the best when this one was
+    /// spawned (the incumbent), found again at each update like `mean`
+    /// (read with `recovery.probation_vs_incumbent`).
+    rival: Pose2,
+    /// Used scans left to pass.
     left: usize,
 }
 
@@ -61,6 +71,7 @@ impl Tracking {
         let Some(best) = self.best() else {
             return (start..start, 0);
         };
+        let rival = estimate_of(&cloud.particles, &best).mean;
         // Allocates, like the search itself: the recover step is rare.
         let mut means: Vec<_> = (self.hyps.iter())
             .map(|h| estimate_of(&cloud.particles, h).mean)
@@ -92,6 +103,7 @@ impl Tracking {
             means.push(m);
             probation.0.push(Probation {
                 mean: m,
+                rival,
                 left: probation.1,
             });
             spawned += 1;
@@ -104,8 +116,12 @@ impl Tracking {
     /// The probation step, after the posterior and before a spawn: each
     /// newcomer on probation is the kept hypothesis nearest its last mean
     /// (within `hypotheses.radius_*`; none: it was pruned or merged, and its
-    /// probation ends). Once it is the best hypothesis it stays; when its
-    /// scans run out first it is dropped from the kept hypotheses, so the
+    /// probation ends). It passes, and stays, once it is the best hypothesis,
+    /// or with `vs_incumbent` (`recovery.probation_vs_incumbent`) once it
+    /// out-weighs the incumbent it was spawned against (the hypothesis that
+    /// was the best then, found again the same way; gone: it was pruned, so
+    /// out-weighed by far) whichever hypothesis is the best. When its scans
+    /// run out first it is dropped from the kept hypotheses, so the
     /// resampling that follows removes its particles. Returns how many were
     /// dropped.
     pub(crate) fn judge(
@@ -113,6 +129,7 @@ impl Tracking {
         cloud: &Cloud,
         probation: &mut Vec<Probation>,
         hp: &HypothesisParams,
+        vs_incumbent: bool,
     ) -> usize {
         if probation.is_empty() {
             return 0;
@@ -121,18 +138,21 @@ impl Tracking {
         let kept = &mut self.buffers.hyps;
         let mut dropped = 0;
         probation.retain_mut(|p| {
-            let nearest = (kept.iter().enumerate())
-                .map(|(i, h)| (i, h.start, estimate_of(&cloud.particles, h).mean))
-                .filter(|(_, _, m)| close(m, &p.mean, hp))
-                .min_by(|a, b| {
-                    let d = |m: &Pose2| (m.x_cm - p.mean.x_cm).hypot(m.y_cm - p.mean.y_cm);
-                    d(&a.2).total_cmp(&d(&b.2))
-                });
-            let Some((i, start, mean)) = nearest else {
+            let Some((i, mean)) = nearest(kept, cloud, &p.mean, hp) else {
                 return false;
             };
-            if Some(start) == best {
+            if Some(kept[i].start) == best {
                 return false;
+            }
+            if vs_incumbent {
+                let Some((r, rival)) = nearest(kept, cloud, &p.rival, hp) else {
+                    return false;
+                };
+                // Merged with the incumbent, or ahead of it.
+                if i == r || kept[i].log_weight > kept[r].log_weight {
+                    return false;
+                }
+                p.rival = rival;
             }
             p.mean = mean;
             p.left = p.left.saturating_sub(1);
@@ -145,4 +165,19 @@ impl Tracking {
         });
         dropped
     }
+}
+
+/// The index and mean of the hypothesis of `hyps` whose mean is nearest
+/// `to`, within `hypotheses.radius_*`.
+fn nearest(
+    hyps: &[Hypothesis],
+    cloud: &Cloud,
+    to: &Pose2,
+    hp: &HypothesisParams,
+) -> Option<(usize, Pose2)> {
+    let d = |m: &Pose2| (m.x_cm - to.x_cm).hypot(m.y_cm - to.y_cm);
+    (hyps.iter().enumerate())
+        .map(|(i, h)| (i, estimate_of(&cloud.particles, h).mean))
+        .filter(|(_, m)| close(m, to, hp))
+        .min_by(|a, b| d(&a.1).total_cmp(&d(&b.1)))
 }

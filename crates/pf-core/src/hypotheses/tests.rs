@@ -363,6 +363,54 @@ fn only_admitted_search_clusters_join() {
     assert_eq!(spawn(&mut t, &mut cloud, &[true, true]), (10..20, 2));
 }
 
+/// `recovery.probation_vs_incumbent`: a newcomer that out-weighs the incumbent it was spawned
+/// against passes its probation although another newcomer is the best; without it the
+/// probation drops it when its scans run out.
+#[test]
+fn a_newcomer_ahead_of_the_incumbent_passes_probation_with_vs_incumbent() {
+    for vs_incumbent in [false, true] {
+        let mut t = Tracking::new(&Params::default());
+        let mut cloud = crate::particles::Cloud::with_len(10);
+        t.cover(&mut cloud, 10, 16);
+        let mut found = Particles::with_len(10);
+        for i in 0..10 {
+            found.x_cm[i] = if i < 5 { 1000.0 } else { 2000.0 };
+        }
+        let found_hyps = [0, 5].map(|start| Hypothesis {
+            start,
+            len: 5,
+            log_weight: 0.5f64.ln(),
+        });
+        let hp = HypothesisParams::default();
+        let mut probation = Vec::new();
+        let admitted = [true, true];
+        let spawned = t.spawn(
+            &mut cloud,
+            (&found, &found_hyps, &admitted),
+            55.0,
+            &hp,
+            (&mut probation, 2),
+        );
+        assert_eq!(spawned, (10..20, 2));
+        cloud.particles.weight.fill(0.05);
+        // The newcomer at 10 m is the best; the one at 20 m is behind it, ahead of the incumbent.
+        for (h, lw) in t.hyps.iter_mut().zip([-3.0, -0.1, -2.5]) {
+            h.log_weight = lw;
+        }
+        let mut dropped = 0;
+        for _ in 0..2 {
+            t.keep_all();
+            dropped += t.judge(&cloud, &mut probation, &hp, vs_incumbent);
+        }
+        assert_eq!(
+            dropped,
+            usize::from(!vs_incumbent),
+            "vs_incumbent {vs_incumbent}"
+        );
+        assert!(probation.is_empty());
+    }
+}
+
 /// The clusters by brute force: every particle compared with every centre.
 fn clusters_reference(
     hp: &HypothesisParams,
