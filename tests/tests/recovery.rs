@@ -244,6 +244,181 @@ fn recovery_survey() {
     }
 }
 
+/// A real kidnap spliced from two Wean logs (`tests/scripts/splice_robotlogs.py`), converted
+/// with the Wean map, and the second log alone (the reference).
+struct Splice {
+    /// `pair` with `@` spelled `at` (file names).
+    name: String,
+    /// The second log's number.
+    second_log: String,
+    spliced: PathBuf,
+    second: PathBuf,
+    /// The seam in the splice's clock, s.
+    seam_s: f64,
+    /// The splice's clock minus the second log's, ns.
+    shift_ns: i64,
+}
+
+impl Splice {
+    /// `pair` is `A-B` (whole logs) or `A@S-B@T` (robotdataA until S s, then robotdataB from
+    /// T s); the files go to `out`.
+    fn make(wean: &Path, out: &Path, pair: &str) -> Self {
+        let (a, b) = pair.split_once('-').unwrap();
+        let ((a, until), (b, from)) = (
+            a.split_once('@').unwrap_or((a, "inf")),
+            b.split_once('@').unwrap_or((b, "0")),
+        );
+        let name = pair.replace('@', "at");
+        let (first, second) = (
+            wean.join(format!("robotdata{a}.log")),
+            wean.join(format!("robotdata{b}.log")),
+        );
+        let spliced = out.join(format!("splice{name}.log"));
+        let script = pf_tests::workspace_root().join("tests/scripts/splice_robotlogs.py");
+        let seam = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&first)
+            .arg(&second)
+            .arg(&spliced)
+            .args(["--first-until", until, "--second-from", from])
+            .output()
+            .unwrap();
+        assert!(seam.status.success());
+        let times: Vec<f64> = String::from_utf8(seam.stdout)
+            .unwrap()
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        // The seam in the splice's clock, and SECOND's first kept record in SECOND's clock.
+        let (seam_s, second_start_s) = (times[0], times[1]);
+        let convert = |log: &Path, name: &str| {
+            let output = out.join(name);
+            robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
+                log: log.to_path_buf(),
+                map: Some(wean.join("wean.dat")),
+                output: output.clone(),
+                lenient: false,
+                compression: pf_msgs::Compression::Zstd,
+                progress: false,
+            })
+            .unwrap();
+            output
+        };
+        Self {
+            spliced: convert(&spliced, &format!("splice{name}.mcap")),
+            second: convert(&second, &format!("second{b}.mcap")),
+            name,
+            second_log: b.to_owned(),
+            seam_s,
+            shift_ns: ((seam_s - second_start_s) * 1e9) as i64,
+        }
+    }
+
+    /// After the seam, each update of the spliced run `s` against the update of the reference
+    /// `r` nearest before it in time: (seconds after the seam, position distance in m).
+    fn errors(&self, s: &Track, r: &Track) -> Vec<(f64, f64)> {
+        let seam_ns = (self.seam_s * 1e9) as i64;
+        let mut errors = Vec::new();
+        let mut j = 0;
+        for (k, &t) in s.time_ns.iter().enumerate() {
+            if (t as i64) < seam_ns {
+                continue;
+            }
+            let tr = t as i64 - self.shift_ns;
+            while j + 1 < r.len() && (r.time_ns[j + 1] as i64) <= tr {
+                j += 1;
+            }
+            let (p, q) = (s.xy_m[k], r.xy_m[j]);
+            errors.push((
+                (t as i64 - seam_ns) as f64 * 1e-9,
+                (p.0 - q.0).hypot(p.1 - q.1),
+            ));
+        }
+        errors
+    }
+}
+
+/// From when on (seconds after the seam) the error stays below 0.5 m; `None`: it does not.
+fn settled(errors: &[(f64, f64)]) -> Option<f64> {
+    errors
+        .iter()
+        .rposition(|&(_, e)| e >= 0.5)
+        .map_or(Some(0.0), |i| errors.get(i + 1).map(|&(t, _)| t))
+}
+
+/// Issue 11 item 6 on a real kidnap, in CI (a few seconds): robotdata4 until 24 s, then
+/// robotdata2 from 59 s (the robot carried about 25 m along the x ~ 40 m corridor), beam model,
+/// Wean calibration, seed 0, 16 s after the seam. The search at the seam finds several places
+/// along the corridor; the one that fits the first scans best is not the right one. With
+/// `filter.recovery.probation_vs_incumbent` every newcomer that out-weighs the failing incumbent
+/// stays, and the right one wins 11.2 s after the seam; without it the others were dropped two
+/// scans after the search and the run stayed 25 m off (2026-12-18, also seeds 1-2: 11.8 and
+/// 10.8 s, against never and after 95.6 s).
+#[test]
+fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_them() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = pf_tests::output_dir("recovery-splice-4-2");
+    let splice = Splice::make(&wean, &out.path, "4@24-2@59");
+    let after_s = 16.0;
+    let run = |input: &Path, name: &str, end_s: f64, sets: &[&str]| {
+        let preset = wean_calibration();
+        let end = format!("{end_s:.1}");
+        let mut args = vec!["--params", preset.as_str(), "--set", "sensor.model=beam"];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        args.extend(["--seed", "0", "--end", end.as_str()]);
+        args.extend(["--snapshot-every", "0", "--no-passthrough"]);
+        let output = out.join(name);
+        assert_eq!(
+            run_replay(input, &output, &args).unwrap(),
+            ExitCode::SUCCESS
+        );
+        read_track(&output)
+    };
+    let second_end_s = splice.seam_s - splice.shift_ns as f64 * 1e-9 + after_s + 1.0;
+    let reference = run(
+        &splice.second,
+        "second.mcap",
+        second_end_s,
+        &["filter.recovery.enabled=false"],
+    );
+    let end_s = splice.seam_s + after_s;
+    let kept = run(
+        &splice.spliced,
+        "kept.mcap",
+        end_s,
+        &["filter.recovery.probation_vs_incumbent=true"],
+    );
+    let dropped = run(&splice.spliced, "dropped.mcap", end_s, &[]);
+    let (k, d) = (
+        splice.errors(&kept, &reference),
+        splice.errors(&dropped, &reference),
+    );
+    let last = |e: &[(f64, f64)]| e.last().map_or(f64::NAN, |&(_, e)| e);
+    println!(
+        "splice 4@24-2@59, beam, seed 0: within 0.5 m from {:?} s after the seam with \
+         probation_vs_incumbent ({:.2} m at {after_s} s), {:?} s without ({:.1} m)",
+        settled(&k),
+        last(&k),
+        settled(&d),
+        last(&d)
+    );
+    assert!(
+        settled(&k).is_some_and(|t| t <= 13.0),
+        "with probation_vs_incumbent the kidnapped run should be re-found within 13 s: {:?}",
+        settled(&k)
+    );
+    assert!(
+        settled(&d).is_none(),
+        "without probation_vs_incumbent this run used to stay lost: the test no longer shows the \
+         difference ({:?})",
+        settled(&d)
+    );
+}
+
 /// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
 /// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
 /// seam against a run of SECOND alone with the same arguments: when the estimate comes within
@@ -265,51 +440,8 @@ fn splice_survey() {
         .split(',')
         .map(str::to_owned)
         .collect();
-    let script = pf_tests::workspace_root().join("tests/scripts/splice_robotlogs.py");
     for pair in env("PF_REC_SPLICES", "3-1,1-3,2-4,4-2,5-1,1-5").split(',') {
-        let (a, b) = pair.split_once('-').unwrap();
-        let ((a, until), (b, from)) = (
-            a.split_once('@').unwrap_or((a, "inf")),
-            b.split_once('@').unwrap_or((b, "0")),
-        );
-        let name = pair.replace('@', "at");
-        let (first, second) = (
-            wean.join(format!("robotdata{a}.log")),
-            wean.join(format!("robotdata{b}.log")),
-        );
-        let spliced = out.join(format!("splice{name}.log"));
-        let seam = std::process::Command::new("python3")
-            .arg(&script)
-            .arg(&first)
-            .arg(&second)
-            .arg(&spliced)
-            .args(["--first-until", until, "--second-from", from])
-            .output()
-            .unwrap();
-        assert!(seam.status.success());
-        let times: Vec<f64> = String::from_utf8(seam.stdout)
-            .unwrap()
-            .split_whitespace()
-            .map(|t| t.parse().unwrap())
-            .collect();
-        // The seam in the splice's clock, and SECOND's first kept record in SECOND's clock.
-        let (seam_s, second_start_s) = (times[0], times[1]);
-        let shift_ns = ((seam_s - second_start_s) * 1e9) as i64;
-        let convert = |log: &Path, name: &str| {
-            let output = out.join(name);
-            robotlog2mcap::convert(&robotlog2mcap::ConvertOptions {
-                log: log.to_path_buf(),
-                map: Some(wean.join("wean.dat")),
-                output: output.clone(),
-                lenient: false,
-                compression: pf_msgs::Compression::Zstd,
-                progress: false,
-            })
-            .unwrap();
-            output
-        };
-        let spliced_mcap = convert(&spliced, &format!("splice{name}.mcap"));
-        let second_mcap = convert(&second, &format!("second{b}.mcap"));
+        let splice = Splice::make(&wean, &out, pair);
         for seed in &seeds {
             // The reference (the second log alone) runs without recovery: with it a
             // localized run can itself be moved (robotdata1 seeds 1-2, README "Recovery").
@@ -327,35 +459,19 @@ fn splice_survey() {
                 run_replay(input, &output, &args).unwrap();
                 read_track(&output)
             };
+            let name = &splice.name;
             let s = run(
-                &spliced_mcap,
+                &splice.spliced,
                 &format!("splice{name}-seed{seed}.mcap"),
                 false,
             );
-            let r = run(&second_mcap, &format!("second{b}-seed{seed}.mcap"), true);
-            // Pair each spliced update after the seam with the reference update nearest in time.
-            let seam_ns = (seam_s * 1e9) as i64;
-            let mut errors = Vec::new();
-            let mut j = 0;
-            for (k, &t) in s.time_ns.iter().enumerate() {
-                if (t as i64) < seam_ns {
-                    continue;
-                }
-                let tr = t as i64 - shift_ns;
-                while j + 1 < r.len() && (r.time_ns[j + 1] as i64) <= tr {
-                    j += 1;
-                }
-                let (p, q) = (s.xy_m[k], r.xy_m[j]);
-                errors.push((
-                    (t as i64 - seam_ns) as f64 * 1e-9,
-                    (p.0 - q.0).hypot(p.1 - q.1),
-                ));
-            }
-            // From when on the error stays below 0.5 m.
-            let settled = errors
-                .iter()
-                .rposition(|&(_, e)| e >= 0.5)
-                .map_or(Some(0.0), |i| errors.get(i + 1).map(|&(t, _)| t));
+            let r = run(
+                &splice.second,
+                &format!("second{}-seed{seed}.mcap", splice.second_log),
+                true,
+            );
+            let errors = splice.errors(&s, &r);
+            let settled = settled(&errors);
             let end = errors.last().map_or(f64::NAN, |&(_, e)| e);
             let before: Vec<f64> = errors.iter().map(|&(_, e)| e).collect();
             println!(
