@@ -325,14 +325,17 @@ fn the_range_bias_is_the_same_as_shorter_readings() {
     }
 }
 
-/// The recover step's gate: a search's cluster that is not admitted does
-/// not join; one that is joins unless a hypothesis tracks it already.
-#[test]
-fn only_admitted_search_clusters_join() {
+/// One hypothesis of 10 particles at the origin, and a search's two clusters of 5 particles,
+/// 10 m and 20 m from it.
+fn incumbent_and_two_clusters() -> (
+    Tracking,
+    crate::particles::Cloud,
+    Particles,
+    [Hypothesis; 2],
+) {
     let mut t = Tracking::new(&Params::default());
     let mut cloud = crate::particles::Cloud::with_len(10);
     t.cover(&mut cloud, 10, 16);
-    // Two clusters of 5 particles, 10 m and 20 m from the incumbent at the origin.
     let mut found = Particles::with_len(10);
     for i in 0..10 {
         found.x_cm[i] = if i < 5 { 1000.0 } else { 2000.0 };
@@ -342,6 +345,14 @@ fn only_admitted_search_clusters_join() {
         len: 5,
         log_weight: 0.5f64.ln(),
     });
+    (t, cloud, found, found_hyps)
+}
+
+/// The recover step's gate: a search's cluster that is not admitted does
+/// not join; one that is joins unless a hypothesis tracks it already.
+#[test]
+fn only_admitted_search_clusters_join() {
+    let (mut t, mut cloud, found, found_hyps) = incumbent_and_two_clusters();
     let hp = HypothesisParams::default();
     let mut probation = Vec::new();
     let mut spawn = |t: &mut Tracking, cloud: &mut crate::particles::Cloud, admitted: &[bool]| {
@@ -369,18 +380,7 @@ fn only_admitted_search_clusters_join() {
 #[test]
 fn a_newcomer_ahead_of_the_incumbent_passes_probation_with_vs_incumbent() {
     for vs_incumbent in [false, true] {
-        let mut t = Tracking::new(&Params::default());
-        let mut cloud = crate::particles::Cloud::with_len(10);
-        t.cover(&mut cloud, 10, 16);
-        let mut found = Particles::with_len(10);
-        for i in 0..10 {
-            found.x_cm[i] = if i < 5 { 1000.0 } else { 2000.0 };
-        }
-        let found_hyps = [0, 5].map(|start| Hypothesis {
-            start,
-            len: 5,
-            log_weight: 0.5f64.ln(),
-        });
+        let (mut t, mut cloud, found, found_hyps) = incumbent_and_two_clusters();
         let hp = HypothesisParams::default();
         let mut probation = Vec::new();
         let admitted = [true, true];
