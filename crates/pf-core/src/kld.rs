@@ -37,6 +37,7 @@ use crate::error::ParamError;
 use crate::particles::{Cloud, Particles};
 use crate::pose::normalize_angle;
 use crate::rng::{Purpose, StreamRng};
+use crate::sensor::floor_i64;
 use rand::Rng;
 use std::collections::HashSet;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -173,7 +174,7 @@ impl KldSampler {
         seed: u64,
         step: u64,
     ) -> usize {
-        cloud.scratch.resize(p.max_particles);
+        cloud.scratch.clear_poses(p.max_particles);
         let draw = Draw {
             at: 0,
             floor: p.min_particles,
@@ -192,8 +193,9 @@ impl KldSampler {
     /// weights.len()` of `src` (multinomial by `weights`, which need not be
     /// normalised; sample `m` from the stream of index `draw.at + m`) into
     /// `dst[draw.at..]`, counting the occupied bins of the drawn poses, until
-    /// `clamp(M_x, draw.floor, draw.cap)` are drawn. Returns how many; `dst`
-    /// must have room for `draw.at + draw.cap`. Sequential: the same for any
+    /// `clamp(M_x, draw.floor, draw.cap)` are drawn. Returns how many; the
+    /// poses of `dst` are cut to `draw.at` first and the draws appended
+    /// (its weights are left alone). Sequential: the same for any
     /// thread count; allocates nothing within the capacity of
     /// [`KldSampler::new`].
     #[allow(clippy::too_many_arguments)]
@@ -220,18 +222,19 @@ impl KldSampler {
         let Draw { at, floor, cap } = draw;
         let mut target = floor.min(cap);
         let mut m = 0;
+        dst.truncate_poses(at);
         while m < target {
             let u: f64 = StreamRng::new(seed, Purpose::Resample, step, (at + m) as u64).random();
             let i = start + self.first_above(u, u * total).min(last);
             let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
-            dst.x_cm[at + m] = x;
-            dst.y_cm[at + m] = y;
-            dst.theta_rad[at + m] = t;
+            dst.push_pose(x, y, t);
             m += 1;
+            // `floor_i64` is `floor() as i64` without the library call (the
+            // three calls were 8 % of the draws: `perf`, lfspeed2).
             let bin = (
-                (x / p.bin_x_cm).floor() as i64,
-                (y / p.bin_y_cm).floor() as i64,
-                (normalize_angle(t) / p.bin_theta_rad).floor() as i64,
+                floor_i64(x / p.bin_x_cm),
+                floor_i64(y / p.bin_y_cm),
+                floor_i64(normalize_angle(t) / p.bin_theta_rad),
             );
             if self.bins.insert(bin) {
                 let bound = kld_bound(self.bins.len(), p.epsilon, p.quantile_z).ceil();

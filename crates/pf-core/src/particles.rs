@@ -44,6 +44,39 @@ impl Particles {
         self.set_uniform_weights();
     }
 
+    /// Empties the pose arrays for [`push_pose`](Self::push_pose), with
+    /// room for `n` poses (allocates only when the capacity is smaller); the
+    /// weights stay as they are until [`resize`](Self::resize) evens the
+    /// arrays out again.
+    ///
+    /// Why: growing a set with `resize` writes every new slot before the
+    /// draws overwrite it. The KLD resampling sized its scratch set to
+    /// `kld.max_particles` (10,000) every update and then cut it to the
+    /// ~2,000 drawn: that memset was 5 % of a default robotdata1 replay
+    /// (`perf`, lfspeed2).
+    pub fn clear_poses(&mut self, n: usize) {
+        for a in [&mut self.x_cm, &mut self.y_cm, &mut self.theta_rad] {
+            a.clear();
+            a.reserve(n);
+        }
+    }
+
+    /// Cuts the pose arrays to their first `n` poses (see
+    /// [`clear_poses`](Self::clear_poses)).
+    pub fn truncate_poses(&mut self, n: usize) {
+        for a in [&mut self.x_cm, &mut self.y_cm, &mut self.theta_rad] {
+            a.truncate(n);
+        }
+    }
+
+    /// Appends one pose (see [`clear_poses`](Self::clear_poses)).
+    #[inline]
+    pub fn push_pose(&mut self, x_cm: f64, y_cm: f64, theta_rad: f64) {
+        self.x_cm.push(x_cm);
+        self.y_cm.push(y_cm);
+        self.theta_rad.push(theta_rad);
+    }
+
     pub fn set_uniform_weights(&mut self) {
         let uniform = 1.0 / self.len() as f64;
         self.weight.fill(uniform);

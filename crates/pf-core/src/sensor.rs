@@ -58,6 +58,7 @@ mod fast;
 pub mod likelihood_field;
 
 pub use fast::ScanLikelihood;
+pub(crate) use fast::floor_i64;
 pub use likelihood_field::{FieldScanLikelihood, LikelihoodField, LikelihoodFieldModel};
 
 use crate::error::ParamError;

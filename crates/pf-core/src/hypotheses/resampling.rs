@@ -76,7 +76,7 @@ impl Tracking {
         } else {
             params.filter.particles
         };
-        cloud.scratch.resize(room.max(k));
+        cloud.scratch.clear_poses(room.max(k));
         self.hyps.clear();
         let mut at = 0;
         for (j, h) in hyps.iter().enumerate() {
@@ -108,10 +108,11 @@ impl Tracking {
             idx.resize(len, 0);
             let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, offset).random();
             low_variance_indices(w, r01, idx);
-            for (m, &i) in idx.iter().enumerate() {
-                cloud.scratch.x_cm[at + m] = cloud.particles.x_cm[h.start + i];
-                cloud.scratch.y_cm[at + m] = cloud.particles.y_cm[h.start + i];
-                cloud.scratch.theta_rad[at + m] = cloud.particles.theta_rad[h.start + i];
+            let (src, dst) = (&cloud.particles, &mut cloud.scratch);
+            dst.truncate_poses(at);
+            for &i in idx.iter() {
+                let i = h.start + i;
+                dst.push_pose(src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
             }
             self.hyps.push(Hypothesis {
                 start: at,

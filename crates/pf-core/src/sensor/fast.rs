@@ -69,7 +69,7 @@ fn memo_slot(key: u64) -> usize {
 /// the `floor` library call (x86-64 without SSE4.1 has no rounding
 /// instruction): the truncating cast, one less where it rounded up.
 #[inline]
-fn floor_i64(v: f64) -> i64 {
+pub(crate) fn floor_i64(v: f64) -> i64 {
     let t = v as i64;
     t.saturating_sub(i64::from(t as f64 > v))
 }
