@@ -30,11 +30,25 @@ pub(crate) fn estimate_where(p: &ParticlesView<'_>, keep: impl Fn(usize) -> bool
     let (mut sx, mut sy, mut ss, mut sc, mut sw) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut best = 0;
     let weight = |i: usize| if keep(i) { p.weight[i] } else { 0.0 };
+    // The previous particle's `sin_cos` is reused when its heading repeats
+    // (bit for bit, so the same values): right after a resampling the copies
+    // of a particle sit side by side, and the estimate's `sin_cos` per
+    // particle was 5 % of a robotdata1 replay with the report params
+    // (`perf`, lfspeed2).
+    let mut last: Option<(u64, (f64, f64))> = None;
     for i in 0..p.len() {
         let w = weight(i);
         sx += w * p.x_cm[i];
         sy += w * p.y_cm[i];
-        let (s, c) = p.theta_rad[i].sin_cos();
+        let theta = p.theta_rad[i].to_bits();
+        let (s, c) = match last {
+            Some((t, sc)) if t == theta => sc,
+            _ => {
+                let sc = p.theta_rad[i].sin_cos();
+                last = Some((theta, sc));
+                sc
+            }
+        };
         ss += w * s;
         sc += w * c;
         sw += w;
