@@ -75,13 +75,38 @@ fn sum_codes_avx2(
     let width = _mm256_set1_epi32(dims.width as i32);
     let off = _mm256_set1_epi32(i32::from(grid.off_map_code()));
     let low = _mm256_set1_epi32(0xffff);
-    let zero = _mm256_setzero_ps();
     let mut acc = _mm256_setzero_si256();
     let n = forward.len();
-    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    // Whole blocks of eight with plain loads and no lane mask (the masked
+    // loads and the per-block lane test were a fifth of the kernel's time:
+    // 0.50 -> 0.41 ns per point in a stand-alone copy of it, lfspeed2), then
+    // the last partial block masked.
+    let whole = n - n % 8;
     let mut k = 0;
+    while k < whole {
+        // SAFETY: `k + 8 <= whole <= n`, inside both slices (equal lengths,
+        // checked by the caller).
+        let (f, l) = unsafe {
+            (
+                _mm256_loadu_ps(forward.as_ptr().add(k)),
+                _mm256_loadu_ps(left.as_ptr().add(k)),
+            )
+        };
+        let gx = _mm256_sub_ps(_mm256_add_ps(x, _mm256_mul_ps(c, f)), _mm256_mul_ps(s, l));
+        let gy = _mm256_add_ps(_mm256_add_ps(y, _mm256_mul_ps(s, f)), _mm256_mul_ps(c, l));
+        let (read, idx) = cell_indices(gx, gy, w, h, width);
+        // SAFETY: the lanes `read` selects are cells of the grid, whose four
+        // bytes from there are readable (`readable`); the others are not
+        // read and take `off` (off the map).
+        let v = unsafe {
+            _mm256_mask_i32gather_epi32::<2>(off, grid.codes().as_ptr() as *const i32, idx, read)
+        };
+        acc = _mm256_add_epi32(acc, _mm256_and_si256(v, low));
+        k += 8;
+    }
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     while k < n {
-        // The last block's lanes past `n` load nothing, read nothing and add 0.
+        // The lanes past `n` load nothing, read nothing and add 0.
         let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - k).min(8) as i32), lane);
         // SAFETY: `k < n`, and the lanes `valid` selects are `k..min(k + 8,
         // n)`, inside both slices (equal lengths, checked by the caller).
@@ -93,21 +118,8 @@ fn sum_codes_avx2(
         };
         let gx = _mm256_sub_ps(_mm256_add_ps(x, _mm256_mul_ps(c, f)), _mm256_mul_ps(s, l));
         let gy = _mm256_add_ps(_mm256_add_ps(y, _mm256_mul_ps(s, f)), _mm256_mul_ps(c, l));
-        let inside = _mm256_and_ps(
-            _mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_GE_OQ>(gx, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(gx, w),
-            ),
-            _mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_GE_OQ>(gy, zero),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(gy, h),
-            ),
-        );
-        let read = _mm256_and_si256(_mm256_castps_si256(inside), valid);
-        let idx = _mm256_add_epi32(
-            _mm256_mullo_epi32(_mm256_cvttps_epi32(gy), width),
-            _mm256_cvttps_epi32(gx),
-        );
+        let (inside, idx) = cell_indices(gx, gy, w, h, width);
+        let read = _mm256_and_si256(inside, valid);
         // SAFETY: the lanes `read` selects are cells of the grid, whose four
         // bytes from there are readable (`readable`); the others are not
         // read and take `off` (valid lanes off the map) or 0 (past `n`).
@@ -123,6 +135,35 @@ fn sum_codes_avx2(
         k += 8;
     }
     lanes_sum(acc)
+}
+
+/// Eight points' lanes inside the `w x h` grid (all bits set) and their cells
+/// `gy * width + gx` (truncated; meaningless outside).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn cell_indices(
+    gx: __m256,
+    gy: __m256,
+    w: __m256,
+    h: __m256,
+    width: __m256i,
+) -> (__m256i, __m256i) {
+    let zero = _mm256_setzero_ps();
+    let inside = _mm256_and_ps(
+        _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GE_OQ>(gx, zero),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(gx, w),
+        ),
+        _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GE_OQ>(gy, zero),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(gy, h),
+        ),
+    );
+    let idx = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_cvttps_epi32(gy), width),
+        _mm256_cvttps_epi32(gx),
+    );
+    (_mm256_castps_si256(inside), idx)
 }
 
 /// The sum of eight `u32` lanes.
