@@ -223,6 +223,9 @@ impl KldSampler {
         let mut target = floor.min(cap);
         let mut m = 0;
         dst.truncate_poses(at);
+        // A draw in the same bin as the one before it cannot add a bin: no
+        // hash lookup for it (a converged cloud fills a handful of bins).
+        let mut previous = None;
         while m < target {
             let u: f64 = StreamRng::new(seed, Purpose::Resample, step, (at + m) as u64).random();
             let i = start + self.first_above(u, u * total).min(last);
@@ -236,10 +239,11 @@ impl KldSampler {
                 floor_i64(y / p.bin_y_cm),
                 floor_i64(normalize_angle(t) / p.bin_theta_rad),
             );
-            if self.bins.insert(bin) {
+            if previous != Some(bin) && self.bins.insert(bin) {
                 let bound = kld_bound(self.bins.len(), p.epsilon, p.quantile_z).ceil();
                 target = (bound as usize).clamp(floor.min(cap), cap);
             }
+            previous = Some(bin);
         }
         m
     }
