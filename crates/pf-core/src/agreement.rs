@@ -89,26 +89,88 @@ pub(crate) fn beam_agreement_by(
     let s = &params.sensor;
     let laser = robot_pose.laser_pose(s.laser_offset_cm);
     let n = ranges_cm.len().min(geometry.beams);
-    let (mut used, mut agree) = (0usize, 0usize);
+    let mut count = Agreement::default();
     for i in (0..n).step_by(s.beam_subsample.max(1)) {
-        if !usable(ranges_cm[i]) {
-            continue;
+        if let Some(z) = agreement_reading(params, ranges_cm[i]) {
+            count.add(
+                z,
+                cast_beam(rays, params, laser, geometry.beam_angle_rad(i)),
+                tolerance_cm,
+            );
         }
-        let raw = f64::from(ranges_cm[i]).min(s.max_range_cm);
-        let z = if raw < s.max_range_cm {
+    }
+    count.fraction()
+}
+
+/// [`expected_scan_by`] and [`beam_agreement_by`] from one cast per beam:
+/// the agreement's beams are the expected scan's (the same laser pose and
+/// angles, so the same casts bit for bit), so each ray is cast once, not
+/// twice (pf-replay writes both at every update; the second cast of the
+/// used beams was 1.5 % of a default robotdata1 replay, lfspeed2).
+pub(crate) fn expected_scan_and_agreement_by(
+    rays: &Rays<'_>,
+    params: &Params,
+    geometry: &ScanGeometry,
+    robot_pose: Pose2,
+    ranges_cm: &[f32],
+    tolerance_cm: f64,
+) -> (Vec<f32>, f64) {
+    let s = &params.sensor;
+    let laser = robot_pose.laser_pose(s.laser_offset_cm);
+    let n = ranges_cm.len().min(geometry.beams);
+    let sub = s.beam_subsample.max(1);
+    let mut count = Agreement::default();
+    let expected = (0..geometry.beams)
+        .map(|i| {
+            let cast = cast_beam(rays, params, laser, geometry.beam_angle_rad(i));
+            if i < n && i % sub == 0 {
+                if let Some(z) = agreement_reading(params, ranges_cm[i]) {
+                    count.add(z, cast, tolerance_cm);
+                }
+            }
+            cast as f32
+        })
+        .collect();
+    (expected, count.fraction())
+}
+
+/// A reading as the agreement takes it (`None` if unusable): above max
+/// range counts as max range, below it shortened by `sensor.range_bias_cm`
+/// (clamped at 0).
+fn agreement_reading(params: &Params, reading_cm: f32) -> Option<f64> {
+    let s = &params.sensor;
+    usable(reading_cm).then(|| {
+        let raw = f64::from(reading_cm).min(s.max_range_cm);
+        if raw < s.max_range_cm {
             (raw - s.range_bias_cm).max(0.0)
         } else {
             raw
-        };
-        used += 1;
-        if (z - cast_beam(rays, params, laser, geometry.beam_angle_rad(i))).abs() <= tolerance_cm {
-            agree += 1;
+        }
+    })
+}
+
+/// Used beams and those that agree.
+#[derive(Default)]
+struct Agreement {
+    used: usize,
+    agree: usize,
+}
+
+impl Agreement {
+    fn add(&mut self, z_cm: f64, cast_cm: f64, tolerance_cm: f64) {
+        self.used += 1;
+        if (z_cm - cast_cm).abs() <= tolerance_cm {
+            self.agree += 1;
         }
     }
-    if used == 0 {
-        0.0
-    } else {
-        agree as f64 / used as f64
+
+    /// The agreeing share, 0 if no beam is used.
+    fn fraction(&self) -> f64 {
+        if self.used == 0 {
+            0.0
+        } else {
+            self.agree as f64 / self.used as f64
+        }
     }
 }
 

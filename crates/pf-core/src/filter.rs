@@ -674,6 +674,26 @@ impl ParticleFilter {
         )
     }
 
+    /// [`expected_scan`](Self::expected_scan) and
+    /// [`beam_agreement`](Self::beam_agreement) at one pose, the same values,
+    /// with each ray cast once.
+    pub fn expected_scan_and_agreement(
+        &self,
+        geometry: &ScanGeometry,
+        robot_pose: Pose2,
+        ranges_cm: &[f32],
+        tolerance_cm: f64,
+    ) -> (Vec<f32>, f64) {
+        agreement::expected_scan_and_agreement_by(
+            &agreement::Rays::Mask(&self.rays),
+            &self.params,
+            geometry,
+            robot_pose,
+            ranges_cm,
+            tolerance_cm,
+        )
+    }
+
     fn next_step(&mut self) -> u64 {
         let s = self.step;
         self.step += 1;

@@ -435,6 +435,35 @@ fn expected_scan_and_agreement() {
 }
 
 #[test]
+fn expected_scan_and_agreement_together_are_the_two_apart() {
+    let pf = filter(10, 1);
+    let s = pf.expected_scan(&laser(), Pose2::new(300.0, 300.0, 0.0));
+    // Readings near, at and beyond the tolerance, unusable ones, a short scan.
+    let mut readings: Vec<f32> = s
+        .iter()
+        .enumerate()
+        .map(|(i, r)| r + [0.0, 19.9, 20.0, 25.0, -40.0][i % 5])
+        .collect();
+    readings[4] = f32::NAN;
+    readings[6] = -1.0;
+    readings[8] = 1e9;
+    for pose in [
+        Pose2::new(300.0, 300.0, 0.0),
+        Pose2::new(250.0, 180.0, 2.5),
+        Pose2::new(-50.0, 300.0, 1.0),
+    ] {
+        for r in [&readings[..], &readings[..77], &[]] {
+            for tol in [0.5, 20.0, 30.0] {
+                let (e, a) = pf.expected_scan_and_agreement(&laser(), pose, r, tol);
+                assert_eq!(e, pf.expected_scan(&laser(), pose));
+                let apart = pf.beam_agreement(&laser(), pose, r, tol);
+                assert_eq!(a.to_bits(), apart.to_bits(), "{pose:?} {} {tol}", r.len());
+            }
+        }
+    }
+}
+
+#[test]
 fn non_finite_odometry_is_ignored() {
     let mut pf = filter(300, 4);
     let before = bits(&pf);

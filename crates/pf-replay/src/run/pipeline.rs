@@ -385,8 +385,7 @@ impl Loop<'_> {
         self.beam_evaluations += (self.filter.len() * used_beams) as u64;
 
         let estimate = self.filter.estimate();
-        let expected = self.filter.expected_scan(geometry, estimate.mean);
-        let beam_agreement = self.filter.beam_agreement(
+        let (expected, beam_agreement) = self.filter.expected_scan_and_agreement(
             geometry,
             estimate.mean,
             ranges_cm,
