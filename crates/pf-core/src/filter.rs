@@ -405,7 +405,8 @@ impl ParticleFilter {
     fn search_due(&mut self, moved_cm: f64) -> bool {
         let beams = self.sensor.beams();
         let rp = &self.params.filter.recovery;
-        self.recovery.search_due(&self.cloud, beams, rp, moved_cm)
+        self.recovery
+            .search_due(&mut self.cloud, beams, rp, moved_cm)
     }
 
     /// The recover step with `hypotheses.enabled`, second half (after the

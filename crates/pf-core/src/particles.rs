@@ -136,6 +136,9 @@ pub(crate) struct Cloud {
     pub log_likelihood: Vec<f64>,
     /// Resampled indices.
     pub indices: Vec<usize>,
+    /// Per-particle scratch of the recover step's log marginal likelihood
+    /// ([`crate::recovery`]).
+    pub terms: Vec<f64>,
 }
 
 impl Cloud {
@@ -146,6 +149,7 @@ impl Cloud {
             scratch: Particles::with_len(n),
             log_likelihood: vec![0.0; n],
             indices: vec![0; n],
+            terms: vec![0.0; n],
         }
     }
 
@@ -154,5 +158,6 @@ impl Cloud {
         self.particles.resize(n);
         self.scratch.resize(n);
         self.log_likelihood.resize(n, 0.0);
+        self.terms.resize(n, 0.0);
     }
 }

@@ -101,6 +101,7 @@ use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
 use crate::sensor::Sensor;
 use rand::Rng;
+use rayon::prelude::*;
 
 pub use crate::params::RecoveryParams;
 
@@ -280,35 +281,57 @@ fn blend(l: f64, x: f64, a: f64) -> f64 {
 }
 
 /// `ln sum_i w_i exp(ll_i)`: the log marginal likelihood of the scan under
-/// the weighted set, summed sequentially (thread-count independent).
-pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64]) -> f64 {
-    // `ln w` of the previous particle is reused when the weight repeats: after
-    // a resampling every weight is 1/N, and two `ln` per particle were 5 % of a
-    // robotdata1 run (report params). Same values bit for bit.
-    let mut last = (f64::NAN, f64::NAN);
-    let mut term = |w: f64, l: f64| {
-        if w > 0.0 {
-            if w.to_bits() != last.0.to_bits() {
-                last = (w, w.ln());
+/// the weighted set. The terms are computed in parallel over fixed chunks
+/// into `terms` (each from its own particle: the same values on any thread),
+/// the max and the sum over them sequentially, so the result is the same
+/// for any thread count, and bit for bit the one-thread loop's.
+///
+/// Why parallel: one `exp` per particle on the filter's thread was 8 % of a
+/// robotdata1 replay with the report params (10,000 particles) while the
+/// second core waited (`perf`, lfspeed2).
+pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64], terms: &mut Vec<f64>) -> f64 {
+    terms.resize(weight.len().min(log_likelihood.len()), 0.0);
+    terms
+        .par_chunks_mut(CHUNK)
+        .zip(weight.par_chunks(CHUNK))
+        .zip(log_likelihood.par_chunks(CHUNK))
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|((t, w), l)| {
+            // `ln w` of the previous particle is reused when the weight
+            // repeats: after a resampling every weight is 1/N, and two `ln`
+            // per particle were 5 % of a robotdata1 run (report params).
+            let mut last = (f64::NAN, f64::NAN);
+            for ((t, &w), &l) in t.iter_mut().zip(w).zip(l) {
+                *t = if w > 0.0 {
+                    if w.to_bits() != last.0.to_bits() {
+                        last = (w, w.ln());
+                    }
+                    last.1 + l
+                } else {
+                    f64::NEG_INFINITY
+                };
             }
-            last.1 + l
-        } else {
-            f64::NEG_INFINITY
-        }
-    };
-    let mut max = f64::NEG_INFINITY;
-    for (&w, &l) in weight.iter().zip(log_likelihood) {
-        max = max.max(term(w, l));
-    }
+        });
+    let max = terms.iter().fold(f64::NEG_INFINITY, |m, &t| m.max(t));
     if !max.is_finite() {
         return max;
     }
+    terms
+        .par_chunks_mut(CHUNK)
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|t| t.iter_mut().for_each(|v| *v = (*v - max).exp()));
     let mut sum = 0.0;
-    for (&w, &l) in weight.iter().zip(log_likelihood) {
-        sum += (term(w, l) - max).exp();
+    for &v in terms.iter() {
+        sum += v;
     }
     max + sum.ln()
 }
+
+/// Particles per parallel chunk of [`log_marginal`], and the fewest chunks
+/// per rayon task ([`crate::init::MIN_PARTICLES_PER_TASK`]: a converged KLD
+/// cloud stays on the calling thread).
+const CHUNK: usize = 1024;
+const MIN_TASK_CHUNKS: usize = crate::init::MIN_PARTICLES_PER_TASK / CHUNK;
 
 /// What the sensor-based resetting reads from the filter.
 pub(crate) struct Scorer<'a> {
@@ -430,8 +453,12 @@ impl Recovery {
 
     /// Updates the averages with the weighed cloud (`cloud.log_likelihood`
     /// filled, weights those before this scan).
-    fn observe(&mut self, cloud: &Cloud, beams: usize, p: &RecoveryParams) {
-        let lm = log_marginal(&cloud.particles.weight, &cloud.log_likelihood);
+    fn observe(&mut self, cloud: &mut Cloud, beams: usize, p: &RecoveryParams) {
+        let lm = log_marginal(
+            &cloud.particles.weight,
+            &cloud.log_likelihood,
+            &mut cloud.terms,
+        );
         self.averages.observe(lm / beams.max(1) as f64, p);
         self.since_search += 1;
     }
@@ -451,7 +478,7 @@ impl Recovery {
     /// hypotheses from it.
     pub fn search_due(
         &mut self,
-        cloud: &Cloud,
+        cloud: &mut Cloud,
         beams: usize,
         p: &RecoveryParams,
         moved_cm: f64,
@@ -557,9 +584,54 @@ mod tests {
         let w = [0.25, 0.25, 0.5, 0.0];
         let ll = [-1.0f64, -2.0, -3.0, 5.0];
         let plain: f64 = w.iter().zip(&ll).map(|(w, l)| w * l.exp()).sum();
-        assert!((log_marginal(&w, &ll) - plain.ln()).abs() < 1e-12);
+        assert!((log_marginal(&w, &ll, &mut Vec::new()) - plain.ln()).abs() < 1e-12);
         let shifted: Vec<f64> = ll.iter().map(|l| l - 900.0).collect();
-        assert!((log_marginal(&w, &shifted) - (plain.ln() - 900.0)).abs() < 1e-9);
+        assert!((log_marginal(&w, &shifted, &mut Vec::new()) - (plain.ln() - 900.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn log_marginal_is_the_sequential_loop_bit_for_bit_on_any_thread_count() {
+        // Runs of equal weights (as after a resampling), zero weights, 20,000
+        // particles (several rayon tasks).
+        let n = 20_000;
+        let w: Vec<f64> = (0..n)
+            .map(|i| match i % 7 {
+                0 => 0.0,
+                1 | 2 => 1.0 / n as f64,
+                _ => (i % 13 + 1) as f64 * 1e-5,
+            })
+            .collect();
+        let ll: Vec<f64> = (0..n)
+            .map(|i| -300.0 - (i as f64 * 0.37).sin() * 40.0)
+            .collect();
+        let term = |w: f64, l: f64| {
+            if w > 0.0 {
+                w.ln() + l
+            } else {
+                f64::NEG_INFINITY
+            }
+        };
+        let mut max = f64::NEG_INFINITY;
+        for (&w, &l) in w.iter().zip(&ll) {
+            max = max.max(term(w, l));
+        }
+        let mut sum = 0.0;
+        for (&w, &l) in w.iter().zip(&ll) {
+            sum += (term(w, l) - max).exp();
+        }
+        let want = max + sum.ln();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let got = pool.install(|| log_marginal(&w, &ll, &mut Vec::new()));
+            assert_eq!(got.to_bits(), want.to_bits(), "{threads} threads");
+        }
+        assert_eq!(
+            log_marginal(&[0.0; 3], &[1.0; 3], &mut Vec::new()),
+            f64::NEG_INFINITY
+        );
     }
 
     #[test]
