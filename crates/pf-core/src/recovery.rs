@@ -669,7 +669,7 @@ mod tests {
                 _ => -1.5,
             };
             cloud.log_likelihood[0] = per_beam * beams as f64;
-            if r.search_due(&cloud, beams, &p, 10.0) {
+            if r.search_due(&mut cloud, beams, &p, 10.0) {
                 searches.push(k);
             }
         }
@@ -709,7 +709,7 @@ mod tests {
                 if k == 40 {
                     r.found_better(false);
                 }
-                if r.search_due(&cloud, beams, &p, 10.0) {
+                if r.search_due(&mut cloud, beams, &p, 10.0) {
                     due.push(k);
                 }
             }
