@@ -419,7 +419,8 @@ impl ParticleFilter {
     fn search_due(&mut self, moved_cm: f64) -> bool {
         let beams = self.sensor.beams();
         let rp = &self.params.filter.recovery;
-        self.recovery.search_due(&self.cloud, beams, rp, moved_cm)
+        self.recovery
+            .search_due(&mut self.cloud, beams, rp, moved_cm)
     }
 
     /// The recover step with `hypotheses.enabled`, second half (after the
@@ -690,6 +691,26 @@ impl ParticleFilter {
         tolerance_cm: f64,
     ) -> f64 {
         agreement::beam_agreement_by(
+            &agreement::Rays::Mask(&self.rays),
+            &self.params,
+            geometry,
+            robot_pose,
+            ranges_cm,
+            tolerance_cm,
+        )
+    }
+
+    /// [`expected_scan`](Self::expected_scan) and
+    /// [`beam_agreement`](Self::beam_agreement) at one pose, the same values,
+    /// with each ray cast once.
+    pub fn expected_scan_and_agreement(
+        &self,
+        geometry: &ScanGeometry,
+        robot_pose: Pose2,
+        ranges_cm: &[f32],
+        tolerance_cm: f64,
+    ) -> (Vec<f32>, f64) {
+        agreement::expected_scan_and_agreement_by(
             &agreement::Rays::Mask(&self.rays),
             &self.params,
             geometry,
