@@ -86,18 +86,14 @@ pub(crate) fn beam_agreement_by(
     ranges_cm: &[f32],
     tolerance_cm: f64,
 ) -> f64 {
-    let s = &params.sensor;
-    let laser = robot_pose.laser_pose(s.laser_offset_cm);
-    let n = ranges_cm.len().min(geometry.beams);
+    let laser = robot_pose.laser_pose(params.sensor.laser_offset_cm);
     let mut count = Agreement::default();
-    for i in (0..n).step_by(s.beam_subsample.max(1)) {
-        if let Some(z) = agreement_reading(params, ranges_cm[i]) {
-            count.add(
-                z,
-                cast_beam(rays, params, laser, geometry.beam_angle_rad(i)),
-                tolerance_cm,
-            );
-        }
+    for (i, z) in agreement_beams(params, geometry, ranges_cm) {
+        count.add(
+            z,
+            cast_beam(rays, params, laser, geometry.beam_angle_rad(i)),
+            tolerance_cm,
+        );
     }
     count.fraction()
 }
@@ -115,23 +111,35 @@ pub(crate) fn expected_scan_and_agreement_by(
     ranges_cm: &[f32],
     tolerance_cm: f64,
 ) -> (Vec<f32>, f64) {
-    let s = &params.sensor;
-    let laser = robot_pose.laser_pose(s.laser_offset_cm);
-    let n = ranges_cm.len().min(geometry.beams);
-    let sub = s.beam_subsample.max(1);
+    let laser = robot_pose.laser_pose(params.sensor.laser_offset_cm);
     let mut count = Agreement::default();
+    // The used beams come in beam order, each below `geometry.beams`: each
+    // meets its own cast.
+    let mut used = agreement_beams(params, geometry, ranges_cm).peekable();
     let expected = (0..geometry.beams)
         .map(|i| {
             let cast = cast_beam(rays, params, laser, geometry.beam_angle_rad(i));
-            if i < n && i % sub == 0 {
-                if let Some(z) = agreement_reading(params, ranges_cm[i]) {
-                    count.add(z, cast, tolerance_cm);
-                }
+            if let Some((_, z)) = used.next_if(|&(j, _)| j == i) {
+                count.add(z, cast, tolerance_cm);
             }
             cast as f32
         })
         .collect();
     (expected, count.fraction())
+}
+
+/// The beams the agreement counts, in beam order, each with the reading it
+/// takes ([`agreement_reading`]): every `sensor.beam_subsample`-th beam of
+/// the scan (at most `geometry.beams`) whose reading is usable.
+fn agreement_beams<'a>(
+    params: &'a Params,
+    geometry: &ScanGeometry,
+    ranges_cm: &'a [f32],
+) -> impl Iterator<Item = (usize, f64)> + 'a {
+    let n = ranges_cm.len().min(geometry.beams);
+    (0..n)
+        .step_by(params.sensor.beam_subsample.max(1))
+        .filter_map(move |i| agreement_reading(params, ranges_cm[i]).map(|z| (i, z)))
 }
 
 /// A reading as the agreement takes it (`None` if unusable): above max
