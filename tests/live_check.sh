@@ -8,14 +8,20 @@
 # the same with --live and no -o (watch only): the same messages, and no file written.
 #
 #   bash tests/live_check.sh IN.mcap OUT_DIR
+#   bash tests/live_check.sh --install    # only install the client (what .ci/prefetch runs)
 #
 # The npm packages are installed (pinned by tests/live_check/package-lock.json) into
 # target/live-check. Exit 0 passed, or skipped with a printed reason (no node/npm, the npm
 # registry unreachable, no mcap-check); 1 the check failed. MCAP_CHECK names the checker.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
-input="${1:?usage: live_check.sh IN.mcap OUT_DIR}"
-out="${2:?usage: live_check.sh IN.mcap OUT_DIR}"
+install_only=""
+if [ "${1:-}" = --install ]; then
+  install_only=1
+else
+  input="${1:?usage: live_check.sh IN.mcap OUT_DIR | live_check.sh --install}"
+  out="${2:?usage: live_check.sh IN.mcap OUT_DIR | live_check.sh --install}"
+fi
 checker="${MCAP_CHECK:-$root/../shared/tools/mcap-check/dist/mcap-check.cjs}"
 client_dir="$root/target/live-check"
 wanted=20
@@ -31,20 +37,23 @@ fail() {
 
 command -v node >/dev/null || skip "no node"
 command -v npm >/dev/null || skip "no npm"
-[ -f "$checker" ] || skip "no mcap-check at $checker (set MCAP_CHECK)"
-mkdir -p "$client_dir" "$out"
-# Absolute, since the watch-only run below works in a directory of its own.
-out="$(cd "$out" && pwd)"
-input="$(cd "$(dirname "$input")" && pwd)/$(basename "$input")"
+mkdir -p "$client_dir"
 cp "$root/tests/live_check/package.json" "$root/tests/live_check/package-lock.json" \
   "$root/tests/live_check/client.mjs" "$root/tests/live_check/compare.mjs" "$client_dir/"
 if [ ! -d "$client_dir/node_modules/@foxglove/ws-protocol" ]; then
   echo "live_check: installing @foxglove/ws-protocol and ws (npm ci) into $client_dir"
   if ! (cd "$client_dir" && timeout 300 npm ci --ignore-scripts --no-audit --no-fund) \
-    >"$out/npm.log" 2>&1; then
-    skip "npm could not install the client ($(tail -n 1 "$out/npm.log"))"
+    >"$client_dir/npm.log" 2>&1; then
+    skip "npm could not install the client ($(tail -n 1 "$client_dir/npm.log"))"
   fi
 fi
+[ -z "$install_only" ] || exit 0
+
+[ -f "$checker" ] || skip "no mcap-check at $checker (set MCAP_CHECK)"
+mkdir -p "$out"
+# Absolute, since the watch-only run below works in a directory of its own.
+out="$(cd "$out" && pwd)"
+input="$(cd "$(dirname "$input")" && pwd)/$(basename "$input")"
 
 cargo build --locked -q -p pf-replay
 replay="$root/target/debug/pf-replay"

@@ -6,6 +6,7 @@
 # page error. Screenshots go to OUT_DIR: the check cannot judge them, a person must look.
 #
 #   bash tests/viewer_check.sh OUT_DIR FILE.mcap:LAYOUT.json [FILE.mcap:LAYOUT.json ...]
+#   bash tests/viewer_check.sh --install    # only Chromium and the viewer (what .ci/prefetch runs)
 #
 # Exit 0 all clean, or skipped with a printed reason (no viewer-check tool, no Node.js, no
 # Python 3, Chromium neither installed nor installable); 1 the viewer reported something or
@@ -14,8 +15,16 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 tool="${VIEWER_CHECK:-$root/../shared/tools/viewer-check}"
-out="${1:?usage: viewer_check.sh OUT_DIR FILE.mcap:LAYOUT.json ...}"
+usage="usage: viewer_check.sh OUT_DIR FILE.mcap:LAYOUT.json ... | viewer_check.sh --install"
+out="${1:?$usage}"
 shift
+# --install: only install Chromium and set up the viewer (what .ci/prefetch runs).
+install_only=""
+if [ "$out" = --install ]; then
+  install_only=1
+  mkdir -p "$root/target"
+  out="$root/target/viewer-check-install"
+fi
 
 skip() {
   echo "viewer-check: SKIP: $*"
@@ -35,9 +44,12 @@ if [ -z "${CHROMIUM:-}" ] && ! command -v chromium >/dev/null; then
   fi
 fi
 
-mkdir -p "$out"
 # One unpacked viewer and node_modules for every check (the tool sets it up once, under a lock).
 export VIEWER_CHECK_HOME="${VIEWER_CHECK_HOME:-$root/target/viewer-check-home}"
+if [ -n "$install_only" ]; then
+  exec bash "$tool/check.sh" --setup
+fi
+mkdir -p "$out"
 # The checks run side by side: each mostly waits for the viewer to settle after a seek (19 CPU s
 # in 88 s of wall for two files one after the other).
 names=() pids=()
