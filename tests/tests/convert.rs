@@ -605,6 +605,23 @@ fn an_input_is_never_overwritten() {
 }
 
 #[test]
+fn an_mcap_given_as_the_log_is_named_as_such() {
+    // The way back mixed up (`robotlog2mcap out.mcap`) used to say "line 1, column 1: not
+    // valid UTF-8 text".
+    let case = Case::new();
+    let log = case.file("in.log", &format!("{}\n", odom("0")));
+    let mcap = case.path("in.mcap");
+    convert(&log, None, &mcap).unwrap();
+    let out = case.path("again.mcap");
+    let err = convert(&mcap, None, &out).unwrap_err().to_string();
+    assert!(
+        err.contains("in.mcap") && err.contains("this is an MCAP file, not a text log"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
 fn the_cli_prints_errors_with_their_cause_and_exits_2() {
     let case = Case::new();
     let log = case.file("bad.log", "O 1 2 3\n");

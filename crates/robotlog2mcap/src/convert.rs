@@ -117,6 +117,7 @@ pub fn convert(options: &ConvertOptions) -> Result<ConvertReport> {
 
 /// [`convert`] with the format and CARMEN settings given.
 pub fn convert_with(options: &ConvertOptions, input: &InputOptions) -> Result<ConvertReport> {
+    refuse_mcap(&options.log)?;
     let format = match input.format {
         Some(f) => f,
         None => LogFormat::detect(&options.log)?,
@@ -125,6 +126,24 @@ pub fn convert_with(options: &ConvertOptions, input: &InputOptions) -> Result<Co
         LogFormat::Robotlog => convert_robotlog(options, input.profile),
         LogFormat::Carmen => carmen::convert(options, input),
     }
+}
+
+/// The first bytes of every MCAP file (the MCAP specification's magic).
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// An MCAP given as the log (`robotlog2mcap out.mcap ...`, the way back mixed up) is named as
+/// such, instead of "line 1, column 1: not valid UTF-8 text".
+fn refuse_mcap(path: &Path) -> Result<()> {
+    let mut source = robotlog::Source::open(path)?;
+    let head = std::io::BufRead::fill_buf(&mut source.reader).map_err(|e| Error::io(path, e))?;
+    if head.starts_with(MCAP_MAGIC) {
+        return Err(Error::content(
+            path,
+            "this is an MCAP file, not a text log: robotlog2mcap reads robotlog or CARMEN \
+             text (`.log`, `.log.gz`); `mcap2log` turns an MCAP it wrote back into its log",
+        ));
+    }
+    Ok(())
 }
 
 /// The `robotlog.source` metadata record: what the log was and what the way back must

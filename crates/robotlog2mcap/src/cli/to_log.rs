@@ -8,14 +8,14 @@ use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Rebuild the robotlog text (and the map file) from an MCAP written by robotlog2mcap,
-/// byte for byte.
+/// Rebuild the log text (robotlog or CARMEN, and the map file) from an MCAP written by
+/// robotlog2mcap, byte for byte.
 #[derive(Debug, Parser)]
 #[command(name = "mcap2robotlog", version)]
 pub struct Args {
     /// The MCAP file written by robotlog2mcap.
     pub input: PathBuf,
-    /// The robotlog file to write (gzip-compressed when it ends in `.gz`; through a temporary
+    /// The log file to write (gzip-compressed when it ends in `.gz`; through a temporary
     /// file, renamed when complete).
     #[arg(short, long)]
     pub output: PathBuf,

@@ -65,14 +65,6 @@ pub fn main_with_args(args: impl IntoIterator<Item = impl Into<OsString> + Clone
 
 /// Converts and prints what the command prints.
 pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
-    if args.map.is_none() {
-        // Printed even with --quiet: the output cannot be replayed without a map.
-        eprintln!(
-            "warning: no --map: the output has no /map, so a viewer shows the scans without \
-             walls and `pf-replay run` needs `--map MAP` (the log's map file, e.g. wean.dat, \
-             or one made from the log with `pf-replay map build`)"
-        );
-    }
     let options = ConvertOptions {
         log: args.log.clone(),
         map: args.map.clone(),
@@ -97,6 +89,15 @@ pub fn run(args: &Args) -> anyhow::Result<ConvertReport> {
             args.output.display()
         )
     })?;
+    if args.map.is_none() {
+        // Printed even with --quiet: the output cannot be replayed without a map. After the
+        // conversion, so that a failed one prints only its error.
+        eprintln!(
+            "warning: no --map: the output has no /map, so a viewer shows the scans without \
+             walls and `pf-replay run` needs `--map MAP` (the log's map file, e.g. wean.dat, \
+             or one made from the log with `pf-replay map build`)"
+        );
+    }
     let skipped = &report.skipped;
     if skipped.skipped_lines > 0 {
         eprintln!(
