@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use pf_core::Params;
+use serde::Deserialize;
 use serde_json::{Map, Value};
 
 /// Where the parameters come from (shared by `run`, `params` and `bench`).
@@ -20,7 +21,7 @@ pub struct ParamSources {
     #[arg(long, value_name = "PARAMS.json")]
     pub params: Option<PathBuf>,
     /// Override one parameter by its dotted key, e.g. `--set sensor.z_hit=20` or
-    /// `--set filter.particles=5000`; repeatable, applied after `--params` in order.
+    /// `--set filter.kld.max_particles=5000`; repeatable, applied after `--params` in order.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
 }
@@ -31,9 +32,13 @@ impl ParamSources {
         let mut tree = defaults_tree()?;
         if let Some(path) = &self.params {
             merge_file(&mut tree, path)?;
+            // A string of the right type can still be no variant (`"model": "beams"`); serde's
+            // message names only the variant, so say where it came from.
+            deserialises(&tree).with_context(|| format!("parameter file {}", path.display()))?;
         }
         for assignment in &self.set {
             apply_set(&mut tree, assignment)?;
+            deserialises(&tree).with_context(|| format!("--set {assignment}"))?;
         }
         let params: Params = serde_json::from_value(tree)
             .context("the merged parameters do not form a valid parameter set")?;
@@ -47,6 +52,11 @@ impl ParamSources {
             .iter()
             .any(|a| a.split_once('=').is_some_and(|(k, _)| k.trim() == key))
     }
+}
+
+/// Whether `tree` deserialises as parameters (serde's error otherwise).
+fn deserialises(tree: &Value) -> serde_json::Result<()> {
+    Params::deserialize(tree).map(|_| ())
 }
 
 /// The defaults as a JSON tree: the reference for which keys exist and what type each has.
@@ -229,6 +239,8 @@ mod tests {
             ("sensor.sigma_hit_cm=-1", "sensor.sigma_hit_cm"),
             ("sensor=3", "sensor"),
             ("sensor.z_hit", "sensor.z_hit"),
+            // A string, but no model: serde alone named only the variant.
+            ("sensor.model=beams", "sensor.model"),
         ] {
             let e = sources(None, &[set]).load().unwrap_err();
             assert!(format!("{e:#}").contains(key), "{set}: {e:#}");
@@ -238,6 +250,9 @@ mod tests {
         std::fs::write(&path, r#"{"filter": {"particles": "many"}}"#).unwrap();
         let e = sources(Some(&path), &[]).load().unwrap_err();
         assert!(format!("{e:#}").contains("filter.particles"), "{e:#}");
+        std::fs::write(&path, r#"{"sensor": {"model": "field"}}"#).unwrap();
+        let e = format!("{:#}", sources(Some(&path), &[]).load().unwrap_err());
+        assert!(e.contains("p.json") && e.contains("field"), "{e}");
         std::fs::write(&path, "{").unwrap();
         assert!(sources(Some(&path), &[]).load().is_err());
     }
