@@ -174,6 +174,75 @@ fn output_is_identical_for_one_and_two_threads_and_passes_mcap_check() {
     assert_eq!(params.1.get("seed").map(String::as_str), Some("5"));
 }
 
+/// The summary of `pf-replay run INPUT -o OUTPUT` with `set` overrides and `--particles`.
+fn summary_of(
+    input: &Path,
+    output: &Path,
+    set: &[&str],
+    particles: Option<usize>,
+) -> pf_replay::run::RunSummary {
+    let config = pf_replay::run::RunConfig::from_args(pf_replay::run::RunArgs {
+        input: input.to_owned(),
+        output: Some(output.to_owned()),
+        params: pf_replay::params_file::ParamSources {
+            params: None,
+            set: set.iter().map(|s| (*s).to_owned()).collect(),
+        },
+        seed: 0,
+        particles,
+        threads: None,
+        snapshot_every: 0,
+        snapshot_max: pf_replay::run::DEFAULT_SNAPSHOT_MAX,
+        no_passthrough: true,
+        allow_truncated: false,
+        window: pf_replay::run::WindowArgs {
+            cache_dir: Some(table_cache_dir()),
+            ..Default::default()
+        },
+        source: Default::default(),
+        quiet: true,
+        profile: Default::default(),
+        live: Default::default(),
+    })
+    .unwrap();
+    pf_replay::run::replay(&config).unwrap()
+}
+
+#[test]
+fn the_summary_reports_the_particle_counts_kld_used_not_filter_particles() {
+    // `pf-replay run` and `demo` printed `filter.particles` (10,000) as "the" particle count,
+    // while KLD (the default) kept 2000 and `--particles` changed nothing a user could see.
+    let dir = tempfile::tempdir().unwrap();
+    let input = simulated(dir.path(), 8);
+    let output = dir.path().join("out.mcap");
+    let kld = summary_of(&input, &output, &[], Some(20_000));
+    let counts: Vec<usize> = messages(&output)[topics::PF_STATS]
+        .iter()
+        .map(|m| {
+            serde_json::from_slice::<FilterStats>(&m.1)
+                .unwrap()
+                .particle_count as usize
+        })
+        .collect();
+    let n = kld.particles;
+    assert_eq!(n.min, *counts.iter().min().unwrap());
+    assert_eq!(n.max, *counts.iter().max().unwrap());
+    let mean = counts.iter().sum::<usize>() as f64 / counts.len() as f64;
+    assert!((n.mean - mean).abs() < 1e-9, "{n:?} vs {mean}");
+    assert!(n.max < 20_000, "{n:?}: KLD's count, not --particles");
+    assert!(
+        kld.line(None)
+            .contains(&format!("particles {}", n.describe()))
+    );
+    let fixed = summary_of(&input, &output, &["filter.kld.enabled=false"], Some(300));
+    assert_eq!((fixed.particles.min, fixed.particles.max), (300, 300));
+    assert!(
+        fixed.line(None).contains("; particles 300; "),
+        "{}",
+        fixed.line(None)
+    );
+}
+
 #[test]
 fn the_laser_mount_comes_from_the_recording_unless_set() {
     let dir = tempfile::tempdir().unwrap();

@@ -35,7 +35,8 @@ pub struct BenchArgs {
     pub input: PathBuf,
     #[command(flatten)]
     pub params: ParamSources,
-    /// Number of particles (shorthand for `--set filter.particles=N`).
+    /// Number of particles (shorthand for `--set filter.particles=N`): the count with
+    /// `filter.kld.enabled=false`; with KLD on (the default) see `pf-replay run --help`.
     #[arg(long, value_name = "N")]
     pub particles: Option<usize>,
     /// Worker threads (default: one per core).
@@ -113,7 +114,7 @@ pub fn execute(args: BenchArgs) -> anyhow::Result<ExitCode> {
         args.input.display(),
         cold.scans,
         cold.log_span_secs,
-        params.filter.particles,
+        cold.particles.describe(),
         180usize.div_ceil(params.sensor.beam_subsample.max(1)),
         args.seed
     );

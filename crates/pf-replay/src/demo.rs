@@ -144,7 +144,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     })?;
     let threads = args.threads;
     let replay = crate::run::with_threads(threads, || crate::run::replay(&config))?;
-    let particles = config.params.filter.particles;
+    let particles = replay.particles.describe();
     let evals_per_s = replay.beam_evaluations as f64 / replay.filter_time.as_secs_f64().max(1e-9);
     println!(
         "3. replayed {} scans ({:.1} s of log) with {particles} particles in {:.2} s wall: \

@@ -77,9 +77,11 @@ pub struct RunArgs {
     /// output, whatever `--threads` is.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Number of particles (shorthand for `--set filter.particles=N`, applied last). With KLD
-    /// on (the default) this is the starting count; KLD then keeps the cloud between
-    /// `filter.kld.min_particles` and `filter.kld.max_particles`.
+    /// Number of particles (shorthand for `--set filter.particles=N`, applied last): the count
+    /// with `filter.kld.enabled=false`. With KLD on (the default) the count after every
+    /// resampling is KLD's, between `filter.kld.min_particles` and `filter.kld.max_particles`
+    /// (set those to change it), and this only sizes the global initialisation's selection.
+    /// The summary line prints the counts the run used.
     #[arg(long, value_name = "N")]
     pub particles: Option<usize>,
     /// Worker threads for the filter (default: one per core). Changes speed, never results.
@@ -285,6 +287,30 @@ pub struct RunSummary {
     pub truncated: Option<String>,
     /// The laser mount used and which source won ([`mount::MountChoice::describe`]).
     pub laser_mount: String,
+    /// Particles in use after each sensor update: what KLD sampling and the hypotheses
+    /// actually kept, which `filter.particles` alone does not say when KLD is on.
+    pub particles: ParticleCounts,
+}
+
+/// The particle count over a run's sensor updates (after each update).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ParticleCounts {
+    /// Fewest and most particles after an update.
+    pub min: usize,
+    pub max: usize,
+    /// Mean over the updates.
+    pub mean: f64,
+}
+
+impl ParticleCounts {
+    /// `2000` when the count never changed, else `2000-3363 (mean 2010)`.
+    pub fn describe(&self) -> String {
+        if self.min == self.max {
+            format!("{}", self.min)
+        } else {
+            format!("{}-{} (mean {:.0})", self.min, self.max, self.mean)
+        }
+    }
 }
 
 impl RunSummary {
@@ -320,7 +346,7 @@ impl RunSummary {
         };
         format!(
             "{} scans over {:.1} s in {:.2} s wall ({:.0}x real time; table {} in {:.2} s; \
-             reading {:.2} s, filter {:.2} s); {}; {estimate}; {wrote}",
+             reading {:.2} s, filter {:.2} s); particles {}; {}; {estimate}; {wrote}",
             self.scans,
             self.log_span_secs,
             self.wall.as_secs_f64(),
@@ -329,6 +355,7 @@ impl RunSummary {
             self.table_time.as_secs_f64(),
             self.read_time.as_secs_f64(),
             self.filter_time.as_secs_f64(),
+            self.particles.describe(),
             self.laser_mount,
         )
     }

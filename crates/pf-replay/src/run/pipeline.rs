@@ -136,6 +136,7 @@ pub fn replay_with_bar(
         read_time: Duration::ZERO,
         updates: 0,
         beam_evaluations: 0,
+        particles: ParticleTally::default(),
         first_ns: None,
         last_ns: None,
         final_estimate: None,
@@ -153,6 +154,7 @@ pub fn replay_with_bar(
         filter_time,
         read_time,
         beam_evaluations,
+        particles,
         first_ns,
         last_ns,
         final_estimate,
@@ -191,6 +193,7 @@ pub fn replay_with_bar(
         beam_evaluations,
         truncated,
         laser_mount: mount.describe(),
+        particles: particles.counts(),
     })
 }
 
@@ -202,6 +205,36 @@ fn copied(topic: &str, override_map: bool) -> bool {
         return !override_map;
     }
     ![topics::TF, topics::TF_STATIC].contains(&topic)
+}
+
+/// Running min, max and sum of the particle count after each update.
+#[derive(Default)]
+struct ParticleTally {
+    min: usize,
+    max: usize,
+    sum: u64,
+    updates: u64,
+}
+
+impl ParticleTally {
+    fn add(&mut self, n: usize) {
+        self.min = if self.updates == 0 {
+            n
+        } else {
+            self.min.min(n)
+        };
+        self.max = self.max.max(n);
+        self.sum += n as u64;
+        self.updates += 1;
+    }
+
+    fn counts(&self) -> super::ParticleCounts {
+        super::ParticleCounts {
+            min: self.min,
+            max: self.max,
+            mean: self.sum as f64 / self.updates.max(1) as f64,
+        }
+    }
 }
 
 /// The state of the loop over the messages.
@@ -220,6 +253,8 @@ struct Loop<'a> {
     read_time: Duration,
     updates: u64,
     beam_evaluations: u64,
+    /// The particle count after each update, for the summary.
+    particles: ParticleTally,
     /// Log time of the recording's first message, and of the last filtered event.
     first_ns: Option<u64>,
     last_ns: Option<u64>,
@@ -383,6 +418,7 @@ impl Loop<'_> {
             .len()
             .div_ceil(params.sensor.beam_subsample.max(1));
         self.beam_evaluations += (self.filter.len() * used_beams) as u64;
+        self.particles.add(self.filter.len());
 
         let estimate = self.filter.estimate();
         let (expected, beam_agreement) = self.filter.expected_scan_and_agreement(
