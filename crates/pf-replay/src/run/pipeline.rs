@@ -124,6 +124,10 @@ pub fn replay_with_bar(
     }
 
     bar.set_length(probe.scan_count);
+    // The bar has existed since the input was probed: measure its rate from the first scan, so
+    // the time spent building the range table does not make the ETA read "30m" for a 1 s
+    // replay (the elapsed time still counts from the start).
+    bar.reset_eta();
     let mut state = Loop {
         config,
         probe: &probe,
