@@ -29,7 +29,8 @@ pub enum Command {
     Simulate(crate::simulate::SimulateArgs),
     /// Measure the filter's throughput on real data.
     Bench(crate::bench::BenchArgs),
-    /// Map files: export any map as ROS map_server YAML + PGM.
+    /// Map files: export any map as ROS map_server YAML + PGM, build one from a recording's
+    /// scans, write a generated floor plan.
     Map(crate::map_cmd::MapArgs),
     /// List (`--list`) or clear (`--clear`) the range-table cache.
     Cache(crate::cache_cmd::CacheArgs),

@@ -124,8 +124,8 @@ pub struct RunArgs {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct SourceArgs {
     /// Use this map instead of the recording's `/map`: a `wean.dat`-format file (`.gz`
-    /// accepted) or a ROS map_server `.yaml` (+ its PGM/PNG image), any origin; the output's
-    /// `/map` is then this map.
+    /// accepted) or a ROS map_server `.yaml` (+ its PGM/PNG image), any origin; a replay's
+    /// output `/map` is then this map.
     #[arg(long, value_name = "MAP")]
     pub map: Option<PathBuf>,
     /// ROS 2 bags: the `sensor_msgs/msg/LaserScan` topic to localize with (needed when the bag
