@@ -304,3 +304,62 @@ fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
     );
     assert!(hits > 500 && fraction > 0.9, "{on_walls} of {hits}");
 }
+
+/// `map build` read the laser mount only from `/tf`, where no recording of ours states it
+/// (the converters and the simulator write it on `/tf_static`), so it mapped every scan from
+/// the robot's centre, 25 cm behind the Wean laser: on this run 34 % of the built walls fell
+/// on the map's walls, 52 % with the mount.
+#[test]
+fn a_map_built_from_a_simulated_run_uses_the_recorded_laser_mount() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim.mcap");
+    crate::support::simulate_demo(&sim, "3", "30", &[]);
+    let yaml = dir.path().join("built.yaml");
+    let code = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "build".as_ref(),
+        sim.as_os_str(),
+        "-o".as_ref(),
+        yaml.as_os_str(),
+        "--pose-topic".as_ref(),
+        "/ground_truth".as_ref(),
+        "--resolution".as_ref(),
+        "0.1".as_ref(),
+    ])
+    .unwrap();
+    assert_eq!(code, std::process::ExitCode::SUCCESS);
+    let built = map_io::load_placed(&yaml).unwrap();
+    let truth =
+        map_io::load_placed(&pf_tests::workspace_root().join("data/demo/demo_map.dat")).unwrap();
+    let occupied = |m: &PlacedMap, x: f64, y: f64| {
+        let r = m.grid.resolution_m;
+        let (i, j) = (
+            ((x - m.origin_x_m) / r).floor(),
+            ((y - m.origin_y_m) / r).floor(),
+        );
+        i >= 0.0
+            && j >= 0.0
+            && (i as usize) < m.grid.width
+            && (j as usize) < m.grid.height
+            && percent_from_free(m.grid.free_probability[j as usize * m.grid.width + i as usize])
+                >= 65
+    };
+    let (mut walls, mut on_truth) = (0u32, 0u32);
+    let r = built.grid.resolution_m;
+    for j in 0..built.grid.height {
+        for i in 0..built.grid.width {
+            let x = built.origin_x_m + (i as f64 + 0.5) * r;
+            let y = built.origin_y_m + (j as f64 + 0.5) * r;
+            if occupied(&built, x, y) {
+                walls += 1;
+                on_truth += u32::from(occupied(&truth, x, y));
+            }
+        }
+    }
+    let share = f64::from(on_truth) / f64::from(walls.max(1));
+    assert!(
+        walls > 500 && share > 0.45,
+        "{on_truth} of {walls} built walls on the map's"
+    );
+}

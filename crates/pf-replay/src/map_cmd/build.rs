@@ -15,8 +15,8 @@ use std::process::ExitCode;
 /// `pf-replay map build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
-    /// The recording: `/scan` (`foxglove.LaserScan`), `/tf` (for the laser mount) and a pose
-    /// topic.
+    /// The recording: `/scan` (`foxglove.LaserScan`), `/tf_static` or `/tf` (for the laser
+    /// mount, `base_link -> laser`) and a pose topic.
     pub input: PathBuf,
     /// The YAML file to write (the PGM goes beside it).
     #[arg(short, long)]
@@ -108,7 +108,9 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
                 step_rad,
                 ranges: s.ranges,
             });
-        } else if topic == topics::TF && mount.is_none() {
+        } else if (topic == topics::TF || topic == topics::TF_STATIC) && mount.is_none() {
+            // Our converters and the simulator state the mount on `/tf_static`; reading only
+            // `/tf` mapped every Wean scan from the robot's centre, 25 cm behind the laser.
             let tf: FrameTransforms = message.decode()?;
             mount = tf
                 .transforms
