@@ -362,4 +362,19 @@ fn a_map_built_from_a_simulated_run_uses_the_recorded_laser_mount() {
         walls > 500 && share > 0.45,
         "{on_truth} of {walls} built walls on the map's"
     );
+    // Without poses of its own (no /reference_pose) the error says how to get some.
+    let err = pf_replay::cli::run_from_args([
+        "pf-replay".as_ref(),
+        "map".as_ref(),
+        "build".as_ref(),
+        sim.as_os_str(),
+        "-o".as_ref(),
+        yaml.as_os_str(),
+    ])
+    .unwrap_err();
+    let err = format!("{err:#}");
+    assert!(
+        err.contains("no poses on /reference_pose") && err.contains("--poses-from"),
+        "{err}"
+    );
 }

@@ -120,7 +120,18 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if poses.is_empty() {
-        bail!("{}: no poses on {}", pose_file.display(), args.pose_topic);
+        let hint = if args.poses_from.is_none() {
+            " (only a corrected CARMEN log or a simulation has poses of its own: replay the \
+             recording first, `pf-replay run IN.mcap -o RUN.pf.mcap`, then give `--poses-from \
+             RUN.pf.mcap --pose-topic /pf/pose`)"
+        } else {
+            ""
+        };
+        bail!(
+            "{}: no poses on {}{hint}",
+            pose_file.display(),
+            args.pose_topic
+        );
     }
     if scans.is_empty() {
         bail!("{}: no scans on {}", input.display(), topics::SCAN);
