@@ -71,8 +71,19 @@ pub struct ExportArgs {
     )]
     pub mode: MapMode,
     /// Put the map's lower-left corner here (x,y in metres) instead of where it is.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    pub origin: Option<Vec<f64>>,
+    #[arg(long, value_name = "X,Y", value_parser = parse_origin, allow_hyphen_values = true)]
+    pub origin: Option<(f64, f64)>,
+}
+
+/// `X,Y` in metres, both finite (`--origin 5` used to panic on the missing y).
+fn parse_origin(text: &str) -> Result<(f64, f64), String> {
+    let expected = || format!("{text:?}: expected X,Y in metres, e.g. -20,-5");
+    let (x, y) = text.split_once(',').ok_or_else(expected)?;
+    let number = |v: &str| v.trim().parse::<f64>().ok().filter(|v| v.is_finite());
+    match (number(x), number(y)) {
+        (Some(x), Some(y)) => Ok((x, y)),
+        _ => Err(expected()),
+    }
 }
 
 /// Runs `pf-replay map ...`.
@@ -119,8 +130,8 @@ fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
     }
     let mut map = PlacedMap::open(&args.input)
         .with_context(|| format!("reading the map {}", args.input.display()))?;
-    if let Some(origin) = &args.origin {
-        (map.origin_x_m, map.origin_y_m) = (origin[0], origin[1]);
+    if let Some(origin) = args.origin {
+        (map.origin_x_m, map.origin_y_m) = origin;
     }
     let image = write_ros_map(&args.output, &map, args.mode)
         .with_context(|| format!("writing {}", args.output.display()))?;
@@ -136,4 +147,19 @@ fn export(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         map.origin_y_m
     );
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_origin_is_two_finite_numbers() {
+        assert_eq!(parse_origin("-20,-5"), Ok((-20.0, -5.0)));
+        assert_eq!(parse_origin(" 1.5 , 2 "), Ok((1.5, 2.0)));
+        for bad in ["5", "1,2,3", "1,", "a,b", "inf,0", ""] {
+            let e = parse_origin(bad).unwrap_err();
+            assert!(e.contains("expected X,Y"), "{bad}: {e}");
+        }
+    }
 }
