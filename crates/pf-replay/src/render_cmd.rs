@@ -551,6 +551,13 @@ pub fn render_movie(args: &RenderArgs) -> anyhow::Result<u64> {
     if !(args.speed > 0.0 && args.speed.is_finite()) {
         bail!("--speed {}: give a positive playback speed", args.speed);
     }
+    if !(args.follow_width_m > 0.0 && args.follow_width_m.is_finite()) {
+        // 0 drew an empty frame with one axis tick.
+        bail!(
+            "--follow-width-m {}: give a positive view width in metres",
+            args.follow_width_m
+        );
+    }
     if args.width < 200 || args.height < 150 || args.width > 4000 || args.height > 4000 {
         bail!(
             "frame size {}x{}: give 200..4000 x 150..4000 px",
@@ -952,5 +959,29 @@ mod tests {
             e.contains("not an MCAP file") && e.contains("robotdata1.log"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_view_without_width_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run.pf.mcap");
+        tiny_run(&run);
+        let args = RenderArgs {
+            input: run,
+            output: Some(dir.path().join("run.gif")),
+            png_frames: None,
+            start: 0.0,
+            end: None,
+            speed: 1.0,
+            fps: 2.0,
+            width: 480,
+            height: 360,
+            camera: Camera::Follow,
+            follow_width_m: 0.0,
+            quiet: true,
+        };
+        let e = render_movie(&args).unwrap_err().to_string();
+        assert!(e.contains("--follow-width-m 0"), "{e}");
+        assert!(!dir.path().join("run.gif").exists());
     }
 }
