@@ -151,16 +151,15 @@ pub fn load_or_build(
         )),
     }
     let table = RangeTable::build(grid, config);
-    let stored = match store(dir, &path, &table.to_bytes()) {
+    let bytes = table.to_bytes();
+    let stored = match store(dir, &path, &bytes) {
         Ok(()) => {
             match evict(dir, max_bytes(), &path) {
-                Ok(removed) if !removed.is_empty() => warn(format!(
-                    "range-table cache {} over {} MB ({MAX_MB_ENV}): removed the {} least \
-                     recently used tables ({:.0} MB)",
-                    dir.display(),
-                    max_bytes() / 1_000_000,
-                    removed.len(),
-                    removed.iter().map(|t| t.bytes).sum::<u64>() as f64 / 1e6
+                Ok(removed) if !removed.is_empty() => warn(eviction_warning(
+                    dir,
+                    max_bytes(),
+                    &removed,
+                    bytes.len() as u64,
                 )),
                 Ok(_) => {}
                 Err(e) => warn(format!("range-table cache not trimmed: {e:#}")),
@@ -243,6 +242,29 @@ pub fn list(dir: &Path) -> anyhow::Result<Vec<CachedTable>> {
     }
     tables.sort_by(|a, b| b.modified.cmp(&a.modified).then(a.path.cmp(&b.path)));
     Ok(tables)
+}
+
+/// What [`evict`] did, and when the table just stored (`new_bytes`) is alone over the bound,
+/// that the next table stored removes it in turn (a 0.05 m map of a CARMEN log's building
+/// makes a 266 MB table: alternating it with any other map rebuilt both every time).
+fn eviction_warning(dir: &Path, max_bytes: u64, removed: &[CachedTable], new_bytes: u64) -> String {
+    let mut warning = format!(
+        "range-table cache {} over {} MB ({MAX_MB_ENV}): removed the {} least recently used \
+         tables ({:.0} MB)",
+        dir.display(),
+        max_bytes / 1_000_000,
+        removed.len(),
+        removed.iter().map(|t| t.bytes).sum::<u64>() as f64 / 1e6
+    );
+    if new_bytes > max_bytes {
+        warning.push_str(&format!(
+            "; the new table alone is {:.0} MB, so the next one stored removes it: set \
+             {MAX_MB_ENV} above {} to keep it with others",
+            new_bytes as f64 / 1e6,
+            new_bytes.div_ceil(1_000_000)
+        ));
+    }
+    warning
 }
 
 /// Removes the least recently used tables of `dir` until the rest fit in `max_bytes`, never
@@ -411,6 +433,27 @@ mod tests {
         assert_eq!(list(dir.path()).unwrap().len(), 1);
         assert!(paths[0].is_file());
         assert!(list(&dir.path().join("missing")).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_table_larger_than_the_bound_is_named_in_the_warning() {
+        let removed = [CachedTable {
+            path: PathBuf::from("range-table-a.bin"),
+            bytes: 62_000_000,
+            modified: std::time::SystemTime::UNIX_EPOCH,
+        }];
+        let dir = Path::new("cache");
+        let w = eviction_warning(dir, 260_000_000, &removed, 100_000_000);
+        assert!(
+            w.contains("removed the 1 least recently used tables (62 MB)"),
+            "{w}"
+        );
+        assert!(!w.contains("alone"), "{w}");
+        let w = eviction_warning(dir, 260_000_000, &removed, 266_200_000);
+        assert!(
+            w.contains("the new table alone is 266 MB") && w.contains("PF_CACHE_MAX_MB above 267"),
+            "{w}"
+        );
     }
 
     #[test]
