@@ -161,14 +161,19 @@ fn print_carmen(args: &Args, c: &crate::CarmenReport) {
         );
     }
     let t = &c.timing;
+    let clamped = if t.clamped == 0 {
+        "no stamp was behind the latest".to_owned()
+    } else {
+        format!(
+            "{} stamps up to {:.3} s behind were clamped",
+            t.clamped, t.max_clamped_secs
+        )
+    };
     eprintln!(
         "timestamps: {} scan-pose copies took their scan's time, {} lines without a usable \
-         stamp took the latest, {} stamps up to {:.3} s behind were clamped; {} messages share \
-         the time of the one before{}",
+         stamp took the latest, {clamped}; {} messages share the time of the one before{}",
         t.scan_pose_copies,
         t.unstamped,
-        t.clamped,
-        t.max_clamped_secs,
         t.equal_times,
         if t.coarsest_stamp_secs > 1.0 {
             format!(" (stamps printed to {} s only)", t.coarsest_stamp_secs)
