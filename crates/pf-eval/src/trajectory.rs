@@ -159,8 +159,16 @@ pub fn load_with_progress(
         bytes_read(reader.bytes_read());
         if message.topic() == topic {
             if message.schema_name() != PoseInFrame::SCHEMA_NAME {
+                // `pf-replay run --profile ros2` writes `/amcl_pose` as a ROS 2 type, which
+                // this reader does not decode: say what to compare instead.
+                let hint = if message.schema_name().contains("/msg/") {
+                    "; ROS 2 poses are not read: compare runs written with the JSON profile \
+                     (`pf-replay run` without `--profile ros2`) on /pf/pose"
+                } else {
+                    ""
+                };
                 bail!(
-                    "{}: topic {topic} carries {:?} messages, expected {}",
+                    "{}: topic {topic} carries {:?} messages, expected {}{hint}",
                     path.display(),
                     message.schema_name(),
                     PoseInFrame::SCHEMA_NAME
