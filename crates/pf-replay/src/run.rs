@@ -295,8 +295,9 @@ pub struct RunSummary {
 /// The particle count over a run's sensor updates (after each update).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ParticleCounts {
-    /// Fewest and most particles after an update.
+    /// Fewest particles after an update.
     pub min: usize,
+    /// Most particles after an update.
     pub max: usize,
     /// Mean over the updates.
     pub mean: f64,
