@@ -28,6 +28,15 @@ impl Output {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
+        if !dir.is_dir() {
+            // As `McapWriter::create` says it, not "creating a file in DIR: No such file".
+            anyhow::bail!(
+                "writing {} failed (nothing was written under that name): {} is not an \
+                 existing directory",
+                target.display(),
+                dir.display()
+            );
+        }
         for attempt in 0..100u32 {
             let temp = dir.join(format!(".{name}.{}.{attempt}.tmp", std::process::id()));
             match File::options().write(true).create_new(true).open(&temp) {
@@ -117,5 +126,13 @@ mod tests {
         std::fs::write(&input, b"data").unwrap();
         assert!(Output::new(&input, std::slice::from_ref(&input)).is_err());
         assert_eq!(std::fs::read(&input).unwrap(), b"data");
+    }
+
+    #[test]
+    fn a_missing_directory_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("nodir").join("run.tum");
+        let e = Output::new(&target, &[]).unwrap_err().to_string();
+        assert!(e.contains("nodir is not an existing directory"), "{e}");
     }
 }
