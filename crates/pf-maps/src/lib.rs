@@ -1,8 +1,8 @@
 //! pf-maps: occupancy maps in the formats people hold them in, and maps built from a
 //! log's scans at known poses.
 //!
-//! - [`placed`]: one entry point for every `--map`: [`load_map`] (the filter's grid, its
-//!   lower-left corner at 0, 0) or [`load_placed`] (the grid and where its corner lies), for
+//! - [`placed`]: one entry point for every `--map`, [`load_placed`] (the grid and where its
+//!   lower-left corner lies), for
 //!   the Wean `wean.dat` format and ROS map_server YAML + PGM/PNG ([`ros`] has map_server's
 //!   reading rules, [`image`] the PGM/PNG codecs); [`PlacedMap::from_mcap`] reads an MCAP's
 //!   `/map`; [`write_ros_map`] writes files that map_server and nav2 load.
@@ -38,8 +38,7 @@ pub mod ros;
 
 pub use error::{Error, Result};
 pub use placed::{
-    PlacedMap, free_from_percent, is_ros_yaml, load_map, load_placed, percent_from_free,
-    write_ros_map,
+    PlacedMap, free_from_percent, is_ros_yaml, load_placed, percent_from_free, write_ros_map,
 };
 pub use ros::MapMode;
 

@@ -1,8 +1,7 @@
 //! Maps in and out in the formats people hold them in: the Wean `wean.dat` format and ROS
 //! map_server YAML + PGM/PNG ([`crate::ros`] has the reading rules). One entry point for
-//! every `--map`: [`load_map`] (the filter's grid, lower-left corner at 0, 0) or
-//! [`load_placed`] (the grid and where its corner is); one writer, [`write_ros_map`], whose
-//! files map_server and nav2 load.
+//! every `--map`, [`load_placed`] (the grid and where its lower-left corner is); one writer,
+//! [`write_ros_map`], whose files map_server and nav2 load.
 
 use crate::error::{Error, Result};
 use crate::image;
@@ -28,14 +27,6 @@ pub fn is_ros_yaml(path: &Path) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("yaml") || e.eq_ignore_ascii_case("yml"))
-}
-
-/// The map at `path` for the filter: a `wean.dat`-format file or a ROS YAML map, with its
-/// lower-left corner at (0, 0) as pf-core's grid has it. A ROS map whose origin is (0, 0),
-/// or a positive whole number of cells, is placed exactly (padded with unknown cells); one
-/// with cells at negative coordinates is refused, since the filter's grid cannot hold them.
-pub fn load_map(path: &Path) -> Result<MapGrid> {
-    load_placed(path)?.at_zero(path)
 }
 
 /// The map at `path` and where it lies (origin (0, 0) for a `wean.dat`-format file).
@@ -98,43 +89,6 @@ pub fn percent_from_free(free: f32) -> i8 {
 }
 
 impl PlacedMap {
-    /// The grid with its corner moved to (0, 0) by padding with unknown cells; an error
-    /// when the origin is negative or not a whole number of cells.
-    pub fn at_zero(self, path: &Path) -> Result<MapGrid> {
-        let r = self.grid.resolution_m;
-        let cells = |v: f64| {
-            let n = (v / r).round();
-            ((v - n * r).abs() <= 1e-6 * r.max(1.0) && n >= 0.0).then_some(n as usize)
-        };
-        let (Some(left), Some(bottom)) = (cells(self.origin_x_m), cells(self.origin_y_m)) else {
-            return Err(Error::content(
-                path,
-                format!(
-                    "the map's origin ({}, {}) m puts cells at negative coordinates or between \
-                     cells; the filter's map starts at (0, 0): give the map an origin of (0, 0) \
-                     or a positive whole number of {r} m cells (`pf-replay map export --origin`)",
-                    self.origin_x_m, self.origin_y_m
-                ),
-            ));
-        };
-        if left == 0 && bottom == 0 {
-            return Ok(self.grid);
-        }
-        let (w, h) = (self.grid.width + left, self.grid.height + bottom);
-        let mut free = vec![-1.0f32; w * h];
-        for y in 0..self.grid.height {
-            let row = &self.grid.free_probability[y * self.grid.width..(y + 1) * self.grid.width];
-            free[(y + bottom) * w + left..(y + bottom) * w + left + self.grid.width]
-                .copy_from_slice(row);
-        }
-        Ok(MapGrid {
-            width: w,
-            height: h,
-            resolution_m: r,
-            free_probability: free,
-        })
-    }
-
     /// The `/map` message: the grid at its origin, frame `map`.
     pub fn grid_message(&self, time_ns: u64) -> Result<Grid> {
         let mut grid = self.grid.to_grid(time_ns)?;
@@ -357,7 +311,7 @@ mod tests {
             b"image: s.png\nmode: scale\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 0\n\
               occupied_thresh: 0.65\nfree_thresh: 0.196\n",
         );
-        let map = load_map(&yaml).unwrap();
+        let map = load_placed(&yaml).unwrap().grid;
         // 128: occ 0.498, 1 + 98 * (0.498 - 0.196) / 0.454 = 66.2 -> 66; transparent: unknown.
         assert_eq!(percents(&map), [66, -1, 0]);
     }
@@ -376,18 +330,5 @@ mod tests {
             let e = load_placed(&yaml).unwrap_err().to_string();
             assert!(e.contains(want) && e.contains("bad.yaml"), "{e}");
         }
-    }
-
-    #[test]
-    fn the_filter_gets_a_padded_grid_or_a_clear_refusal() {
-        let mut map = sample(2, 1, &[0, 100]);
-        map.origin_x_m = 0.1;
-        map.origin_y_m = 0.05;
-        let grid = map.clone().at_zero(Path::new("m.yaml")).unwrap();
-        assert_eq!((grid.width, grid.height), (4, 2));
-        assert_eq!(percents(&grid), [-1, -1, -1, -1, -1, -1, 0, 100]);
-        map.origin_x_m = -1.0;
-        let e = map.at_zero(Path::new("m.yaml")).unwrap_err().to_string();
-        assert!(e.contains("negative coordinates"), "{e}");
     }
 }
