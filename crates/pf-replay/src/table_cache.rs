@@ -28,8 +28,10 @@ pub const CACHE_DIR_ENV: &str = "PF_CACHE_DIR";
 
 /// Environment variable bounding the cache's size, in megabytes (10^6 bytes).
 pub const MAX_MB_ENV: &str = "PF_CACHE_MAX_MB";
-/// Default size bound of the cache: four tables of the Wean map.
-pub const DEFAULT_MAX_MB: u64 = 260;
+/// Default size bound of the cache, 1 GB: fifteen tables of the Wean map, or three of the
+/// Intel Research Lab map built at 5 cm (266 MB each), so that alternating maps does not
+/// rebuild every time.
+pub const DEFAULT_MAX_MB: u64 = 1000;
 
 /// The size bound in bytes: `$PF_CACHE_MAX_MB` if it is a whole number, else the default.
 pub fn max_bytes() -> u64 {
