@@ -66,10 +66,10 @@ fn the_wean_map_as_a_ros_map_loads_back_to_the_same_grid() {
         return;
     };
     let out = tempfile::tempdir().unwrap();
-    let wean = map_io::load_map(&dir.join("wean.dat")).unwrap();
+    let wean = map_io::load_placed(&dir.join("wean.dat")).unwrap().grid;
     let raw = out.path().join("wean-raw.yaml");
     map_export(&dir.join("wean.dat"), &raw, "raw");
-    let back = map_io::load_map(&raw).unwrap();
+    let back = map_io::load_placed(&raw).unwrap().grid;
     assert_eq!(
         (back.width, back.height, back.resolution_m),
         (800, 800, 0.1)
@@ -85,7 +85,7 @@ fn the_wean_map_as_a_ros_map_loads_back_to_the_same_grid() {
         std::fs::read(out.path().join("wean.pgm")).unwrap(),
         std::fs::read(out.path().join("again.pgm")).unwrap()
     );
-    let t = map_io::load_map(&trinary).unwrap();
+    let t = map_io::load_placed(&trinary).unwrap().grid;
     assert!(percents(&t).iter().all(|p| [-1, 0, 100].contains(p)));
     // Trinary keeps every cell's class: occupied above 65 %, free below 19.6 %.
     for (a, b) in percents(&wean).iter().zip(percents(&t)) {
@@ -133,12 +133,6 @@ fn a_ros_map_given_to_the_converter_lands_on_map_at_its_origin() {
     assert_eq!((grid.pose.position.x, grid.pose.position.y), (-10.0, -2.5));
     assert_eq!(PlacedMap::from_mcap(&mcap).unwrap(), map);
     pf_tests::assert_mcap_check(&mcap, &["/map:foxglove.Grid"]);
-    // The filter's grid must start at (0, 0): this one cannot, and says why.
-    let e = map_io::load_map(&yaml).unwrap_err().to_string();
-    assert!(
-        e.contains("negative coordinates") && e.contains("m.yaml"),
-        "{e}"
-    );
 }
 
 /// A recording whose `/map` has an origin (converted with a ROS `--map`) replays in the

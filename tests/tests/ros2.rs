@@ -202,12 +202,12 @@ fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
         let r: StringMsg = r.decode_ros2(i as u64).unwrap();
         assert_eq!(r.data.as_bytes(), &j.data[..], "stats {i}");
     }
-    // `diff` cannot read /amcl_pose (a ROS 2 type) and says what to compare instead.
-    let err = pf_eval::trajectory::load(&ros, "/amcl_pose", false).unwrap_err();
-    assert!(
-        format!("{err:#}").contains("ROS 2 poses are not read"),
-        "{err:#}"
-    );
+    // `diff` and `export` read /amcl_pose (a ROS 2 type) as the same trajectory as /pf/pose.
+    let load = |path: &Path, topic| pf_eval::trajectory::load(path, topic, false).unwrap();
+    let (from_json, from_ros) = (load(&json, topics::PF_POSE), load(&ros, "/amcl_pose"));
+    assert_eq!(from_ros.trajectory.poses, from_json.trajectory.poses);
+    assert_eq!(from_ros.trajectory.frame_ids, ["map"]);
+    assert_eq!(from_ros.trajectory.header_mismatches, 0);
 }
 
 /// The `/pf/pose` estimates of a run.

@@ -146,17 +146,22 @@ fn a_sweep_on_a_bag_with_two_lasers_takes_the_scan_topic() {
     };
     let err = format!("{:#}", sweep(&["--seeds", "0..2"]).unwrap_err());
     assert!(err.contains("--scan-topic"), "{err}");
-    // With the topic, the sweep gets past the topic choice and stops at a known gap: its
-    // reference reader (pf_eval::trajectory::load) reads only our JSON pose channels, not
-    // the bag's geometry_msgs/PoseStamped /ground_truth.
-    let err = format!(
-        "{:#}",
-        sweep(&["--seeds", "0..2", "--scan-topic", "/scan_front"]).unwrap_err()
-    );
-    assert!(
-        err.contains("/ground_truth") && err.contains("PoseStamped"),
-        "{err}"
-    );
+    // With the topic the sweep runs, and its reference is the bag's
+    // geometry_msgs/PoseStamped /ground_truth, read like our own pose channels.
+    sweep(&["--seeds", "0..2", "--scan-topic", "/scan_front"]).unwrap();
+    let mut rows = Vec::new();
+    for entry in std::fs::read_dir(out.join("runs")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            rows.push(pf_replay::sweep::row::RunRow::read(&path).unwrap());
+        }
+    }
+    assert_eq!(rows.len(), 2, "one row per seed");
+    for row in rows {
+        assert_eq!(row.error, None);
+        let ape = row.measures.and_then(|m| m.ape_rmse_m);
+        assert!(ape.is_some_and(|a| a.is_finite()), "{ape:?}");
+    }
 }
 
 /// Copies `input` to `output` through `edit`, which may drop (None) or change a message.

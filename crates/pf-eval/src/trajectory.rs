@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::invalid as bail;
 use pf_msgs::foxglove::{Grid, Pose, PoseInFrame};
+use pf_msgs::ros2::{Ros2Message, types as ros2};
 use pf_msgs::{MapGrid, Message, MessageReader, topics};
 
 /// One pose at one time.
@@ -134,7 +135,7 @@ pub struct Recording {
     pub map: Option<MapGrid>,
 }
 
-/// Reads the `foxglove.PoseInFrame` messages on `topic` of `path` in one pass, and the
+/// Reads the pose messages on `topic` of `path` (any of [`POSE_TYPES`]) in one pass, and the
 /// first `/map` grid when `with_map` is set. No message on `topic` is an error that lists
 /// the topics the file does have. This is the one pose-channel reader: `diff`, `export` and
 /// the demo's accuracy all read through it.
@@ -154,37 +155,27 @@ pub fn load_with_progress(
     let mut poses = Vec::new();
     let mut frame_ids: Vec<String> = Vec::new();
     let mut map = None;
+    let mut index = 0u64;
     while let Some(message) = reader.next() {
         let message = message?;
         bytes_read(reader.bytes_read());
         if message.topic() == topic {
-            if message.schema_name() != PoseInFrame::SCHEMA_NAME {
-                // `pf-replay run --profile ros2` writes `/amcl_pose` as a ROS 2 type, which
-                // this reader does not decode: say what to compare instead.
-                let hint = if message.schema_name().contains("/msg/") {
-                    "; ROS 2 poses are not read: compare runs written with the JSON profile \
-                     (`pf-replay run` without `--profile ros2`) on /pf/pose"
-                } else {
-                    ""
-                };
+            index += 1;
+            let Some((header_time_ns, frame_id, pose)) = read_pose(&message, index, path)? else {
                 bail!(
-                    "{}: topic {topic} carries {:?} messages, expected {}{hint}",
+                    "{}: topic {topic} carries {:?} messages; poses are read from {}",
                     path.display(),
                     message.schema_name(),
-                    PoseInFrame::SCHEMA_NAME
+                    POSE_TYPES.join(", ")
                 );
-            }
-            let pose: PoseInFrame = message.decode().map_err(|source| crate::Error::Decode {
-                context: format!("reading {}", path.display()),
-                source,
-            })?;
-            if !frame_ids.contains(&pose.frame_id) {
-                frame_ids.push(pose.frame_id.clone());
+            };
+            if !frame_ids.contains(&frame_id) {
+                frame_ids.push(frame_id);
             }
             poses.push(StampedPose {
                 time_ns: message.log_time_ns,
-                header_time_ns: pose.timestamp.to_ns(),
-                pose: pose.pose,
+                header_time_ns,
+                pose,
             });
         } else if with_map && map.is_none() && message.topic() == topics::MAP {
             let grid: Grid = message.decode().map_err(|source| crate::Error::Decode {
@@ -213,6 +204,54 @@ pub fn load_with_progress(
     let mut trajectory = Trajectory::from_poses(path, topic, poses);
     trajectory.frame_ids = frame_ids;
     Ok(Recording { trajectory, map })
+}
+
+/// The message types a pose channel may carry: ours (`foxglove.PoseInFrame`, JSON) and the
+/// ROS 2 ones (CDR) that `pf-replay run --profile ros2` writes (`/amcl_pose`) and bags carry
+/// (a reference pose, an odometry or ground-truth topic).
+pub const POSE_TYPES: [&str; 4] = [
+    PoseInFrame::SCHEMA_NAME,
+    ros2::PoseWithCovarianceStamped::TYPE_NAME,
+    ros2::PoseStamped::TYPE_NAME,
+    ros2::Odometry::TYPE_NAME,
+];
+
+/// The header stamp (ns), frame and pose of a pose message of one of [`POSE_TYPES`], or
+/// `None` for another type. `index` (1-based, on its topic) names the message in errors.
+fn read_pose(
+    message: &pf_msgs::RawMessage,
+    index: u64,
+    path: &Path,
+) -> crate::Result<Option<(u64, String, Pose)>> {
+    let decode = |source| crate::Error::Decode {
+        context: format!("reading {}", path.display()),
+        source,
+    };
+    // A ROS 2 stamp before the epoch (negative seconds) has no ns value; it is only reported.
+    let stamp = |h: ros2::Header| (h.stamp.to_ns().unwrap_or(0), h.frame_id);
+    let (stamp, frame_id, pose) = match message.schema_name() {
+        PoseInFrame::SCHEMA_NAME => {
+            let p: PoseInFrame = message.decode().map_err(decode)?;
+            (p.timestamp.to_ns(), p.frame_id, p.pose)
+        }
+        ros2::PoseWithCovarianceStamped::TYPE_NAME => {
+            let p: ros2::PoseWithCovarianceStamped = message.decode_ros2(index).map_err(decode)?;
+            let (t, f) = stamp(p.header);
+            (t, f, p.pose.pose)
+        }
+        ros2::PoseStamped::TYPE_NAME => {
+            let p: ros2::PoseStamped = message.decode_ros2(index).map_err(decode)?;
+            let (t, f) = stamp(p.header);
+            (t, f, p.pose)
+        }
+        ros2::Odometry::TYPE_NAME => {
+            let p: ros2::Odometry = message.decode_ros2(index).map_err(decode)?;
+            let (t, f) = stamp(p.header);
+            (t, f, p.pose.pose)
+        }
+        _ => return Ok(None),
+    };
+    Ok(Some((stamp, frame_id, pose)))
 }
 
 #[cfg(test)]

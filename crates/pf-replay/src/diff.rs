@@ -55,7 +55,8 @@ pub struct DiffArgs {
     /// The runs to compare with the reference: one row of results each.
     #[arg(value_name = "RUN.mcap", required = true)]
     pub runs: Vec<PathBuf>,
-    /// Pose channel (foxglove.PoseInFrame) of the runs.
+    /// Pose channel of the runs: foxglove.PoseInFrame, or a ROS 2 PoseWithCovarianceStamped
+    /// (`/amcl_pose` of `run --profile ros2`), PoseStamped or Odometry.
     #[arg(long, default_value = pf_msgs::topics::PF_POSE)]
     pub topic: String,
     /// Pose channel of the reference [default: --topic].

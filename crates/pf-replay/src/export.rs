@@ -30,7 +30,8 @@ pub struct ExportArgs {
     /// The recording to read.
     #[arg(value_name = "IN.mcap")]
     pub input: PathBuf,
-    /// The pose channel (foxglove.PoseInFrame) to export.
+    /// The pose channel to export: foxglove.PoseInFrame, or a ROS 2 PoseWithCovarianceStamped
+    /// (`/amcl_pose` of `run --profile ros2`), PoseStamped or Odometry.
     #[arg(long, default_value = pf_msgs::topics::PF_POSE)]
     pub topic: String,
     #[arg(long, value_enum)]
