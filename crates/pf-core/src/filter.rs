@@ -175,6 +175,9 @@ pub struct ParticleFilter {
     /// Wall-clock time the last `update` spent resampling (not reproducible;
     /// kept out of [`UpdateReport`] so that reports compare equal across runs).
     last_resample_time: Duration,
+    /// Wall-clock time the last `predict_and_update` spent on its motion
+    /// update when that ran on its own (zero when fused with the weight step).
+    last_motion_time: Duration,
 }
 
 /// What the filter checks before it starts: the parameters are valid, the
@@ -310,6 +313,7 @@ impl ParticleFilter {
             not_free,
             rays,
             last_resample_time: Duration::ZERO,
+            last_motion_time: Duration::ZERO,
         };
         pf.init_uniform_free();
         Ok(pf)
@@ -340,14 +344,56 @@ impl ParticleFilter {
     /// [`crate::FilterParams::update_min_translation_cm`], or if it has no
     /// usable beam.
     pub fn update(&mut self, geometry: &ScanGeometry, ranges_cm: &[f32]) -> UpdateReport {
+        self.update_after(None, geometry, ranges_cm)
+    }
+
+    /// [`predict`](Self::predict) then [`update`](Self::update), the same
+    /// particles, weights and report bit for bit, with the motion update run
+    /// inside the weight step when that step is due and the sensor model
+    /// scores chunk by chunk (the beam model): each chunk of particles is
+    /// moved and scored while it is in cache, in one parallel region instead
+    /// of two (waking rayon's workers once per update less).
+    pub fn predict_and_update(
+        &mut self,
+        odom_prev: Pose2,
+        odom_now: Pose2,
+        geometry: &ScanGeometry,
+        ranges_cm: &[f32],
+    ) -> UpdateReport {
+        let s = self.next_step();
+        let step = OdometryStep::new(odom_prev, odom_now, &self.params.motion);
+        if !step.moves() || self.is_empty() {
+            return self.update(geometry, ranges_cm);
+        }
+        self.moved.add(&step);
+        self.update_after(Some((step, s)), geometry, ranges_cm)
+    }
+
+    /// The update, after the motion update `pending` (the step and its step
+    /// counter) when given: applied within the weight step when that can
+    /// fuse them, else first.
+    fn update_after(
+        &mut self,
+        mut pending: Option<(OdometryStep, u64)>,
+        geometry: &ScanGeometry,
+        ranges_cm: &[f32],
+    ) -> UpdateReport {
         let s = self.next_step();
         self.last_resample_time = Duration::ZERO;
+        self.last_motion_time = Duration::ZERO;
+        let fuse = self.sensor.scores_by_chunk()
+            && !self.tracking.as_ref().is_some_and(Tracking::awaits_scan);
+        if !fuse {
+            self.apply_motion(pending.take());
+        }
         // Gate: fresh particles take any scan; otherwise only after motion.
         if !(self.fresh || self.moved.enough(&self.params.filter)) {
+            self.apply_motion(pending);
             return self.skipped_report();
         }
         self.sensor.prepare(ranges_cm, geometry);
         if self.sensor.beams() == 0 {
+            self.apply_motion(pending);
             return self.skipped_report();
         }
         self.fresh = false;
@@ -359,7 +405,7 @@ impl ParticleFilter {
             self.timed_resampling(|f| f.resample(s, false));
             return UpdateReport::of_weights(&self.cloud.particles.weight, 0.0, true, false);
         }
-        self.weigh();
+        self.weigh(pending);
         let (mut injected, mut spawned) = (0, 0);
         let search = match self.tracking {
             Some(_) => self.search_due(moved_cm),
@@ -498,19 +544,51 @@ impl ParticleFilter {
         (r.len(), spawned)
     }
 
+    /// The motion update `pending` (step and step counter), if any.
+    fn apply_motion(&mut self, pending: Option<(OdometryStep, u64)>) {
+        if let Some((step, s)) = pending {
+            let start = Instant::now();
+            step.move_particles(&mut self.cloud.particles, self.seed, s);
+            self.last_motion_time = start.elapsed();
+        }
+    }
+
     /// Weight step: the scan log-likelihood of every particle, with the map
-    /// prior, into `cloud.log_likelihood`.
-    fn weigh(&mut self) {
+    /// prior, into `cloud.log_likelihood`; after the motion update `pending`
+    /// when given. With a model that scores chunk by chunk the two run in
+    /// one parallel pass over fixed chunks: each particle is moved from its
+    /// own stream and scored from its own pose, so the values are those of
+    /// the two passes one after the other, on any thread count.
+    fn weigh(&mut self, pending: Option<(OdometryStep, u64)>) {
+        let fused = match pending {
+            Some(m) if self.sensor.scores_by_chunk() => Some(m),
+            other => {
+                self.apply_motion(other);
+                None
+            }
+        };
         let c = &mut self.cloud;
-        let p = &c.particles;
-        c.log_likelihood.resize(p.len(), 0.0);
-        self.sensor.score_with_prior(
-            &self.blocked,
-            &p.x_cm,
-            &p.y_cm,
-            &p.theta_rad,
-            &mut c.log_likelihood,
-        );
+        c.log_likelihood.resize(c.particles.len(), 0.0);
+        let (sensor, blocked, seed) = (&self.sensor, &self.blocked, self.seed);
+        let (p, out) = (&mut c.particles, &mut c.log_likelihood);
+        let Some((step, s)) = fused else {
+            sensor.score_with_prior(blocked, &p.x_cm, &p.y_cm, &p.theta_rad, out);
+            return;
+        };
+        p.x_cm
+            .par_chunks_mut(CHUNK)
+            .zip(p.y_cm.par_chunks_mut(CHUNK))
+            .zip(p.theta_rad.par_chunks_mut(CHUNK))
+            .zip(out.par_chunks_mut(CHUNK))
+            .enumerate()
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|(k, (((xs, ys), ts), out))| {
+                let moving = xs.iter_mut().zip(ys.iter_mut()).zip(ts.iter_mut());
+                for (j, ((x, y), t)) in moving.enumerate() {
+                    step.move_one(k * CHUNK + j, x, y, t, seed, s);
+                }
+                sensor.score_chunk_with_prior(blocked, xs, ys, ts, out);
+            });
     }
 
     /// Posterior step: the particle weights after the weight step, the report
@@ -648,6 +726,14 @@ impl ParticleFilter {
     /// (zero when it did not resample). Timing only: not reproducible.
     pub fn last_resample_time(&self) -> Duration {
         self.last_resample_time
+    }
+
+    /// Wall-clock time the last [`predict_and_update`](Self::predict_and_update)
+    /// spent on its motion update when that ran on its own; zero when it ran
+    /// inside the weight step (whose time then includes it) or after
+    /// [`update`](Self::update). Timing only: not reproducible.
+    pub fn last_motion_time(&self) -> Duration {
+        self.last_motion_time
     }
 
     /// Steps taken so far (init, predict and update calls).

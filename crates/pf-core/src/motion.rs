@@ -219,9 +219,25 @@ impl OdometryStep {
     /// `(seed, Motion, step, i)`: the result does not depend on the thread count.
     pub(crate) fn move_particles(&self, p: &mut Particles, seed: u64, step: u64) {
         init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            let mut rng = StreamRng::new(seed, Purpose::Motion, step, i as u64);
-            self.apply(x, y, t, Self::draw_noise(&mut rng));
+            self.move_one(i, x, y, t, seed, step);
         });
+    }
+
+    /// Moves particle `i` with its own noise from the stream `(seed, Motion,
+    /// step, i)`: what [`move_particles`](Self::move_particles) does to each
+    /// (the filter's fused motion and weight pass calls it chunk by chunk).
+    #[inline]
+    pub(crate) fn move_one(
+        &self,
+        i: usize,
+        x_cm: &mut f64,
+        y_cm: &mut f64,
+        theta_rad: &mut f64,
+        seed: u64,
+        step: u64,
+    ) {
+        let mut rng = StreamRng::new(seed, Purpose::Motion, step, i as u64);
+        self.apply(x_cm, y_cm, theta_rad, Self::draw_noise(&mut rng));
     }
 
     /// Moves one particle in place with the given standard-normal draws.

@@ -350,6 +350,41 @@ impl Sensor {
     }
 }
 
+impl Sensor {
+    /// [`score_with_prior`](Self::score_with_prior) of one chunk of
+    /// particles, the same values. The beam model scores particle by
+    /// particle on the calling thread; the likelihood field (whose snapped
+    /// evaluation first collects the heading bins its poses need) runs its
+    /// whole evaluation on the chunk. The filter's fused motion and weight
+    /// pass moves a chunk and scores it while it is in cache, in one
+    /// parallel region, when [`scores_by_chunk`](Self::scores_by_chunk).
+    pub(crate) fn score_chunk_with_prior(
+        &self,
+        blocked: &BlockMask,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        match self {
+            Self::Beam(b) => {
+                let t = &b.table;
+                b.scan
+                    .evaluate_chunk(t, Some(blocked), x_cm, y_cm, theta_rad, out);
+            }
+            Self::LikelihoodField(_) => {
+                self.score_with_prior(blocked, x_cm, y_cm, theta_rad, out);
+            }
+        }
+    }
+
+    /// Whether [`score_chunk_with_prior`](Self::score_chunk_with_prior)
+    /// scores a chunk on the calling thread (the beam model).
+    pub(crate) fn scores_by_chunk(&self) -> bool {
+        matches!(self, Self::Beam(_))
+    }
+}
+
 /// Forwards a [`SensorModel`] method to the variant's implementation.
 macro_rules! each {
     ($self:expr, $m:ident => $e:expr) => {

@@ -353,17 +353,26 @@ pub fn execute(args: RunArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Runs `f` on a rayon pool of `threads` workers, or on the global pool.
+/// Runs `f` on a rayon pool of `threads` workers, or (`None`) of rayon's
+/// default size (`RAYON_NUM_THREADS`, else one per core), or on the pool it
+/// is already running on.
+///
+/// Why `f` runs on a worker of the pool and not on the calling thread: every
+/// parallel step started from outside a pool is handed to a worker and waited
+/// for, two thread wake-ups per step, even for a converged KLD cloud that
+/// fits in one task; on a worker such a step runs in place.
 pub fn with_threads<T: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> anyhow::Result<T> + Send,
 ) -> anyhow::Result<T> {
-    match threads {
-        None => f(),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .context("starting the worker threads")?
-            .install(f),
+    if threads.is_none() && rayon::current_thread_index().is_some() {
+        return f();
     }
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        pool = pool.num_threads(n);
+    }
+    pool.build()
+        .context("starting the worker threads")?
+        .install(f)
 }

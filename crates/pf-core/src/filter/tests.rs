@@ -957,3 +957,63 @@ fn the_cluster_estimate_reports_the_heavier_place_and_a_converged_cloud_as_befor
     pf.mode.observe(&pf.cloud.particles);
     assert_eq!(pf.estimate(), estimate(&pf.particles()));
 }
+
+/// Tracks `trajectory()` and then the kidnapped leg of `kidnapped_run` (with
+/// a standing-still step), calling `predict` then `update`, or (`fused`)
+/// `predict_and_update`. Returns the particles, reports and estimates.
+/// Reports and estimates as text: a report before the first used scan holds
+/// NaN averages, which `==` would call different.
+fn motion_and_scans(p: &Params, fused: bool) -> (Vec<u64>, String) {
+    let (g, t) = world();
+    let mut pf = ParticleFilter::with_table(p, g, Some(t), 5).unwrap();
+    if !p.hypotheses.enabled {
+        let cov = [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]];
+        pf.init_gaussian(trajectory(1)[0], cov);
+    }
+    let mut poses = trajectory(15);
+    poses.push(poses[14]);
+    poses.extend((0..20).map(|k| Pose2::new(1300.0 - 25.0 * k as f64, 900.0, PI)));
+    let (mut reports, mut estimates) = (Vec::new(), Vec::new());
+    for k in 1..poses.len() {
+        let s = scan(&pf, poses[k], k);
+        reports.push(if fused {
+            pf.predict_and_update(poses[k - 1], poses[k], &laser(), &s)
+        } else {
+            pf.predict(poses[k - 1], poses[k]);
+            pf.update(&laser(), &s)
+        });
+        estimates.push(pf.estimate());
+    }
+    (bits(&pf), format!("{reports:?} {estimates:?}"))
+}
+
+/// The fused motion and weight pass changes nothing: the beam model (single
+/// cloud, KLD, recovery, hypotheses, skipped scans) and the likelihood field
+/// (which moves first, then weighs), fused on 2 threads against separate
+/// calls on 1.
+#[test]
+fn predict_and_update_is_predict_then_update_bit_for_bit() {
+    let mut gated = params(1000);
+    gated.filter.update_min_translation_cm = 30.0;
+    let mut hypotheses = hypothesis_recovery_params(true);
+    hypotheses.hypotheses.init_candidates = 5000;
+    let cases = [
+        ("beam", params(1000)),
+        ("gated", gated),
+        ("kld", kld_params(1000)),
+        ("recovery", recovery_params(1000, true)),
+        ("hypotheses", hypotheses),
+        ("field", lf_params(1000)),
+    ];
+    for (name, p) in &cases {
+        let separate = on_threads(1, || motion_and_scans(p, false));
+        assert!(separate.1.contains("skipped: false"), "{name}");
+        let fused = on_threads(2, || motion_and_scans(p, true));
+        assert_eq!(separate, fused, "{name}");
+    }
+    assert!(
+        motion_and_scans(&cases[1].1, true)
+            .1
+            .contains("skipped: true")
+    );
+}

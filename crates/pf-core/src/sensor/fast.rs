@@ -536,39 +536,85 @@ impl ScanLikelihood {
         out: &mut [f64],
     ) {
         let blocks_at = |x: f64, y: f64| blocked.is_some_and(|b| b.blocks_point(x, y));
-        let blocks = |i: usize| blocks_at(x_cm[i], y_cm[i]);
         if !(self.aligned && table.heading_bins() == self.bins) {
             par_fill_with_prior(out, &blocks_at, x_cm, y_cm, self.outside_total, |i| {
                 self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
             });
             return;
         }
-        let bins = self.bins as u64;
-        let rows = table.rows();
         out.par_chunks_mut(MEMO_CHUNK)
             .enumerate()
             .with_min_len(crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK)
             .for_each(|(c, out)| {
-                let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
-                for (j, o) in out.iter_mut().enumerate() {
-                    let i = c * MEMO_CHUNK + j;
-                    *o = if blocks(i) {
-                        self.outside_total
-                    } else if let Some((r, phi)) =
-                        self.laser_row(table, x_cm[i], y_cm[i], theta_rad[i])
-                    {
-                        let b0 = self.nearest_bin(phi);
-                        let key = r as u64 * bins + b0 as u64;
-                        let slot = &mut memo[memo_slot(key)];
-                        if slot.0 != key {
-                            *slot = (key, self.sum_aligned(rows.row(r), b0));
-                        }
-                        slot.1
-                    } else {
-                        self.outside_total
-                    };
-                }
+                let r = c * MEMO_CHUNK..c * MEMO_CHUNK + out.len();
+                self.memo_chunk(
+                    table,
+                    blocked,
+                    &x_cm[r.clone()],
+                    &y_cm[r.clone()],
+                    &theta_rad[r],
+                    out,
+                );
             });
+    }
+
+    /// [`evaluate`](Self::evaluate) of one chunk of particles, sequentially,
+    /// with the map prior when `blocked` is given: the same values as the
+    /// parallel evaluation (each depends only on its particle). The
+    /// filter's fused motion and weight pass calls it on each chunk it has
+    /// just moved.
+    pub(crate) fn evaluate_chunk(
+        &self,
+        table: &RangeTable,
+        blocked: Option<&BlockMask>,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        if self.aligned && table.heading_bins() == self.bins {
+            return self.memo_chunk(table, blocked, x_cm, y_cm, theta_rad, out);
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let (x, y) = (x_cm[i], y_cm[i]);
+            *o = if blocked.is_some_and(|b| b.blocks_point(x, y)) {
+                self.outside_total
+            } else {
+                self.log_likelihood(table, x, y, theta_rad[i])
+            };
+        }
+    }
+
+    /// The memo loop (see [`evaluate_where`](Self::evaluate_where)) over one
+    /// chunk of particles, with a memo of its own; aligned scans only.
+    fn memo_chunk(
+        &self,
+        table: &RangeTable,
+        blocked: Option<&BlockMask>,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let bins = self.bins as u64;
+        let rows = table.rows();
+        let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
+        for (i, o) in out.iter_mut().enumerate() {
+            let (x, y) = (x_cm[i], y_cm[i]);
+            *o = if blocked.is_some_and(|b| b.blocks_point(x, y)) {
+                self.outside_total
+            } else if let Some((r, phi)) = self.laser_row(table, x, y, theta_rad[i]) {
+                let b0 = self.nearest_bin(phi);
+                let key = r as u64 * bins + b0 as u64;
+                let slot = &mut memo[memo_slot(key)];
+                if slot.0 != key {
+                    *slot = (key, self.sum_aligned(rows.row(r), b0));
+                }
+                slot.1
+            } else {
+                self.outside_total
+            };
+        }
     }
 
     /// The reference loop on the prepared scan (for tests and fallbacks).

@@ -328,7 +328,6 @@ impl Loop<'_> {
                     if let Some(pose) = odom {
                         self.odometry.advance(pose);
                     }
-                    self.motion_step();
                     self.sensor_step(time_ns, &geometry, &ranges_cm)?;
                     self.last_ns = Some(time_ns);
                     on_scan();
@@ -353,18 +352,10 @@ impl Loop<'_> {
         Ok(())
     }
 
-    /// The motion update before a scan: the odometry since the last one, composed (see
-    /// [`OdometryTracker`]).
-    fn motion_step(&mut self) {
-        if let Some((previous, now)) = self.odometry.due() {
-            let start = Instant::now();
-            self.filter.predict(previous, now);
-            let spent = start.elapsed();
-            self.times.motion += spent;
-            self.filter_time += spent;
-        }
-    }
-
+    /// The motion update before a scan (the odometry since the last one, composed, see
+    /// [`OdometryTracker`]) and the sensor update with the scan, in one call: the filter
+    /// runs the two in one pass where it can ([`ParticleFilter::predict_and_update`]), and
+    /// `/pf/timing`'s motion time is in its sensor time then.
     fn sensor_step(
         &mut self,
         time_ns: u64,
@@ -372,10 +363,17 @@ impl Loop<'_> {
         ranges_cm: &[f32],
     ) -> anyhow::Result<()> {
         let start = Instant::now();
-        let report = self.filter.update(geometry, ranges_cm);
+        let report = match self.odometry.due() {
+            Some((previous, now)) => self
+                .filter
+                .predict_and_update(previous, now, geometry, ranges_cm),
+            None => self.filter.update(geometry, ranges_cm),
+        };
         let spent = start.elapsed();
         let resampling = self.filter.last_resample_time().min(spent);
-        self.times.sensor += spent - resampling;
+        let motion = self.filter.last_motion_time().min(spent - resampling);
+        self.times.motion += motion;
+        self.times.sensor += spent - resampling - motion;
         self.times.resample += resampling;
         self.filter_time += spent;
         let params = &self.config.params;
