@@ -414,7 +414,10 @@ impl ParticleFilter {
                 false
             }
         };
-        let (mut report, resample) = self.posterior();
+        // The recover step's terms are of this weight step's likelihoods
+        // unless it replaced particles (single cloud only).
+        let terms_fresh = self.tracking.is_none() && injected == 0;
+        let (mut report, resample) = self.posterior(terms_fresh);
         if let Some(t) = &mut self.tracking {
             let p = &mut self.recovery.probation;
             let vs_incumbent = self.params.filter.recovery.probation_vs_incumbent;
@@ -593,7 +596,11 @@ impl ParticleFilter {
 
     /// Posterior step: the particle weights after the weight step, the report
     /// (from those weights, before resampling) and whether to resample.
-    fn posterior(&mut self) -> (UpdateReport, bool) {
+    ///
+    /// `terms_fresh`: `cloud.terms` holds the recover step's log marginal
+    /// terms for the current weights and likelihoods (see
+    /// `normalise_log_weights`).
+    fn posterior(&mut self, terms_fresh: bool) -> (UpdateReport, bool) {
         let c = &mut self.cloud;
         let n = c.particles.len();
         let mean_ll = c.log_likelihood.iter().sum::<f64>() / n.max(1) as f64;
@@ -603,7 +610,7 @@ impl ParticleFilter {
             // Mixture tracking resamples within every hypothesis at every update.
             return (report, true);
         }
-        normalise_log_weights(c, self.params.filter.evidence_exponent);
+        normalise_log_weights(c, self.params.filter.evidence_exponent, terms_fresh);
         let mut report = UpdateReport::of_weights(&c.particles.weight, mean_ll, false, false);
         let frac = self.params.filter.resample_ess_fraction;
         let mut resample = frac >= 1.0 || report.ess < frac * n as f64;
@@ -827,35 +834,60 @@ fn argmax(v: &[f64]) -> usize {
 /// The single cloud's posterior: `lw_i += e * ll_i` (`e`:
 /// `filter.evidence_exponent`), then normalised in the log domain: `w_i =
 /// exp(lw_i - max) / sum`.
-fn normalise_log_weights(c: &mut Cloud, e: f64) {
+///
+/// When `terms_fresh` (`c.terms` holds the recover step's
+/// `exp(ln w_i + ll_i - max)` for these weights and likelihoods, see
+/// [`crate::recovery`]), `e` is 1 and the weights are uniform with `lw_i ==
+/// ln w_i` bit for bit (as after every resampling), those terms are the
+/// `exp(lw_i - max)` this step computes, from the same values in the same
+/// order: they are taken instead of computing every `exp` again. Why: with
+/// the report params (resampling at every update) the two `exp` passes over
+/// 10,000 particles were one. The scaling pass is sequential: two flops per
+/// particle cost less than waking a worker.
+fn normalise_log_weights(c: &mut Cloud, e: f64, terms_fresh: bool) {
     let p = &mut c.particles;
+    let reuse = terms_fresh
+        && e == 1.0
+        && c.terms.len() == p.len()
+        && uniform_log_consistent(&p.weight, &p.log_weight);
     let mut max = f64::NEG_INFINITY;
     for (lw, ll) in p.log_weight.iter_mut().zip(&c.log_likelihood) {
         *lw += e * ll;
         max = max.max(*lw);
     }
-    p.weight
-        .par_chunks_mut(CHUNK)
-        .zip(p.log_weight.par_chunks(CHUNK))
-        .with_min_len(MIN_TASK_CHUNKS)
-        .for_each(|(w, lw)| {
-            for (w, lw) in w.iter_mut().zip(lw) {
-                *w = (lw - max).exp();
-            }
-        });
+    if reuse && max.is_finite() {
+        std::mem::swap(&mut p.weight, &mut c.terms);
+    } else {
+        p.weight
+            .par_chunks_mut(CHUNK)
+            .zip(p.log_weight.par_chunks(CHUNK))
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|(w, lw)| {
+                for (w, lw) in w.iter_mut().zip(lw) {
+                    *w = (lw - max).exp();
+                }
+            });
+    }
     let sum: f64 = p.weight.iter().sum();
     let log_norm = max + sum.ln();
     let inv = 1.0 / sum;
-    p.weight
-        .par_chunks_mut(CHUNK)
-        .zip(p.log_weight.par_chunks_mut(CHUNK))
-        .with_min_len(MIN_TASK_CHUNKS)
-        .for_each(|(w, lw)| {
-            for (w, lw) in w.iter_mut().zip(lw) {
-                *w *= inv;
-                *lw -= log_norm;
-            }
-        });
+    for (w, lw) in p.weight.iter_mut().zip(p.log_weight.iter_mut()) {
+        *w *= inv;
+        *lw -= log_norm;
+    }
+}
+
+/// Every weight is the same positive number `w` and every log-weight is
+/// `ln w`, bit for bit (as [`crate::particles::Particles::set_uniform_weights`]
+/// leaves them); false for an empty set.
+fn uniform_log_consistent(weight: &[f64], log_weight: &[f64]) -> bool {
+    let (Some(&w), Some(&lw)) = (weight.first(), log_weight.first()) else {
+        return false;
+    };
+    w > 0.0
+        && lw.to_bits() == w.ln().to_bits()
+        && weight.iter().all(|v| v.to_bits() == w.to_bits())
+        && log_weight.iter().all(|v| v.to_bits() == lw.to_bits())
 }
 
 #[cfg(test)]

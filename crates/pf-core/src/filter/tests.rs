@@ -1017,3 +1017,40 @@ fn predict_and_update_is_predict_then_update_bit_for_bit() {
             .contains("skipped: true")
     );
 }
+
+/// The posterior that takes the recover step's terms as its weights gives
+/// the bits of the one that computes them: a uniform set (as after a
+/// resampling) and one whose weights differ, against the plain pass.
+#[test]
+fn the_posterior_reuses_the_recover_steps_terms_bit_for_bit() {
+    let n = 3000;
+    let ll: Vec<f64> = (0..n)
+        .map(|i| -400.0 - (i as f64 * 0.37).sin() * 40.0)
+        .collect();
+    let uneven: Vec<f64> = (0..n).map(|i| ((i % 13 + 1) as f64).recip()).collect();
+    for (uniform, weights) in [(true, vec![1.0; n]), (false, uneven)] {
+        let total: f64 = weights.iter().sum();
+        let mut c = Cloud::with_len(n);
+        for (i, w) in weights.iter().enumerate() {
+            c.particles.weight[i] = w / total;
+            c.particles.log_weight[i] = (w / total).ln();
+        }
+        c.log_likelihood.copy_from_slice(&ll);
+        let mut plain = c.clone();
+        let before = c.particles.weight.clone();
+        crate::recovery::log_marginal(&c.particles.weight, &c.log_likelihood, &mut c.terms);
+        normalise_log_weights(&mut c, 1.0, true);
+        normalise_log_weights(&mut plain, 1.0, false);
+        // Taken: the terms' buffer now holds the weights before.
+        assert_eq!(c.terms == before, uniform);
+        let bits = |c: &Cloud| -> Vec<u64> {
+            let p = &c.particles;
+            p.weight
+                .iter()
+                .chain(&p.log_weight)
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&c), bits(&plain));
+    }
+}
