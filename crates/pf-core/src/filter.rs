@@ -578,6 +578,7 @@ impl ParticleFilter {
             sensor.score_with_prior(blocked, &p.x_cm, &p.y_cm, &p.theta_rad, out);
             return;
         };
+        let move_one = step.mover(seed, s);
         p.x_cm
             .par_chunks_mut(CHUNK)
             .zip(p.y_cm.par_chunks_mut(CHUNK))
@@ -588,7 +589,7 @@ impl ParticleFilter {
             .for_each(|(k, (((xs, ys), ts), out))| {
                 let moving = xs.iter_mut().zip(ys.iter_mut()).zip(ts.iter_mut());
                 for (j, ((x, y), t)) in moving.enumerate() {
-                    step.move_one(k * CHUNK + j, x, y, t, seed, s);
+                    move_one(k * CHUNK + j, x, y, t);
                 }
                 sensor.score_chunk_with_prior(blocked, xs, ys, ts, out);
             });

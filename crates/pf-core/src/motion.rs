@@ -44,7 +44,7 @@ use crate::init;
 use crate::params::{FilterParams, MotionParams};
 use crate::particles::Particles;
 use crate::pose::{Pose2, normalize_angle};
-use crate::rng::{Purpose, StreamRng};
+use crate::rng::{Purpose, Streams};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -218,26 +218,28 @@ impl OdometryStep {
     /// Moves every particle with its own noise, drawn from the stream
     /// `(seed, Motion, step, i)`: the result does not depend on the thread count.
     pub(crate) fn move_particles(&self, p: &mut Particles, seed: u64, step: u64) {
-        init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-            self.move_one(i, x, y, t, seed, step);
-        });
+        init::for_each_particle(
+            &mut p.x_cm,
+            &mut p.y_cm,
+            &mut p.theta_rad,
+            self.mover(seed, step),
+        );
     }
 
-    /// Moves particle `i` with its own noise from the stream `(seed, Motion,
-    /// step, i)`: what [`move_particles`](Self::move_particles) does to each
+    /// What [`move_particles`](Self::move_particles) does to particle `i`:
+    /// moves it with its own noise from the stream `(seed, Motion, step, i)`
     /// (the filter's fused motion and weight pass calls it chunk by chunk).
     #[inline]
-    pub(crate) fn move_one(
+    pub(crate) fn mover(
         &self,
-        i: usize,
-        x_cm: &mut f64,
-        y_cm: &mut f64,
-        theta_rad: &mut f64,
         seed: u64,
         step: u64,
-    ) {
-        let mut rng = StreamRng::new(seed, Purpose::Motion, step, i as u64);
-        self.apply(x_cm, y_cm, theta_rad, Self::draw_noise(&mut rng));
+    ) -> impl Fn(usize, &mut f64, &mut f64, &mut f64) + Sync + '_ {
+        let streams = Streams::new(seed, Purpose::Motion, step);
+        move |i, x, y, t| {
+            let mut rng = streams.at(i as u64);
+            self.apply(x, y, t, Self::draw_noise(&mut rng));
+        }
     }
 
     /// Moves one particle in place with the given standard-normal draws.
@@ -268,6 +270,7 @@ impl OdometryStep {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::StreamRng;
     use proptest::prelude::*;
 
     fn zero_noise() -> MotionParams {

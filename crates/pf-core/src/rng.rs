@@ -51,11 +51,35 @@ impl StreamRng {
     /// The stream for one `(seed, purpose, step, index)`.
     #[inline]
     pub fn new(seed: u64, purpose: Purpose, step: u64, index: u64) -> Self {
+        Streams::new(seed, purpose, step).at(index)
+    }
+}
+
+/// The streams of one `(seed, purpose, step)`: [`Streams::at`]`(i)` is
+/// `StreamRng::new(seed, purpose, step, i)`, with the mixing of the first
+/// three keys done once (a per-particle loop the compiler does not hoist it
+/// out of repeats three of the four mixes for every particle).
+#[derive(Clone, Copy, Debug)]
+pub struct Streams {
+    key: u64,
+}
+
+impl Streams {
+    /// The streams of `(seed, purpose, step)`.
+    #[inline]
+    pub fn new(seed: u64, purpose: Purpose, step: u64) -> Self {
         let mut s = mix(seed.wrapping_add(GAMMA));
         s = mix(s ^ (purpose as u64).wrapping_mul(GAMMA));
         s = mix(s ^ step.wrapping_add(GAMMA.wrapping_mul(3)));
-        s = mix(s ^ index.wrapping_add(GAMMA.wrapping_mul(5)));
-        Self { state: s }
+        Self { key: s }
+    }
+
+    /// The stream of `index`.
+    #[inline]
+    pub fn at(&self, index: u64) -> StreamRng {
+        StreamRng {
+            state: mix(self.key ^ index.wrapping_add(GAMMA.wrapping_mul(5))),
+        }
     }
 }
 
