@@ -297,7 +297,13 @@ impl RangeTable {
         if !(fx >= 0.0 && fy >= 0.0) {
             return None;
         }
-        let (ix, iy) = (fx as usize, fy as usize);
+        self.row_at(fx as usize, fy as usize)
+    }
+
+    /// The row of cell `(ix, iy)`; `None` off the table or for a cell
+    /// without one.
+    #[inline]
+    fn row_at(&self, ix: usize, iy: usize) -> Option<usize> {
         if ix < self.width && iy < self.height {
             let r = self.cell_row[iy * self.width + ix];
             if r != NO_ROW {
@@ -305,6 +311,35 @@ impl RangeTable {
             }
         }
         None
+    }
+
+    /// [`row_of`](Self::row_of) for a point known only to within `tol_cm`
+    /// on each axis (`tol_cm >= 1e-9 * (1 + |x_cm| + |y_cm|)`): `Some` of
+    /// `row_of`'s answer for every point that close when they all have the
+    /// same cell (`row_of` reads a point only through its cell), `None` when
+    /// they may not (near a cell edge, negative, huge or NaN coordinates).
+    ///
+    /// Why it holds: the cell is `x / resolution` truncated, and for a point
+    /// within `tol_cm` that quotient is within `tol_cm / resolution` plus a
+    /// rounding of `2^-53` of itself of ours; more than twice
+    /// `tol_cm / resolution` from both edges of the cell, it truncates to the
+    /// same cell.
+    #[inline]
+    pub(crate) fn row_of_within(&self, x_cm: f64, y_cm: f64, tol_cm: f64) -> Option<Option<usize>> {
+        let res = self.resolution_cm;
+        let (fx, fy) = (x_cm / res, y_cm / res);
+        let m = 2.0 * tol_cm / res;
+        if !(fx >= m && fy >= m && fx < 1e15 && fy < 1e15) {
+            return None;
+        }
+        // Through i64, not usize: x86-64 converts f64 <-> i64 in one
+        // instruction, f64 <-> u64 in about ten.
+        let (ix, iy) = (fx as i64, fy as i64);
+        let (rx, ry) = (fx - ix as f64, fy - iy as f64);
+        if rx < m || rx > 1.0 - m || ry < m || ry > 1.0 - m {
+            return None;
+        }
+        Some(self.row_at(ix as usize, iy as usize))
     }
 
     /// All headings of one row.

@@ -35,6 +35,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod laser_cell;
 
 use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill_with_prior, usable};
 use crate::params::SensorParams;
@@ -421,8 +422,31 @@ impl ScanLikelihood {
 
     /// The table row of the laser's cell for a robot pose (`None` outside the
     /// table), and the robot heading in bins.
-    #[inline]
+    #[inline(always)]
     fn laser_row(
+        &self,
+        table: &RangeTable,
+        x_cm: f64,
+        y_cm: f64,
+        theta_rad: f64,
+    ) -> Option<(usize, f64)> {
+        let phi = theta_rad * (self.bins as f64 / TAU);
+        let off = self.laser_offset_cm;
+        if let Some((s, c)) = laser_cell::sin_cos(theta_rad) {
+            let (lx, ly) = (x_cm + off * c, y_cm + off * s);
+            let tol = laser_cell::slack_cm(lx, ly, off);
+            if let Some(row) = table.row_of_within(lx, ly, tol) {
+                return row.map(|r| (r, phi));
+            }
+        }
+        self.laser_row_reference(table, x_cm, y_cm, theta_rad)
+    }
+
+    /// [`laser_row`](Self::laser_row) with libm's `sin_cos`: the definition
+    /// (`laser_cell.rs` says why the two agree).
+    #[cold]
+    #[inline(never)]
+    fn laser_row_reference(
         &self,
         table: &RangeTable,
         x_cm: f64,
@@ -752,6 +776,31 @@ mod tests {
     }
 
     proptest! {
+        /// The laser's row from the polynomial `sin_cos` is libm's, also for
+        /// laser points on a cell edge or a hair either side of one.
+        #[test]
+        fn the_laser_row_is_the_one_libms_sin_cos_gives(
+            x in -50.0..650.0f64, y in -50.0..450.0f64, theta in -7.0..7.0f64,
+            snap in 0u8..4,
+            d in prop_oneof![Just(0.0), -1e-12..1e-12f64, -1e-8..1e-8f64, -1e-3..1e-3f64],
+        ) {
+            let (_, t) = fixture(8183.0);
+            let mut s = ScanLikelihood::new(&SensorParams::default());
+            s.prepare(t, &half_turn(4), &[100.0; 4]);
+            let (sn, cs) = theta.sin_cos();
+            let off = s.laser_offset_cm;
+            let edge = |v: f64| (v / t.resolution_cm).round() * t.resolution_cm + d;
+            let (mut lx, mut ly) = (x + off * cs, y + off * sn);
+            if snap & 1 == 1 {
+                lx = edge(lx);
+            }
+            if snap & 2 == 2 {
+                ly = edge(ly);
+            }
+            let (px, py) = (lx - off * cs, ly - off * sn);
+            prop_assert_eq!(s.laser_row(t, px, py, theta), s.laser_row_reference(t, px, py, theta));
+        }
+
         #[test]
         fn fast_matches_reference_default_params(
             ranges in prop::collection::vec(reading(), 1..200), poses in poses(), sub in 1usize..4,
