@@ -9,6 +9,7 @@ use crate::pose::Pose2;
 use crate::raycast::{BlockMask, cast_ray};
 use crate::scan::ScanGeometry;
 use crate::sensor::usable;
+use rayon::prelude::*;
 
 /// Beams whose measured range is within this of the range the map predicts
 /// count as agreeing: the tolerance of `/pf/stats` `beam_agreement` and of
@@ -103,6 +104,11 @@ pub(crate) fn beam_agreement_by(
 /// angles, so the same casts bit for bit), so each ray is cast once, not
 /// twice (pf-replay writes both at every update; the second cast of the
 /// used beams was 1.5 % of a default robotdata1 replay, lfspeed2).
+///
+/// The casts run in two halves in parallel (each beam's cast depends only on
+/// the beam, so the values are the same on any thread count), the agreement
+/// over them sequentially: about 180 casts of up to 80 m per update were 5 %
+/// of a robotdata1 replay with the report params, all on the filter's thread.
 pub(crate) fn expected_scan_and_agreement_by(
     rays: &Rays<'_>,
     params: &Params,
@@ -116,9 +122,13 @@ pub(crate) fn expected_scan_and_agreement_by(
     // The used beams come in beam order, each below `geometry.beams`: each
     // meets its own cast.
     let mut used = agreement_beams(params, geometry, ranges_cm).peekable();
-    let expected = (0..geometry.beams)
-        .map(|i| {
-            let cast = cast_beam(rays, params, laser, geometry.beam_angle_rad(i));
+    let casts: Vec<f64> = (0..geometry.beams)
+        .into_par_iter()
+        .with_min_len(geometry.beams.div_ceil(2).max(1))
+        .map(|i| cast_beam(rays, params, laser, geometry.beam_angle_rad(i)))
+        .collect();
+    let expected = (casts.iter().enumerate())
+        .map(|(i, &cast)| {
             if let Some((_, z)) = used.next_if(|&(j, _)| j == i) {
                 count.add(z, cast, tolerance_cm);
             }
