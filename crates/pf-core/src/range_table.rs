@@ -297,7 +297,7 @@ impl RangeTable {
         if !(fx >= 0.0 && fy >= 0.0) {
             return None;
         }
-        self.row_at(fx as usize, fy as usize)
+        self.row_at(fx as i64 as usize, fy as i64 as usize)
     }
 
     /// The row of cell `(ix, iy)`; `None` off the table or for a cell

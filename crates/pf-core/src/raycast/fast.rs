@@ -52,7 +52,10 @@ impl BlockMask {
         if !(fx >= 0.0 && fy >= 0.0) {
             return true;
         }
-        let (ix, iy) = (fx as usize, fy as usize);
+        // Through i64 (one instruction on x86-64, the u64 cast about ten;
+        // both saturate past the grid): 3 % of a robotdata1 replay's
+        // instructions with the report params.
+        let (ix, iy) = (fx as i64 as usize, fy as i64 as usize);
         if ix < self.width && iy < self.height {
             self.blocked[(iy + 1) * (self.width + 2) + ix + 1]
         } else {
@@ -140,6 +143,30 @@ mod tests {
             })
             .collect();
         OccupancyGrid::new(w, h, 7.5, occ).unwrap()
+    }
+
+    #[test]
+    fn blocks_point_is_the_floored_cell_and_off_the_grid_blocks() {
+        let g = clutter();
+        let m = BlockMask::new(&g, 0.5);
+        let floored = |x: f64, y: f64| {
+            let (fx, fy) = ((x / 7.5).floor(), (y / 7.5).floor());
+            !(fx >= 0.0 && fy >= 0.0 && fx < 64.0 && fy < 48.0)
+                || g.is_cell_blocking(fx as usize, fy as usize, 0.5)
+        };
+        let edges = [
+            -1e300, -7.5, -1e-300, -0.0, 0.0, 1e-300, 7.4999, 7.5, 479.99, 480.0, 1e19, 1e300,
+        ];
+        let inside = (0..700).map(|i| i as f64 * 0.77 - 5.0);
+        for x in edges.iter().copied().chain(inside) {
+            for y in edges
+                .iter()
+                .copied()
+                .chain([f64::NAN, 155.5, 359.99, 360.0])
+            {
+                assert_eq!(m.blocks_point(x, y), floored(x, y), "({x}, {y})");
+            }
+        }
     }
 
     #[test]

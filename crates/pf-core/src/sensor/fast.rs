@@ -464,7 +464,15 @@ impl ScanLikelihood {
     /// The heading bin nearest `phi` (the heading in bins), in `[0, bins)`.
     #[inline]
     fn nearest_bin(&self, phi: f64) -> usize {
-        floor_i64(phi + 0.5).rem_euclid(self.bins as i64) as usize
+        let (b, bins) = (floor_i64(phi + 0.5), self.bins as i64);
+        // A heading in (-pi, pi] is within one turn below 0: no division.
+        if (0..bins).contains(&b) {
+            b as usize
+        } else if (-bins..0).contains(&b) {
+            (b + bins) as usize
+        } else {
+            b.rem_euclid(bins) as usize
+        }
     }
 
     /// `ln p` of beam `b` for table entry `row[k]`.
