@@ -5,7 +5,7 @@ use crate::init;
 use crate::params::FilterParams;
 use crate::particles::Particles;
 use crate::pose::normalize_angle;
-use crate::rng::{Purpose, StreamRng};
+use crate::rng::{Purpose, Streams};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -20,8 +20,10 @@ pub(crate) fn roughen(particles: &mut Particles, f: &FilterParams, seed: u64, st
         return;
     }
     let p = particles;
+    // The streams keyed once per step (`rng::Streams`), as the motion's.
+    let streams = Streams::new(seed, Purpose::Roughen, step);
     init::for_each_particle(&mut p.x_cm, &mut p.y_cm, &mut p.theta_rad, |i, x, y, t| {
-        let mut rng = StreamRng::new(seed, Purpose::Roughen, step, i as u64);
+        let mut rng = streams.at(i as u64);
         let n: [f64; 3] = [
             rng.sample(StandardNormal),
             rng.sample(StandardNormal),
