@@ -25,8 +25,8 @@ const MAX_ABS_THETA: f64 = 64.0;
 
 /// `pi / 2` in two parts (fdlibm's `pio2_1`, 33 bits, so `k * PIO2_HI` is
 /// exact for `|k| < 2^20`, and `pio2_1t`).
-const PIO2_HI: f64 = 1.570_796_326_734_125_614_17;
-const PIO2_LO: f64 = 6.077_100_506_506_192_249_32e-11;
+const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
 
 /// `(sin theta, cos theta)` within [`SIN_COS_ERROR`] each, for `|theta| <=`
 /// [`MAX_ABS_THETA`]; `None` otherwise (and for NaN).
@@ -38,7 +38,7 @@ const PIO2_LO: f64 = 6.077_100_506_506_192_249_32e-11;
 /// and the evaluation a few 1e-16.
 #[inline]
 pub(crate) fn sin_cos(theta: f64) -> Option<(f64, f64)> {
-    if !(theta.abs() <= MAX_ABS_THETA) {
+    if theta.is_nan() || theta.abs() > MAX_ABS_THETA {
         return None;
     }
     // round(theta * 2/pi) without a library call: the argument is positive.
