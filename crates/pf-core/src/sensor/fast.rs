@@ -37,7 +37,7 @@
 mod avx2;
 mod laser_cell;
 
-use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill_with_prior, usable};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
@@ -567,34 +567,30 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        let blocks_at = |x: f64, y: f64| blocked.is_some_and(|b| b.blocks_point(x, y));
-        if !(self.aligned && table.heading_bins() == self.bins) {
-            par_fill_with_prior(out, &blocks_at, x_cm, y_cm, self.outside_total, |i| {
-                self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-            });
-            return;
-        }
+        // Per-particle scores (not aligned) cost far more than memo hits:
+        // tasks of a chunk each then.
+        let memo = self.aligned && table.heading_bins() == self.bins;
+        let min_chunks = if memo {
+            crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK
+        } else {
+            1
+        };
         out.par_chunks_mut(MEMO_CHUNK)
             .enumerate()
-            .with_min_len(crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK)
+            .with_min_len(min_chunks)
             .for_each(|(c, out)| {
                 let r = c * MEMO_CHUNK..c * MEMO_CHUNK + out.len();
-                self.memo_chunk(
-                    table,
-                    blocked,
-                    &x_cm[r.clone()],
-                    &y_cm[r.clone()],
-                    &theta_rad[r],
-                    out,
-                );
+                let (x, y, t) = (&x_cm[r.clone()], &y_cm[r.clone()], &theta_rad[r]);
+                self.evaluate_chunk(table, blocked, x, y, t, out);
             });
     }
 
     /// [`evaluate`](Self::evaluate) of one chunk of particles, sequentially,
-    /// with the map prior when `blocked` is given: the same values as the
-    /// parallel evaluation (each depends only on its particle). The
-    /// filter's fused motion and weight pass calls it on each chunk it has
-    /// just moved.
+    /// with the map prior when `blocked` is given, and on an aligned scan
+    /// with a memo of its own (see [`evaluate_where`](Self::evaluate_where)):
+    /// the same values as the parallel evaluation (each depends only on its
+    /// particle). The filter's fused motion and weight pass calls it on each
+    /// chunk it has just moved.
     pub(crate) fn evaluate_chunk(
         &self,
         table: &RangeTable,
@@ -604,38 +600,16 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        if self.aligned && table.heading_bins() == self.bins {
-            return self.memo_chunk(table, blocked, x_cm, y_cm, theta_rad, out);
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            let (x, y) = (x_cm[i], y_cm[i]);
-            *o = if blocked.is_some_and(|b| b.blocks_point(x, y)) {
-                self.outside_total
-            } else {
-                self.log_likelihood(table, x, y, theta_rad[i])
-            };
-        }
-    }
-
-    /// The memo loop (see [`evaluate_where`](Self::evaluate_where)) over one
-    /// chunk of particles, with a memo of its own; aligned scans only.
-    fn memo_chunk(
-        &self,
-        table: &RangeTable,
-        blocked: Option<&BlockMask>,
-        x_cm: &[f64],
-        y_cm: &[f64],
-        theta_rad: &[f64],
-        out: &mut [f64],
-    ) {
-        let bins = self.bins as u64;
-        let rows = table.rows();
+        let memo_on = self.aligned && table.heading_bins() == self.bins;
+        let (bins, rows) = (self.bins as u64, table.rows());
         let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
         for (i, o) in out.iter_mut().enumerate() {
-            let (x, y) = (x_cm[i], y_cm[i]);
+            let (x, y, theta) = (x_cm[i], y_cm[i], theta_rad[i]);
             *o = if blocked.is_some_and(|b| b.blocks_point(x, y)) {
                 self.outside_total
-            } else if let Some((r, phi)) = self.laser_row(table, x, y, theta_rad[i]) {
+            } else if !memo_on {
+                self.log_likelihood(table, x, y, theta)
+            } else if let Some((r, phi)) = self.laser_row(table, x, y, theta) {
                 let b0 = self.nearest_bin(phi);
                 let key = r as u64 * bins + b0 as u64;
                 let slot = &mut memo[memo_slot(key)];
