@@ -957,3 +957,100 @@ fn the_cluster_estimate_reports_the_heavier_place_and_a_converged_cloud_as_befor
     pf.mode.observe(&pf.cloud.particles);
     assert_eq!(pf.estimate(), estimate(&pf.particles()));
 }
+
+/// Tracks `trajectory()` and then the kidnapped leg of `kidnapped_run` (with
+/// a standing-still step), calling `predict` then `update`, or (`fused`)
+/// `predict_and_update`. Returns the particles, reports and estimates.
+/// Reports and estimates as text: a report before the first used scan holds
+/// NaN averages, which `==` would call different.
+fn motion_and_scans(p: &Params, fused: bool) -> (Vec<u64>, String) {
+    let (g, t) = world();
+    let mut pf = ParticleFilter::with_table(p, g, Some(t), 5).unwrap();
+    if !p.hypotheses.enabled {
+        let cov = [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 0.01]];
+        pf.init_gaussian(trajectory(1)[0], cov);
+    }
+    let mut poses = trajectory(15);
+    poses.push(poses[14]);
+    poses.extend((0..20).map(|k| Pose2::new(1300.0 - 25.0 * k as f64, 900.0, PI)));
+    let (mut reports, mut estimates) = (Vec::new(), Vec::new());
+    for k in 1..poses.len() {
+        let s = scan(&pf, poses[k], k);
+        reports.push(if fused {
+            pf.predict_and_update(poses[k - 1], poses[k], &laser(), &s)
+        } else {
+            pf.predict(poses[k - 1], poses[k]);
+            pf.update(&laser(), &s)
+        });
+        estimates.push(pf.estimate());
+    }
+    (bits(&pf), format!("{reports:?} {estimates:?}"))
+}
+
+/// The fused motion and weight pass changes nothing: the beam model (single
+/// cloud, KLD, recovery, hypotheses, skipped scans) and the likelihood field
+/// (which moves first, then weighs), fused on 2 threads against separate
+/// calls on 1.
+#[test]
+fn predict_and_update_is_predict_then_update_bit_for_bit() {
+    let mut gated = params(1000);
+    gated.filter.update_min_translation_cm = 30.0;
+    let mut hypotheses = hypothesis_recovery_params(true);
+    hypotheses.hypotheses.init_candidates = 5000;
+    let cases = [
+        ("beam", params(1000)),
+        ("gated", gated),
+        ("kld", kld_params(1000)),
+        ("recovery", recovery_params(1000, true)),
+        ("hypotheses", hypotheses),
+        ("field", lf_params(1000)),
+    ];
+    for (name, p) in &cases {
+        let separate = on_threads(1, || motion_and_scans(p, false));
+        assert!(separate.1.contains("skipped: false"), "{name}");
+        let fused = on_threads(2, || motion_and_scans(p, true));
+        assert_eq!(separate, fused, "{name}");
+    }
+    assert!(
+        motion_and_scans(&cases[1].1, true)
+            .1
+            .contains("skipped: true")
+    );
+}
+
+/// The posterior that takes the recover step's terms as its weights gives
+/// the bits of the one that computes them: a uniform set (as after a
+/// resampling) and one whose weights differ, against the plain pass.
+#[test]
+fn the_posterior_reuses_the_recover_steps_terms_bit_for_bit() {
+    let n = 3000;
+    let ll: Vec<f64> = (0..n)
+        .map(|i| -400.0 - (i as f64 * 0.37).sin() * 40.0)
+        .collect();
+    let uneven: Vec<f64> = (0..n).map(|i| ((i % 13 + 1) as f64).recip()).collect();
+    for (uniform, weights) in [(true, vec![1.0; n]), (false, uneven)] {
+        let total: f64 = weights.iter().sum();
+        let mut c = Cloud::with_len(n);
+        for (i, w) in weights.iter().enumerate() {
+            c.particles.weight[i] = w / total;
+            c.particles.log_weight[i] = (w / total).ln();
+        }
+        c.log_likelihood.copy_from_slice(&ll);
+        let mut plain = c.clone();
+        let before = c.particles.weight.clone();
+        crate::recovery::log_marginal(&c.particles.weight, &c.log_likelihood, &mut c.terms);
+        normalise_log_weights(&mut c, 1.0, true);
+        normalise_log_weights(&mut plain, 1.0, false);
+        // Taken: the terms' buffer now holds the weights before.
+        assert_eq!(c.terms == before, uniform);
+        let bits = |c: &Cloud| -> Vec<u64> {
+            let p = &c.particles;
+            p.weight
+                .iter()
+                .chain(&p.log_weight)
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&c), bits(&plain));
+    }
+}

@@ -35,8 +35,9 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod laser_cell;
 
-use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, par_fill_with_prior, usable};
+use super::{BeamModel, LOG_P_MIN, log_likelihood_reference, usable};
 use crate::params::SensorParams;
 use crate::pose::Pose2;
 use crate::range_table::RangeTable;
@@ -421,8 +422,31 @@ impl ScanLikelihood {
 
     /// The table row of the laser's cell for a robot pose (`None` outside the
     /// table), and the robot heading in bins.
-    #[inline]
+    #[inline(always)]
     fn laser_row(
+        &self,
+        table: &RangeTable,
+        x_cm: f64,
+        y_cm: f64,
+        theta_rad: f64,
+    ) -> Option<(usize, f64)> {
+        let phi = theta_rad * (self.bins as f64 / TAU);
+        let off = self.laser_offset_cm;
+        if let Some((s, c)) = laser_cell::sin_cos(theta_rad) {
+            let (lx, ly) = (x_cm + off * c, y_cm + off * s);
+            let tol = laser_cell::slack_cm(lx, ly, off);
+            if let Some(row) = table.row_of_within(lx, ly, tol) {
+                return row.map(|r| (r, phi));
+            }
+        }
+        self.laser_row_reference(table, x_cm, y_cm, theta_rad)
+    }
+
+    /// [`laser_row`](Self::laser_row) with libm's `sin_cos`: the definition
+    /// (`laser_cell.rs` says why the two agree).
+    #[cold]
+    #[inline(never)]
+    fn laser_row_reference(
         &self,
         table: &RangeTable,
         x_cm: f64,
@@ -440,7 +464,15 @@ impl ScanLikelihood {
     /// The heading bin nearest `phi` (the heading in bins), in `[0, bins)`.
     #[inline]
     fn nearest_bin(&self, phi: f64) -> usize {
-        floor_i64(phi + 0.5).rem_euclid(self.bins as i64) as usize
+        let (b, bins) = (floor_i64(phi + 0.5), self.bins as i64);
+        // A heading in (-pi, pi] is within one turn below 0: no division.
+        if (0..bins).contains(&b) {
+            b as usize
+        } else if (-bins..0).contains(&b) {
+            (b + bins) as usize
+        } else {
+            b.rem_euclid(bins) as usize
+        }
     }
 
     /// `ln p` of beam `b` for table entry `row[k]`.
@@ -535,40 +567,60 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        let blocks_at = |x: f64, y: f64| blocked.is_some_and(|b| b.blocks_point(x, y));
-        let blocks = |i: usize| blocks_at(x_cm[i], y_cm[i]);
-        if !(self.aligned && table.heading_bins() == self.bins) {
-            par_fill_with_prior(out, &blocks_at, x_cm, y_cm, self.outside_total, |i| {
-                self.log_likelihood(table, x_cm[i], y_cm[i], theta_rad[i])
-            });
-            return;
-        }
-        let bins = self.bins as u64;
-        let rows = table.rows();
+        // Per-particle scores (not aligned) cost far more than memo hits:
+        // tasks of a chunk each then.
+        let memo = self.aligned && table.heading_bins() == self.bins;
+        let min_chunks = if memo {
+            crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK
+        } else {
+            1
+        };
         out.par_chunks_mut(MEMO_CHUNK)
             .enumerate()
-            .with_min_len(crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK)
+            .with_min_len(min_chunks)
             .for_each(|(c, out)| {
-                let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
-                for (j, o) in out.iter_mut().enumerate() {
-                    let i = c * MEMO_CHUNK + j;
-                    *o = if blocks(i) {
-                        self.outside_total
-                    } else if let Some((r, phi)) =
-                        self.laser_row(table, x_cm[i], y_cm[i], theta_rad[i])
-                    {
-                        let b0 = self.nearest_bin(phi);
-                        let key = r as u64 * bins + b0 as u64;
-                        let slot = &mut memo[memo_slot(key)];
-                        if slot.0 != key {
-                            *slot = (key, self.sum_aligned(rows.row(r), b0));
-                        }
-                        slot.1
-                    } else {
-                        self.outside_total
-                    };
-                }
+                let r = c * MEMO_CHUNK..c * MEMO_CHUNK + out.len();
+                let (x, y, t) = (&x_cm[r.clone()], &y_cm[r.clone()], &theta_rad[r]);
+                self.evaluate_chunk(table, blocked, x, y, t, out);
             });
+    }
+
+    /// [`evaluate`](Self::evaluate) of one chunk of particles, sequentially,
+    /// with the map prior when `blocked` is given, and on an aligned scan
+    /// with a memo of its own (see [`evaluate_where`](Self::evaluate_where)):
+    /// the same values as the parallel evaluation (each depends only on its
+    /// particle). The filter's fused motion and weight pass calls it on each
+    /// chunk it has just moved.
+    pub(crate) fn evaluate_chunk(
+        &self,
+        table: &RangeTable,
+        blocked: Option<&BlockMask>,
+        x_cm: &[f64],
+        y_cm: &[f64],
+        theta_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let memo_on = self.aligned && table.heading_bins() == self.bins;
+        let (bins, rows) = (self.bins as u64, table.rows());
+        let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
+        for (i, o) in out.iter_mut().enumerate() {
+            let (x, y, theta) = (x_cm[i], y_cm[i], theta_rad[i]);
+            *o = if blocked.is_some_and(|b| b.blocks_point(x, y)) {
+                self.outside_total
+            } else if !memo_on {
+                self.log_likelihood(table, x, y, theta)
+            } else if let Some((r, phi)) = self.laser_row(table, x, y, theta) {
+                let b0 = self.nearest_bin(phi);
+                let key = r as u64 * bins + b0 as u64;
+                let slot = &mut memo[memo_slot(key)];
+                if slot.0 != key {
+                    *slot = (key, self.sum_aligned(rows.row(r), b0));
+                }
+                slot.1
+            } else {
+                self.outside_total
+            };
+        }
     }
 
     /// The reference loop on the prepared scan (for tests and fallbacks).
@@ -706,6 +758,31 @@ mod tests {
     }
 
     proptest! {
+        /// The laser's row from the polynomial `sin_cos` is libm's, also for
+        /// laser points on a cell edge or a hair either side of one.
+        #[test]
+        fn the_laser_row_is_the_one_libms_sin_cos_gives(
+            x in -50.0..650.0f64, y in -50.0..450.0f64, theta in -7.0..7.0f64,
+            snap in 0u8..4,
+            d in prop_oneof![Just(0.0), -1e-12..1e-12f64, -1e-8..1e-8f64, -1e-3..1e-3f64],
+        ) {
+            let (_, t) = fixture(8183.0);
+            let mut s = ScanLikelihood::new(&SensorParams::default());
+            s.prepare(t, &half_turn(4), &[100.0; 4]);
+            let (sn, cs) = theta.sin_cos();
+            let off = s.laser_offset_cm;
+            let edge = |v: f64| (v / t.resolution_cm).round() * t.resolution_cm + d;
+            let (mut lx, mut ly) = (x + off * cs, y + off * sn);
+            if snap & 1 == 1 {
+                lx = edge(lx);
+            }
+            if snap & 2 == 2 {
+                ly = edge(ly);
+            }
+            let (px, py) = (lx - off * cs, ly - off * sn);
+            prop_assert_eq!(s.laser_row(t, px, py, theta), s.laser_row_reference(t, px, py, theta));
+        }
+
         #[test]
         fn fast_matches_reference_default_params(
             ranges in prop::collection::vec(reading(), 1..200), poses in poses(), sub in 1usize..4,
