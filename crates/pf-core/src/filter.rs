@@ -302,7 +302,11 @@ impl ParticleFilter {
             kld,
             // With hypotheses the recover step searches with the global
             // initialisation's own buffers; the injection buffers stay empty.
-            recovery: Recovery::new(&f.recovery, if params.hypotheses.enabled { 0 } else { n }),
+            recovery: Recovery::new(
+                &f.recovery,
+                if params.hypotheses.enabled { 0 } else { n },
+                window_scans(params),
+            ),
             mode,
             moved: Travel::default(),
             fresh: true,
@@ -326,6 +330,7 @@ impl ParticleFilter {
             return;
         }
         self.moved.add(&step);
+        self.recovery.window.moved(&odom_prev, &odom_now);
         step.move_particles(&mut self.cloud.particles, self.seed, s);
     }
 
@@ -380,6 +385,9 @@ impl ParticleFilter {
         if resample {
             self.timed_resampling(|f| f.resample(s, true));
         }
+        if self.tracking.is_some() {
+            self.recovery.window.push(geometry, ranges_cm);
+        }
         if self.tracking.is_none() {
             self.mode.observe(&self.cloud.particles);
         }
@@ -429,11 +437,12 @@ impl ParticleFilter {
     /// mixture (`Tracking::spawn`). They enter after this scan's evidence:
     /// the search chose them because they fit this scan, so counting it
     /// again would favour them (measured: with it, newcomers took the
-    /// estimate of a localized robotdata1 run at many scans). Returns the
-    /// particles added and the hypotheses spawned.
+    /// estimate of a localized robotdata1 run at many scans); the earlier
+    /// scans of `recovery.window_scans` count instead (`window_leads`).
+    /// Returns the particles added and the hypotheses spawned.
     fn spawn(&mut self, step: u64, geometry: &ScanGeometry, ranges_cm: &[f32]) -> (usize, usize) {
         let rp = &self.params.filter.recovery;
-        let Some(t) = &mut self.tracking else {
+        let Some(t) = &self.tracking else {
             return (0, 0);
         };
         let hp = Recovery::search_params(&self.params.hypotheses, rp);
@@ -486,16 +495,76 @@ impl ParticleFilter {
                 })
             })
             .collect();
+        let lead = self.window_leads(&found, &found_hyps, &found_ll, &admitted);
         let better = rp.gated() && admitted.iter().any(|&a| a);
+        let Some(t) = &mut self.tracking else {
+            return (0, 0);
+        };
         let (r, spawned) = t.spawn(
             &mut self.cloud,
-            (&found, &found_hyps, &admitted),
+            (&found, &found_hyps, &admitted, &lead),
             rp.entry_nats,
             &self.params.hypotheses,
             (&mut self.recovery.probation, rp.probation_updates),
         );
         self.recovery.found_better(better);
         (r.len(), spawned)
+    }
+
+    /// Each admitted cluster's recent evidence against the best hypothesis
+    /// (`recovery.window_scans`, see `recovery/window.rs`): the lead of its
+    /// best particles (by this scan) over the best hypothesis's best
+    /// particles on the kept scans, in tempered nats
+    /// (`hypotheses.evidence_exponent`); 0 for the others, and all 0
+    /// without a window. Allocates, like the search it follows.
+    fn window_leads(
+        &self,
+        found: &crate::particles::Particles,
+        found_hyps: &[crate::hypotheses::Hypothesis],
+        found_ll: &[f64],
+        admitted: &[bool],
+    ) -> Vec<f64> {
+        use crate::recovery::window;
+        let mut lead = vec![0.0; found_hyps.len()];
+        let w = &self.recovery.window;
+        let Some(best) = self.tracking.as_ref().and_then(Tracking::best) else {
+            return lead;
+        };
+        if w.len() == 0 || !admitted.iter().any(|&a| a) {
+            return lead;
+        }
+        let mut poses = Vec::new();
+        let mut groups = Vec::new();
+        let mut group = |p: &crate::particles::Particles, start: usize, ll: &[f64]| {
+            let at = poses.len();
+            for i in window::best_indices(ll) {
+                let i = start + i;
+                poses.push(Pose2::new(p.x_cm[i], p.y_cm[i], p.theta_rad[i]));
+            }
+            groups.push(at..poses.len());
+        };
+        let c = &self.cloud;
+        group(
+            &c.particles,
+            best.start,
+            &c.log_likelihood[best.start..best.start + best.len],
+        );
+        let mut which = Vec::new();
+        for (k, (h, _)) in found_hyps
+            .iter()
+            .zip(admitted)
+            .enumerate()
+            .filter(|(_, (_, a))| **a)
+        {
+            group(found, h.start, &found_ll[h.start..h.start + h.len]);
+            which.push(k);
+        }
+        let ev = w.evidence(&self.sensor, &self.blocked, &poses);
+        let l = window::leads(&ev, &groups, self.params.hypotheses.evidence_exponent);
+        for (m, &k) in which.iter().enumerate() {
+            lead[k] = l[m + 1];
+        }
+        lead
     }
 
     /// Weight step: the scan log-likelihood of every particle, with the map
@@ -728,6 +797,22 @@ impl ParticleFilter {
 }
 
 /// Index of the largest value (the first of equal ones; 0 when empty).
+/// The recover step's scan window (`recovery.window_scans`, with
+/// hypotheses): read with the beam model only. The likelihood field's fit of
+/// the earlier scans misleads it (measured: its whole real splices 14/18 ->
+/// 9/18 and cut splices 6/18 -> 3/18 re-found within 20 s with a window of
+/// 30; on `1@50-3@99` a heading-flipped place 1.6 m off fits the earlier
+/// scans better than the right one), so it keeps judging newcomers on the
+/// search's scan and the probation.
+fn window_scans(params: &Params) -> usize {
+    let on = params.hypotheses.enabled && params.sensor.model == SensorModelKind::Beam;
+    if on {
+        params.filter.recovery.window_scans
+    } else {
+        0
+    }
+}
+
 fn argmax(v: &[f64]) -> usize {
     let mut best = 0;
     for (i, x) in v.iter().enumerate() {

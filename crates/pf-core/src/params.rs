@@ -903,6 +903,28 @@ pub struct RecoveryParams {
     /// the first search the right place fits the scans worse than a corridor
     /// look-alike (beam agreement 0.66-0.77 against 0.86-0.91).
     pub probation_vs_incumbent: bool,
+    /// With `hypotheses.enabled`: the recover step keeps the last this many
+    /// used scans with their odometry, and a spawned hypothesis enters with
+    /// its **recent evidence** against the incumbent (`recovery/window.rs`):
+    /// its 32 best particles and the best hypothesis's, carried back along
+    /// the odometry, are scored with each kept scan, and the largest tempered
+    /// lead (`hypotheses.evidence_exponent`) of the newcomer's paths over the
+    /// incumbent's on the most recent of those scans (a one-sided CUSUM, at
+    /// least 0) is added to its entry weight. 0 turns it off (every newcomer
+    /// enters at the best log weight minus `entry_nats`). Default 30 (about
+    /// 4 s of driving on the Wean logs). Why: on a real kidnap the search
+    /// runs on one scan, and the probation then judges its places on two
+    /// more; a corridor look-alike 6 m from the right place fits those three
+    /// a few nats better, the right place is dropped, and it fits the next
+    /// 20 s 650-1220 nats better (cut splice `4@24-2@59`, beam). Measured
+    /// (defaults + Wean calibration, seeds 0-2, re-found within 20 s): beam
+    /// cut splices 9/18 -> 12/18, whole splices 18/18 either way. **Read
+    /// with `sensor.model = beam` only**: with the likelihood field it made
+    /// the cut splices 6/18 -> 3/18 and the whole ones 14/18 -> 9/18 (the
+    /// field's fit of the earlier scans favours a heading-flipped place
+    /// 1.6 m off on `1@50-3@99`), so the field ignores it. See the README,
+    /// "Recent evidence for newcomers".
+    pub window_scans: usize,
     /// With `hypotheses.enabled`: search only at a scan taken after the robot
     /// moved at least this far since the previous used scan, cm. Why: a robot
     /// standing still sees the same scan again and again, and each copy is

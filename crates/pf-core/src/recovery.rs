@@ -43,7 +43,10 @@
 //! candidates, `recovery.search_particles` particles,
 //! `hypotheses/global.rs`), and its clusters that no hypothesis tracks yet
 //! join the mixture after this scan's posterior, with the best hypothesis's
-//! log weight minus `recovery.entry_nats`. A newcomer must become the best
+//! log weight minus `recovery.entry_nats`, plus (with the beam model) its
+//! **recent evidence**: its lead over the incumbent on the last
+//! `recovery.window_scans` used scans, its particles carried back along the
+//! odometry (`recovery/window.rs`). A newcomer must become the best
 //! hypothesis (with `recovery.probation_vs_incumbent`: out-weigh the
 //! hypothesis that was the best at its spawn) within
 //! `recovery.probation_updates` used scans or it is dropped.
@@ -104,6 +107,8 @@ use crate::sensor::Sensor;
 use rand::Rng;
 use rayon::prelude::*;
 
+pub(crate) mod window;
+
 pub use crate::params::RecoveryParams;
 
 /// Whether a cluster of the recover step's search joins the mixture: it fits
@@ -137,6 +142,7 @@ impl Default for RecoveryParams {
             search_particles: 2000,
             probation_updates: 2,
             probation_vs_incumbent: false,
+            window_scans: 30,
             min_travel_cm: 2.0,
         }
     }
@@ -202,6 +208,12 @@ impl RecoveryParams {
             return Err(ParamError::new(
                 "filter.recovery.probation_updates",
                 "0: must be at least 1",
+            ));
+        }
+        if self.window_scans > 1000 {
+            return Err(ParamError::new(
+                "filter.recovery.window_scans",
+                format!("{}: must be at most 1000", self.window_scans),
             ));
         }
         if !(1..=1_000_000).contains(&self.search_particles) {
@@ -359,6 +371,8 @@ pub(crate) struct Recovery {
     better_found: bool,
     /// Spawned hypotheses on probation (hypotheses mode).
     pub(crate) probation: Vec<Probation>,
+    /// The last used scans (`recovery.window_scans`, hypotheses mode).
+    pub(crate) window: window::ScanWindow,
     candidates: Particles,
     candidate_ll: Vec<f64>,
     candidate_w: Vec<f64>,
@@ -372,7 +386,10 @@ impl Recovery {
     /// Buffers for `p.candidates` candidates and (when enabled) up to
     /// `max_share * max_particles` injected particles; none when
     /// `max_particles` is 0 (with hypotheses, which do not inject).
-    pub fn new(p: &RecoveryParams, max_particles: usize) -> Self {
+    /// `window_scans` is the scan window's length (`recovery.window_scans`
+    /// with the beam model, 0 with the likelihood field: see
+    /// `recovery/window.rs`).
+    pub fn new(p: &RecoveryParams, max_particles: usize, window_scans: usize) -> Self {
         let (m, k) = if p.enabled && max_particles > 0 {
             let k = (p.max_share * max_particles as f64).ceil() as usize;
             (p.candidates, k.min(max_particles))
@@ -385,6 +402,7 @@ impl Recovery {
             searched: false,
             better_found: false,
             probation: Vec::with_capacity(if p.enabled { 64 } else { 0 }),
+            window: window::ScanWindow::new(if p.enabled { window_scans } else { 0 }),
             candidates: Particles::with_len(m),
             candidate_ll: vec![0.0; m],
             candidate_w: vec![0.0; m],
@@ -401,6 +419,7 @@ impl Recovery {
         self.searched = false;
         self.better_found = false;
         self.probation.clear();
+        self.window.clear();
     }
 
     /// The averages after the last used scan.
@@ -662,7 +681,7 @@ mod tests {
         let p = RecoveryParams::default();
         let beams = 90;
         let mut cloud = Cloud::with_len(1);
-        let mut r = Recovery::new(&p, 1);
+        let mut r = Recovery::new(&p, 1, 0);
         let mut searches = Vec::new();
         for k in 0..200 {
             let per_beam = match k {
@@ -702,7 +721,7 @@ mod tests {
                 agreement_gain: gate,
                 ..RecoveryParams::default()
             };
-            let mut r = Recovery::new(&p, 1);
+            let mut r = Recovery::new(&p, 1, 0);
             let mut due = Vec::new();
             for k in 0..60 {
                 if k == 20 {

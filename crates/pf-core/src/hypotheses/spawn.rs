@@ -3,7 +3,8 @@
 //!
 //! The search's clusters that no hypothesis tracks yet join the mixture as
 //! new hypotheses, each entering with the best hypothesis's log weight minus
-//! `recovery.entry_nats`. Their particles are appended to the set; the
+//! `recovery.entry_nats` plus its lead on the recent scans
+//! (`recovery.window_scans`, see `recovery/window.rs`; 0 without). Their particles are appended to the set; the
 //! resampling that follows gives every kept hypothesis an equal share of
 //! `filter.particles` again, so the newcomers' particles are taken equally
 //! from the others. The posterior then decides: a newcomer becomes the
@@ -52,7 +53,8 @@ fn close(a: &Pose2, b: &Pose2, hp: &HypothesisParams) -> bool {
 
 impl Tracking {
     /// Appends the clusters `found` / `found_hyps` (a global search, best
-    /// cluster first) whose means are not within `hypotheses.radius_cm` and
+    /// cluster first; those `admitted`, each entering `lead` tempered nats
+    /// higher) whose means are not within `hypotheses.radius_cm` and
     /// `radius_rad` of a tracked hypothesis's mean, while fewer than
     /// `hypotheses.max` are alive, after the posterior step: they are kept
     /// for the resampling that follows, which draws their particles
@@ -62,7 +64,7 @@ impl Tracking {
     pub(crate) fn spawn(
         &mut self,
         cloud: &mut Cloud,
-        (found, found_hyps, admitted): (&Particles, &[Hypothesis], &[bool]),
+        (found, found_hyps, admitted, lead): (&Particles, &[Hypothesis], &[bool], &[f64]),
         entry_nats: f64,
         hp: &HypothesisParams,
         probation: (&mut Vec<Probation>, usize),
@@ -77,7 +79,12 @@ impl Tracking {
             .map(|h| estimate_of(&cloud.particles, h).mean)
             .collect();
         let mut spawned = 0;
-        for (fh, _) in found_hyps.iter().zip(admitted).filter(|(_, a)| **a) {
+        for ((fh, _), lead) in found_hyps
+            .iter()
+            .zip(admitted)
+            .zip(lead)
+            .filter(|((_, a), _)| **a)
+        {
             if self.hyps.len() >= hp.max {
                 break;
             }
@@ -96,7 +103,7 @@ impl Tracking {
             let h = Hypothesis {
                 start: at,
                 len: fh.len,
-                log_weight: best.log_weight - entry_nats,
+                log_weight: best.log_weight - entry_nats + lead,
             };
             self.hyps.push(h);
             self.buffers.hyps.push(h);

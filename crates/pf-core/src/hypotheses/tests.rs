@@ -358,7 +358,7 @@ fn only_admitted_search_clusters_join() {
     let mut spawn = |t: &mut Tracking, cloud: &mut crate::particles::Cloud, admitted: &[bool]| {
         t.spawn(
             cloud,
-            (&found, &found_hyps, admitted),
+            (&found, &found_hyps, admitted, &[0.0, 0.0]),
             55.0,
             &hp,
             (&mut probation, 2),
@@ -386,7 +386,7 @@ fn a_newcomer_ahead_of_the_incumbent_passes_probation_with_vs_incumbent() {
         let admitted = [true, true];
         let spawned = t.spawn(
             &mut cloud,
-            (&found, &found_hyps, &admitted),
+            (&found, &found_hyps, &admitted, &[0.0, 0.0]),
             55.0,
             &hp,
             (&mut probation, 2),
