@@ -353,7 +353,11 @@ fn settled(errors: &[(f64, f64)]) -> Option<f64> {
 /// `filter.recovery.probation_vs_incumbent` every newcomer that out-weighs the failing incumbent
 /// stays, and the right one wins 11.2 s after the seam; without it the others were dropped two
 /// scans after the search and the run stayed 25 m off (2026-12-18, also seeds 1-2: 11.8 and
-/// 10.8 s, against never and after 95.6 s).
+/// 10.8 s, against never and after 95.6 s). Both of those runs turn off
+/// `filter.recovery.window_scans` (on by default since helper cutsplice): the third run, the
+/// defaults, judges the search's newcomers on the last 30 used scans carried back along the
+/// odometry, so the right place enters ahead of the look-alike that fits the search's own scan
+/// best, and is re-found 9.0 s after the seam (the search's scan; seeds 1-2: 8.6 and 9.5 s).
 #[test]
 fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_them() {
     let Some(wean) = pf_tests::wean_dir() else {
@@ -386,13 +390,16 @@ fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_t
         &["filter.recovery.enabled=false"],
     );
     let end_s = splice.seam_s + after_s;
+    let no_window = "filter.recovery.window_scans=0";
     let kept = run(
         &splice.spliced,
         "kept.mcap",
         end_s,
-        &["filter.recovery.probation_vs_incumbent=true"],
+        &["filter.recovery.probation_vs_incumbent=true", no_window],
     );
-    let dropped = run(&splice.spliced, "dropped.mcap", end_s, &[]);
+    let dropped = run(&splice.spliced, "dropped.mcap", end_s, &[no_window]);
+    let windowed = run(&splice.spliced, "windowed.mcap", end_s, &[]);
+    let w = splice.errors(&windowed, &reference);
     let (k, d) = (
         splice.errors(&kept, &reference),
         splice.errors(&dropped, &reference),
@@ -416,6 +423,18 @@ fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_t
         "without probation_vs_incumbent this run used to stay lost: the test no longer shows the \
          difference ({:?})",
         settled(&d)
+    );
+    println!(
+        "with the default window_scans: within 0.5 m from {:?} s after the seam ({:.2} m at \
+         {after_s} s)",
+        settled(&w),
+        last(&w)
+    );
+    assert!(
+        settled(&w).is_some_and(|t| t <= 11.0),
+        "with recovery.window_scans the newcomers' recent evidence should re-find the kidnapped \
+         run within 11 s of the seam (2 s after the search): {:?}",
+        settled(&w)
     );
 }
 
