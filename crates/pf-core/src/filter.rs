@@ -796,7 +796,6 @@ impl ParticleFilter {
     }
 }
 
-/// Index of the largest value (the first of equal ones; 0 when empty).
 /// The recover step's scan window (`recovery.window_scans`, with
 /// hypotheses): read with the beam model only. The likelihood field's fit of
 /// the earlier scans misleads it (measured: its whole real splices 14/18 ->
@@ -813,6 +812,7 @@ fn window_scans(params: &Params) -> usize {
     }
 }
 
+/// Index of the largest value (the first of equal ones; 0 when empty).
 fn argmax(v: &[f64]) -> usize {
     let mut best = 0;
     for (i, x) in v.iter().enumerate() {

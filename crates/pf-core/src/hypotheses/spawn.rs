@@ -4,8 +4,8 @@
 //! The search's clusters that no hypothesis tracks yet join the mixture as
 //! new hypotheses, each entering with the best hypothesis's log weight minus
 //! `recovery.entry_nats` plus its lead on the recent scans
-//! (`recovery.window_scans`, see `recovery/window.rs`; 0 without). Their particles are appended to the set; the
-//! resampling that follows gives every kept hypothesis an equal share of
+//! (`recovery.window_scans`, see `recovery/window.rs`; 0 without). Their
+//! particles are appended to the set; the resampling that follows gives every kept hypothesis an equal share of
 //! `filter.particles` again, so the newcomers' particles are taken equally
 //! from the others. The posterior then decides: a newcomer becomes the
 //! estimate only after its tempered evidence has out-explained the incumbent

@@ -9,17 +9,21 @@
 //! along the odometry (`pose_then = pose_now * (odom_now^-1 * odom_then)`)
 //! and scored with each earlier scan: the place's **recent evidence**.
 //!
-//! A newcomer is compared with the incumbent (the best hypothesis's best
-//! particle, carried back the same way) scan by scan, newest first, and its
-//! lead is the largest sum over the most recent `j` scans (`j` in `0..=K`):
-//! a one-sided CUSUM (Page 1954), the log-likelihood ratio of "the newcomer
-//! has been right since some scan of the window" against "the incumbent has
-//! been right all along", at least 0. Why the largest suffix and not the
-//! whole window: when the search fires soon after a kidnap, the older scans
-//! of the window were taken before it, where the incumbent was right and
-//! every newcomer is wrong; they must not count against the newcomers.
+//! A newcomer (its [`GROUP_PARTICLES`] best particles by the search's scan)
+//! is compared with the incumbent (the best hypothesis's, carried back the
+//! same way) over the most recent `j` scans, `j` in `0..=K`: each group's
+//! tempered evidence `ln mean_i exp(e * sum of its particle i's path
+//! log-likelihoods)`, the posterior step's formula over a path ([`leads`]),
+//! and the newcomer's lead is the largest difference over `j`: a one-sided
+//! CUSUM (Page 1954), the log-likelihood ratio of "the newcomer has been
+//! right since some scan of the window" against "the incumbent has been
+//! right all along", at least 0. Why the largest suffix and not the whole
+//! window: when the search fires soon after a kidnap, the older scans of the
+//! window were taken before it, where the incumbent was right and every
+//! newcomer is wrong; they must not count against the newcomers.
 //!
-//! Only rare searches read it; keeping it costs one copy of each used scan.
+//! Only rare searches read it; keeping it costs one copy of each used scan
+//! (allocated once per slot: none once the window is full).
 
 use crate::particles::Particles;
 use crate::pose::Pose2;
