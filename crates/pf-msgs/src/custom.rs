@@ -109,9 +109,10 @@ impl Message for FilterStats {
 pub struct FilterTiming {
     /// Time of the scan.
     pub timestamp: Timestamp,
-    /// Motion update, ms.
+    /// Motion update, ms; 0 when it ran inside the sensor update (the beam model moves and
+    /// scores each chunk of particles in one pass), whose `sensor_ms` then includes it.
     pub motion_ms: f64,
-    /// Sensor update, ms.
+    /// Sensor update, ms (with the motion update when that ran inside it).
     pub sensor_ms: f64,
     /// Resampling, ms.
     pub resample_ms: f64,
