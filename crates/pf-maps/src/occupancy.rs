@@ -71,7 +71,10 @@ impl LogOddsGrid {
     /// An empty grid (prior 0.5 everywhere) covering `[min, max]` in x and y.
     pub fn covering(min: (f64, f64), max: (f64, f64), params: MappingParams) -> Self {
         let r = params.resolution_m;
-        let origin = ((min.0 / r).floor() * r, (min.1 / r).floor() * r);
+        // A whole number of cells, rounded to the nanometre so that the YAML states
+        // -19.95 rather than -399 * 0.05 = -19.950000000000003.
+        let corner = |v: f64| ((v / r).floor() * r * 1e9).round() / 1e9;
+        let origin = (corner(min.0), corner(min.1));
         let width = (((max.0 - origin.0) / r).ceil() as usize).max(1);
         let height = (((max.1 - origin.1) / r).ceil() as usize).max(1);
         Self {
@@ -184,6 +187,20 @@ mod tests {
         for w in cells.windows(2) {
             assert!((w[1].0 - w[0].0).abs() <= 1 && (w[1].1 - w[0].1).abs() <= 1);
         }
+    }
+
+    #[test]
+    fn the_corner_is_a_whole_number_of_cells_as_the_yaml_states_it() {
+        let params = MappingParams {
+            resolution_m: 0.05,
+            ..MappingParams::default()
+        };
+        let grid = LogOddsGrid::covering((-19.93, -23.31), (1.0, 1.0), params);
+        assert_eq!(
+            format!("{}, {}", grid.origin_x_m, grid.origin_y_m),
+            "-19.95, -23.35"
+        );
+        assert!(grid.origin_x_m <= -19.93 && grid.origin_y_m <= -23.31);
     }
 
     #[test]
