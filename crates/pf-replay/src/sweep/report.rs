@@ -77,7 +77,8 @@ impl Metric {
         Metric::RpeRmseM,
     ];
 
-    /// The column name (as `--rank-by` spells it, with underscores).
+    /// The column name of the report, CSV and JSON (`--rank-by` spells it with hyphens:
+    /// `seed_agreement_m` is `--rank-by seed-agreement-m`).
     pub fn name(self) -> &'static str {
         match self {
             Metric::WallSecs => "wall_secs",
