@@ -649,13 +649,20 @@ impl ParticleFilter {
             return;
         };
         let move_one = step.mover(seed, s);
+        // As the beam model's own parallel evaluation: a task per chunk
+        // where each particle is scored on its own.
+        let min_len = if sensor.memoises() {
+            MIN_TASK_CHUNKS
+        } else {
+            1
+        };
         p.x_cm
             .par_chunks_mut(CHUNK)
             .zip(p.y_cm.par_chunks_mut(CHUNK))
             .zip(p.theta_rad.par_chunks_mut(CHUNK))
             .zip(out.par_chunks_mut(CHUNK))
             .enumerate()
-            .with_min_len(MIN_TASK_CHUNKS)
+            .with_min_len(min_len)
             .for_each(|(k, (((xs, ys), ts), out))| {
                 let moving = xs.iter_mut().zip(ys.iter_mut()).zip(ts.iter_mut());
                 for (j, ((x, y), t)) in moving.enumerate() {

@@ -383,6 +383,17 @@ impl Sensor {
     pub(crate) fn scores_by_chunk(&self) -> bool {
         matches!(self, Self::Beam(_))
     }
+
+    /// Whether the prepared scan is scored through a memo (the beam model on
+    /// an aligned scan), so that a parallel task wants several chunks; a scan
+    /// scored particle by particle (a half-degree laser on a 1-degree table)
+    /// is worth a task per chunk.
+    pub(crate) fn memoises(&self) -> bool {
+        match self {
+            Self::Beam(b) => b.scan.memoises(&b.table),
+            Self::LikelihoodField(_) => false,
+        }
+    }
 }
 
 /// Forwards a [`SensorModel`] method to the variant's implementation.

@@ -569,7 +569,7 @@ impl ScanLikelihood {
     ) {
         // Per-particle scores (not aligned) cost far more than memo hits:
         // tasks of a chunk each then.
-        let memo = self.aligned && table.heading_bins() == self.bins;
+        let memo = self.memoises(table);
         let min_chunks = if memo {
             crate::init::MIN_PARTICLES_PER_TASK / MEMO_CHUNK
         } else {
@@ -583,6 +583,13 @@ impl ScanLikelihood {
                 let (x, y, t) = (&x_cm[r.clone()], &y_cm[r.clone()], &theta_rad[r]);
                 self.evaluate_chunk(table, blocked, x, y, t, out);
             });
+    }
+
+    /// Whether the prepared scan's evaluation is memoised (an aligned scan
+    /// on a table of the scan's heading bins); otherwise every particle is
+    /// scored on its own, which costs far more than a memo hit.
+    pub(crate) fn memoises(&self, table: &RangeTable) -> bool {
+        self.aligned && table.heading_bins() == self.bins
     }
 
     /// [`evaluate`](Self::evaluate) of one chunk of particles, sequentially,
@@ -600,7 +607,7 @@ impl ScanLikelihood {
         theta_rad: &[f64],
         out: &mut [f64],
     ) {
-        let memo_on = self.aligned && table.heading_bins() == self.bins;
+        let memo_on = self.memoises(table);
         let (bins, rows) = (self.bins as u64, table.rows());
         let mut memo = [(u64::MAX, 0.0f64); MEMO_SLOTS];
         for (i, o) in out.iter_mut().enumerate() {
