@@ -9,7 +9,7 @@ use pf_maps::occupancy::{LaserPose, LogOddsGrid, MappingParams};
 use pf_maps::{MapMode, PlacedMap, write_ros_map};
 use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
 use pf_msgs::{MapGrid, McapWriter, MessageReader, ReadOrder, WriterOptions, topics};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// `pf-replay map build`.
@@ -42,15 +42,23 @@ pub struct BuildArgs {
     pub mcap: Option<PathBuf>,
 }
 
-fn read_poses(
-    path: &std::path::Path,
-    topic: &str,
-    poses: &mut Vec<(u64, LaserPose)>,
-) -> anyhow::Result<()> {
+/// A message of `path` decoded as `M`, an error naming the file, topic and log time.
+fn decode<M: pf_msgs::Message>(message: &pf_msgs::RawMessage, path: &Path) -> anyhow::Result<M> {
+    message.decode().with_context(|| {
+        format!(
+            "{}: the message on {} at log time {} ns",
+            path.display(),
+            message.topic(),
+            message.log_time_ns
+        )
+    })
+}
+
+fn read_poses(path: &Path, topic: &str, poses: &mut Vec<(u64, LaserPose)>) -> anyhow::Result<()> {
     for message in MessageReader::open_with_order(path, ReadOrder::File)? {
         let message = message.with_context(|| format!("reading {}", path.display()))?;
         if message.topic() == topic {
-            poses.push((message.log_time_ns, pose_of(&message.decode()?)));
+            poses.push((message.log_time_ns, pose_of(&decode(&message, path)?)));
         }
     }
     Ok(())
@@ -93,9 +101,9 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         let message = message.with_context(|| format!("reading {}", input.display()))?;
         let topic = message.topic();
         if topic == args.pose_topic && args.poses_from.is_none() {
-            poses.push((message.log_time_ns, pose_of(&message.decode()?)));
+            poses.push((message.log_time_ns, pose_of(&decode(&message, input)?)));
         } else if topic == topics::SCAN {
-            let s: LaserScan = message.decode()?;
+            let s: LaserScan = decode(&message, input)?;
             let n = s.ranges.len();
             let step_rad = if n > 1 {
                 (s.end_angle - s.start_angle) / (n - 1) as f64
@@ -111,7 +119,7 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         } else if (topic == topics::TF || topic == topics::TF_STATIC) && mount.is_none() {
             // Our converters and the simulator state the mount on `/tf_static`; reading only
             // `/tf` mapped every Wean scan from the robot's centre, 25 cm behind the laser.
-            let tf: FrameTransforms = message.decode()?;
+            let tf: FrameTransforms = decode(&message, input)?;
             mount = tf
                 .transforms
                 .iter()
@@ -138,7 +146,16 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     }
     // Stable: equal stamps keep file order.
     poses.sort_by_key(|p| p.0);
-    let (mx, my, myaw) = mount.unwrap_or((0.0, 0.0, 0.0));
+    let (mx, my, myaw) = mount.unwrap_or_else(|| {
+        eprintln!(
+            "warning: {}: no base_link -> laser transform on {} or {}: each scan is mapped \
+             from base_link, as if the laser sat at the robot's centre",
+            input.display(),
+            topics::TF_STATIC,
+            topics::TF
+        );
+        (0.0, 0.0, 0.0)
+    });
     let max_dt_ns = (args.max_dt_s * 1e9) as u64;
     let mut seen_at: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
     let placed: Vec<(LaserPose, &Scan)> = scans
