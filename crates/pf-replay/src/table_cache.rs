@@ -157,12 +157,9 @@ pub fn load_or_build(
     let stored = match store(dir, &path, &bytes) {
         Ok(()) => {
             match evict(dir, max_bytes(), &path) {
-                Ok(removed) if !removed.is_empty() => warn(eviction_warning(
-                    dir,
-                    max_bytes(),
-                    &removed,
-                    bytes.len() as u64,
-                )),
+                Ok(removed) if !removed.is_empty() || bytes.len() as u64 > max_bytes() => warn(
+                    eviction_warning(dir, max_bytes(), &removed, bytes.len() as u64),
+                ),
                 Ok(_) => {}
                 Err(e) => warn(format!("range-table cache not trimmed: {e:#}")),
             }
@@ -251,17 +248,21 @@ pub fn list(dir: &Path) -> anyhow::Result<Vec<CachedTable>> {
 /// makes a 266 MB table: alternating it with any other map rebuilt both every time).
 fn eviction_warning(dir: &Path, max_bytes: u64, removed: &[CachedTable], new_bytes: u64) -> String {
     let mut warning = format!(
-        "range-table cache {} over {} MB ({MAX_MB_ENV}): removed the {} least recently used \
-         tables ({:.0} MB)",
+        "range-table cache {} over {} MB ({MAX_MB_ENV})",
         dir.display(),
-        max_bytes / 1_000_000,
-        removed.len(),
-        removed.iter().map(|t| t.bytes).sum::<u64>() as f64 / 1e6
+        max_bytes / 1_000_000
     );
+    if !removed.is_empty() {
+        warning.push_str(&format!(
+            ": removed the {} least recently used tables ({:.0} MB)",
+            removed.len(),
+            removed.iter().map(|t| t.bytes).sum::<u64>() as f64 / 1e6
+        ));
+    }
     if new_bytes > max_bytes {
         warning.push_str(&format!(
             "; the new table alone is {:.0} MB, so the next one stored removes it: set \
-             {MAX_MB_ENV} above {} to keep it with others",
+             {MAX_MB_ENV} to at least {} plus the tables of the other maps you use",
             new_bytes as f64 / 1e6,
             new_bytes.div_ceil(1_000_000)
         ));
@@ -453,7 +454,14 @@ mod tests {
         assert!(!w.contains("alone"), "{w}");
         let w = eviction_warning(dir, 260_000_000, &removed, 266_200_000);
         assert!(
-            w.contains("the new table alone is 266 MB") && w.contains("PF_CACHE_MAX_MB above 267"),
+            w.contains("the new table alone is 266 MB")
+                && w.contains("PF_CACHE_MAX_MB to at least 267"),
+            "{w}"
+        );
+        // Alone over the bound with nothing else to remove: still said.
+        let w = eviction_warning(dir, 260_000_000, &[], 266_200_000);
+        assert!(
+            !w.contains("removed") && w.contains("alone is 266 MB"),
             "{w}"
         );
     }
