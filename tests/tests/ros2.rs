@@ -208,6 +208,29 @@ fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
     assert_eq!(from_ros.trajectory.poses, from_json.trajectory.poses);
     assert_eq!(from_ros.trajectory.frame_ids, ["map"]);
     assert_eq!(from_ros.trajectory.header_mismatches, 0);
+    // `map build --poses-from` reads it too: the same map from either run's estimates.
+    let build = |poses: &Path, topic: &str, name: &str| {
+        let yaml = out.join(&format!("{name}.yaml"));
+        let code = pf_replay::cli::run_from_args([
+            "pf-replay".as_ref(),
+            "map".as_ref(),
+            "build".as_ref(),
+            input.as_os_str(),
+            "-o".as_ref(),
+            yaml.as_os_str(),
+            "--poses-from".as_ref(),
+            poses.as_os_str(),
+            "--pose-topic".as_ref(),
+            std::ffi::OsStr::new(topic),
+        ])
+        .unwrap();
+        assert_eq!(code, ExitCode::SUCCESS);
+        std::fs::read(out.join(&format!("{name}.pgm"))).unwrap()
+    };
+    assert_eq!(
+        build(&ros, "/amcl_pose", "from-amcl"),
+        build(&json, topics::PF_POSE, "from-pf")
+    );
 }
 
 /// The `/pf/pose` estimates of a run.

@@ -34,7 +34,8 @@ pub struct BuildArgs {
     #[arg(long, default_value_t = 0.1)]
     pub max_dt_s: f64,
     /// Read the poses from this MCAP instead (e.g. a replay's output, `--pose-topic
-    /// /pf/pose`), the scans from the input.
+    /// /pf/pose`, or `/amcl_pose` of one written with `--profile ros2`), the scans from the
+    /// input.
     #[arg(long)]
     pub poses_from: Option<PathBuf>,
     /// Also write the map as `/map` (`foxglove.Grid`) into this MCAP.
@@ -54,13 +55,19 @@ fn decode<M: pf_msgs::Message>(message: &pf_msgs::RawMessage, path: &Path) -> an
     })
 }
 
+/// The poses of `topic` in another file (`--poses-from`), through the one pose-channel
+/// reader: ours (`foxglove.PoseInFrame`) or a ROS 2 pose (`/amcl_pose` of `run --profile
+/// ros2`), sorted by log time with equal stamps in file order.
 fn read_poses(path: &Path, topic: &str, poses: &mut Vec<(u64, LaserPose)>) -> anyhow::Result<()> {
-    for message in MessageReader::open_with_order(path, ReadOrder::File)? {
-        let message = message.with_context(|| format!("reading {}", path.display()))?;
-        if message.topic() == topic {
-            poses.push((message.log_time_ns, pose_of(&decode(&message, path)?)));
-        }
-    }
+    let recording = pf_eval::trajectory::load(path, topic, false)?;
+    poses.extend(recording.trajectory.poses.iter().map(|p| {
+        let laser = LaserPose {
+            x_m: p.x_m(),
+            y_m: p.y_m(),
+            theta_rad: p.yaw_rad(),
+        };
+        (p.time_ns, laser)
+    }));
     Ok(())
 }
 
