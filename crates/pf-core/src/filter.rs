@@ -437,8 +437,7 @@ impl ParticleFilter {
         }
         if self.tracking.is_some() {
             self.recovery.window.push(geometry, ranges_cm);
-        }
-        if self.tracking.is_none() {
+        } else {
             self.mode.observe(&self.cloud.particles);
         }
         let a = self.recovery.averages();

@@ -250,10 +250,7 @@ impl Tracking {
     pub(crate) fn posterior(&mut self, cloud: &mut Cloud, hp: &HypothesisParams) {
         let e = hp.evidence_exponent;
         for h in &mut self.hyps {
-            let ll = &cloud.log_likelihood[h.start..h.start + h.len];
-            let max = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let mean = ll.iter().map(|l| (e * (l - max)).exp()).sum::<f64>() / h.len as f64;
-            h.log_weight += e * max + mean.ln();
+            h.log_weight += tempered_evidence(&cloud.log_likelihood[h.start..h.start + h.len], e);
         }
         normalise(&mut self.hyps);
         self.set_mixture_weights(cloud, e, true);
@@ -305,6 +302,19 @@ fn reserve(cloud: &mut Cloud, n: usize) {
 /// The estimate of one hypothesis's particles.
 fn estimate_of(p: &Particles, h: &Hypothesis) -> Estimate {
     estimate(&p.view().range(h.start..h.start + h.len))
+}
+
+/// The tempered evidence of a set of particles: `ln mean_i exp(e * ll_i)`,
+/// taken relative to the largest `ll` so that the sum does not underflow
+/// (`-inf` when every `ll` is). The posterior step weighs each hypothesis by
+/// it; the recover step's window weighs a place's recent path by it.
+pub(crate) fn tempered_evidence(ll: &[f64], e: f64) -> f64 {
+    let max = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return e * max;
+    }
+    let mean = ll.iter().map(|l| (e * (l - max)).exp()).sum::<f64>() / ll.len() as f64;
+    e * max + mean.ln()
 }
 
 /// Renormalises log weights (log-sum-exp).

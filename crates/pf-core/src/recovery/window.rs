@@ -25,6 +25,7 @@
 //! Only rare searches read it; keeping it costs one copy of each used scan
 //! (allocated once per slot: none once the window is full).
 
+use crate::hypotheses::tempered_evidence;
 use crate::particles::Particles;
 use crate::pose::Pose2;
 use crate::raycast::BlockMask;
@@ -75,6 +76,12 @@ impl ScanWindow {
         self.scans.len()
     }
 
+    /// The `k`-th most recent held scan (`k < len()`).
+    fn recent(&self, k: usize) -> &PastScan {
+        let n = self.scans.len();
+        &self.scans[(self.next + n - 1 - k) % n]
+    }
+
     /// One odometry step (`prev -> now`, the two readings of the motion
     /// update): composed onto the window's own odometry, so a jump of the
     /// odometry frame between steps does not matter.
@@ -108,11 +115,9 @@ impl ScanWindow {
     /// `poses` (now) carried back along the odometry to each held scan,
     /// newest first: `out[k][i]` is pose `i` at the `k`-th most recent scan.
     pub(crate) fn carried_back(&self, poses: &[Pose2]) -> Vec<Vec<Pose2>> {
-        let n = self.scans.len();
-        (0..n)
+        (0..self.scans.len())
             .map(|k| {
-                let s = &self.scans[(self.next + n - 1 - k) % n.max(1)];
-                let rel = self.odom.relative_to(&s.odom);
+                let rel = self.odom.relative_to(&self.recent(k).odom);
                 poses.iter().map(|p| p.compose(&rel)).collect()
             })
             .collect()
@@ -129,13 +134,12 @@ impl ScanWindow {
         poses: &[Pose2],
     ) -> Vec<Vec<f64>> {
         let back = self.carried_back(poses);
-        let n = self.scans.len();
         let mut past = sensor.clone();
         let mut p = Particles::with_len(poses.len());
         back.iter()
             .enumerate()
             .map(|(k, at)| {
-                let s = &self.scans[(self.next + n - 1 - k) % n];
+                let s = self.recent(k);
                 past.prepare(&s.ranges_cm, &s.geometry);
                 for (i, q) in at.iter().enumerate() {
                     p.x_cm[i] = q.x_cm;
@@ -175,14 +179,8 @@ pub(crate) fn leads(ev: &[Vec<f64>], groups: &[std::ops::Range<usize>], e: f64) 
     let n = groups.iter().map(|g| g.end).max().unwrap_or(0);
     let mut path = vec![0.0; n];
     let mut best = vec![0.0f64; groups.len()];
-    let tempered = |path: &[f64], g: &std::ops::Range<usize>| {
-        let v = &path[g.clone()];
-        let max = v.iter().map(|c| e * c).fold(f64::NEG_INFINITY, f64::max);
-        if !max.is_finite() {
-            return max;
-        }
-        max + (v.iter().map(|c| (e * c - max).exp()).sum::<f64>() / v.len() as f64).ln()
-    };
+    let tempered =
+        |path: &[f64], g: &std::ops::Range<usize>| tempered_evidence(&path[g.clone()], e);
     for scan in ev {
         for (p, l) in path.iter_mut().zip(scan) {
             *p += l;
