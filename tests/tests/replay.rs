@@ -302,6 +302,15 @@ fn snapshot_and_window_options_shape_the_output() {
     )
     .unwrap();
     assert!(!payloads_by_topic(&output).contains_key(topics::PF_PARTICLES));
+    // A window past the end says how long the recording is, and writes nothing.
+    let late = out.join("late.mcap");
+    let err = run_replay(&input, &late, &["--start", "500"]).unwrap_err();
+    let err = format!("{err:#}");
+    assert!(
+        err.contains("--start 500 s is past the recording's end (135.0 s after its first message)"),
+        "{err}"
+    );
+    assert!(!late.exists(), "nothing half-written");
 }
 
 #[test]

@@ -143,6 +143,7 @@ pub fn replay_with_bar(
         particles: ParticleTally::default(),
         first_ns: None,
         last_ns: None,
+        read_span_ns: 0,
         final_estimate: None,
         final_std_cm: 0.0,
         map_written: false,
@@ -163,17 +164,22 @@ pub fn replay_with_bar(
         last_ns,
         final_estimate,
         final_std_cm,
+        read_span_ns,
         ..
     } = state;
     if updates == 0 {
+        let window = match (config.start_secs, config.end_secs) {
+            (None, None) => String::new(),
+            (Some(start), _) if start * 1e9 > read_span_ns as f64 => format!(
+                " in the --start/--end window: --start {start} s is past the recording's end \
+                 ({:.1} s after its first message)",
+                read_span_ns as f64 * 1e-9
+            ),
+            _ => " in the --start/--end window".to_owned(),
+        };
         anyhow::bail!(
-            "{}: no scan to filter{}. The file has: {}",
+            "{}: no scan to filter{window}. The file has: {}",
             config.input.display(),
-            if config.start_secs.is_some() || config.end_secs.is_some() {
-                " in the --start/--end window"
-            } else {
-                ""
-            },
             input::describe_topics(&probe.topics)
         );
     }
@@ -262,6 +268,9 @@ struct Loop<'a> {
     /// Log time of the recording's first message, and of the last filtered event.
     first_ns: Option<u64>,
     last_ns: Option<u64>,
+    /// How far past the first message reading went (the whole recording unless `--end`
+    /// stopped it), ns: said when the window holds no scan.
+    read_span_ns: u64,
     final_estimate: Option<Pose2>,
     final_std_cm: f64,
     /// Whether the `--map` file was written as `/map` yet.
@@ -324,6 +333,7 @@ impl Loop<'_> {
                 self.static_tf_written = true;
             }
             let since_first = time_ns.saturating_sub(first_ns);
+            self.read_span_ns = self.read_span_ns.max(since_first);
             if window.end_ns.is_some_and(|end| since_first > end) {
                 if indexed {
                     break;
