@@ -6,14 +6,26 @@
 //!
 //! ```text
 //! cargo run --release -p pf-core --example field_margin -- \
-//!     PARAMS.json wean.dat robotdata1.log TRUE.tum [OTHER.tum] [--search K,K,..] [--around K] [--beams K] [--set key=value]..
+//!     PARAMS.json wean.dat robotdata1.log TRUE.tum [OTHER.tum] [--search K,K,..] [--window W] [--around K] [--beams K] [--set key=value]..
 //! ```
+//!
+//! `--window W` (default 1) scores the global search's poses (and the
+//! truth) on the last `W` scans up to scan K, each pose carried back along
+//! the reference track's motion between those scans (the odometry a
+//! multi-scan search would compose), summed. With each of the search's
+//! places the exact beam model's view is printed too: its log-likelihood of
+//! scan K (ranges cast on the map, the parameter file's beam-model
+//! parameters) at the truth minus at that place, both first moved onto the
+//! beam model's own peak by hill climbing, so that the two models' margins
+//! can be compared (a pose 30 cm off the beam model's peak scores tens of
+//! nats below it).
 //!
 //! `TRUE.tum` / `OTHER.tum`: one row per laser line of the log (`t x_m y_m
 //! z qx qy qz qw`, as `pf-replay export --format tum` writes). `--set`
 //! takes `sensor.lf_*` keys and `map.*` keys of the parameter file.
 //! An example (it reads files), not part of the library.
 
+use pf_core::sensor::BeamModel;
 use pf_core::sensor::likelihood_field::{FieldScanLikelihood, LikelihoodField};
 use pf_core::{OccupancyGrid, Params, Pose2, ScanGeometry, cast_ray};
 use std::sync::Arc;
@@ -155,6 +167,123 @@ fn print_breakdown(label: &str, b: &[Bin; 6]) {
     println!("  {label}: {}", parts.join(", "));
 }
 
+/// The field's log-likelihood of the scans `k + 1 - w ..= k` at a pose
+/// given at scan `k`, carried back along `track`'s motion, summed.
+struct Window {
+    scans: Vec<FieldScanLikelihood>,
+    /// Scan `j`'s reference pose relative to scan `k`'s, one per scan.
+    relative: Vec<Pose2>,
+}
+
+impl Window {
+    fn new(
+        field: &Arc<LikelihoodField>,
+        p: &Params,
+        scans: &[Vec<f32>],
+        track: &[Pose2],
+        k: usize,
+        w: usize,
+    ) -> Self {
+        let g = ScanGeometry::wean();
+        let first = (k + 1).saturating_sub(w.max(1));
+        let at_k = track[k].inverse();
+        let mut out = Self {
+            scans: Vec::new(),
+            relative: Vec::new(),
+        };
+        for j in first..=k {
+            let mut s = FieldScanLikelihood::new(field.clone(), &p.sensor);
+            s.prepare(&scans[j], &g);
+            out.scans.push(s);
+            out.relative.push(at_k.compose(&track[j]));
+        }
+        out
+    }
+
+    fn score(&self, q: Pose2) -> f64 {
+        (self.scans.iter().zip(&self.relative))
+            .map(|(s, r)| {
+                let o = q.compose(r);
+                s.log_likelihood(o.x_cm, o.y_cm, o.theta_rad)
+            })
+            .sum()
+    }
+}
+
+/// The beam model's log-likelihood of `ranges` at `robot`, every
+/// `beam_subsample`-th beam, from exact ray casts on `grid` (no range
+/// table): readings at or above the maximum range count as max readings,
+/// the others shortened by `range_bias_cm`, as the filter's beam model takes them.
+fn beam_log_likelihood(grid: &OccupancyGrid, p: &Params, ranges: &[f32], robot: Pose2) -> f64 {
+    let model = BeamModel::new(&p.sensor);
+    let g = ScanGeometry::wean();
+    let s = &p.sensor;
+    let laser = robot.laser_pose(s.laser_offset_cm);
+    (0..ranges.len().min(g.beams))
+        .step_by(s.beam_subsample.max(1))
+        .filter(|&i| ranges[i] >= 0.0)
+        .map(|i| {
+            let raw = f64::from(ranges[i]).min(s.max_range_cm);
+            let z = if raw < s.max_range_cm {
+                (raw - s.range_bias_cm).max(0.0)
+            } else {
+                raw
+            };
+            let a = laser.theta_rad + g.beam_angle_rad(i);
+            let e = cast_ray(
+                grid,
+                laser.x_cm,
+                laser.y_cm,
+                a,
+                s.max_range_cm,
+                p.map.obstacle_threshold,
+            );
+            model.log_probability(z, e)
+        })
+        .sum()
+}
+
+/// Hill climbing of `score` from `start` over the 26 neighbours in (x, y,
+/// heading), at each of `steps` (cm, rad) until no neighbour improves (at
+/// most 15 rounds per step), robot centres kept in free cells; the pose
+/// reached and its score.
+fn climb(
+    grid: &OccupancyGrid,
+    free_threshold: f64,
+    steps: &[(f64, f64)],
+    start: Pose2,
+    score: impl Fn(Pose2) -> f64,
+) -> (Pose2, f64) {
+    let (mut bp, mut bv) = (start, score(start));
+    for &(d_cm, d_rad) in steps {
+        for _ in 0..15 {
+            let centre = bp;
+            for dx in [-1.0, 0.0, 1.0] {
+                for dy in [-1.0, 0.0, 1.0] {
+                    for dt in [-1.0, 0.0, 1.0] {
+                        let q = Pose2::new(
+                            centre.x_cm + dx * d_cm,
+                            centre.y_cm + dy * d_cm,
+                            centre.theta_rad + dt * d_rad,
+                        );
+                        if !grid.is_free(q.x_cm, q.y_cm, free_threshold) {
+                            continue;
+                        }
+                        let v = score(q);
+                        if v > bv {
+                            (bp, bv) = (q, v);
+                        }
+                    }
+                }
+            }
+            if bp == centre {
+                break;
+            }
+        }
+    }
+    (bp, bv)
+}
+
 fn main() -> Res<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut pos = Vec::new();
@@ -162,6 +291,7 @@ fn main() -> Res<()> {
     let mut sets = Vec::new();
     let mut around: Vec<usize> = Vec::new();
     let mut beams: Vec<usize> = Vec::new();
+    let mut window = 1usize;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -176,6 +306,7 @@ fn main() -> Res<()> {
             "--set" => sets.push(it.next().ok_or("--set k=v")?.clone()),
             "--around" => around.push(it.next().ok_or("--around K")?.parse()?),
             "--beams" => beams.push(it.next().ok_or("--beams K")?.parse()?),
+            "--window" => window = it.next().ok_or("--window W")?.parse()?,
             _ => pos.push(a.clone()),
         }
     }
@@ -314,9 +445,14 @@ fn main() -> Res<()> {
             }
         }
     }
+    // Beam-model hill climbing steps: the beam model is sharp along each beam.
+    let beam_steps = [(20.0, 0.04), (10.0, 0.02), (5.0, 0.01), (2.0, 0.005)];
     for &k in &search {
         s.prepare(&scans[k], &g);
-        let t = s.log_likelihood(truth[k].x_cm, truth[k].y_cm, truth[k].theta_rad);
+        let win = Window::new(&field, &p, &scans, &truth, k, window);
+        let t = win.score(truth[k]);
+        let beam = |q: Pose2| beam_log_likelihood(&grid, &p, &scans[k], q);
+        let beam_truth = climb(&grid, free_thr, &beam_steps, truth[k], beam).1;
         let mut best: Vec<(f64, Pose2)> = Vec::new();
         for &(x, y) in &cells {
             for h in 0..72 {
@@ -331,39 +467,17 @@ fn main() -> Res<()> {
         }
         best.sort_by(|a, b| b.0.total_cmp(&a.0));
         best.truncate(2000);
+        if window > 1 {
+            for b in &mut best {
+                b.0 = win.score(b.1);
+            }
+            best.sort_by(|a, b| b.0.total_cmp(&a.0));
+        }
         // Refine the top ones locally; keep distinct places (> 1 m apart).
         let mut places: Vec<(f64, Pose2)> = Vec::new();
+        let steps = [(5.0, 0.025), (2.0, 0.01), (1.0, 0.005)];
         for &(_, p0) in best.iter().take(300) {
-            let mut bp = p0;
-            let mut bv = s.log_likelihood(p0.x_cm, p0.y_cm, p0.theta_rad);
-            for step in [5.0, 2.0, 1.0] {
-                for _ in 0..8 {
-                    let mut improved = false;
-                    for dx in [-1.0, 0.0, 1.0] {
-                        for dy in [-1.0, 0.0, 1.0] {
-                            for dt in [-1.0, 0.0, 1.0] {
-                                let q = Pose2::new(
-                                    bp.x_cm + dx * step,
-                                    bp.y_cm + dy * step,
-                                    bp.theta_rad + dt * step * 0.005,
-                                );
-                                if !grid.is_free(q.x_cm, q.y_cm, free_thr) {
-                                    continue;
-                                }
-                                let v = s.log_likelihood(q.x_cm, q.y_cm, q.theta_rad);
-                                if v > bv {
-                                    bv = v;
-                                    bp = q;
-                                    improved = true;
-                                }
-                            }
-                        }
-                    }
-                    if !improved {
-                        break;
-                    }
-                }
-            }
+            let (bp, bv) = climb(&grid, free_thr, &steps, p0, |q| win.score(q));
             if places
                 .iter()
                 .all(|(_, q)| (q.x_cm - bp.x_cm).hypot(q.y_cm - bp.y_cm) > 100.0)
@@ -372,19 +486,27 @@ fn main() -> Res<()> {
             }
         }
         places.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let near = |q: &Pose2| (q.x_cm - truth[k].x_cm).hypot(q.y_cm - truth[k].y_cm) < 100.0;
+        let rank = places.iter().position(|(_, q)| near(q));
         println!(
-            "scan {k}: truth ({:.0},{:.0},{:.2}) {t:.1}; best places:",
-            truth[k].x_cm, truth[k].y_cm, truth[k].theta_rad
+            "scan {k} (window {window}): truth ({:.0},{:.0},{:.2}) {t:.1}; the truth's place (within 1 m) ranks {} of {}; best places:",
+            truth[k].x_cm,
+            truth[k].y_cm,
+            truth[k].theta_rad,
+            rank.map_or("none".to_string(), |r| r.to_string()),
+            places.len()
         );
         print_breakdown("truth", &breakdown(&field, &grid, &p, &scans[k], truth[k]));
         for (v, q) in places.iter().take(5) {
             let d = (q.x_cm - truth[k].x_cm).hypot(q.y_cm - truth[k].y_cm);
+            let beam_q = climb(&grid, free_thr, &beam_steps, *q, beam).1;
             println!(
-                "  ({:.0},{:.0},{:.2}) {v:.1} (truth - this {:.1}), {d:.0} cm from truth",
+                "  ({:.0},{:.0},{:.2}) {v:.1} (truth - this {:.1}), {d:.0} cm from truth; beam model, both at its peak: truth - this {:.1}",
                 q.x_cm,
                 q.y_cm,
                 q.theta_rad,
-                t - v
+                t - v,
+                beam_truth - beam_q
             );
             print_breakdown("   ", &breakdown(&field, &grid, &p, &scans[k], *q));
         }
