@@ -438,6 +438,82 @@ fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_t
     );
 }
 
+/// The likelihood field's search trigger on a real kidnap, in CI (two runs of 147 s and one of
+/// 13 s, a few CPU seconds): robotdata1 whole, then robotdata3 (which starts where robotdata1
+/// ends, the robot turned 180 degrees, and stands still for 5 s), field, Wean calibration, seed
+/// 0, until 12 s after the seam. With `filter.recovery.field_trigger_nats` 0.6 (the default) the
+/// search runs a few scans after the robot starts to drive and finds the right place, re-found
+/// 4.8 s after the seam; with 0.8 (the beam model's `trigger_nats`) it ran only once the fit had
+/// sunk further, at a scan that a corridor look-alike 6 m away fits better, and the run stayed
+/// there (6.5 m off at the end of the log; seeds 0-5 alike, 2026-12-18, helper fieldglobal).
+#[test]
+fn the_fields_search_trigger_finds_a_turned_robot_before_a_look_alike_does() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = pf_tests::output_dir("recovery-splice-1-3-field");
+    let splice = Splice::make(&wean, &out.path, "1-3");
+    let after_s = 12.0;
+    let run = |input: &Path, name: &str, end_s: f64, sets: &[&str]| {
+        let preset = wean_calibration();
+        let end = format!("{end_s:.1}");
+        let mut args = vec!["--params", preset.as_str()];
+        for s in ["sensor.model=likelihood_field"].iter().chain(sets) {
+            args.extend(["--set", s]);
+        }
+        args.extend(["--seed", "0", "--end", end.as_str()]);
+        args.extend(["--snapshot-every", "0", "--no-passthrough"]);
+        let output = out.join(name);
+        assert_eq!(
+            run_replay(input, &output, &args).unwrap(),
+            ExitCode::SUCCESS
+        );
+        read_track(&output)
+    };
+    let second_end_s = splice.seam_s - splice.shift_ns as f64 * 1e-9 + after_s + 1.0;
+    let reference = run(
+        &splice.second,
+        "second.mcap",
+        second_end_s,
+        &["filter.recovery.enabled=false"],
+    );
+    let end_s = splice.seam_s + after_s;
+    let default = splice.errors(
+        &run(&splice.spliced, "default.mcap", end_s, &[]),
+        &reference,
+    );
+    let late = splice.errors(
+        &run(
+            &splice.spliced,
+            "late.mcap",
+            end_s,
+            &["filter.recovery.field_trigger_nats=0.8"],
+        ),
+        &reference,
+    );
+    let last = |e: &[(f64, f64)]| e.last().map_or(f64::NAN, |&(_, e)| e);
+    println!(
+        "splice 1-3, field, seed 0: within 0.5 m from {:?} s after the seam with the default \
+         field_trigger_nats ({:.2} m at {after_s} s), {:?} s with 0.8 ({:.1} m)",
+        settled(&default),
+        last(&default),
+        settled(&late),
+        last(&late)
+    );
+    assert!(
+        settled(&default).is_some_and(|t| t <= 8.0),
+        "with the default field_trigger_nats the turned robot should be re-found within 8 s of \
+         the seam: {:?}",
+        settled(&default)
+    );
+    assert!(
+        settled(&late).is_none(),
+        "with the trigger at 0.8 this run used to stay at the look-alike: the test no longer \
+         shows the difference ({:?})",
+        settled(&late)
+    );
+}
+
 /// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
 /// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
 /// seam against a run of SECOND alone with the same arguments: when the estimate comes within

@@ -476,8 +476,9 @@ impl ParticleFilter {
     fn search_due(&mut self, moved_cm: f64) -> bool {
         let beams = self.sensor.beams();
         let rp = &self.params.filter.recovery;
+        let trigger = rp.search_trigger_nats(self.sensor.kind());
         self.recovery
-            .search_due(&mut self.cloud, beams, rp, moved_cm)
+            .search_due(&mut self.cloud, beams, rp, trigger, moved_cm)
     }
 
     /// The recover step with `hypotheses.enabled`, second half (after the

@@ -821,6 +821,22 @@ pub struct RecoveryParams {
     /// 2.3, so with it the default searches on real runs too
     /// (`agreement_gain` keeps what those searches find out).
     pub trigger_nats: f64,
+    /// `trigger_nats` for the likelihood field (`sensor.model =
+    /// likelihood_field`) with `hypotheses.enabled`: its search runs when
+    /// `ln w_slow - ln w_fast` reaches this many nats per used beam; the beam
+    /// model reads `trigger_nats`. Default 0.6. Why (measured 2026-12-18,
+    /// fieldglobal; defaults + Wean calibration, re-found within 20 s of the
+    /// seam, `RT=f /tmp/cut-integ.sh`): at 0.8 the field met the whole-log
+    /// splice `1-3` (log 3 starts where log 1 ends, turned 180 degrees, and
+    /// stands still for 5 s) only after its fit had sunk for 5 s, and that
+    /// search's scan fits a corridor look-alike 6 m away better than the
+    /// right place (both models: the beam model too by 3-5 nats), which then
+    /// took the estimate for good on all six seeds; at 0.6 the search runs a
+    /// few scans sooner, where the right place wins. Whole splices, seeds
+    /// 0-5: 28/36 -> 33/36 (`1-3` 0/6 -> 6/6, `5-1` seed 2 and `1-5` seeds 3
+    /// and 5 change); cut splices 12/36 -> 13/36. See the README's
+    /// likelihood-field section for the rest of what it measured.
+    pub field_trigger_nats: f64,
     /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
     /// enters with the log weight of the best hypothesis minus this, nats
     /// (the log prior odds against the robot having been carried there), so

@@ -103,7 +103,7 @@ use crate::particles::{Cloud, Particles};
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
 use crate::rng::{Purpose, StreamRng};
-use crate::sensor::Sensor;
+use crate::sensor::{Sensor, SensorModelKind};
 use rand::Rng;
 use rayon::prelude::*;
 
@@ -134,6 +134,7 @@ impl Default for RecoveryParams {
             jitter_rad: 0.087,
             penalty_nats: 0.0,
             trigger_nats: 0.8,
+            field_trigger_nats: 0.6,
             entry_nats: 55.0,
             gain_nats: 0.0,
             agreement_gain: 0.15,
@@ -149,6 +150,16 @@ impl Default for RecoveryParams {
 }
 
 impl RecoveryParams {
+    /// The search's trigger for a sensor model (with `hypotheses.enabled`):
+    /// `field_trigger_nats` for the likelihood field, `trigger_nats` for the
+    /// beam model.
+    pub fn search_trigger_nats(&self, model: SensorModelKind) -> f64 {
+        match model {
+            SensorModelKind::LikelihoodField => self.field_trigger_nats,
+            SensorModelKind::Beam => self.trigger_nats,
+        }
+    }
+
     /// Whether the recover step's search gates its clusters
     /// (`gain_nats` or `agreement_gain` above 0).
     pub fn gated(&self) -> bool {
@@ -192,6 +203,10 @@ impl RecoveryParams {
             ("filter.recovery.jitter_rad", self.jitter_rad),
             ("filter.recovery.penalty_nats", self.penalty_nats),
             ("filter.recovery.trigger_nats", self.trigger_nats),
+            (
+                "filter.recovery.field_trigger_nats",
+                self.field_trigger_nats,
+            ),
             ("filter.recovery.entry_nats", self.entry_nats),
             ("filter.recovery.gain_nats", self.gain_nats),
             ("filter.recovery.agreement_gain", self.agreement_gain),
@@ -440,7 +455,7 @@ impl Recovery {
         step: u64,
     ) -> usize {
         self.observe(cloud, beams, p);
-        if !p.enabled || !self.triggered(p) {
+        if !p.enabled || !self.triggered(p.trigger_nats) {
             return 0;
         }
         let n = cloud.particles.len();
@@ -486,9 +501,9 @@ impl Recovery {
 
     /// Table 8.3's condition, `w_fast < w_slow`, by at least
     /// `recovery.trigger_nats` per beam.
-    fn triggered(&self, p: &RecoveryParams) -> bool {
+    fn triggered(&self, trigger_nats: f64) -> bool {
         let a = self.averages;
-        a.reset_share() > 0.0 && a.log_w_slow - a.log_w_fast >= p.trigger_nats
+        a.reset_share() > 0.0 && a.log_w_slow - a.log_w_fast >= trigger_nats
     }
 
     /// The recover step with `hypotheses.enabled`: updates the averages and
@@ -496,12 +511,15 @@ impl Recovery {
     /// trigger, or `recovery.search_every` used scans have passed since the
     /// last search) and the robot moved at least `recovery.min_travel_cm`
     /// since the previous used scan (`moved_cm`); the caller spawns
-    /// hypotheses from it.
+    /// hypotheses from it. `trigger_nats` is the averages' trigger
+    /// (`recovery.trigger_nats`, or `field_trigger_nats` with the likelihood
+    /// field: [`RecoveryParams::search_trigger_nats`]).
     pub fn search_due(
         &mut self,
         cloud: &mut Cloud,
         beams: usize,
         p: &RecoveryParams,
+        trigger_nats: f64,
         moved_cm: f64,
     ) -> bool {
         self.observe(cloud, beams, p);
@@ -511,7 +529,7 @@ impl Recovery {
         let periodic = p.search_every > 0 && self.since_search >= p.search_every as u64;
         let spaced = !self.searched || self.since_search >= p.search_gap.max(1) as u64;
         let lost = p.gated() && self.better_found;
-        let due = spaced && (periodic || lost || self.triggered(p));
+        let due = spaced && (periodic || lost || self.triggered(trigger_nats));
         if due {
             self.since_search = 0;
             self.searched = true;
@@ -690,7 +708,7 @@ mod tests {
                 _ => -1.5,
             };
             cloud.log_likelihood[0] = per_beam * beams as f64;
-            if r.search_due(&mut cloud, beams, &p, 10.0) {
+            if r.search_due(&mut cloud, beams, &p, p.trigger_nats, 10.0) {
                 searches.push(k);
             }
         }
@@ -730,7 +748,7 @@ mod tests {
                 if k == 40 {
                     r.found_better(false);
                 }
-                if r.search_due(&mut cloud, beams, &p, 10.0) {
+                if r.search_due(&mut cloud, beams, &p, p.trigger_nats, 10.0) {
                     due.push(k);
                 }
             }
