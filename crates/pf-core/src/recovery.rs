@@ -67,7 +67,11 @@
 //! every `search_gap` scans follows until the robot is found. The
 //! likelihood field's per-beam fit varies more (real runs dip up to 2.3,
 //! simulated kidnaps 0.74-3.5), so with it real runs search too; the
-//! search's gate (below) keeps what it finds out. The search is 50,000 candidates (not 2000: that put about 0.3
+//! search's gate (below) keeps what it finds out. With the field the
+//! hypotheses' search triggers at `recovery.field_trigger_nats` (0.6), not
+//! `trigger_nats`: a robot turned on the spot (real splice `1-3`) is then
+//! searched for a few scans sooner, before a corridor look-alike fits the
+//! scans better than the right place. The search is 50,000 candidates (not 2000: that put about 0.3
 //! candidates in the right 0.5 m x 20 deg basin of the Wean map and missed
 //! 2 of 10 simulated kidnaps) because it is paid only when lost.
 //!
