@@ -438,6 +438,75 @@ fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_t
     );
 }
 
+/// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
+/// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
+/// seam against a run of SECOND alone with the same arguments: when the estimate comes within
+/// 0.5 m of it and stays there. `2@59-4@24` cuts: robotdata2's first 59 s, then robotdata4 from
+/// 24 s on (the whole logs all start and end near (41.4, 40.0) m; cut ones carry the robot tens
+/// of metres).
+/// `PF_REC_SPLICES=3-1,2@59-4@24 PF_REC_SEEDS=1 cargo test -p pf-tests --test e2e recovery:: --
+/// --ignored splice_survey --nocapture`
+#[test]
+#[ignore]
+fn splice_survey() {
+    let Some(wean) = pf_tests::wean_dir() else {
+        return;
+    };
+    let out = PathBuf::from(env("PF_REC_OUT", "/tmp/pf-recovery-survey"));
+    std::fs::create_dir_all(&out).unwrap();
+    let extra = survey_args();
+    let seeds: Vec<String> = env("PF_REC_SEEDS", "1")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    for pair in env("PF_REC_SPLICES", "3-1,1-3,2-4,4-2,5-1,1-5").split(',') {
+        let splice = Splice::make(&wean, &out, pair);
+        for seed in &seeds {
+            // The reference (the second log alone) runs without recovery: with it a
+            // localized run can itself be moved (robotdata1 seeds 1-2, README "Recovery").
+            let run = |input: &Path, name: &str, reference: bool| {
+                let output = out.join(name);
+                let mut args: Vec<String> = extra.clone();
+                if reference {
+                    args.extend(["--set", "filter.recovery.enabled=false"].map(str::to_owned));
+                }
+                args.extend(
+                    ["--seed", seed, "--snapshot-every", "0", "--no-passthrough"]
+                        .map(str::to_owned),
+                );
+                let args: Vec<&str> = args.iter().map(String::as_str).collect();
+                run_replay(input, &output, &args).unwrap();
+                read_track(&output)
+            };
+            let name = &splice.name;
+            let s = run(
+                &splice.spliced,
+                &format!("splice{name}-seed{seed}.mcap"),
+                false,
+            );
+            let r = run(
+                &splice.second,
+                &format!("second{}-seed{seed}.mcap", splice.second_log),
+                true,
+            );
+            let errors = splice.errors(&s, &r);
+            let settled = settled(&errors);
+            let end = errors.last().map_or(f64::NAN, |&(_, e)| e);
+            let before: Vec<f64> = errors.iter().map(|&(_, e)| e).collect();
+            println!(
+                "splice {pair} seed {seed}: {} updates after the seam; within 0.5 m for good \
+                 from {} s after it; error at the end {end:.3} m, max over the last half {:.3} m",
+                errors.len(),
+                settled.map_or("never".to_owned(), |t| format!("{t:.1}")),
+                before[before.len() / 2..]
+                    .iter()
+                    .copied()
+                    .fold(0.0, f64::max)
+            );
+        }
+    }
+}
+
 /// The likelihood field's search trigger on a real kidnap, in CI (two runs of 147 s and one of
 /// 13 s, a few CPU seconds): robotdata1 whole, then robotdata3 (which starts where robotdata1
 /// ends, the robot turned 180 degrees, and stands still for 5 s), field, Wean calibration, seed
@@ -512,73 +581,4 @@ fn the_fields_search_trigger_finds_a_turned_robot_before_a_look_alike_does() {
          shows the difference ({:?})",
         settled(&late)
     );
-}
-
-/// Not a CI test: real kidnaps. `PF_REC_SPLICES=3-1,1-3,...`: FIRST's log then SECOND's with
-/// its odometry rebased (`tests/scripts/splice_robotlogs.py`), recovery on, judged after the
-/// seam against a run of SECOND alone with the same arguments: when the estimate comes within
-/// 0.5 m of it and stays there. `2@59-4@24` cuts: robotdata2's first 59 s, then robotdata4 from
-/// 24 s on (the whole logs all start and end near (41.4, 40.0) m; cut ones carry the robot tens
-/// of metres).
-/// `PF_REC_SPLICES=3-1,2@59-4@24 PF_REC_SEEDS=1 cargo test -p pf-tests --test e2e recovery:: --
-/// --ignored splice_survey --nocapture`
-#[test]
-#[ignore]
-fn splice_survey() {
-    let Some(wean) = pf_tests::wean_dir() else {
-        return;
-    };
-    let out = PathBuf::from(env("PF_REC_OUT", "/tmp/pf-recovery-survey"));
-    std::fs::create_dir_all(&out).unwrap();
-    let extra = survey_args();
-    let seeds: Vec<String> = env("PF_REC_SEEDS", "1")
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    for pair in env("PF_REC_SPLICES", "3-1,1-3,2-4,4-2,5-1,1-5").split(',') {
-        let splice = Splice::make(&wean, &out, pair);
-        for seed in &seeds {
-            // The reference (the second log alone) runs without recovery: with it a
-            // localized run can itself be moved (robotdata1 seeds 1-2, README "Recovery").
-            let run = |input: &Path, name: &str, reference: bool| {
-                let output = out.join(name);
-                let mut args: Vec<String> = extra.clone();
-                if reference {
-                    args.extend(["--set", "filter.recovery.enabled=false"].map(str::to_owned));
-                }
-                args.extend(
-                    ["--seed", seed, "--snapshot-every", "0", "--no-passthrough"]
-                        .map(str::to_owned),
-                );
-                let args: Vec<&str> = args.iter().map(String::as_str).collect();
-                run_replay(input, &output, &args).unwrap();
-                read_track(&output)
-            };
-            let name = &splice.name;
-            let s = run(
-                &splice.spliced,
-                &format!("splice{name}-seed{seed}.mcap"),
-                false,
-            );
-            let r = run(
-                &splice.second,
-                &format!("second{}-seed{seed}.mcap", splice.second_log),
-                true,
-            );
-            let errors = splice.errors(&s, &r);
-            let settled = settled(&errors);
-            let end = errors.last().map_or(f64::NAN, |&(_, e)| e);
-            let before: Vec<f64> = errors.iter().map(|&(_, e)| e).collect();
-            println!(
-                "splice {pair} seed {seed}: {} updates after the seam; within 0.5 m for good \
-                 from {} s after it; error at the end {end:.3} m, max over the last half {:.3} m",
-                errors.len(),
-                settled.map_or("never".to_owned(), |t| format!("{t:.1}")),
-                before[before.len() / 2..]
-                    .iter()
-                    .copied()
-                    .fold(0.0, f64::max)
-            );
-        }
-    }
 }
