@@ -826,7 +826,7 @@ pub struct RecoveryParams {
     /// `ln w_slow - ln w_fast` reaches this many nats per used beam; the beam
     /// model reads `trigger_nats`. Default 0.6. Why (measured 2026-12-18,
     /// fieldglobal; defaults + Wean calibration, re-found within 20 s of the
-    /// seam, `RT=f /tmp/cut-integ.sh`): at 0.8 the field met the whole-log
+    /// seam, `recovery::splice_survey` with the field): at 0.8 the field met the whole-log
     /// splice `1-3` (log 3 starts where log 1 ends, turned 180 degrees, and
     /// stands still for 5 s) only after its fit had sunk for 5 s, and that
     /// search's scan fits a corridor look-alike 6 m away better than the
