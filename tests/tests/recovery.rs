@@ -1,7 +1,7 @@
 //! The recover step on real Wean logs (`filter.recovery`, `crates/pf-core/src/recovery.rs`):
 //! the guard a safe recovery must pass in CI (a localized run is not moved), and the
-//! measurements behind the README's "Recovery" section, ignored: each log with and without
-//! recovery, and real kidnaps spliced from two logs.
+//! measurements behind the "Recovery" section of `docs/localization.md`, ignored: each log
+//! with and without recovery, and real kidnaps spliced from two logs.
 
 // Test helpers outside #[test] functions unwrap too: a failure is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -59,7 +59,7 @@ fn lowest_sustained(agreement: &[f64], k: usize) -> f64 {
 /// 35-45 nats better for seconds: a recover step that searches at every dip of `w_fast` (Table
 /// 8.3's trigger, `trigger_nats` 0, `alpha_fast` 0.1, 2000 candidates) moved this slice 18.6 m
 /// from 18.9 s on; the default trigger (a drop of 0.8 nats per beam) does not search here
-/// (2026-12-18, README "Recovery").
+/// (2026-12-18, `docs/localization.md`, "Recovery").
 #[test]
 fn recovery_leaves_a_localized_real_run_where_it_is() {
     let out = pf_tests::output_dir("recovery-robotdata2");
@@ -101,7 +101,7 @@ fn run_wean_slice(input: &Path, output: &Path, end_s: u32, extra: &[&str]) -> Pa
 /// better; without the gate (`gain_nats` and `agreement_gain` 0) it took the estimate (from
 /// 15.6 s to 57.9 s in every seed). Its beam agreement with the map is 0.4-0.6 below the
 /// incumbent's, so `agreement_gain` keeps it out and the run stays where the run without recovery
-/// is (2026-12-18, README "Recovery").
+/// is (2026-12-18, `docs/localization.md`, "Recovery").
 #[test]
 fn the_search_gate_keeps_the_fields_look_alike_out() {
     let out = pf_tests::output_dir("recovery-robotdata4-field");
@@ -109,7 +109,8 @@ fn the_search_gate_keeps_the_fields_look_alike_out() {
         return;
     };
     // The field as it was before its grey-cell and unknown-border defaults (README "Sensor
-    // models"): those defaults took this dip away, the gate must still hold where one occurs.
+    // models"; measured in docs/localization.md): those defaults took this dip away, the gate
+    // must still hold where one occurs.
     let field = [
         "sensor.model=likelihood_field",
         "sensor.lf_free_grey_cm=200",
@@ -463,7 +464,8 @@ fn splice_survey() {
         let splice = Splice::make(&wean, &out, pair);
         for seed in &seeds {
             // The reference (the second log alone) runs without recovery: with it a
-            // localized run can itself be moved (robotdata1 seeds 1-2, README "Recovery").
+            // localized run can itself be moved (robotdata1 seeds 1-2,
+            // docs/localization.md, "Recovery").
             let run = |input: &Path, name: &str, reference: bool| {
                 let output = out.join(name);
                 let mut args: Vec<String> = extra.clone();

@@ -751,7 +751,8 @@ fn scenario_report() {
     }
 }
 
-/// Held in CI, the cheapest of the recovery measurements (README "Recovery"), issue 11's bound
+/// Held in CI, the cheapest of the recovery measurements (`docs/localization.md`, "Recovery"),
+/// issue 11's bound
 /// on it: on simulated 60 s kidnap runs of the demo map (carried at least 10 m at 30 s), seeds
 /// 1-10, the default filter (recovery on) is localized before the jump on every seed
 /// and re-converges within 20 s of it (error below 0.5 m for good, then the nominal RMSE bound)

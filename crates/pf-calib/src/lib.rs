@@ -368,7 +368,8 @@ fn recommend(
     // The filter has no range-scale parameter and reads ranges at scale 1, so its bias and
     // thinning come from the fit with the scale held at 1. The free fit's scale is reported;
     // on a map whose walls are not where the laser sees them by one fixed offset (the Wean
-    // map) it also takes up some of the map's errors, see the README.
+    // map) it also takes up some of the map's errors, see docs/localization.md, "The Wean
+    // map's calibration".
     let range = unit_scale;
     if let Some(r) = free {
         if r.scale_wall_correlation.abs() > CONFOUNDED {

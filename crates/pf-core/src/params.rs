@@ -253,8 +253,8 @@ pub struct SensorParams {
     /// a (cell, bin) share one evaluation (a memo per chunk of particles, as
     /// the beam model's) and each bin's beam endpoints are whole-cell offsets
     /// computed once per scan. Not in the textbook (a speed choice, like the
-    /// beam model's 1-degree table). Default 0 (see the README's likelihood
-    /// field section for the measurements).
+    /// beam model's 1-degree table). Default 0 (see `docs/localization.md`,
+    /// "Sensor models: the likelihood field, measured", for the measurements).
     pub lf_heading_bins: usize,
 }
 
@@ -808,7 +808,8 @@ pub struct RecoveryParams {
     /// without recovery). But on simulated kidnaps (default sensor model, its
     /// broad `sigma_hit_cm`) the kidnapped cloud scores less than 60 nats
     /// below the truth, and at 60 only 1 of the first 6 runs re-converged
-    /// (at 0: all of them). Default 0 (the figures in the README).
+    /// (at 0: all of them). Default 0 (the figures in `docs/localization.md`,
+    /// "History: before recovery was on by default").
     pub penalty_nats: f64,
     /// Inject (or search) only when the short-term average has fallen at
     /// least this far below the long-term one, nats per used beam (`ln
@@ -834,8 +835,8 @@ pub struct RecoveryParams {
     /// took the estimate for good on all six seeds; at 0.6 the search runs a
     /// few scans sooner, where the right place wins. Whole splices, seeds
     /// 0-5: 28/36 -> 33/36 (`1-3` 0/6 -> 6/6, `5-1` seed 2 and `1-5` seeds 3
-    /// and 5 change); cut splices 12/36 -> 13/36. See the README's
-    /// likelihood-field section for the rest of what it measured.
+    /// and 5 change); cut splices 12/36 -> 13/36. See `docs/localization.md`,
+    /// "Sensor models: the likelihood field, measured", for the rest of what it measured.
     pub field_trigger_nats: f64,
     /// With `hypotheses.enabled`: a hypothesis spawned by the recover step
     /// enters with the log weight of the best hypothesis minus this, nats
@@ -938,7 +939,7 @@ pub struct RecoveryParams {
     /// with `sensor.model = beam` only**: with the likelihood field it made
     /// the cut splices 6/18 -> 3/18 and the whole ones 14/18 -> 9/18 (the
     /// field's fit of the earlier scans favours a heading-flipped place
-    /// 1.6 m off on `1@50-3@99`), so the field ignores it. See the README,
+    /// 1.6 m off on `1@50-3@99`), so the field ignores it. See `docs/localization.md`,
     /// "Recent evidence for newcomers".
     pub window_scans: usize,
     /// With `hypotheses.enabled`: search only at a scan taken after the robot

@@ -60,7 +60,7 @@
 //! spawning 2-15 look-alikes, one of which a closed door let win) and was
 //! blind for 2 s after a kidnap. With `w_slow`'s long memory kept, the
 //! trigger is `ln w_slow - ln w_fast >= recovery.trigger_nats` (0.8 nats per
-//! used beam, `alpha_fast` 0.3). Measured (README "Recovery"), beam model:
+//! used beam, `alpha_fast` 0.3). Measured (`docs/localization.md`, "Recovery"), beam model:
 //! localized robotdata1-5 (Wean calibration) dip at most 0.39-0.71, so no
 //! search fires and their trajectories are byte-identical to recovery off;
 //! simulated kidnaps reach 0.62-1.44 within 3 s of the jump and a search

@@ -92,8 +92,8 @@ pub struct SweepRunArgs {
     /// Seeds: `0..4` (0 to 3), `0..=4` or `0,3,7` [default: the file's, else 0].
     #[arg(long, value_name = "SEEDS")]
     pub seeds: Option<String>,
-    /// Runs at once [default: one per core, each with one filter thread; see the README's
-    /// measurement].
+    /// Runs at once [default: one per core, each with one filter thread; see the measurement in
+    /// docs/measurements.md].
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
     /// Filter threads of each run [default: 1].

@@ -274,7 +274,8 @@ fn localizes_globally_in_an_asymmetric_room() {
 #[test]
 fn localizes_globally_and_tracks_with_half_degree_lasers() {
     // 361 beams from -90 to +90 degrees and 360 over a full turn: beams that
-    // fall between the range table's 1-degree heading bins (see the README).
+    // fall between the range table's 1-degree heading bins (see the README's "Replaying
+    // through the filter"; measured in docs/measurements.md).
     for (geometry, seed) in [
         (ScanGeometry::from_start_end(361, -PI / 2.0, PI / 2.0), 2),
         (ScanGeometry::new(360, -PI, PI / 180.0), 3),

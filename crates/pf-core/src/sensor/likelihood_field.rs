@@ -94,8 +94,8 @@
 //! bin) share one evaluation (a memo per chunk, as the beam model's) and a
 //! miss is integer offsets and gathers. 4x the continuous field on a
 //! converged cloud at 360 bins, but robotdata5's seeds then part by 0.068 m
-//! (0.018 m at 3600 bins, where the memo hits too rarely to pay); see the
-//! README's likelihood-field section.
+//! (0.018 m at 3600 bins, where the memo hits too rarely to pay); see
+//! `docs/localization.md`, "Sensor models: the likelihood field, measured".
 //! **Tolerance vs [`FieldScanLikelihood::reference`]** (f64 trigonometry per
 //! beam, [`crate::OccupancyGrid::cell_of`], the distance transform and
 //! `exp`/`ln` per point): per cell read, endpoint or free-space point, the

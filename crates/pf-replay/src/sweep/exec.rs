@@ -306,7 +306,8 @@ pub fn write_row(out: &Path, row: &RunRow) -> anyhow::Result<()> {
 }
 
 /// The default of `--jobs` and `--threads`: all cores as parallel single-threaded runs (the
-/// faster strategy on 2 cores; README "Sweeps" has the measurement).
+/// faster strategy on 2 cores; `docs/measurements.md`, "Sweeps: parallel strategy and a
+/// resumed survey", has the measurement).
 pub fn default_strategy(todo: usize) -> (usize, usize) {
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
     (cores.min(todo.max(1)), 1)
