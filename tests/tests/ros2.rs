@@ -300,6 +300,40 @@ fn a_wean_log_replays_to_the_same_estimates_as_json_and_as_a_ros2_bag() {
     for (i, (j, r)) in from_json.iter().zip(&from_ros).enumerate() {
         assert_eq!(j, r, "estimate {i} of {}", from_json.len());
     }
+    // `map build` reads the bag's scans (sensor_msgs LaserScan) and laser mount (TFMessage
+    // on /tf_static) as it reads ours: the same map from the same poses, but for cells a ray
+    // of float32 ranges and increments passes on the other side of a boundary.
+    let build = |input: &Path, name: &str| {
+        let yaml = out.join(&format!("{name}.yaml"));
+        let poses = out.join("json.pf.mcap");
+        let args = [
+            "pf-replay".as_ref(),
+            "map".as_ref(),
+            "build".as_ref(),
+            input.as_os_str(),
+            "-o".as_ref(),
+            yaml.as_os_str(),
+            "--poses-from".as_ref(),
+            poses.as_os_str(),
+            "--pose-topic".as_ref(),
+            std::ffi::OsStr::new(topics::PF_POSE),
+        ];
+        let code = pf_replay::cli::run_from_args(args).unwrap();
+        assert_eq!(code, ExitCode::SUCCESS);
+        std::fs::read(out.join(&format!("{name}.pgm"))).unwrap()
+    };
+    let (map_json, map_ros) = (build(&json, "built-json"), build(&ros, "built-ros2"));
+    assert_eq!(map_json.len(), map_ros.len(), "the same size");
+    let apart = map_json
+        .iter()
+        .zip(&map_ros)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(
+        apart * 1000 <= map_json.len(),
+        "{apart} of {} bytes differ",
+        map_json.len()
+    );
     // Choosing the Odometry topic instead gives each scan the interpolation between the `O`
     // records around it, not the `L` record's own pose: a different input, so (in general)
     // different estimates.

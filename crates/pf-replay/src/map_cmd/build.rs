@@ -8,6 +8,8 @@ use clap::Args;
 use pf_maps::occupancy::{LaserPose, LogOddsGrid, MappingParams};
 use pf_maps::{MapMode, PlacedMap, write_ros_map};
 use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
+use pf_msgs::ros2::Ros2Message;
+use pf_msgs::ros2::types as ros2;
 use pf_msgs::{MapGrid, McapWriter, MessageReader, ReadOrder, WriterOptions, topics};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -43,16 +45,99 @@ pub struct BuildArgs {
     pub mcap: Option<PathBuf>,
 }
 
+/// Where `message` of `path` is, for errors: the file, topic and log time.
+fn place(message: &pf_msgs::RawMessage, path: &Path) -> String {
+    format!(
+        "{}: the message on {} at log time {} ns",
+        path.display(),
+        message.topic(),
+        message.log_time_ns
+    )
+}
+
 /// A message of `path` decoded as `M`, an error naming the file, topic and log time.
 fn decode<M: pf_msgs::Message>(message: &pf_msgs::RawMessage, path: &Path) -> anyhow::Result<M> {
-    message.decode().with_context(|| {
-        format!(
-            "{}: the message on {} at log time {} ns",
-            path.display(),
-            message.topic(),
-            message.log_time_ns
-        )
-    })
+    message.decode().with_context(|| place(message, path))
+}
+
+/// A ROS 2 (CDR) message of `path` decoded as `M`; `index` counts the topic's messages.
+fn decode_ros2<M: Ros2Message>(
+    message: &pf_msgs::RawMessage,
+    index: u64,
+    path: &Path,
+) -> anyhow::Result<M> {
+    message
+        .decode_ros2(index)
+        .with_context(|| place(message, path))
+}
+
+/// A scan of either wire profile: `foxglove.LaserScan` (angles from `start_angle` to
+/// `end_angle` inclusive) or `sensor_msgs/msg/LaserScan` (`angle_min` plus `angle_increment`
+/// per beam; ranges as the bag has them, as `run` reads them); its frame with the latter.
+fn read_scan(
+    message: &pf_msgs::RawMessage,
+    index: u64,
+    path: &Path,
+) -> anyhow::Result<(Scan, Option<String>)> {
+    if message.schema_name() == ros2::LaserScan::TYPE_NAME {
+        let s: ros2::LaserScan = decode_ros2(message, index, path)?;
+        let scan = Scan {
+            time_ns: message.log_time_ns,
+            start_rad: f64::from(s.angle_min),
+            step_rad: f64::from(s.angle_increment),
+            ranges: s.ranges.iter().map(|&r| f64::from(r)).collect(),
+        };
+        return Ok((scan, Some(s.header.frame_id)));
+    }
+    let s: LaserScan = decode(message, path)?;
+    let n = s.ranges.len();
+    let step_rad = if n > 1 {
+        (s.end_angle - s.start_angle) / (n - 1) as f64
+    } else {
+        0.0
+    };
+    let scan = Scan {
+        time_ns: message.log_time_ns,
+        start_rad: s.start_angle,
+        step_rad,
+        ranges: s.ranges,
+    };
+    Ok((scan, None))
+}
+
+/// A laser mount in `base_link`: x m, y m, yaw rad.
+type Mount = (f64, f64, f64);
+
+/// The `base_link -> child` transforms of a `/tf` or `/tf_static` message of either wire
+/// profile (`foxglove.FrameTransforms`, `tf2_msgs/msg/TFMessage`): child, (x m, y m, yaw rad).
+fn base_link_children(
+    message: &pf_msgs::RawMessage,
+    index: u64,
+    path: &Path,
+) -> anyhow::Result<Vec<(String, Mount)>> {
+    let planar = |x: f64, y: f64, q: &pf_msgs::geometry::Quaternion| (x, y, q.yaw());
+    if message.schema_name() == ros2::TfMessage::TYPE_NAME {
+        let tf: ros2::TfMessage = decode_ros2(message, index, path)?;
+        return Ok(tf
+            .transforms
+            .iter()
+            .filter(|t| t.header.frame_id == "base_link")
+            .map(|t| {
+                let (p, q) = (&t.transform.translation, &t.transform.rotation);
+                (t.child_frame_id.clone(), planar(p.x, p.y, q))
+            })
+            .collect());
+    }
+    let tf: FrameTransforms = decode(message, path)?;
+    Ok(tf
+        .transforms
+        .iter()
+        .filter(|t| t.parent_frame_id == "base_link")
+        .map(|t| {
+            let (p, q) = (&t.translation, &t.rotation);
+            (t.child_frame_id.clone(), planar(p.x, p.y, q))
+        })
+        .collect())
 }
 
 /// The poses of `topic` in another file (`--poses-from`), through the one pose-channel
@@ -96,7 +181,11 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     }
     let mut poses: Vec<(u64, LaserPose)> = Vec::new();
     let mut scans = Vec::new();
-    let mut mount = None;
+    // The first scan's frame (a ROS 2 scan names it; ours are in `laser`), and every
+    // `base_link -> child` transform seen, the first of each child.
+    let mut scan_frame: Option<String> = None;
+    let mut children: Vec<(String, Mount)> = Vec::new();
+    let mut counts: std::collections::HashMap<String, u64> = std::collections::HashMap::new();
     let input = &args.input;
     let pose_file = args.poses_from.as_ref().unwrap_or(input);
     if let Some(other) = &args.poses_from {
@@ -107,33 +196,34 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     for message in MessageReader::open_with_order(input, ReadOrder::File)? {
         let message = message.with_context(|| format!("reading {}", input.display()))?;
         let topic = message.topic();
+        let index = {
+            let n = counts.entry(topic.to_owned()).or_insert(0);
+            *n += 1;
+            *n
+        };
         if topic == args.pose_topic && args.poses_from.is_none() {
             poses.push((message.log_time_ns, pose_of(&decode(&message, input)?)));
         } else if topic == topics::SCAN {
-            let s: LaserScan = decode(&message, input)?;
-            let n = s.ranges.len();
-            let step_rad = if n > 1 {
-                (s.end_angle - s.start_angle) / (n - 1) as f64
-            } else {
-                0.0
-            };
-            scans.push(Scan {
-                time_ns: message.log_time_ns,
-                start_rad: s.start_angle,
-                step_rad,
-                ranges: s.ranges,
-            });
-        } else if (topic == topics::TF || topic == topics::TF_STATIC) && mount.is_none() {
+            let (scan, frame) = read_scan(&message, index, input)?;
+            if scan_frame.is_none() {
+                scan_frame = Some(frame.unwrap_or_else(|| "laser".to_owned()));
+            }
+            scans.push(scan);
+        } else if topic == topics::TF || topic == topics::TF_STATIC {
             // Our converters and the simulator state the mount on `/tf_static`; reading only
             // `/tf` mapped every Wean scan from the robot's centre, 25 cm behind the laser.
-            let tf: FrameTransforms = decode(&message, input)?;
-            mount = tf
-                .transforms
-                .iter()
-                .find(|t| t.parent_frame_id == "base_link" && t.child_frame_id == "laser")
-                .map(|t| (t.translation.x, t.translation.y, t.rotation.yaw()));
+            for (child, pose) in base_link_children(&message, index, input)? {
+                if !children.iter().any(|(c, _)| *c == child) {
+                    children.push((child, pose));
+                }
+            }
         }
     }
+    let laser_frame = scan_frame.as_deref().unwrap_or("laser");
+    let mount = children
+        .iter()
+        .find(|(c, _)| c == laser_frame)
+        .map(|&(_, pose)| pose);
     if poses.is_empty() {
         let hint = if args.poses_from.is_none() {
             " (only a corrected CARMEN log or a simulation has poses of its own: replay the \
@@ -155,8 +245,8 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     poses.sort_by_key(|p| p.0);
     let (mx, my, myaw) = mount.unwrap_or_else(|| {
         eprintln!(
-            "warning: {}: no base_link -> laser transform on {} or {}: each scan is mapped \
-             from base_link, as if the laser sat at the robot's centre",
+            "warning: {}: no base_link -> {laser_frame} transform on {} or {}: each scan is \
+             mapped from base_link, as if the laser sat at the robot's centre",
             input.display(),
             topics::TF_STATIC,
             topics::TF
