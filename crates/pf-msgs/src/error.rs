@@ -56,7 +56,10 @@ pub enum Error {
         reason: String,
     },
     /// A message's bytes are not the JSON its schema describes.
-    #[error("{path}: message on {topic} at {log_time_ns} ns is not a valid {schema}")]
+    #[error(
+        "{}message on {topic} at {log_time_ns} ns is not a valid {schema}",
+        file_prefix(path)
+    )]
     Decode {
         /// The file.
         path: PathBuf,
@@ -115,3 +118,14 @@ pub enum Error {
 
 /// Result alias of this crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `"PATH: "`, or nothing for an empty path: [`crate::RawMessage::decode`] does not know its
+/// file, and the caller names it (a `: message on ...` with nothing before the colon read as a
+/// missing word).
+fn file_prefix(path: &std::path::Path) -> String {
+    if path.as_os_str().is_empty() {
+        String::new()
+    } else {
+        format!("{}: ", path.display())
+    }
+}

@@ -7,6 +7,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use pf_maps::occupancy::{LaserPose, LogOddsGrid, MappingParams};
 use pf_maps::{MapMode, PlacedMap, write_ros_map};
+use pf_msgs::Message;
 use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
 use pf_msgs::ros2::Ros2Message;
 use pf_msgs::ros2::types as ros2;
@@ -55,9 +56,10 @@ fn place(message: &pf_msgs::RawMessage, path: &Path) -> String {
     )
 }
 
-/// A message of `path` decoded as `M`, an error naming the file, topic and log time.
+/// A message of `path` decoded as `M`, an error naming the file (the decoder's names the
+/// topic and log time).
 fn decode<M: pf_msgs::Message>(message: &pf_msgs::RawMessage, path: &Path) -> anyhow::Result<M> {
-    message.decode().with_context(|| place(message, path))
+    message.decode().with_context(|| path.display().to_string())
 }
 
 /// A ROS 2 (CDR) message of `path` decoded as `M`; `index` counts the topic's messages.
@@ -186,6 +188,7 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     let mut scan_frame: Option<String> = None;
     let mut children: Vec<(String, Mount)> = Vec::new();
     let mut counts: std::collections::HashMap<String, u64> = std::collections::HashMap::new();
+    let mut own_ros2_poses = false;
     let input = &args.input;
     let pose_file = args.poses_from.as_ref().unwrap_or(input);
     if let Some(other) = &args.poses_from {
@@ -202,7 +205,12 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
             *n
         };
         if topic == args.pose_topic && args.poses_from.is_none() {
-            poses.push((message.log_time_ns, pose_of(&decode(&message, input)?)));
+            if message.schema_name() == PoseInFrame::SCHEMA_NAME {
+                poses.push((message.log_time_ns, pose_of(&decode(&message, input)?)));
+            } else {
+                // A ROS 2 pose type (a bag's `PoseStamped` reference, say): read below.
+                own_ros2_poses = true;
+            }
         } else if topic == topics::SCAN {
             let (scan, frame) = read_scan(&message, index, input)?;
             if scan_frame.is_none() {
@@ -218,6 +226,9 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+    }
+    if own_ros2_poses {
+        read_poses(input, &args.pose_topic, &mut poses)?;
     }
     let laser_frame = scan_frame.as_deref().unwrap_or("laser");
     let mount = children
