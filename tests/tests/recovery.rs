@@ -315,6 +315,12 @@ impl Splice {
         }
     }
 
+    /// Where a replay of the second log alone should end to cover the splice until `after_s`
+    /// s past the seam: that time in the second log's clock, plus a second.
+    fn second_end_s(&self, after_s: f64) -> f64 {
+        self.seam_s - self.shift_ns as f64 * 1e-9 + after_s + 1.0
+    }
+
     /// After the seam, each update of the spliced run `s` against the update of the reference
     /// `r` nearest before it in time: (seconds after the seam, position distance in m).
     fn errors(&self, s: &Track, r: &Track) -> Vec<(f64, f64)> {
@@ -337,6 +343,31 @@ impl Splice {
         }
         errors
     }
+}
+
+/// `input` (a splice, or its second log alone) replayed with the Wean calibration and `sets`
+/// (each a `--set`, in order), seed 0, until `end_s` s, into `out/name`: its track.
+fn replay_part(
+    out: &pf_tests::OutputDir,
+    input: &Path,
+    name: &str,
+    end_s: f64,
+    sets: &[&str],
+) -> Track {
+    let preset = wean_calibration();
+    let end = format!("{end_s:.1}");
+    let mut args = vec!["--params", preset.as_str()];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--seed", "0", "--end", end.as_str()]);
+    args.extend(["--snapshot-every", "0", "--no-passthrough"]);
+    let output = out.join(name);
+    assert_eq!(
+        run_replay(input, &output, &args).unwrap(),
+        ExitCode::SUCCESS
+    );
+    read_track(&output)
 }
 
 /// From when on (seconds after the seam) the error stays below 0.5 m; `None`: it does not.
@@ -368,26 +399,18 @@ fn newcomers_that_beat_a_kidnapped_incumbent_stay_until_the_evidence_separates_t
     let splice = Splice::make(&wean, &out.path, "4@24-2@59");
     let after_s = 16.0;
     let run = |input: &Path, name: &str, end_s: f64, sets: &[&str]| {
-        let preset = wean_calibration();
-        let end = format!("{end_s:.1}");
-        let mut args = vec!["--params", preset.as_str(), "--set", "sensor.model=beam"];
-        for s in sets {
-            args.extend(["--set", s]);
-        }
-        args.extend(["--seed", "0", "--end", end.as_str()]);
-        args.extend(["--snapshot-every", "0", "--no-passthrough"]);
-        let output = out.join(name);
-        assert_eq!(
-            run_replay(input, &output, &args).unwrap(),
-            ExitCode::SUCCESS
-        );
-        read_track(&output)
+        replay_part(
+            &out,
+            input,
+            name,
+            end_s,
+            &[&["sensor.model=beam"], sets].concat(),
+        )
     };
-    let second_end_s = splice.seam_s - splice.shift_ns as f64 * 1e-9 + after_s + 1.0;
     let reference = run(
         &splice.second,
         "second.mcap",
-        second_end_s,
+        splice.second_end_s(after_s),
         &["filter.recovery.enabled=false"],
     );
     let end_s = splice.seam_s + after_s;
@@ -526,26 +549,13 @@ fn the_fields_search_trigger_finds_a_turned_robot_before_a_look_alike_does() {
     let splice = Splice::make(&wean, &out.path, "1-3");
     let after_s = 12.0;
     let run = |input: &Path, name: &str, end_s: f64, sets: &[&str]| {
-        let preset = wean_calibration();
-        let end = format!("{end_s:.1}");
-        let mut args = vec!["--params", preset.as_str()];
-        for s in ["sensor.model=likelihood_field"].iter().chain(sets) {
-            args.extend(["--set", s]);
-        }
-        args.extend(["--seed", "0", "--end", end.as_str()]);
-        args.extend(["--snapshot-every", "0", "--no-passthrough"]);
-        let output = out.join(name);
-        assert_eq!(
-            run_replay(input, &output, &args).unwrap(),
-            ExitCode::SUCCESS
-        );
-        read_track(&output)
+        let model = ["sensor.model=likelihood_field"];
+        replay_part(&out, input, name, end_s, &[&model[..], sets].concat())
     };
-    let second_end_s = splice.seam_s - splice.shift_ns as f64 * 1e-9 + after_s + 1.0;
     let reference = run(
         &splice.second,
         "second.mcap",
-        second_end_s,
+        splice.second_end_s(after_s),
         &["filter.recovery.enabled=false"],
     );
     let end_s = splice.seam_s + after_s;
