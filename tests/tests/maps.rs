@@ -27,20 +27,6 @@ fn convert(log: &std::path::Path, map: Option<&std::path::Path>, output: &std::p
     .unwrap();
 }
 
-/// `pf-replay map build INPUT -o YAML EXTRA...`.
-fn map_build(
-    input: &std::path::Path,
-    yaml: &std::path::Path,
-    extra: &[&std::ffi::OsStr],
-) -> anyhow::Result<std::process::ExitCode> {
-    let head = ["pf-replay", "map", "build"].map(std::ffi::OsStr::new);
-    let args = head
-        .into_iter()
-        .chain([input.as_os_str(), "-o".as_ref(), yaml.as_os_str()])
-        .chain(extra.iter().copied());
-    pf_replay::cli::run_from_args(args)
-}
-
 fn map_export(input: &std::path::Path, output: &std::path::Path, mode: &str) {
     let code = pf_replay::cli::run_from_args([
         "pf-replay".as_ref(),
@@ -208,7 +194,8 @@ fn a_map_built_from_corrected_poses_has_walls_where_the_scans_end() {
     convert(&dir.join("aces-corrected.log.gz"), None, &mcap);
     let yaml = out.path().join("aces.yaml");
     let built = out.path().join("aces-map.mcap");
-    let code = map_build(&mcap, &yaml, &["--mcap".as_ref(), built.as_os_str()]).unwrap();
+    let code =
+        crate::support::map_build(&mcap, &yaml, &["--mcap".as_ref(), built.as_os_str()]).unwrap();
     assert_eq!(code, std::process::ExitCode::SUCCESS);
     pf_tests::assert_mcap_check(&built, &["/map:foxglove.Grid"]);
     let map = map_io::load_placed(&yaml).unwrap();
@@ -314,7 +301,7 @@ fn a_map_built_from_a_simulated_run_uses_the_recorded_laser_mount() {
     crate::support::simulate_demo(&sim, "3", "30", &[]);
     let yaml = dir.path().join("built.yaml");
     let args = ["--pose-topic", "/ground_truth", "--resolution", "0.1"].map(std::ffi::OsStr::new);
-    let code = map_build(&sim, &yaml, &args).unwrap();
+    let code = crate::support::map_build(&sim, &yaml, &args).unwrap();
     assert_eq!(code, std::process::ExitCode::SUCCESS);
     let built = map_io::load_placed(&yaml).unwrap();
     let truth =
@@ -350,7 +337,7 @@ fn a_map_built_from_a_simulated_run_uses_the_recorded_laser_mount() {
         "{on_truth} of {walls} built walls on the map's"
     );
     // Without poses of its own (no /reference_pose) the error says how to get some.
-    let err = map_build(&sim, &yaml, &[]).unwrap_err();
+    let err = crate::support::map_build(&sim, &yaml, &[]).unwrap_err();
     let err = format!("{err:#}");
     assert!(
         err.contains("no poses on /reference_pose") && err.contains("--poses-from"),

@@ -209,28 +209,24 @@ fn replay_with_profile_ros2_writes_nav2_topics_with_the_json_numbers() {
     assert_eq!(from_ros.trajectory.frame_ids, ["map"]);
     assert_eq!(from_ros.trajectory.header_mismatches, 0);
     // `map build --poses-from` reads it too: the same map from either run's estimates.
-    let build = |poses: &Path, topic: &str, name: &str| {
-        let yaml = out.join(&format!("{name}.yaml"));
-        let code = pf_replay::cli::run_from_args([
-            "pf-replay".as_ref(),
-            "map".as_ref(),
-            "build".as_ref(),
-            input.as_os_str(),
-            "-o".as_ref(),
-            yaml.as_os_str(),
-            "--poses-from".as_ref(),
-            poses.as_os_str(),
-            "--pose-topic".as_ref(),
-            std::ffi::OsStr::new(topic),
-        ])
-        .unwrap();
-        assert_eq!(code, ExitCode::SUCCESS);
-        std::fs::read(out.join(&format!("{name}.pgm"))).unwrap()
-    };
     assert_eq!(
-        build(&ros, "/amcl_pose", "from-amcl"),
-        build(&json, topics::PF_POSE, "from-pf")
+        built_map(&input, &ros, "/amcl_pose", &out.join("from-amcl.yaml")),
+        built_map(&input, &json, topics::PF_POSE, &out.join("from-pf.yaml"))
     );
+}
+
+/// `pf-replay map build INPUT -o YAML --poses-from POSES --pose-topic TOPIC`: the PGM beside
+/// `yaml`.
+fn built_map(input: &Path, poses: &Path, topic: &str, yaml: &Path) -> Vec<u8> {
+    let extra = [
+        "--poses-from".as_ref(),
+        poses.as_os_str(),
+        "--pose-topic".as_ref(),
+        topic.as_ref(),
+    ];
+    let code = support::map_build(input, yaml, &extra).unwrap();
+    assert_eq!(code, ExitCode::SUCCESS);
+    std::fs::read(yaml.with_extension("pgm")).unwrap()
 }
 
 /// The `/pf/pose` estimates of a run.
@@ -303,24 +299,14 @@ fn a_wean_log_replays_to_the_same_estimates_as_json_and_as_a_ros2_bag() {
     // `map build` reads the bag's scans (sensor_msgs LaserScan) and laser mount (TFMessage
     // on /tf_static) as it reads ours: the same map from the same poses, but for cells a ray
     // of float32 ranges and increments passes on the other side of a boundary.
+    let poses = out.join("json.pf.mcap");
     let build = |input: &Path, name: &str| {
-        let yaml = out.join(&format!("{name}.yaml"));
-        let poses = out.join("json.pf.mcap");
-        let args = [
-            "pf-replay".as_ref(),
-            "map".as_ref(),
-            "build".as_ref(),
-            input.as_os_str(),
-            "-o".as_ref(),
-            yaml.as_os_str(),
-            "--poses-from".as_ref(),
-            poses.as_os_str(),
-            "--pose-topic".as_ref(),
-            std::ffi::OsStr::new(topics::PF_POSE),
-        ];
-        let code = pf_replay::cli::run_from_args(args).unwrap();
-        assert_eq!(code, ExitCode::SUCCESS);
-        std::fs::read(out.join(&format!("{name}.pgm"))).unwrap()
+        built_map(
+            input,
+            &poses,
+            topics::PF_POSE,
+            &out.join(&format!("{name}.yaml")),
+        )
     };
     let (map_json, map_ros) = (build(&json, "built-json"), build(&ros, "built-ros2"));
     assert_eq!(map_json.len(), map_ros.len(), "the same size");

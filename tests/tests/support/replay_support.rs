@@ -96,6 +96,20 @@ pub fn convert_wean_log(log: &str, dir: &Path) -> Option<PathBuf> {
     Some(output)
 }
 
+/// `pf-replay map build INPUT -o YAML EXTRA...`.
+pub fn map_build(
+    input: &Path,
+    yaml: &Path,
+    extra: &[&std::ffi::OsStr],
+) -> anyhow::Result<std::process::ExitCode> {
+    let head = ["pf-replay", "map", "build"].map(std::ffi::OsStr::new);
+    let args = head
+        .into_iter()
+        .chain([input.as_os_str(), "-o".as_ref(), yaml.as_os_str()])
+        .chain(extra.iter().copied());
+    pf_replay::cli::run_from_args(args)
+}
+
 /// `pf-replay run IN -o OUT --quiet --cache-dir <shared> EXTRA...`.
 pub fn run_replay(
     input: &Path,
