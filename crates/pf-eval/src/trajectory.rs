@@ -218,7 +218,8 @@ pub const POSE_TYPES: [&str; 4] = [
 
 /// The header stamp (ns), frame and pose of a pose message of one of [`POSE_TYPES`], or
 /// `None` for another type. `index` (1-based, on its topic) names the message in errors.
-fn read_pose(
+/// The one decoder of a pose channel: [`load`] and `map build` read through it.
+pub fn read_pose(
     message: &pf_msgs::RawMessage,
     index: u64,
     path: &Path,

@@ -7,8 +7,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use pf_maps::occupancy::{LaserPose, LogOddsGrid, MappingParams};
 use pf_maps::{MapMode, PlacedMap, write_ros_map};
-use pf_msgs::Message;
-use pf_msgs::foxglove::{FrameTransforms, LaserScan, PoseInFrame};
+use pf_msgs::foxglove::{FrameTransforms, LaserScan};
 use pf_msgs::ros2::Ros2Message;
 use pf_msgs::ros2::types as ros2;
 use pf_msgs::{MapGrid, McapWriter, MessageReader, ReadOrder, WriterOptions, topics};
@@ -18,13 +17,15 @@ use std::process::ExitCode;
 /// `pf-replay map build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
-    /// The recording: `/scan` (`foxglove.LaserScan`), `/tf_static` or `/tf` (for the laser
-    /// mount, `base_link -> laser`) and a pose topic.
+    /// The recording: `/scan` (`foxglove.LaserScan` or `sensor_msgs/msg/LaserScan`),
+    /// `/tf_static` or `/tf` (for the laser mount, `base_link ->` the scan's frame) and a pose
+    /// topic.
     pub input: PathBuf,
     /// The YAML file to write (the PGM goes beside it).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// The robot poses to map from (`foxglove.PoseInFrame`, frame `map`).
+    /// The robot poses to map from (frame `map`): `foxglove.PoseInFrame` or a ROS 2 pose
+    /// (`PoseStamped`, `PoseWithCovarianceStamped`, `Odometry`).
     #[arg(long, default_value = "/reference_pose")]
     pub pose_topic: String,
     /// Cell size, m.
@@ -147,22 +148,21 @@ fn base_link_children(
 /// ros2`), sorted by log time with equal stamps in file order.
 fn read_poses(path: &Path, topic: &str, poses: &mut Vec<(u64, LaserPose)>) -> anyhow::Result<()> {
     let recording = pf_eval::trajectory::load(path, topic, false)?;
-    poses.extend(recording.trajectory.poses.iter().map(|p| {
-        let laser = LaserPose {
-            x_m: p.x_m(),
-            y_m: p.y_m(),
-            theta_rad: p.yaw_rad(),
-        };
-        (p.time_ns, laser)
-    }));
+    poses.extend(
+        recording
+            .trajectory
+            .poses
+            .iter()
+            .map(|p| (p.time_ns, pose_of(&p.pose))),
+    );
     Ok(())
 }
 
-fn pose_of(p: &PoseInFrame) -> LaserPose {
+fn pose_of(p: &pf_msgs::geometry::Pose) -> LaserPose {
     LaserPose {
-        x_m: p.pose.position.x,
-        y_m: p.pose.position.y,
-        theta_rad: p.pose.orientation.yaw(),
+        x_m: p.position.x,
+        y_m: p.position.y,
+        theta_rad: p.orientation.yaw(),
     }
 }
 
@@ -188,7 +188,6 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     let mut scan_frame: Option<String> = None;
     let mut children: Vec<(String, Mount)> = Vec::new();
     let mut counts: std::collections::HashMap<String, u64> = std::collections::HashMap::new();
-    let mut own_ros2_poses = false;
     let input = &args.input;
     let pose_file = args.poses_from.as_ref().unwrap_or(input);
     if let Some(other) = &args.poses_from {
@@ -205,12 +204,16 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
             *n
         };
         if topic == args.pose_topic && args.poses_from.is_none() {
-            if message.schema_name() == PoseInFrame::SCHEMA_NAME {
-                poses.push((message.log_time_ns, pose_of(&decode(&message, input)?)));
-            } else {
-                // A ROS 2 pose type (a bag's `PoseStamped` reference, say): read below.
-                own_ros2_poses = true;
-            }
+            // Ours or a ROS 2 pose type (a bag's `PoseStamped` reference, say).
+            let Some((_, _, pose)) = pf_eval::trajectory::read_pose(&message, index, input)? else {
+                bail!(
+                    "{}: topic {topic} carries {:?} messages; poses are read from {}",
+                    input.display(),
+                    message.schema_name(),
+                    pf_eval::trajectory::POSE_TYPES.join(", ")
+                );
+            };
+            poses.push((message.log_time_ns, pose_of(&pose)));
         } else if topic == topics::SCAN {
             let (scan, frame) = read_scan(&message, index, input)?;
             if scan_frame.is_none() {
@@ -226,9 +229,6 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-    }
-    if own_ros2_poses {
-        read_poses(input, &args.pose_topic, &mut poses)?;
     }
     let laser_frame = scan_frame.as_deref().unwrap_or("laser");
     let mount = children
