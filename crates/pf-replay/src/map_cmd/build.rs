@@ -198,10 +198,16 @@ pub fn execute(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     for message in MessageReader::open_with_order(input, ReadOrder::File)? {
         let message = message.with_context(|| format!("reading {}", input.display()))?;
         let topic = message.topic();
-        let index = {
-            let n = counts.entry(topic.to_owned()).or_insert(0);
-            *n += 1;
-            *n
+        // 1-based on its topic (names a ROS 2 message in errors); no allocation per message.
+        let index = match counts.get_mut(topic) {
+            Some(n) => {
+                *n += 1;
+                *n
+            }
+            None => {
+                counts.insert(topic.to_owned(), 1);
+                1
+            }
         };
         if topic == args.pose_topic && args.poses_from.is_none() {
             // Ours or a ROS 2 pose type (a bag's `PoseStamped` reference, say).
