@@ -245,15 +245,36 @@ impl Tracking {
 
     /// The posterior step after the filter's weight step: hypothesis weights
     /// from the particles' log-likelihoods, renormalised; the particle weights
-    /// become the posterior before resampling; the hypotheses within
+    /// become the posterior before resampling (`pi_h` times the tempered
+    /// weights within the hypothesis); the hypotheses within
     /// `hypotheses.prune_nats` of the best are kept for resampling.
+    ///
+    /// The particles' log-weights are left as they are: the resampling that
+    /// follows every posterior with hypotheses sets them. The tempered weights
+    /// within each hypothesis are kept (`buffers.tempered`) for that
+    /// resampling, which draws by them: the evidence, the posterior weights
+    /// and the resampling's weights are one pass of `exp` instead of three
+    /// (the same values: the same terms in the same order).
     pub(crate) fn posterior(&mut self, cloud: &mut Cloud, hp: &HypothesisParams) {
         let e = hp.evidence_exponent;
+        let n = cloud.log_likelihood.len();
+        let t = &mut self.buffers.tempered;
+        t.resize(n, 0.0);
         for h in &mut self.hyps {
-            h.log_weight += tempered_evidence(&cloud.log_likelihood[h.start..h.start + h.len], e);
+            let r = h.start..h.start + h.len;
+            let ll = &cloud.log_likelihood[r.clone()];
+            h.log_weight += global::tempered_weights_with_evidence(ll, e, &mut t[r]);
         }
+        self.buffers.tempered_len = n;
         normalise(&mut self.hyps);
-        self.set_mixture_weights(cloud, e, true);
+        let w = &mut cloud.particles.weight;
+        for h in &self.hyps {
+            let r = h.start..h.start + h.len;
+            let pi = h.log_weight.exp();
+            for (w, t) in w[r.clone()].iter_mut().zip(&t[r]) {
+                *w = t * pi;
+            }
+        }
         let best = self
             .hyps
             .iter()

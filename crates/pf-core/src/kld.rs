@@ -36,7 +36,7 @@
 use crate::error::ParamError;
 use crate::particles::{Cloud, Particles};
 use crate::pose::normalize_angle;
-use crate::rng::{Purpose, StreamRng};
+use crate::rng::{Purpose, Streams};
 use crate::sensor::floor_i64;
 use rand::Rng;
 use std::collections::HashSet;
@@ -210,6 +210,42 @@ impl KldSampler {
         seed: u64,
         step: u64,
     ) -> usize {
+        dst.truncate_poses(draw.at);
+        let keys = (seed, step);
+        self.draw_each(src, start, weights, draw, p, keys, |x, y, t| {
+            dst.push_pose(x, y, t);
+        })
+    }
+
+    /// How many samples [`draw`](Self::draw) draws, without writing them:
+    /// the hypotheses' resampling only takes the count from KLD (it then
+    /// draws the particles low-variance).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn count(
+        &mut self,
+        src: &Particles,
+        start: usize,
+        weights: &[f64],
+        draw: Draw,
+        p: &KldParams,
+        seed: u64,
+        step: u64,
+    ) -> usize {
+        self.draw_each(src, start, weights, draw, p, (seed, step), |_, _, _| {})
+    }
+
+    /// The loop of [`draw`](Self::draw): each drawn pose goes to `each`.
+    #[allow(clippy::too_many_arguments)]
+    fn draw_each(
+        &mut self,
+        src: &Particles,
+        start: usize,
+        weights: &[f64],
+        draw: Draw,
+        p: &KldParams,
+        (seed, step): (u64, u64),
+        mut each: impl FnMut(f64, f64, f64),
+    ) -> usize {
         self.cumulative.clear();
         let mut total = 0.0;
         for &w in weights {
@@ -222,15 +258,17 @@ impl KldSampler {
         let Draw { at, floor, cap } = draw;
         let mut target = floor.min(cap);
         let mut m = 0;
-        dst.truncate_poses(at);
+        // `StreamRng::new(seed, Resample, step, i)` with the step's keys
+        // mixed once (`rng::Streams`), not at every draw.
+        let streams = Streams::new(seed, Purpose::Resample, step);
         // A draw in the same bin as the one before it cannot add a bin: no
         // hash lookup for it (a converged cloud fills a handful of bins).
         let mut previous = None;
         while m < target {
-            let u: f64 = StreamRng::new(seed, Purpose::Resample, step, (at + m) as u64).random();
+            let u: f64 = streams.at((at + m) as u64).random();
             let i = start + self.first_above(u, u * total).min(last);
             let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
-            dst.push_pose(x, y, t);
+            each(x, y, t);
             m += 1;
             // `floor_i64` is `floor() as i64` without the library call (the
             // three calls were 8 % of the draws: `perf`, lfspeed2).
@@ -276,7 +314,10 @@ impl KldSampler {
         if len == 0 {
             return 0;
         }
-        let j = ((u * len as f64) as usize).min(len - 1);
+        // Through i64: x86-64 converts f64 to i64 in one instruction, to
+        // usize in about ten (the same index: both saturate, NaN is 0).
+        let j = ((u * len as f64) as i64).max(0) as usize;
+        let j = j.min(len - 1);
         let mut i = self.guide[j];
         // The guide's threshold is at most `target` but for rounding; if
         // not, search the whole set.

@@ -19,6 +19,13 @@ pub(super) struct Buffers {
     pub(super) hyps: Vec<Hypothesis>,
     /// Weights within one hypothesis.
     weights: Vec<f64>,
+    /// The posterior step's tempered weights within each hypothesis
+    /// (normalised per hypothesis), per particle of the set.
+    pub(super) tempered: Vec<f64>,
+    /// `tempered` holds the weights of particles `..tempered_len` (the set
+    /// at the posterior step, before any spawn appended to it); 0 once a
+    /// resampling has used them.
+    pub(super) tempered_len: usize,
     /// Resampled indices within one hypothesis.
     indices: Vec<usize>,
     /// Merge: each hypothesis's mean, group, and each group's first mean.
@@ -33,6 +40,7 @@ impl Buffers {
     /// and pruning only remove some).
     pub(super) fn reserve(&mut self, n: usize, max: usize) {
         self.weights.reserve(n);
+        self.tempered.reserve(n);
         self.indices.reserve(n);
         self.hyps.reserve(max);
         self.means.reserve(max);
@@ -82,29 +90,36 @@ impl Tracking {
         for (j, h) in hyps.iter().enumerate() {
             let (floor, cap) = shares(params, kld.is_some(), k, j);
             let src = h.start..h.start + h.len;
-            let w = &mut self.buffers.weights;
-            w.resize(h.len, 0.0);
-            if weighted {
-                global::tempered_weights_into(&cloud.log_likelihood[src.clone()], e, w);
+            let b = &mut self.buffers;
+            // A hypothesis the posterior step weighed has its weights there
+            // (its likelihoods have not changed since); a spawned one not.
+            let w: &[f64] = if weighted && src.end <= b.tempered_len {
+                &b.tempered[src.clone()]
             } else {
-                w.fill(1.0 / h.len as f64);
-            }
+                let w = &mut b.weights;
+                w.resize(h.len, 0.0);
+                if weighted {
+                    global::tempered_weights_into(&cloud.log_likelihood[src.clone()], e, w);
+                } else {
+                    w.fill(1.0 / h.len as f64);
+                }
+                w
+            };
             // With KLD the count is the KLD draw's; the particles are then
-            // drawn again, low-variance, to that count (the multinomial draws
-            // are overwritten: they only count bins). Low-variance resampling
-            // adds less noise, which the seed agreement on the Wean logs
-            // shows (issue 11's closing note).
+            // drawn low-variance to that count (the multinomial draws only
+            // count bins: `KldSampler::count` does not write them).
+            // Low-variance resampling adds less noise, which the seed
+            // agreement on the Wean logs shows (issue 11's closing note).
             let (len, offset) = match kld.as_deref_mut() {
                 Some(sampler) => {
                     let draw = Draw { at, floor, cap };
                     let p = &params.filter.kld;
-                    let (src, dst) = (&cloud.particles, &mut cloud.scratch);
-                    let len = sampler.draw(src, h.start, w, dst, draw, p, seed, step);
+                    let len = sampler.count(&cloud.particles, h.start, w, draw, p, seed, step);
                     (len, u64::MAX - j as u64)
                 }
                 None => (cap, j as u64 + 1),
             };
-            let idx = &mut self.buffers.indices;
+            let idx = &mut b.indices;
             idx.resize(len, 0);
             let r01: f64 = StreamRng::new(seed, Purpose::Resample, step, offset).random();
             low_variance_indices(w, r01, idx);
@@ -123,10 +138,11 @@ impl Tracking {
         }
         cloud.scratch.resize(at);
         self.buffers.hyps = hyps;
+        self.buffers.tempered_len = 0;
         std::mem::swap(&mut cloud.particles, &mut cloud.scratch);
         self.merge(cloud);
         crate::resample::roughen(&mut cloud.particles, &params.filter, seed, step);
-        self.set_mixture_weights(cloud, e, false);
+        self.set_mixture_weights(cloud);
     }
 
     /// Merges hypotheses whose means are within 50 cm and 0.2 rad: the
@@ -193,25 +209,16 @@ impl Tracking {
         normalise(&mut self.hyps);
     }
 
-    /// Particle weights: `pi_h / len_h`, times `exp(e * ll)` within the
-    /// hypothesis when `with_likelihood` (the posterior before resampling).
-    pub(super) fn set_mixture_weights(&self, cloud: &mut Cloud, e: f64, with_likelihood: bool) {
+    /// Particle weights after a resampling: `pi_h / len_h`, and their
+    /// logarithms. One `ln` per hypothesis (its particles share the weight),
+    /// not one per particle. The hypotheses cover the whole set.
+    fn set_mixture_weights(&self, cloud: &mut Cloud) {
         let p = &mut cloud.particles;
         for h in &self.hyps {
             let r = h.start..h.start + h.len;
-            if with_likelihood {
-                let w = &mut p.weight[r.clone()];
-                global::tempered_weights_into(&cloud.log_likelihood[r], e, w);
-                let pi = h.log_weight.exp();
-                for dst in w.iter_mut() {
-                    *dst *= pi;
-                }
-            } else {
-                p.weight[r].fill(h.log_weight.exp() / h.len as f64);
-            }
-        }
-        for (lw, w) in p.log_weight.iter_mut().zip(&p.weight) {
-            *lw = w.ln();
+            let w = h.log_weight.exp() / h.len as f64;
+            p.weight[r.clone()].fill(w);
+            p.log_weight[r].fill(w.ln());
         }
     }
 }
