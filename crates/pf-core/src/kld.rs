@@ -109,6 +109,17 @@ pub fn kld_bound(bins: usize, epsilon: f64, quantile_z: f64) -> f64 {
 /// A histogram bin of a pose.
 type Bin = (i64, i64, i64);
 
+/// The bin of the pose `(x, y, t)`. `floor_i64` is `floor() as i64` without
+/// the library call (the three calls were 8 % of the draws: `perf`, lfspeed2).
+#[inline]
+fn bin(p: &KldParams, x: f64, y: f64, t: f64) -> Bin {
+    (
+        floor_i64(x / p.bin_x_cm),
+        floor_i64(y / p.bin_y_cm),
+        floor_i64(normalize_angle(t) / p.bin_theta_rad),
+    )
+}
+
 /// The bins' hash: each word folded in by rotate, xor and an odd multiply
 /// (rustc's FxHash step), the high bits mixed down at the end because the
 /// hash table indexes by the low bits.
@@ -152,6 +163,8 @@ pub(crate) struct KldSampler {
     guide: Vec<usize>,
     /// Occupied bins of the samples drawn so far.
     bins: HashSet<Bin, BuildHasherDefault<BinHasher>>,
+    /// The bin of each particle of the set being resampled.
+    bin_of: Vec<Bin>,
 }
 
 impl KldSampler {
@@ -160,6 +173,7 @@ impl KldSampler {
         Self {
             cumulative: Vec::with_capacity(n),
             guide: Vec::with_capacity(n),
+            bin_of: Vec::with_capacity(n),
             bins: HashSet::with_capacity_and_hasher(max_particles, BuildHasherDefault::default()),
         }
     }
@@ -211,6 +225,7 @@ impl KldSampler {
         step: u64,
     ) -> usize {
         dst.truncate_poses(draw.at);
+        self.fill_bins(src, start, weights.len(), p);
         let keys = (seed, step);
         self.draw_each(src, start, weights, draw, p, keys, |x, y, t| {
             dst.push_pose(x, y, t);
@@ -220,6 +235,18 @@ impl KldSampler {
     /// How many samples [`draw`](Self::draw) draws, without writing them:
     /// the hypotheses' resampling only takes the count from KLD (it then
     /// draws the particles low-variance).
+    ///
+    /// Without drawing when the bins decide it: the draws can only fill bins
+    /// of the set's particles, so when every number of those bins gives the
+    /// floor (`clamp(M_x, floor, cap) = floor` for 1 up to the count of
+    /// distinct bins in the set, checked in the set's order), the draws
+    /// never raise the target and stop at the floor: the count is the
+    /// floor, whatever they draw. A converged hypothesis of 2,000 particles
+    /// spans a handful of bins (4-7 on average on robotdata1, 2 and 4),
+    /// where `M_x` asks for tens; the 2,000 draws, each a search through the
+    /// cumulative weights, were 8 % of a default robotdata1 replay after its
+    /// first scan (`perf`, EPYC, one thread). A spread set falls through to
+    /// the draws.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn count(
         &mut self,
@@ -231,10 +258,63 @@ impl KldSampler {
         seed: u64,
         step: u64,
     ) -> usize {
+        self.fill_bins(src, start, weights.len(), p);
+        if self.floor_decides(draw, p) {
+            return draw.floor.min(draw.cap);
+        }
         self.draw_each(src, start, weights, draw, p, (seed, step), |_, _, _| {})
     }
 
-    /// The loop of [`draw`](Self::draw): each drawn pose goes to `each`.
+    /// Each particle's bin (`bin_of`) for the set `start..start + n` of
+    /// `src`, in one pass before the draws: a draw then reads its particle's
+    /// bin instead of dividing its pose by the bin sizes (the same function
+    /// of the same pose, so the same bins). The divisions, a chain of three
+    /// after each draw's search, were the largest part of the draws
+    /// (`perf`, EPYC); in their own loop they overlap.
+    fn fill_bins(&mut self, src: &Particles, start: usize, n: usize, p: &KldParams) {
+        self.bin_of.clear();
+        let r = start..start + n;
+        let (xs, ys, ts) = (
+            &src.x_cm[r.clone()],
+            &src.y_cm[r.clone()],
+            &src.theta_rad[r],
+        );
+        let bin_of = xs
+            .iter()
+            .zip(ys)
+            .zip(ts)
+            .map(|((&x, &y), &t)| bin(p, x, y, t));
+        self.bin_of.extend(bin_of);
+    }
+
+    /// True when the draws of [`count`](Self::count) would stop at the
+    /// floor whatever they draw: the set (`bin_of`) is not empty and every
+    /// number of occupied bins up to its count of distinct bins keeps the
+    /// target at the floor. (Leaves `bins` holding some of the set's bins;
+    /// the draws clear it.)
+    fn floor_decides(&mut self, draw: Draw, p: &KldParams) -> bool {
+        let lo = draw.floor.min(draw.cap);
+        // The draws' target after `k` occupied bins.
+        let floor_at = |k: usize| {
+            let bound = kld_bound(k, p.epsilon, p.quantile_z).ceil();
+            (bound as usize).clamp(lo, draw.cap) == lo
+        };
+        if self.bin_of.is_empty() {
+            return false;
+        }
+        self.bins.clear();
+        let mut previous = None;
+        for &b in &self.bin_of {
+            if previous != Some(b) && self.bins.insert(b) && !floor_at(self.bins.len()) {
+                return false;
+            }
+            previous = Some(b);
+        }
+        true
+    }
+
+    /// The loop of [`draw`](Self::draw) after [`fill_bins`](Self::fill_bins)
+    /// of the same set: each drawn pose goes to `each`.
     #[allow(clippy::too_many_arguments)]
     fn draw_each(
         &mut self,
@@ -266,17 +346,11 @@ impl KldSampler {
         let mut previous = None;
         while m < target {
             let u: f64 = streams.at((at + m) as u64).random();
-            let i = start + self.first_above(u, u * total).min(last);
-            let (x, y, t) = (src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
-            each(x, y, t);
+            let k = self.first_above(u, u * total).min(last);
+            let i = start + k;
+            each(src.x_cm[i], src.y_cm[i], src.theta_rad[i]);
             m += 1;
-            // `floor_i64` is `floor() as i64` without the library call (the
-            // three calls were 8 % of the draws: `perf`, lfspeed2).
-            let bin = (
-                floor_i64(x / p.bin_x_cm),
-                floor_i64(y / p.bin_y_cm),
-                floor_i64(normalize_angle(t) / p.bin_theta_rad),
-            );
+            let bin = self.bin_of[k];
             if previous != Some(bin) && self.bins.insert(bin) {
                 let bound = kld_bound(self.bins.len(), p.epsilon, p.quantile_z).ceil();
                 target = (bound as usize).clamp(floor.min(cap), cap);
@@ -366,6 +440,37 @@ mod tests {
                 let want = s.cumulative.partition_point(|&c| c <= u * total);
                 proptest::prop_assert_eq!(s.first_above(u, u * total), want, "u {}", u);
             }
+        }
+    }
+
+    proptest::proptest! {
+        /// `count` (which skips the draws when the set's bins decide) is
+        /// the count of the draws, for sets in a few bins (the shortcut) and
+        /// spread ones (the draws), at any floor and cap.
+        #[test]
+        fn the_count_is_the_draws_count(
+            poses in proptest::collection::vec(
+                (0.0..1.0f64, 0.0..1.0f64, -3.1..3.1f64, 0.0..1.0f64), 1..400),
+            spread_cm in proptest::prop_oneof![
+                proptest::strategy::Just(60.0), proptest::strategy::Just(3000.0)],
+            floor in 0usize..300,
+            cap in 1usize..600,
+            seed in 0u64..4,
+        ) {
+            let p = KldParams { epsilon: 0.2, ..KldParams::default() };
+            let mut src = Particles::default();
+            for &(x, y, t, _) in &poses {
+                src.push_pose(x * spread_cm, y * spread_cm, t * spread_cm.min(100.0) / 100.0);
+            }
+            // A hypothesis in the middle of the set.
+            let start = poses.len() / 3;
+            let weights: Vec<f64> = poses[start..].iter().map(|q| q.3 * q.3).collect();
+            let draw = Draw { at: 5, floor, cap };
+            let mut s = KldSampler::new(poses.len(), 600);
+            let counted = s.count(&src, start, &weights, draw, &p, seed, 7);
+            let mut dst = Particles::default();
+            let drawn = s.draw(&src, start, &weights, &mut dst, draw, &p, seed, 7);
+            proptest::prop_assert_eq!(counted, drawn);
         }
     }
 
