@@ -2,9 +2,9 @@
 
 use crate::map::OccupancyGrid;
 use crate::pose::{Pose2, normalize_angle};
+use crate::rng::StandardNormal;
 use crate::rng::{Purpose, StreamRng};
 use rand::Rng;
-use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 

@@ -44,9 +44,9 @@ use crate::init;
 use crate::params::{FilterParams, MotionParams};
 use crate::particles::Particles;
 use crate::pose::{Pose2, normalize_angle};
+use crate::rng::StandardNormal;
 use crate::rng::{Purpose, Streams};
 use rand::Rng;
-use rand_distr::StandardNormal;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// The odometry reading between two poses as `(rot1, trans, rot2)`.

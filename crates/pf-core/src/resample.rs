@@ -5,9 +5,9 @@ use crate::init;
 use crate::params::FilterParams;
 use crate::particles::Particles;
 use crate::pose::normalize_angle;
+use crate::rng::StandardNormal;
 use crate::rng::{Purpose, Streams};
 use rand::Rng;
-use rand_distr::StandardNormal;
 
 /// Roughening (`filter.roughen_*`): independent Gaussian noise of standard
 /// deviation `roughen_xy_cm` on x and y and `roughen_theta_rad` on the heading

@@ -11,6 +11,10 @@
 
 use rand::RngCore;
 
+mod normal;
+
+pub use normal::StandardNormal;
+
 /// What a stream is used for, so steps of different kinds never share noise.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u64)]

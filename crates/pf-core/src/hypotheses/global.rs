@@ -49,11 +49,11 @@ use crate::particles::Particles;
 use crate::pose::{angle_diff, normalize_angle};
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
+use crate::rng::StandardNormal;
 use crate::rng::{Purpose, StreamRng};
 use crate::scan::ScanGeometry;
 use crate::sensor::Sensor;
 use rand::Rng;
-use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 /// Values per rayon task in the reductions (fixed, so sums do not depend on
