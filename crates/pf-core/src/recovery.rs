@@ -330,19 +330,28 @@ pub(crate) fn log_marginal(weight: &[f64], log_likelihood: &[f64], terms: &mut V
         .zip(log_likelihood.par_chunks(CHUNK))
         .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|((t, w), l)| {
-            // `ln w` of the previous particle is reused when the weight
-            // repeats: after a resampling every weight is 1/N, and two `ln`
-            // per particle were 5 % of a robotdata1 run (report params).
-            let mut last = (f64::NAN, f64::NAN);
-            for ((t, &w), &l) in t.iter_mut().zip(w).zip(l) {
-                *t = if w > 0.0 {
-                    if w.to_bits() != last.0.to_bits() {
-                        last = (w, w.ln());
-                    }
-                    last.1 + l
+            // One `ln w` per run of equal weights: after a resampling every
+            // weight is 1/N (or a hypothesis's `pi_h / len_h`), and two `ln`
+            // per particle were 5 % of a robotdata1 run (report params). The
+            // `ln` is outside the loop over the run: written as a cache in
+            // the loop (`if w != last { last = (w, w.ln()) }`), the compiler
+            // computed it for every particle anyway (callgrind: 2,000 `ln`
+            // per update of a default robotdata1 run, EPYC build).
+            // (`terms` is the shorter of the two sets: so is its chunk.)
+            let w = &w[..t.len()];
+            let mut i = 0;
+            while i < w.len() {
+                let wi = w[i];
+                let run = w[i..].iter().take_while(|v| v.to_bits() == wi.to_bits());
+                let end = i + run.count();
+                let (t, l) = (&mut t[i..end], &l[i..end]);
+                if wi > 0.0 {
+                    let lw = wi.ln();
+                    t.iter_mut().zip(l).for_each(|(t, &l)| *t = lw + l);
                 } else {
-                    f64::NEG_INFINITY
-                };
+                    t.fill(f64::NEG_INFINITY);
+                }
+                i = end;
             }
         });
     let max = terms.iter().fold(f64::NEG_INFINITY, |m, &t| m.max(t));
@@ -674,6 +683,20 @@ mod tests {
         assert_eq!(
             log_marginal(&[0.0; 3], &[1.0; 3], &mut Vec::new()),
             f64::NEG_INFINITY
+        );
+        // More weights than likelihoods (the terms are the shorter set's),
+        // and a NaN weight (no term).
+        let mut longer = w.clone();
+        longer.extend([0.5; 1500]);
+        let got = log_marginal(&longer, &ll[..n - 700], &mut Vec::new());
+        let want = log_marginal(&w[..n - 700], &ll[..n - 700], &mut Vec::new());
+        assert_eq!(got.to_bits(), want.to_bits());
+        let (mut nan, mut zero) = (w.clone(), w.clone());
+        (nan[5], zero[5]) = (f64::NAN, 0.0);
+        let (a, b) = (&mut Vec::new(), &mut Vec::new());
+        assert_eq!(
+            log_marginal(&nan, &ll, a).to_bits(),
+            log_marginal(&zero, &ll, b).to_bits()
         );
     }
 
