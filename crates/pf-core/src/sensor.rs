@@ -378,6 +378,15 @@ impl Sensor {
         }
     }
 
+    /// How far ahead of the robot the beam model's laser sits (its table
+    /// row is that cell's), 0 for the likelihood field.
+    pub(crate) fn laser_offset_cm(&self) -> f64 {
+        match self {
+            Self::Beam(b) => b.scan.laser_offset_cm(),
+            Self::LikelihoodField(_) => 0.0,
+        }
+    }
+
     /// Whether [`score_chunk_with_prior`](Self::score_chunk_with_prior)
     /// scores a chunk on the calling thread (the beam model).
     pub(crate) fn scores_by_chunk(&self) -> bool {

@@ -147,6 +147,9 @@ pub(crate) struct Context<'a> {
     pub step: u64,
 }
 
+/// Headings the sort key of [`score_in_cell_order`] tells apart.
+const KEY_HEADINGS: usize = 256;
+
 /// Scores every pose of `p` into `out` with `sensor` (prepared for the
 /// scan), in parallel (per-index, so the result does not depend on the
 /// thread count), with the map prior the tracking uses (the filter's weight
@@ -158,19 +161,37 @@ pub(crate) struct Context<'a> {
 /// particles (seed 0) or all of them (seed 2, which then tracked a copy of
 /// the trajectory 18 m away).
 ///
-/// The poses are evaluated in the order of their map cells (a counting sort
-/// by cell) and written back in `p`'s order. Each score depends only on its
-/// pose, so the values are the ones `p`'s order would give; in cell order neighbouring poses read neighbouring
-/// table rows. The candidates are uniform over the map, so in their own
-/// order every one read its 720-byte row of the 62 MB table from memory:
-/// on robotdata1 (defaults, 200,000 candidates) scoring them was a quarter
-/// of the whole run.
+/// The poses are evaluated in the order of their lasers' map cells (a
+/// counting sort by cell) and written back in `p`'s order. Each score
+/// depends only on its pose, so the values are the ones `p`'s order would
+/// give; in cell order neighbouring poses read neighbouring table rows. The
+/// candidates are uniform over the map, so in their own order every one read
+/// its 720-byte row of the 62 MB table from memory: on robotdata1 (defaults,
+/// 200,000 candidates) scoring them was a quarter of the whole run. The row
+/// is the laser's cell's, up to `sensor.laser_offset_cm` (25 cm, 2.5 cells)
+/// ahead of the robot in any direction: sorted by the robot's cell, poses
+/// one after the other read rows up to three map rows (1.7 MB of table)
+/// apart. The key places the laser with the heading rounded to one of
+/// [`KEY_HEADINGS`] (0.3 cm off at 25 cm; a key is only an order). By the
+/// laser's cell the coarse pass over robotdata1's 200,000 candidates took
+/// 32-33 instead of 36-37 ms (AMD EPYC, 2 threads, `--end 0.1`).
 fn score_in_cell_order(cx: &Context<'_>, sensor: &Sensor, p: &Particles, out: &mut [f64]) {
     let (w, h, res) = (cx.grid.width(), cx.grid.height(), cx.grid.resolution_cm());
-    // Off-map poses (none are drawn, but be total) share the last bucket.
+    // Off-map lasers share the last bucket.
     let cells = w * h;
+    let per_heading = KEY_HEADINGS as f64 / std::f64::consts::TAU;
+    let offset = sensor.laser_offset_cm();
+    let ahead: Vec<(f64, f64)> = (0..KEY_HEADINGS)
+        .map(|k| {
+            let (s, c) = (k as f64 / per_heading).sin_cos();
+            (offset * c, offset * s)
+        })
+        .collect();
     let cell = |i: usize| {
-        let (fx, fy) = (p.x_cm[i] / res, p.y_cm[i] / res);
+        // Truncated, not rounded (no library call): only an order.
+        let k = (p.theta_rad[i] * per_heading + 0.5) as i64;
+        let (dx, dy) = ahead[k.rem_euclid(KEY_HEADINGS as i64) as usize];
+        let (fx, fy) = ((p.x_cm[i] + dx) / res, (p.y_cm[i] + dy) / res);
         if fx >= 0.0 && fy >= 0.0 && (fx as usize) < w && (fy as usize) < h {
             fy as usize * w + fx as usize
         } else {
@@ -179,7 +200,8 @@ fn score_in_cell_order(cx: &Context<'_>, sensor: &Sensor, p: &Particles, out: &m
     };
     let n = p.len();
     let keys: Vec<usize> = (0..n).map(cell).collect();
-    let mut start = vec![0usize; cells + 2];
+    // Buckets 0..=cells (the last one off the map), counted at `k + 2`.
+    let mut start = vec![0usize; cells + 3];
     for &k in &keys {
         start[k + 2] += 1;
     }
@@ -673,4 +695,72 @@ fn hypotheses(cx: &Context<'_>, p: &Particles, cur: &[f64]) -> (Particles, Vec<H
         });
     }
     (out, hyps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Params;
+    use crate::range_table::{RangeTable, RangeTableConfig};
+    use crate::sensor::SensorModel;
+    use std::sync::Arc;
+
+    /// Regression: a pose whose laser lies off the map (a robot at the edge
+    /// facing out) took the sort's off-map bucket, one past the counters'
+    /// end (a panic); and whatever the order, each pose gets its own score.
+    #[test]
+    fn cell_order_scores_every_pose_as_alone_even_with_lasers_off_the_map() {
+        let (w, h) = (60, 40);
+        let mut occ = vec![0.0f32; w * h];
+        for iy in 0..h {
+            for ix in 0..w {
+                if (20..22).contains(&ix) && iy < 25 {
+                    occ[iy * w + ix] = 1.0;
+                }
+            }
+        }
+        let grid = OccupancyGrid::new(w, h, 10.0, occ).unwrap();
+        let p = Params::default();
+        let table = Arc::new(RangeTable::build(&grid, &RangeTableConfig::from_params(&p)));
+        let geometry = ScanGeometry::wean();
+        let ranges: Vec<f32> = (0..geometry.beams).map(|i| 100.0 + i as f32).collect();
+        let mut sensor = Sensor::new(&p, &grid, || table).unwrap();
+        sensor.prepare(&ranges, &geometry);
+        let blocked = BlockMask::new(&grid, p.map.obstacle_threshold);
+        let free = init::free_cells(&grid, p.map.free_threshold);
+        let cx = Context {
+            purpose: Use::FirstScan,
+            grid: &grid,
+            sensor: &sensor,
+            ranges_cm: &ranges,
+            geometry: &geometry,
+            free_cells: &free,
+            blocked: &blocked,
+            params: &p.hypotheses,
+            particles: 10,
+            seed: 0,
+            step: 0,
+        };
+        let pi = std::f64::consts::PI;
+        let poses = [
+            (5.0, 200.0, pi),
+            (300.0, 5.0, -0.5 * pi),
+            (595.0, 395.0, 0.25 * pi),
+            (300.0, 300.0, 1.0),
+            (301.0, 299.0, 1.0),
+            (100.0, 50.0, -2.0),
+            (5.0, 200.0, 0.0),
+        ];
+        let mut ps = Particles::with_len(poses.len());
+        for (i, &(x, y, t)) in poses.iter().enumerate() {
+            (ps.x_cm[i], ps.y_cm[i], ps.theta_rad[i]) = (x, y, t);
+        }
+        let mut out = vec![0.0; poses.len()];
+        score_in_cell_order(&cx, &sensor, &ps, &mut out);
+        for (i, &(x, y, t)) in poses.iter().enumerate() {
+            let mut one = [0.0];
+            sensor.score_with_prior(&blocked, &[x], &[y], &[t], &mut one);
+            assert_eq!(out[i].to_bits(), one[0].to_bits(), "pose {i}");
+        }
+    }
 }

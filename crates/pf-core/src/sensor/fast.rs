@@ -245,6 +245,11 @@ impl ScanLikelihood {
         &self.model
     }
 
+    /// `sensor.laser_offset_cm`.
+    pub(crate) fn laser_offset_cm(&self) -> f64 {
+        self.laser_offset_cm
+    }
+
     /// Number of beams used in the current scan.
     pub fn beams(&self) -> usize {
         self.beams.len()
