@@ -12,7 +12,7 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use anyhow::anyhow;
-use pf_msgs::{Encoded, McapWriter};
+use pf_msgs::{Encoded, McapWriter, Message, encode_json};
 
 /// Batches waiting for the thread at most (then the pipeline waits for it).
 const QUEUE: usize = 16;
@@ -40,12 +40,29 @@ enum Op {
         publish_time_ns: u64,
         data: Vec<u8>,
     },
+    /// A JSON message made and encoded on the thread ([`FileThread::write_json_with`]).
+    Json {
+        channel: usize,
+        time_ns: u64,
+        encode: Encode,
+    },
     Metadata {
         name: String,
         values: BTreeMap<String, String>,
     },
     /// Write the summary and rename the file into place.
     Finish,
+}
+
+/// Makes a message and writes its JSON into the buffer (cleared first).
+struct Encode(Box<EncodeFn>);
+
+type EncodeFn = dyn FnOnce(&mut Vec<u8>) -> pf_msgs::Result<()> + Send;
+
+impl std::fmt::Debug for Encode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Encode")
+    }
 }
 
 /// An [`McapWriter`] on its own thread. Dropped without [`FileThread::finish`], the thread
@@ -78,29 +95,55 @@ impl FileThread {
 
     /// Queues one message (its bytes copied).
     pub fn write_encoded(&mut self, m: &Encoded<'_>) -> anyhow::Result<()> {
-        let key = (m.topic.to_owned(), m.schema_name.to_owned());
-        let channel = match self.channels.get(&key) {
-            Some(&c) => c,
-            None => {
-                let c = self.channels.len();
-                self.send(Op::Channel(Channel {
-                    topic: m.topic.to_owned(),
-                    schema_name: m.schema_name.to_owned(),
-                    schema_encoding: m.schema_encoding.to_owned(),
-                    schema: m.schema.to_vec(),
-                    message_encoding: m.message_encoding.to_owned(),
-                    metadata: m.metadata.clone(),
-                }))?;
-                self.channels.insert(key, c);
-                c
-            }
-        };
+        let channel = self.channel(m)?;
         self.send(Op::Message {
             channel,
             log_time_ns: m.log_time_ns,
             publish_time_ns: m.publish_time_ns,
             data: m.data.to_vec(),
         })
+    }
+
+    /// Queues the message `make` returns, to be made and JSON-encoded on the thread (log
+    /// and publish time `time_ns`): the same bytes in the same place of the file as
+    /// encoding it here and [`write_encoded`](Self::write_encoded), off the caller's thread.
+    ///
+    /// Why: making and encoding each update's messages (the particle snapshot's choice and
+    /// base64 above all) was 7 % of the filter thread's CPU in a default robotdata1 run, and
+    /// this thread and the second core mostly wait. Made here instead, the filter thread's
+    /// CPU went 544 -> 508 ms (default parameters) and 862 -> 818 ms (report parameters),
+    /// medians of 5 and 3 interleaved runs (`perf` samples per thread, AMD EPYC, 2 threads).
+    pub fn write_json_with<M: Message + 'static>(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        make: impl FnOnce() -> pf_msgs::Result<M> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let channel = self.channel(&Encoded::json::<M>(topic, time_ns, &[]))?;
+        self.send(Op::Json {
+            channel,
+            time_ns,
+            encode: Encode(Box::new(move |buffer| encode_json(&make()?, buffer))),
+        })
+    }
+
+    /// The channel number of `m`'s topic and schema, declared to the thread the first time.
+    fn channel(&mut self, m: &Encoded<'_>) -> anyhow::Result<usize> {
+        let key = (m.topic.to_owned(), m.schema_name.to_owned());
+        if let Some(&c) = self.channels.get(&key) {
+            return Ok(c);
+        }
+        let c = self.channels.len();
+        self.send(Op::Channel(Channel {
+            topic: m.topic.to_owned(),
+            schema_name: m.schema_name.to_owned(),
+            schema_encoding: m.schema_encoding.to_owned(),
+            schema: m.schema.to_vec(),
+            message_encoding: m.message_encoding.to_owned(),
+            metadata: m.metadata.clone(),
+        }))?;
+        self.channels.insert(key, c);
+        Ok(c)
     }
 
     /// Queues a metadata record.
@@ -166,6 +209,20 @@ impl Drop for FileThread {
 /// without it: then the writer is dropped unfinished).
 fn write_all(mut file: McapWriter, queue: Receiver<Vec<Op>>) -> pf_msgs::Result<u64> {
     let mut channels: Vec<Channel> = Vec::new();
+    let mut buffer = Vec::new();
+    let put = |file: &mut McapWriter, c: &Channel, log_time_ns, publish_time_ns, data: &[u8]| {
+        file.write_encoded(&Encoded {
+            topic: &c.topic,
+            schema_name: &c.schema_name,
+            schema_encoding: &c.schema_encoding,
+            schema: &c.schema,
+            message_encoding: &c.message_encoding,
+            metadata: &c.metadata,
+            log_time_ns,
+            publish_time_ns,
+            data,
+        })
+    };
     for op in queue.into_iter().flatten() {
         match op {
             Op::Channel(c) => channels.push(c),
@@ -174,19 +231,20 @@ fn write_all(mut file: McapWriter, queue: Receiver<Vec<Op>>) -> pf_msgs::Result<
                 log_time_ns,
                 publish_time_ns,
                 data,
+            } => put(
+                &mut file,
+                &channels[channel],
+                log_time_ns,
+                publish_time_ns,
+                &data,
+            )?,
+            Op::Json {
+                channel,
+                time_ns,
+                encode,
             } => {
-                let c = &channels[channel];
-                file.write_encoded(&Encoded {
-                    topic: &c.topic,
-                    schema_name: &c.schema_name,
-                    schema_encoding: &c.schema_encoding,
-                    schema: &c.schema,
-                    message_encoding: &c.message_encoding,
-                    metadata: &c.metadata,
-                    log_time_ns,
-                    publish_time_ns,
-                    data: &data,
-                })?;
+                (encode.0)(&mut buffer)?;
+                put(&mut file, &channels[channel], time_ns, time_ns, &buffer)?;
             }
             Op::Metadata { name, values } => file.metadata(&name, values)?,
             Op::Finish => return file.finish(),
@@ -203,42 +261,94 @@ mod tests {
     use pf_msgs::WriterOptions;
     use pf_msgs::foxglove::PoseInFrame;
 
-    fn write(path: &std::path::Path, threaded: bool) -> u64 {
+    /// How the test writes its messages.
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mode {
+        InPlace,
+        Threaded,
+        /// Every other message made and encoded on the thread.
+        MadeOnTheThread,
+    }
+
+    fn write(path: &std::path::Path, mode: Mode) -> u64 {
         let mut file = McapWriter::create(path, &WriterOptions::default()).unwrap();
         let mut values = BTreeMap::new();
         values.insert("k".to_owned(), "v".to_owned());
+        let pose = |i: u64| PoseInFrame::planar(i * 1000, "map", i as f64, 2.0, 0.5);
         let mut buffer = Vec::new();
         let messages: Vec<Vec<u8>> = (0..500u64)
             .map(|i| {
-                let m = PoseInFrame::planar(i * 1000, "map", i as f64, 2.0, 0.5);
-                pf_msgs::encode_json(&m, &mut buffer).unwrap();
+                pf_msgs::encode_json(&pose(i), &mut buffer).unwrap();
                 buffer.clone()
             })
             .collect();
+        let topic = |i: usize| if i.is_multiple_of(3) { "/a" } else { "/b" };
         let each = |put: &mut dyn FnMut(&Encoded<'_>)| {
             for (i, data) in messages.iter().enumerate() {
-                let topic = if i % 3 == 0 { "/a" } else { "/b" };
-                put(&Encoded::json::<PoseInFrame>(topic, i as u64, data));
+                put(&Encoded::json::<PoseInFrame>(topic(i), i as u64, data));
             }
         };
-        if threaded {
-            let mut t = FileThread::start(file).unwrap();
-            t.metadata("meta", values).unwrap();
-            each(&mut |m| t.write_encoded(m).unwrap());
-            t.finish().unwrap()
-        } else {
-            file.metadata("meta", values).unwrap();
-            each(&mut |m| file.write_encoded(m).unwrap());
-            file.finish().unwrap()
+        match mode {
+            Mode::InPlace => {
+                file.metadata("meta", values).unwrap();
+                each(&mut |m| file.write_encoded(m).unwrap());
+                file.finish().unwrap()
+            }
+            Mode::Threaded => {
+                let mut t = FileThread::start(file).unwrap();
+                t.metadata("meta", values).unwrap();
+                each(&mut |m| t.write_encoded(m).unwrap());
+                t.finish().unwrap()
+            }
+            Mode::MadeOnTheThread => {
+                let mut t = FileThread::start(file).unwrap();
+                t.metadata("meta", values).unwrap();
+                for (i, data) in messages.iter().enumerate() {
+                    if i.is_multiple_of(2) {
+                        let n = i as u64;
+                        t.write_json_with(topic(i), n, move || Ok(pose(n))).unwrap();
+                    } else {
+                        let m = Encoded::json::<PoseInFrame>(topic(i), i as u64, data);
+                        t.write_encoded(&m).unwrap();
+                    }
+                }
+                t.finish().unwrap()
+            }
         }
     }
 
     #[test]
     fn the_thread_writes_the_same_bytes() {
         let dir = tempfile::tempdir().unwrap();
-        let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
-        assert_eq!(write(&a, false), write(&b, true));
-        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let path = |name: &str| dir.path().join(name);
+        let reference = write(&path("a.mcap"), Mode::InPlace);
+        for (name, mode) in [
+            ("b.mcap", Mode::Threaded),
+            ("c.mcap", Mode::MadeOnTheThread),
+        ] {
+            assert_eq!(write(&path(name), mode), reference);
+            assert_eq!(
+                std::fs::read(path("a.mcap")).unwrap(),
+                std::fs::read(path(name)).unwrap()
+            );
+        }
+    }
+
+    #[test]
+    fn a_message_that_fails_to_encode_on_the_thread_fails_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.mcap");
+        let file = McapWriter::create(&path, &WriterOptions::default()).unwrap();
+        let mut t = FileThread::start(file).unwrap();
+        t.write_json_with::<PoseInFrame>("/a", 0, || {
+            Err(pf_msgs::Error::Invalid {
+                what: "no pose".into(),
+            })
+        })
+        .unwrap();
+        let e = t.finish().unwrap_err();
+        assert!(format!("{e:#}").contains("no pose"), "{e:#}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 
     #[test]

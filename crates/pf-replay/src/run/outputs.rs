@@ -232,20 +232,22 @@ impl OutputProfile for JsonOutputs {
     }
 
     /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
-    /// `/pf/stats`.
+    /// `/pf/stats`, encoded on the file's thread ([`Sinks::write_with`]).
     fn update(&mut self, out: &mut Sinks, u: &UpdateOutput) -> anyhow::Result<()> {
-        out.write(topics::PF_POSE, u.time_ns, &u.pose_message())?;
+        let t = u.time_ns;
+        let pose = u.pose_message();
+        out.write_with(topics::PF_POSE, t, move || Ok(pose))?;
         if let Some(tf) = u.tf_message() {
-            out.write(topics::TF, u.time_ns, &tf)?;
+            out.write_with(topics::TF, t, move || Ok(tf))?;
         }
-        out.write(
-            topics::PF_EXPECTED_SCAN,
-            u.time_ns,
-            &u.expected_scan_message(),
-        )?;
-        out.write(topics::PF_STATS, u.time_ns, &u.stats_message())
+        let expected = u.expected_scan_message();
+        out.write_with(topics::PF_EXPECTED_SCAN, t, move || Ok(expected))?;
+        let stats = u.stats_message();
+        out.write_with(topics::PF_STATS, t, move || Ok(stats))
     }
 
+    /// The snapshot is chosen and encoded on the file's thread, from a copy of the particles
+    /// (copying 2,000 particles costs less than choosing 1,000 of them).
     fn particles(
         &mut self,
         out: &mut Sinks,
@@ -253,12 +255,15 @@ impl OutputProfile for JsonOutputs {
         particles: snapshot::Particles<'_>,
         max_points: usize,
     ) -> anyhow::Result<()> {
-        let cloud = snapshot::cloud(time_ns, particles, max_points)?;
-        out.write(topics::PF_PARTICLES, time_ns, &cloud)
+        let owned = snapshot::OwnedParticles::from(particles);
+        out.write_with(topics::PF_PARTICLES, time_ns, move || {
+            snapshot::cloud(time_ns, owned.view(), max_points)
+        })
     }
 
     fn timing(&mut self, out: &mut Sinks, time_ns: u64, times: &StepTimes) -> anyhow::Result<()> {
-        out.write(topics::PF_TIMING, time_ns, &times.message(time_ns))
+        let timing = times.message(time_ns);
+        out.write_with(topics::PF_TIMING, time_ns, move || Ok(timing))
     }
 
     fn passthrough(&mut self, out: &mut Sinks, message: &RawMessage) -> anyhow::Result<()> {

@@ -47,6 +47,24 @@ impl Sinks {
         result
     }
 
+    /// [`Sinks::write`] of the message `make` returns. With the file as the only sink it is
+    /// made and encoded on the file's thread ([`FileThread::write_json_with`]: the same
+    /// bytes, off the filter's thread); with the live view, here, as `write` does.
+    pub fn write_with<M: Message + 'static>(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        make: impl FnOnce() -> pf_msgs::Result<M> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        match (&mut self.file, &self.live) {
+            (Some(file), None) => file.write_json_with(topic, time_ns, make),
+            _ => {
+                let message = make()?;
+                self.write(topic, time_ns, &message)
+            }
+        }
+    }
+
     /// Writes one ROS 2 message (CDR, `ros2msg` schema) to every sink, volatile.
     pub fn write_ros2<M: Ros2Message>(
         &mut self,

@@ -21,6 +21,38 @@ pub struct Particles<'a> {
     pub weight: &'a [f64],
 }
 
+/// [`Particles`] copied, to be written on another thread.
+#[derive(Debug, Clone, Default)]
+pub struct OwnedParticles {
+    x_cm: Vec<f64>,
+    y_cm: Vec<f64>,
+    theta_rad: Vec<f64>,
+    weight: Vec<f64>,
+}
+
+impl From<Particles<'_>> for OwnedParticles {
+    fn from(p: Particles<'_>) -> Self {
+        Self {
+            x_cm: p.x_cm.to_vec(),
+            y_cm: p.y_cm.to_vec(),
+            theta_rad: p.theta_rad.to_vec(),
+            weight: p.weight.to_vec(),
+        }
+    }
+}
+
+impl OwnedParticles {
+    /// The copy, borrowed.
+    pub fn view(&self) -> Particles<'_> {
+        Particles {
+            x_cm: &self.x_cm,
+            y_cm: &self.y_cm,
+            theta_rad: &self.theta_rad,
+            weight: &self.weight,
+        }
+    }
+}
+
 /// `(index, weight)` of the points to write: every particle with its weight when
 /// `max_points` is 0 or at least the particle count, else the systematic subsample.
 pub fn select(weights: &[f64], max_points: usize) -> Vec<(usize, f64)> {
