@@ -36,6 +36,7 @@ pub mod odometry;
 pub mod outputs;
 pub mod pipeline;
 pub mod provenance;
+pub mod read_ahead;
 pub mod ros2;
 pub mod sinks;
 pub mod snapshot;
@@ -273,7 +274,8 @@ pub struct RunSummary {
     pub table_outcome: CacheOutcome,
     /// Wall time inside the filter (predict + update).
     pub filter_time: Duration,
-    /// Wall time reading the input: fetching each message (decompressing its chunk) and
+    /// Wall time reading the input: fetching each message (waiting for the input's thread,
+    /// which decompresses the chunks, [`read_ahead`]) and
     /// decoding the ones the filter uses into events. The rest of `wall` is the range table,
     /// the filter and writing the output.
     pub read_time: Duration,

@@ -14,6 +14,7 @@ use super::input::{self, Event, MapSource, Probe};
 use super::live::LiveSink;
 use super::odometry::OdometryTracker;
 use super::outputs::{OutputProfile, StepTimes, UpdateOutput};
+use super::read_ahead::ReadAhead;
 use super::sinks::Sinks;
 use super::{RunConfig, RunSummary, provenance, snapshot};
 use crate::table_cache::{self, CacheOutcome};
@@ -52,6 +53,11 @@ pub fn replay_with_bar(
 
     let probe = input::probe(&config.input, config.map_file.as_deref(), &config.topics)?;
     probe.warnings.iter().cloned().for_each(warn);
+    // Reading starts now, on its own thread, while the range table loads.
+    let messages = ReadAhead::start(
+        MessageReader::open(&config.input)?,
+        Window::of(config).end_ns,
+    )?;
     // Which laser mount the run uses (`--set`, else the recording's, else the parameters'),
     // everywhere: filter, range table, outputs, the recorded parameters.
     let mut mount_warnings = Vec::new();
@@ -149,7 +155,7 @@ pub fn replay_with_bar(
         map_written: false,
         static_tf_written: false,
     };
-    let truncated = state.stream(&mut |m| warn(m), &mut || bar.inc(1))?;
+    let truncated = state.stream(messages, &mut |m| warn(m), &mut || bar.inc(1))?;
     state.outputs.notes().into_iter().for_each(warn);
     bar.finish_and_clear();
     let Loop {
@@ -280,14 +286,15 @@ struct Loop<'a> {
 }
 
 impl Loop<'_> {
-    /// Reads every message; returns the damage that stopped reading early, if any.
+    /// Reads every message (from `reader`, started on the input); returns the damage that
+    /// stopped reading early, if any.
     fn stream(
         &mut self,
+        mut reader: ReadAhead,
         warn: &mut dyn FnMut(String),
         on_scan: &mut dyn FnMut(),
     ) -> anyhow::Result<Option<String>> {
         let input_path: PathBuf = self.config.input.clone();
-        let mut reader = MessageReader::open(&input_path)?;
         let indexed = reader.is_indexed();
         let window = Window::of(self.config);
         // The map the filter uses is written by the output profile rather than copied when
@@ -296,8 +303,8 @@ impl Loop<'_> {
             matches!(self.probe.map_source, MapSource::File(_)) || self.outputs.rewrites_map();
         if self.config.passthrough {
             for channel in reader.summary_channels() {
-                if copied(&channel.topic, override_map) && self.outputs.carries(&channel) {
-                    self.out.declare_raw(&channel)?;
+                if copied(&channel.topic, override_map) && self.outputs.carries(channel) {
+                    self.out.declare_raw(channel)?;
                 }
             }
         }
