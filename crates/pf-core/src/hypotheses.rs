@@ -263,7 +263,7 @@ impl Tracking {
         for h in &mut self.hyps {
             let r = h.start..h.start + h.len;
             let ll = &cloud.log_likelihood[r.clone()];
-            h.log_weight += global::tempered_weights_with_evidence(ll, e, &mut t[r]);
+            h.log_weight += tempered_weights_with_evidence(ll, e, &mut t[r]);
         }
         self.buffers.tempered_len = n;
         normalise(&mut self.hyps);
@@ -336,6 +336,25 @@ pub(crate) fn tempered_evidence(ll: &[f64], e: f64) -> f64 {
     }
     let mean = ll.iter().map(|l| (e * (l - max)).exp()).sum::<f64>() / ll.len() as f64;
     e * max + mean.ln()
+}
+
+/// The tempered weights of a set of particles, `exp(e * (ll_i - max))`
+/// normalised (as `global::tempered_weights_into` writes them), into `out`
+/// (same length as `ll`), and returns its tempered evidence
+/// ([`tempered_evidence`]), both bit for bit from one pass of `exp` (the
+/// same terms summed in the same order; a test compares them). The
+/// posterior step weighs each hypothesis and draws its particles by them.
+pub(crate) fn tempered_weights_with_evidence(ll: &[f64], e: f64, out: &mut [f64]) -> f64 {
+    let max = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    for (w, v) in out.iter_mut().zip(ll) {
+        *w = (e * (v - max)).exp();
+    }
+    let sum: f64 = out.iter().sum();
+    out.iter_mut().for_each(|v| *v /= sum);
+    if !max.is_finite() {
+        return e * max;
+    }
+    e * max + (sum / ll.len() as f64).ln()
 }
 
 /// Renormalises log weights (log-sum-exp).

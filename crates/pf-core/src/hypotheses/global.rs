@@ -49,11 +49,11 @@ use crate::particles::Particles;
 use crate::pose::{angle_diff, normalize_angle};
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
-use crate::rng::StandardNormal;
 use crate::rng::{Purpose, StreamRng};
 use crate::scan::ScanGeometry;
 use crate::sensor::Sensor;
 use rand::Rng;
+use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 /// Values per rayon task in the reductions (fixed, so sums do not depend on
@@ -106,23 +106,12 @@ pub(super) fn tempered_weights(l: &[f64], beta: f64) -> Vec<f64> {
 
 /// [`tempered_weights`] into `out` (same length as `l`), without allocating.
 pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
-    tempered_weights_with_evidence(l, beta, out);
-}
-
-/// [`tempered_weights_into`], returning the tempered evidence of `l` from
-/// the same terms: [`crate::hypotheses::tempered_evidence`]`(l, beta)`, bit
-/// for bit (the same `exp` terms summed in the same order).
-pub(crate) fn tempered_weights_with_evidence(l: &[f64], beta: f64, out: &mut [f64]) -> f64 {
     let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     for (w, v) in out.iter_mut().zip(l) {
         *w = (beta * (v - max)).exp();
     }
     let sum: f64 = out.iter().sum();
     out.iter_mut().for_each(|v| *v /= sum);
-    if !max.is_finite() {
-        return beta * max;
-    }
-    beta * max + (sum / l.len() as f64).ln()
 }
 
 /// What the initialisation is for.
