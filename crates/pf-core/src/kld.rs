@@ -22,7 +22,9 @@
 //! them at the next `predict` (the order of nav2's AMCL), so bins are counted
 //! on the resampled poses. (With `hypotheses.enabled` each hypothesis draws its
 //! own count this way and is then resampled low-variance to it, see
-//! `hypotheses/resampling.rs`.) The draws are multinomial (one counter-based random
+//! `hypotheses/resampling.rs`; when the hypothesis's own bins already fix
+//! the count at the floor, whatever is drawn, it is not drawn at all, see
+//! `KldSampler::count`.) The draws are multinomial (one counter-based random
 //! number per sample), not low-variance: the count is not known in advance.
 //! The loop is sequential, so the count and the particles are the same for
 //! any thread count; bins are counted in a hash set reserved at construction
