@@ -10,6 +10,7 @@ use crate::raycast::{BlockMask, cast_ray};
 use crate::scan::ScanGeometry;
 use crate::sensor::usable;
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Beams whose measured range is within this of the range the map predicts
 /// count as agreeing: the tolerance of `/pf/stats` `beam_agreement` and of
@@ -109,6 +110,9 @@ pub(crate) fn beam_agreement_by(
 /// the beam, so the values are the same on any thread count), the agreement
 /// over them sequentially: about 180 casts of up to 80 m per update were 5 %
 /// of a robotdata1 replay with the report params, all on the filter's thread.
+///
+/// With `parallel` the beams are cast on the current rayon pool, else in
+/// sequence on the calling thread: the same values (each beam is its own).
 pub(crate) fn expected_scan_and_agreement_by(
     rays: &Rays<'_>,
     params: &Params,
@@ -116,17 +120,23 @@ pub(crate) fn expected_scan_and_agreement_by(
     robot_pose: Pose2,
     ranges_cm: &[f32],
     tolerance_cm: f64,
+    parallel: bool,
 ) -> (Vec<f32>, f64) {
     let laser = robot_pose.laser_pose(params.sensor.laser_offset_cm);
     let mut count = Agreement::default();
     // The used beams come in beam order, each below `geometry.beams`: each
     // meets its own cast.
     let mut used = agreement_beams(params, geometry, ranges_cm).peekable();
-    let casts: Vec<f64> = (0..geometry.beams)
-        .into_par_iter()
-        .with_min_len(geometry.beams.div_ceil(2).max(1))
-        .map(|i| cast_beam(rays, params, laser, geometry.beam_angle_rad(i)))
-        .collect();
+    let cast = |i: usize| cast_beam(rays, params, laser, geometry.beam_angle_rad(i));
+    let casts: Vec<f64> = if parallel {
+        (0..geometry.beams)
+            .into_par_iter()
+            .with_min_len(geometry.beams.div_ceil(2).max(1))
+            .map(cast)
+            .collect()
+    } else {
+        (0..geometry.beams).map(cast).collect()
+    };
     let expected = (casts.iter().enumerate())
         .map(|(i, &cast)| {
             if let Some((_, z)) = used.next_if(|&(j, _)| j == i) {
@@ -136,6 +146,45 @@ pub(crate) fn expected_scan_and_agreement_by(
         })
         .collect();
     (expected, count.fraction())
+}
+
+/// [`ParticleFilter::expected_scan_and_agreement`](crate::ParticleFilter::expected_scan_and_agreement)
+/// apart from the filter ([`ParticleFilter::expected_scans`](crate::ParticleFilter::expected_scans)):
+/// it shares the filter's ray mask and holds its parameters, so that another
+/// thread can cast an update's expected scan while the filter goes on (the
+/// replay's output thread does). The same values, cast in sequence on the
+/// calling thread.
+#[derive(Clone, Debug)]
+pub struct ExpectedScans {
+    rays: Arc<BlockMask>,
+    params: Params,
+}
+
+impl ExpectedScans {
+    pub(crate) fn new(rays: Arc<BlockMask>, params: Params) -> Self {
+        Self { rays, params }
+    }
+
+    /// The ranges the map predicts at `robot_pose` (cm, one per beam of
+    /// `geometry`) and the fraction of the used beams of `ranges_cm` within
+    /// `tolerance_cm` of them.
+    pub fn expected_scan_and_agreement(
+        &self,
+        geometry: &ScanGeometry,
+        robot_pose: Pose2,
+        ranges_cm: &[f32],
+        tolerance_cm: f64,
+    ) -> (Vec<f32>, f64) {
+        expected_scan_and_agreement_by(
+            &Rays::Mask(&self.rays),
+            &self.params,
+            geometry,
+            robot_pose,
+            ranges_cm,
+            tolerance_cm,
+            false,
+        )
+    }
 }
 
 /// The beams the agreement counts, in beam order, each with the reading it

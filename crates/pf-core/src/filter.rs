@@ -156,7 +156,7 @@ pub struct ParticleFilter {
     /// The grid's blocking cells at `map.obstacle_threshold`, for the ray
     /// casts of [`ParticleFilter::expected_scan`] and
     /// [`ParticleFilter::beam_agreement`].
-    rays: BlockMask,
+    rays: Arc<BlockMask>,
     /// Multi-hypothesis tracking (`hypotheses.enabled`); `None`: one cloud.
     tracking: Option<Tracking>,
     /// KLD-sampling (`filter.kld.enabled`); `None`: a fixed count.
@@ -286,7 +286,7 @@ impl ParticleFilter {
         // (180-183 s, 31 of 1,126 second-half estimates outside free space).
         let blocked = BlockMask::new(&given, prior_threshold);
         let not_free = BlockMask::new(&given, m.free_threshold);
-        let rays = BlockMask::new(&grid, m.obstacle_threshold);
+        let rays = Arc::new(BlockMask::new(&grid, m.obstacle_threshold));
         let mode = mode::ModeFinder::new(&grid, f.estimate_radius_cm);
         let kld = f.kld.enabled.then(|| {
             let room = tracking.as_ref().map_or(n, Tracking::capacity);
@@ -888,7 +888,14 @@ impl ParticleFilter {
             robot_pose,
             ranges_cm,
             tolerance_cm,
+            true,
         )
+    }
+
+    /// [`expected_scan_and_agreement`](Self::expected_scan_and_agreement)
+    /// for another thread: the filter's ray mask (shared) and parameters.
+    pub fn expected_scans(&self) -> agreement::ExpectedScans {
+        agreement::ExpectedScans::new(self.rays.clone(), self.params.clone())
     }
 
     fn next_step(&mut self) -> u64 {

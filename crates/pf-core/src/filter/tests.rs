@@ -438,6 +438,7 @@ fn expected_scan_and_agreement() {
 #[test]
 fn expected_scan_and_agreement_together_are_the_two_apart() {
     let pf = filter(10, 1);
+    let detached = pf.expected_scans();
     let s = pf.expected_scan(&laser(), Pose2::new(300.0, 300.0, 0.0));
     // Readings near, at and beyond the tolerance, unusable ones, a short scan.
     let mut readings: Vec<f32> = s
@@ -459,6 +460,10 @@ fn expected_scan_and_agreement_together_are_the_two_apart() {
                 assert_eq!(e, pf.expected_scan(&laser(), pose));
                 let apart = pf.beam_agreement(&laser(), pose, r, tol);
                 assert_eq!(a.to_bits(), apart.to_bits(), "{pose:?} {} {tol}", r.len());
+                // Detached (another thread, in sequence): the same values.
+                let (e2, a2) = detached.expected_scan_and_agreement(&laser(), pose, r, tol);
+                assert_eq!(e2, e);
+                assert_eq!(a2.to_bits(), a.to_bits());
             }
         }
     }

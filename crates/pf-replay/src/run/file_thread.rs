@@ -40,9 +40,8 @@ enum Op {
         publish_time_ns: u64,
         data: Vec<u8>,
     },
-    /// A JSON message made and encoded on the thread ([`FileThread::write_json_with`]).
+    /// JSON messages made and encoded on the thread ([`FileThread::write_json_with`]).
     Json {
-        channel: usize,
         time_ns: u64,
         encode: Encode,
     },
@@ -54,10 +53,12 @@ enum Op {
     Finish,
 }
 
-/// Makes a message and writes its JSON into the buffer (cleared first).
+/// Makes messages and hands each one's JSON (encoded in the buffer) with its channel to the
+/// writing callback.
 struct Encode(Box<EncodeFn>);
 
-type EncodeFn = dyn FnOnce(&mut Vec<u8>) -> pf_msgs::Result<()> + Send;
+type EncodeFn = dyn FnOnce(&mut Vec<u8>, &mut Put<'_>) -> pf_msgs::Result<()> + Send;
+type Put<'a> = dyn FnMut(usize, &[u8]) -> pf_msgs::Result<()> + 'a;
 
 impl std::fmt::Debug for Encode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -120,10 +121,37 @@ impl FileThread {
         make: impl FnOnce() -> pf_msgs::Result<M> + Send + 'static,
     ) -> anyhow::Result<()> {
         let channel = self.channel(&Encoded::json::<M>(topic, time_ns, &[]))?;
+        let encode = move |buffer: &mut Vec<u8>, put: &mut Put<'_>| {
+            encode_json(&make()?, buffer)?;
+            put(channel, buffer)
+        };
         self.send(Op::Json {
-            channel,
             time_ns,
-            encode: Encode(Box::new(move |buffer| encode_json(&make()?, buffer))),
+            encode: Encode(Box::new(encode)),
+        })
+    }
+
+    /// [`write_json_with`](Self::write_json_with) of two messages made together, `a` on
+    /// `topic_a` then `b` on `topic_b`.
+    pub fn write_json_pair_with<A: Message + 'static, B: Message + 'static>(
+        &mut self,
+        topic_a: &str,
+        topic_b: &str,
+        time_ns: u64,
+        make: impl FnOnce() -> pf_msgs::Result<(A, B)> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let ca = self.channel(&Encoded::json::<A>(topic_a, time_ns, &[]))?;
+        let cb = self.channel(&Encoded::json::<B>(topic_b, time_ns, &[]))?;
+        let encode = move |buffer: &mut Vec<u8>, put: &mut Put<'_>| {
+            let (a, b) = make()?;
+            encode_json(&a, buffer)?;
+            put(ca, buffer)?;
+            encode_json(&b, buffer)?;
+            put(cb, buffer)
+        };
+        self.send(Op::Json {
+            time_ns,
+            encode: Encode(Box::new(encode)),
         })
     }
 
@@ -238,14 +266,9 @@ fn write_all(mut file: McapWriter, queue: Receiver<Vec<Op>>) -> pf_msgs::Result<
                 publish_time_ns,
                 &data,
             )?,
-            Op::Json {
-                channel,
-                time_ns,
-                encode,
-            } => {
-                (encode.0)(&mut buffer)?;
-                put(&mut file, &channels[channel], time_ns, time_ns, &buffer)?;
-            }
+            Op::Json { time_ns, encode } => (encode.0)(&mut buffer, &mut |c, data| {
+                put(&mut file, &channels[c], time_ns, time_ns, data)
+            })?,
             Op::Metadata { name, values } => file.metadata(&name, values)?,
             Op::Finish => return file.finish(),
         }
@@ -283,9 +306,11 @@ mod tests {
             })
             .collect();
         let topic = |i: usize| if i.is_multiple_of(3) { "/a" } else { "/b" };
+        // Message 4k + 1 at the time of 4k (the two are made together on the thread).
+        let time = |i: usize| (if i % 4 == 1 { i - 1 } else { i }) as u64;
         let each = |put: &mut dyn FnMut(&Encoded<'_>)| {
             for (i, data) in messages.iter().enumerate() {
-                put(&Encoded::json::<PoseInFrame>(topic(i), i as u64, data));
+                put(&Encoded::json::<PoseInFrame>(topic(i), time(i), data));
             }
         };
         match mode {
@@ -304,11 +329,20 @@ mod tests {
                 let mut t = FileThread::start(file).unwrap();
                 t.metadata("meta", values).unwrap();
                 for (i, data) in messages.iter().enumerate() {
-                    if i.is_multiple_of(2) {
+                    if i % 4 == 0 && i + 1 < messages.len() {
+                        // Two made together: this one and the next.
+                        let n = i as u64;
+                        t.write_json_pair_with(topic(i), topic(i + 1), n, move || {
+                            Ok((pose(n), pose(n + 1)))
+                        })
+                        .unwrap();
+                    } else if i % 4 == 1 {
+                        // Written with the previous one, at its time: not here.
+                    } else if i.is_multiple_of(2) {
                         let n = i as u64;
                         t.write_json_with(topic(i), n, move || Ok(pose(n))).unwrap();
                     } else {
-                        let m = Encoded::json::<PoseInFrame>(topic(i), i as u64, data);
+                        let m = Encoded::json::<PoseInFrame>(topic(i), time(i), data);
                         t.write_encoded(&m).unwrap();
                     }
                 }

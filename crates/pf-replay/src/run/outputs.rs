@@ -27,7 +27,7 @@ use pf_core::normalize_angle as wrap_angle;
 
 /// What one sensor update produced, in the filter's units (cm, rad).
 #[derive(Debug, Clone)]
-pub struct UpdateOutput<'a> {
+pub struct UpdateOutput {
     pub time_ns: u64,
     pub update_index: u64,
     pub particle_count: usize,
@@ -41,10 +41,26 @@ pub struct UpdateOutput<'a> {
     pub odom: Option<Pose2>,
     /// The geometry of the scan (and of `expected_ranges_cm`).
     pub geometry: ScanGeometry,
-    /// The ranges the map predicts at the estimate, one per beam of `geometry`, cm.
-    pub expected_ranges_cm: &'a [f32],
+    /// The ranges the map predicts at the estimate, one per beam of `geometry`, cm, and
+    /// the share of the scan's beams that agree with them: set by [`UpdateOutput::resolve`]
+    /// while `pending`.
+    pub expected_ranges_cm: Vec<f32>,
     pub beam_agreement: f64,
+    /// The ray casts behind the two, not made yet: the profile makes them where it writes
+    /// them (the JSON profile on the output file's thread).
+    pub pending: Option<PendingScan>,
     pub laser_offset_cm: f64,
+}
+
+/// The expected scan of an update, to cast ([`UpdateOutput::resolve`]).
+#[derive(Debug, Clone)]
+pub struct PendingScan {
+    /// The filter's ray mask and parameters.
+    pub scans: std::sync::Arc<pf_core::agreement::ExpectedScans>,
+    /// The estimate in the filter's (grid) frame.
+    pub robot_pose: Pose2,
+    /// The scan's readings, cm.
+    pub ranges_cm: Vec<f32>,
 }
 
 /// Replaces NaN and infinities (which JSON cannot carry) by `fallback`.
@@ -52,7 +68,24 @@ fn finite(v: f64, fallback: f64) -> f64 {
     if v.is_finite() { v } else { fallback }
 }
 
-impl UpdateOutput<'_> {
+impl UpdateOutput {
+    /// Casts the expected scan and counts the agreeing beams, if still pending.
+    ///
+    /// Why not in the replay loop: the 180 exact ray casts per update were 4 % of the filter
+    /// thread's CPU in a default robotdata1 run (AMD EPYC), and the output file's thread has
+    /// time to spare. Cast there, the filter thread's CPU went 544 -> 510 ms (median of 5
+    /// interleaved runs, `perf` samples per thread, load 6.5).
+    pub fn resolve(&mut self) {
+        if let Some(p) = self.pending.take() {
+            (self.expected_ranges_cm, self.beam_agreement) = p.scans.expected_scan_and_agreement(
+                &self.geometry,
+                p.robot_pose,
+                &p.ranges_cm,
+                pf_core::agreement::BEAM_AGREEMENT_TOLERANCE_CM,
+            );
+        }
+    }
+
     /// The estimate as a robot pose in `map`, metres.
     pub fn pose_message(&self) -> PoseInFrame {
         let m = self.estimate.mean;
@@ -163,7 +196,8 @@ pub trait OutputProfile: std::fmt::Debug {
         percent_only: bool,
     ) -> anyhow::Result<()>;
     /// The estimate, the transforms, the expected scan and the stats of one update.
-    fn update(&mut self, out: &mut Sinks, update: &UpdateOutput) -> anyhow::Result<()>;
+    /// A pending expected scan ([`UpdateOutput::pending`]) is for the profile to resolve.
+    fn update(&mut self, out: &mut Sinks, update: UpdateOutput) -> anyhow::Result<()>;
     /// A particle snapshot of at most `max_points` (0: all).
     fn particles(
         &mut self,
@@ -232,18 +266,20 @@ impl OutputProfile for JsonOutputs {
     }
 
     /// Writes `/pf/pose`, `/tf` (map -> odom -> base_link), `/pf/expected_scan` and
-    /// `/pf/stats`, encoded on the file's thread ([`Sinks::write_with`]).
-    fn update(&mut self, out: &mut Sinks, u: &UpdateOutput) -> anyhow::Result<()> {
+    /// `/pf/stats`, made and encoded on the file's thread ([`Sinks::write_with`]; the expected
+    /// scan cast there too, [`UpdateOutput::resolve`]).
+    fn update(&mut self, out: &mut Sinks, u: UpdateOutput) -> anyhow::Result<()> {
         let t = u.time_ns;
         let pose = u.pose_message();
         out.write_with(topics::PF_POSE, t, move || Ok(pose))?;
         if let Some(tf) = u.tf_message() {
             out.write_with(topics::TF, t, move || Ok(tf))?;
         }
-        let expected = u.expected_scan_message();
-        out.write_with(topics::PF_EXPECTED_SCAN, t, move || Ok(expected))?;
-        let stats = u.stats_message();
-        out.write_with(topics::PF_STATS, t, move || Ok(stats))
+        out.write_pair_with(topics::PF_EXPECTED_SCAN, topics::PF_STATS, t, move || {
+            let mut u = u;
+            u.resolve();
+            Ok((u.expected_scan_message(), u.stats_message()))
+        })
     }
 
     /// The snapshot is chosen and encoded on the file's thread, from a copy of the particles
@@ -344,8 +380,9 @@ mod tests {
                 report,
                 odom: None,
                 geometry,
-                expected_ranges_cm: &ranges[..n],
+                expected_ranges_cm: ranges[..n].to_vec(),
                 beam_agreement: 1.0,
+                pending: None,
                 laser_offset_cm: 25.0,
             }
             .expected_scan_message()

@@ -13,7 +13,7 @@ use super::frame::MapShift;
 use super::input::{self, Event, MapSource, Probe};
 use super::live::LiveSink;
 use super::odometry::OdometryTracker;
-use super::outputs::{OutputProfile, StepTimes, UpdateOutput};
+use super::outputs::{OutputProfile, PendingScan, StepTimes, UpdateOutput};
 use super::read_ahead::ReadAhead;
 use super::sinks::Sinks;
 use super::{RunConfig, RunSummary, provenance, snapshot};
@@ -137,6 +137,7 @@ pub fn replay_with_bar(
     let mut state = Loop {
         config,
         probe: &probe,
+        expected_scans: Arc::new(filter.expected_scans()),
         filter,
         out,
         outputs: super::outputs::for_profile(config.profile),
@@ -258,6 +259,8 @@ struct Loop<'a> {
     config: &'a RunConfig,
     probe: &'a Probe,
     filter: ParticleFilter,
+    /// The filter's expected-scan casts, for the outputs ([`PendingScan`]).
+    expected_scans: Arc<pf_core::agreement::ExpectedScans>,
     out: Sinks,
     /// The wire profile's writer of what the filter did.
     outputs: Box<dyn OutputProfile>,
@@ -440,12 +443,12 @@ impl Loop<'_> {
         self.particles.add(self.filter.len());
 
         let estimate = self.filter.estimate();
-        let (expected, beam_agreement) = self.filter.expected_scan_and_agreement(
-            geometry,
-            estimate.mean,
-            ranges_cm,
-            pf_core::agreement::BEAM_AGREEMENT_TOLERANCE_CM,
-        );
+        // Cast where the profile writes it (the JSON profile: on the output file's thread).
+        let pending = PendingScan {
+            scans: self.expected_scans.clone(),
+            robot_pose: estimate.mean,
+            ranges_cm: ranges_cm.to_vec(),
+        };
         // The filter works in the grid's frame; what is written is in `map`.
         let shift = MapShift::from_origin_m(self.probe.map_origin_m);
         let estimate = shift.estimate(estimate);
@@ -459,11 +462,12 @@ impl Loop<'_> {
             report,
             odom: self.odometry.latest(),
             geometry: *geometry,
-            expected_ranges_cm: &expected,
-            beam_agreement,
+            expected_ranges_cm: Vec::new(),
+            beam_agreement: 0.0,
+            pending: Some(pending),
             laser_offset_cm: params.sensor.laser_offset_cm,
         };
-        self.outputs.update(&mut self.out, &output)?;
+        self.outputs.update(&mut self.out, output)?;
         let every = self.config.snapshot_every;
         if every > 0 && self.updates.is_multiple_of(every) {
             let view = self.filter.particles();

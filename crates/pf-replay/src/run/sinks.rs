@@ -65,6 +65,25 @@ impl Sinks {
         }
     }
 
+    /// [`Sinks::write_with`] of two messages made together (log and publish time `time_ns`),
+    /// `a` on `topic_a` then `b` on `topic_b`.
+    pub fn write_pair_with<A: Message + 'static, B: Message + 'static>(
+        &mut self,
+        topic_a: &str,
+        topic_b: &str,
+        time_ns: u64,
+        make: impl FnOnce() -> pf_msgs::Result<(A, B)> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        match (&mut self.file, &self.live) {
+            (Some(file), None) => file.write_json_pair_with(topic_a, topic_b, time_ns, make),
+            _ => {
+                let (a, b) = make()?;
+                self.write(topic_a, time_ns, &a)?;
+                self.write(topic_b, time_ns, &b)
+            }
+        }
+    }
+
     /// Writes one ROS 2 message (CDR, `ros2msg` schema) to every sink, volatile.
     pub fn write_ros2<M: Ros2Message>(
         &mut self,

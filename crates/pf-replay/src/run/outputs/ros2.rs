@@ -107,7 +107,9 @@ impl OutputProfile for Ros2Outputs {
         Ok(())
     }
 
-    fn update(&mut self, out: &mut Sinks, u: &UpdateOutput) -> anyhow::Result<()> {
+    fn update(&mut self, out: &mut Sinks, mut u: UpdateOutput) -> anyhow::Result<()> {
+        u.resolve();
+        let u = &u;
         out.write_ros2(AMCL_POSE, u.time_ns, &amcl_pose(u))?;
         if let Some(tf) = u.tf_message() {
             out.write_ros2(topics::TF, u.time_ns, &TfMessage::from(&tf))?;
