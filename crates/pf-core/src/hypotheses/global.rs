@@ -49,11 +49,10 @@ use crate::particles::Particles;
 use crate::pose::{angle_diff, normalize_angle};
 use crate::raycast::BlockMask;
 use crate::resample::low_variance_indices;
-use crate::rng::{Purpose, StreamRng};
+use crate::rng::{Purpose, StandardNormal, StreamRng};
 use crate::scan::ScanGeometry;
 use crate::sensor::Sensor;
 use rand::Rng;
-use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 /// Values per rayon task in the reductions (fixed, so sums do not depend on
@@ -104,14 +103,11 @@ pub(super) fn tempered_weights(l: &[f64], beta: f64) -> Vec<f64> {
     w
 }
 
-/// [`tempered_weights`] into `out` (same length as `l`), without allocating.
+/// [`tempered_weights`] into `out` (same length as `l`), without allocating
+/// (the posterior's [`super::tempered_weights_with_evidence`], its evidence
+/// unused).
 pub(crate) fn tempered_weights_into(l: &[f64], beta: f64, out: &mut [f64]) {
-    let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    for (w, v) in out.iter_mut().zip(l) {
-        *w = (beta * (v - max)).exp();
-    }
-    let sum: f64 = out.iter().sum();
-    out.iter_mut().for_each(|v| *v /= sum);
+    super::tempered_weights_with_evidence(l, beta, out);
 }
 
 /// What the initialisation is for.
