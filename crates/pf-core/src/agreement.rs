@@ -9,7 +9,6 @@ use crate::pose::Pose2;
 use crate::raycast::{BlockMask, cast_ray};
 use crate::scan::ScanGeometry;
 use crate::sensor::usable;
-use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Beams whose measured range is within this of the range the map predicts
@@ -106,21 +105,16 @@ pub(crate) fn beam_agreement_by(
 /// twice (pf-replay writes both at every update; the second cast of the
 /// used beams was 1.5 % of a default robotdata1 replay, lfspeed2).
 ///
-/// The casts run in two halves in parallel (each beam's cast depends only on
-/// the beam, so the values are the same on any thread count), the agreement
-/// over them sequentially: about 180 casts of up to 80 m per update were 5 %
-/// of a robotdata1 replay with the report params, all on the filter's thread.
-///
-/// With `parallel` the beams are cast on the current rayon pool, else in
-/// sequence on the calling thread: the same values (each beam is its own).
-pub(crate) fn expected_scan_and_agreement_by(
+/// The casts run in sequence on the calling thread: about 180 casts of up to
+/// 80 m per update were 5 % of a robotdata1 replay with the report params,
+/// so pf-replay makes them off the filter's thread ([`ExpectedScans`]).
+fn expected_scan_and_agreement_by(
     rays: &Rays<'_>,
     params: &Params,
     geometry: &ScanGeometry,
     robot_pose: Pose2,
     ranges_cm: &[f32],
     tolerance_cm: f64,
-    parallel: bool,
 ) -> (Vec<f32>, f64) {
     let laser = robot_pose.laser_pose(params.sensor.laser_offset_cm);
     let mut count = Agreement::default();
@@ -128,17 +122,9 @@ pub(crate) fn expected_scan_and_agreement_by(
     // meets its own cast.
     let mut used = agreement_beams(params, geometry, ranges_cm).peekable();
     let cast = |i: usize| cast_beam(rays, params, laser, geometry.beam_angle_rad(i));
-    let casts: Vec<f64> = if parallel {
-        (0..geometry.beams)
-            .into_par_iter()
-            .with_min_len(geometry.beams.div_ceil(2).max(1))
-            .map(cast)
-            .collect()
-    } else {
-        (0..geometry.beams).map(cast).collect()
-    };
-    let expected = (casts.iter().enumerate())
-        .map(|(i, &cast)| {
+    let expected = (0..geometry.beams)
+        .map(|i| {
+            let cast = cast(i);
             if let Some((_, z)) = used.next_if(|&(j, _)| j == i) {
                 count.add(z, cast, tolerance_cm);
             }
@@ -148,12 +134,13 @@ pub(crate) fn expected_scan_and_agreement_by(
     (expected, count.fraction())
 }
 
-/// [`ParticleFilter::expected_scan_and_agreement`](crate::ParticleFilter::expected_scan_and_agreement)
-/// apart from the filter ([`ParticleFilter::expected_scans`](crate::ParticleFilter::expected_scans)):
+/// The filter's [`expected_scan`](crate::ParticleFilter::expected_scan) and
+/// [`beam_agreement`](crate::ParticleFilter::beam_agreement) at one pose,
+/// the same values with each ray cast once, apart from the filter
+/// ([`ParticleFilter::expected_scans`](crate::ParticleFilter::expected_scans)):
 /// it shares the filter's ray mask and holds its parameters, so that another
 /// thread can cast an update's expected scan while the filter goes on (the
-/// replay's output thread does). The same values, cast in sequence on the
-/// calling thread.
+/// replay's output thread does).
 #[derive(Clone, Debug)]
 pub struct ExpectedScans {
     rays: Arc<BlockMask>,
@@ -182,7 +169,6 @@ impl ExpectedScans {
             robot_pose,
             ranges_cm,
             tolerance_cm,
-            false,
         )
     }
 }

@@ -872,28 +872,9 @@ impl ParticleFilter {
     }
 
     /// [`expected_scan`](Self::expected_scan) and
-    /// [`beam_agreement`](Self::beam_agreement) at one pose, the same values,
-    /// with each ray cast once.
-    pub fn expected_scan_and_agreement(
-        &self,
-        geometry: &ScanGeometry,
-        robot_pose: Pose2,
-        ranges_cm: &[f32],
-        tolerance_cm: f64,
-    ) -> (Vec<f32>, f64) {
-        agreement::expected_scan_and_agreement_by(
-            &agreement::Rays::Mask(&self.rays),
-            &self.params,
-            geometry,
-            robot_pose,
-            ranges_cm,
-            tolerance_cm,
-            true,
-        )
-    }
-
-    /// [`expected_scan_and_agreement`](Self::expected_scan_and_agreement)
-    /// for another thread: the filter's ray mask (shared) and parameters.
+    /// [`beam_agreement`](Self::beam_agreement) at one pose from one cast per
+    /// beam, on any thread ([`agreement::ExpectedScans`]: the filter's ray
+    /// mask, shared, and its parameters).
     pub fn expected_scans(&self) -> agreement::ExpectedScans {
         agreement::ExpectedScans::new(self.rays.clone(), self.params.clone())
     }

@@ -456,14 +456,10 @@ fn expected_scan_and_agreement_together_are_the_two_apart() {
     ] {
         for r in [&readings[..], &readings[..77], &[]] {
             for tol in [0.5, 20.0, 30.0] {
-                let (e, a) = pf.expected_scan_and_agreement(&laser(), pose, r, tol);
+                let (e, a) = detached.expected_scan_and_agreement(&laser(), pose, r, tol);
                 assert_eq!(e, pf.expected_scan(&laser(), pose));
                 let apart = pf.beam_agreement(&laser(), pose, r, tol);
                 assert_eq!(a.to_bits(), apart.to_bits(), "{pose:?} {} {tol}", r.len());
-                // Detached (another thread, in sequence): the same values.
-                let (e2, a2) = detached.expected_scan_and_agreement(&laser(), pose, r, tol);
-                assert_eq!(e2, e);
-                assert_eq!(a2.to_bits(), a.to_bits());
             }
         }
     }
